@@ -1,0 +1,189 @@
+"""The ``ballcatch`` command."""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from pathlib import Path
+
+import numpy as np
+
+from ballcatch.config import ConfigError, ScenarioConfig, load_config
+
+
+def _load(path: str | None) -> ScenarioConfig:
+    return load_config(path) if path else ScenarioConfig()
+
+
+def _demo_motion(robot):
+    """Home -> a pose reaching towards the thrower (plate tilted towards +y) -> home, 0.4 s each
+    move with a short rest between: about 1 rad on the big joints."""
+    from ballcatch.control.trajectory import JointTrajectory
+
+    home = robot.home
+    reach = home + np.array([0.9, 0.35, -0.6, 0.8, 0.6, -0.8])
+    return JointTrajectory.rest_to_rest([home, reach, reach, home], [0.4, 0.2, 0.4], t0=0.1)
+
+
+def cmd_render(args: argparse.Namespace) -> int:
+    """Picture of the scene from both stereo cameras and the overview camera."""
+    from ballcatch.sim.render import write_scene_pictures
+    from ballcatch.sim.world import World
+
+    cfg = _load(args.config)
+    world = World(cfg, np.random.default_rng(cfg.seed))
+    world.reset(ball_position=args.ball)
+    paths = write_scene_pictures(world, Path(args.out))
+    for name, path in paths.items():
+        print(f"{name:>9}: {path}")
+    return 0
+
+
+def cmd_demo(args: argparse.Namespace) -> int:
+    """Track a demonstration motion under model mismatch, report the errors, draw the scene."""
+    from ballcatch.control.joint_controller import JointController
+    from ballcatch.robot import DynamicsModel
+    from ballcatch.sim.render import write_scene_pictures
+    from ballcatch.sim.tracking import track
+    from ballcatch.sim.world import World
+
+    cfg = _load(args.config)
+    out = Path(args.out)
+    out.mkdir(parents=True, exist_ok=True)
+    rng = np.random.default_rng(cfg.seed)
+    world = World(cfg, rng)
+    robot = world.robot
+    dynamics = DynamicsModel(robot, rng, cfg.robot.mass_mismatch, cfg.robot.inertia_mismatch)
+    controller = JointController(robot, dynamics, cfg.controller)
+    trajectory = _demo_motion(robot)
+    log = track(world, controller, trajectory, trajectory.t_end + 0.2)
+    summary = {
+        "motion": "home -> reach -> home, quintic, 0.4 s per move",
+        "rms_error_mrad": (log.rms_error() * 1e3).round(3).tolist(),
+        "max_error_mrad": (log.max_error() * 1e3).round(3).tolist(),
+        "peak_torque_Nm": np.abs(log.tau).max(axis=0).round(1).tolist(),
+        "saturated_steps": log.saturated_steps.tolist(),
+        "mismatch_mass_scale": dynamics.mismatch.mass_scale.round(4).tolist(),
+    }
+    (out / "tracking.json").write_text(json.dumps(summary, indent=2) + "\n")
+    _plot_tracking(log, out / "tracking.png")
+    world.reset(q=trajectory.evaluate(0.5)[0], ball_position=[0.5, 1.0, 1.3])
+    paths = write_scene_pictures(world, out)
+    print("ballcatch demo: computed-torque + PD tracking of a demonstration motion")
+    print(f"  joint RMS error  [mrad]: {summary['rms_error_mrad']}")
+    print(f"  joint max error  [mrad]: {summary['max_error_mrad']}")
+    print(f"  peak torque      [N m]: {summary['peak_torque_Nm']}")
+    print(f"  saturated steps       : {summary['saturated_steps']}")
+    print(f"  wrote {out / 'tracking.json'}, {out / 'tracking.png'}")
+    for name, path in paths.items():
+        print(f"  wrote {path} ({name})")
+    return 0
+
+
+def _plot_tracking(log, path: Path) -> None:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, axes = plt.subplots(2, 1, figsize=(8, 6), sharex=True)
+    axes[0].plot(log.times, log.q_desired, "--", linewidth=1)
+    axes[0].plot(log.times, log.q, linewidth=1.5)
+    axes[0].set_ylabel("joint angle [rad]")
+    axes[0].set_title("desired (dashed) and actual joint angles")
+    axes[1].plot(log.times, log.error * 1e3)
+    axes[1].set_ylabel("tracking error [mrad]")
+    axes[1].set_xlabel("time [s]")
+    axes[1].legend([f"joint {i}" for i in range(1, 7)], ncol=3, fontsize=8)
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+
+
+def cmd_coverage(args: argparse.Namespace) -> int:
+    """Where both stereo cameras see the whole ball."""
+    from ballcatch.perception.camera import stereo_coverage, stereo_rig
+
+    cfg = _load(args.config)
+    rig = stereo_rig(cfg.cameras)
+    for camera in rig:
+        print(
+            f"{camera.name}: at {camera.p_world_cam.round(3).tolist()} m, "
+            f"field of view {camera.fovx_deg:.1f} x {camera.fovy_deg:.1f} deg"
+        )
+    print("x [m]  y [m]  z range seen by both cameras [m]")
+    for x, y, z_min, z_max in stereo_coverage(
+        rig, cfg.ball.radius, [0.2, 0.5, 0.8], np.arange(-0.5, 3.01, 0.25), np.linspace(0, 3, 601)
+    ):
+        seen = "not seen" if z_min is None else f"{z_min:.2f} - {z_max:.2f}"
+        print(f"{x:5.2f}  {y:5.2f}  {seen}")
+    return 0
+
+
+def cmd_drop_test(args: argparse.Namespace) -> int:
+    """Measure the ball's restitution against floor and plate in the plant."""
+    from ballcatch.sim.drop_test import measure_restitution
+
+    cfg = _load(args.config)
+    targets = {"floor": cfg.ball.restitution_floor, "plate": cfg.ball.restitution_plate}
+    print("surface  impact [m/s]  c_r measured  target  error   apparent (absolute rebound)")
+    for surface, target in targets.items():
+        for speed in args.speeds:
+            result = measure_restitution(cfg, surface, speed)
+            error = result.restitution / target - 1.0
+            print(
+                f"{surface:7}  {speed:12.2f}  {result.restitution:12.4f}  {target:6.3f}  "
+                f"{error:+6.2%}  {result.apparent:.4f}"
+            )
+    return 0
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(prog="ballcatch", description=__doc__)
+    common = argparse.ArgumentParser(add_help=False)
+    common.add_argument("--config", help="scenario TOML file (default: the built-in scenario)")
+    sub = parser.add_subparsers(dest="command", required=True)
+
+    p = sub.add_parser(
+        "render", parents=[common], help="pictures of the scene from the stereo cameras"
+    )
+    p.add_argument("--out", required=True, help="output directory")
+    p.add_argument(
+        "--ball",
+        type=float,
+        nargs=3,
+        default=[0.5, 1.0, 1.3],
+        metavar=("X", "Y", "Z"),
+        help="ball position, m (default: 0.5 1.0 1.3)",
+    )
+    p.set_defaults(func=cmd_render)
+
+    p = sub.add_parser(
+        "demo", parents=[common], help="track a demonstration motion and draw the scene"
+    )
+    p.add_argument("--out", default="out/demo", help="output directory (default: out/demo)")
+    p.set_defaults(func=cmd_demo)
+
+    p = sub.add_parser("coverage", parents=[common], help="where both stereo cameras see the ball")
+    p.set_defaults(func=cmd_coverage)
+
+    p = sub.add_parser(
+        "drop-test", parents=[common], help="measure the ball's restitution in the plant"
+    )
+    p.add_argument("--speeds", type=float, nargs="+", default=[2.0, 3.0, 4.0, 5.0, 6.0])
+    p.set_defaults(func=cmd_drop_test)
+    return parser
+
+
+def main(argv: list[str] | None = None) -> int:
+    args = build_parser().parse_args(argv)
+    try:
+        return args.func(args)
+    except (ConfigError, FileNotFoundError) as error:
+        print(f"ballcatch: error: {error}", file=sys.stderr)
+        return 2
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,434 @@
+"""Scenario configuration: typed, frozen, validated dataclasses with TOML load/save.
+
+Every physical parameter of the default ball-catching scenario lives here. Units are SI
+(m, kg, s, rad, N) unless a field says otherwise (px, Hz).
+
+Validation is generic: each field's type comes from its annotation and its range from
+``dataclasses.field(metadata=...)`` (keys ``min``, ``min_exclusive``, ``max``, ``max_exclusive``).
+One validator walks ``dataclasses.fields()`` in ``__post_init__``, so the checks run for
+``config_from_dict``, ``load_config``, direct construction and ``dataclasses.replace`` alike.
+Errors are :class:`ConfigError` and name the dotted field path, e.g. ``ball.radius``.
+
+Typical use::
+
+    cfg = load_config("scenario.toml")          # missing sections/keys take defaults
+    cfg = dataclasses.replace(cfg, seed=3)
+    save_config(cfg, "scenario_seed3.toml")
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import functools
+import math
+import numbers
+import os
+import reprlib
+import tomllib
+import typing
+from collections.abc import Mapping
+from dataclasses import dataclass, field
+from typing import Any, ClassVar
+
+import tomli_w
+
+__all__ = [
+    "BallConfig",
+    "CameraConfig",
+    "ConfigError",
+    "ControllerConfig",
+    "RobotConfig",
+    "ScenarioConfig",
+    "WorldConfig",
+    "config_from_dict",
+    "config_to_dict",
+    "load_config",
+    "save_config",
+]
+
+_INT64_MAX = 2**63 - 1  # TOML integers are signed 64-bit
+
+
+class ConfigError(ValueError):
+    """Invalid configuration value, key or file.
+
+    Attributes:
+        field_path: dotted path of the offending field, e.g. ``"ball.radius"`` ("" if none).
+        reason: what is wrong, e.g. ``"must be > 0, got -0.1"``.
+        file: the TOML file being read, or None.
+
+    ``str(err)`` is ``"[file: ]field_path: reason"``.
+    """
+
+    def __init__(self, field_path: str, reason: str, file: str | None = None) -> None:
+        super().__init__(field_path, reason, file)
+        self.field_path = field_path
+        self.reason = reason
+        self.file = file
+
+    def __str__(self) -> str:
+        parts = [p for p in (self.file, self.field_path, self.reason) if p]
+        return ": ".join(parts)
+
+
+def bounded(
+    default: Any,
+    *,
+    gt: float | None = None,
+    ge: float | None = None,
+    lt: float | None = None,
+    le: float | None = None,
+) -> Any:
+    """A dataclass field with a default and range limits stored in its metadata."""
+    if (gt is not None and ge is not None) or (lt is not None and le is not None):
+        raise TypeError("give at most one lower (gt/ge) and one upper (lt/le) bound")
+    meta: dict[str, Any] = {}
+    if gt is not None or ge is not None:
+        meta["min"] = gt if gt is not None else ge
+        meta["min_exclusive"] = gt is not None
+    if lt is not None or le is not None:
+        meta["max"] = lt if lt is not None else le
+        meta["max_exclusive"] = lt is not None
+    return field(default=default, metadata=meta)
+
+
+# --------------------------------------------------------------------------------------------
+# Generic validation
+# --------------------------------------------------------------------------------------------
+
+
+def _fmt(x: float) -> str:
+    """Compact number formatting for messages: 0.0 -> '0', 0.01 -> '0.01', nan -> 'nan'."""
+    if isinstance(x, float) and x.is_integer():
+        return str(int(x))
+    return repr(x)
+
+
+def _describe(value: Any) -> str:
+    return f"{type(value).__name__} {reprlib.repr(value)}"
+
+
+def _range_text(meta: Mapping[str, Any]) -> str | None:
+    """Human form of a field's limits: '> 0', '<= 0.01', 'in (0, 1)', 'in [0, 1)'."""
+    lo, hi = meta.get("min"), meta.get("max")
+    lo_ex, hi_ex = meta.get("min_exclusive", False), meta.get("max_exclusive", False)
+    if lo is not None and hi is not None:
+        return f"in {'(' if lo_ex else '['}{_fmt(lo)}, {_fmt(hi)}{')' if hi_ex else ']'}"
+    if lo is not None:
+        return f"{'>' if lo_ex else '>='} {_fmt(lo)}"
+    if hi is not None:
+        return f"{'<' if hi_ex else '<='} {_fmt(hi)}"
+    return None
+
+
+def _in_range(x: float, meta: Mapping[str, Any]) -> bool:
+    lo, hi = meta.get("min"), meta.get("max")
+    if lo is not None and (x <= lo if meta.get("min_exclusive") else x < lo):
+        return False
+    return hi is None or (x < hi if meta.get("max_exclusive") else x <= hi)
+
+
+def _as_float(value: Any, path: str) -> float:
+    if isinstance(value, bool) or not isinstance(value, numbers.Real):
+        raise ConfigError(path, f"expected a number, got {_describe(value)}")
+    x = float(value)
+    if not math.isfinite(x):
+        raise ConfigError(path, f"must be finite, got {_fmt(x)}")
+    return x
+
+
+def _as_int(value: Any, path: str) -> int:
+    if isinstance(value, bool) or not isinstance(value, numbers.Real):
+        raise ConfigError(path, f"expected an integer, got {_describe(value)}")
+    if isinstance(value, numbers.Integral):
+        return int(value)
+    if not float(value).is_integer():
+        raise ConfigError(path, f"expected an integer, got {_describe(value)}")
+    return int(value)
+
+
+def _coerce(value: Any, tp: Any, path: str) -> Any:
+    """Check ``value`` against annotation ``tp``; return it converted (int->float, list->tuple)."""
+    if tp is float:
+        return _as_float(value, path)
+    if tp is int:
+        return _as_int(value, path)
+    if tp is bool:
+        if not isinstance(value, bool):
+            raise ConfigError(path, f"expected true or false, got {_describe(value)}")
+        return value
+    if tp is str:
+        if not isinstance(value, str):
+            raise ConfigError(path, f"expected a string, got {_describe(value)}")
+        if not value:
+            raise ConfigError(path, "must not be empty")
+        return value
+    if typing.get_origin(tp) is tuple:
+        args = typing.get_args(tp)
+        if not isinstance(value, (list, tuple)):
+            raise ConfigError(path, f"expected {len(args)} numbers, got {_describe(value)}")
+        if len(value) != len(args):
+            raise ConfigError(path, f"expected {len(args)} numbers, got {len(value)}")
+        return tuple(
+            _coerce(v, t, f"{path}[{i}]") for i, (v, t) in enumerate(zip(value, args, strict=True))
+        )
+    if dataclasses.is_dataclass(tp):
+        if not isinstance(value, tp):
+            raise ConfigError(path, f"expected {tp.__name__}, got {_describe(value)}")
+        return value
+    raise TypeError(f"{path}: unsupported field type {tp!r}")  # programming error, not config
+
+
+@functools.cache
+def _hints(cls: type) -> dict[str, Any]:
+    return typing.get_type_hints(cls)
+
+
+def _join(prefix: str, name: str) -> str:
+    return f"{prefix}.{name}" if prefix else name
+
+
+class _Section:
+    """Mixin: validate and normalise all dataclass fields after construction.
+
+    ``_section`` is the TOML table name, used as the prefix of error paths.
+    """
+
+    _section: ClassVar[str] = ""
+
+    def __post_init__(self) -> None:
+        hints = _hints(type(self))
+        for f in dataclasses.fields(self):  # type: ignore[arg-type]
+            path = _join(self._section, f.name)
+            value = _coerce(getattr(self, f.name), hints[f.name], path)
+            limits = _range_text(f.metadata)
+            if limits is not None:
+                items = value if isinstance(value, tuple) else (value,)
+                for x in items:
+                    if not _in_range(x, f.metadata):
+                        raise ConfigError(path, f"must be {limits}, got {_fmt(x)}")
+            object.__setattr__(self, f.name, value)  # frozen: store converted value
+
+
+# --------------------------------------------------------------------------------------------
+# Sections
+# --------------------------------------------------------------------------------------------
+
+
+@dataclass(frozen=True)
+class RobotConfig(_Section):
+    """Robot arm and its sensors.
+
+    Attributes:
+        name: robot model folder name (under the package's robot models).
+        mass_mismatch: controller-model link masses are scaled by ``1 + U(-m, m)``; in [0, 1).
+        inertia_mismatch: controller-model link inertias are scaled by ``1 + U(-m, m)``; in [0, 1).
+        encoder_position_noise: joint encoder position noise std, rad, >= 0.
+        encoder_velocity_noise: joint encoder velocity noise std, rad/s, >= 0.
+        ft_force_noise: wrist force/torque sensor force noise std, N, >= 0.
+        ft_torque_noise: wrist force/torque sensor torque noise std, N m, >= 0.
+    """
+
+    _section: ClassVar[str] = "robot"
+
+    name: str = "rx90b"
+    mass_mismatch: float = bounded(0.05, ge=0.0, lt=1.0)
+    inertia_mismatch: float = bounded(0.05, ge=0.0, lt=1.0)
+    encoder_position_noise: float = bounded(0.0, ge=0.0)  # rad
+    encoder_velocity_noise: float = bounded(0.0, ge=0.0)  # rad/s
+    ft_force_noise: float = bounded(0.0, ge=0.0)  # N
+    ft_torque_noise: float = bounded(0.0, ge=0.0)  # N m
+
+
+@dataclass(frozen=True)
+class BallConfig(_Section):
+    """The ball; defaults are a size-7 basketball.
+
+    Attributes:
+        radius: m, > 0 (size 7: 0.119 m).
+        mass: kg, > 0 (size 7: 0.62 kg).
+        hollow: True for thin-shell inertia ``2/3 m r^2``, False for solid ``2/5 m r^2``.
+        drag_coefficient: aerodynamic drag coefficient C_d, dimensionless, >= 0.
+        restitution_plate: coefficient of restitution c_r against the plate, in (0, 1)
+            (paper, appendix A2).
+        restitution_floor: coefficient of restitution against the floor, in (0, 1).
+        sliding_friction: Coulomb sliding friction coefficient, dimensionless, >= 0.
+        torsional_friction: MuJoCo torsional friction, m, >= 0.
+        rolling_friction: MuJoCo rolling friction, m, >= 0.
+    """
+
+    _section: ClassVar[str] = "ball"
+
+    radius: float = bounded(0.119, gt=0.0)  # m
+    mass: float = bounded(0.62, gt=0.0)  # kg
+    hollow: bool = True
+    drag_coefficient: float = bounded(0.5, ge=0.0)
+    restitution_plate: float = bounded(0.8, gt=0.0, lt=1.0)
+    restitution_floor: float = bounded(0.85, gt=0.0, lt=1.0)
+    sliding_friction: float = bounded(0.8, ge=0.0)
+    torsional_friction: float = bounded(0.005, ge=0.0)  # m
+    rolling_friction: float = bounded(0.0005, ge=0.0)  # m
+
+
+@dataclass(frozen=True)
+class WorldConfig(_Section):
+    """Simulation world.
+
+    Attributes:
+        timestep: physics integration step, s, in (0, 0.01].
+        gravity: gravitational acceleration magnitude, m/s^2, > 0, acting along -z.
+        air_density: kg/m^3, >= 0.
+        drag: quadratic air drag on the ball on/off.
+    """
+
+    _section: ClassVar[str] = "world"
+
+    timestep: float = bounded(0.001, gt=0.0, le=0.01)  # s
+    gravity: float = bounded(9.81, gt=0.0)  # m/s^2
+    air_density: float = bounded(1.2, ge=0.0)  # kg/m^3
+    drag: bool = True
+
+
+@dataclass(frozen=True)
+class CameraConfig(_Section):
+    """Stereo camera pair (paper, section II-B).
+
+    The two cameras sit on a horizontal baseline parallel to the world x axis, centred at
+    ``(baseline_centre_x, baseline_y, height_z)``, both verging on ``fixation_point``.
+
+    Attributes:
+        width: image width, px, > 0.
+        height: image height, px, > 0.
+        focal_length_px: focal length, px, > 0 (8 mm lens on 12 um pixels: 8e-3 / 12e-6).
+        rate_hz: frame rate, Hz, > 0.
+        latency: image-to-measurement latency, s, >= 0.
+        baseline: distance between the two camera centres, m, > 0.
+        baseline_y: world y of the baseline, m (paper: baseline 3.5 m from the robot base).
+        baseline_centre_x: world x of the baseline centre, m.
+        height_z: world z of the cameras, m.
+        fixation_point: point both optical axes pass through, m, world frame.
+        pixel_noise: image-point measurement noise std, px, >= 0.
+    """
+
+    _section: ClassVar[str] = "cameras"
+
+    width: int = bounded(1280, gt=0)  # px
+    height: int = bounded(1024, gt=0)  # px
+    focal_length_px: float = bounded(667.0, gt=0.0)  # px
+    rate_hz: float = bounded(150.0, gt=0.0)  # Hz
+    latency: float = bounded(0.005, ge=0.0)  # s
+    baseline: float = bounded(2.0, gt=0.0)  # m
+    baseline_y: float = 3.5  # m
+    baseline_centre_x: float = 0.5  # m
+    height_z: float = 1.5  # m
+    fixation_point: tuple[float, float, float] = (0.5, 0.5, 0.8)  # m, world frame
+    pixel_noise: float = bounded(0.5, ge=0.0)  # px
+
+
+@dataclass(frozen=True)
+class ControllerConfig(_Section):
+    """Joint-space PD controller with optional computed-torque feed-forward.
+
+    Attributes:
+        rate_hz: control rate, Hz, > 0.
+        natural_frequency: closed-loop PD natural frequency (bandwidth), rad/s, > 0.
+        damping_ratio: closed-loop damping ratio, dimensionless, > 0 (1 = critical).
+        feedforward: computed-torque (inverse-dynamics) feed-forward on/off.
+    """
+
+    _section: ClassVar[str] = "controller"
+
+    rate_hz: float = bounded(1000.0, gt=0.0)  # Hz
+    natural_frequency: float = bounded(60.0, gt=0.0)  # rad/s
+    damping_ratio: float = bounded(1.0, gt=0.0)
+    feedforward: bool = True
+
+
+@dataclass(frozen=True)
+class ScenarioConfig(_Section):
+    """The complete scenario: one section per subsystem plus the random seed.
+
+    Attributes:
+        robot, ball, world, cameras, controller: the sections (TOML tables of the same name).
+        seed: random seed for all stochastic parts (noise, model mismatch), >= 0, 64-bit.
+    """
+
+    _section: ClassVar[str] = ""
+
+    robot: RobotConfig = field(default_factory=RobotConfig)
+    ball: BallConfig = field(default_factory=BallConfig)
+    world: WorldConfig = field(default_factory=WorldConfig)
+    cameras: CameraConfig = field(default_factory=CameraConfig)
+    controller: ControllerConfig = field(default_factory=ControllerConfig)
+    seed: int = bounded(0, ge=0, le=_INT64_MAX)
+
+
+# --------------------------------------------------------------------------------------------
+# dict / TOML conversion
+# --------------------------------------------------------------------------------------------
+
+
+def _from_dict(cls: type, data: Any, path: str) -> Any:
+    """Build dataclass ``cls`` from a mapping; missing keys take defaults."""
+    if not isinstance(data, Mapping):
+        raise ConfigError(path, f"expected a table, got {_describe(data)}")
+    hints = _hints(cls)
+    names = [f.name for f in dataclasses.fields(cls)]
+    kind = "key" if path else "section"
+    kwargs: dict[str, Any] = {}
+    for key, value in data.items():
+        key_path = _join(path, str(key))
+        if key not in names:
+            raise ConfigError(key_path, f"unknown {kind} (known: {', '.join(names)})")
+        tp = hints[key]
+        if dataclasses.is_dataclass(tp) and not isinstance(value, tp):
+            value = _from_dict(tp, value, key_path)
+        kwargs[key] = value
+    return cls(**kwargs)
+
+
+def config_from_dict(data: Mapping[str, Any]) -> ScenarioConfig:
+    """Build a validated :class:`ScenarioConfig` from nested mappings (e.g. parsed TOML).
+
+    Missing sections and keys take their defaults; unknown ones raise :class:`ConfigError`.
+    """
+    return _from_dict(ScenarioConfig, data, "")
+
+
+def _to_plain(value: Any) -> Any:
+    if dataclasses.is_dataclass(value) and not isinstance(value, type):
+        return {f.name: _to_plain(getattr(value, f.name)) for f in dataclasses.fields(value)}
+    if isinstance(value, tuple):
+        return [_to_plain(v) for v in value]
+    return value
+
+
+def config_to_dict(cfg: ScenarioConfig) -> dict[str, Any]:
+    """Nested plain dict of ``cfg`` (tuples become lists), suitable for TOML or JSON."""
+    return _to_plain(cfg)
+
+
+def load_config(path: str | os.PathLike[str]) -> ScenarioConfig:
+    """Read a scenario TOML file; missing sections/keys take defaults.
+
+    Raises:
+        FileNotFoundError: the file does not exist.
+        ConfigError: the file is not valid TOML or holds an invalid value (message names the
+            file and the dotted field path).
+    """
+    name = os.fspath(path)
+    with open(name, "rb") as fh:
+        try:
+            data = tomllib.load(fh)
+        except tomllib.TOMLDecodeError as exc:
+            raise ConfigError("", f"invalid TOML: {exc}", file=name) from exc
+    try:
+        return config_from_dict(data)
+    except ConfigError as exc:
+        raise ConfigError(exc.field_path, exc.reason, file=name) from None
+
+
+def save_config(cfg: ScenarioConfig, path: str | os.PathLike[str]) -> None:
+    """Write ``cfg`` as TOML; ``load_config`` of the result gives an equal object."""
+    with open(path, "wb") as fh:
+        tomli_w.dump(config_to_dict(cfg), fh)

@@ -1,0 +1,90 @@
+"""The paper's motion control: computed-torque feed-forward plus decentralized PD, at 1 kHz.
+
+    tau = ID_model(q_d, qd_d, qdd_d) + Kp (q_d - q) + Kd (qd_d - qd),   saturated at the limits
+
+The feed-forward is the inverse dynamics of the controller's own (mismatched) model along the
+desired trajectory; the PD part is one independent loop per joint, with gains from the joint's
+own inertia at the home pose and a chosen bandwidth. The controller reads only `RobotSensors`.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from ballcatch.config import ControllerConfig
+from ballcatch.control.trajectory import JointTrajectory, check_joint_limits
+from ballcatch.robot import DynamicsModel, Robot
+from ballcatch.robot.kinematics import Array
+from ballcatch.sensors import RobotSensors
+
+
+@dataclass(frozen=True)
+class PDGains:
+    """Per-joint gains: kp (6,) N m/rad, kd (6,) N m s/rad."""
+
+    kp: Array
+    kd: Array
+
+    @classmethod
+    def from_bandwidth(
+        cls, inertia: Array, natural_frequency: float, damping_ratio: float
+    ) -> PDGains:
+        """Gains that give each joint, seen as a lone inertia B_ii, the error dynamics
+        e'' + 2 zeta omega e' + omega^2 e = 0.
+
+        Args:
+            inertia: (6,) joint inertias B_ii, kg m^2 (diagonal of the mass matrix).
+            natural_frequency: omega, rad/s.
+            damping_ratio: zeta.
+        """
+        inertia = np.asarray(inertia, dtype=float)
+        return cls(
+            kp=inertia * natural_frequency**2, kd=inertia * 2.0 * damping_ratio * natural_frequency
+        )
+
+
+@dataclass(frozen=True)
+class ControlOutput:
+    """One control step: the torques sent (6,) N m, and which joints were saturated (6,)."""
+
+    tau: Array
+    saturated: Array
+
+
+class JointController:
+    """Computed-torque feed-forward + decentralized PD tracking a `JointTrajectory`.
+
+    Args:
+        robot: limits (torques, joint ranges, speeds).
+        dynamics: the controller's own model (mismatched from the plant).
+        cfg: bandwidth, damping and whether to use the feed-forward.
+    """
+
+    def __init__(self, robot: Robot, dynamics: DynamicsModel, cfg: ControllerConfig) -> None:
+        self.robot = robot
+        self.dynamics = dynamics
+        self.cfg = cfg
+        self.gains = PDGains.from_bandwidth(
+            np.diag(dynamics.mass_matrix(robot.home)), cfg.natural_frequency, cfg.damping_ratio
+        )
+        self.trajectory = JointTrajectory.hold(robot.home)
+        self.saturation_count = np.zeros(6, dtype=int)
+
+    def set_trajectory(self, trajectory: JointTrajectory) -> None:
+        """Track ``trajectory`` from now on; refuse it (`TrajectoryLimitError`) if it leaves the
+        joint ranges or speed limits anywhere, before anything moves."""
+        check_joint_limits(trajectory, self.robot, dt=1.0 / self.cfg.rate_hz)
+        self.trajectory = trajectory
+
+    def update(self, sensors: RobotSensors) -> ControlOutput:
+        """Torques for the current sensor reading."""
+        q_d, qd_d, qdd_d = self.trajectory.evaluate(sensors.t)
+        tau = self.gains.kp * (q_d - sensors.q) + self.gains.kd * (qd_d - sensors.qd)
+        if self.cfg.feedforward:
+            tau += self.dynamics.inverse_dynamics(q_d, qd_d, qdd_d)
+        limit = self.robot.torque_limits
+        saturated = np.abs(tau) > limit
+        self.saturation_count += saturated
+        return ControlOutput(tau=np.clip(tau, -limit, limit), saturated=saturated)

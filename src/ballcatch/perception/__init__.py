@@ -1,0 +1,1 @@
+"""Perception: stereo cameras and (later) image sources, color tracking and triangulation."""

@@ -1,0 +1,1 @@
+"""Trajectory generation and (later) catch planning: quintic segments, measures, catch planner."""

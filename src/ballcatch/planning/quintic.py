@@ -1,0 +1,90 @@
+"""Fifth-order polynomial segments, the paper's equation (9).
+
+A segment joins a start state (position, velocity, acceleration) at ``t0`` to an end state at
+``t1``. Positions may be vectors of any length (joint vectors, plate positions): every component
+gets its own polynomial ``p(t) = k5 s^5 + ... + k1 s + k0`` in the local time ``s = t - t0``.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from numpy.typing import NDArray
+
+Array = NDArray[np.float64]
+
+
+def quintic_coefficients(
+    duration: float, p0: Array, v0: Array, a0: Array, p1: Array, v1: Array, a1: Array
+) -> Array:
+    """Coefficients ``k`` (6, n) of eq. (9), ``k[j]`` multiplying ``s**j``, for boundary states.
+
+    Args:
+        duration: segment length T > 0, s.
+        p0, v0, a0: (n,) start position, velocity, acceleration.
+        p1, v1, a1: (n,) end position, velocity, acceleration.
+    """
+    if not (np.isfinite(duration) and duration > 0.0):
+        raise ValueError(f"duration: must be finite and > 0, got {duration}")
+    p0, v0, a0, p1, v1, a1 = (
+        np.atleast_1d(np.asarray(x, dtype=float)) for x in (p0, v0, a0, p1, v1, a1)
+    )
+    T = duration
+    # The three low-order coefficients follow from the start state; the high-order ones solve
+    # the end-state conditions (closed form of the 3x3 system).
+    dp = p1 - (p0 + v0 * T + 0.5 * a0 * T**2)
+    dv = v1 - (v0 + a0 * T)
+    da = a1 - a0
+    k3 = (10.0 * dp - 4.0 * dv * T + 0.5 * da * T**2) / T**3
+    k4 = (-15.0 * dp + 7.0 * dv * T - da * T**2) / T**4
+    k5 = (6.0 * dp - 3.0 * dv * T + 0.5 * da * T**2) / T**5
+    return np.stack([p0, v0, 0.5 * a0, k3, k4, k5])
+
+
+@dataclass(frozen=True)
+class QuinticSegment:
+    """One quintic segment on [t0, t1]; before t0 it holds the start, after t1 the end state.
+
+    Attributes:
+        t0, t1: start and end time, s.
+        coefficients: (6, n), ``coefficients[j]`` multiplies ``(t - t0)**j``.
+    """
+
+    t0: float
+    t1: float
+    coefficients: Array
+
+    @classmethod
+    def between(
+        cls,
+        t0: float,
+        t1: float,
+        start: tuple[Array, Array, Array],
+        end: tuple[Array, Array, Array],
+    ) -> QuinticSegment:
+        """Segment from ``start = (p, v, a)`` at t0 to ``end = (p, v, a)`` at t1."""
+        return cls(float(t0), float(t1), quintic_coefficients(t1 - t0, *start, *end))
+
+    @property
+    def dimension(self) -> int:
+        return self.coefficients.shape[1]
+
+    def evaluate(self, t: Array | float) -> tuple[Array, Array, Array]:
+        """Position, velocity and acceleration at times ``t`` (shape (m,) or scalar).
+
+        Returns arrays of shape (m, n) (or (n,) for a scalar t). Outside [t0, t1] the boundary
+        state is continued at constant acceleration, so a segment that ends at rest holds its
+        end position.
+        """
+        t_arr = np.asarray(t, dtype=float)
+        s = np.clip(t_arr - self.t0, 0.0, self.t1 - self.t0)[..., None]
+        k = self.coefficients
+        p = k[0] + s * (k[1] + s * (k[2] + s * (k[3] + s * (k[4] + s * k[5]))))
+        v = k[1] + s * (2 * k[2] + s * (3 * k[3] + s * (4 * k[4] + s * 5 * k[5])))
+        a = 2 * k[2] + s * (6 * k[3] + s * (12 * k[4] + s * 20 * k[5]))
+        # beyond the ends: continue the boundary state at constant acceleration
+        outside = (t_arr - self.t0)[..., None] - s
+        p = p + v * outside + 0.5 * a * outside**2
+        v = v + a * outside
+        return p, v, a

@@ -1,0 +1,226 @@
+"""Analytic kinematics of a six-axis arm with zero link offsets and a spherical wrist.
+
+Structure (the RX90B class; see ``models/rx90b/README.md``)::
+
+    joint 1: z   at the base
+    joint 2: y   d1 above the base             (shoulder)
+    joint 3: y   a2 further along the arm      (elbow)
+    joint 4: z   along the forearm
+    joint 5: y   at the wrist centre, d4 from the elbow
+    joint 6: z   at the wrist centre; the tool frame is d6 further along its z axis
+
+so that ``R_world_tool = Rz(q1) Ry(q2 + q3) Rz(q4) Ry(q5) Rz(q6)`` and at q = 0 the arm points up.
+
+All functions are pure and vectorised: joint vectors may carry leading batch dimensions,
+``q`` of shape (..., 6) gives positions (..., 3), rotations (..., 3, 3), Jacobians (..., 6, 6).
+"""
+
+from __future__ import annotations
+
+import itertools
+import math
+from dataclasses import dataclass
+
+import numpy as np
+from numpy.typing import NDArray
+
+Array = NDArray[np.float64]
+
+#: Two solutions closer than this (rad, max norm) are the same solution.
+_SAME_SOLUTION = 1e-9
+#: sin(q5) below this is the wrist singularity (joints 4 and 6 aligned).
+_WRIST_SINGULAR = 1e-10
+#: Wrist-centre distance from the joint-1 axis below this is the shoulder singularity (m).
+_SHOULDER_SINGULAR = 1e-12
+
+
+def rot_y(angle: Array | float) -> Array:
+    """Rotation about y by ``angle`` (rad), shape (..., 3, 3)."""
+    c, s = np.cos(angle), np.sin(angle)
+    zero, one = np.zeros_like(c), np.ones_like(c)
+    return np.stack(
+        [np.stack([c, zero, s], -1), np.stack([zero, one, zero], -1), np.stack([-s, zero, c], -1)],
+        -2,
+    )
+
+
+def rot_z(angle: Array | float) -> Array:
+    """Rotation about z by ``angle`` (rad), shape (..., 3, 3)."""
+    c, s = np.cos(angle), np.sin(angle)
+    zero, one = np.zeros_like(c), np.ones_like(c)
+    return np.stack(
+        [np.stack([c, -s, zero], -1), np.stack([s, c, zero], -1), np.stack([zero, zero, one], -1)],
+        -2,
+    )
+
+
+def wrap_angle(angle: Array | float) -> Array:
+    """Wrap to (-pi, pi]."""
+    return np.pi - np.mod(np.pi - np.asarray(angle, dtype=float), 2.0 * np.pi)
+
+
+@dataclass(frozen=True)
+class ArmGeometry:
+    """Link lengths of the spherical-wrist arm, m.
+
+    Attributes:
+        d1: height of the shoulder (joint 2 axis) above the base.
+        a2: shoulder to elbow (upper arm).
+        d4: elbow to wrist centre (forearm).
+        d6: wrist centre to the tool frame (flange + F/T sensor + plate).
+    """
+
+    d1: float
+    a2: float
+    d4: float
+    d6: float
+
+    @property
+    def reach(self) -> float:
+        """Distance from the shoulder to the farthest tool point, m."""
+        return self.a2 + self.d4 + self.d6
+
+
+@dataclass(frozen=True)
+class Frames:
+    """Joint origins and axes along the chain, world frame (all shapes (..., 6, 3))."""
+
+    origins: Array
+    axes: Array
+
+
+def _chain(geometry: ArmGeometry, q: Array) -> tuple[Array, Array, Frames]:
+    """Tool position (..., 3), tool rotation (..., 3, 3) and the joint frames."""
+    g = geometry
+    q = np.asarray(q, dtype=float)
+    if q.shape[-1:] != (6,):
+        raise ValueError(f"q: expected shape (..., 6), got {q.shape}")
+    r1 = rot_z(q[..., 0])
+    r3 = r1 @ rot_y(q[..., 1] + q[..., 2])
+    r4 = r3 @ rot_z(q[..., 3])
+    r5 = r4 @ rot_y(q[..., 4])
+    r6 = r5 @ rot_z(q[..., 5])
+
+    shoulder = np.zeros((*q.shape[:-1], 3))
+    shoulder[..., 2] = g.d1
+    elbow = shoulder + g.a2 * (r1 @ rot_y(q[..., 1]))[..., :, 2]
+    wrist = elbow + g.d4 * r3[..., :, 2]
+    tool = wrist + g.d6 * r6[..., :, 2]
+
+    ez = np.broadcast_to([0.0, 0.0, 1.0], shoulder.shape)
+    axes = np.stack(
+        [ez, r1[..., :, 1], r1[..., :, 1], r3[..., :, 2], r4[..., :, 1], r6[..., :, 2]], -2
+    )
+    origins = np.stack([np.zeros_like(shoulder), shoulder, elbow, elbow, wrist, wrist], -2)
+    return tool, r6, Frames(origins=origins, axes=axes)
+
+
+def forward_kinematics(geometry: ArmGeometry, q: Array) -> tuple[Array, Array]:
+    """Tool pose for joint angles ``q`` (..., 6), rad.
+
+    Returns:
+        ``(p_world_tool (..., 3) m, R_world_tool (..., 3, 3))``.
+    """
+    tool, rotation, _ = _chain(geometry, q)
+    return tool, rotation
+
+
+def geometric_jacobian(geometry: ArmGeometry, q: Array) -> Array:
+    """Geometric Jacobian of the tool frame in the world frame, shape (..., 6, 6).
+
+    Rows 0-2 map joint rates to the tool point's linear velocity (m/s), rows 3-5 to the tool's
+    angular velocity (rad/s), both in world coordinates (MuJoCo's ``mj_jacSite`` convention).
+    """
+    tool, _, frames = _chain(geometry, q)
+    linear = np.cross(frames.axes, tool[..., None, :] - frames.origins)
+    return np.concatenate([np.swapaxes(linear, -1, -2), np.swapaxes(frames.axes, -1, -2)], -2)
+
+
+def inverse_kinematics(
+    geometry: ArmGeometry, p_world_tool: Array, R_world_tool: Array, joint_limits: Array
+) -> list[Array]:
+    """All joint solutions (each (6,), rad) that reach a tool pose within the joint limits.
+
+    The shoulder gives up to two arm directions (front/back), the elbow up to two (up/down),
+    the wrist two (flip); joints whose range exceeds 2*pi add their 2*pi-shifted twins.
+    At the wrist singularity (q5 = 0) joint 4 is set to 0 and joint 6 takes the whole rotation
+    about the forearm; at the shoulder singularity (wrist centre on the joint-1 axis) joint 1 is
+    set to 0. An unreachable pose gives an empty list; nothing raises for a finite pose.
+
+    Args:
+        p_world_tool: (3,) tool position, m.
+        R_world_tool: (3, 3) tool rotation (orthonormal).
+        joint_limits: (6, 2) lower and upper joint limits, rad.
+    """
+    g = geometry
+    p = np.asarray(p_world_tool, dtype=float).reshape(3)
+    R = np.asarray(R_world_tool, dtype=float).reshape(3, 3)
+    limits = np.asarray(joint_limits, dtype=float)
+    if not (np.all(np.isfinite(p)) and np.all(np.isfinite(R))):
+        return []
+
+    wrist = p - g.d6 * R[:, 2]
+    radial = float(np.hypot(wrist[0], wrist[1]))
+    height = float(wrist[2] - g.d1)
+    heading = float(np.arctan2(wrist[1], wrist[0])) if radial > _SHOULDER_SINGULAR else 0.0
+
+    arm_solutions: list[tuple[float, float, float]] = []
+    for q1, reach_x in ((heading, radial), (heading + np.pi, -radial)):
+        cos_q3 = (reach_x**2 + height**2 - g.a2**2 - g.d4**2) / (2.0 * g.a2 * g.d4)
+        if abs(cos_q3) > 1.0 + 1e-12:
+            continue
+        cos_q3 = float(np.clip(cos_q3, -1.0, 1.0))
+        for q3 in (np.arccos(cos_q3), -np.arccos(cos_q3)):
+            q2 = np.arctan2(reach_x, height) - np.arctan2(
+                g.d4 * np.sin(q3), g.a2 + g.d4 * np.cos(q3)
+            )
+            arm_solutions.append((float(wrap_angle(q1)), float(wrap_angle(q2)), float(q3)))
+
+    candidates: list[tuple[float, ...]] = []
+    for q1, q2, q3 in arm_solutions:
+        R_arm = rot_z(q1) @ rot_y(q2 + q3)
+        for wrist_angles in _wrist_solutions(R_arm.T @ R):
+            candidates.extend(_range_twins((q1, q2, q3, *wrist_angles), limits))
+    return _unique(candidates)
+
+
+def _unique(candidates: list[tuple[float, ...]]) -> list[Array]:
+    """Drop repeated solutions (they arise at singularities), keeping the first of each."""
+    if not candidates:
+        return []
+    q = np.array(candidates)
+    distance = np.max(np.abs(q[:, None, :] - q[None, :, :]), axis=-1)
+    first = np.argmax(distance < _SAME_SOLUTION, axis=1)  # index of the first equal solution
+    return [q[i] for i in range(len(q)) if first[i] == i]
+
+
+def _wrist_solutions(M: Array) -> list[tuple[float, float, float]]:
+    """ZYZ angles (q4, q5, q6) with ``Rz(q4) Ry(q5) Rz(q6) = M``, both wrist branches."""
+    sin_q5 = float(np.hypot(M[0, 2], M[1, 2]))
+    if sin_q5 < _WRIST_SINGULAR:
+        if M[2, 2] > 0.0:  # q5 = 0: only q4 + q6 is determined
+            q6 = float(np.arctan2(M[1, 0], M[0, 0]))
+            return [(0.0, 0.0, q6), (np.pi, 0.0, float(wrap_angle(q6 - np.pi)))]
+        q6 = float(np.arctan2(M[1, 0], -M[0, 0]))  # q5 = pi: only q4 - q6 is determined
+        return [(0.0, np.pi, q6), (0.0, -np.pi, q6)]
+    q5 = float(np.arctan2(sin_q5, M[2, 2]))
+    q4 = float(np.arctan2(M[1, 2], M[0, 2]))
+    q6 = float(np.arctan2(M[2, 1], -M[2, 0]))
+    flipped = (float(wrap_angle(q4 + np.pi)), -q5, float(wrap_angle(q6 + np.pi)))
+    return [(q4, q5, q6), flipped]
+
+
+def _range_twins(q: tuple[float, ...], limits: Array) -> list[tuple[float, ...]]:
+    """``q`` and its 2*pi-shifted twins on each joint, kept where inside ``limits`` (6, 2)."""
+    tolerance = 1e-12
+    options = []
+    for value, (low, high) in zip(q, limits, strict=True):
+        inside = [
+            min(max(v, low), high)
+            for v in (value - 2.0 * math.pi, value, value + 2.0 * math.pi)
+            if low - tolerance <= v <= high + tolerance
+        ]
+        if not inside:
+            return []
+        options.append(inside)
+    return list(itertools.product(*options))

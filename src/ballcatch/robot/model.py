@@ -1,0 +1,123 @@
+"""The robot as the controller side knows it: kinematics, limits and the model files.
+
+`load_robot` reads a Menagerie-style model folder (``models/<name>/<name>.xml``) and derives the
+analytic kinematics from the model file itself, so that the numbers live in one place.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import mujoco
+import numpy as np
+
+from ballcatch.robot import kinematics
+from ballcatch.robot.kinematics import ArmGeometry, Array
+
+MODELS_DIR = Path(__file__).parent / "models"
+
+#: Names the model file must use.
+JOINT_NAMES = tuple(f"joint{i}" for i in range(1, 7))
+TOOL_SITE = "plate_centre"
+FT_SITE = "ft_sensor"
+_EXPECTED_AXES = np.array([[0, 0, 1], [0, 1, 0], [0, 1, 0], [0, 0, 1], [0, 1, 0], [0, 0, 1]], float)
+
+
+@dataclass(frozen=True, eq=False)
+class Robot:
+    """A six-axis spherical-wrist arm with a plate as tool.
+
+    Attributes:
+        name: model folder name, e.g. ``"rx90b"``.
+        robot_xml: the MJCF file with the robot alone.
+        scene_xml: the MJCF scene (robot, floor, light) that includes it.
+        geometry: link lengths of the analytic kinematics, m.
+        joint_limits: (6, 2) lower/upper joint angle, rad.
+        velocity_limits: (6,) joint speed limits, rad/s.
+        torque_limits: (6,) actuator torque limits, N m.
+        home: (6,) the ``home`` keyframe, rad.
+    """
+
+    name: str
+    robot_xml: Path
+    scene_xml: Path
+    geometry: ArmGeometry
+    joint_limits: Array
+    velocity_limits: Array
+    torque_limits: Array
+    home: Array
+    joint_names: tuple[str, ...] = field(default=JOINT_NAMES)
+
+    def fk(self, q: Array) -> tuple[Array, Array]:
+        """Plate-centre pose ``(p_world_plate (..., 3) m, R_world_plate (..., 3, 3))``."""
+        return kinematics.forward_kinematics(self.geometry, q)
+
+    def jacobian(self, q: Array) -> Array:
+        """Plate-centre Jacobian (..., 6, 6), world frame, linear rows first, then angular."""
+        return kinematics.geometric_jacobian(self.geometry, q)
+
+    def ik(self, p_world_plate: Array, R_world_plate: Array) -> list[Array]:
+        """All joint solutions (each (6,), rad) within the joint limits; [] if unreachable."""
+        return kinematics.inverse_kinematics(
+            self.geometry, p_world_plate, R_world_plate, self.joint_limits
+        )
+
+    def within_joint_limits(self, q: Array) -> Array:
+        """Whether each joint vector (..., 6) lies inside the joint ranges, shape (...)."""
+        q = np.asarray(q, dtype=float)
+        return np.all((q >= self.joint_limits[:, 0]) & (q <= self.joint_limits[:, 1]), axis=-1)
+
+
+def load_robot(name: str = "rx90b") -> Robot:
+    """Load the robot ``name`` from ``ballcatch/robot/models/<name>/``.
+
+    Raises:
+        FileNotFoundError: no such model folder (the message lists the known ones).
+        ValueError: the model is not a zero-offset spherical-wrist arm with the expected names.
+    """
+    folder = MODELS_DIR / name
+    robot_xml = folder / f"{name}.xml"
+    if not robot_xml.is_file():
+        known = sorted(p.name for p in MODELS_DIR.iterdir() if p.is_dir())
+        raise FileNotFoundError(f"robot {name!r}: no model {robot_xml} (known robots: {known})")
+    model = mujoco.MjModel.from_xml_path(str(robot_xml))
+    geometry = _geometry_from_model(model, name)
+    joint_ids = [model.joint(j).id for j in JOINT_NAMES]
+    actuator_ids = [model.actuator(j).id for j in JOINT_NAMES]
+    home = model.key("home").qpos[[model.jnt_qposadr[j] for j in joint_ids]].copy()
+    return Robot(
+        name=name,
+        robot_xml=robot_xml,
+        scene_xml=folder / "scene.xml",
+        geometry=geometry,
+        joint_limits=model.jnt_range[joint_ids].copy(),
+        velocity_limits=model.numeric("velocity_limits").data.copy(),
+        torque_limits=model.actuator_ctrlrange[actuator_ids, 1].copy(),
+        home=home,
+    )
+
+
+def _geometry_from_model(model: mujoco.MjModel, name: str) -> ArmGeometry:
+    """Read the link lengths from the joint anchors at q = 0 and check the structure."""
+    data = mujoco.MjData(model)
+    mujoco.mj_kinematics(model, data)
+    anchors = np.array([data.joint(j).xanchor for j in JOINT_NAMES])
+    axes = np.array([data.joint(j).xaxis for j in JOINT_NAMES])
+    tool = data.site(TOOL_SITE).xpos.copy()
+    if not np.allclose(axes, _EXPECTED_AXES, atol=1e-12):
+        raise ValueError(
+            f"robot {name!r}: joint axes at q=0 are {axes.tolist()}, expected z,y,y,z,y,z"
+        )
+    if not np.allclose(np.vstack([anchors[:, :2], tool[:2]]), 0.0, atol=1e-12):
+        raise ValueError(f"robot {name!r}: joint anchors are not on one vertical line at q=0")
+    if not np.allclose(data.site(TOOL_SITE).xmat, np.eye(3).ravel(), atol=1e-12):
+        raise ValueError(f"robot {name!r}: site {TOOL_SITE!r} is not aligned with the flange")
+    if abs(anchors[0, 2]) > 1e-12 or abs(anchors[4, 2] - anchors[5, 2]) > 1e-12:
+        raise ValueError(f"robot {name!r}: joint 1 must sit at the base, joints 5 and 6 must cross")
+    return ArmGeometry(
+        d1=float(anchors[1, 2]),
+        a2=float(anchors[2, 2] - anchors[1, 2]),
+        d4=float(anchors[4, 2] - anchors[2, 2]),
+        d6=float(tool[2] - anchors[4, 2]),
+    )

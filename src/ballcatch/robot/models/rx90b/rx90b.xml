@@ -1,0 +1,138 @@
+<!--
+  RX90B-class six-axis industrial arm with a 6-axis force/torque sensor and a circular plate.
+  Nominal geometry, ranges and speed limits: Staubli RX90B data as summarised in ../../../../../README
+  of this folder (README.md); inertial parameters, torque limits, damping, friction and armature are
+  estimates, derived in README.md. Kinematic structure (zero offsets, spherical wrist):
+    joint1  z   at the base            (turret)
+    joint2  y   0.42 m above the base  (shoulder)
+    joint3  y   0.45 m along the arm   (elbow)
+    joint4  z   along the forearm
+    joint5  y   at the wrist centre, 0.45 m from the elbow
+    joint6  z   at the wrist centre; flange 0.085 m further
+  At q = 0 the arm points straight up and the plate normal is +z.
+-->
+<mujoco model="rx90b">
+  <compiler angle="radian" autolimits="true"/>
+
+  <default>
+    <default class="rx90b">
+      <joint type="hinge" armature="0.1" damping="1" frictionloss="1"/>
+      <motor ctrllimited="true"/>
+      <default class="visual">
+        <geom type="capsule" contype="0" conaffinity="0" group="2" density="0" rgba="0.95 0.8 0.1 1"/>
+      </default>
+      <default class="collision">
+        <!-- robot geoms touch the floor and the ball, never each other (bitmask: robot 2/1) -->
+        <geom type="capsule" contype="2" conaffinity="1" group="3" density="0"/>
+      </default>
+    </default>
+  </default>
+
+  <worldbody>
+    <body name="base" childclass="rx90b">
+      <geom class="visual" type="cylinder" size="0.16 0.1" pos="0 0 0.1" rgba="0.3 0.3 0.3 1"/>
+      <geom class="collision" type="cylinder" size="0.16 0.1" pos="0 0 0.1"/>
+
+      <body name="link1">
+        <inertial pos="0 0 0.31" mass="28" diaginertia="0.42 0.42 0.25"/>
+        <joint name="joint1" axis="0 0 1" range="-2.792527 2.792527"
+               armature="0.8" damping="8" frictionloss="6"/>
+        <geom class="visual" type="cylinder" size="0.13 0.11" pos="0 0 0.31"/>
+        <geom class="collision" type="cylinder" size="0.13 0.11" pos="0 0 0.31"/>
+
+        <body name="link2" pos="0 0 0.42">
+          <inertial pos="0 0 0.2" mass="22" diaginertia="0.41 0.41 0.07"/>
+          <joint name="joint2" axis="0 1 0" range="-2.399828 2.399828"
+                 armature="0.8" damping="8" frictionloss="6"/>
+          <geom class="visual" fromto="0 0 0 0 0 0.45" size="0.08"/>
+          <geom class="collision" fromto="0 0 0 0 0 0.45" size="0.08"/>
+
+          <body name="link3" pos="0 0 0.45">
+            <inertial pos="0 0 0.08" mass="12" diaginertia="0.055 0.055 0.03"/>
+            <joint name="joint3" axis="0 1 0" range="-2.487094 2.487094"
+                   armature="0.4" damping="5" frictionloss="4"/>
+            <geom class="visual" fromto="0 0 0 0 0 0.2" size="0.07"/>
+            <geom class="collision" fromto="0 0 0 0 0 0.2" size="0.07"/>
+
+            <body name="link4" pos="0 0 0.2">
+              <inertial pos="0 0 0.12" mass="6" diaginertia="0.035 0.035 0.0075"/>
+              <joint name="joint4" axis="0 0 1" range="-4.712389 4.712389"
+                     armature="0.1" damping="1" frictionloss="1"/>
+              <geom class="visual" fromto="0 0 0 0 0 0.2" size="0.05"/>
+              <geom class="collision" fromto="0 0 0 0 0 0.2" size="0.05"/>
+
+              <body name="link5" pos="0 0 0.25">
+                <inertial pos="0 0 0.02" mass="2.5" diaginertia="0.003 0.003 0.002"/>
+                <joint name="joint5" axis="0 1 0" range="-1.832596 2.094395"
+                       armature="0.1" damping="1" frictionloss="1"/>
+                <geom class="visual" type="sphere" size="0.05"/>
+                <geom class="collision" type="sphere" size="0.05"/>
+
+                <body name="link6">
+                  <!-- flange (0.05..0.085 m) plus the F/T sensor's fixed half -->
+                  <inertial pos="0 0 0.08" mass="0.8" diaginertia="0.0006 0.0006 0.0004"/>
+                  <joint name="joint6" axis="0 0 1" range="-4.712389 4.712389"
+                         armature="0.04" damping="0.5" frictionloss="0.5"/>
+                  <geom class="visual" type="cylinder" size="0.035 0.0175" pos="0 0 0.0675"
+                        rgba="0.5 0.5 0.5 1"/>
+                  <geom class="visual" type="cylinder" size="0.04 0.0175" pos="0 0 0.1025"
+                        rgba="0.2 0.2 0.25 1"/>
+                  <geom class="collision" type="cylinder" size="0.04 0.035" pos="0 0 0.085"/>
+
+                  <!-- plate, mounted on the F/T sensor's measuring face 0.12 m from the wrist centre -->
+                  <body name="plate" pos="0 0 0.12">
+                    <inertial pos="0 0 0.0025" mass="1.2" diaginertia="0.00867 0.00867 0.01734"/>
+                    <site name="ft_sensor" size="0.01" rgba="1 0 0 1" group="4"/>
+                    <geom name="plate_visual" class="visual" type="cylinder" size="0.17 0.0025"
+                          pos="0 0 0.0025" rgba="0.75 0.78 0.8 1"/>
+                    <geom name="plate" class="collision" type="cylinder" size="0.17 0.0025"
+                          pos="0 0 0.0025" priority="1" condim="6"/>
+                    <!-- plate-centre frame on the top surface; its z axis is the plate normal -->
+                    <site name="plate_centre" pos="0 0 0.005" size="0.01" rgba="0 1 0 1" group="4"/>
+                  </body>
+                </body>
+              </body>
+            </body>
+          </body>
+        </body>
+      </body>
+    </body>
+  </worldbody>
+
+  <actuator>
+    <!-- direct-drive torque at the joint output; ctrlrange = estimated peak torque, N m -->
+    <motor class="rx90b" name="joint1" joint="joint1" ctrlrange="-450 450"/>
+    <motor class="rx90b" name="joint2" joint="joint2" ctrlrange="-700 700"/>
+    <motor class="rx90b" name="joint3" joint="joint3" ctrlrange="-350 350"/>
+    <motor class="rx90b" name="joint4" joint="joint4" ctrlrange="-80 80"/>
+    <motor class="rx90b" name="joint5" joint="joint5" ctrlrange="-60 60"/>
+    <motor class="rx90b" name="joint6" joint="joint6" ctrlrange="-30 30"/>
+  </actuator>
+
+  <sensor>
+    <jointpos name="q1" joint="joint1"/>
+    <jointpos name="q2" joint="joint2"/>
+    <jointpos name="q3" joint="joint3"/>
+    <jointpos name="q4" joint="joint4"/>
+    <jointpos name="q5" joint="joint5"/>
+    <jointpos name="q6" joint="joint6"/>
+    <jointvel name="qd1" joint="joint1"/>
+    <jointvel name="qd2" joint="joint2"/>
+    <jointvel name="qd3" joint="joint3"/>
+    <jointvel name="qd4" joint="joint4"/>
+    <jointvel name="qd5" joint="joint5"/>
+    <jointvel name="qd6" joint="joint6"/>
+    <force name="ft_force" site="ft_sensor"/>
+    <torque name="ft_torque" site="ft_sensor"/>
+  </sensor>
+
+  <custom>
+    <!-- nominal RX90B joint speed limits 356, 356, 296, 409, 480, 1125 deg/s, in rad/s -->
+    <numeric name="velocity_limits" data="6.213372 6.213372 5.166175 7.138397 8.377580 19.634954"/>
+  </custom>
+
+  <keyframe>
+    <!-- ready pose: plate level, 0.54 m in front of the base, 0.93 m high -->
+    <key name="home" qpos="0 0.2 1.5 0 -1.7 0"/>
+  </keyframe>
+</mujoco>

@@ -1,0 +1,72 @@
+"""Closed-loop joint tracking in the plant: the controller sees only `World.sense()`."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from ballcatch.control.joint_controller import JointController
+from ballcatch.control.trajectory import JointTrajectory
+from ballcatch.robot.kinematics import Array
+from ballcatch.sim.world import World
+
+
+@dataclass(frozen=True)
+class TrackingLog:
+    """Time series of a tracked motion: times (m,) s; q, q_desired, tau (m, 6)."""
+
+    times: Array
+    q: Array
+    q_desired: Array
+    tau: Array
+    saturated_steps: Array
+
+    @property
+    def error(self) -> Array:
+        """Tracking error q_desired - q, (m, 6), rad (true joint angles: judged, not sensed)."""
+        return self.q_desired - self.q
+
+    def rms_error(self) -> Array:
+        """RMS tracking error per joint (6,), rad."""
+        return np.sqrt(np.mean(self.error**2, axis=0))
+
+    def max_error(self) -> Array:
+        """Maximum absolute tracking error per joint (6,), rad."""
+        return np.max(np.abs(self.error), axis=0)
+
+
+def control_decimation(world: World, controller: JointController) -> int:
+    """Plant steps per control period (the controller rate must divide the plant rate)."""
+    ratio = 1.0 / (controller.cfg.rate_hz * world.timestep)
+    steps = round(ratio)
+    if steps < 1 or abs(ratio - steps) > 1e-9:
+        raise ValueError(
+            f"controller.rate_hz {controller.cfg.rate_hz} must divide the plant rate "
+            f"{1.0 / world.timestep:g} Hz"
+        )
+    return steps
+
+
+def track(
+    world: World, controller: JointController, trajectory: JointTrajectory, duration: float
+) -> TrackingLog:
+    """Run the plant for ``duration`` s from its current state while the controller tracks
+    ``trajectory`` (checked against the limits first); log at every control period."""
+    controller.set_trajectory(trajectory)
+    decimation = control_decimation(world, controller)
+    n_control = round(duration * controller.cfg.rate_hz)
+    times = np.empty(n_control)
+    q, q_desired, tau_log = np.empty((3, n_control, 6))
+    saturated = np.zeros(6, dtype=int)
+    for k in range(n_control):
+        sensors = world.sense()
+        out = controller.update(sensors)
+        times[k] = sensors.t
+        q[k] = world.truth_joints()[0]
+        q_desired[k] = trajectory.evaluate(sensors.t)[0]
+        tau_log[k] = out.tau
+        saturated += out.saturated
+        for _ in range(decimation):
+            world.step(out.tau)
+    return TrackingLog(times, q, q_desired, tau_log, saturated)

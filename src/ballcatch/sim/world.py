@@ -1,0 +1,249 @@
+"""The plant: MuJoCo world with the robot, the basketball, the floor and the stereo cameras.
+
+`build_world` assembles the scene in code from the robot's Menagerie-style ``scene.xml`` and the
+scenario config. `World` steps it, applies quadratic air drag to the ball, and answers two kinds
+of questions, kept apart on purpose:
+
+* `World.sense` returns `RobotSensors` (encoders and F/T sensor, with noise): the only view of the
+  plant the controller side is given;
+* the ``truth_*`` methods read the simulator's ground truth, for the outcome judge, the
+  evaluation and the tests only. Controller-side code must never call them.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import mujoco
+import numpy as np
+from numpy.typing import NDArray
+
+from ballcatch.config import BallConfig, ScenarioConfig
+from ballcatch.perception.camera import PinholeCamera, stereo_rig
+from ballcatch.robot import FT_SITE, JOINT_NAMES, TOOL_SITE, Robot, load_robot
+from ballcatch.sensors import RobotSensors
+from ballcatch.sim.contact import restitution_contact
+
+Array = NDArray[np.float64]
+
+BALL_BODY = "ball"
+BALL_GEOM = "ball"
+#: Viewpoint like the paper's snapshots: beside the robot, looking across the throw.
+OVERVIEW_CAMERA = "overview"
+
+
+def ball_inertia(ball: BallConfig) -> float:
+    """Moment of inertia of the ball about a diameter, kg m^2 (thin shell or solid sphere)."""
+    factor = 2.0 / 3.0 if ball.hollow else 2.0 / 5.0
+    return factor * ball.mass * ball.radius**2
+
+
+def drag_constant(cfg: ScenarioConfig) -> float:
+    """k of the drag acceleration ``a = -k |v| v``, 1/m (0 when drag is off)."""
+    if not cfg.world.drag:
+        return 0.0
+    area = np.pi * cfg.ball.radius**2
+    return 0.5 * cfg.world.air_density * cfg.ball.drag_coefficient * area / cfg.ball.mass
+
+
+def build_world(cfg: ScenarioConfig, robot: Robot | None = None) -> mujoco.MjModel:
+    """Compile the plant's MuJoCo model for a scenario.
+
+    The robot's scene (robot at the origin, floor, light) gets the ball (a free body), the two
+    stereo cameras of the rig, an overview camera, and contact parameters calibrated so that the
+    ball's restitution against plate and floor is the configured one.
+    """
+    robot = robot or load_robot(cfg.robot.name)
+    spec = mujoco.MjSpec.from_file(str(robot.scene_xml))
+    spec.option.timestep = cfg.world.timestep
+    spec.option.gravity = [0.0, 0.0, -cfg.world.gravity]
+    spec.visual.global_.offwidth = max(cfg.cameras.width, 1280)
+    spec.visual.global_.offheight = max(cfg.cameras.height, 1024)
+
+    ball_cfg = cfg.ball
+    friction = [ball_cfg.sliding_friction, ball_cfg.torsional_friction, ball_cfg.rolling_friction]
+    # The plate and the floor have contact priority over the ball, so their parameters are used.
+    for geom_name, restitution in (
+        ("plate", ball_cfg.restitution_plate),
+        ("floor", ball_cfg.restitution_floor),
+    ):
+        contact = restitution_contact(restitution, cfg.world.timestep)
+        geom = spec.geom(geom_name)
+        geom.solref = list(contact.solref)
+        geom.solimp = list(contact.solimp)
+        geom.friction = friction
+        geom.condim = 6
+
+    ball = spec.worldbody.add_body(name=BALL_BODY, pos=[0.5, 2.0, 1.5])
+    ball.add_freejoint(name=BALL_BODY)
+    inertia = ball_inertia(ball_cfg)
+    ball.explicitinertial = True
+    ball.ipos = [0.0, 0.0, 0.0]  # MjSpec leaves it unset (NaN) otherwise
+    ball.iquat = [1.0, 0.0, 0.0, 0.0]
+    ball.mass = ball_cfg.mass
+    ball.inertia = [inertia, inertia, inertia]
+    ball.add_geom(
+        name=BALL_GEOM,
+        type=mujoco.mjtGeom.mjGEOM_SPHERE,
+        size=[ball_cfg.radius, 0.0, 0.0],
+        rgba=[0.85, 0.35, 0.08, 1.0],
+        contype=1,
+        conaffinity=3,
+        condim=6,
+        priority=0,
+        density=0.0,
+    )
+
+    for camera in stereo_rig(cfg.cameras):
+        spec.worldbody.add_camera(
+            name=camera.name,
+            pos=camera.p_world_cam.tolist(),
+            quat=camera.mujoco_quat.tolist(),
+            fovy=camera.fovy_deg,
+        )
+    spec.worldbody.add_camera(
+        name=OVERVIEW_CAMERA,
+        pos=[2.6, 0.9, 1.3],
+        xyaxes=[-0.3, 0.95, 0.0, -0.15, -0.05, 0.99],
+        fovy=55,
+    )
+    return spec.compile()
+
+
+@dataclass(frozen=True)
+class BallState:
+    """Ground-truth ball state (judge and evaluation only): position (3,) m, velocity (3,) m/s,
+    angular velocity (3,) rad/s, world frame."""
+
+    position: Array
+    velocity: Array
+    angular_velocity: Array
+
+
+class World:
+    """The simulated plant of one episode.
+
+    Args:
+        cfg: the scenario.
+        rng: source of sensor noise (an explicit, seeded generator).
+        robot: the robot (loaded from ``cfg.robot.name`` if not given).
+    """
+
+    def __init__(self, cfg: ScenarioConfig, rng: np.random.Generator, robot: Robot | None = None):
+        self.cfg = cfg
+        self.robot = robot or load_robot(cfg.robot.name)
+        self.model = build_world(cfg, self.robot)
+        self.data = mujoco.MjData(self.model)
+        self.rng = rng
+        self.cameras: tuple[PinholeCamera, PinholeCamera] = stereo_rig(cfg.cameras)
+        self._qpos = np.array([self.model.joint(j).qposadr[0] for j in JOINT_NAMES])
+        self._dof = np.array([self.model.joint(j).dofadr[0] for j in JOINT_NAMES])
+        self._actuators = np.array([self.model.actuator(j).id for j in JOINT_NAMES])
+        ball_joint = self.model.joint(BALL_BODY)
+        self._ball_qpos = ball_joint.qposadr[0]
+        self._ball_dof = ball_joint.dofadr[0]
+        self._ball_body = self.model.body(BALL_BODY).id
+        self._drag_k = drag_constant(cfg)
+        self._force_adr = self.model.sensor("ft_force").adr[0]
+        self._torque_adr = self.model.sensor("ft_torque").adr[0]
+        self.torque_limits = self.model.actuator_ctrlrange[self._actuators].copy()
+        self.reset()
+
+    @property
+    def time(self) -> float:
+        return float(self.data.time)
+
+    @property
+    def timestep(self) -> float:
+        return float(self.model.opt.timestep)
+
+    def reset(
+        self,
+        q: Array | None = None,
+        qd: Array | None = None,
+        ball_position: Array | None = None,
+        ball_velocity: Array | None = None,
+    ) -> None:
+        """Reset to joint state ``q, qd`` (default: home at rest) and a ball state.
+
+        Without a ball state the ball rests on the floor far from the robot, out of the way.
+        """
+        mujoco.mj_resetData(self.model, self.data)
+        self.data.qpos[self._qpos] = self.robot.home if q is None else q
+        self.data.qvel[self._dof] = 0.0 if qd is None else qd
+        if ball_position is None:
+            ball_position = [0.5, 2.5, self.cfg.ball.radius]
+        a = self._ball_qpos
+        self.data.qpos[a : a + 3] = ball_position
+        self.data.qpos[a + 3 : a + 7] = [1.0, 0.0, 0.0, 0.0]
+        b = self._ball_dof
+        self.data.qvel[b : b + 3] = 0.0 if ball_velocity is None else ball_velocity
+        mujoco.mj_forward(self.model, self.data)
+
+    def step(self, tau: Array) -> None:
+        """Advance one timestep with joint torques ``tau`` (6,), N m (clipped by MuJoCo to the
+        actuator range), and quadratic air drag on the ball."""
+        self.data.ctrl[self._actuators] = tau
+        if self._drag_k:
+            v = self.data.qvel[self._ball_dof : self._ball_dof + 3]
+            self.data.xfrc_applied[self._ball_body, :3] = (
+                -self._drag_k * self.cfg.ball.mass * np.linalg.norm(v) * v
+            )
+        mujoco.mj_step(self.model, self.data)
+
+    # ---- the controller's view -------------------------------------------------------------
+    def sense(self) -> RobotSensors:
+        """Encoders and F/T sensor with the configured noise: all the controller may read."""
+        robot_cfg = self.cfg.robot
+        q = self.data.qpos[self._qpos].copy()
+        qd = self.data.qvel[self._dof].copy()
+        force = self.data.sensordata[self._force_adr : self._force_adr + 3].copy()
+        torque = self.data.sensordata[self._torque_adr : self._torque_adr + 3].copy()
+        for value, std in (
+            (q, robot_cfg.encoder_position_noise),
+            (qd, robot_cfg.encoder_velocity_noise),
+            (force, robot_cfg.ft_force_noise),
+            (torque, robot_cfg.ft_torque_noise),
+        ):
+            if std > 0.0:
+                value += self.rng.normal(0.0, std, value.shape)
+        return RobotSensors(t=self.time, q=q, qd=qd, force=force, torque=torque)
+
+    # ---- ground truth: outcome judge, evaluation and tests only -------------------------------
+    def truth_ball(self) -> BallState:
+        a, b = self._ball_qpos, self._ball_dof
+        return BallState(
+            position=self.data.qpos[a : a + 3].copy(),
+            velocity=self.data.qvel[b : b + 3].copy(),
+            angular_velocity=self.data.qvel[b + 3 : b + 6].copy(),
+        )
+
+    def truth_joints(self) -> tuple[Array, Array]:
+        """True joint positions and velocities (6,), (6,)."""
+        return self.data.qpos[self._qpos].copy(), self.data.qvel[self._dof].copy()
+
+    def truth_plate_pose(self) -> tuple[Array, Array]:
+        """True plate-centre position (3,) and rotation (3, 3)."""
+        site = self.data.site(TOOL_SITE)
+        return site.xpos.copy(), site.xmat.reshape(3, 3).copy()
+
+    def truth_plate_point_velocity(self, p_world: Array) -> Array:
+        """True velocity (3,) m/s of the point ``p_world`` (3,) moving with the plate."""
+        site = self.model.site(TOOL_SITE).id
+        twist = np.zeros(6)  # (angular, linear) at the site, world axes
+        mujoco.mj_objectVelocity(self.model, self.data, mujoco.mjtObj.mjOBJ_SITE, site, twist, 0)
+        return twist[3:] + np.cross(twist[:3], p_world - self.data.site_xpos[site])
+
+    def truth_ball_contacts(self) -> set[str]:
+        """Names of the geoms the ball touches now."""
+        ball = self.model.geom(BALL_GEOM).id
+        touching = set()
+        for contact in self.data.contact[: self.data.ncon]:
+            if ball in (contact.geom[0], contact.geom[1]):
+                other = contact.geom[1] if contact.geom[0] == ball else contact.geom[0]
+                touching.add(self.model.geom(other).name)
+        return touching
+
+    def truth_ft_site_pose(self) -> tuple[Array, Array]:
+        site = self.data.site(FT_SITE)
+        return site.xpos.copy(), site.xmat.reshape(3, 3).copy()

@@ -1,0 +1,53 @@
+"""Quintic segments, eq. (9): boundary conditions are met exactly."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from ballcatch.planning.quintic import QuinticSegment, quintic_coefficients
+
+
+def test_boundary_states_are_met(rng):
+    for _ in range(50):
+        start = tuple(rng.normal(size=(3, 4)))
+        end = tuple(rng.normal(size=(3, 4)))
+        t0, T = rng.uniform(-1, 1), rng.uniform(0.05, 2.0)
+        seg = QuinticSegment.between(t0, t0 + T, start, end)
+        for t, state in ((t0, start), (t0 + T, end)):
+            for got, want in zip(seg.evaluate(t), state, strict=True):
+                np.testing.assert_allclose(got, want, atol=1e-9)
+
+
+def test_derivatives_are_consistent(rng):
+    seg = QuinticSegment.between(
+        0.0, 0.7, tuple(rng.normal(size=(3, 2))), tuple(rng.normal(size=(3, 2)))
+    )
+    t = np.linspace(0.01, 0.69, 30)
+    h = 1e-6
+    p_plus, v_plus, _ = seg.evaluate(t + h)
+    p_minus, v_minus, _ = seg.evaluate(t - h)
+    _, v, a = seg.evaluate(t)
+    np.testing.assert_allclose((p_plus - p_minus) / (2 * h), v, atol=1e-6)
+    np.testing.assert_allclose((v_plus - v_minus) / (2 * h), a, atol=1e-5)
+
+
+def test_rest_to_rest_peak_velocity():
+    seg = QuinticSegment.between(0.0, 0.4, ([0.0], [0.0], [0.0]), ([1.0], [0.0], [0.0]))
+    _, v, a = seg.evaluate(np.linspace(0, 0.4, 4001))
+    assert v.max() == pytest.approx(1.875 / 0.4, rel=1e-6)  # 15/8 * distance / T
+    assert np.abs(a).max() == pytest.approx(10 / np.sqrt(3) / 0.4**2, rel=1e-4)
+
+
+def test_outside_the_segment_the_boundary_state_continues():
+    seg = QuinticSegment.between(1.0, 2.0, ([0.0], [1.0], [0.0]), ([2.0], [0.0], [0.0]))
+    p, v, a = seg.evaluate(3.0)
+    np.testing.assert_allclose((p, v, a), ([2.0], [0.0], [0.0]), atol=1e-12)
+    p, v, _ = seg.evaluate(0.5)  # before t0: the start state continued backwards
+    np.testing.assert_allclose((p, v), ([-0.5], [1.0]), atol=1e-12)
+
+
+@pytest.mark.parametrize("duration", [0.0, -1.0, float("nan")])
+def test_bad_duration(duration):
+    with pytest.raises(ValueError, match="duration"):
+        quintic_coefficients(duration, 0, 0, 0, 1, 0, 0)

@@ -1,0 +1,138 @@
+"""World assembly: the ball, the cameras, the sensors, and the wall between plant and controller."""
+
+from __future__ import annotations
+
+import ast
+import dataclasses
+from pathlib import Path
+
+import cv2
+import mujoco
+import numpy as np
+import pytest
+
+import ballcatch
+from ballcatch.config import BallConfig, RobotConfig, ScenarioConfig
+from ballcatch.control.joint_controller import JointController
+from ballcatch.perception.camera import stereo_coverage, stereo_rig
+from ballcatch.robot import DynamicsModel
+from ballcatch.sim.render import render_camera
+from ballcatch.sim.world import BALL_BODY, World, ball_inertia
+
+
+def test_ball_is_a_free_basketball(cfg):
+    world = World(cfg, np.random.default_rng(0))
+    body = world.model.body(BALL_BODY)
+    assert world.model.jnt_type[body.jntadr[0]] == mujoco.mjtJoint.mjJNT_FREE
+    assert body.mass[0] == pytest.approx(0.62)
+    np.testing.assert_allclose(body.inertia, 2 / 3 * 0.62 * 0.119**2)
+    np.testing.assert_allclose(body.ipos, 0.0)
+    assert world.model.geom("ball").size[0] == pytest.approx(0.119)
+    assert ball_inertia(BallConfig(hollow=False)) == pytest.approx(2 / 5 * 0.62 * 0.119**2)
+
+
+def test_robot_sits_at_the_origin(cfg):
+    world = World(cfg, np.random.default_rng(0))
+    np.testing.assert_allclose(world.data.body("base").xpos, 0.0)
+    p, R = world.truth_plate_pose()
+    p_fk, R_fk = world.robot.fk(world.robot.home)
+    np.testing.assert_allclose(p, p_fk, atol=1e-12)
+    np.testing.assert_allclose(R, R_fk, atol=1e-12)
+
+
+def test_mujoco_cameras_match_the_rig(cfg):
+    world = World(cfg, np.random.default_rng(0))
+    for camera in stereo_rig(cfg.cameras):
+        cam = world.data.camera(camera.name)
+        np.testing.assert_allclose(cam.xpos, camera.p_world_cam, atol=1e-12)
+        R_world_mjcam = cam.xmat.reshape(3, 3)
+        np.testing.assert_allclose(
+            R_world_mjcam @ np.diag([1, -1, -1]), camera.R_world_cam, atol=1e-9
+        )
+        assert world.model.camera(camera.name).fovy[0] == pytest.approx(camera.fovy_deg)
+    c1, c2 = stereo_rig(cfg.cameras)
+    assert np.linalg.norm(c2.p_world_cam - c1.p_world_cam) == pytest.approx(2.0)  # baseline
+    # both optical axes pass through the fixation point, 3 m in front of the baseline
+    for camera in (c1, c2):
+        np.testing.assert_allclose(camera.project([cfg.cameras.fixation_point])[0], [639.5, 511.5])
+    assert cfg.cameras.baseline_y - cfg.cameras.fixation_point[1] == pytest.approx(3.0)
+
+
+def test_rendered_ball_appears_where_the_camera_model_projects_it(cfg):
+    world = World(cfg, np.random.default_rng(0))
+    p_ball = np.array([0.35, 1.2, 1.4])
+    world.reset(ball_position=p_ball)
+    for camera in world.cameras:
+        image = render_camera(world, camera.name, cfg.cameras.width, cfg.cameras.height)
+        hsv = cv2.cvtColor(image, cv2.COLOR_RGB2HSV)
+        mask = cv2.inRange(hsv, (0, 150, 60), (15, 255, 255))  # orange, not the yellow arm
+        moments = cv2.moments(mask, binaryImage=True)
+        assert moments["m00"] > 1000, "ball not found in the rendered image"
+        centroid = np.array([moments["m10"], moments["m01"]]) / moments["m00"]
+        # the centroid of a sphere's image lies slightly outwards of the projected centre
+        # (DESIGN.md pitfalls): a pixel or two here, not more
+        np.testing.assert_allclose(centroid, camera.project(p_ball)[0], atol=2.0)
+
+
+def test_both_cameras_see_the_catch_region_and_the_throw_corridor(cfg):
+    rig = stereo_rig(cfg.cameras)
+    zs = np.linspace(0.0, 3.0, 301)
+    rows = stereo_coverage(rig, cfg.ball.radius, [0.2, 0.5, 0.8], np.arange(-0.5, 2.51, 0.25), zs)
+    for x, y, z_min, z_max in rows:
+        assert z_min is not None, (x, y)
+        assert z_min <= 0.3 and z_max >= 1.9, (x, y, z_min, z_max)  # catch region and corridor
+
+
+def test_sensors_carry_configured_noise_and_are_seeded():
+    noisy = ScenarioConfig(robot=RobotConfig(encoder_position_noise=1e-3, ft_force_noise=0.5))
+    a = World(noisy, np.random.default_rng(3)).sense()
+    b = World(noisy, np.random.default_rng(3)).sense()
+    exact = World(ScenarioConfig(), np.random.default_rng(3))
+    clean = exact.sense()
+    np.testing.assert_array_equal(a.q, b.q)
+    np.testing.assert_array_equal(clean.q, exact.truth_joints()[0])
+    assert 0 < np.abs(a.q - clean.q).max() < 5e-3
+    np.testing.assert_array_equal(a.qd, clean.qd)  # no velocity noise configured
+
+
+def test_ft_sensor_reads_the_plate_weight_at_rest(cfg):
+    world = World(cfg, np.random.default_rng(0))
+    controller = JointController(world.robot, DynamicsModel(world.robot), cfg.controller)
+    for _ in range(500):  # hold the home pose until the arm is at rest
+        sensors = world.sense()
+        world.step(controller.update(sensors).tau)
+    assert np.abs(sensors.qd).max() < 1e-3
+    weight = world.model.body("plate").mass[0] * cfg.world.gravity
+    # level plate at rest: the sensor carries the plate's weight along its (vertical) z axis
+    np.testing.assert_allclose(sensors.force, [0.0, 0.0, weight], atol=0.01 * weight)
+    # the plate's centre of mass is on the sensor axis: no torque about the sensor origin
+    np.testing.assert_allclose(sensors.torque, 0.0, atol=0.01 * weight * 0.17)
+
+
+def test_drag_can_be_switched_off(cfg):
+    off = dataclasses.replace(cfg, world=dataclasses.replace(cfg.world, drag=False))
+    world = World(off, np.random.default_rng(0))
+    world.reset(ball_position=[2.5, 3.0, 1.5], ball_velocity=[0.0, -6.0, 3.0])
+    world.step(np.zeros(6))
+    np.testing.assert_array_equal(world.data.xfrc_applied, 0.0)
+
+
+CONTROLLER_SIDE = ("control", "robot", "planning", "estimation", "perception", "sensors.py")
+
+
+def test_the_wall_controller_side_code_never_imports_the_simulator():
+    """Controller-side packages see the plant only through `RobotSensors` and camera data."""
+    root = Path(ballcatch.__file__).parent
+    offenders = []
+    for part in CONTROLLER_SIDE:
+        paths = [root / part] if part.endswith(".py") else sorted((root / part).rglob("*.py"))
+        for path in paths:
+            tree = ast.parse(path.read_text())
+            for node in ast.walk(tree):
+                names = []
+                if isinstance(node, ast.Import):
+                    names = [alias.name for alias in node.names]
+                elif isinstance(node, ast.ImportFrom) and node.module:
+                    names = [node.module]
+                offenders += [f"{path.name}: {n}" for n in names if n.startswith("ballcatch.sim")]
+    assert offenders == []

@@ -1,0 +1,49 @@
+"""The command line: every command runs and writes what it says."""
+
+from __future__ import annotations
+
+import json
+
+import pytest
+
+from ballcatch.cli import main
+
+
+def test_render_writes_both_stereo_views(tmp_path, capsys):
+    assert main(["render", "--out", str(tmp_path)]) == 0
+    for name in ("stereo1.png", "stereo2.png", "stereo.png", "overview.png"):
+        assert (tmp_path / name).stat().st_size > 10_000
+    assert "stereo1" in capsys.readouterr().out
+
+
+def test_demo_tracks_and_reports(tmp_path, capsys):
+    assert main(["demo", "--out", str(tmp_path)]) == 0
+    summary = json.loads((tmp_path / "tracking.json").read_text())
+    assert max(summary["max_error_mrad"]) < 10.0
+    assert summary["saturated_steps"] == [0] * 6
+    assert (tmp_path / "tracking.png").exists() and (tmp_path / "stereo.png").exists()
+    assert "RMS error" in capsys.readouterr().out
+
+
+def test_coverage_prints_a_table(capsys):
+    assert main(["coverage"]) == 0
+    out = capsys.readouterr().out
+    assert "field of view" in out and "not seen" in out  # some far corners are out of view
+
+
+def test_drop_test_command(capsys):
+    assert main(["drop-test", "--speeds", "3"]) == 0
+    out = capsys.readouterr().out
+    assert "plate" in out and "floor" in out
+
+
+def test_bad_config_file_is_a_clear_error(tmp_path, capsys):
+    bad = tmp_path / "bad.toml"
+    bad.write_text("[ball]\nradius = -1.0\n")
+    assert main(["coverage", "--config", str(bad)]) == 2
+    assert "ball.radius" in capsys.readouterr().err
+
+
+def test_unknown_command_exits_with_usage():
+    with pytest.raises(SystemExit):
+        main(["fly"])

@@ -1,0 +1,240 @@
+"""Tests for ballcatch.config: defaults, TOML round trip, validation messages."""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+import pickle
+import tomllib
+from pathlib import Path
+
+import pytest
+import tomli_w
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+from ballcatch.config import (
+    BallConfig,
+    CameraConfig,
+    ConfigError,
+    ControllerConfig,
+    RobotConfig,
+    ScenarioConfig,
+    WorldConfig,
+    config_from_dict,
+    config_to_dict,
+    load_config,
+    save_config,
+)
+
+SECTIONS = [RobotConfig, BallConfig, WorldConfig, CameraConfig, ControllerConfig]
+
+
+def test_defaults_are_valid_and_match_contract() -> None:
+    cfg = ScenarioConfig()
+    assert cfg.robot.name == "rx90b"
+    assert cfg.ball.radius == 0.119
+    assert cfg.ball.mass == 0.62
+    assert cfg.ball.hollow
+    assert cfg.ball.restitution_plate == 0.8
+    assert cfg.world.timestep == 0.001
+    assert cfg.world.gravity == 9.81
+    assert (cfg.cameras.width, cfg.cameras.height) == (1280, 1024)
+    assert cfg.cameras.fixation_point == (0.5, 0.5, 0.8)
+    assert cfg.controller.natural_frequency == 60.0
+    assert cfg.controller.feedforward
+    assert cfg.seed == 0
+    # An empty mapping means "all defaults".
+    assert config_from_dict({}) == cfg
+
+
+def test_configs_are_frozen_and_hashable() -> None:
+    cfg = ScenarioConfig()
+    with pytest.raises(dataclasses.FrozenInstanceError):
+        cfg.ball.radius = 0.2  # type: ignore[misc]
+    assert hash(cfg) == hash(ScenarioConfig())
+
+
+def test_toml_round_trip(tmp_path: Path) -> None:
+    cfg = ScenarioConfig(
+        ball=BallConfig(radius=0.1, hollow=False, restitution_plate=0.5),
+        cameras=CameraConfig(fixation_point=(1.0, -2.0, 0.25), width=640),
+        world=WorldConfig(drag=False),
+        seed=42,
+    )
+    path = tmp_path / "scenario.toml"
+    save_config(cfg, path)
+    assert load_config(path) == cfg
+    assert load_config(str(path)) == cfg
+
+
+def test_default_round_trip(tmp_path: Path) -> None:
+    path = tmp_path / "default.toml"
+    save_config(ScenarioConfig(), path)
+    data = tomllib.loads(path.read_text())
+    assert set(data) == {"robot", "ball", "world", "cameras", "controller", "seed"}
+    assert load_config(path) == ScenarioConfig()
+
+
+def test_config_to_dict_uses_lists_for_tuples() -> None:
+    d = config_to_dict(ScenarioConfig())
+    assert d["cameras"]["fixation_point"] == [0.5, 0.5, 0.8]
+    assert d["ball"]["radius"] == 0.119
+    assert config_from_dict(d) == ScenarioConfig()
+
+
+def test_partial_file_overrides_one_value(tmp_path: Path) -> None:
+    path = tmp_path / "partial.toml"
+    path.write_text("[ball]\nradius = 0.12\n")
+    cfg = load_config(path)
+    assert cfg.ball.radius == 0.12
+    assert cfg.ball == dataclasses.replace(BallConfig(), radius=0.12)
+    assert cfg.robot == RobotConfig()
+    assert cfg.cameras == CameraConfig()
+    assert cfg.seed == 0
+
+
+def test_int_accepted_for_float_and_converted() -> None:
+    cfg = config_from_dict({"world": {"gravity": 10}, "cameras": {"fixation_point": [0, 1, 2]}})
+    assert cfg.world.gravity == 10.0
+    assert type(cfg.world.gravity) is float
+    assert cfg.cameras.fixation_point == (0.0, 1.0, 2.0)
+    assert all(type(x) is float for x in cfg.cameras.fixation_point)
+
+
+def test_integral_float_accepted_for_int() -> None:
+    cfg = config_from_dict({"seed": 7.0, "cameras": {"width": 640.0}})
+    assert cfg.seed == 7
+    assert type(cfg.seed) is int
+    assert cfg.cameras.width == 640
+    assert type(cfg.cameras.width) is int
+
+
+@pytest.mark.parametrize(
+    ("data", "expected"),
+    [
+        ({"ball": {"radius": -0.1}}, "ball.radius: must be > 0, got -0.1"),
+        ({"ball": {"mass": math.nan}}, "ball.mass: must be finite, got nan"),
+        ({"ball": {"mass": math.inf}}, "ball.mass: must be finite, got inf"),
+        ({"world": {"timestep": "fast"}}, "world.timestep: expected a number, got str 'fast'"),
+        ({"world": {"timestep": 0}}, "world.timestep: must be in (0, 0.01], got 0"),
+        ({"world": {"timestep": 0.02}}, "world.timestep: must be in (0, 0.01], got 0.02"),
+        ({"ball": {"raduis": 0.1}}, "ball.raduis: unknown key (known: radius, mass, hollow"),
+        ({"unknown_section": {}}, "unknown_section: unknown section (known: robot, ball"),
+        ({"robot": {"unknown_section": {}}}, "robot.unknown_section: unknown key"),
+        (
+            {"cameras": {"fixation_point": [0.5, 0.5]}},
+            "cameras.fixation_point: expected 3 numbers, got 2",
+        ),
+        (
+            {"cameras": {"fixation_point": [0.5, "x", 0.8]}},
+            "cameras.fixation_point[1]: expected a number",
+        ),
+        ({"cameras": {"fixation_point": 0.5}}, "cameras.fixation_point: expected 3 numbers"),
+        ({"ball": {"radius": True}}, "ball.radius: expected a number, got bool True"),
+        ({"ball": {"restitution_plate": 1.0}}, "ball.restitution_plate: must be in (0, 1), got 1"),
+        ({"ball": {"restitution_floor": 0}}, "ball.restitution_floor: must be in (0, 1), got 0"),
+        ({"ball": {"hollow": 1}}, "ball.hollow: expected true or false, got int 1"),
+        ({"robot": {"mass_mismatch": 1.0}}, "robot.mass_mismatch: must be in [0, 1), got 1"),
+        ({"robot": {"encoder_position_noise": -1e-3}}, "robot.encoder_position_noise: must be >="),
+        ({"robot": {"name": 3}}, "robot.name: expected a string"),
+        ({"cameras": {"width": 640.5}}, "cameras.width: expected an integer, got float 640.5"),
+        ({"cameras": {"height": 0}}, "cameras.height: must be > 0, got 0"),
+        ({"seed": -1}, "seed: must be in [0, 9223372036854775807], got -1"),
+        ({"seed": True}, "seed: expected an integer, got bool True"),
+        ({"ball": 3}, "ball: expected a table, got int 3"),
+        ({"controller": {"damping_ratio": 0.0}}, "controller.damping_ratio: must be > 0"),
+    ],
+)
+def test_bad_values_raise_config_error_with_field_path(data: dict, expected: str) -> None:
+    with pytest.raises(ConfigError) as info:
+        config_from_dict(data)
+    assert expected in str(info.value)
+    assert isinstance(info.value, ValueError)
+    assert str(info.value).startswith(info.value.field_path)
+
+
+def test_error_in_file_names_file_and_field(tmp_path: Path) -> None:
+    path = tmp_path / "bad.toml"
+    path.write_text("[ball]\nradius = -0.1\n")
+    with pytest.raises(ConfigError, match=r"bad\.toml: ball\.radius: must be > 0") as info:
+        load_config(path)
+    assert info.value.field_path == "ball.radius"
+    assert info.value.file == str(path)
+
+
+def test_corrupt_toml_raises_config_error_naming_file(tmp_path: Path) -> None:
+    path = tmp_path / "corrupt.toml"
+    path.write_text("[ball\nradius = = 1\n")
+    with pytest.raises(ConfigError, match=r"corrupt\.toml: invalid TOML: .+") as info:
+        load_config(path)
+    assert isinstance(info.value.__cause__, tomllib.TOMLDecodeError)
+
+
+def test_missing_file_raises_file_not_found(tmp_path: Path) -> None:
+    with pytest.raises(FileNotFoundError):
+        load_config(tmp_path / "nope.toml")
+
+
+def test_direct_construction_validates_with_section_prefix() -> None:
+    with pytest.raises(ConfigError, match=r"^ball\.radius: must be > 0, got -1$"):
+        BallConfig(radius=-1)
+    with pytest.raises(ConfigError, match=r"^robot: expected RobotConfig, got dict"):
+        ScenarioConfig(robot={"name": "rx90b"})  # type: ignore[arg-type]
+
+
+def test_replace_revalidates() -> None:
+    ball = BallConfig()
+    assert dataclasses.replace(ball, mass=1).mass == 1.0
+    with pytest.raises(ConfigError, match=r"ball\.mass: must be finite"):
+        dataclasses.replace(ball, mass=math.nan)
+    cfg = ScenarioConfig()
+    with pytest.raises(ConfigError, match=r"^seed: "):
+        dataclasses.replace(cfg, seed=-5)
+
+
+def test_config_error_pickles() -> None:
+    err = ConfigError("ball.radius", "must be > 0, got -1", file="x.toml")
+    back = pickle.loads(pickle.dumps(err))
+    assert str(back) == str(err) == "x.toml: ball.radius: must be > 0, got -1"
+    assert back.field_path == "ball.radius"
+
+
+def test_every_range_limited_field_is_checked() -> None:
+    """Each field with a lower bound rejects a value just outside it (the generic walker)."""
+    for cls in SECTIONS:
+        for f in dataclasses.fields(cls):
+            if "min" not in f.metadata:
+                continue
+            lo = f.metadata["min"]
+            bad = lo if f.metadata["min_exclusive"] else lo - 1
+            with pytest.raises(ConfigError, match=rf"^{cls._section}\.{f.name}: must be"):
+                cls(**{f.name: bad})
+
+
+def _float_in(meta: dict) -> st.SearchStrategy[float]:
+    return st.floats(
+        min_value=meta.get("min"),
+        max_value=meta.get("max"),
+        exclude_min=meta.get("min_exclusive", False) and "min" in meta,
+        exclude_max=meta.get("max_exclusive", False) and "max" in meta,
+        allow_nan=False,
+        allow_infinity=False,
+    )
+
+
+@st.composite
+def _ball_configs(draw: st.DrawFn) -> BallConfig:
+    kwargs = {}
+    for f in dataclasses.fields(BallConfig):
+        kwargs[f.name] = draw(
+            st.booleans() if isinstance(f.default, bool) else _float_in(dict(f.metadata))
+        )
+    return BallConfig(**kwargs)
+
+
+@settings(max_examples=50, deadline=None)
+@given(ball=_ball_configs(), seed=st.integers(0, 2**63 - 1))
+def test_round_trip_property(ball: BallConfig, seed: int) -> None:
+    cfg = ScenarioConfig(ball=ball, seed=seed)
+    assert config_from_dict(tomllib.loads(tomli_w.dumps(config_to_dict(cfg)))) == cfg

@@ -85,6 +85,7 @@ class JointController:
         if self.cfg.feedforward:
             tau += self.dynamics.inverse_dynamics(q_d, qd_d, qdd_d)
         limit = self.robot.torque_limits
-        saturated = np.abs(tau) > limit
+        sent = np.minimum(np.maximum(tau, -limit), limit)  # np.clip costs more for 6 values
+        saturated = sent != tau
         self.saturation_count += saturated
-        return ControlOutput(tau=np.clip(tau, -limit, limit), saturated=saturated)
+        return ControlOutput(tau=sent, saturated=saturated)

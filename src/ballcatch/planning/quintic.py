@@ -14,6 +14,9 @@ from numpy.typing import NDArray
 
 Array = NDArray[np.float64]
 
+_EXPONENTS = np.arange(6.0)
+_SECOND_DERIVATIVE = np.array([2.0, 6.0, 12.0, 20.0])  # j (j - 1) for j = 2..5
+
 
 def quintic_coefficients(
     duration: float, p0: Array, v0: Array, a0: Array, p1: Array, v1: Array, a1: Array
@@ -77,14 +80,38 @@ class QuinticSegment:
         state is continued at constant acceleration, so a segment that ends at rest holds its
         end position.
         """
+        if np.ndim(t) == 0:
+            return self._evaluate_scalar(float(t))
         t_arr = np.asarray(t, dtype=float)
-        s = np.clip(t_arr - self.t0, 0.0, self.t1 - self.t0)[..., None]
-        k = self.coefficients
-        p = k[0] + s * (k[1] + s * (k[2] + s * (k[3] + s * (k[4] + s * k[5]))))
-        v = k[1] + s * (2 * k[2] + s * (3 * k[3] + s * (4 * k[4] + s * 5 * k[5])))
-        a = 2 * k[2] + s * (6 * k[3] + s * (12 * k[4] + s * 20 * k[5]))
+        local = t_arr - self.t0
+        s = np.clip(local, 0.0, self.t1 - self.t0)
+        # rows of [1, s, ..., s^5] and their derivatives, times the coefficients
+        powers = s[..., None] ** _EXPONENTS
+        p = powers @ self.coefficients
+        v = (powers[..., :5] * _EXPONENTS[1:]) @ self.coefficients[1:]
+        a = (powers[..., :4] * _SECOND_DERIVATIVE) @ self.coefficients[2:]
         # beyond the ends: continue the boundary state at constant acceleration
-        outside = (t_arr - self.t0)[..., None] - s
-        p = p + v * outside + 0.5 * a * outside**2
-        v = v + a * outside
+        outside = (local - s)[..., None]
+        if np.any(outside):
+            p = p + v * outside + 0.5 * a * outside**2
+            v = v + a * outside
+        return p, v, a
+
+    def _evaluate_scalar(self, t: float) -> tuple[Array, Array, Array]:
+        """`evaluate` for one time: the controller's hot path (a few microseconds)."""
+        local = t - self.t0
+        s = min(max(local, 0.0), self.t1 - self.t0)
+        s2, s3 = s * s, s * s * s
+        basis = np.array(
+            [
+                [1.0, s, s2, s3, s3 * s, s3 * s2],
+                [0.0, 1.0, 2.0 * s, 3.0 * s2, 4.0 * s3, 5.0 * s3 * s],
+                [0.0, 0.0, 2.0, 6.0 * s, 12.0 * s2, 20.0 * s3],
+            ]
+        )
+        p, v, a = basis @ self.coefficients
+        outside = local - s
+        if outside:
+            p = p + v * outside + 0.5 * a * outside**2
+            v = v + a * outside
         return p, v, a

@@ -37,21 +37,23 @@ _SHOULDER_SINGULAR = 1e-12
 def rot_y(angle: Array | float) -> Array:
     """Rotation about y by ``angle`` (rad), shape (..., 3, 3)."""
     c, s = np.cos(angle), np.sin(angle)
-    zero, one = np.zeros_like(c), np.ones_like(c)
-    return np.stack(
-        [np.stack([c, zero, s], -1), np.stack([zero, one, zero], -1), np.stack([-s, zero, c], -1)],
-        -2,
-    )
+    R = np.zeros(np.shape(c) + (3, 3))
+    R[..., 0, 0] = R[..., 2, 2] = c
+    R[..., 0, 2] = s
+    R[..., 2, 0] = -s
+    R[..., 1, 1] = 1.0
+    return R
 
 
 def rot_z(angle: Array | float) -> Array:
     """Rotation about z by ``angle`` (rad), shape (..., 3, 3)."""
     c, s = np.cos(angle), np.sin(angle)
-    zero, one = np.zeros_like(c), np.ones_like(c)
-    return np.stack(
-        [np.stack([c, -s, zero], -1), np.stack([s, c, zero], -1), np.stack([zero, zero, one], -1)],
-        -2,
-    )
+    R = np.zeros(np.shape(c) + (3, 3))
+    R[..., 0, 0] = R[..., 1, 1] = c
+    R[..., 0, 1] = -s
+    R[..., 1, 0] = s
+    R[..., 2, 2] = 1.0
+    return R
 
 
 def wrap_angle(angle: Array | float) -> Array:
@@ -81,38 +83,67 @@ class ArmGeometry:
         return self.a2 + self.d4 + self.d6
 
 
-@dataclass(frozen=True)
-class Frames:
-    """Joint origins and axes along the chain, world frame (all shapes (..., 6, 3))."""
+def _assemble(entries: list) -> Array:
+    """Entries of equal shape (...) in nested lists -> array (..., *list shape).
 
-    origins: Array
-    axes: Array
+    A single pose (scalar entries) needs no axis moves; skipping them halves its cost.
+    """
+    array = np.array(entries)
+    depth = 2 if isinstance(entries[0], list) else 1
+    if array.ndim == depth:
+        return array
+    return np.moveaxis(array, tuple(range(depth)), tuple(range(-depth, 0)))
 
 
-def _chain(geometry: ArmGeometry, q: Array) -> tuple[Array, Array, Frames]:
-    """Tool position (..., 3), tool rotation (..., 3, 3) and the joint frames."""
+def _chain(geometry: ArmGeometry, q: Array) -> tuple[Array, ...]:
+    """Closed-form poses along the chain for ``q`` (..., 6).
+
+    Returns the tool position (..., 3), the tool rotation (..., 3, 3), the arm rotation
+    ``R_arm = Rz(q1) Ry(q2 + q3)`` (..., 3, 3), the elbow and the wrist centre (..., 3), and
+    sin/cos of q4 (for the joint-5 axis). Written entry by entry so that a single pose costs a few
+    microseconds and a batch of poses is one pass of array arithmetic.
+    """
     g = geometry
     q = np.asarray(q, dtype=float)
     if q.shape[-1:] != (6,):
         raise ValueError(f"q: expected shape (..., 6), got {q.shape}")
-    r1 = rot_z(q[..., 0])
-    r3 = r1 @ rot_y(q[..., 1] + q[..., 2])
-    r4 = r3 @ rot_z(q[..., 3])
-    r5 = r4 @ rot_y(q[..., 4])
-    r6 = r5 @ rot_z(q[..., 5])
-
-    shoulder = np.zeros((*q.shape[:-1], 3))
-    shoulder[..., 2] = g.d1
-    elbow = shoulder + g.a2 * (r1 @ rot_y(q[..., 1]))[..., :, 2]
-    wrist = elbow + g.d4 * r3[..., :, 2]
-    tool = wrist + g.d6 * r6[..., :, 2]
-
-    ez = np.broadcast_to([0.0, 0.0, 1.0], shoulder.shape)
-    axes = np.stack(
-        [ez, r1[..., :, 1], r1[..., :, 1], r3[..., :, 2], r4[..., :, 1], r6[..., :, 2]], -2
+    qT = q if q.ndim == 1 else np.moveaxis(q, -1, 0)  # qT[i]: a scalar or a (...) array
+    c, s = np.cos(qT), np.sin(qT)
+    c1, s1, c2, s2, c4, s4, c5, s5, c6, s6 = (
+        c[0],
+        s[0],
+        c[1],
+        s[1],
+        c[3],
+        s[3],
+        c[4],
+        s[4],
+        c[5],
+        s[5],
     )
-    origins = np.stack([np.zeros_like(shoulder), shoulder, elbow, elbow, wrist, wrist], -2)
-    return tool, r6, Frames(origins=origins, axes=axes)
+    c23, s23 = np.cos(qT[1] + qT[2]), np.sin(qT[1] + qT[2])
+    zero = 0.0 * c1
+
+    arm = [[c1 * c23, -s1, c1 * s23], [s1 * c23, c1, s1 * s23], [-s23, zero, c23]]
+    wrist = [  # Rz(q4) Ry(q5) Rz(q6)
+        [c4 * c5 * c6 - s4 * s6, -c4 * c5 * s6 - s4 * c6, c4 * s5],
+        [s4 * c5 * c6 + c4 * s6, -s4 * c5 * s6 + c4 * c6, s4 * s5],
+        [-s5 * c6, s5 * s6, c5],
+    ]
+    tool_rot = [
+        [sum(arm[i][k] * wrist[k][j] for k in range(3)) for j in range(3)] for i in range(3)
+    ]
+    elbow = [g.a2 * c1 * s2, g.a2 * s1 * s2, g.d1 + g.a2 * c2]
+    wrist_centre = [elbow[i] + g.d4 * arm[i][2] for i in range(3)]
+    tool = [wrist_centre[i] + g.d6 * tool_rot[i][2] for i in range(3)]
+    return (
+        _assemble(tool),
+        _assemble(tool_rot),
+        _assemble(arm),
+        _assemble(elbow),
+        _assemble(wrist_centre),
+        (c4, s4),
+    )
 
 
 def forward_kinematics(geometry: ArmGeometry, q: Array) -> tuple[Array, Array]:
@@ -121,7 +152,7 @@ def forward_kinematics(geometry: ArmGeometry, q: Array) -> tuple[Array, Array]:
     Returns:
         ``(p_world_tool (..., 3) m, R_world_tool (..., 3, 3))``.
     """
-    tool, rotation, _ = _chain(geometry, q)
+    tool, rotation, *_ = _chain(geometry, q)
     return tool, rotation
 
 
@@ -130,10 +161,26 @@ def geometric_jacobian(geometry: ArmGeometry, q: Array) -> Array:
 
     Rows 0-2 map joint rates to the tool point's linear velocity (m/s), rows 3-5 to the tool's
     angular velocity (rad/s), both in world coordinates (MuJoCo's ``mj_jacSite`` convention).
+    Column i is ``[z_i x (p_tool - o_i); z_i]`` for joint axis z_i through the point o_i.
     """
-    tool, _, frames = _chain(geometry, q)
-    linear = np.cross(frames.axes, tool[..., None, :] - frames.origins)
-    return np.concatenate([np.swapaxes(linear, -1, -2), np.swapaxes(frames.axes, -1, -2)], -2)
+    tool, rotation, arm, elbow, wrist, (c4, s4) = _chain(geometry, q)
+    z_up = np.zeros_like(tool)
+    z_up[..., 2] = 1.0
+    z_shoulder = arm[..., :, 1]  # joints 2 and 3: the arm's y axis
+    z_forearm = arm[..., :, 2]
+    z_wrist = (
+        arm[..., :, 0] * -np.asarray(s4)[..., None] + arm[..., :, 1] * np.asarray(c4)[..., None]
+    )
+    axes = np.stack([z_up, z_shoulder, z_shoulder, z_forearm, z_wrist, rotation[..., :, 2]], -2)
+    shoulder = np.zeros_like(tool)
+    shoulder[..., 2] = geometry.d1
+    origins = np.stack([np.zeros_like(tool), shoulder, elbow, elbow, wrist, wrist], -2)
+    (ax, ay, az), (lx, ly, lz) = (
+        np.moveaxis(axes, -1, 0),
+        np.moveaxis(tool[..., None, :] - origins, -1, 0),
+    )
+    rows = [ay * lz - az * ly, az * lx - ax * lz, ax * ly - ay * lx, ax, ay, az]  # z_i x lever_i
+    return np.stack(rows, -2)
 
 
 def inverse_kinematics(
@@ -146,6 +193,8 @@ def inverse_kinematics(
     At the wrist singularity (q5 = 0) joint 4 is set to 0 and joint 6 takes the whole rotation
     about the forearm; at the shoulder singularity (wrist centre on the joint-1 axis) joint 1 is
     set to 0. An unreachable pose gives an empty list; nothing raises for a finite pose.
+    Near the elbow singularity (arm stretched) the elbow angle is known only to about 1e-7 rad
+    (acos near 1), so a branch lying on a joint limit there may be lost.
 
     Args:
         p_world_tool: (3,) tool position, m.
@@ -212,7 +261,7 @@ def _wrist_solutions(M: Array) -> list[tuple[float, float, float]]:
 
 def _range_twins(q: tuple[float, ...], limits: Array) -> list[tuple[float, ...]]:
     """``q`` and its 2*pi-shifted twins on each joint, kept where inside ``limits`` (6, 2)."""
-    tolerance = 1e-12
+    tolerance = 1e-9  # rad: a solution this close outside a limit is moved onto it
     options = []
     for value, (low, high) in zip(q, limits, strict=True):
         inside = [

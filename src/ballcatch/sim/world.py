@@ -12,6 +12,7 @@ of questions, kept apart on purpose:
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import mujoco
@@ -144,6 +145,7 @@ class World:
         self._ball_dof = ball_joint.dofadr[0]
         self._ball_body = self.model.body(BALL_BODY).id
         self._drag_k = drag_constant(cfg)
+        self._drag_force_per_speed2 = -self._drag_k * cfg.ball.mass  # F = -k m |v| v
         self._force_adr = self.model.sensor("ft_force").adr[0]
         self._torque_adr = self.model.sensor("ft_torque").adr[0]
         self.torque_limits = self.model.actuator_ctrlrange[self._actuators].copy()
@@ -186,9 +188,8 @@ class World:
         self.data.ctrl[self._actuators] = tau
         if self._drag_k:
             v = self.data.qvel[self._ball_dof : self._ball_dof + 3]
-            self.data.xfrc_applied[self._ball_body, :3] = (
-                -self._drag_k * self.cfg.ball.mass * np.linalg.norm(v) * v
-            )
+            speed = math.sqrt(v[0] * v[0] + v[1] * v[1] + v[2] * v[2])
+            self.data.xfrc_applied[self._ball_body, :3] = self._drag_force_per_speed2 * speed * v
         mujoco.mj_step(self.model, self.data)
 
     # ---- the controller's view -------------------------------------------------------------

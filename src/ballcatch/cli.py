@@ -88,11 +88,13 @@ def _plot_tracking(log, path: Path) -> None:
     import matplotlib.pyplot as plt
 
     fig, axes = plt.subplots(2, 1, figsize=(8, 6), sharex=True)
-    axes[0].plot(log.times, log.q_desired, "--", linewidth=1)
-    axes[0].plot(log.times, log.q, linewidth=1.5)
+    for i in range(6):
+        axes[0].plot(log.times, log.q_desired[:, i], "--", color=f"C{i}", linewidth=1)
+        axes[0].plot(log.times, log.q[:, i], color=f"C{i}", linewidth=1.5, alpha=0.6)
     axes[0].set_ylabel("joint angle [rad]")
     axes[0].set_title("desired (dashed) and actual joint angles")
-    axes[1].plot(log.times, log.error * 1e3)
+    for i in range(6):
+        axes[1].plot(log.times, log.error[:, i] * 1e3, color=f"C{i}")
     axes[1].set_ylabel("tracking error [mrad]")
     axes[1].set_xlabel("time [s]")
     axes[1].legend([f"joint {i}" for i in range(1, 7)], ncol=3, fontsize=8)

@@ -7,13 +7,9 @@ import pytest
 
 from ballcatch.config import ScenarioConfig
 from ballcatch.control.joint_controller import JointController, PDGains
-from ballcatch.control.trajectory import JointTrajectory
 from ballcatch.robot import DynamicsModel
-from ballcatch.sim.tracking import track
+from ballcatch.sim.tracking import REFERENCE_MOTION, reference_motion, track
 from ballcatch.sim.world import World
-
-#: about 1 rad on every joint (signs chosen to stay inside the ranges from home)
-MOTION = np.array([1.0, -0.8, -1.0, 1.0, 1.0, 1.0])
 
 
 def run_motion(cfg: ScenarioConfig, seed: int):
@@ -22,8 +18,7 @@ def run_motion(cfg: ScenarioConfig, seed: int):
     robot = world.robot
     dynamics = DynamicsModel(robot, rng, cfg.robot.mass_mismatch, cfg.robot.inertia_mismatch)
     controller = JointController(robot, dynamics, cfg.controller)
-    trajectory = JointTrajectory.rest_to_rest([robot.home, robot.home + MOTION], [0.4], t0=0.1)
-    return track(world, controller, trajectory, 0.8)
+    return track(world, controller, reference_motion(robot), 0.8)
 
 
 @pytest.mark.parametrize("seed", [0, 1, 2])
@@ -44,6 +39,12 @@ def test_feedforward_is_what_makes_tracking_good():
 def test_same_seed_same_motion():
     a, b = run_motion(ScenarioConfig(), 4), run_motion(ScenarioConfig(), 4)
     np.testing.assert_array_equal(a.q, b.q)
+
+
+def test_reference_motion_is_about_one_radian_on_every_joint_in_0_4_s(robot):
+    trajectory = reference_motion(robot)
+    assert trajectory.t_end - trajectory.t_start == 0.4
+    assert np.all(np.abs(REFERENCE_MOTION) >= 0.8)
 
 
 def test_gains_from_bandwidth():

@@ -36,6 +36,19 @@ class TrackingLog:
         return np.max(np.abs(self.error), axis=0)
 
 
+#: The reference tracking test: about 1 rad on every joint (signs chosen to stay inside the
+#: ranges from home), rest to rest in 0.4 s, a quintic.
+REFERENCE_MOTION = np.array([1.0, -0.8, -1.0, 1.0, 1.0, 1.0])
+REFERENCE_DURATION = 0.4
+
+
+def reference_motion(robot, t0: float = 0.1) -> JointTrajectory:
+    """The reference tracking test motion from the robot's home pose, starting at t0 (s)."""
+    return JointTrajectory.rest_to_rest(
+        [robot.home, robot.home + REFERENCE_MOTION], [REFERENCE_DURATION], t0=t0
+    )
+
+
 def control_decimation(world: World, controller: JointController) -> int:
     """Plant steps per control period (the controller rate must divide the plant rate)."""
     ratio = 1.0 / (controller.cfg.rate_hz * world.timestep)

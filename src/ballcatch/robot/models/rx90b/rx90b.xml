@@ -1,8 +1,8 @@
 <!--
   RX90B-class six-axis industrial arm with a 6-axis force/torque sensor and a circular plate.
-  Nominal geometry, ranges and speed limits: Staubli RX90B data as summarised in ../../../../../README
-  of this folder (README.md); inertial parameters, torque limits, damping, friction and armature are
-  estimates, derived in README.md. Kinematic structure (zero offsets, spherical wrist):
+  Nominal geometry, ranges and speed limits: Staubli RX90B data; inertial parameters, torque
+  limits, damping, friction and armature are estimates. README.md in this folder gives the source
+  or the derivation of every number. Kinematic structure (zero offsets, spherical wrist):
     joint1  z   at the base            (turret)
     joint2  y   0.42 m above the base  (shoulder)
     joint3  y   0.45 m along the arm   (elbow)
@@ -34,21 +34,21 @@
       <geom class="collision" type="cylinder" size="0.16 0.1" pos="0 0 0.1"/>
 
       <body name="link1">
-        <inertial pos="0 0 0.31" mass="28" diaginertia="0.42 0.42 0.25"/>
+        <inertial pos="0 0 0.31" mass="28" diaginertia="0.231 0.231 0.2366"/>
         <joint name="joint1" axis="0 0 1" range="-2.792527 2.792527"
                armature="0.8" damping="8" frictionloss="6"/>
         <geom class="visual" type="cylinder" size="0.13 0.11" pos="0 0 0.31"/>
         <geom class="collision" type="cylinder" size="0.13 0.11" pos="0 0 0.31"/>
 
         <body name="link2" pos="0 0 0.42">
-          <inertial pos="0 0 0.2" mass="22" diaginertia="0.41 0.41 0.07"/>
+          <inertial pos="0 0 0.2" mass="22" diaginertia="0.4064 0.4064 0.0704"/>
           <joint name="joint2" axis="0 1 0" range="-2.399828 2.399828"
                  armature="0.8" damping="8" frictionloss="6"/>
           <geom class="visual" fromto="0 0 0 0 0 0.45" size="0.08"/>
           <geom class="collision" fromto="0 0 0 0 0 0.45" size="0.08"/>
 
           <body name="link3" pos="0 0 0.45">
-            <inertial pos="0 0 0.08" mass="12" diaginertia="0.055 0.055 0.03"/>
+            <inertial pos="0 0 0.08" mass="12" diaginertia="0.0547 0.0547 0.0294"/>
             <joint name="joint3" axis="0 1 0" range="-2.487094 2.487094"
                    armature="0.4" damping="5" frictionloss="4"/>
             <geom class="visual" fromto="0 0 0 0 0 0.2" size="0.07"/>
@@ -62,7 +62,7 @@
               <geom class="collision" fromto="0 0 0 0 0 0.2" size="0.05"/>
 
               <body name="link5" pos="0 0 0.25">
-                <inertial pos="0 0 0.02" mass="2.5" diaginertia="0.003 0.003 0.002"/>
+                <inertial pos="0 0 0.02" mass="2.5" diaginertia="0.0025 0.0025 0.0025"/>
                 <joint name="joint5" axis="0 1 0" range="-1.832596 2.094395"
                        armature="0.1" damping="1" frictionloss="1"/>
                 <geom class="visual" type="sphere" size="0.05"/>
@@ -70,7 +70,7 @@
 
                 <body name="link6">
                   <!-- flange (0.05..0.085 m) plus the F/T sensor's fixed half -->
-                  <inertial pos="0 0 0.08" mass="0.8" diaginertia="0.0006 0.0006 0.0004"/>
+                  <inertial pos="0 0 0.085" mass="0.8" diaginertia="0.00065 0.00065 0.00064"/>
                   <joint name="joint6" axis="0 0 1" range="-4.712389 4.712389"
                          armature="0.04" damping="0.5" frictionloss="0.5"/>
                   <geom class="visual" type="cylinder" size="0.035 0.0175" pos="0 0 0.0675"
@@ -103,10 +103,10 @@
     <!-- direct-drive torque at the joint output; ctrlrange = estimated peak torque, N m -->
     <motor class="rx90b" name="joint1" joint="joint1" ctrlrange="-450 450"/>
     <motor class="rx90b" name="joint2" joint="joint2" ctrlrange="-700 700"/>
-    <motor class="rx90b" name="joint3" joint="joint3" ctrlrange="-350 350"/>
-    <motor class="rx90b" name="joint4" joint="joint4" ctrlrange="-80 80"/>
-    <motor class="rx90b" name="joint5" joint="joint5" ctrlrange="-60 60"/>
-    <motor class="rx90b" name="joint6" joint="joint6" ctrlrange="-30 30"/>
+    <motor class="rx90b" name="joint3" joint="joint3" ctrlrange="-300 300"/>
+    <motor class="rx90b" name="joint4" joint="joint4" ctrlrange="-60 60"/>
+    <motor class="rx90b" name="joint5" joint="joint5" ctrlrange="-50 50"/>
+    <motor class="rx90b" name="joint6" joint="joint6" ctrlrange="-25 25"/>
   </actuator>
 
   <sensor>

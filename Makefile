@@ -32,6 +32,7 @@ demo: setup
 
 bench: setup
 	$(BIN)/python benchmarks/run.py
+	$(BIN)/python benchmarks/accuracy.py
 
 clean:
 	rm -rf out .pytest_cache build *.egg-info src/*.egg-info

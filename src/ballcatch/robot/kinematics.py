@@ -37,7 +37,7 @@ _SHOULDER_SINGULAR = 1e-12
 def rot_y(angle: Array | float) -> Array:
     """Rotation about y by ``angle`` (rad), shape (..., 3, 3)."""
     c, s = np.cos(angle), np.sin(angle)
-    R = np.zeros(np.shape(c) + (3, 3))
+    R = np.zeros((*np.shape(c), 3, 3))
     R[..., 0, 0] = R[..., 2, 2] = c
     R[..., 0, 2] = s
     R[..., 2, 0] = -s
@@ -48,7 +48,7 @@ def rot_y(angle: Array | float) -> Array:
 def rot_z(angle: Array | float) -> Array:
     """Rotation about z by ``angle`` (rad), shape (..., 3, 3)."""
     c, s = np.cos(angle), np.sin(angle)
-    R = np.zeros(np.shape(c) + (3, 3))
+    R = np.zeros((*np.shape(c), 3, 3))
     R[..., 0, 0] = R[..., 1, 1] = c
     R[..., 0, 1] = -s
     R[..., 1, 0] = s

@@ -71,9 +71,8 @@ def main(argv: list[str] | None = None) -> int:
     }
     ct, pd = report["computed_torque_plus_pd"], report["pd_only_baseline"]
     print(f"Tracking the reference motion (1 rad / 0.4 s per joint), {args.seeds} seeds of")
-    print(
-        f"+-{cfg.robot.mass_mismatch:.0%} mass / +-{cfg.robot.inertia_mismatch:.0%} inertia mismatch"
-    )
+    mass, inertia = cfg.robot.mass_mismatch, cfg.robot.inertia_mismatch
+    print(f"+-{mass:.0%} mass / +-{inertia:.0%} inertia mismatch")
     print("                              joint1   joint2   joint3   joint4   joint5   joint6")
     for label, summary in (("computed torque + PD", ct), ("PD only (baseline)", pd)):
         for key in ("rms_median_mrad", "rms_worst_mrad", "max_median_mrad", "max_worst_mrad"):

@@ -24,8 +24,9 @@ def test_nominal_model_matches_the_model_file(robot, rng):
         np.testing.assert_allclose(B, M, atol=1e-10)
         np.testing.assert_allclose(B, B.T, atol=1e-12)
         assert np.all(np.linalg.eigvalsh(B) > 0)
-        expected = M @ qdd + data.qfrc_bias + model.dof_damping * qd
-        np.testing.assert_allclose(dynamics.inverse_dynamics(q, qd, qdd), expected, atol=1e-9)
+        bias = data.qfrc_bias + model.dof_damping * qd
+        np.testing.assert_allclose(dynamics.bias(q, qd), bias, atol=1e-9)
+        np.testing.assert_allclose(dynamics.inverse_dynamics(q, qd, qdd), M @ qdd + bias, atol=1e-9)
 
 
 def test_gravity_torque_at_home_holds_the_arm(robot):

@@ -103,6 +103,11 @@ class DynamicsModel:
         mujoco.mj_inverse(self.model, self.data)
         return self.data.qfrc_inverse.copy()
 
+    def bias(self, q: Array, qd: Array) -> Array:
+        """Bias torques C(q, qd) qd + g(q) + D qd, (6,), N m: the torques needed for zero
+        joint acceleration (Coriolis, centrifugal, gravity, viscous damping)."""
+        return self.inverse_dynamics(q, qd, np.zeros(6))
+
     def gravity(self, q: Array) -> Array:
         """Gravity torques g(q), (6,), N m."""
         return self.inverse_dynamics(q, np.zeros(6), np.zeros(6))

@@ -72,7 +72,7 @@ def test_default_round_trip(tmp_path: Path) -> None:
     path = tmp_path / "default.toml"
     save_config(ScenarioConfig(), path)
     data = tomllib.loads(path.read_text())
-    assert set(data) == {"robot", "ball", "world", "cameras", "controller", "seed"}
+    assert set(data) == {"robot", "ball", "world", "cameras", "perception", "controller", "seed"}
     assert load_config(path) == ScenarioConfig()
 
 
@@ -238,3 +238,24 @@ def _ball_configs(draw: st.DrawFn) -> BallConfig:
 def test_round_trip_property(ball: BallConfig, seed: int) -> None:
     cfg = ScenarioConfig(ball=ball, seed=seed)
     assert config_from_dict(tomllib.loads(tomli_w.dumps(config_to_dict(cfg)))) == cfg
+
+
+@pytest.mark.parametrize(
+    ("data", "path"),
+    [
+        ({"perception": {"source": "webcam"}}, "perception.source"),
+        ({"perception": {"hsv_low": [0, 300, 0]}}, "perception.hsv_low"),
+        ({"perception": {"hsv_high": [10, 255]}}, "perception.hsv_high"),
+        ({"perception": {"link_port": 70000}}, "perception.link_port"),
+        ({"perception": {"drop_probability": 1.0}}, "perception.drop_probability"),
+    ],
+)
+def test_perception_section_is_validated(data, path) -> None:
+    with pytest.raises(ConfigError) as error:
+        config_from_dict(data)
+    assert error.value.field_path == path
+
+
+def test_choice_fields_accept_their_choices() -> None:
+    for source in ("ideal", "synthetic", "rendered"):
+        assert config_from_dict({"perception": {"source": source}}).perception.source == source

@@ -141,6 +141,48 @@ def cmd_drop_test(args: argparse.Namespace) -> int:
     return 0
 
 
+def cmd_track(args: argparse.Namespace) -> int:
+    """Track the ball in two videos and write the 3D track as CSV."""
+    from ballcatch.perception.calibration import CalibrationError, load_stereo_calibration
+    from ballcatch.perception.video import VideoError, track_videos, write_track_csv
+
+    cfg = _load(args.config)
+    try:
+        rig = load_stereo_calibration(args.calib)
+        result = track_videos(args.left, args.right, rig, cfg.perception, cfg.ball.radius)
+    except (CalibrationError, VideoError) as error:
+        print(f"ballcatch track: error: {error}", file=sys.stderr)
+        return 2
+    write_track_csv(result.measurements, args.out)
+    frame = "world" if rig.registered else "camera 1"
+    print(
+        f"{result.frames} frame pairs at {result.fps:g} Hz: {len(result.measurements)} ball "
+        f"positions ({frame} frame) written to {args.out}"
+    )
+    rejected = {k: v for k, v in result.stats.items() if k.startswith("rejected")}
+    if rejected:
+        print(
+            "  no measurement: " + ", ".join(f"{k[9:]} x{v}" for k, v in sorted(rejected.items()))
+        )
+    return 0
+
+
+def cmd_make_videos(args: argparse.Namespace) -> int:
+    """Synthetic stereo footage of a throw, for trying `ballcatch track`."""
+    from ballcatch.sim.videos import write_flight_videos
+
+    cfg = _load(args.config)
+    videos = write_flight_videos(cfg, args.out, source=args.source, seed=cfg.seed)
+    print(f"{videos.frames} frames per camera at {cfg.cameras.rate_hz:g} Hz")
+    for path in (videos.left, videos.right, videos.calibration, videos.truth):
+        print(f"  wrote {path}")
+    print(
+        f"try: ballcatch track --left {videos.left} --right {videos.right} "
+        f"--calib {videos.calibration} --out track.csv"
+    )
+    return 0
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog="ballcatch", description=__doc__)
     common = argparse.ArgumentParser(add_help=False)
@@ -166,6 +208,18 @@ def build_parser() -> argparse.ArgumentParser:
     )
     p.add_argument("--out", default="out/demo", help="output directory (default: out/demo)")
     p.set_defaults(func=cmd_demo)
+
+    p = sub.add_parser("track", parents=[common], help="3D ball track from two videos")
+    p.add_argument("--left", required=True, help="video of camera 1")
+    p.add_argument("--right", required=True, help="video of camera 2")
+    p.add_argument("--calib", required=True, help="OpenCV stereo calibration YAML (M1, D1, ...)")
+    p.add_argument("--out", required=True, help="output CSV (t,x,y,z,quality)")
+    p.set_defaults(func=cmd_track)
+
+    p = sub.add_parser("make-videos", parents=[common], help="synthetic stereo videos of a throw")
+    p.add_argument("--out", required=True, help="output directory")
+    p.add_argument("--source", choices=["synthetic", "rendered"], default="synthetic")
+    p.set_defaults(func=cmd_make_videos)
 
     p = sub.add_parser("coverage", parents=[common], help="where both stereo cameras see the ball")
     p.set_defaults(func=cmd_coverage)

@@ -37,6 +37,7 @@ __all__ = [
     "CameraConfig",
     "ConfigError",
     "ControllerConfig",
+    "PerceptionConfig",
     "RobotConfig",
     "ScenarioConfig",
     "WorldConfig",
@@ -90,6 +91,11 @@ def bounded(
         meta["max"] = lt if lt is not None else le
         meta["max_exclusive"] = lt is not None
     return field(default=default, metadata=meta)
+
+
+def one_of(default: str, *choices: str) -> Any:
+    """A string field with a default that must be one of ``choices`` (default included)."""
+    return field(default=default, metadata={"choices": (default, *choices)})
 
 
 # --------------------------------------------------------------------------------------------
@@ -201,6 +207,9 @@ class _Section:
         for f in dataclasses.fields(self):  # type: ignore[arg-type]
             path = _join(self._section, f.name)
             value = _coerce(getattr(self, f.name), hints[f.name], path)
+            choices = f.metadata.get("choices")
+            if choices is not None and value not in choices:
+                raise ConfigError(path, f"must be one of {', '.join(choices)}, got {value!r}")
             limits = _range_text(f.metadata)
             if limits is not None:
                 items = value if isinstance(value, tuple) else (value,)
@@ -301,7 +310,8 @@ class CameraConfig(_Section):
         height: image height, px, > 0.
         focal_length_px: focal length, px, > 0 (8 mm lens on 12 um pixels: 8e-3 / 12e-6).
         rate_hz: frame rate, Hz, > 0.
-        latency: image-to-measurement latency, s, >= 0.
+        latency: capture-to-arrival latency of a ball measurement at the controller, s, >= 0
+            (exposure readout, image processing, network; the paper's figure is not given).
         baseline: distance between the two camera centres, m, > 0.
         baseline_y: world y of the baseline, m (paper: baseline 3.5 m from the robot base).
         baseline_centre_x: world x of the baseline centre, m.
@@ -316,13 +326,50 @@ class CameraConfig(_Section):
     height: int = bounded(1024, gt=0)  # px
     focal_length_px: float = bounded(667.0, gt=0.0)  # px
     rate_hz: float = bounded(150.0, gt=0.0)  # Hz
-    latency: float = bounded(0.005, ge=0.0)  # s
+    latency: float = bounded(0.010, ge=0.0)  # s
     baseline: float = bounded(2.0, gt=0.0)  # m
     baseline_y: float = 3.5  # m
     baseline_centre_x: float = 0.5  # m
     height_z: float = 1.5  # m
     fixation_point: tuple[float, float, float] = (0.5, 0.5, 0.8)  # m, world frame
     pixel_noise: float = bounded(0.5, ge=0.0)  # px
+
+
+@dataclass(frozen=True)
+class PerceptionConfig(_Section):
+    """Ball perception: image source, colour tracker, triangulation, timing, TCP link.
+
+    Attributes:
+        source: ``ideal`` (projected centre + pixel noise, no image), ``synthetic`` (OpenCV
+            image synthesizer) or ``rendered`` (MuJoCo offscreen rendering).
+        latency_jitter: extra latency drawn from U(0, jitter) per measurement, s, >= 0.
+        drop_probability: probability that a frame pair is lost, in [0, 1).
+        hsv_low, hsv_high: OpenCV HSV threshold of the ball's colour (H in 0..179).
+        window_size: side of the search window after a detection, px (paper: 180).
+        min_blob_area, max_blob_area: plausible ball area in the image, px.
+        min_fill_ratio: blob area over its bounding-box area (a disc: pi/4 = 0.785), in (0, 1].
+        max_aspect_ratio: longer over shorter bounding-box side, >= 1.
+        max_epipolar_error: largest distance of a match from its epipolar line, px, > 0.
+        correct_sphere_centroid: shift image centroids onto the projected ball centre.
+        link_host, link_port: the controller's measurement server (TCP).
+    """
+
+    _section: ClassVar[str] = "perception"
+
+    source: str = one_of("ideal", "synthetic", "rendered")
+    latency_jitter: float = bounded(0.002, ge=0.0)  # s
+    drop_probability: float = bounded(0.0, ge=0.0, lt=1.0)
+    hsv_low: tuple[int, int, int] = bounded((0, 120, 50), ge=0, le=255)
+    hsv_high: tuple[int, int, int] = bounded((16, 255, 255), ge=0, le=255)
+    window_size: int = bounded(180, ge=16)  # px
+    min_blob_area: int = bounded(100, gt=0)  # px
+    max_blob_area: int = bounded(60_000, gt=0)  # px
+    min_fill_ratio: float = bounded(0.55, gt=0.0, le=1.0)
+    max_aspect_ratio: float = bounded(1.6, ge=1.0)
+    max_epipolar_error: float = bounded(3.0, gt=0.0)  # px
+    correct_sphere_centroid: bool = True
+    link_host: str = "127.0.0.1"
+    link_port: int = bounded(47474, ge=0, le=65535)
 
 
 @dataclass(frozen=True)
@@ -349,7 +396,8 @@ class ScenarioConfig(_Section):
     """The complete scenario: one section per subsystem plus the random seed.
 
     Attributes:
-        robot, ball, world, cameras, controller: the sections (TOML tables of the same name).
+        robot, ball, world, cameras, perception, controller: the sections (TOML tables of the
+            same name).
         seed: random seed for all stochastic parts (noise, model mismatch), >= 0, 64-bit.
     """
 
@@ -359,6 +407,7 @@ class ScenarioConfig(_Section):
     ball: BallConfig = field(default_factory=BallConfig)
     world: WorldConfig = field(default_factory=WorldConfig)
     cameras: CameraConfig = field(default_factory=CameraConfig)
+    perception: PerceptionConfig = field(default_factory=PerceptionConfig)
     controller: ControllerConfig = field(default_factory=ControllerConfig)
     seed: int = bounded(0, ge=0, le=_INT64_MAX)
 

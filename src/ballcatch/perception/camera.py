@@ -6,6 +6,7 @@ right, y up, looking along -z; `R_world_cam` here is OpenCV's, `mujoco_quat` con
 
 from __future__ import annotations
 
+from collections.abc import Iterator
 from dataclasses import dataclass
 
 import cv2
@@ -28,7 +29,8 @@ class PinholeCamera:
     Attributes:
         name: camera name (also the MuJoCo camera's name).
         K: (3, 3) camera matrix, px.
-        dist: (5,) OpenCV distortion coefficients (k1, k2, p1, p2, k3).
+        dist: OpenCV distortion coefficients (k1, k2, p1, p2[, k3[, k4, k5, k6[, ...]]]):
+            4, 5, 8, 12 or 14 of them, as ``cv2.calibrateCamera`` returns them.
         width, height: image size, px.
         R_world_cam: (3, 3) camera orientation in the world (OpenCV camera axes).
         p_world_cam: (3,) optical centre in the world, m.
@@ -42,9 +44,37 @@ class PinholeCamera:
     R_world_cam: Array
     p_world_cam: Array
 
+    def __post_init__(self) -> None:
+        K = np.asarray(self.K, dtype=float)
+        dist = np.asarray(self.dist, dtype=float).ravel()
+        R = np.asarray(self.R_world_cam, dtype=float)
+        p = np.asarray(self.p_world_cam, dtype=float).ravel()
+        if K.shape != (3, 3) or K[0, 0] <= 0 or K[1, 1] <= 0 or not np.all(np.isfinite(K)):
+            raise ValueError(f"{self.name}: K must be a finite 3x3 camera matrix, got {K.tolist()}")
+        if dist.size not in (4, 5, 8, 12, 14) or not np.all(np.isfinite(dist)):
+            raise ValueError(f"{self.name}: dist must have 4, 5, 8, 12 or 14 finite values")
+        if (
+            R.shape != (3, 3)
+            or not np.allclose(R.T @ R, np.eye(3), atol=1e-6)
+            or np.linalg.det(R) < 0
+        ):
+            raise ValueError(f"{self.name}: R_world_cam must be a rotation matrix")
+        if p.shape != (3,) or not np.all(np.isfinite(p)):
+            raise ValueError(f"{self.name}: p_world_cam must be 3 finite numbers")
+        if self.width <= 0 or self.height <= 0:
+            raise ValueError(
+                f"{self.name}: image size must be positive, got {self.width}x{self.height}"
+            )
+        for name, value in (("K", K), ("dist", dist), ("R_world_cam", R), ("p_world_cam", p)):
+            object.__setattr__(self, name, value)
+
     @property
     def focal_length_px(self) -> float:
         return float(self.K[1, 1])
+
+    @property
+    def has_distortion(self) -> bool:
+        return bool(np.any(self.dist != 0.0))
 
     @property
     def fovy_deg(self) -> float:
@@ -83,6 +113,33 @@ class PinholeCamera:
             & (pixels[:, 1] + margin <= self.height - 0.5)
         )
 
+    def undistort_pixels(self, pixels: Array) -> Array:
+        """Distorted pixel coordinates (N, 2) to ideal pinhole pixel coordinates (N, 2)."""
+        points = np.asarray(pixels, dtype=float).reshape(-1, 1, 2)
+        if not self.has_distortion:
+            return points.reshape(-1, 2).copy()
+        return cv2.undistortPoints(points, self.K, self.dist, P=self.K).reshape(-1, 2)
+
+    def mujoco_intrinsics(self) -> dict[str, list[float]]:
+        """MuJoCo camera attributes that reproduce K exactly (no distortion: MuJoCo has none).
+
+        MuJoCo places its principal point relative to the image centre, along its own axes;
+        OpenCV counts pixel centres from 0, so the image centre is ((w - 1)/2, (h - 1)/2).
+        The sensor size only scales focal and principal lengths; 12 um pixels are assumed.
+        """
+        if self.K[0, 1] != 0.0:
+            raise ValueError(f"{self.name}: MuJoCo cameras cannot have skew (K[0, 1] != 0)")
+        pixel = 12e-6
+        return {
+            "resolution": [self.width, self.height],
+            "sensor_size": [self.width * pixel, self.height * pixel],
+            "focal_pixel": [float(self.K[0, 0]), float(self.K[1, 1])],
+            "principal_pixel": [
+                (self.width - 1) / 2.0 - float(self.K[0, 2]),
+                (self.height - 1) / 2.0 - float(self.K[1, 2]),
+            ],
+        }
+
     @property
     def mujoco_quat(self) -> Array:
         """(4,) w-x-y-z quaternion of the MuJoCo camera frame in the world."""
@@ -104,7 +161,82 @@ def look_at(p_world_cam: Array, target: Array, up: Array = (0.0, 0.0, 1.0)) -> A
     return np.column_stack([x, y, z])
 
 
-def stereo_rig(cfg: CameraConfig) -> tuple[PinholeCamera, PinholeCamera]:
+@dataclass(frozen=True)
+class StereoRig:
+    """Two calibrated cameras; camera 2 relative to camera 1 as OpenCV's ``stereoCalibrate``
+    gives it: ``p_cam2 = R p_cam1 + T``.
+
+    Attributes:
+        camera1, camera2: the cameras, posed in the world frame.
+        registered: whether the rig is registered in the world; if not, the "world" frame is
+            camera 1's frame and positions are reported in it.
+    """
+
+    camera1: PinholeCamera
+    camera2: PinholeCamera
+    registered: bool = True
+
+    def __iter__(self) -> Iterator[PinholeCamera]:
+        return iter((self.camera1, self.camera2))
+
+    def __getitem__(self, index: int) -> PinholeCamera:
+        return (self.camera1, self.camera2)[index]
+
+    def __len__(self) -> int:
+        return 2
+
+    @property
+    def R(self) -> Array:
+        """(3, 3) rotation of camera 1's frame into camera 2's."""
+        return self.camera2.R_world_cam.T @ self.camera1.R_world_cam
+
+    @property
+    def T(self) -> Array:
+        """(3,) camera 1's optical centre in camera 2's frame, m (OpenCV's T)."""
+        c1, c2 = self.camera1, self.camera2
+        return c2.R_world_cam.T @ (c1.p_world_cam - c2.p_world_cam)
+
+    @property
+    def baseline(self) -> float:
+        """Distance between the optical centres, m."""
+        return float(np.linalg.norm(self.T))
+
+    @property
+    def fundamental(self) -> Array:
+        """(3, 3) fundamental matrix F with ``u2^T F u1 = 0`` for ideal (undistorted) pixels."""
+        T = self.T
+        T_cross = np.array([[0.0, -T[2], T[1]], [T[2], 0.0, -T[0]], [-T[1], T[0], 0.0]])
+        K1_inv, K2_inv = np.linalg.inv(self.camera1.K), np.linalg.inv(self.camera2.K)
+        return K2_inv.T @ T_cross @ self.R @ K1_inv
+
+    @classmethod
+    def from_relative(
+        cls,
+        camera1: PinholeCamera,
+        K2: Array,
+        dist2: Array,
+        R: Array,
+        T: Array,
+        registered: bool = True,
+    ) -> StereoRig:
+        """Build camera 2 from its intrinsics and its pose relative to camera 1."""
+        R = np.asarray(R, dtype=float)
+        T = np.asarray(T, dtype=float).ravel()
+        R_world_cam2 = camera1.R_world_cam @ R.T
+        p_world_cam2 = camera1.p_world_cam - R_world_cam2 @ T
+        camera2 = PinholeCamera(
+            name="stereo2",
+            K=K2,
+            dist=dist2,
+            width=camera1.width,
+            height=camera1.height,
+            R_world_cam=R_world_cam2,
+            p_world_cam=p_world_cam2,
+        )
+        return cls(camera1, camera2, registered)
+
+
+def stereo_rig(cfg: CameraConfig) -> StereoRig:
     """The two converging cameras of the paper (II-B), placed as the config says.
 
     The baseline is parallel to x at ``y = baseline_y``, centred on ``baseline_centre_x``, at
@@ -127,11 +259,11 @@ def stereo_rig(cfg: CameraConfig) -> tuple[PinholeCamera, PinholeCamera]:
                 p_world_cam=p,
             )
         )
-    return cameras[0], cameras[1]
+    return StereoRig(cameras[0], cameras[1])
 
 
 def stereo_coverage(
-    cameras: tuple[PinholeCamera, PinholeCamera],
+    cameras: StereoRig,
     radius: float,
     xs: Array,
     ys: Array,

@@ -20,7 +20,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from ballcatch.config import BallConfig, ScenarioConfig
-from ballcatch.perception.camera import PinholeCamera, stereo_rig
+from ballcatch.perception.camera import StereoRig, stereo_rig
 from ballcatch.robot import FT_SITE, JOINT_NAMES, TOOL_SITE, Robot, load_robot
 from ballcatch.sensors import RobotSensors
 from ballcatch.sim.contact import restitution_contact
@@ -47,12 +47,17 @@ def drag_constant(cfg: ScenarioConfig) -> float:
     return 0.5 * cfg.world.air_density * cfg.ball.drag_coefficient * area / cfg.ball.mass
 
 
-def build_world(cfg: ScenarioConfig, robot: Robot | None = None) -> mujoco.MjModel:
+def build_world(
+    cfg: ScenarioConfig, robot: Robot | None = None, rig: StereoRig | None = None
+) -> mujoco.MjModel:
     """Compile the plant's MuJoCo model for a scenario.
 
     The robot's scene (robot at the origin, floor, light) gets the ball (a free body), the two
     stereo cameras of the rig, an overview camera, and contact parameters calibrated so that the
-    ball's restitution against plate and floor is the configured one.
+    ball's restitution against plate and floor is the configured one. ``rig`` replaces the
+    configured stereo rig (e.g. one loaded from a calibration file); its cameras are rendered
+    with exactly their intrinsics (principal point, fx, fy), which MuJoCo supports, but without
+    lens distortion, which it does not.
     """
     robot = robot or load_robot(cfg.robot.name)
     spec = mujoco.MjSpec.from_file(str(robot.scene_xml))
@@ -95,12 +100,14 @@ def build_world(cfg: ScenarioConfig, robot: Robot | None = None) -> mujoco.MjMod
         density=0.0,
     )
 
-    for camera in stereo_rig(cfg.cameras):
+    for camera in rig or stereo_rig(cfg.cameras):
+        if camera.has_distortion:
+            raise ValueError(f"{camera.name}: MuJoCo cannot render lens distortion")
         spec.worldbody.add_camera(
             name=camera.name,
             pos=camera.p_world_cam.tolist(),
             quat=camera.mujoco_quat.tolist(),
-            fovy=camera.fovy_deg,
+            **camera.mujoco_intrinsics(),
         )
     spec.worldbody.add_camera(
         name=OVERVIEW_CAMERA,
@@ -128,15 +135,22 @@ class World:
         cfg: the scenario.
         rng: source of sensor noise (an explicit, seeded generator).
         robot: the robot (loaded from ``cfg.robot.name`` if not given).
+        rig: the stereo cameras (built from ``cfg.cameras`` if not given).
     """
 
-    def __init__(self, cfg: ScenarioConfig, rng: np.random.Generator, robot: Robot | None = None):
+    def __init__(
+        self,
+        cfg: ScenarioConfig,
+        rng: np.random.Generator,
+        robot: Robot | None = None,
+        rig: StereoRig | None = None,
+    ):
         self.cfg = cfg
         self.robot = robot or load_robot(cfg.robot.name)
-        self.model = build_world(cfg, self.robot)
+        self.cameras: StereoRig = rig or stereo_rig(cfg.cameras)
+        self.model = build_world(cfg, self.robot, self.cameras)
         self.data = mujoco.MjData(self.model)
         self.rng = rng
-        self.cameras: tuple[PinholeCamera, PinholeCamera] = stereo_rig(cfg.cameras)
         self._qpos = np.array([self.model.joint(j).qposadr[0] for j in JOINT_NAMES])
         self._dof = np.array([self.model.joint(j).dofadr[0] for j in JOINT_NAMES])
         self._actuators = np.array([self.model.actuator(j).id for j in JOINT_NAMES])

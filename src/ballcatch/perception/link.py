@@ -1,0 +1,771 @@
+"""TCP link from the tracker process to the controller: a small versioned binary protocol.
+
+The vision side (`MeasurementSender`) streams `BallMeasurement`s, heartbeats and "ball lost"
+notices; the controller side (`MeasurementReceiver`) accepts the connection in a background
+thread, validates every message with a `MessageDecoder` and queues the valid measurements.
+Bad input is dropped and counted in `LinkStats`, never raised. The byte layout and the rules
+are documented in ``docs/link-protocol.md``.
+
+Wire format (little-endian, `struct`): an 8-byte header ``magic b"BCAT", version u8, kind u8,
+payload_length u16`` followed by the payload of the kind:
+
+* ``KIND_MEASUREMENT`` (1): ``seq u32, t_capture f64, x f64, y f64, z f64, quality f32`` (40 B),
+* ``KIND_HEARTBEAT`` (2): ``t_sent f64`` (8 B),
+* ``KIND_BALL_LOST`` (3): ``seq u32, t_capture f64`` (12 B).
+
+``t_arrival`` is not sent: the receiver stamps it with its own clock.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import dataclasses
+import math
+import selectors
+import socket
+import struct
+import threading
+import time
+from collections import deque
+from collections.abc import Callable
+from dataclasses import dataclass
+from types import TracebackType
+from typing import TYPE_CHECKING, Self, TypeVar
+
+import numpy as np
+
+from ballcatch.perception.measurement import BallMeasurement
+
+if TYPE_CHECKING:
+    from ballcatch.config import PerceptionConfig
+
+__all__ = [
+    "HEADER",
+    "KIND_BALL_LOST",
+    "KIND_HEARTBEAT",
+    "KIND_MEASUREMENT",
+    "MAGIC",
+    "MAX_PAYLOAD_LENGTH",
+    "PROTOCOL_VERSION",
+    "BallLost",
+    "Heartbeat",
+    "LinkStats",
+    "MeasurementReceiver",
+    "MeasurementSender",
+    "Message",
+    "MessageDecoder",
+    "encode_ball_lost",
+    "encode_heartbeat",
+    "encode_measurement",
+]
+
+MAGIC = b"BCAT"
+PROTOCOL_VERSION = 1
+KIND_MEASUREMENT = 1
+KIND_HEARTBEAT = 2
+KIND_BALL_LOST = 3
+MAX_PAYLOAD_LENGTH = 256  # bytes; a header announcing more is "oversized"
+
+HEADER = struct.Struct("<4sBBH")  # magic, version, kind, payload_length
+_MEASUREMENT = struct.Struct("<Iddddf")  # seq, t_capture, x, y, z, quality
+_HEARTBEAT = struct.Struct("<d")  # t_sent
+_BALL_LOST = struct.Struct("<Id")  # seq, t_capture
+_PAYLOAD_LENGTH = {
+    KIND_MEASUREMENT: _MEASUREMENT.size,
+    KIND_HEARTBEAT: _HEARTBEAT.size,
+    KIND_BALL_LOST: _BALL_LOST.size,
+}
+_MAX_SEQ = 2**32 - 1
+_RECV_CHUNK = 65536  # bytes read per recv() call
+_T = TypeVar("_T")
+
+
+@dataclass(frozen=True)
+class Heartbeat:
+    """A keep-alive from the tracker.
+
+    Attributes:
+        t_sent: the sender's clock when it sent the heartbeat, s (informational).
+        t_arrival: the receiver's clock (plus its offset) when it arrived, s.
+    """
+
+    t_sent: float
+    t_arrival: float
+
+
+@dataclass(frozen=True)
+class BallLost:
+    """The tracker's notice that it lost the ball.
+
+    Attributes:
+        seq: frame number at which the ball was lost (same sequence as the measurements).
+        t_capture: exposure time of that frame, s (the camera clock).
+        t_arrival: the receiver's clock (plus its offset) when the notice arrived, s.
+    """
+
+    seq: int
+    t_capture: float
+    t_arrival: float
+
+
+Message = BallMeasurement | Heartbeat | BallLost
+
+
+@dataclass
+class LinkStats:
+    """Counters of one decoder or receiver; all counts, ``bytes_received`` in bytes.
+
+    Valid messages: ``measurements``, ``heartbeats``, ``ball_lost``.
+    Skipped bytes: ``bad_magic`` (runs of bytes skipped while searching for the magic),
+    ``garbage_bytes`` (the bytes in those runs).
+    Dropped messages (see `dropped`): ``unknown_version``, ``unknown_kind``, ``bad_length``
+    (payload length wrong for the kind), ``oversized`` (length > `MAX_PAYLOAD_LENGTH`),
+    ``non_finite`` (NaN or inf number), ``bad_quality`` (finite quality outside [0, 1]),
+    ``out_of_order`` (seq lower than the last accepted), ``duplicate`` (seq equal to it),
+    ``truncated`` (an incomplete message when the stream ended).
+    Receiver only: ``queue_overflow`` (oldest queued items discarded because a queue was
+    full), ``connections`` (accepted), ``disconnects`` (connections that ended other than by
+    `MeasurementReceiver.stop`), ``errors`` (socket errors on a connection or on accept).
+    """
+
+    bytes_received: int = 0
+    measurements: int = 0
+    heartbeats: int = 0
+    ball_lost: int = 0
+    bad_magic: int = 0
+    garbage_bytes: int = 0
+    unknown_version: int = 0
+    unknown_kind: int = 0
+    bad_length: int = 0
+    oversized: int = 0
+    non_finite: int = 0
+    bad_quality: int = 0
+    out_of_order: int = 0
+    duplicate: int = 0
+    truncated: int = 0
+    queue_overflow: int = 0
+    connections: int = 0
+    disconnects: int = 0
+    errors: int = 0
+
+    @property
+    def messages(self) -> int:
+        """Valid messages decoded, of all kinds."""
+        return self.measurements + self.heartbeats + self.ball_lost
+
+    @property
+    def dropped(self) -> int:
+        """Messages dropped by the decoder, for any reason (garbage bytes not included)."""
+        return (
+            self.unknown_version
+            + self.unknown_kind
+            + self.bad_length
+            + self.oversized
+            + self.non_finite
+            + self.bad_quality
+            + self.out_of_order
+            + self.duplicate
+            + self.truncated
+        )
+
+    def copy(self) -> LinkStats:
+        """An independent snapshot of the counters."""
+        return dataclasses.replace(self)
+
+
+# --------------------------------------------------------------------------------------------
+# Encoding
+
+
+def _header(kind: int, payload_length: int) -> bytes:
+    return HEADER.pack(MAGIC, PROTOCOL_VERSION, kind, payload_length)
+
+
+def _check_seq(seq: int) -> None:
+    if not 0 <= seq <= _MAX_SEQ:
+        raise ValueError(f"seq: must fit in an unsigned 32-bit integer, got {seq}")
+
+
+def encode_measurement(m: BallMeasurement) -> bytes:
+    """Encode a measurement (``t_arrival`` is not sent; quality is sent as a 32-bit float).
+
+    Raises:
+        ValueError: if ``m.seq`` does not fit in 32 unsigned bits.
+    """
+    _check_seq(m.seq)
+    x, y, z = (float(v) for v in m.position)
+    payload = _MEASUREMENT.pack(m.seq, m.t_capture, x, y, z, m.quality)
+    return _header(KIND_MEASUREMENT, len(payload)) + payload
+
+
+def encode_heartbeat(t_sent: float) -> bytes:
+    """Encode a heartbeat stamped with the sender's clock ``t_sent``, s (must be finite)."""
+    if not math.isfinite(t_sent):
+        raise ValueError(f"t_sent: must be finite, got {t_sent}")
+    return _header(KIND_HEARTBEAT, _HEARTBEAT.size) + _HEARTBEAT.pack(t_sent)
+
+
+def encode_ball_lost(seq: int, t_capture: float) -> bytes:
+    """Encode a "ball lost" notice for frame ``seq`` exposed at ``t_capture``, s."""
+    _check_seq(seq)
+    if not math.isfinite(t_capture):
+        raise ValueError(f"t_capture: must be finite, got {t_capture}")
+    return _header(KIND_BALL_LOST, _BALL_LOST.size) + _BALL_LOST.pack(seq, t_capture)
+
+
+# --------------------------------------------------------------------------------------------
+# Decoding
+
+
+def _magic_prefix_length(buf: bytearray) -> int:
+    """Length of the longest tail of ``buf`` that is a proper prefix of `MAGIC` (0 to 3)."""
+    for n in range(min(len(MAGIC) - 1, len(buf)), 0, -1):
+        if buf.endswith(MAGIC[:n]):
+            return n
+    return 0
+
+
+class MessageDecoder:
+    """Incremental, validating decoder of one byte stream (one TCP connection).
+
+    Feed it bytes as they arrive, in chunks of any size; it returns the complete valid messages
+    and counts everything it drops in `stats`. It never raises on bad input. The pending
+    buffer never exceeds one header plus `MAX_PAYLOAD_LENGTH` bytes (plus the last chunk).
+
+    Args:
+        clock: arrival clock, s; called once per `feed` that yields a message.
+        time_offset: added to ``clock()`` for the arrival stamps, s.
+        stats: counters to update (shared with a receiver); a fresh `LinkStats` by default.
+    """
+
+    def __init__(
+        self,
+        clock: Callable[[], float] = time.monotonic,
+        time_offset: float = 0.0,
+        stats: LinkStats | None = None,
+    ) -> None:
+        self.clock = clock
+        self.time_offset = time_offset
+        self.stats = LinkStats() if stats is None else stats
+        self._buf = bytearray()
+        self._in_garbage = False
+        self._last_seq: int | None = None
+
+    @property
+    def pending(self) -> int:
+        """Bytes buffered that do not yet form a complete message."""
+        return len(self._buf)
+
+    def feed(self, data: bytes) -> list[Message]:
+        """Append ``data`` to the stream; return the messages it completes, in order."""
+        self.stats.bytes_received += len(data)
+        self._buf += data
+        out: list[Message] = []
+        t_arrival: float | None = None
+        while self._synchronise() and len(self._buf) >= HEADER.size:
+            _, version, kind, length = HEADER.unpack_from(self._buf)
+            if length > MAX_PAYLOAD_LENGTH:
+                self.stats.oversized += 1
+                del self._buf[: HEADER.size]  # the length is not trusted: resynchronise
+                continue
+            end = HEADER.size + length
+            if len(self._buf) < end:
+                break
+            payload = bytes(self._buf[HEADER.size : end])
+            del self._buf[:end]
+            if t_arrival is None:
+                t_arrival = self.clock() + self.time_offset
+            message = self._decode(version, kind, payload, t_arrival)
+            if message is not None:
+                out.append(message)
+        return out
+
+    def finish(self) -> None:
+        """End of the stream: count an incomplete message as truncated; reset for a new stream.
+
+        Pending bytes (even a lone partial magic such as ``b"BC"``) count as one truncated
+        message. The counters are kept; the sequence check starts afresh.
+        """
+        if self._buf:
+            self.stats.truncated += 1
+        self._buf.clear()
+        self._in_garbage = False
+        self._last_seq = None
+
+    def _synchronise(self) -> bool:
+        """Discard bytes before the next magic; True if the buffer now starts with it."""
+        index = self._buf.find(MAGIC)
+        # Without a magic, keep a tail that may be the beginning of one split across chunks.
+        skip = index if index >= 0 else len(self._buf) - _magic_prefix_length(self._buf)
+        if skip > 0:
+            if not self._in_garbage:  # one count per run of skipped bytes
+                self.stats.bad_magic += 1
+                self._in_garbage = True
+            self.stats.garbage_bytes += skip
+            del self._buf[:skip]
+        if index < 0:
+            return False
+        self._in_garbage = False
+        return True
+
+    def _decode(self, version: int, kind: int, payload: bytes, t_arrival: float) -> Message | None:
+        """Validate one framed message; count and return None if it is dropped."""
+        s = self.stats
+        if version != PROTOCOL_VERSION:
+            s.unknown_version += 1
+            return None
+        expected = _PAYLOAD_LENGTH.get(kind)
+        if expected is None:
+            s.unknown_kind += 1
+            return None
+        if len(payload) != expected:
+            s.bad_length += 1
+            return None
+        if kind == KIND_HEARTBEAT:
+            (t_sent,) = _HEARTBEAT.unpack(payload)
+            if not math.isfinite(t_sent):
+                s.non_finite += 1
+                return None
+            s.heartbeats += 1
+            return Heartbeat(t_sent=t_sent, t_arrival=t_arrival)
+        if kind == KIND_BALL_LOST:
+            seq, t_capture = _BALL_LOST.unpack(payload)
+            if not math.isfinite(t_capture):
+                s.non_finite += 1
+                return None
+            if not self._accept_seq(seq):
+                return None
+            s.ball_lost += 1
+            return BallLost(seq=seq, t_capture=t_capture, t_arrival=t_arrival)
+        seq, t_capture, x, y, z, quality = _MEASUREMENT.unpack(payload)
+        if not all(math.isfinite(v) for v in (t_capture, x, y, z, quality, t_arrival)):
+            s.non_finite += 1
+            return None
+        if not 0.0 <= quality <= 1.0:
+            s.bad_quality += 1
+            return None
+        if not self._accept_seq(seq):
+            return None
+        s.measurements += 1
+        return BallMeasurement(
+            seq=seq,
+            t_capture=t_capture,
+            t_arrival=t_arrival,
+            position=np.array([x, y, z], dtype=np.float64),
+            quality=quality,
+        )
+
+    def _accept_seq(self, seq: int) -> bool:
+        """Strictly increasing seq per stream (measurements and ball-lost notices share it)."""
+        last = self._last_seq
+        if last is not None and seq <= last:
+            if seq == last:
+                self.stats.duplicate += 1
+            else:
+                self.stats.out_of_order += 1
+            return False
+        self._last_seq = seq
+        return True
+
+
+# --------------------------------------------------------------------------------------------
+# Sender (tracker side)
+
+
+class MeasurementSender:
+    """TCP client on the tracker side (TCP_NODELAY, one message per `send`).
+
+    Args:
+        host, port: the controller's `MeasurementReceiver`.
+    """
+
+    def __init__(self, host: str = "127.0.0.1", port: int = 47474) -> None:
+        self.host = host
+        self.port = port
+        self.messages_sent = 0
+        self._sock: socket.socket | None = None
+
+    @classmethod
+    def from_config(cls, cfg: PerceptionConfig) -> MeasurementSender:
+        """A sender to ``cfg.link_host:cfg.link_port``."""
+        return cls(host=cfg.link_host, port=cfg.link_port)
+
+    @property
+    def connected(self) -> bool:
+        """True between a successful `connect` and `close` (or a failed send)."""
+        return self._sock is not None
+
+    def connect(self, timeout: float = 2.0) -> None:
+        """Connect, waiting at most ``timeout`` s; later sends also time out after ``timeout``.
+
+        Raises:
+            OSError: if the connection fails (refused, timed out, ...).
+        """
+        self.close()
+        sock = socket.create_connection((self.host, self.port), timeout=timeout)
+        sock.setsockopt(socket.IPPROTO_TCP, socket.TCP_NODELAY, 1)
+        self._sock = sock
+
+    def send(self, m: BallMeasurement) -> None:
+        """Send one measurement. Raises `ConnectionError` / `OSError` if the link is down."""
+        self._send(encode_measurement(m))
+
+    def send_heartbeat(self, t_sent: float | None = None) -> None:
+        """Send a heartbeat stamped ``t_sent`` s (default: ``time.monotonic()``)."""
+        self._send(encode_heartbeat(time.monotonic() if t_sent is None else t_sent))
+
+    def send_ball_lost(self, seq: int, t_capture: float) -> None:
+        """Tell the controller the ball was lost at frame ``seq`` (exposed at ``t_capture`` s)."""
+        self._send(encode_ball_lost(seq, t_capture))
+
+    def close(self) -> None:
+        """Close the connection (idempotent)."""
+        sock, self._sock = self._sock, None
+        if sock is not None:
+            with contextlib.suppress(OSError):
+                sock.shutdown(socket.SHUT_RDWR)
+            sock.close()
+
+    def _send(self, data: bytes) -> None:
+        if self._sock is None:
+            raise ConnectionError("MeasurementSender is not connected")
+        try:
+            self._sock.sendall(data)
+        except OSError:
+            self.close()
+            raise
+        self.messages_sent += 1
+
+    def __enter__(self) -> Self:
+        return self
+
+    def __exit__(
+        self,
+        exc_type: type[BaseException] | None,
+        exc: BaseException | None,
+        tb: TracebackType | None,
+    ) -> None:
+        self.close()
+
+
+# --------------------------------------------------------------------------------------------
+# Receiver (controller side)
+
+
+class MeasurementReceiver:
+    """TCP server on the controller side; validates, counts and queues what the tracker sends.
+
+    One connection at a time: a new connection (a restarted tracker) replaces the current one,
+    which then counts as a disconnect. When a connected peer disconnects or its socket fails,
+    `connection_lost` is set and stays set (latched, also across a reconnection) until
+    `clear_connection_lost`, so the controller sees every loss and treats it as a lost ball.
+    The sequence check restarts with each connection.
+
+    Args:
+        host: address to bind.
+        port: port to bind; 0 picks an ephemeral port (read `port` after `start`).
+        clock: arrival clock, s (default ``time.monotonic``).
+        time_offset: added to ``clock()`` for the arrival stamps, s; settable later (e.g. to
+            ``-t_release`` to get episode time).
+        max_queue: measurements kept until `poll`; when full the oldest is discarded and
+            ``stats.queue_overflow`` counted. Same bound for the ball-lost notices.
+    """
+
+    THREAD_NAME = "ballcatch-link-receiver"
+
+    def __init__(
+        self,
+        host: str = "127.0.0.1",
+        port: int = 0,
+        *,
+        clock: Callable[[], float] = time.monotonic,
+        time_offset: float = 0.0,
+        max_queue: int = 1024,
+    ) -> None:
+        if max_queue < 1:
+            raise ValueError(f"max_queue: must be >= 1, got {max_queue}")
+        self.host = host
+        self._requested_port = port
+        self._clock = clock
+        self.time_offset = time_offset
+        self._cond = threading.Condition()  # guards stats, queues and the last_* fields
+        self._stats = LinkStats()
+        self._measurements: deque[BallMeasurement] = deque(maxlen=max_queue)
+        self._lost_notices: deque[BallLost] = deque(maxlen=max_queue)
+        self._last_heartbeat: Heartbeat | None = None
+        self._last_arrival: float | None = None
+        self._connected = threading.Event()
+        self._connection_lost = threading.Event()
+        self._stopping = threading.Event()
+        self._listener: socket.socket | None = None
+        self._wake_r: socket.socket | None = None
+        self._wake_w: socket.socket | None = None
+        self._selector: selectors.BaseSelector | None = None
+        self._conn: socket.socket | None = None
+        self._decoder: MessageDecoder | None = None
+        self._thread: threading.Thread | None = None
+
+    @classmethod
+    def from_config(
+        cls,
+        cfg: PerceptionConfig,
+        *,
+        clock: Callable[[], float] = time.monotonic,
+        time_offset: float = 0.0,
+        max_queue: int = 1024,
+    ) -> MeasurementReceiver:
+        """A receiver on ``cfg.link_host:cfg.link_port`` (other arguments as the constructor)."""
+        return cls(
+            cfg.link_host, cfg.link_port, clock=clock, time_offset=time_offset, max_queue=max_queue
+        )
+
+    # -- lifecycle ---------------------------------------------------------------------------
+
+    def start(self) -> None:
+        """Bind, listen and start the background thread.
+
+        Raises:
+            RuntimeError: if already started. OSError: if the address cannot be bound.
+        """
+        if self._thread is not None:
+            raise RuntimeError("MeasurementReceiver already started")
+        listener = socket.socket(socket.AF_INET, socket.SOCK_STREAM)
+        try:
+            listener.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)
+            listener.bind((self.host, self._requested_port))
+            listener.listen(1)
+            listener.setblocking(False)
+        except OSError:
+            listener.close()
+            raise
+        self._listener = listener
+        self._wake_r, self._wake_w = socket.socketpair()
+        self._wake_r.setblocking(False)
+        self._selector = selectors.DefaultSelector()
+        self._selector.register(listener, selectors.EVENT_READ, "accept")
+        self._selector.register(self._wake_r, selectors.EVENT_READ, "wake")
+        self._stopping.clear()
+        self._thread = threading.Thread(target=self._run, name=self.THREAD_NAME, daemon=True)
+        self._thread.start()
+
+    def stop(self, timeout: float = 2.0) -> None:
+        """Stop the thread (joined for at most ``timeout`` s) and close all sockets; idempotent.
+
+        Stopping does not count as a disconnect nor set `connection_lost`.
+        """
+        thread = self._thread
+        if thread is None:
+            return
+        self._stopping.set()
+        if self._wake_w is not None:
+            with contextlib.suppress(OSError):
+                self._wake_w.send(b"x")
+        thread.join(timeout)
+        self._close_all()
+        self._thread = None
+
+    def __enter__(self) -> Self:
+        self.start()
+        return self
+
+    def __exit__(
+        self,
+        exc_type: type[BaseException] | None,
+        exc: BaseException | None,
+        tb: TracebackType | None,
+    ) -> None:
+        self.stop()
+
+    # -- state -------------------------------------------------------------------------------
+
+    @property
+    def port(self) -> int:
+        """The bound port once started (the requested one before)."""
+        if self._listener is not None:
+            return int(self._listener.getsockname()[1])
+        return self._requested_port
+
+    @property
+    def stats(self) -> LinkStats:
+        """A snapshot of the counters."""
+        with self._cond:
+            return self._stats.copy()
+
+    @property
+    def connected(self) -> bool:
+        """True while a tracker is connected."""
+        return self._connected.is_set()
+
+    @property
+    def connection_lost(self) -> bool:
+        """True once a connected peer went away; latched until `clear_connection_lost`."""
+        return self._connection_lost.is_set()
+
+    def clear_connection_lost(self) -> None:
+        """Acknowledge a reported connection loss."""
+        self._connection_lost.clear()
+
+    @property
+    def last_heartbeat(self) -> Heartbeat | None:
+        """The most recent heartbeat, None before the first."""
+        with self._cond:
+            return self._last_heartbeat
+
+    @property
+    def last_arrival(self) -> float | None:
+        """Arrival stamp of the most recent valid message of any kind, s; None before."""
+        with self._cond:
+            return self._last_arrival
+
+    def wait_connected(self, timeout: float) -> bool:
+        """Block until a tracker is connected or ``timeout`` s passed; return `connected`."""
+        return self._connected.wait(timeout)
+
+    def wait_connection_lost(self, timeout: float) -> bool:
+        """Block until `connection_lost` or ``timeout`` s passed; return `connection_lost`."""
+        return self._connection_lost.wait(timeout)
+
+    # -- data --------------------------------------------------------------------------------
+
+    def poll(self) -> list[BallMeasurement]:
+        """All measurements received since the last call, oldest first; never blocks."""
+        with self._cond:
+            out = list(self._measurements)
+            self._measurements.clear()
+        return out
+
+    def wait_for(self, n: int, timeout: float) -> list[BallMeasurement]:
+        """Wait until ``n`` measurements are queued or ``timeout`` s passed, then `poll`."""
+        with self._cond:
+            self._cond.wait_for(lambda: len(self._measurements) >= n, timeout)
+            out = list(self._measurements)
+            self._measurements.clear()
+        return out
+
+    def poll_ball_lost(self) -> list[BallLost]:
+        """All "ball lost" notices received since the last call, oldest first."""
+        with self._cond:
+            out = list(self._lost_notices)
+            self._lost_notices.clear()
+        return out
+
+    # -- background thread -------------------------------------------------------------------
+
+    def _now(self) -> float:
+        return self._clock() + self.time_offset
+
+    def _run(self) -> None:
+        selector = self._selector
+        assert selector is not None
+        try:
+            while not self._stopping.is_set():
+                try:
+                    events = selector.select(timeout=0.5)
+                except OSError:
+                    break
+                for key, _ in events:
+                    if self._stopping.is_set():
+                        break
+                    if key.data == "accept":
+                        self._accept()
+                    elif key.data == "conn":
+                        self._read()
+        finally:
+            self._drop_connection(lost=False)
+
+    def _accept(self) -> None:
+        assert self._listener is not None and self._selector is not None
+        try:
+            conn, _ = self._listener.accept()
+        except (BlockingIOError, InterruptedError):
+            return
+        except OSError:
+            with self._cond:
+                self._stats.errors += 1
+            self._stopping.wait(0.05)  # e.g. out of file descriptors: don't spin
+            return
+        self._drop_connection(lost=True)  # a restarted tracker replaces the old connection
+        conn.setblocking(False)
+        with contextlib.suppress(OSError):
+            conn.setsockopt(socket.IPPROTO_TCP, socket.TCP_NODELAY, 1)
+        self._conn = conn
+        with self._cond:
+            self._decoder = MessageDecoder(clock=self._now, stats=self._stats)
+            self._stats.connections += 1
+        self._selector.register(conn, selectors.EVENT_READ, "conn")
+        self._connected.set()
+
+    def _read(self) -> None:
+        conn = self._conn
+        if conn is None:
+            return
+        try:
+            data = conn.recv(_RECV_CHUNK)
+        except (BlockingIOError, InterruptedError):
+            return
+        except OSError:
+            self._drop_connection(lost=True, error=True)
+            return
+        if not data:
+            self._drop_connection(lost=True)
+            return
+        try:
+            with self._cond:
+                assert self._decoder is not None
+                for message in self._decoder.feed(data):
+                    self._deliver(message)
+                self._cond.notify_all()
+        except Exception:  # a decoder bug must not kill the thread: drop the connection
+            self._drop_connection(lost=True, error=True)
+
+    def _deliver(self, message: Message) -> None:
+        """Queue one valid message (called with the lock held)."""
+        self._last_arrival = message.t_arrival
+        if isinstance(message, Heartbeat):
+            self._last_heartbeat = message
+            return
+        if isinstance(message, BallMeasurement):
+            self._push(self._measurements, message)
+        else:
+            self._push(self._lost_notices, message)
+
+    def _push(self, queue: deque[_T], item: _T) -> None:
+        """Append to a bounded queue, counting the oldest item it discards when full."""
+        if len(queue) == queue.maxlen:
+            self._stats.queue_overflow += 1
+        queue.append(item)
+
+    def _drop_connection(self, *, lost: bool, error: bool = False) -> None:
+        """Close the current connection, if any; count it and flag the loss if ``lost``."""
+        conn, self._conn = self._conn, None
+        if conn is None:
+            return
+        self._connected.clear()
+        if self._selector is not None:
+            with contextlib.suppress(KeyError, ValueError, OSError):
+                self._selector.unregister(conn)
+        with contextlib.suppress(OSError):
+            conn.close()
+        with self._cond:
+            if self._decoder is not None:
+                self._decoder.finish()
+                self._decoder = None
+            if lost:
+                self._stats.disconnects += 1
+            if error:
+                self._stats.errors += 1
+            self._cond.notify_all()
+        if lost:
+            self._connection_lost.set()
+
+    def _close_all(self) -> None:
+        self._drop_connection(lost=False)
+        if self._selector is not None:
+            with contextlib.suppress(OSError):
+                self._selector.close()
+        for sock in (self._listener, self._wake_r, self._wake_w):
+            if sock is not None:
+                with contextlib.suppress(OSError):
+                    sock.close()
+        self._selector = None
+        self._listener = self._wake_r = self._wake_w = None

@@ -1,0 +1,220 @@
+"""The paper's colour tracker (III-A), one per camera.
+
+Per frame: HSV threshold -> opening (1 erosion, 1 dilation) -> connected blobs -> the ball's blob
+-> its first-order moments (centroid). After a detection in the full 1280x1024 frame the search
+shrinks to a 180x180 window centred on the linear prediction from the last two centroids; when
+the ball is lost in the window, the same frame is searched again in full.
+
+Beyond the paper, which took the moments of the whole thresholded image, the mask is split into
+connected blobs and each is checked for plausibility (area, fill ratio, aspect ratio), so that a
+distractor of the ball's colour is rejected instead of dragging the centroid; among plausible
+blobs the one nearest the prediction wins. A blob cut by the image border is rejected (its
+centroid would be biased); a blob cut by the window border triggers a full-frame search.
+No detection is a value, `NoDetection(reason)`, never an exception.
+"""
+
+from __future__ import annotations
+
+from collections import Counter
+from dataclasses import dataclass
+
+import cv2
+import numpy as np
+from numpy.typing import NDArray
+
+from ballcatch.config import PerceptionConfig
+
+Array = NDArray[np.float64]
+
+#: Fill ratio (area / bounding-box area) of an ideal disc.
+DISC_FILL = np.pi / 4.0
+_OPENING_KERNEL = cv2.getStructuringElement(cv2.MORPH_RECT, (3, 3))
+
+
+@dataclass(frozen=True)
+class Detection:
+    """The ball found in one image.
+
+    Attributes:
+        centroid: (2,) first-order moments of the blob, px (full-image coordinates).
+        area: blob area, px.
+        fill_ratio: area over bounding-box area (an ideal disc: pi/4).
+        aspect_ratio: longer over shorter bounding-box side (>= 1).
+        quality: in [0, 1]: fill ratio relative to a disc times 1 / aspect ratio.
+        window: (x0, y0, x1, y1) of the searched region, px; the whole image for a full search.
+        full_frame: whether this came from a full-frame search.
+    """
+
+    centroid: Array
+    area: int
+    fill_ratio: float
+    aspect_ratio: float
+    quality: float
+    window: tuple[int, int, int, int]
+    full_frame: bool
+
+
+@dataclass(frozen=True)
+class NoDetection:
+    """No ball in this image, and why: ``no_pixels`` (nothing of the ball's colour),
+    ``implausible`` (blobs of the ball's colour, none of a ball's size and shape),
+    ``truncated`` (the ball's blob touches the image border: partly out of view),
+    ``cut_by_window`` (internal: a blob crosses the search window's edge, so the frame is
+    searched again in full),
+    ``bad_image`` (wrong size or type)."""
+
+    reason: str
+    full_frame: bool
+
+
+@dataclass(frozen=True)
+class _Blob:
+    centroid: Array
+    area: int
+    bbox: tuple[int, int, int, int]  # x, y, w, h in full-image coordinates
+    fill_ratio: float
+    aspect_ratio: float
+
+
+class ColorTracker:
+    """Colour tracker with window search for one camera.
+
+    Args:
+        cfg: thresholds, window size and plausibility limits.
+        width, height: image size, px.
+    """
+
+    def __init__(self, cfg: PerceptionConfig, width: int, height: int) -> None:
+        self.cfg = cfg
+        self.width, self.height = width, height
+        self._low = np.array(cfg.hsv_low, dtype=np.uint8)
+        self._high = np.array(cfg.hsv_high, dtype=np.uint8)
+        self._history: list[Array] = []  # last two centroids while tracking
+        self.stats: Counter[str] = Counter()
+
+    @property
+    def tracking(self) -> bool:
+        """Whether the next frame will be searched in a window."""
+        return bool(self._history)
+
+    def reset(self) -> None:
+        """Forget the ball: the next frame is searched in full."""
+        self._history.clear()
+
+    def predicted_window(self) -> tuple[int, int, int, int] | None:
+        """(x0, y0, x1, y1) of the next search window, kept inside the image; None if lost."""
+        if not self._history:
+            return None
+        last = self._history[-1]
+        predicted = 2.0 * last - self._history[0] if len(self._history) == 2 else last
+        size = self.cfg.window_size
+        x0 = int(np.clip(round(predicted[0] - size / 2), 0, max(self.width - size, 0)))
+        y0 = int(np.clip(round(predicted[1] - size / 2), 0, max(self.height - size, 0)))
+        return x0, y0, min(x0 + size, self.width), min(y0 + size, self.height)
+
+    def process(self, image: NDArray[np.uint8]) -> Detection | NoDetection:
+        """Find the ball in an RGB image (height, width, 3) uint8."""
+        self.stats["frames"] += 1
+        if image.shape != (self.height, self.width, 3) or image.dtype != np.uint8:
+            self.stats["bad_image"] += 1
+            return NoDetection("bad_image", full_frame=False)
+        window = self.predicted_window()
+        if window is not None:
+            self.stats["window_searches"] += 1
+            result = self._search(image, window, full_frame=False)
+            if isinstance(result, Detection):
+                return self._accept(result)
+            self.stats["lost_in_window"] += 1
+        self.stats["full_searches"] += 1
+        result = self._search(image, (0, 0, self.width, self.height), full_frame=True)
+        if isinstance(result, Detection):
+            return self._accept(result)
+        self.reset()
+        self.stats[f"none_{result.reason}"] += 1
+        return result
+
+    def _accept(self, detection: Detection) -> Detection:
+        self.stats["detections"] += 1
+        self._history = [*self._history[-1:], detection.centroid]
+        return detection
+
+    def _search(
+        self, image: NDArray[np.uint8], window: tuple[int, int, int, int], full_frame: bool
+    ) -> Detection | NoDetection:
+        x0, y0, x1, y1 = window
+        hsv = cv2.cvtColor(image[y0:y1, x0:x1], cv2.COLOR_RGB2HSV)
+        mask = cv2.inRange(hsv, self._low, self._high)
+        mask = cv2.morphologyEx(mask, cv2.MORPH_OPEN, _OPENING_KERNEL)  # 1 erosion, 1 dilation
+        count, _, stats, centroids = cv2.connectedComponentsWithStats(mask, connectivity=8)
+        if count <= 1:
+            return NoDetection("no_pixels", full_frame)
+        blobs = [
+            _Blob(
+                centroid=centroids[k] + (x0, y0),
+                area=int(stats[k, cv2.CC_STAT_AREA]),
+                bbox=(
+                    int(stats[k, cv2.CC_STAT_LEFT]) + x0,
+                    int(stats[k, cv2.CC_STAT_TOP]) + y0,
+                    int(stats[k, cv2.CC_STAT_WIDTH]),
+                    int(stats[k, cv2.CC_STAT_HEIGHT]),
+                ),
+                fill_ratio=stats[k, cv2.CC_STAT_AREA]
+                / (stats[k, cv2.CC_STAT_WIDTH] * stats[k, cv2.CC_STAT_HEIGHT]),
+                aspect_ratio=max(stats[k, cv2.CC_STAT_WIDTH], stats[k, cv2.CC_STAT_HEIGHT])
+                / min(stats[k, cv2.CC_STAT_WIDTH], stats[k, cv2.CC_STAT_HEIGHT]),
+            )
+            for k in range(1, count)
+        ]
+        image_region = (0, 0, self.width, self.height)
+        plausible = []
+        for blob in blobs:
+            if blob.area < self.cfg.min_blob_area // 4:
+                continue  # speckle that survived the opening: not a candidate at all
+            if (
+                not full_frame
+                and self._touches(blob, window)
+                and not self._touches(blob, image_region)
+            ):
+                self.stats["cut_by_window"] += 1  # the window cut a blob: look at all of it
+                return NoDetection("cut_by_window", full_frame)
+            if self._plausible(blob):
+                plausible.append(blob)
+            else:
+                self.stats["rejected_implausible"] += 1
+        if not plausible:
+            return NoDetection("implausible", full_frame)
+        blob = self._choose(plausible)
+        if self._touches(blob, image_region):
+            self.stats["rejected_truncated"] += 1
+            return NoDetection("truncated", full_frame)
+        quality = min(blob.fill_ratio / DISC_FILL, 1.0) / blob.aspect_ratio
+        return Detection(
+            centroid=blob.centroid,
+            area=blob.area,
+            fill_ratio=float(blob.fill_ratio),
+            aspect_ratio=float(blob.aspect_ratio),
+            quality=float(quality),
+            window=window,
+            full_frame=full_frame,
+        )
+
+    def _plausible(self, blob: _Blob) -> bool:
+        cfg = self.cfg
+        return (
+            cfg.min_blob_area <= blob.area <= cfg.max_blob_area
+            and blob.fill_ratio >= cfg.min_fill_ratio
+            and blob.aspect_ratio <= cfg.max_aspect_ratio
+        )
+
+    def _choose(self, blobs: list[_Blob]) -> _Blob:
+        """The blob nearest the predicted position while tracking, else the largest."""
+        if self._history:
+            target = self._history[-1]
+            return min(blobs, key=lambda b: float(np.sum((b.centroid - target) ** 2)))
+        return max(blobs, key=lambda b: b.area)
+
+    @staticmethod
+    def _touches(blob: _Blob, region: tuple[int, int, int, int]) -> bool:
+        x, y, w, h = blob.bbox
+        x0, y0, x1, y1 = region
+        return x <= x0 or y <= y0 or x + w >= x1 or y + h >= y1

@@ -1,0 +1,66 @@
+"""Stereo triangulation with an epipolar check, and the sphere-centroid correction.
+
+All pixel coordinates here are *ideal* pinhole pixels (lens distortion removed with
+`PinholeCamera.undistort_pixels`); positions are in the rig's world frame.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import cv2
+import numpy as np
+
+from ballcatch.perception.camera import Array, StereoRig
+from ballcatch.perception.sphere import centroid_offset
+
+
+@dataclass(frozen=True)
+class Triangulation:
+    """A triangulated point: ``position`` (3,) m, world frame; ``epipolar_error`` px, the
+    symmetric distance of the match from the epipolar lines."""
+
+    position: Array
+    epipolar_error: float
+
+
+def epipolar_error(rig: StereoRig, u1: Array, u2: Array) -> float:
+    """Mean distance (px) of u2 from the epipolar line of u1 and of u1 from that of u2."""
+    F = rig.fundamental
+    x1 = np.array([u1[0], u1[1], 1.0])
+    x2 = np.array([u2[0], u2[1], 1.0])
+    line2, line1 = F @ x1, F.T @ x2
+    residual = float(x2 @ F @ x1)
+    return 0.5 * (abs(residual) / np.hypot(*line2[:2]) + abs(residual) / np.hypot(*line1[:2]))
+
+
+def triangulate(rig: StereoRig, u1: Array, u2: Array) -> Triangulation:
+    """Linear (DLT) triangulation of one ideal-pixel match with OpenCV, world frame."""
+    c1, c2 = rig.camera1, rig.camera2
+    P1 = c1.K @ np.hstack([np.eye(3), np.zeros((3, 1))])
+    P2 = c2.K @ np.hstack([rig.R, rig.T.reshape(3, 1)])
+    homogeneous = cv2.triangulatePoints(
+        P1, P2, np.asarray(u1, float).reshape(2, 1), np.asarray(u2, float).reshape(2, 1)
+    )
+    p_cam1 = homogeneous[:3, 0] / homogeneous[3, 0]
+    return Triangulation(
+        position=c1.R_world_cam @ p_cam1 + c1.p_world_cam,
+        epipolar_error=epipolar_error(rig, u1, u2),
+    )
+
+
+def correct_sphere_centroids(
+    rig: StereoRig, u1: Array, u2: Array, p_world: Array, radius: float
+) -> tuple[Array, Array]:
+    """Blob centroids (ellipse centres) moved onto the projections of the ball centre.
+
+    The offset between the two depends on where the ball is; it is evaluated at a triangulation
+    ``p_world`` (m) from the uncorrected centroids. Up to 5 px near the cameras at the image
+    edge, the offset moves the ball by up to a centimetre: one correction leaves about 0.2 mm,
+    a second (from the corrected position) a few micrometres.
+    """
+    corrected = []
+    for camera, u in ((rig.camera1, u1), (rig.camera2, u2)):
+        p_cam = camera.to_camera(p_world)
+        corrected.append(np.asarray(u, float) - centroid_offset(camera.K, p_cam, radius))
+    return corrected[0], corrected[1]

@@ -1,0 +1,143 @@
+"""The plant's cameras: frame timing and the three image sources.
+
+This is the plant side of the wall: these classes read the ball's true position to produce what
+the cameras would deliver (`StereoFrame`: images, or for ``ideal`` noisy pixel centres). The
+controller side sees only the frames, through `ballcatch.perception.stereo.StereoTracker`.
+
+* ``rendered``: MuJoCo offscreen rendering of the scene cameras (EGL, tens of ms per frame).
+* ``synthetic``: `ballcatch.sim.synthetic` draws the ball with OpenCV/numpy (about 1 ms).
+* ``ideal``: no image: the projected ball centre plus Gaussian pixel noise (microseconds).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Protocol
+
+import mujoco
+import numpy as np
+
+from ballcatch.config import ScenarioConfig
+from ballcatch.perception.camera import StereoRig
+from ballcatch.perception.stereo import StereoFrame
+from ballcatch.sim.world import World
+
+SOURCES = ("ideal", "synthetic", "rendered")
+
+
+class StereoSource(Protocol):
+    """Produces the frame pair the cameras capture now."""
+
+    name: str
+
+    def capture(self, world: World, seq: int) -> StereoFrame: ...
+
+
+class IdealSource:
+    """Projected ball centre (with the lens model) plus N(0, sigma^2) pixel noise per axis."""
+
+    name = "ideal"
+
+    def __init__(self, rig: StereoRig, radius: float, pixel_noise: float, rng: np.random.Generator):
+        self.rig, self.radius, self.pixel_noise, self.rng = rig, radius, pixel_noise, rng
+
+    def capture(self, world: World, seq: int) -> StereoFrame:
+        p_ball = world.truth_ball().position
+        pixels = []
+        for camera in self.rig:
+            if not camera.sees_ball(p_ball, self.radius)[0]:
+                pixels.append(None)
+                continue
+            u = camera.project(p_ball)[0]
+            pixels.append(u + self.rng.normal(0.0, self.pixel_noise, 2) if self.pixel_noise else u)
+        return StereoFrame(seq=seq, t_capture=world.time, pixels=(pixels[0], pixels[1]))
+
+
+class RenderedSource:
+    """MuJoCo's offscreen rendering of the two scene cameras at full resolution."""
+
+    name = "rendered"
+
+    def __init__(self, world: World):
+        first = world.cameras.camera1
+        self.renderer = mujoco.Renderer(world.model, height=first.height, width=first.width)
+        self.names = tuple(camera.name for camera in world.cameras)
+
+    def capture(self, world: World, seq: int) -> StereoFrame:
+        images = []
+        for name in self.names:
+            self.renderer.update_scene(world.data, camera=name)
+            images.append(self.renderer.render().copy())
+        return StereoFrame(seq=seq, t_capture=world.time, images=(images[0], images[1]))
+
+    def close(self) -> None:
+        self.renderer.close()
+
+
+class SyntheticSource:
+    """`ballcatch.sim.synthetic` images of both cameras, with motion blur from the true ball
+    velocity."""
+
+    name = "synthetic"
+
+    def __init__(self, rig: StereoRig, radius: float, rng: np.random.Generator, config=None):
+        from ballcatch.sim.synthetic import SyntheticImageConfig, SyntheticImager
+
+        config = config or SyntheticImageConfig()
+        self.imagers = tuple(SyntheticImager(camera, radius, config, rng) for camera in rig)
+
+    def capture(self, world: World, seq: int) -> StereoFrame:
+        ball = world.truth_ball()
+        images = tuple(imager.render(ball.position, ball.velocity) for imager in self.imagers)
+        return StereoFrame(seq=seq, t_capture=world.time, images=(images[0], images[1]))
+
+
+def make_source(name: str, cfg: ScenarioConfig, world: World, rng: np.random.Generator):
+    """The image source called ``name`` (one of `SOURCES`) for ``world``."""
+    if name == "ideal":
+        return IdealSource(world.cameras, cfg.ball.radius, cfg.cameras.pixel_noise, rng)
+    if name == "synthetic":
+        return SyntheticSource(world.cameras, cfg.ball.radius, rng)
+    if name == "rendered":
+        return RenderedSource(world)
+    raise ValueError(f"source: expected one of {', '.join(SOURCES)}, got {name!r}")
+
+
+@dataclass
+class FrameClock:
+    """When the cameras expose, when a measurement arrives, which frames are lost.
+
+    Frames are exposed every 1/rate s from ``t0``; a measurement arrives ``latency + U(0,
+    jitter)`` s after its exposure; each frame pair is lost with ``drop_probability``.
+    """
+
+    rate_hz: float
+    latency: float
+    jitter: float
+    drop_probability: float
+    rng: np.random.Generator
+    t0: float = 0.0
+
+    @classmethod
+    def from_config(cls, cfg: ScenarioConfig, rng: np.random.Generator, t0: float = 0.0):
+        return cls(
+            cfg.cameras.rate_hz,
+            cfg.cameras.latency,
+            cfg.perception.latency_jitter,
+            cfg.perception.drop_probability,
+            rng,
+            t0,
+        )
+
+    def frame_time(self, seq: int) -> float:
+        """Exposure time of frame ``seq``, s."""
+        return self.t0 + seq / self.rate_hz
+
+    def arrival_time(self, t_capture: float) -> float:
+        """When a measurement of a frame exposed at ``t_capture`` reaches the controller, s."""
+        extra = self.rng.uniform(0.0, self.jitter) if self.jitter > 0.0 else 0.0
+        return t_capture + self.latency + extra
+
+    def dropped(self) -> bool:
+        """Whether the next frame pair is lost (draws from the generator only if it can be)."""
+        return self.drop_probability > 0.0 and self.rng.random() < self.drop_probability

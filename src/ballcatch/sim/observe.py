@@ -1,0 +1,113 @@
+"""Watch a free ball flight through the perception pipeline (no catching).
+
+Used to measure perception (3D error, rejections, timing), to make test videos, and by the tests.
+The robot holds its home pose; the ball flies from a release state; at every camera frame the
+chosen source captures a `StereoFrame` (plant side) and a `StereoTracker` measures it
+(controller side); the truth is logged beside it for the evaluation only.
+"""
+
+from __future__ import annotations
+
+from collections import Counter
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from ballcatch.config import ScenarioConfig
+from ballcatch.control.joint_controller import JointController
+from ballcatch.control.trajectory import JointTrajectory
+from ballcatch.perception.measurement import BallMeasurement
+from ballcatch.perception.stereo import Rejection, StereoFrame, StereoTracker
+from ballcatch.robot import DynamicsModel
+from ballcatch.robot.kinematics import Array
+from ballcatch.sim.imaging import FrameClock, make_source
+from ballcatch.sim.world import World
+
+
+@dataclass
+class FlightObservation:
+    """What perception made of one flight.
+
+    Attributes:
+        frame_times: (n,) exposure times of all frames (dropped ones included), s.
+        true_positions: (n, 3) true ball centre at those times, m (evaluation only).
+        measurements: the measurements, in frame order.
+        rejections: frames that gave no measurement, with the reason.
+        dropped: frame numbers lost before perception.
+        frames: the captured frames, if asked for (images can be large).
+        stats: counters of the stereo tracker and both colour trackers.
+    """
+
+    frame_times: Array
+    true_positions: Array
+    measurements: list[BallMeasurement]
+    rejections: list[Rejection]
+    dropped: list[int]
+    frames: list[StereoFrame] = field(default_factory=list)
+    stats: Counter[str] = field(default_factory=Counter)
+
+    def errors(self) -> Array:
+        """(m, 3) measured minus true position of every measurement, m."""
+        index = {round(t, 9): i for i, t in enumerate(self.frame_times)}
+        truth = np.array(
+            [self.true_positions[index[round(m.t_capture, 9)]] for m in self.measurements]
+        )
+        measured = np.array([m.position for m in self.measurements])
+        return measured - truth if len(measured) else np.zeros((0, 3))
+
+
+def observe_flight(
+    cfg: ScenarioConfig,
+    p0: Array,
+    v0: Array,
+    duration: float,
+    source: str | None = None,
+    seed: int = 0,
+    keep_frames: bool = False,
+) -> FlightObservation:
+    """Fly the ball from ``p0`` (m) with ``v0`` (m/s) for ``duration`` s and perceive it.
+
+    ``source`` defaults to ``cfg.perception.source``. The seed fixes the noise of the source
+    and of the frame clock.
+    """
+    rng = np.random.default_rng(seed)
+    world = World(cfg, rng)
+    robot = world.robot
+    controller = JointController(robot, DynamicsModel(robot), cfg.controller)
+    controller.set_trajectory(JointTrajectory.hold(robot.home))
+    world.reset(ball_position=p0, ball_velocity=v0)
+    camera_source = make_source(source or cfg.perception.source, cfg, world, rng)
+    clock = FrameClock.from_config(cfg, rng)
+    tracker = StereoTracker(world.cameras, cfg.perception, cfg.ball.radius)
+
+    frame_times, truth, measurements, rejections, dropped, frames = [], [], [], [], [], []
+    seq = 0
+    n_steps = round(duration / world.timestep)
+    for _ in range(n_steps + 1):
+        if world.time + 1e-9 >= clock.frame_time(seq):
+            frame_times.append(world.time)
+            truth.append(world.truth_ball().position)
+            if clock.dropped():
+                dropped.append(seq)
+            else:
+                frame = camera_source.capture(world, seq)
+                if keep_frames:
+                    frames.append(frame)
+                result = tracker.process(frame, clock.arrival_time(frame.t_capture))
+                (measurements if isinstance(result, BallMeasurement) else rejections).append(result)
+            seq += 1
+        world.step(controller.update(world.sense()).tau)
+    if hasattr(camera_source, "close"):
+        camera_source.close()
+    stats = Counter(tracker.stats)
+    for i, colour_tracker in enumerate(tracker.trackers, start=1):
+        stats.update({f"camera{i} {k}": v for k, v in colour_tracker.stats.items()})
+    return FlightObservation(
+        frame_times=np.array(frame_times),
+        true_positions=np.array(truth),
+        measurements=measurements,
+        rejections=rejections,
+        dropped=dropped,
+        frames=frames,
+        stats=stats,
+    )

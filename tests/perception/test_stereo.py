@@ -1,0 +1,130 @@
+"""Triangulation, the epipolar check, the sphere-centroid correction, timing of measurements."""
+
+from __future__ import annotations
+
+import dataclasses
+
+import numpy as np
+import pytest
+
+from ballcatch.config import ScenarioConfig
+from ballcatch.perception.camera import stereo_rig
+from ballcatch.perception.measurement import BallMeasurement
+from ballcatch.perception.sphere import centroid_offset, sphere_ellipse
+from ballcatch.perception.stereo import Rejection, StereoFrame, StereoTracker
+from ballcatch.perception.triangulation import epipolar_error, triangulate
+from ballcatch.sim.imaging import FrameClock
+from ballcatch.sim.observe import observe_flight
+
+
+@pytest.fixture
+def rig(cfg):
+    return stereo_rig(cfg.cameras)
+
+
+def test_noise_free_triangulation_is_exact(rig, rng):
+    for p in rng.uniform([0.2, -0.5, 0.2], [0.8, 2.4, 2.0], (200, 3)):
+        u1, u2 = (c.project(p)[0] for c in rig)
+        result = triangulate(rig, u1, u2)
+        np.testing.assert_allclose(result.position, p, atol=1e-9)
+        assert result.epipolar_error < 1e-7
+
+
+def test_epipolar_error_measures_a_vertical_mismatch(rig):
+    p = np.array([0.5, 0.8, 1.2])
+    u1, u2 = (c.project(p)[0] for c in rig)
+    shifted = epipolar_error(rig, u1, u2 + np.array([0.0, 5.0]))
+    assert 2.0 < shifted <= 5.0  # a 5 px shift, partly along the (tilted) epipolar line
+
+
+def test_mismatched_detections_are_rejected(rig, cfg):
+    tracker = StereoTracker(rig, cfg.perception, cfg.ball.radius)
+    u1 = rig.camera1.project([0.5, 0.8, 1.2])[0]
+    u2 = rig.camera2.project([0.3, 0.2, 0.6])[0]  # camera 2 sees another object
+    result = tracker.process(StereoFrame(3, 0.02, pixels=(u1, u2)), t_arrival=0.03)
+    assert isinstance(result, Rejection) and result.reason == "epipolar"
+    assert tracker.stats["rejected epipolar"] == 1
+
+
+def test_ball_out_of_one_view_is_a_rejection(rig, cfg):
+    tracker = StereoTracker(rig, cfg.perception, cfg.ball.radius)
+    u1 = rig.camera1.project([0.5, 0.8, 1.2])[0]
+    result = tracker.process(StereoFrame(0, 0.0, pixels=(u1, None)), t_arrival=0.01)
+    assert isinstance(result, Rejection) and result.reason == "camera2: not_in_view"
+
+
+def test_sphere_centroid_correction_removes_the_bias(rig, cfg):
+    # feed the exact ellipse centres (what a perfect blob tracker measures) for balls near the
+    # edge of the view: uncorrected they triangulate millimetres off, corrected much closer
+    r = cfg.ball.radius
+    on = StereoTracker(rig, cfg.perception, r)
+    off = StereoTracker(rig, dataclasses.replace(cfg.perception, correct_sphere_centroid=False), r)
+    points = [np.array(p) for p in ([0.56, 2.45, 1.85], [0.3, 2.3, 0.5], [0.9, -0.4, 0.3])]
+    errors_on, errors_off = [], []
+    for p in points:
+        centres = tuple(sphere_ellipse(c.K, c.to_camera(p), r).centre for c in rig)
+        assert max(np.linalg.norm(centroid_offset(c.K, c.to_camera(p), r)) for c in rig) > 0.1
+        # blob centroids arrive as images would give them: pretend they came from images
+        for tracker, errors in ((on, errors_on), (off, errors_off)):
+            tracker_result = _process_blob_centroids(tracker, centres)
+            errors.append(np.linalg.norm(tracker_result.position - p))
+    assert max(errors_off) > 5e-3  # near the cameras, off-axis: the bias is millimetres
+    assert max(errors_on) < 2e-5
+
+
+def _process_blob_centroids(tracker, centres):
+    """Run the stereo tracker's triangulation path on given blob centroids."""
+    from ballcatch.perception import stereo
+
+    class FakeTracker:
+        def __init__(self, c):
+            self.c = c
+
+        def process(self, image):
+            return stereo.Detection(self.c, 1000, 0.785, 1.0, 1.0, (0, 0, 1, 1), True)
+
+        def reset(self):
+            pass
+
+    tracker.trackers = tuple(FakeTracker(c) for c in centres)
+    dummy = np.zeros((1, 1, 3), np.uint8)
+    return tracker.process(StereoFrame(0, 0.0, images=(dummy, dummy)), t_arrival=0.0)
+
+
+def test_frame_clock_latency_jitter_and_drops(rng):
+    clock = FrameClock(150.0, 0.010, 0.002, 0.2, rng)
+    assert clock.frame_time(150) == pytest.approx(1.0)
+    delays = np.array([clock.arrival_time(0.5) - 0.5 for _ in range(2000)])
+    assert delays.min() >= 0.010 and delays.max() <= 0.012
+    assert delays.mean() == pytest.approx(0.011, abs=2e-4)
+    drops = np.mean([clock.dropped() for _ in range(5000)])
+    assert drops == pytest.approx(0.2, abs=0.02)
+
+
+def test_ideal_flight_measurements_have_the_configured_noise_and_latency():
+    cfg = ScenarioConfig()
+    flight = observe_flight(cfg, [0.5, 2.4, 1.4], [0.0, -4.0, 3.0], 0.6, source="ideal", seed=3)
+    assert len(flight.measurements) == len(flight.frame_times) > 80
+    errors = flight.errors()
+    # 0.5 px at about 2-3 m: millimetres across, a centimetre or less in depth (y)
+    assert np.all(errors.std(axis=0) < [0.005, 0.012, 0.005])
+    assert np.all(errors.std(axis=0) > 1e-4)
+    latencies = np.array([m.t_arrival - m.t_capture for m in flight.measurements])
+    assert latencies.min() >= cfg.cameras.latency
+    assert latencies.max() <= cfg.cameras.latency + cfg.perception.latency_jitter
+    seqs = [m.seq for m in flight.measurements]
+    assert seqs == sorted(seqs) and isinstance(flight.measurements[0], BallMeasurement)
+
+
+def test_dropped_frames_are_skipped_and_seeded():
+    cfg = ScenarioConfig()
+    cfg = dataclasses.replace(
+        cfg, perception=dataclasses.replace(cfg.perception, drop_probability=0.3)
+    )
+    a = observe_flight(cfg, [0.5, 2.4, 1.4], [0.0, -4.0, 3.0], 0.4, source="ideal", seed=5)
+    b = observe_flight(cfg, [0.5, 2.4, 1.4], [0.0, -4.0, 3.0], 0.4, source="ideal", seed=5)
+    assert a.dropped == b.dropped and len(a.dropped) > 5
+    assert not {m.seq for m in a.measurements} & set(a.dropped)
+    np.testing.assert_array_equal(
+        [m.position for m in a.measurements], [m.position for m in b.measurements]
+    )

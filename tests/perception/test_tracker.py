@@ -1,0 +1,121 @@
+"""The colour tracker: threshold, opening, moments, window search, rejection, recovery."""
+
+from __future__ import annotations
+
+import cv2
+import numpy as np
+import pytest
+
+from ballcatch.config import PerceptionConfig
+from ballcatch.perception.tracker import ColorTracker, Detection, NoDetection
+
+W, H = 1280, 1024
+ORANGE = (217, 89, 20)  # RGB, the ball's hue (OpenCV H ~ 11)
+YELLOW = (242, 204, 26)  # the arm's
+
+
+def scene(balls=(), boxes=(), noise=0.0, rng=None):
+    """Grey background with filled discs (centre (x, y), radius) and orange boxes."""
+    image = np.full((H, W, 3), 90, np.uint8)
+    image[H // 2 :] = 120  # a floor-like lower half
+    for (x, y), r in balls:
+        # draw with 4 bits of sub-pixel precision so that centroids are sub-pixel exact
+        cv2.circle(image, (round(x * 16), round(y * 16)), round(r * 16), ORANGE, -1, cv2.LINE_8, 4)
+    for x0, y0, x1, y1 in boxes:
+        image[y0:y1, x0:x1] = ORANGE
+    if noise:
+        image = np.clip(image + rng.normal(0, noise, image.shape), 0, 255).astype(np.uint8)
+    return image
+
+
+@pytest.fixture
+def tracker():
+    return ColorTracker(PerceptionConfig(), W, H)
+
+
+def test_finds_the_ball_with_subpixel_centroid(tracker):
+    d = tracker.process(scene([((640.3, 400.7), 30)]))
+    assert isinstance(d, Detection) and d.full_frame
+    np.testing.assert_allclose(d.centroid, [640.3, 400.7], atol=0.1)
+    assert d.area == pytest.approx(np.pi * 30**2, rel=0.05)  # cv2.circle rounds outwards
+    assert d.fill_ratio == pytest.approx(np.pi / 4, abs=0.03)
+    assert d.quality > 0.95
+
+
+def test_switches_to_a_window_placed_by_linear_prediction(tracker):
+    positions = [(300.0 + 25 * k, 500.0 - 12 * k) for k in range(6)]
+    results = [tracker.process(scene([(p, 25)])) for p in positions]
+    assert results[0].full_frame and not any(r.full_frame for r in results[1:])
+    for r, p in zip(results, positions, strict=True):
+        np.testing.assert_allclose(r.centroid, p, atol=0.15)
+    # after two detections the window is centred on the extrapolated position
+    x0, y0, x1, y1 = tracker.predicted_window()
+    predicted = 2 * np.array(positions[-1]) - positions[-2]
+    assert (x1 - x0, y1 - y0) == (180, 180)
+    np.testing.assert_allclose([(x0 + x1) / 2, (y0 + y1) / 2], predicted, atol=1.0)
+    assert tracker.stats["window_searches"] == 5 and tracker.stats["full_searches"] == 1
+
+
+def test_window_stays_inside_the_image_at_the_border(tracker):
+    for p in ((60.0, 60.0), (45.0, 50.0)):
+        assert isinstance(tracker.process(scene([(p, 25)])), Detection)
+    x0, y0, x1, y1 = tracker.predicted_window()
+    assert (x0, y0, x1, y1) == (0, 0, 180, 180)
+
+
+def test_recovers_with_a_full_search_when_the_ball_jumps(tracker):
+    tracker.process(scene([((300.0, 300.0), 25)]))
+    tracker.process(scene([((310.0, 300.0), 25)]))
+    d = tracker.process(scene([((1000.0, 800.0), 25)]))  # far outside the window
+    assert isinstance(d, Detection) and d.full_frame
+    np.testing.assert_allclose(d.centroid, [1000.0, 800.0], atol=0.15)
+    assert tracker.stats["lost_in_window"] == 1
+
+
+def test_no_ball_is_a_value_not_an_exception(tracker):
+    result = tracker.process(scene())
+    assert isinstance(result, NoDetection) and result.reason == "no_pixels"
+    assert not tracker.tracking
+    assert tracker.process(np.zeros((10, 10, 3), np.uint8)).reason == "bad_image"
+
+
+def test_implausible_blobs_are_rejected_and_counted(tracker):
+    # a long orange bar (wrong shape) and a big orange slab (wrong size), no ball
+    result = tracker.process(scene(boxes=[(100, 100, 400, 115), (600, 100, 900, 400)]))
+    assert isinstance(result, NoDetection) and result.reason == "implausible"
+    assert tracker.stats["rejected_implausible"] == 2
+
+
+def test_distractor_of_the_ball_colour_does_not_drag_the_centroid(tracker):
+    image = scene([((700.2, 450.6), 28)], boxes=[(100, 100, 400, 115)])
+    d = tracker.process(image)
+    np.testing.assert_allclose(d.centroid, [700.2, 450.6], atol=0.1)
+
+
+def test_ball_partly_out_of_view_is_rejected(tracker):
+    result = tracker.process(scene([((10.0, 500.0), 30)]))
+    assert isinstance(result, NoDetection) and result.reason == "truncated"
+    assert tracker.stats["rejected_truncated"] == 1
+
+
+def test_blob_cut_by_the_window_is_searched_in_full(tracker):
+    tracker.process(scene([((300.0, 300.0), 25)]))
+    tracker.process(scene([((300.0, 300.0), 25)]))  # predicted: stays at (300, 300)
+    d = tracker.process(scene([((300.0 + 95, 300.0), 25)]))  # straddles the window's edge
+    assert isinstance(d, Detection) and d.full_frame
+    np.testing.assert_allclose(d.centroid, [395.0, 300.0], atol=0.15)
+    assert tracker.stats["cut_by_window"] == 1
+
+
+def test_opening_removes_speckle_noise(tracker, rng):
+    image = scene([((640.0, 512.0), 30)], noise=4.0, rng=rng)
+    speckle = rng.integers(0, [W, H], size=(400, 2))
+    image[speckle[:, 1], speckle[:, 0]] = ORANGE  # single orange pixels everywhere
+    d = tracker.process(image)
+    np.testing.assert_allclose(d.centroid, [640.0, 512.0], atol=0.2)
+
+
+def test_yellow_arm_is_not_the_ball(tracker):
+    image = scene()
+    image[300:700, 500:560] = YELLOW
+    assert tracker.process(image).reason == "no_pixels"

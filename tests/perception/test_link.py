@@ -1,0 +1,543 @@
+"""The tracker -> controller TCP link: wire format, validating decoder, sender and receiver."""
+
+from __future__ import annotations
+
+import math
+import socket
+import struct
+import threading
+import time
+from collections.abc import Callable
+
+import numpy as np
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+from ballcatch.config import PerceptionConfig
+from ballcatch.perception.link import (
+    HEADER,
+    KIND_BALL_LOST,
+    KIND_HEARTBEAT,
+    KIND_MEASUREMENT,
+    MAGIC,
+    MAX_PAYLOAD_LENGTH,
+    PROTOCOL_VERSION,
+    BallLost,
+    Heartbeat,
+    LinkStats,
+    MeasurementReceiver,
+    MeasurementSender,
+    MessageDecoder,
+    encode_ball_lost,
+    encode_heartbeat,
+    encode_measurement,
+)
+from ballcatch.perception.measurement import BallMeasurement
+
+TIMEOUT = 2.0  # s, upper bound of every wait
+
+
+def meas(seq: int, quality: float = 0.75, t_capture: float | None = None) -> BallMeasurement:
+    """A measurement whose numbers are not round (quality exactly representable in f32)."""
+    return BallMeasurement(
+        seq=seq,
+        t_capture=0.01 * seq + 1e-9 if t_capture is None else t_capture,
+        t_arrival=0.0,
+        position=np.array([0.1 * seq - 1.0 / 3.0, math.pi * seq, -2.5e-3 * seq + 1e-12]),
+        quality=quality,
+    )
+
+
+def raw_measurement(
+    seq: int,
+    position: tuple[float, float, float] = (0.5, 0.25, 1.0),
+    quality: float = 0.5,
+    t_capture: float = 0.125,
+    version: int = PROTOCOL_VERSION,
+    kind: int = KIND_MEASUREMENT,
+) -> bytes:
+    """A measurement message packed by hand, to bypass the encoder's checks."""
+    payload = struct.pack("<Iddddf", seq, t_capture, *position, quality)
+    return HEADER.pack(MAGIC, version, kind, len(payload)) + payload
+
+
+def seqs(messages: list) -> list[int]:
+    return [m.seq for m in messages]
+
+
+def fixed_clock(value: float) -> Callable[[], float]:
+    return lambda: value
+
+
+def wait_until(predicate: Callable[[], bool], timeout: float = TIMEOUT) -> bool:
+    deadline = time.monotonic() + timeout
+    while time.monotonic() < deadline:
+        if predicate():
+            return True
+        time.sleep(0.002)
+    return predicate()
+
+
+def raw_client(port: int) -> socket.socket:
+    sock = socket.create_connection(("127.0.0.1", port), timeout=TIMEOUT)
+    sock.setsockopt(socket.IPPROTO_TCP, socket.TCP_NODELAY, 1)
+    return sock
+
+
+# --------------------------------------------------------------------------------------------
+# Wire format
+
+
+def test_layout_is_the_documented_one() -> None:
+    m = BallMeasurement(
+        seq=7, t_capture=1.5, t_arrival=9.0, position=np.array([1.0, -2.0, 0.25]), quality=0.5
+    )
+    data = encode_measurement(m)
+    assert len(data) == 8 + 40
+    assert data[:8] == b"BCAT\x01\x01\x28\x00"
+    assert data[8:] == struct.pack("<Iddddf", 7, 1.5, 1.0, -2.0, 0.25, 0.5)
+    assert encode_heartbeat(2.0) == b"BCAT\x01\x02\x08\x00" + struct.pack("<d", 2.0)
+    assert encode_ball_lost(3, 0.5) == b"BCAT\x01\x03\x0c\x00" + struct.pack("<Id", 3, 0.5)
+
+
+def test_encoder_rejects_what_the_wire_cannot_carry() -> None:
+    with pytest.raises(ValueError, match="seq"):
+        encode_measurement(meas(2**32))
+    with pytest.raises(ValueError, match="seq"):
+        encode_measurement(meas(-1))
+    with pytest.raises(ValueError, match="t_sent"):
+        encode_heartbeat(math.nan)
+    with pytest.raises(ValueError, match="t_capture"):
+        encode_ball_lost(1, math.inf)
+    encode_measurement(meas(2**32 - 1))  # the largest seq fits
+
+
+# --------------------------------------------------------------------------------------------
+# Decoder
+
+
+def test_decoder_round_trip_exact_and_stamped_by_its_clock() -> None:
+    sent = [meas(i) for i in range(5)]
+    dec = MessageDecoder(clock=fixed_clock(100.0), time_offset=-40.0)
+    got = dec.feed(b"".join(encode_measurement(m) for m in sent))
+    assert seqs(got) == [0, 1, 2, 3, 4]
+    for a, b in zip(sent, got, strict=True):
+        assert isinstance(b, BallMeasurement)
+        assert b.t_capture == a.t_capture
+        assert np.array_equal(b.position, a.position)
+        assert b.position.dtype == np.float64
+        assert b.quality == a.quality
+        assert b.t_arrival == 60.0
+    assert dec.stats == LinkStats(bytes_received=5 * 48, measurements=5)
+    assert dec.pending == 0
+
+
+def _mixed_stream() -> bytes:
+    return (
+        encode_measurement(meas(1))
+        + encode_heartbeat(3.25)
+        + encode_measurement(meas(2))
+        + encode_ball_lost(3, 0.5)
+        + encode_measurement(meas(4))
+    )
+
+
+def test_decoder_one_byte_at_a_time() -> None:
+    data = _mixed_stream()
+    dec = MessageDecoder(clock=fixed_clock(1.0))
+    got = []
+    for i in range(len(data)):
+        got += dec.feed(data[i : i + 1])
+    assert [type(m) for m in got] == [
+        BallMeasurement,
+        Heartbeat,
+        BallMeasurement,
+        BallLost,
+        BallMeasurement,
+    ]
+    assert got[1] == Heartbeat(t_sent=3.25, t_arrival=1.0)
+    assert got[3] == BallLost(seq=3, t_capture=0.5, t_arrival=1.0)
+    assert dec.stats == LinkStats(
+        bytes_received=len(data), measurements=3, heartbeats=1, ball_lost=1
+    )
+    dec.finish()
+    assert dec.stats.truncated == 0
+
+
+def test_decoder_split_at_every_byte_boundary() -> None:
+    data = _mixed_stream()
+    for cut in range(len(data) + 1):
+        dec = MessageDecoder(clock=fixed_clock(1.0))
+        got = dec.feed(data[:cut]) + dec.feed(data[cut:])
+        assert len(got) == 5, cut
+        assert dec.stats.messages == 5 and dec.stats.dropped == 0 and dec.stats.bad_magic == 0
+
+
+def test_decoder_resynchronises_after_garbage() -> None:
+    # garbage before, between (with a partial magic "BCA" in it) and an extra "B" right before
+    # a real magic: three runs of skipped bytes.
+    data = (
+        b"\x00\xffjunk"
+        + encode_measurement(meas(1))
+        + b"BCAzz"
+        + encode_measurement(meas(2))
+        + b"B"
+        + encode_measurement(meas(3))
+    )
+    for chunk in (len(data), 1, 7):
+        dec = MessageDecoder()
+        got = []
+        for i in range(0, len(data), chunk):
+            got += dec.feed(data[i : i + chunk])
+        assert seqs(got) == [1, 2, 3], chunk
+        assert dec.stats.bad_magic == 3, chunk
+        assert dec.stats.garbage_bytes == 6 + 5 + 1, chunk
+        assert dec.stats.dropped == 0
+
+
+def test_decoder_keeps_no_garbage_in_memory() -> None:
+    dec = MessageDecoder()
+    assert dec.feed(bytes(100_000)) == []
+    assert dec.pending == 0
+    assert dec.feed(b"xxBC") == []
+    assert dec.pending == 2  # a possible magic start is kept
+    assert dec.stats.bad_magic == 1 and dec.stats.garbage_bytes == 100_002
+
+
+def test_decoder_truncated_at_stream_end() -> None:
+    dec = MessageDecoder()
+    full = encode_measurement(meas(2))
+    got = dec.feed(encode_measurement(meas(1)) + full[:-3])
+    assert seqs(got) == [1]
+    assert dec.pending == len(full) - 3
+    dec.finish()
+    assert dec.stats.truncated == 1 and dec.pending == 0
+    # a header cut inside the magic also counts
+    dec.feed(b"BC")
+    dec.finish()
+    assert dec.stats.truncated == 2
+    dec.finish()  # nothing pending: nothing counted
+    assert dec.stats.truncated == 2
+    # after finish, the stream (and the seq check) starts afresh
+    assert seqs(dec.feed(encode_measurement(meas(0)))) == [0]
+
+
+def test_decoder_oversized_length_is_not_trusted() -> None:
+    dec = MessageDecoder()
+    huge = HEADER.pack(MAGIC, PROTOCOL_VERSION, KIND_MEASUREMENT, MAX_PAYLOAD_LENGTH + 1)
+    got = dec.feed(huge + encode_measurement(meas(1)))
+    assert seqs(got) == [1]  # the decoder did not wait for (or swallow) the announced payload
+    assert dec.stats.oversized == 1 and dec.stats.bad_magic == 0
+    assert dec.feed(HEADER.pack(MAGIC, PROTOCOL_VERSION, KIND_HEARTBEAT, 0xFFFF)) == []
+    assert dec.pending == 0
+    assert dec.stats.oversized == 2 and dec.stats.dropped == 2
+
+
+def test_decoder_unknown_version_kind_and_bad_length_are_skipped() -> None:
+    dec = MessageDecoder()
+    data = (
+        raw_measurement(1, version=2)
+        + encode_measurement(meas(2))
+        + HEADER.pack(MAGIC, PROTOCOL_VERSION, 9, 5)
+        + b"\x01\x02\x03\x04\x05"
+        + encode_measurement(meas(3))
+        + HEADER.pack(MAGIC, PROTOCOL_VERSION, KIND_MEASUREMENT, 39)
+        + bytes(39)
+        + HEADER.pack(MAGIC, PROTOCOL_VERSION, KIND_HEARTBEAT, 0)
+        + encode_measurement(meas(4))
+    )
+    got = dec.feed(data)
+    assert seqs(got) == [2, 3, 4]
+    s = dec.stats
+    assert (s.unknown_version, s.unknown_kind, s.bad_length) == (1, 1, 2)
+    assert s.bad_magic == 0 and s.garbage_bytes == 0  # skipped by length, no resync needed
+    assert s.dropped == 4 and s.measurements == 3
+
+
+def test_decoder_rejects_non_finite_numbers_and_bad_quality() -> None:
+    dec = MessageDecoder()
+    data = (
+        raw_measurement(1, position=(math.nan, 0.0, 0.0))
+        + raw_measurement(2, position=(0.0, math.inf, 0.0))
+        + raw_measurement(3, t_capture=-math.inf)
+        + raw_measurement(4, quality=math.nan)
+        + raw_measurement(5, quality=1.5)
+        + raw_measurement(6, quality=-0.25)
+        + HEADER.pack(MAGIC, PROTOCOL_VERSION, KIND_HEARTBEAT, 8)
+        + struct.pack("<d", math.nan)
+        + HEADER.pack(MAGIC, PROTOCOL_VERSION, KIND_BALL_LOST, 12)
+        + struct.pack("<Id", 7, math.inf)
+        + raw_measurement(8, quality=1.0)
+        + raw_measurement(9, quality=0.0)
+    )
+    got = dec.feed(data)
+    assert seqs(got) == [8, 9]
+    assert dec.stats.non_finite == 6
+    assert dec.stats.bad_quality == 2
+    assert dec.stats.dropped == 8
+
+
+def test_decoder_drops_out_of_order_and_duplicate_seq() -> None:
+    dec = MessageDecoder()
+    order = [1, 2, 2, 1, 5, 3, 6, 6, 7]
+    got = dec.feed(b"".join(encode_measurement(meas(i)) for i in order))
+    assert seqs(got) == [1, 2, 5, 6, 7]
+    assert dec.stats.duplicate == 2
+    assert dec.stats.out_of_order == 2
+    # ball-lost notices share the sequence
+    got = dec.feed(encode_ball_lost(7, 0.0) + encode_ball_lost(8, 0.0) + raw_measurement(8))
+    assert [(type(m), m.seq) for m in got] == [(BallLost, 8)]
+    assert dec.stats.duplicate == 4
+
+
+def test_decoder_dropped_message_does_not_advance_seq() -> None:
+    dec = MessageDecoder()
+    got = dec.feed(raw_measurement(5, quality=2.0) + raw_measurement(5) + raw_measurement(4))
+    assert seqs(got) == [5]
+    assert dec.stats.bad_quality == 1 and dec.stats.out_of_order == 1
+
+
+def test_decoder_clock_called_once_per_feed_with_messages() -> None:
+    calls = []
+
+    def clock() -> float:
+        calls.append(None)
+        return float(len(calls))
+
+    dec = MessageDecoder(clock=clock)
+    assert dec.feed(b"garbage") == []
+    assert calls == []
+    got = dec.feed(encode_measurement(meas(1)) + encode_measurement(meas(2)))
+    got += dec.feed(encode_measurement(meas(3)))
+    assert [m.t_arrival for m in got] == [1.0, 1.0, 2.0]
+
+
+@settings(max_examples=150, deadline=None)
+@given(
+    garbage=st.binary(max_size=300),
+    cuts=st.lists(st.integers(min_value=0, max_value=400), max_size=6),
+)
+def test_decoder_never_raises_and_recovers(garbage: bytes, cuts: list[int]) -> None:
+    garbage = garbage.replace(MAGIC, b"XXXX")
+    data = garbage + encode_measurement(meas(1)) + garbage + encode_measurement(meas(2))
+    dec = MessageDecoder()
+    got = []
+    start = 0
+    for cut in [*sorted(c for c in cuts if c <= len(data)), len(data)]:
+        got += dec.feed(data[start:cut])
+        start = cut
+    # garbage can swallow a message only by containing a magic
+    assert seqs(got) == [1, 2]
+    assert dec.stats.bytes_received == len(data)
+    assert dec.pending == 0
+
+
+@settings(max_examples=150, deadline=None)
+@given(data=st.binary(max_size=600))
+def test_decoder_total_on_arbitrary_bytes(data: bytes) -> None:
+    dec = MessageDecoder()
+    for m in dec.feed(MAGIC + data):
+        assert isinstance(m, BallMeasurement | Heartbeat | BallLost)
+    dec.finish()
+    assert dec.pending == 0
+
+
+# --------------------------------------------------------------------------------------------
+# Sockets
+
+
+def test_round_trip_over_tcp() -> None:
+    n = 300
+    sent = [meas(i, quality=(i % 5) / 4) for i in range(n)]
+    with MeasurementReceiver(port=0, clock=fixed_clock(1000.0), time_offset=-990.5) as rx:
+        assert rx.port > 0
+        with MeasurementSender("127.0.0.1", rx.port) as tx:
+            tx.connect(timeout=TIMEOUT)
+            assert tx.connected
+            for m in sent:
+                tx.send(m)
+            got = []
+            deadline = time.monotonic() + TIMEOUT
+            while len(got) < n and time.monotonic() < deadline:
+                got += rx.wait_for(n - len(got), timeout=0.1)
+        assert tx.messages_sent == n
+        stats = rx.stats
+    assert len(got) == n
+    for a, b in zip(sent, got, strict=True):
+        assert b.seq == a.seq
+        assert b.t_capture == a.t_capture
+        assert np.array_equal(b.position, a.position)
+        assert b.quality == a.quality
+        assert b.t_arrival == 9.5
+    assert stats.measurements == n and stats.dropped == 0 and stats.connections == 1
+    assert stats.bytes_received == n * 48
+
+
+def test_receiver_time_offset_can_be_changed_while_running() -> None:
+    with MeasurementReceiver(clock=fixed_clock(10.0)) as rx, MeasurementSender(port=rx.port) as tx:
+        tx.connect(TIMEOUT)
+        tx.send(meas(1))
+        assert [m.t_arrival for m in rx.wait_for(1, TIMEOUT)] == [10.0]
+        rx.time_offset = -4.0
+        tx.send(meas(2))
+        assert [m.t_arrival for m in rx.wait_for(1, TIMEOUT)] == [6.0]
+        assert rx.last_arrival == 6.0
+
+
+def test_receiver_survives_malformed_input_and_accepts_a_new_connection() -> None:
+    with MeasurementReceiver() as rx:
+        client = raw_client(rx.port)
+        assert rx.wait_connected(TIMEOUT)
+        assert not rx.connection_lost
+        client.sendall(
+            b"hello"
+            + encode_measurement(meas(1))
+            + HEADER.pack(MAGIC, PROTOCOL_VERSION, 42, 3)
+            + b"abc"
+            + raw_measurement(2, position=(math.nan, 0.0, 0.0))
+            + HEADER.pack(MAGIC, PROTOCOL_VERSION, KIND_MEASUREMENT, 60_000)
+            + encode_measurement(meas(3))
+            + encode_measurement(meas(3))
+            + encode_measurement(meas(4))[:20]
+        )
+        client.close()
+        assert rx.wait_connection_lost(TIMEOUT)
+        assert wait_until(lambda: not rx.connected)
+        assert seqs(rx.poll()) == [1, 3]
+        s = rx.stats
+        assert (s.bad_magic, s.garbage_bytes) == (1, 5)
+        dropped = (s.unknown_kind, s.non_finite, s.oversized, s.duplicate, s.truncated)
+        assert dropped == (1, 1, 1, 1, 1)
+        assert s.dropped == 5 and s.measurements == 2
+        assert (s.connections, s.disconnects, s.errors) == (1, 1, 0)
+
+        # The tracker restarts: seq starts again from 0 on the new connection.
+        with MeasurementSender(port=rx.port) as tx:
+            tx.connect(TIMEOUT)
+            assert rx.wait_connected(TIMEOUT)
+            assert rx.connection_lost  # latched until acknowledged
+            rx.clear_connection_lost()
+            for i in range(3):
+                tx.send(meas(i))
+            assert seqs(rx.wait_for(3, TIMEOUT)) == [0, 1, 2]
+            assert not rx.connection_lost
+        assert rx.wait_connection_lost(TIMEOUT)
+        s = rx.stats
+        assert (s.connections, s.disconnects, s.measurements, s.dropped) == (2, 2, 5, 5)
+
+
+def test_receiver_counts_a_reset_connection_as_an_error() -> None:
+    with MeasurementReceiver() as rx:
+        client = raw_client(rx.port)
+        assert rx.wait_connected(TIMEOUT)
+        client.sendall(encode_measurement(meas(1)))
+        assert len(rx.wait_for(1, TIMEOUT)) == 1
+        # SO_LINGER 0: close() sends a RST instead of a FIN
+        client.setsockopt(socket.SOL_SOCKET, socket.SO_LINGER, struct.pack("ii", 1, 0))
+        client.close()
+        assert rx.wait_connection_lost(TIMEOUT)
+        assert wait_until(lambda: rx.stats.disconnects == 1)
+        assert rx.stats.errors == 1
+
+
+def test_new_connection_replaces_the_current_one() -> None:
+    with MeasurementReceiver() as rx:
+        first = raw_client(rx.port)
+        assert rx.wait_connected(TIMEOUT)
+        first.sendall(encode_measurement(meas(10)))
+        assert seqs(rx.wait_for(1, TIMEOUT)) == [10]
+        with MeasurementSender(port=rx.port) as tx:
+            tx.connect(TIMEOUT)
+            assert rx.wait_connection_lost(TIMEOUT)
+            first.settimeout(TIMEOUT)
+            assert first.recv(1) == b""  # the receiver closed the old connection
+            first.close()
+            tx.send(meas(0))  # new connection, new sequence
+            assert seqs(rx.wait_for(1, TIMEOUT)) == [0]
+            assert rx.connected
+            s = rx.stats
+            assert (s.connections, s.disconnects, s.out_of_order) == (2, 1, 0)
+
+
+def test_heartbeat_and_ball_lost_over_tcp() -> None:
+    with MeasurementReceiver(clock=fixed_clock(5.0)) as rx, MeasurementSender(port=rx.port) as tx:
+        assert rx.last_heartbeat is None and rx.last_arrival is None
+        tx.connect(TIMEOUT)
+        tx.send_heartbeat(12.5)
+        assert wait_until(lambda: rx.stats.heartbeats == 1)
+        assert rx.last_heartbeat == Heartbeat(t_sent=12.5, t_arrival=5.0)
+        assert rx.last_arrival == 5.0
+        assert rx.poll() == []  # heartbeats are not measurements
+        tx.send(meas(1))
+        tx.send_ball_lost(2, 0.02)
+        tx.send_heartbeat()
+        assert wait_until(lambda: rx.stats.heartbeats == 2)
+        assert seqs(rx.poll()) == [1]
+        assert rx.poll_ball_lost() == [BallLost(seq=2, t_capture=0.02, t_arrival=5.0)]
+        assert rx.poll_ball_lost() == []
+        s = rx.stats
+        assert (s.measurements, s.heartbeats, s.ball_lost, s.messages) == (1, 2, 1, 4)
+
+
+def test_queue_is_bounded_and_overflow_counted() -> None:
+    with MeasurementReceiver(max_queue=5) as rx, MeasurementSender(port=rx.port) as tx:
+        tx.connect(TIMEOUT)
+        for i in range(12):
+            tx.send(meas(i))
+        assert wait_until(lambda: rx.stats.measurements == 12)
+        assert seqs(rx.poll()) == [7, 8, 9, 10, 11]  # the oldest were discarded
+        assert rx.stats.queue_overflow == 7
+        assert rx.poll() == []
+
+
+def test_stop_is_prompt_while_connected() -> None:
+    rx = MeasurementReceiver()
+    rx.start()
+    client = raw_client(rx.port)
+    assert rx.wait_connected(TIMEOUT)
+    client.sendall(encode_measurement(meas(1))[:10])  # mid-message
+    assert wait_until(lambda: rx.stats.bytes_received == 10)
+    t0 = time.monotonic()
+    rx.stop()
+    assert time.monotonic() - t0 < 0.5
+    assert not any(t.name == MeasurementReceiver.THREAD_NAME for t in threading.enumerate())
+    assert not rx.connected
+    assert not rx.connection_lost  # our own stop is not a lost connection
+    assert rx.stats.disconnects == 0
+    client.settimeout(TIMEOUT)
+    assert client.recv(1) == b""  # the receiver closed its end
+    client.close()
+    rx.stop()  # idempotent
+    with pytest.raises(OSError):
+        raw_client(rx.port).close()  # nothing listens any more
+
+
+def test_sender_errors() -> None:
+    tx = MeasurementSender(port=1)
+    with pytest.raises(ConnectionError):
+        tx.send(meas(1))
+    with MeasurementReceiver() as rx:
+        port = rx.port
+    with pytest.raises(OSError):
+        MeasurementSender(port=port).connect(timeout=TIMEOUT)
+
+
+def test_receiver_rejects_double_start_and_bad_queue() -> None:
+    with pytest.raises(ValueError, match="max_queue"):
+        MeasurementReceiver(max_queue=0)
+    with MeasurementReceiver() as rx, pytest.raises(RuntimeError):
+        rx.start()
+
+
+def test_from_config() -> None:
+    cfg = PerceptionConfig(link_host="127.0.0.1", link_port=0)
+    with MeasurementReceiver.from_config(cfg, clock=fixed_clock(2.0)) as rx:
+        assert rx.host == "127.0.0.1" and rx.port > 0
+        tx = MeasurementSender.from_config(cfg)
+        assert (tx.host, tx.port) == ("127.0.0.1", 0)
+        tx.port = rx.port
+        with tx:
+            tx.connect(TIMEOUT)
+            tx.send(meas(3))
+            assert [m.t_arrival for m in rx.wait_for(1, TIMEOUT)] == [2.0]

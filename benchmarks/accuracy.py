@@ -32,9 +32,7 @@ def tracking_errors(cfg: ScenarioConfig, seeds: range) -> dict[str, np.ndarray]:
     for seed in seeds:
         rng = np.random.default_rng(seed)
         world = World(cfg, rng)
-        dynamics = DynamicsModel(
-            world.robot, rng, cfg.robot.mass_mismatch, cfg.robot.inertia_mismatch
-        )
+        dynamics = DynamicsModel.from_config(world.robot, cfg, rng)
         controller = JointController(world.robot, dynamics, cfg.controller)
         log = track(world, controller, reference_motion(world.robot), 0.8)
         rms.append(log.rms_error())

@@ -18,6 +18,7 @@ from ballcatch.config import (
     CameraConfig,
     ConfigError,
     ControllerConfig,
+    PerceptionConfig,
     RobotConfig,
     ScenarioConfig,
     WorldConfig,
@@ -27,7 +28,7 @@ from ballcatch.config import (
     save_config,
 )
 
-SECTIONS = [RobotConfig, BallConfig, WorldConfig, CameraConfig, ControllerConfig]
+SECTIONS = [RobotConfig, BallConfig, WorldConfig, CameraConfig, PerceptionConfig, ControllerConfig]
 
 
 def test_defaults_are_valid_and_match_contract() -> None:
@@ -37,7 +38,8 @@ def test_defaults_are_valid_and_match_contract() -> None:
     assert cfg.ball.mass == 0.62
     assert cfg.ball.hollow
     assert cfg.ball.restitution_plate == 0.8
-    assert cfg.world.timestep == 0.001
+    assert cfg.world.timestep == 0.0005  # 2 kHz: resolves the 12 ms impact with 24 steps
+    assert cfg.ball.contact_time == 0.012
     assert cfg.world.gravity == 9.81
     assert (cfg.cameras.width, cfg.cameras.height) == (1280, 1024)
     assert cfg.cameras.fixation_point == (0.5, 0.5, 0.8)
@@ -208,6 +210,8 @@ def test_every_range_limited_field_is_checked() -> None:
                 continue
             lo = f.metadata["min"]
             bad = lo if f.metadata["min_exclusive"] else lo - 1
+            if isinstance(f.default, tuple):
+                bad = (bad,) * len(f.default)
             with pytest.raises(ConfigError, match=rf"^{cls._section}\.{f.name}: must be"):
                 cls(**{f.name: bad})
 
@@ -227,6 +231,9 @@ def _float_in(meta: dict) -> st.SearchStrategy[float]:
 def _ball_configs(draw: st.DrawFn) -> BallConfig:
     kwargs = {}
     for f in dataclasses.fields(BallConfig):
+        if f.name == "contact_time":  # must be resolved by the default timestep (8 steps)
+            kwargs[f.name] = draw(st.floats(0.004, 0.1))
+            continue
         kwargs[f.name] = draw(
             st.booleans() if isinstance(f.default, bool) else _float_in(dict(f.metadata))
         )
@@ -259,3 +266,18 @@ def test_perception_section_is_validated(data, path) -> None:
 def test_choice_fields_accept_their_choices() -> None:
     for source in ("ideal", "synthetic", "rendered"):
         assert config_from_dict({"perception": {"source": source}}).perception.source == source
+
+
+def test_timestep_must_resolve_the_impact() -> None:
+    with pytest.raises(ConfigError) as error:
+        config_from_dict({"world": {"timestep": 0.002}})
+    assert error.value.field_path == "world.timestep" and "contact_time" in error.value.reason
+    assert config_from_dict({"world": {"timestep": 0.001}, "controller": {"rate_hz": 500}})
+
+
+def test_controller_rate_must_divide_the_plant_rate() -> None:
+    with pytest.raises(ConfigError) as error:
+        config_from_dict({"controller": {"rate_hz": 700}})
+    assert error.value.field_path == "controller.rate_hz"
+    with pytest.raises(ConfigError):
+        config_from_dict({"controller": {"rate_hz": 4000}})  # faster than the plant

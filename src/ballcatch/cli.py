@@ -54,7 +54,7 @@ def cmd_demo(args: argparse.Namespace) -> int:
     rng = np.random.default_rng(cfg.seed)
     world = World(cfg, rng)
     robot = world.robot
-    dynamics = DynamicsModel(robot, rng, cfg.robot.mass_mismatch, cfg.robot.inertia_mismatch)
+    dynamics = DynamicsModel.from_config(robot, cfg, rng)
     controller = JointController(robot, dynamics, cfg.controller)
     trajectory = _demo_motion(robot)
     log = track(world, controller, trajectory, trajectory.t_end + 0.2)

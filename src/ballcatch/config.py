@@ -264,6 +264,8 @@ class BallConfig(_Section):
         sliding_friction: Coulomb sliding friction coefficient, dimensionless, >= 0.
         torsional_friction: MuJoCo torsional friction, m, >= 0.
         rolling_friction: MuJoCo rolling friction, m, >= 0.
+        contact_time: duration of an impact, s, > 0 (a basketball on a hard surface: 10-20 ms);
+            the plant's timestep must resolve it with at least 8 steps.
     """
 
     _section: ClassVar[str] = "ball"
@@ -277,6 +279,7 @@ class BallConfig(_Section):
     sliding_friction: float = bounded(0.8, ge=0.0)
     torsional_friction: float = bounded(0.005, ge=0.0)  # m
     rolling_friction: float = bounded(0.0005, ge=0.0)  # m
+    contact_time: float = bounded(0.012, gt=0.0)  # s
 
 
 @dataclass(frozen=True)
@@ -292,7 +295,7 @@ class WorldConfig(_Section):
 
     _section: ClassVar[str] = "world"
 
-    timestep: float = bounded(0.001, gt=0.0, le=0.01)  # s
+    timestep: float = bounded(0.0005, gt=0.0, le=0.01)  # s
     gravity: float = bounded(9.81, gt=0.0)  # m/s^2
     air_density: float = bounded(1.2, ge=0.0)  # kg/m^3
     drag: bool = True
@@ -410,6 +413,23 @@ class ScenarioConfig(_Section):
     perception: PerceptionConfig = field(default_factory=PerceptionConfig)
     controller: ControllerConfig = field(default_factory=ControllerConfig)
     seed: int = bounded(0, ge=0, le=_INT64_MAX)
+
+    def __post_init__(self) -> None:
+        super().__post_init__()
+        dt = self.world.timestep
+        if 8.0 * dt > self.ball.contact_time + 1e-12:
+            raise ConfigError(
+                "world.timestep",
+                f"must resolve an impact with 8 steps: <= ball.contact_time / 8 = "
+                f"{_fmt(self.ball.contact_time / 8.0)}, got {_fmt(dt)}",
+            )
+        steps = 1.0 / (self.controller.rate_hz * dt)
+        if steps < 1.0 - 1e-9 or abs(steps - round(steps)) > 1e-6:
+            raise ConfigError(
+                "controller.rate_hz",
+                f"must divide the plant rate 1 / world.timestep = {_fmt(1.0 / dt)} Hz, "
+                f"got {_fmt(self.controller.rate_hz)}",
+            )
 
 
 # --------------------------------------------------------------------------------------------

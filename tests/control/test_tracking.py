@@ -16,7 +16,7 @@ def run_motion(cfg: ScenarioConfig, seed: int):
     rng = np.random.default_rng(seed)
     world = World(cfg, rng)
     robot = world.robot
-    dynamics = DynamicsModel(robot, rng, cfg.robot.mass_mismatch, cfg.robot.inertia_mismatch)
+    dynamics = DynamicsModel.from_config(robot, cfg, rng)
     controller = JointController(robot, dynamics, cfg.controller)
     return track(world, controller, reference_motion(robot), 0.8)
 

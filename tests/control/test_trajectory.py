@@ -7,7 +7,13 @@ import pytest
 
 from ballcatch.config import ScenarioConfig
 from ballcatch.control.joint_controller import JointController
-from ballcatch.control.trajectory import JointTrajectory, TrajectoryLimitError, check_joint_limits
+from ballcatch.control.trajectory import (
+    JointTrajectory,
+    TrajectoryLimitError,
+    TrajectoryStartError,
+    check_joint_limits,
+)
+from ballcatch.planning.quintic import QuinticSegment
 from ballcatch.robot import DynamicsModel
 
 
@@ -58,3 +64,45 @@ def test_bad_trajectories_are_refused(robot):
         JointTrajectory(())
     with pytest.raises(ValueError, match="waypoints"):
         JointTrajectory.rest_to_rest([robot.home], [0.4])
+
+
+def test_trajectory_holds_at_rest_before_its_start_and_after_its_end(robot):
+    target = robot.home + 0.4
+    traj = JointTrajectory.rest_to_rest([robot.home, target], [0.4], t0=1.0)
+    for t, q in ((0.0, robot.home), (5.0, target)):
+        q_d, qd_d, qdd_d = traj.evaluate(t)
+        np.testing.assert_allclose(q_d, q, atol=1e-12)
+        np.testing.assert_array_equal(qd_d, 0.0)
+        np.testing.assert_array_equal(qdd_d, 0.0)
+
+
+def test_guard_refuses_a_trajectory_that_does_not_end_at_rest(robot):
+    zero = np.zeros(6)
+    moving = QuinticSegment.between(
+        0.0, 0.3, (robot.home, zero, zero), (robot.home + 0.3, zero + 3.0, zero)
+    )
+    with pytest.raises(TrajectoryStartError, match="end at rest"):
+        check_joint_limits(JointTrajectory((moving,)), robot)
+
+
+def test_segments_must_join_without_jumps(robot):
+    zero = np.zeros(6)
+    a = QuinticSegment.between(0.0, 0.4, (robot.home, zero, zero), (robot.home, zero, zero))
+    b = QuinticSegment.between(0.4, 0.8, (robot.home + 0.5, zero, zero), (robot.home, zero, zero))
+    with pytest.raises(ValueError, match="position jumps"):
+        JointTrajectory((a, b))
+
+
+def test_non_finite_trajectories_are_refused(robot):
+    bad = robot.home.copy()
+    bad[3] = np.nan
+    with pytest.raises(ValueError, match="non-finite"):
+        JointTrajectory.rest_to_rest([robot.home, bad], [0.4])
+
+
+def test_controller_refuses_a_trajectory_that_starts_elsewhere(robot):
+    controller = JointController(robot, DynamicsModel(robot), ScenarioConfig().controller)
+    traj = JointTrajectory.rest_to_rest([robot.home + 0.2, robot.home], [0.4])
+    with pytest.raises(TrajectoryStartError, match="starts 0.2000 rad"):
+        controller.set_trajectory(traj, q_now=robot.home)
+    controller.set_trajectory(traj, q_now=robot.home + 0.2)

@@ -104,6 +104,10 @@ def test_ik_round_trip_property(robot, unit):
     "q",
     [
         [0.3, 0.2, 1.0, 0.4, 0.0, -0.5],  # wrist singularity: q5 = 0
+        [0.3, 0.2, 1.0, 0.4, 3e-10, -0.5],  # just off it: q4 and q6 nearly aligned
+        [0.3, 0.2, 1.0, 0.4, -1e-9, 1.2],
+        [0.3, 0.2, 1.0, -2.0, 1e-8, 2.5],
+        [0.3, 0.2, 1.0, 0.4, 2e-7, -0.5],
         [0.0, 0.0, 0.0, 0.0, 0.0, 0.0],  # arm stretched up: shoulder and wrist singular
         [0.5, 0.4, 0.0, 0.0, 0.3, 0.0],  # elbow stretched
         [1.0, -0.9, 1.8, 0.0, -0.9, 0.0],  # wrist centre right above the base

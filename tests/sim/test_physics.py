@@ -14,17 +14,30 @@ from ballcatch.control.trajectory import JointTrajectory
 from ballcatch.robot import DynamicsModel
 from ballcatch.sim.contact import restitution_contact
 from ballcatch.sim.drop_test import measure_restitution
+from ballcatch.sim.tracking import ControlLoop
 from ballcatch.sim.world import World, drag_constant
 
 
-@pytest.mark.parametrize("surface", ["plate", "floor"])
-@pytest.mark.parametrize("impact_speed", [2.0, 2.5, 3.0, 3.5, 4.0, 4.5, 5.0, 5.5, 6.0])
-def test_restitution_within_3_percent_from_2_to_6_m_per_s(surface, impact_speed):
+def restitution_errors(surface: str, speeds) -> np.ndarray:
     cfg = ScenarioConfig()
     target = {"plate": cfg.ball.restitution_plate, "floor": cfg.ball.restitution_floor}[surface]
-    result = measure_restitution(cfg, surface, impact_speed)
-    assert result.restitution == pytest.approx(target, rel=0.03)
-    assert 0.005 < result.contact_time < 0.03
+    results = [measure_restitution(cfg, surface, v) for v in speeds]
+    assert all(0.005 < r.contact_time < 0.03 for r in results)
+    return np.array([r.restitution for r in results]) / target - 1.0
+
+
+@pytest.mark.parametrize("surface", ["plate", "floor"])
+def test_restitution_within_3_percent_from_2_to_6_m_per_s(surface):
+    # 17 speeds; where within a step the impact falls varies with the speed
+    errors = restitution_errors(surface, np.linspace(2.0, 6.0, 17))
+    assert np.abs(errors).max() < 0.03, errors.round(4)
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("surface", ["plate", "floor"])
+def test_restitution_within_3_percent_dense_scan(surface):
+    errors = restitution_errors(surface, np.linspace(2.0, 6.0, 161))
+    assert np.abs(errors).max() < 0.03, (errors.min(), errors.max())
 
 
 @pytest.mark.parametrize("restitution", [0.6, 0.9])
@@ -42,9 +55,9 @@ def test_held_plate_gives_way_a_little():
 
 def test_contact_calibration_rejects_bad_input():
     with pytest.raises(ValueError, match="restitution"):
-        restitution_contact(1.2, 0.001)
+        restitution_contact(1.2, 0.001, 0.012)
     with pytest.raises(ValueError, match="too short"):
-        restitution_contact(0.8, 0.005)
+        restitution_contact(0.8, 0.005, 0.012)
 
 
 def fly(cfg: ScenarioConfig, p0, v0, duration):
@@ -88,15 +101,18 @@ def test_air_drag_matches_an_independent_integration_of_the_drag_ode():
     assert np.abs(sim_free - ode_free).max() < 0.5 * cfg.world.gravity * 1e-3 * duration + 1e-4
 
 
-def roll_on_tilted_plate(hollow: bool, tilt: float):
+def roll_on_tilted_plate(hollow: bool, tilt: float, rolling_friction: float | None = None):
     """Fit s(t) of a ball released on the plate tilted by ``tilt`` (rad); return acceleration
     along the slope and the median ratio of rim speed to centre speed (1 = pure rolling)."""
-    cfg = ScenarioConfig(ball=BallConfig(hollow=hollow))
+    ball = BallConfig(hollow=hollow)
+    if rolling_friction is not None:
+        ball = dataclasses.replace(ball, rolling_friction=rolling_friction)
+    cfg = ScenarioConfig(ball=ball)
     world = World(cfg, np.random.default_rng(0))
     robot = world.robot
     q = robot.home.copy()
     q[4] += tilt
-    controller = JointController(robot, DynamicsModel(robot), cfg.controller)
+    controller = JointController(robot, DynamicsModel.from_config(robot, cfg), cfg.controller)
     controller.set_trajectory(JointTrajectory.hold(q))
     p, R = robot.fk(q)
     normal = R[:, 2]
@@ -104,9 +120,10 @@ def roll_on_tilted_plate(hollow: bool, tilt: float):
     downhill /= np.linalg.norm(downhill)
     start = p - 0.12 * downhill + normal * cfg.ball.radius
     world.reset(q=q, ball_position=start)
+    loop = ControlLoop(world, controller)
     times, s, spin = [], [], []
-    for _ in range(400):
-        world.step(controller.update(world.sense()).tau)
+    for _ in range(round(0.4 / world.timestep)):
+        loop.step()
         ball = world.truth_ball()
         times.append(world.time)
         s.append((ball.position - start) @ downhill)
@@ -128,3 +145,53 @@ def test_ball_rolls_down_a_tilted_plate_as_a_ball_does(hollow, tilt_deg):
     expected = cfg.world.gravity * (np.sin(tilt) - resistance) / (1.0 + inertia_factor)
     assert acceleration == pytest.approx(expected, rel=0.03)
     assert rolling_ratio == pytest.approx(1.0, abs=0.01)  # rolls, does not slide
+
+
+def test_rolling_friction_slows_the_roll_as_configured():
+    # a 10x larger rolling friction makes its effect (a quarter of the slope's pull at 10 deg)
+    # big enough that the test could not pass with rolling friction ignored
+    tilt = np.radians(10.0)
+    acceleration, rolling_ratio, cfg = roll_on_tilted_plate(True, tilt, rolling_friction=0.005)
+    resistance = cfg.ball.rolling_friction / cfg.ball.radius * np.cos(tilt)
+    expected = cfg.world.gravity * (np.sin(tilt) - resistance) / (1.0 + 2.0 / 3.0)
+    frictionless = cfg.world.gravity * np.sin(tilt) / (1.0 + 2.0 / 3.0)
+    assert expected < 0.8 * frictionless
+    assert acceleration == pytest.approx(expected, rel=0.03)
+    # MuJoCo's soft rolling constraint lets the ball creep a little against strong rolling
+    # friction (rim speed about 3 % below the centre speed); it still rolls, not slides
+    assert rolling_ratio == pytest.approx(1.0, abs=0.05)
+
+
+def test_torsional_friction_stops_a_spinning_ball():
+    """A ball spinning about the vertical on the level floor: the torsional friction torque
+    mu_t N decelerates the spin at mu_t m g / I until it stops."""
+    cfg = ScenarioConfig()
+    world = World(cfg, np.random.default_rng(0))
+    world.reset(ball_position=[0.5, 2.0, cfg.ball.radius])
+    world.data.qvel[world._ball_dof + 5] = 20.0  # rad/s about z (free joint: body frame = world)
+    spins = []
+    for _ in range(round(0.3 / world.timestep)):
+        world.step(np.zeros(6))
+        spins.append(world.truth_ball().angular_velocity[2])
+    spins = np.array(spins)
+    times = np.arange(1, len(spins) + 1) * world.timestep
+    inertia = 2.0 / 3.0 * cfg.ball.mass * cfg.ball.radius**2
+    expected = cfg.ball.torsional_friction * cfg.ball.mass * cfg.world.gravity / inertia
+    spinning = spins > 2.0
+    deceleration = -np.polyfit(times[spinning], spins[spinning], 1)[0]
+    assert deceleration == pytest.approx(expected, rel=0.05)
+
+
+def test_ball_angular_velocity_is_reported_in_the_world_frame():
+    cfg = ScenarioConfig()
+    world = World(cfg, np.random.default_rng(0))
+    world.reset(ball_position=[0.5, 2.0, 1.5])
+    a = world._ball_qpos
+    world.data.qpos[a + 3 : a + 7] = [np.cos(np.pi / 4), np.sin(np.pi / 4), 0.0, 0.0]  # 90 deg x
+    b = world._ball_dof
+    world.data.qvel[b + 3 : b + 6] = [0.0, 0.0, 5.0]  # body frame: about the ball's own z
+    import mujoco
+
+    mujoco.mj_forward(world.model, world.data)
+    # the ball's z axis points along world -y after the 90 degree turn about x
+    np.testing.assert_allclose(world.truth_ball().angular_velocity, [0.0, -5.0, 0.0], atol=1e-12)

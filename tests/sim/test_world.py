@@ -17,6 +17,7 @@ from ballcatch.control.joint_controller import JointController
 from ballcatch.perception.camera import stereo_coverage, stereo_rig
 from ballcatch.robot import DynamicsModel
 from ballcatch.sim.render import render_camera
+from ballcatch.sim.tracking import ControlLoop
 from ballcatch.sim.world import BALL_BODY, World, ball_inertia
 
 
@@ -97,10 +98,11 @@ def test_sensors_carry_configured_noise_and_are_seeded():
 
 def test_ft_sensor_reads_the_plate_weight_at_rest(cfg):
     world = World(cfg, np.random.default_rng(0))
-    controller = JointController(world.robot, DynamicsModel(world.robot), cfg.controller)
-    for _ in range(500):  # hold the home pose until the arm is at rest
-        sensors = world.sense()
-        world.step(controller.update(sensors).tau)
+    controller = JointController(
+        world.robot, DynamicsModel.from_config(world.robot, cfg), cfg.controller
+    )
+    ControlLoop(world, controller).run(0.5)  # hold the home pose until the arm is at rest
+    sensors = world.sense()
     assert np.abs(sensors.qd).max() < 1e-3
     weight = world.model.body("plate").mass[0] * cfg.world.gravity
     # level plate at rest: the sensor carries the plate's weight along its (vertical) z axis
@@ -120,19 +122,49 @@ def test_drag_can_be_switched_off(cfg):
 CONTROLLER_SIDE = ("control", "robot", "planning", "estimation", "perception", "sensors.py")
 
 
-def test_the_wall_controller_side_code_never_imports_the_simulator():
-    """Controller-side packages see the plant only through `RobotSensors` and camera data."""
+def _controller_side_modules() -> list[tuple[str, Path]]:
     root = Path(ballcatch.__file__).parent
-    offenders = []
+    modules = []
     for part in CONTROLLER_SIDE:
         paths = [root / part] if part.endswith(".py") else sorted((root / part).rglob("*.py"))
         for path in paths:
-            tree = ast.parse(path.read_text())
-            for node in ast.walk(tree):
-                names = []
-                if isinstance(node, ast.Import):
-                    names = [alias.name for alias in node.names]
-                elif isinstance(node, ast.ImportFrom) and node.module:
-                    names = [node.module]
-                offenders += [f"{path.name}: {n}" for n in names if n.startswith("ballcatch.sim")]
+            relative = path.relative_to(root.parent).with_suffix("")
+            name = ".".join(relative.parts).removesuffix(".__init__")
+            modules.append((name, path))
+    return modules
+
+
+def test_the_wall_controller_side_code_never_imports_the_simulator():
+    """Controller-side packages see the plant only through `RobotSensors` and camera frames:
+    no import of ``ballcatch.sim`` in any form (absolute, relative, ``from ballcatch import``)."""
+    offenders = []
+    for module, path in _controller_side_modules():
+        package = module if path.name == "__init__.py" else module.rpartition(".")[0]
+        for node in ast.walk(ast.parse(path.read_text())):
+            targets = []
+            if isinstance(node, ast.Import):
+                targets = [alias.name for alias in node.names]
+            elif isinstance(node, ast.ImportFrom):
+                base = node.module or ""
+                if node.level:  # relative: resolve against the module's package
+                    parent = package.split(".")[: len(package.split(".")) - node.level + 1]
+                    base = ".".join([*parent, base] if base else parent)
+                targets = [base] + [f"{base}.{alias.name}" for alias in node.names]
+            offenders += [f"{path.name}: {t}" for t in targets if t.startswith("ballcatch.sim")]
     assert offenders == []
+
+
+def test_the_wall_holds_at_run_time():
+    """Importing every controller-side module in a fresh interpreter loads no simulator code."""
+    import subprocess
+    import sys
+
+    names = [name for name, _ in _controller_side_modules()]
+    code = (
+        "import importlib, sys\n"
+        f"for name in {names!r}: importlib.import_module(name)\n"
+        "loaded = sorted(m for m in sys.modules if m.startswith('ballcatch.sim'))\n"
+        "print(loaded); sys.exit(1 if loaded else 0)\n"
+    )
+    result = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True)
+    assert result.returncode == 0, result.stdout + result.stderr

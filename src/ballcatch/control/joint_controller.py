@@ -72,10 +72,12 @@ class JointController:
         self.trajectory = JointTrajectory.hold(robot.home)
         self.saturation_count = np.zeros(6, dtype=int)
 
-    def set_trajectory(self, trajectory: JointTrajectory) -> None:
-        """Track ``trajectory`` from now on; refuse it (`TrajectoryLimitError`) if it leaves the
-        joint ranges or speed limits anywhere, before anything moves."""
-        check_joint_limits(trajectory, self.robot, dt=1.0 / self.cfg.rate_hz)
+    def set_trajectory(self, trajectory: JointTrajectory, q_now: Array | None = None) -> None:
+        """Track ``trajectory`` from now on; refuse it before anything moves if it leaves the
+        joint ranges or speed limits anywhere (`TrajectoryLimitError`), does not end at rest,
+        or (given the sensed joint angles ``q_now``) does not start where the robot is
+        (`TrajectoryStartError`)."""
+        check_joint_limits(trajectory, self.robot, dt=1.0 / self.cfg.rate_hz, q_now=q_now)
         self.trajectory = trajectory
 
     def update(self, sensors: RobotSensors) -> ControlOutput:

@@ -36,7 +36,9 @@ class TrajectoryLimitError(ValueError):
 class JointTrajectory:
     """Consecutive quintic segments in joint space, q_d(t), qd_d(t), qdd_d(t).
 
-    Before the first segment it holds the first start state, after the last the final one.
+    The segments join without gaps and without jumps in position, velocity or acceleration.
+    Before the first segment the trajectory holds its start position at rest, after the last its
+    end position at rest (`check_joint_limits` refuses a trajectory that does not end at rest).
     """
 
     segments: tuple[QuinticSegment, ...]
@@ -47,9 +49,19 @@ class JointTrajectory:
         for seg in self.segments:
             if seg.dimension != 6:
                 raise ValueError(f"segments: expected 6 joints, got {seg.dimension}")
+            if not (np.all(np.isfinite(seg.coefficients)) and np.isfinite([seg.t0, seg.t1]).all()):
+                raise ValueError(f"segments: non-finite values in the segment at t={seg.t0}")
         for a, b in zip(self.segments, self.segments[1:], strict=False):
             if abs(a.t1 - b.t0) > 1e-12:
                 raise ValueError(f"segments: gap between t={a.t1} and t={b.t0}")
+            for name, end, start in zip(
+                ("position", "velocity", "acceleration"),
+                a.evaluate(a.t1),
+                b.evaluate(b.t0),
+                strict=True,
+            ):
+                if np.max(np.abs(end - start)) > 1e-9 * (1.0 + np.max(np.abs(end))):
+                    raise ValueError(f"segments: {name} jumps at t={b.t0:.4f} s")
 
     @classmethod
     def hold(cls, q: Array, t0: float = 0.0) -> JointTrajectory:
@@ -79,10 +91,13 @@ class JointTrajectory:
 
     def evaluate(self, t: float) -> tuple[Array, Array, Array]:
         """Desired (q, qd, qdd), each (6,), at time t (s)."""
+        if t < self.t_start:
+            return self.segments[0].coefficients[0].copy(), np.zeros(6), np.zeros(6)
         for seg in self.segments:
             if t <= seg.t1:
                 return seg.evaluate(t)
-        return self.segments[-1].evaluate(t)
+        q_end = self.segments[-1].evaluate(self.t_end)[0]
+        return q_end, np.zeros(6), np.zeros(6)
 
     def sample(self, dt: float) -> tuple[Array, Array, Array, Array]:
         """Times (m,) from t_start to t_end every ``dt`` (end included) and q, qd, qdd (m, 6)."""
@@ -97,9 +112,39 @@ class JointTrajectory:
         return times, q, qd, qdd
 
 
-def check_joint_limits(trajectory: JointTrajectory, robot: Robot, dt: float = 0.001) -> None:
-    """Raise `TrajectoryLimitError` at the first sample (every ``dt`` s) outside the joint
-    ranges or speed limits of ``robot``."""
+class TrajectoryStartError(ValueError):
+    """A commanded trajectory does not start where the robot is."""
+
+
+def check_joint_limits(
+    trajectory: JointTrajectory,
+    robot: Robot,
+    dt: float = 0.001,
+    q_now: Array | None = None,
+    start_tolerance: float = 0.05,
+) -> None:
+    """Refuse a trajectory before anything moves.
+
+    Raises `TrajectoryLimitError` at the first sample (every ``dt`` s) outside the joint ranges
+    or speed limits of ``robot``; `TrajectoryStartError` if it does not end at rest, or, given
+    the current joint angles ``q_now`` (6,), if it starts more than ``start_tolerance`` rad away
+    from them on any joint.
+    """
+    _, qd_end, qdd_end = trajectory.segments[-1].evaluate(trajectory.t_end)
+    if np.max(np.abs(qd_end)) > 1e-9 or np.max(np.abs(qdd_end)) > 1e-9:
+        raise TrajectoryStartError(
+            f"the trajectory must end at rest (at t={trajectory.t_end:.3f} s: "
+            f"|qd| up to {np.max(np.abs(qd_end)):.3g} rad/s, |qdd| up to "
+            f"{np.max(np.abs(qdd_end)):.3g} rad/s^2)"
+        )
+    if q_now is not None:
+        gap = np.abs(trajectory.segments[0].coefficients[0] - np.asarray(q_now, dtype=float))
+        if not np.all(gap <= start_tolerance):
+            j = int(np.nanargmax(np.where(np.isfinite(gap), gap, np.inf)))
+            raise TrajectoryStartError(
+                f"{JOINT_NAMES[j]}: the trajectory starts {gap[j]:.4f} rad from the current "
+                f"joint angle (tolerance {start_tolerance} rad)"
+            )
     times, q, qd, _ = trajectory.sample(dt)
     lower, upper = robot.joint_limits[:, 0], robot.joint_limits[:, 1]
     checks = (

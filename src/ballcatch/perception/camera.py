@@ -15,6 +15,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from ballcatch.config import CameraConfig
+from ballcatch.perception.sphere import sphere_ellipse
 
 Array = NDArray[np.float64]
 
@@ -100,18 +101,34 @@ class PinholeCamera:
         return pixels.reshape(-1, 2)
 
     def sees_ball(self, p_world: Array, radius: float) -> Array:
-        """Whether a ball of ``radius`` (m) at each point (N, 3) is wholly in the image, (N,)."""
+        """Whether a ball of ``radius`` (m) at each point (N, 3) is wholly in the image, (N,).
+
+        Uses the exact image ellipse of the sphere (`ballcatch.perception.sphere`), which off
+        the optical axis is larger than the circle f r / depth; lens distortion is ignored.
+        """
         points = np.asarray(p_world, dtype=float).reshape(-1, 3)
-        depth = self.to_camera(points)[:, 2]
-        pixels = self.project(points)
-        margin = self.focal_length_px * radius / np.maximum(depth, 1e-9)
-        return (
-            (depth > radius)
-            & (pixels[:, 0] - margin >= -0.5)
-            & (pixels[:, 0] + margin <= self.width - 0.5)
-            & (pixels[:, 1] - margin >= -0.5)
-            & (pixels[:, 1] + margin <= self.height - 0.5)
-        )
+        seen = np.zeros(len(points), dtype=bool)
+        for i, p_cam in enumerate(self.to_camera(points)):
+            if p_cam[2] <= radius or p_cam @ p_cam <= radius**2:
+                continue
+            try:
+                ellipse = sphere_ellipse(self.K, p_cam, radius)
+            except np.linalg.LinAlgError:
+                continue
+            if not np.all(np.isfinite(ellipse.semi_axes)):
+                continue  # the cone reaches behind the camera: not a closed ellipse
+            a, b = ellipse.semi_axes
+            c, s = np.cos(ellipse.angle), np.sin(ellipse.angle)
+            half_width = np.sqrt((a * c) ** 2 + (b * s) ** 2)
+            half_height = np.sqrt((a * s) ** 2 + (b * c) ** 2)
+            u, v = ellipse.centre
+            seen[i] = (
+                u - half_width >= -0.5
+                and u + half_width <= self.width - 0.5
+                and v - half_height >= -0.5
+                and v + half_height <= self.height - 0.5
+            )
+        return seen
 
     def undistort_pixels(self, pixels: Array) -> Array:
         """Distorted pixel coordinates (N, 2) to ideal pinhole pixel coordinates (N, 2)."""

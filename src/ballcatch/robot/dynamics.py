@@ -13,6 +13,7 @@ from dataclasses import dataclass
 import mujoco
 import numpy as np
 
+from ballcatch.config import ScenarioConfig
 from ballcatch.robot.kinematics import Array
 from ballcatch.robot.model import JOINT_NAMES, Robot
 
@@ -39,6 +40,7 @@ class DynamicsModel:
         rng: source of the mismatch; ``None`` with both mismatches 0 gives the nominal model.
         mass_mismatch: half-width m of the uniform relative mass error.
         inertia_mismatch: half-width of the uniform relative inertia error.
+        gravity: magnitude of gravity along -z, m/s^2 (the scenario's ``world.gravity``).
     """
 
     def __init__(
@@ -47,6 +49,7 @@ class DynamicsModel:
         rng: np.random.Generator | None = None,
         mass_mismatch: float = 0.0,
         inertia_mismatch: float = 0.0,
+        gravity: float = 9.81,
     ) -> None:
         for name, value in (
             ("mass_mismatch", mass_mismatch),
@@ -58,6 +61,7 @@ class DynamicsModel:
             raise ValueError("a model mismatch needs an explicit rng (seeded numpy Generator)")
         self.model = mujoco.MjModel.from_xml_path(str(robot.robot_xml))
         self.model.opt.disableflags |= mujoco.mjtDisableBit.mjDSBL_CONSTRAINT
+        self.model.opt.gravity[:] = (0.0, 0.0, -gravity)
         self.data = mujoco.MjData(self.model)
         if self.model.nv != 6 or self.model.njnt != len(JOINT_NAMES):
             raise ValueError(
@@ -76,6 +80,18 @@ class DynamicsModel:
             body_names=tuple(self.model.body(int(b)).name for b in moving),
             mass_scale=mass_scale,
             inertia_scale=inertia_scale,
+        )
+
+    @classmethod
+    def from_config(
+        cls, robot: Robot, cfg: ScenarioConfig, rng: np.random.Generator | None = None
+    ) -> DynamicsModel:
+        """The controller's model for a scenario: the scenario's gravity, and with ``rng`` the
+        configured mass and inertia mismatch (without it, the nominal model)."""
+        if rng is None:
+            return cls(robot, gravity=cfg.world.gravity)
+        return cls(
+            robot, rng, cfg.robot.mass_mismatch, cfg.robot.inertia_mismatch, cfg.world.gravity
         )
 
     def _set_state(self, q: Array, qd: Array | None = None) -> None:

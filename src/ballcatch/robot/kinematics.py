@@ -254,9 +254,16 @@ def _wrist_solutions(M: Array) -> list[tuple[float, float, float]]:
         return [(0.0, np.pi, q6), (0.0, -np.pi, q6)]
     q5 = float(np.arctan2(sin_q5, M[2, 2]))
     q4 = float(np.arctan2(M[1, 2], M[0, 2]))
-    q6 = float(np.arctan2(M[2, 1], -M[2, 0]))
-    flipped = (float(wrap_angle(q4 + np.pi)), -q5, float(wrap_angle(q6 + np.pi)))
-    return [(q4, q5, q6), flipped]
+    solutions = []
+    for a, b in ((q4, q5), (float(wrap_angle(q4 + np.pi)), -q5)):
+        # q6 from what remains once q4 and q5 are undone: near the wrist singularity this keeps
+        # the errors of q4 and q6 cancelling (two independent atan2 of tiny entries would not)
+        # first column of Ry(-b) Rz(-a) M = Rz(q6)
+        ca, sa, cb, sb = math.cos(a), math.sin(a), math.cos(b), math.sin(b)
+        cos_q6 = cb * (ca * M[0, 0] + sa * M[1, 0]) - sb * M[2, 0]
+        sin_q6 = -sa * M[0, 0] + ca * M[1, 0]
+        solutions.append((a, b, math.atan2(sin_q6, cos_q6)))
+    return solutions
 
 
 def _range_twins(q: tuple[float, ...], limits: Array) -> list[tuple[float, ...]]:

@@ -27,10 +27,6 @@ from scipy.optimize import brentq
 
 #: Constant impedance of the ball's contacts (MuJoCo's dmin = dmax).
 IMPEDANCE = 0.99
-#: Contact duration of a ball impact, s (a basketball on a hard floor: 10-20 ms). Longer contacts
-#: are resolved by more timesteps, which makes the restitution less dependent on where within a
-#: step the impact falls (+-1.3 % at 15 steps, +-2.2 % at 10).
-DEFAULT_CONTACT_TIME = 0.015
 #: Impact phases within one timestep averaged over by the calibration.
 _PHASES = 16
 
@@ -75,12 +71,14 @@ def clamped_oscillator_restitution(
 
 @functools.lru_cache(maxsize=64)
 def restitution_contact(
-    restitution: float, timestep: float, contact_time: float = DEFAULT_CONTACT_TIME
+    restitution: float, timestep: float, contact_time: float
 ) -> ContactParameters:
     """Contact parameters for a coefficient of restitution in (0, 1) at a given timestep (s).
 
-    The natural frequency is chosen so that the contact lasts about ``contact_time``; it needs
-    ``contact_time >= 8 * timestep`` to be resolved.
+    The natural frequency is chosen so that the contact lasts about ``contact_time`` (s); it
+    needs ``contact_time >= 8 * timestep`` to be resolved. Where within a step the impact falls
+    still spreads the restitution a little: about +-1 % with 24 steps per contact (12 ms at
+    0.5 ms), +-2.2 % with 12 (the reason the plant steps at 2 kHz by default).
     """
     if not 0.0 < restitution < 1.0:
         raise ValueError(f"restitution: must be in (0, 1), got {restitution}")

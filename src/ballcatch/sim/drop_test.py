@@ -2,8 +2,10 @@
 
 The ball is dropped onto a level surface (the floor, or the plate held at the home pose by the
 joint controller) with a chosen impact speed. The coefficient of restitution is the ratio of the
-relative normal speeds of ball and surface just after and just before the contact (the last
-timestep before the ball touches and the first after it leaves). The plate is not rigidly fixed:
+relative normal speeds of ball and surface at the instants the contact begins and ends: taken at
+the last timestep before the ball touches and the first after it leaves, and extrapolated over
+the remaining gap under gravity (without that, the up to one step of free fall on either side
+biases the ratio low by up to 0.6 % at 2 m/s). The plate is not rigidly fixed:
 the impact pushes it down a little, so the ball's *absolute* rebound off the held plate is lower
 than c_r; `DropTestResult.apparent` reports that one too (from the rebound apex, as a
 rebound-height test would). Air drag is switched off for the test.
@@ -21,6 +23,7 @@ from ballcatch.config import ScenarioConfig
 from ballcatch.control.joint_controller import JointController
 from ballcatch.control.trajectory import JointTrajectory
 from ballcatch.robot import DynamicsModel
+from ballcatch.sim.tracking import ControlLoop
 from ballcatch.sim.world import World
 
 Surface = Literal["floor", "plate"]
@@ -58,39 +61,55 @@ def measure_restitution(
     if surface == "plate":
         p_plate, _ = world.robot.fk(world.robot.home)
         x, y, z_surface = p_plate
-        controller = JointController(world.robot, DynamicsModel(world.robot), cfg.controller)
+        controller = JointController(
+            world.robot, DynamicsModel.from_config(world.robot, cfg), cfg.controller
+        )
         controller.set_trajectory(JointTrajectory.hold(world.robot.home))
+        loop = ControlLoop(world, controller)
     elif surface == "floor":
         x, y, z_surface = 0.5, 2.0, 0.0
     else:
         raise ValueError(f"surface: expected 'floor' or 'plate', got {surface!r}")
 
-    def relative_normal_speed() -> float:
+    def relative_normal_state() -> tuple[float, float]:
+        """Gap between ball and surface (m) and their relative normal velocity (m/s)."""
         ball = world.truth_ball()
         contact_point = ball.position - [0.0, 0.0, radius]
-        surface_velocity = world.truth_plate_point_velocity(contact_point) if controller else 0.0
-        return float((ball.velocity - surface_velocity)[2])
+        if controller:
+            surface_velocity = world.truth_plate_point_velocity(contact_point)
+            surface_height = world.truth_plate_pose()[0][2]
+        else:
+            surface_velocity, surface_height = np.zeros(3), z_surface
+        return contact_point[2] - surface_height, float((ball.velocity - surface_velocity)[2])
+
+    def speed_at_touch(gap: float, v: float) -> float:
+        """Relative normal speed extrapolated to the instant of touching (m/s). Before the
+        contact the ball still falls ``gap`` and speeds up; after it, it has risen ``gap`` and
+        slowed down; both take about gap / |v| s under gravity."""
+        return abs(v) + g * gap / abs(v)
 
     z_touch = z_surface + radius
     v_release = np.sqrt(impact_speed**2 - 2 * g * _GAP)
     world.reset(ball_position=[x, y, z_touch + _GAP], ball_velocity=[0.0, 0.0, -v_release])
-    v_before = v_after = t_start = t_end = None
+    before = after = t_start = t_end = None
     z_apex = -np.inf
     for _ in range(int(3.0 / world.timestep)):
-        v_now = relative_normal_speed()
-        tau = controller.update(world.sense()).tau if controller else np.zeros(6)
-        world.step(tau)
+        state = relative_normal_state()
+        if controller:
+            loop.step()
+        else:
+            world.step(np.zeros(6))
         touching = surface in world.truth_ball_contacts()
         if touching and t_start is None:
-            v_before, t_start = v_now, world.time
+            before, t_start = state, world.time
         elif not touching and t_start is not None and t_end is None:
-            v_after, t_end = relative_normal_speed(), world.time
+            after, t_end = relative_normal_state(), world.time
         ball = world.truth_ball()
         if t_end is not None:
             if ball.velocity[2] < 0.0:
                 apparent = np.sqrt(2 * g * max(z_apex - z_touch, 0.0)) / impact_speed
                 return DropTestResult(
-                    restitution=-v_after / v_before,
+                    restitution=speed_at_touch(*after) / speed_at_touch(*before),
                     apparent=float(apparent),
                     contact_time=t_end - t_start,
                 )

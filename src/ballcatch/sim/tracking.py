@@ -61,6 +61,32 @@ def control_decimation(world: World, controller: JointController) -> int:
     return steps
 
 
+class ControlLoop:
+    """The plant stepped with the controller in the loop at the controller's own rate: the
+    torques are recomputed from `World.sense()` every ``decimation`` plant steps and held in
+    between (zero-order hold), as a 1 kHz controller drives a faster plant."""
+
+    def __init__(self, world: World, controller: JointController) -> None:
+        self.world, self.controller = world, controller
+        self.decimation = control_decimation(world, controller)
+        self._tau = np.zeros(6)
+        self._count = 0
+        self.last = None  # the last ControlOutput
+
+    def step(self) -> None:
+        """Advance one plant step."""
+        if self._count % self.decimation == 0:
+            self.last = self.controller.update(self.world.sense())
+            self._tau = self.last.tau
+        self._count += 1
+        self.world.step(self._tau)
+
+    def run(self, duration: float) -> None:
+        """Advance ``duration`` s."""
+        for _ in range(round(duration / self.world.timestep)):
+            self.step()
+
+
 def track(
     world: World, controller: JointController, trajectory: JointTrajectory, duration: float
 ) -> TrackingLog:

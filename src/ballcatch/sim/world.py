@@ -73,7 +73,7 @@ def build_world(
         ("plate", ball_cfg.restitution_plate),
         ("floor", ball_cfg.restitution_floor),
     ):
-        contact = restitution_contact(restitution, cfg.world.timestep)
+        contact = restitution_contact(restitution, cfg.world.timestep, ball_cfg.contact_time)
         geom = spec.geom(geom_name)
         geom.solref = list(contact.solref)
         geom.solimp = list(contact.solimp)
@@ -227,10 +227,12 @@ class World:
     # ---- ground truth: outcome judge, evaluation and tests only -------------------------------
     def truth_ball(self) -> BallState:
         a, b = self._ball_qpos, self._ball_dof
+        R_world_ball = self.data.xmat[self._ball_body].reshape(3, 3)
         return BallState(
             position=self.data.qpos[a : a + 3].copy(),
             velocity=self.data.qvel[b : b + 3].copy(),
-            angular_velocity=self.data.qvel[b + 3 : b + 6].copy(),
+            # a free joint's angular velocity is in the body frame
+            angular_velocity=R_world_ball @ self.data.qvel[b + 3 : b + 6],
         )
 
     def truth_joints(self) -> tuple[Array, Array]:

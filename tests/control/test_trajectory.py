@@ -103,6 +103,6 @@ def test_non_finite_trajectories_are_refused(robot):
 def test_controller_refuses_a_trajectory_that_starts_elsewhere(robot):
     controller = JointController(robot, DynamicsModel(robot), ScenarioConfig().controller)
     traj = JointTrajectory.rest_to_rest([robot.home + 0.2, robot.home], [0.4])
-    with pytest.raises(TrajectoryStartError, match="starts 0.2000 rad"):
+    with pytest.raises(TrajectoryStartError, match=r"starts 0\.2000 rad"):
         controller.set_trajectory(traj, q_now=robot.home)
     controller.set_trajectory(traj, q_now=robot.home + 0.2)

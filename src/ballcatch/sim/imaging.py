@@ -20,6 +20,7 @@ import numpy as np
 from ballcatch.config import ScenarioConfig
 from ballcatch.perception.camera import StereoRig
 from ballcatch.perception.stereo import StereoFrame
+from ballcatch.sim.synthetic import SyntheticImageConfig, stereo_imagers
 from ballcatch.sim.world import World
 
 SOURCES = ("ideal", "synthetic", "rendered")
@@ -80,11 +81,14 @@ class SyntheticSource:
 
     name = "synthetic"
 
-    def __init__(self, rig: StereoRig, radius: float, rng: np.random.Generator, config=None):
-        from ballcatch.sim.synthetic import SyntheticImageConfig, SyntheticImager
-
-        config = config or SyntheticImageConfig()
-        self.imagers = tuple(SyntheticImager(camera, radius, config, rng) for camera in rig)
+    def __init__(
+        self,
+        rig: StereoRig,
+        radius: float,
+        rng: np.random.Generator,
+        config: SyntheticImageConfig | None = None,
+    ):
+        self.imagers = stereo_imagers(tuple(rig), radius, config or SyntheticImageConfig(), rng)
 
     def capture(self, world: World, seq: int) -> StereoFrame:
         ball = world.truth_ball()

@@ -21,6 +21,7 @@ from ballcatch.perception.stereo import Rejection, StereoFrame, StereoTracker
 from ballcatch.robot import DynamicsModel
 from ballcatch.robot.kinematics import Array
 from ballcatch.sim.imaging import FrameClock, make_source
+from ballcatch.sim.tracking import ControlLoop
 from ballcatch.sim.world import World
 
 
@@ -73,8 +74,9 @@ def observe_flight(
     rng = np.random.default_rng(seed)
     world = World(cfg, rng)
     robot = world.robot
-    controller = JointController(robot, DynamicsModel(robot), cfg.controller)
+    controller = JointController(robot, DynamicsModel.from_config(robot, cfg), cfg.controller)
     controller.set_trajectory(JointTrajectory.hold(robot.home))
+    loop = ControlLoop(world, controller)
     world.reset(ball_position=p0, ball_velocity=v0)
     camera_source = make_source(source or cfg.perception.source, cfg, world, rng)
     clock = FrameClock.from_config(cfg, rng)
@@ -96,7 +98,7 @@ def observe_flight(
                 result = tracker.process(frame, clock.arrival_time(frame.t_capture))
                 (measurements if isinstance(result, BallMeasurement) else rejections).append(result)
             seq += 1
-        world.step(controller.update(world.sense()).tau)
+        loop.step()
     if hasattr(camera_source, "close"):
         camera_source.close()
     stats = Counter(tracker.stats)

@@ -40,6 +40,7 @@ __all__ = [
     "PerceptionConfig",
     "RobotConfig",
     "ScenarioConfig",
+    "Section",
     "WorldConfig",
     "config_from_dict",
     "config_to_dict",
@@ -194,10 +195,12 @@ def _join(prefix: str, name: str) -> str:
     return f"{prefix}.{name}" if prefix else name
 
 
-class _Section:
+class Section:
     """Mixin: validate and normalise all dataclass fields after construction.
 
-    ``_section`` is the TOML table name, used as the prefix of error paths.
+    ``_section`` is the TOML table name, used as the prefix of error paths. Other modules use
+    it for their own frozen parameter sets (e.g. `ballcatch.sim.synthetic.SyntheticImageConfig`)
+    so that they validate the same way.
     """
 
     _section: ClassVar[str] = ""
@@ -225,7 +228,7 @@ class _Section:
 
 
 @dataclass(frozen=True)
-class RobotConfig(_Section):
+class RobotConfig(Section):
     """Robot arm and its sensors.
 
     Attributes:
@@ -250,7 +253,7 @@ class RobotConfig(_Section):
 
 
 @dataclass(frozen=True)
-class BallConfig(_Section):
+class BallConfig(Section):
     """The ball; defaults are a size-7 basketball.
 
     Attributes:
@@ -283,7 +286,7 @@ class BallConfig(_Section):
 
 
 @dataclass(frozen=True)
-class WorldConfig(_Section):
+class WorldConfig(Section):
     """Simulation world.
 
     Attributes:
@@ -302,7 +305,7 @@ class WorldConfig(_Section):
 
 
 @dataclass(frozen=True)
-class CameraConfig(_Section):
+class CameraConfig(Section):
     """Stereo camera pair (paper, section II-B).
 
     The two cameras sit on a horizontal baseline parallel to the world x axis, centred at
@@ -339,7 +342,7 @@ class CameraConfig(_Section):
 
 
 @dataclass(frozen=True)
-class PerceptionConfig(_Section):
+class PerceptionConfig(Section):
     """Ball perception: image source, colour tracker, triangulation, timing, TCP link.
 
     Attributes:
@@ -376,7 +379,7 @@ class PerceptionConfig(_Section):
 
 
 @dataclass(frozen=True)
-class ControllerConfig(_Section):
+class ControllerConfig(Section):
     """Joint-space PD controller with optional computed-torque feed-forward.
 
     Attributes:
@@ -395,7 +398,7 @@ class ControllerConfig(_Section):
 
 
 @dataclass(frozen=True)
-class ScenarioConfig(_Section):
+class ScenarioConfig(Section):
     """The complete scenario: one section per subsystem plus the random seed.
 
     Attributes:

@@ -4,8 +4,10 @@ This is the plant side of the wall: these classes read the ball's true position 
 the cameras would deliver (`StereoFrame`: images, or for ``ideal`` noisy pixel centres). The
 controller side sees only the frames, through `ballcatch.perception.stereo.StereoTracker`.
 
-* ``rendered``: MuJoCo offscreen rendering of the scene cameras (EGL, tens of ms per frame).
-* ``synthetic``: `ballcatch.sim.synthetic` draws the ball with OpenCV/numpy (about 1 ms).
+* ``rendered``: MuJoCo offscreen rendering of the scene cameras (software EGL on a CPU: about
+  0.2-0.6 s per 1280x1024 frame here; for validation, not campaigns).
+* ``synthetic``: `ballcatch.sim.synthetic` draws the ball with numpy/OpenCV (about 1.5 ms per
+  frame, 5 ms with sensor noise; docs/synthetic-images.md).
 * ``ideal``: no image: the projected ball centre plus Gaussian pixel noise (microseconds).
 """
 

@@ -1,0 +1,89 @@
+"""`ballcatch track` on stereo videos written by the synthetic source through H.264."""
+
+from __future__ import annotations
+
+import imageio.v2 as imageio
+import numpy as np
+import pytest
+
+from ballcatch.cli import main
+from ballcatch.config import ScenarioConfig
+from ballcatch.perception.calibration import load_stereo_calibration
+from ballcatch.perception.video import VideoError, read_track_csv, track_videos
+from ballcatch.sim.videos import write_flight_videos
+
+
+@pytest.fixture(scope="module")
+def videos(tmp_path_factory):
+    out = tmp_path_factory.mktemp("videos")
+    return write_flight_videos(ScenarioConfig(), out, duration=0.25, quality=7, seed=2)
+
+
+def test_track_command_recovers_the_throw_from_the_videos(videos, tmp_path, capsys):
+    out = tmp_path / "track.csv"
+    code = main(
+        [
+            "track",
+            "--left",
+            str(videos.left),
+            "--right",
+            str(videos.right),
+            "--calib",
+            str(videos.calibration),
+            "--out",
+            str(out),
+        ]
+    )
+    assert code == 0, capsys.readouterr().err
+    assert out.read_text().splitlines()[0] == "t,x,y,z,quality"
+    track = read_track_csv(out)
+    truth = np.loadtxt(videos.truth, delimiter=",", skiprows=1)
+    assert len(track) >= 0.9 * len(truth)
+    frames = np.round(track[:, 0] * 150).astype(int)
+    np.testing.assert_allclose(track[:, 0], frames / 150.0, atol=1e-6)  # t at the video rate
+    errors = track[:, 1:4] - truth[frames, 1:4]
+    assert np.abs(errors).max() < 0.006  # H.264 and chroma subsampling: millimetres
+    assert np.all((track[:, 4] > 0.5) & (track[:, 4] <= 1.0))
+
+
+def test_mismatched_frame_rates_are_refused(videos, tmp_path):
+    slow = tmp_path / "slow.mp4"
+    with imageio.get_writer(str(slow), "ffmpeg", fps=100, macro_block_size=16) as writer:
+        for frame in imageio.get_reader(str(videos.left), "ffmpeg"):
+            writer.append_data(frame)
+            break
+    rig = load_stereo_calibration(videos.calibration)
+    cfg = ScenarioConfig()
+    with pytest.raises(VideoError, match="frame rates differ"):
+        track_videos(videos.left, slow, rig, cfg.perception, cfg.ball.radius)
+
+
+def test_frames_of_the_wrong_size_are_refused(videos, tmp_path):
+    small = tmp_path / "small.mp4"
+    with imageio.get_writer(str(small), "ffmpeg", fps=150, macro_block_size=16) as writer:
+        writer.append_data(np.zeros((480, 640, 3), np.uint8))
+    rig = load_stereo_calibration(videos.calibration)
+    cfg = ScenarioConfig()
+    with pytest.raises(VideoError, match="640x480"):
+        track_videos(small, small, rig, cfg.perception, cfg.ball.radius)
+
+
+def test_missing_inputs_are_clear_errors(videos, tmp_path, capsys):
+    args = [
+        "track",
+        "--left",
+        str(tmp_path / "nope.mp4"),
+        "--right",
+        str(videos.right),
+        "--calib",
+        str(videos.calibration),
+        "--out",
+        str(tmp_path / "t.csv"),
+    ]
+    assert main(args) == 2
+    assert "nope.mp4" in capsys.readouterr().err
+    bad_calib = tmp_path / "bad.yaml"
+    bad_calib.write_text("%YAML:1.0\n---\nimage_width: 1280\n")
+    args[2], args[6] = str(videos.left), str(bad_calib)
+    assert main(args) == 2
+    assert "missing key" in capsys.readouterr().err

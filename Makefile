@@ -33,6 +33,7 @@ demo: setup
 bench: setup
 	$(BIN)/python benchmarks/run.py
 	$(BIN)/python benchmarks/accuracy.py
+	$(BIN)/python benchmarks/perception.py
 
 clean:
 	rm -rf out .pytest_cache build *.egg-info src/*.egg-info

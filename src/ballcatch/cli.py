@@ -144,15 +144,25 @@ def cmd_drop_test(args: argparse.Namespace) -> int:
 def cmd_track(args: argparse.Namespace) -> int:
     """Track the ball in two videos and write the 3D track as CSV."""
     from ballcatch.perception.calibration import CalibrationError, load_stereo_calibration
+    from ballcatch.perception.link import MeasurementSender
     from ballcatch.perception.video import VideoError, track_videos, write_track_csv
 
     cfg = _load(args.config)
+    sender = None
     try:
         rig = load_stereo_calibration(args.calib)
-        result = track_videos(args.left, args.right, rig, cfg.perception, cfg.ball.radius)
-    except (CalibrationError, VideoError) as error:
+        if args.send:
+            host, _, port = args.send.rpartition(":")
+            sender = MeasurementSender(host or cfg.perception.link_host, int(port))
+            sender.connect(timeout=5.0)
+        send = sender.send if sender else None
+        result = track_videos(args.left, args.right, rig, cfg.perception, cfg.ball.radius, send)
+    except (CalibrationError, VideoError, OSError, ValueError) as error:
         print(f"ballcatch track: error: {error}", file=sys.stderr)
         return 2
+    finally:
+        if sender is not None:
+            sender.close()
     write_track_csv(result.measurements, args.out)
     frame = "world" if rig.registered else "camera 1"
     print(
@@ -214,6 +224,11 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--right", required=True, help="video of camera 2")
     p.add_argument("--calib", required=True, help="OpenCV stereo calibration YAML (M1, D1, ...)")
     p.add_argument("--out", required=True, help="output CSV (t,x,y,z,quality)")
+    p.add_argument(
+        "--send",
+        metavar="HOST:PORT",
+        help="also stream each measurement over TCP to a controller (docs/link-protocol.md)",
+    )
     p.set_defaults(func=cmd_track)
 
     p = sub.add_parser("make-videos", parents=[common], help="synthetic stereo videos of a throw")

@@ -119,3 +119,13 @@ def test_yellow_arm_is_not_the_ball(tracker):
     image = scene()
     image[300:700, 500:560] = YELLOW
     assert tracker.process(image).reason == "no_pixels"
+
+
+def test_window_grows_for_a_ball_close_to_the_camera(tracker):
+    # a ball 0.8 m from the camera: about 200 px across, more than the 180 px window
+    positions = [(500.0 + 20 * k, 500.0) for k in range(4)]
+    results = [tracker.process(scene([(p, 100)])) for p in positions]
+    assert all(isinstance(r, Detection) for r in results)
+    assert not any(r.full_frame for r in results[1:])  # tracked in a (grown) window
+    x0, y0, x1, y1 = results[-1].window
+    assert x1 - x0 >= 1.5 * 200 and y1 - y0 >= 1.5 * 200

@@ -87,3 +87,42 @@ def test_missing_inputs_are_clear_errors(videos, tmp_path, capsys):
     args[2], args[6] = str(videos.left), str(bad_calib)
     assert main(args) == 2
     assert "missing key" in capsys.readouterr().err
+
+
+def test_tracker_in_its_own_process_streams_to_the_controller_over_tcp(videos, tmp_path):
+    """As in the paper: the tracking PC sends the positions to the control PC over TCP."""
+    import subprocess
+    import sys
+
+    from ballcatch.perception.link import MeasurementReceiver
+
+    out = tmp_path / "track.csv"
+    with MeasurementReceiver("127.0.0.1", 0) as receiver:
+        process = subprocess.run(
+            [
+                sys.executable,
+                "-m",
+                "ballcatch.cli",
+                "track",
+                "--left",
+                str(videos.left),
+                "--right",
+                str(videos.right),
+                "--calib",
+                str(videos.calibration),
+                "--out",
+                str(out),
+                "--send",
+                f"127.0.0.1:{receiver.port}",
+            ],
+            capture_output=True,
+            text=True,
+            timeout=120,
+        )
+        assert process.returncode == 0, process.stderr
+        track = read_track_csv(out)
+        received = receiver.wait_for(len(track), timeout=5.0)
+        assert receiver.wait_connection_lost(timeout=5.0)  # the tracker closed: reported
+    assert len(received) == len(track)
+    np.testing.assert_allclose([m.position for m in received], track[:, 1:4], atol=1e-6)
+    assert [m.seq for m in received] == sorted(m.seq for m in received)

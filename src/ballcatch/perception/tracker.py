@@ -3,7 +3,9 @@
 Per frame: HSV threshold -> opening (1 erosion, 1 dilation) -> connected blobs -> the ball's blob
 -> its first-order moments (centroid). After a detection in the full 1280x1024 frame the search
 shrinks to a 180x180 window centred on the linear prediction from the last two centroids; when
-the ball is lost in the window, the same frame is searched again in full.
+the ball is lost in the window, the same frame is searched again in full. Beyond the paper, the
+window grows to 1.5 times the ball's last image size when the ball is closer than about 1.1 m
+(its image is then wider than 120 px; 215 px at 0.75 m in front of the cameras).
 
 Beyond the paper, which took the moments of the whole thresholded image, the mask is split into
 connected blobs and each is checked for plausibility (area, fill ratio, aspect ratio), so that a
@@ -43,6 +45,7 @@ class Detection:
         quality: in [0, 1]: fill ratio relative to a disc times 1 / aspect ratio.
         window: (x0, y0, x1, y1) of the searched region, px; the whole image for a full search.
         full_frame: whether this came from a full-frame search.
+        extent: the larger side of the blob's bounding box, px.
     """
 
     centroid: Array
@@ -52,6 +55,7 @@ class Detection:
     quality: float
     window: tuple[int, int, int, int]
     full_frame: bool
+    extent: int = 0
 
 
 @dataclass(frozen=True)
@@ -90,6 +94,7 @@ class ColorTracker:
         self._low = np.array(cfg.hsv_low, dtype=np.uint8)
         self._high = np.array(cfg.hsv_high, dtype=np.uint8)
         self._history: list[Array] = []  # last two centroids while tracking
+        self._extent = 0  # the last blob's larger bounding-box side, px
         self.stats: Counter[str] = Counter()
 
     @property
@@ -100,6 +105,7 @@ class ColorTracker:
     def reset(self) -> None:
         """Forget the ball: the next frame is searched in full."""
         self._history.clear()
+        self._extent = 0
 
     def predicted_window(self) -> tuple[int, int, int, int] | None:
         """(x0, y0, x1, y1) of the next search window, kept inside the image; None if lost."""
@@ -107,7 +113,8 @@ class ColorTracker:
             return None
         last = self._history[-1]
         predicted = 2.0 * last - self._history[0] if len(self._history) == 2 else last
-        size = self.cfg.window_size
+        # the paper's 180 px, grown for a ball closer than about 1.1 m (wider than 120 px)
+        size = max(self.cfg.window_size, int(np.ceil(1.5 * self._extent)))
         x0 = int(np.clip(round(predicted[0] - size / 2), 0, max(self.width - size, 0)))
         y0 = int(np.clip(round(predicted[1] - size / 2), 0, max(self.height - size, 0)))
         return x0, y0, min(x0 + size, self.width), min(y0 + size, self.height)
@@ -136,6 +143,7 @@ class ColorTracker:
     def _accept(self, detection: Detection) -> Detection:
         self.stats["detections"] += 1
         self._history = [*self._history[-1:], detection.centroid]
+        self._extent = detection.extent
         return detection
 
     def _search(
@@ -196,6 +204,7 @@ class ColorTracker:
             quality=float(quality),
             window=window,
             full_frame=full_frame,
+            extent=max(blob.bbox[2], blob.bbox[3]),
         )
 
     def _plausible(self, blob: _Blob) -> bool:

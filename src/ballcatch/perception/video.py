@@ -9,7 +9,7 @@ from __future__ import annotations
 
 import csv
 import os
-from collections.abc import Iterator
+from collections.abc import Callable, Iterator
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -63,8 +63,12 @@ def track_videos(
     rig: StereoRig,
     cfg: PerceptionConfig,
     ball_radius: float,
+    on_measurement: Callable[[BallMeasurement], None] | None = None,
 ) -> VideoTrack:
     """Track the ball through two synchronised videos of camera 1 (``left``) and camera 2.
+
+    ``on_measurement`` is called with each measurement as soon as it is made (e.g. a
+    `ballcatch.perception.link.MeasurementSender.send`, to stream it to the controller).
 
     Raises:
         FileNotFoundError: a video is missing.
@@ -94,6 +98,8 @@ def track_videos(
         result = tracker.process(frame, t_arrival=t)
         if isinstance(result, BallMeasurement):
             measurements.append(result)
+            if on_measurement is not None:
+                on_measurement(result)
     return VideoTrack(measurements, fps1, count, dict(tracker.stats))
 
 

@@ -34,6 +34,7 @@ bench: setup
 	$(BIN)/python benchmarks/run.py
 	$(BIN)/python benchmarks/accuracy.py
 	$(BIN)/python benchmarks/perception.py
+	$(BIN)/python benchmarks/estimation.py
 
 clean:
 	rm -rf out .pytest_cache build *.egg-info src/*.egg-info

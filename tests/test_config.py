@@ -18,6 +18,7 @@ from ballcatch.config import (
     CameraConfig,
     ConfigError,
     ControllerConfig,
+    EstimationConfig,
     PerceptionConfig,
     RobotConfig,
     ScenarioConfig,
@@ -28,7 +29,15 @@ from ballcatch.config import (
     save_config,
 )
 
-SECTIONS = [RobotConfig, BallConfig, WorldConfig, CameraConfig, PerceptionConfig, ControllerConfig]
+SECTIONS = [
+    RobotConfig,
+    BallConfig,
+    WorldConfig,
+    CameraConfig,
+    PerceptionConfig,
+    EstimationConfig,
+    ControllerConfig,
+]
 
 
 def test_defaults_are_valid_and_match_contract() -> None:
@@ -74,7 +83,16 @@ def test_default_round_trip(tmp_path: Path) -> None:
     path = tmp_path / "default.toml"
     save_config(ScenarioConfig(), path)
     data = tomllib.loads(path.read_text())
-    assert set(data) == {"robot", "ball", "world", "cameras", "perception", "controller", "seed"}
+    assert set(data) == {
+        "robot",
+        "ball",
+        "world",
+        "cameras",
+        "perception",
+        "estimation",
+        "controller",
+        "seed",
+    }
     assert load_config(path) == ScenarioConfig()
 
 

@@ -193,6 +193,26 @@ def cmd_make_videos(args: argparse.Namespace) -> int:
     return 0
 
 
+def cmd_experiment_prediction(args: argparse.Namespace) -> int:
+    """The Fig. 4 experiment: prediction error 0.5 s ahead, T_s = 50 and 100 ms."""
+    from ballcatch.evaluation.prediction_experiment import write_prediction_experiment
+
+    cfg = _load(args.config)
+    out = Path(args.out)
+    report = write_prediction_experiment(cfg, out, args.throws, args.seed)
+    print(f"{report['throws']} throws, prediction 0.5 s after t_b (|predicted - reference|, m)")
+    print("estimator  T_s    reference  axis   median    p95     n")
+    for case in report["cases"]:
+        median = "-" if case["median_m"] is None else f"{case['median_m']:.4f}"
+        p95 = "-" if case["p95_m"] is None else f"{case['p95_m']:.4f}"
+        print(
+            f"{case['estimator']:9}  {case['T_s']:.2f}  {case['reference']:9}  {case['axis']:4}  "
+            f"{median:>7}  {p95:>7}  {case['n']:4d}"
+        )
+    print(f"wrote {out / 'prediction.json'} and {out / 'fig4_prediction.png'}")
+    return 0
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog="ballcatch", description=__doc__)
     common = argparse.ArgumentParser(add_help=False)
@@ -235,6 +255,16 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--out", required=True, help="output directory")
     p.add_argument("--source", choices=["synthetic", "rendered"], default="synthetic")
     p.set_defaults(func=cmd_make_videos)
+
+    p = sub.add_parser("experiment", help="the paper's experiments")
+    experiments = p.add_subparsers(dest="experiment", required=True)
+    e = experiments.add_parser(
+        "prediction", parents=[common], help="Fig. 4: prediction 0.5 s ahead for T_s 50/100 ms"
+    )
+    e.add_argument("--out", required=True, help="output directory")
+    e.add_argument("--throws", type=int, default=40, help="number of throws (default 40)")
+    e.add_argument("--seed", type=int, default=0)
+    e.set_defaults(func=cmd_experiment_prediction)
 
     p = sub.add_parser("coverage", parents=[common], help="where both stereo cameras see the ball")
     p.set_defaults(func=cmd_coverage)

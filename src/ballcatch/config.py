@@ -37,6 +37,7 @@ __all__ = [
     "CameraConfig",
     "ConfigError",
     "ControllerConfig",
+    "EstimationConfig",
     "PerceptionConfig",
     "RobotConfig",
     "ScenarioConfig",
@@ -379,6 +380,35 @@ class PerceptionConfig(Section):
 
 
 @dataclass(frozen=True)
+class EstimationConfig(Section):
+    """Throw trigger and trajectory estimator (paper III-B, IV-A).
+
+    Attributes:
+        estimator: ``drag_ekf`` (quadratic drag, covariance, gating, keeps updating) or ``rls``
+            (the paper's recursive least squares, eq. 1-3, frozen at t_b).
+        sample_period: T_s = t_b - t_a, s, > 0 (paper: 100 ms, and 50 ms as the second case).
+        trigger: ``height`` (the paper's) or ``gravity`` (vertical acceleration matches -g).
+        trigger_height: threshold of the height trigger, m (paper: 0.5).
+        measurement_std: (3,) position noise per world axis assumed by the EKF, m.
+        accel_noise: the EKF's white acceleration noise, m/s^2/sqrt(Hz), >= 0.
+        gate_chi2: the EKF's Mahalanobis gate (squared; 16.27 = 99.9 % for 3 dof), > 0.
+        reinit_after_rejections: this many gated measurements in a row re-start the estimator
+            from fresh measurements (a bounce), >= 1.
+    """
+
+    _section: ClassVar[str] = "estimation"
+
+    estimator: str = one_of("drag_ekf", "rls")
+    sample_period: float = bounded(0.1, gt=0.0)  # s
+    trigger: str = one_of("height", "gravity")
+    trigger_height: float = 0.5  # m
+    measurement_std: tuple[float, float, float] = bounded((0.002, 0.006, 0.002), gt=0.0)  # m
+    accel_noise: float = bounded(0.5, ge=0.0)
+    gate_chi2: float = bounded(16.27, gt=0.0)
+    reinit_after_rejections: int = bounded(3, ge=1)
+
+
+@dataclass(frozen=True)
 class ControllerConfig(Section):
     """Joint-space PD controller with optional computed-torque feed-forward.
 
@@ -402,8 +432,8 @@ class ScenarioConfig(Section):
     """The complete scenario: one section per subsystem plus the random seed.
 
     Attributes:
-        robot, ball, world, cameras, perception, controller: the sections (TOML tables of the
-            same name).
+        robot, ball, world, cameras, perception, estimation, controller: the sections (TOML
+            tables of the same name).
         seed: random seed for all stochastic parts (noise, model mismatch), >= 0, 64-bit.
     """
 
@@ -414,6 +444,7 @@ class ScenarioConfig(Section):
     world: WorldConfig = field(default_factory=WorldConfig)
     cameras: CameraConfig = field(default_factory=CameraConfig)
     perception: PerceptionConfig = field(default_factory=PerceptionConfig)
+    estimation: EstimationConfig = field(default_factory=EstimationConfig)
     controller: ControllerConfig = field(default_factory=ControllerConfig)
     seed: int = bounded(0, ge=0, le=_INT64_MAX)
 

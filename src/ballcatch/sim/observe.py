@@ -24,6 +24,10 @@ from ballcatch.sim.imaging import FrameClock, make_source
 from ballcatch.sim.tracking import ControlLoop
 from ballcatch.sim.world import World
 
+#: Arm straight up over its base: the plate (r 0.17 m) at 1.45 m over the origin, 0.5 m from
+#: the plane x = 0.5 m in which the throws fly.
+PARKED = np.zeros(6)
+
 
 @dataclass
 class FlightObservation:
@@ -65,19 +69,22 @@ def observe_flight(
     source: str | None = None,
     seed: int = 0,
     keep_frames: bool = False,
+    robot_q: Array | None = None,
 ) -> FlightObservation:
     """Fly the ball from ``p0`` (m) with ``v0`` (m/s) for ``duration`` s and perceive it.
 
     ``source`` defaults to ``cfg.perception.source``. The seed fixes the noise of the source
-    and of the frame clock.
+    and of the frame clock. The robot holds ``robot_q`` (default: home); `PARKED` keeps it
+    upright at the base, out of the way of throws into the catch region.
     """
     rng = np.random.default_rng(seed)
     world = World(cfg, rng)
     robot = world.robot
     controller = JointController(robot, DynamicsModel.from_config(robot, cfg), cfg.controller)
-    controller.set_trajectory(JointTrajectory.hold(robot.home))
+    q_hold = robot.home if robot_q is None else np.asarray(robot_q, dtype=float)
+    controller.set_trajectory(JointTrajectory.hold(q_hold))
     loop = ControlLoop(world, controller)
-    world.reset(ball_position=p0, ball_velocity=v0)
+    world.reset(q=q_hold, ball_position=p0, ball_velocity=v0)
     camera_source = make_source(source or cfg.perception.source, cfg, world, rng)
     clock = FrameClock.from_config(cfg, rng)
     tracker = StereoTracker(world.cameras, cfg.perception, cfg.ball.radius)

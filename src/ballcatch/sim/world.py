@@ -19,7 +19,9 @@ import mujoco
 import numpy as np
 from numpy.typing import NDArray
 
-from ballcatch.config import BallConfig, ScenarioConfig
+from ballcatch.ball import ball_inertia
+from ballcatch.ball import drag_constant as ball_drag_constant
+from ballcatch.config import ScenarioConfig
 from ballcatch.perception.camera import StereoRig, stereo_rig
 from ballcatch.robot import FT_SITE, JOINT_NAMES, TOOL_SITE, Robot, load_robot
 from ballcatch.sensors import RobotSensors
@@ -33,18 +35,9 @@ BALL_GEOM = "ball"
 OVERVIEW_CAMERA = "overview"
 
 
-def ball_inertia(ball: BallConfig) -> float:
-    """Moment of inertia of the ball about a diameter, kg m^2 (thin shell or solid sphere)."""
-    factor = 2.0 / 3.0 if ball.hollow else 2.0 / 5.0
-    return factor * ball.mass * ball.radius**2
-
-
 def drag_constant(cfg: ScenarioConfig) -> float:
     """k of the drag acceleration ``a = -k |v| v``, 1/m (0 when drag is off)."""
-    if not cfg.world.drag:
-        return 0.0
-    area = np.pi * cfg.ball.radius**2
-    return 0.5 * cfg.world.air_density * cfg.ball.drag_coefficient * area / cfg.ball.mass
+    return ball_drag_constant(cfg.ball, cfg.world)
 
 
 def build_world(

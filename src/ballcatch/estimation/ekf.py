@@ -1,0 +1,177 @@
+"""A drag-aware extended Kalman filter for the ball in flight (beyond the paper).
+
+State x = [p (3), v (3)] in the world frame; dynamics with gravity and quadratic drag,
+
+    p' = v,    v' = g - k |v| v + w,      w: white acceleration noise (spin, model error)
+
+propagated between measurements with one RK4 step and the linearised transition matrix; the
+measurement is the triangulated position, z = p + n. Each innovation is gated by its Mahalanobis
+distance (chi-square with 3 degrees of freedom): a measurement beyond the gate is refused and
+counted, and the filter notes how many were refused in a row (several in a row mean the model no
+longer fits: the ball has bounced). The filter keeps its prior, innovation and covariance
+inspectable after every update, in the style of filterpy.
+
+Initialisation: the first ``init_samples`` measurements are fitted by least squares with the
+drag-free model (the paper's eq. 1, drag is negligible over 20 ms) to get the state at the last
+of them, with that fit's covariance; the filter runs from there.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from ballcatch.estimation.prediction import Array, DragPrediction
+from ballcatch.perception.measurement import BallMeasurement
+
+#: chi-square 3 dof, 99.9 %: the default gate.
+CHI2_3DOF_999 = 16.266
+
+
+@dataclass(frozen=True)
+class EKFParameters:
+    """Tuning of `DragEKF`.
+
+    Attributes:
+        drag_k: k of a = g - k|v|v, 1/m (0.0215 for the basketball).
+        measurement_std: (3,) std of the measured position per axis, m.
+        accel_noise: white acceleration noise density, m/s^2/sqrt(Hz) (model error, spin).
+        gate_chi2: Mahalanobis gate on the innovation, squared.
+        init_samples: measurements used to initialise the state.
+    """
+
+    drag_k: float
+    measurement_std: tuple[float, float, float] = (0.002, 0.006, 0.002)
+    accel_noise: float = 0.5
+    gate_chi2: float = CHI2_3DOF_999
+    init_samples: int = 3
+
+
+class DragEKF:
+    """Extended Kalman filter with quadratic drag; see the module docstring.
+
+    Args:
+        gravity: (3,) m/s^2.
+        params: tuning (drag constant, noise, gate).
+    """
+
+    name = "drag_ekf"
+
+    def __init__(self, gravity: Array, params: EKFParameters) -> None:
+        self.gravity = np.asarray(gravity, dtype=float)
+        self.params = params
+        self.R = np.diag(np.square(params.measurement_std))
+        self.reset()
+
+    def reset(self) -> None:
+        self.x: Array | None = None
+        self.P: Array | None = None
+        self.t: float | None = None
+        self.n = 0
+        self.rejected = 0
+        self.rejected_in_a_row = 0
+        self.innovation: Array | None = None
+        self.mahalanobis2: float | None = None
+        self._init: list[BallMeasurement] = []
+
+    @property
+    def ready(self) -> bool:
+        return self.x is not None
+
+    # ---- model ---------------------------------------------------------------------------
+    def _accel(self, v: Array) -> Array:
+        return self.gravity - self.params.drag_k * np.linalg.norm(v) * v
+
+    def _propagate(self, dt: float) -> None:
+        p, v = self.x[:3], self.x[3:]
+        k1p, k1v = v, self._accel(v)
+        k2p, k2v = v + 0.5 * dt * k1v, self._accel(v + 0.5 * dt * k1v)
+        k3p, k3v = v + 0.5 * dt * k2v, self._accel(v + 0.5 * dt * k2v)
+        k4p, k4v = v + dt * k3v, self._accel(v + dt * k3v)
+        p_new = p + dt / 6 * (k1p + 2 * k2p + 2 * k3p + k4p)
+        v_new = v + dt / 6 * (k1v + 2 * k2v + 2 * k3v + k4v)
+        speed_v = 0.5 * (v + v_new)
+        speed = np.linalg.norm(speed_v)
+        A = np.zeros((6, 6))
+        A[:3, 3:] = np.eye(3)
+        if speed > 0:
+            A[3:, 3:] = -self.params.drag_k * (
+                speed * np.eye(3) + np.outer(speed_v, speed_v) / speed
+            )
+        Ah = A * dt
+        Phi = np.eye(6) + Ah + Ah @ Ah / 2
+        q = self.params.accel_noise**2
+        Q = np.zeros((6, 6))
+        Q[:3, :3] = q * dt**3 / 3 * np.eye(3)
+        Q[:3, 3:] = Q[3:, :3] = q * dt**2 / 2 * np.eye(3)
+        Q[3:, 3:] = q * dt * np.eye(3)
+        self.x = np.concatenate([p_new, v_new])
+        self.P = Phi @ self.P @ Phi.T + Q
+
+    def _initialise(self) -> None:
+        samples = self._init
+        t_last = samples[-1].t_capture
+        t = np.array([m.t_capture for m in samples]) - t_last
+        y = np.array([m.position for m in samples]) - 0.5 * np.outer(t**2, self.gravity)
+        R = np.column_stack([np.ones_like(t), t])
+        solution, *_ = np.linalg.lstsq(R, y, rcond=None)  # (2, 3): p and v at t_last
+        cov = np.linalg.inv(R.T @ R)  # per unit measurement variance
+        variances = np.square(self.params.measurement_std)
+        self.x = np.concatenate([solution[0], solution[1]])
+        self.P = np.zeros((6, 6))
+        for i in range(3):
+            block = cov * variances[i]
+            self.P[np.ix_([i, i + 3], [i, i + 3])] = block
+        self.t = t_last
+
+    # ---- interface -----------------------------------------------------------------------
+    def update(self, measurement: BallMeasurement) -> bool:
+        """Predict to the measurement's capture time and correct; False if the measurement is
+        refused (older than the state, or outside the gate)."""
+        t = measurement.t_capture
+        if self.x is None:
+            if self._init and t <= self._init[-1].t_capture:
+                return False
+            self._init.append(measurement)
+            if len(self._init) >= self.params.init_samples:
+                self._initialise()
+            self.n += 1
+            return True
+        if t <= self.t:
+            return False
+        x_saved, P_saved = self.x.copy(), self.P.copy()
+        self._propagate(t - self.t)
+        innovation = measurement.position - self.x[:3]
+        S = self.P[:3, :3] + self.R
+        d2 = float(innovation @ np.linalg.solve(S, innovation))
+        self.innovation, self.mahalanobis2 = innovation, d2
+        if d2 > self.params.gate_chi2:
+            self.x, self.P = x_saved, P_saved  # refused: keep the state as it was
+            self.rejected += 1
+            self.rejected_in_a_row += 1
+            return False
+        K = np.linalg.solve(S, self.P[:3, :]).T  # (6, 3) = P H^T S^-1
+        self.x = self.x + K @ innovation
+        I_KH = np.eye(6)
+        I_KH[:, :3] -= K
+        self.P = I_KH @ self.P @ I_KH.T + K @ self.R @ K.T  # Joseph form
+        self.t = t
+        self.n += 1
+        self.rejected_in_a_row = 0
+        return True
+
+    def prediction(self, horizon: float = 2.5) -> DragPrediction | None:
+        """The predicted flight from the current state, with its covariance."""
+        if self.x is None:
+            return None
+        return DragPrediction(
+            t0=self.t,
+            p0=self.x[:3],
+            v0=self.x[3:],
+            gravity=self.gravity,
+            drag_k=self.params.drag_k,
+            state_covariance=self.P.copy(),
+            accel_noise=self.params.accel_noise,
+            horizon=horizon,
+        )

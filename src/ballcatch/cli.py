@@ -145,6 +145,7 @@ def cmd_track(args: argparse.Namespace) -> int:
     """Track the ball in two videos and write the 3D track as CSV."""
     from ballcatch.perception.calibration import CalibrationError, load_stereo_calibration
     from ballcatch.perception.link import MeasurementSender
+    from ballcatch.perception.measurement import BallMeasurement
     from ballcatch.perception.video import VideoError, track_videos, write_track_csv
 
     cfg = _load(args.config)
@@ -155,8 +156,21 @@ def cmd_track(args: argparse.Namespace) -> int:
             host, _, port = args.send.rpartition(":")
             sender = MeasurementSender(host or cfg.perception.link_host, int(port))
             sender.connect(timeout=5.0)
-        send = sender.send if sender else None
-        result = track_videos(args.left, args.right, rig, cfg.perception, cfg.ball.radius, send)
+
+        def stream(result) -> None:  # a measurement, or a heartbeat so the link stays alive
+            if isinstance(result, BallMeasurement):
+                sender.send(result)
+            else:
+                sender.send_heartbeat()
+
+        result = track_videos(
+            args.left,
+            args.right,
+            rig,
+            cfg.perception,
+            cfg.ball.radius,
+            stream if sender else None,
+        )
     except (CalibrationError, VideoError, OSError, ValueError) as error:
         print(f"ballcatch track: error: {error}", file=sys.stderr)
         return 2

@@ -354,10 +354,19 @@ class PerceptionConfig(Section):
         hsv_low, hsv_high: OpenCV HSV threshold of the ball's colour (H in 0..179).
         window_size: side of the search window after a detection, px (paper: 180).
         min_blob_area, max_blob_area: plausible ball area in the image, px.
-        min_fill_ratio: blob area over its bounding-box area (a disc: pi/4 = 0.785), in (0, 1].
+        min_fill_ratio, max_fill_ratio: blob area over its bounding-box area (a disc: pi/4 =
+            0.785, an upright box: 1), in (0, 1].
         max_aspect_ratio: longer over shorter bounding-box side, >= 1.
         max_epipolar_error: largest distance of a match from its epipolar line, px, > 0.
+        max_size_mismatch: largest ratio between a blob's area and the area the ball would have
+            at the triangulated position (either way), >= 1.
+        floor_height: world z of the floor, m: with a registered rig, a triangulated ball
+            centre less than 0.75 ball radii above it is refused (a ball-coloured object on the
+            floor, not the ball).
         correct_sphere_centroid: shift image centroids onto the projected ball centre.
+        synthetic_noise, synthetic_clutter, synthetic_distractors: for the ``synthetic``
+            source: sensor noise (grey levels), shapes of other colours in the background,
+            ball-coloured boxes and cones on the floor.
         link_host, link_port: the controller's measurement server (TCP).
     """
 
@@ -372,9 +381,15 @@ class PerceptionConfig(Section):
     min_blob_area: int = bounded(100, gt=0)  # px
     max_blob_area: int = bounded(60_000, gt=0)  # px
     min_fill_ratio: float = bounded(0.55, gt=0.0, le=1.0)
+    max_fill_ratio: float = bounded(0.9, gt=0.0, le=1.0)
     max_aspect_ratio: float = bounded(1.6, ge=1.0)
     max_epipolar_error: float = bounded(3.0, gt=0.0)  # px
+    max_size_mismatch: float = bounded(1.6, ge=1.0)
+    floor_height: float = 0.0  # m
     correct_sphere_centroid: bool = True
+    synthetic_noise: float = bounded(2.0, ge=0.0)  # grey levels
+    synthetic_clutter: int = bounded(0, ge=0)
+    synthetic_distractors: int = bounded(0, ge=0)
     link_host: str = "127.0.0.1"
     link_port: int = bounded(47474, ge=0, le=65535)
 

@@ -108,13 +108,29 @@ def test_pinhole_camera_validates_its_parameters():
         PinholeCamera("c", np.eye(3), np.zeros(5), 10, 10, 2 * np.eye(3), np.zeros(3))
 
 
-def test_undistort_inverts_the_lens_model(cfg):
-    camera = dataclasses.replace(
-        stereo_rig(cfg.cameras).camera1, dist=np.array([-0.2, 0.05, 0.001, -0.001, 0.0])
+@pytest.mark.parametrize("dist", [[-0.2, 0.05, 0.001, -0.001, 0.0], [-0.35, 0.15, 0.0, 0.0, 0.0]])
+def test_undistort_inverts_the_lens_model(cfg, dist):
+    # a strong wide-angle lens too: OpenCV's default 5 iterations leave pixels at the corners
+    camera = dataclasses.replace(stereo_rig(cfg.cameras).camera1, dist=np.array(dist))
+    ideal = dataclasses.replace(camera, dist=np.zeros(5))
+    corners = [[5.0, 5.0], [1270.0, 10.0], [8.0, 1015.0], [1275.0, 1018.0], [640.0, 512.0]]
+    rays = np.linalg.solve(ideal.K, np.column_stack([corners, np.ones(5)]).T).T
+    p_world = ideal.p_world_cam + 2.0 * rays @ ideal.R_world_cam.T
+    np.testing.assert_allclose(
+        camera.undistort_pixels(camera.project(p_world)), ideal.project(p_world), atol=1e-3
     )
-    p = np.array([[0.9, 0.2, 1.9], [0.1, 1.5, 0.6]])
-    ideal = dataclasses.replace(camera, dist=np.zeros(5)).project(p)
-    np.testing.assert_allclose(camera.undistort_pixels(camera.project(p)), ideal, atol=1e-3)
+
+
+def test_calibration_round_trip_keeps_distortion(tmp_path, cfg):
+    rig = stereo_rig(cfg.cameras)
+    rig = StereoRig(
+        dataclasses.replace(rig.camera1, dist=np.array([-0.2, 0.05, 0.001, -0.001, 0.01])),
+        dataclasses.replace(rig.camera2, dist=np.array([-0.1, 0.02, 0.0, 0.0])),
+    )
+    save_stereo_calibration(rig, tmp_path / "d.yaml")
+    loaded = load_stereo_calibration(tmp_path / "d.yaml")
+    for a, b in zip(rig, loaded, strict=True):
+        np.testing.assert_allclose(a.dist, b.dist)
 
 
 def rendered_ball_centroid(world, camera, p_ball):

@@ -251,8 +251,20 @@ def test_decoder_unknown_version_kind_and_bad_length_are_skipped() -> None:
     assert seqs(got) == [2, 3, 4]
     s = dec.stats
     assert (s.unknown_version, s.unknown_kind, s.bad_length) == (1, 1, 2)
-    assert s.bad_magic == 0 and s.garbage_bytes == 0  # skipped by length, no resync needed
+    # unknown versions and kinds are skipped by their length (forward compatible); a known
+    # kind with a wrong length is a corrupt header: only the header is dropped, and the 39
+    # bytes it announced are scanned as garbage up to the next magic
+    assert s.bad_magic == 1 and s.garbage_bytes == 39
     assert s.dropped == 4 and s.measurements == 3
+
+
+def test_a_wrong_length_does_not_swallow_the_messages_behind_it() -> None:
+    dec = MessageDecoder()
+    data = HEADER.pack(MAGIC, PROTOCOL_VERSION, KIND_MEASUREMENT, 250) + b"".join(
+        encode_measurement(meas(k)) for k in range(1, 8)
+    )
+    assert seqs(dec.feed(data)) == [1, 2, 3, 4, 5, 6, 7]
+    assert dec.stats.bad_length == 1
 
 
 def test_decoder_rejects_non_finite_numbers_and_bad_quality() -> None:
@@ -441,12 +453,13 @@ def test_receiver_counts_a_reset_connection_as_an_error() -> None:
         assert rx.stats.errors == 1
 
 
-def test_new_connection_replaces_the_current_one() -> None:
-    with MeasurementReceiver() as rx:
+def test_new_connection_replaces_a_silent_one() -> None:
+    with MeasurementReceiver(takeover_after=0.2) as rx:
         first = raw_client(rx.port)
         assert rx.wait_connected(TIMEOUT)
         first.sendall(encode_measurement(meas(10)))
         assert seqs(rx.wait_for(1, TIMEOUT)) == [10]
+        time.sleep(0.3)  # the first peer falls silent: a restarted tracker may take over
         with MeasurementSender(port=rx.port) as tx:
             tx.connect(TIMEOUT)
             assert rx.wait_connection_lost(TIMEOUT)
@@ -458,6 +471,28 @@ def test_new_connection_replaces_the_current_one() -> None:
             assert rx.connected
             s = rx.stats
             assert (s.connections, s.disconnects, s.out_of_order) == (2, 1, 0)
+
+
+def test_a_stranger_cannot_evict_a_live_tracker() -> None:
+    with MeasurementReceiver(takeover_after=5.0) as rx, MeasurementSender(port=rx.port) as tx:
+        tx.connect(TIMEOUT)
+        tx.send(meas(1))
+        assert seqs(rx.wait_for(1, TIMEOUT)) == [1]
+        stranger = raw_client(rx.port)  # connects and says nothing
+        assert wait_until(lambda: rx.stats.refused == 1)
+        stranger.close()
+        tx.send(meas(2))  # the tracker's connection is untouched
+        assert seqs(rx.wait_for(1, TIMEOUT)) == [2]
+        assert not rx.connection_lost and rx.stats.connections == 1
+
+
+def test_a_silent_peer_is_reported_lost() -> None:
+    with MeasurementReceiver(idle_timeout=0.3) as rx, MeasurementSender(port=rx.port) as tx:
+        tx.connect(TIMEOUT)
+        tx.send(meas(1))
+        assert seqs(rx.wait_for(1, TIMEOUT)) == [1]
+        assert rx.wait_connection_lost(2.0)  # nothing for 0.3 s: a hung tracker
+        assert rx.stats.idle_timeouts == 1 and rx.connected
 
 
 def test_heartbeat_and_ball_lost_over_tcp() -> None:

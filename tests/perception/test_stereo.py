@@ -62,31 +62,36 @@ def test_sphere_centroid_correction_removes_the_bias(rig, cfg):
     points = [np.array(p) for p in ([0.56, 2.45, 1.85], [0.3, 2.3, 0.5], [0.9, -0.4, 0.3])]
     errors_on, errors_off = [], []
     for p in points:
-        centres = tuple(sphere_ellipse(c.K, c.to_camera(p), r).centre for c in rig)
+        ellipses = [sphere_ellipse(c.K, c.to_camera(p), r) for c in rig]
+        centres = tuple(e.centre for e in ellipses)
+        areas = tuple(int(np.pi * e.semi_axes.prod()) for e in ellipses)
         assert max(np.linalg.norm(centroid_offset(c.K, c.to_camera(p), r)) for c in rig) > 0.1
         # blob centroids arrive as images would give them: pretend they came from images
         for tracker, errors in ((on, errors_on), (off, errors_off)):
-            tracker_result = _process_blob_centroids(tracker, centres)
+            tracker_result = _process_blob_centroids(tracker, centres, areas)
             errors.append(np.linalg.norm(tracker_result.position - p))
     assert max(errors_off) > 5e-3  # near the cameras, off-axis: the bias is millimetres
     assert max(errors_on) < 2e-5
 
 
-def _process_blob_centroids(tracker, centres):
-    """Run the stereo tracker's triangulation path on given blob centroids."""
+def _process_blob_centroids(tracker, centres, areas):
+    """Run the stereo tracker's image path on given blob centroids and areas."""
     from ballcatch.perception import stereo
 
     class FakeTracker:
-        def __init__(self, c):
-            self.c = c
+        def __init__(self, c, area):
+            self.c, self.area = c, area
 
-        def process(self, image):
-            return stereo.Detection(self.c, 1000, 0.785, 1.0, 1.0, (0, 0, 1, 1), True)
+        def candidates(self, image):
+            return [stereo.Detection(self.c, self.area, 0.785, 1.0, 1.0, (0, 0, 1, 1), True)]
+
+        def commit(self, detection):
+            return detection
 
         def reset(self):
             pass
 
-    tracker.trackers = tuple(FakeTracker(c) for c in centres)
+    tracker.trackers = tuple(FakeTracker(c, a) for c, a in zip(centres, areas, strict=True))
     dummy = np.zeros((1, 1, 3), np.uint8)
     return tracker.process(StereoFrame(0, 0.0, images=(dummy, dummy)), t_arrival=0.0)
 
@@ -128,3 +133,38 @@ def test_dropped_frames_are_skipped_and_seeded():
     np.testing.assert_array_equal(
         [m.position for m in a.measurements], [m.position for m in b.measurements]
     )
+
+
+def test_a_blob_of_the_wrong_size_is_not_the_ball(rig, cfg):
+    """A ball-coloured object that matches epipolarly but is too large for a ball there."""
+    p = np.array([0.5, 0.8, 1.2])
+    ellipses = [sphere_ellipse(c.K, c.to_camera(p), cfg.ball.radius) for c in rig]
+    centres = tuple(e.centre for e in ellipses)
+    big = tuple(int(3 * np.pi * e.semi_axes.prod()) for e in ellipses)
+    tracker = StereoTracker(rig, cfg.perception, cfg.ball.radius)
+    result = _process_blob_centroids(tracker, centres, big)
+    assert isinstance(result, Rejection) and result.reason == "size"
+
+
+@pytest.mark.parametrize("seed", [0, 1, 2])
+def test_ball_coloured_props_are_not_taken_for_the_ball(seed):
+    """Synthetic images with 6 ball-coloured props on the floor and 20 clutter shapes: with the
+    ball out of view there is no measurement; with the ball in view it is the ball that is
+    measured."""
+    from ballcatch.sim.imaging import SyntheticSource
+    from ballcatch.sim.synthetic import SyntheticImageConfig
+
+    cfg = ScenarioConfig()
+    rig = stereo_rig(cfg.cameras)
+    rng = np.random.default_rng(seed)
+    source = SyntheticSource(
+        rig, cfg.ball.radius, rng, SyntheticImageConfig(n_distractors=6, n_clutter=20)
+    )
+    tracker = StereoTracker(rig, cfg.perception, cfg.ball.radius)
+    hidden = tuple(imager.render(np.array([0.5, 10.0, 1.0])) for imager in source.imagers)
+    assert isinstance(tracker.process(StereoFrame(0, 0.0, images=hidden), 0.0), Rejection)
+    p = np.array([0.5, 0.9, 1.3])
+    images = tuple(imager.render(p) for imager in source.imagers)
+    result = tracker.process(StereoFrame(1, 0.0067, images=images), 0.0167)
+    assert isinstance(result, BallMeasurement)
+    np.testing.assert_allclose(result.position, p, atol=0.005)

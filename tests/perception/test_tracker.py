@@ -80,10 +80,20 @@ def test_no_ball_is_a_value_not_an_exception(tracker):
 
 
 def test_implausible_blobs_are_rejected_and_counted(tracker):
-    # a long orange bar (wrong shape) and a big orange slab (wrong size), no ball
-    result = tracker.process(scene(boxes=[(100, 100, 400, 115), (600, 100, 900, 400)]))
+    # a long orange bar (wrong shape), a big orange slab (wrong size) and a ball-sized square
+    # (fills its bounding box: a box, not a disc), no ball
+    boxes = [(100, 100, 400, 115), (600, 100, 900, 400), (300, 600, 360, 660)]
+    result = tracker.process(scene(boxes=boxes))
     assert isinstance(result, NoDetection) and result.reason == "implausible"
-    assert tracker.stats["rejected_implausible"] == 2
+    assert tracker.stats["rejected_implausible"] == 3
+
+
+def test_blob_nearest_the_predicted_position_wins(tracker):
+    tracker.process(scene([((300.0, 400.0), 25)]))
+    tracker.process(scene([((360.0, 400.0), 25)]))  # moving +60 px per frame: predicted 420
+    # a decoy nearer the last centroid than the ball, but farther from the predicted position
+    d = tracker.process(scene([((420.0, 400.0), 25), ((360.0, 455.0), 25)]))
+    np.testing.assert_allclose(d.centroid, [420.0, 400.0], atol=0.15)
 
 
 def test_distractor_of_the_ball_colour_does_not_drag_the_centroid(tracker):
@@ -105,6 +115,16 @@ def test_blob_cut_by_the_window_is_searched_in_full(tracker):
     assert isinstance(d, Detection) and d.full_frame
     np.testing.assert_allclose(d.centroid, [395.0, 300.0], atol=0.15)
     assert tracker.stats["cut_by_window"] == 1
+
+
+def test_a_small_blob_at_the_window_edge_does_not_force_full_searches(tracker):
+    tracker.process(scene([((500.0, 500.0), 25)]))
+    tracker.process(scene([((500.0, 500.0), 25)]))
+    patch = (585, 495, 597, 507)  # a small orange patch across the window's right edge
+    for _ in range(5):
+        d = tracker.process(scene([((500.0, 500.0), 25)], boxes=[patch]))
+        assert isinstance(d, Detection) and not d.full_frame
+    assert tracker.stats["cut_by_window"] == 0
 
 
 def test_opening_removes_speckle_noise(tracker, rng):

@@ -126,3 +126,16 @@ def test_tracker_in_its_own_process_streams_to_the_controller_over_tcp(videos, t
     assert len(received) == len(track)
     np.testing.assert_allclose([m.position for m in received], track[:, 1:4], atol=1e-6)
     assert [m.seq for m in received] == sorted(m.seq for m in received)
+
+
+def test_videos_of_different_lengths_are_refused(videos, tmp_path):
+    short = tmp_path / "short.mp4"
+    with imageio.get_writer(str(short), "ffmpeg", fps=150, macro_block_size=16) as writer:
+        for k, frame in enumerate(imageio.get_reader(str(videos.right), "ffmpeg")):
+            if k >= 10:
+                break
+            writer.append_data(frame)
+    rig = load_stereo_calibration(videos.calibration)
+    cfg = ScenarioConfig()
+    with pytest.raises(VideoError, match="differ in length"):
+        track_videos(videos.left, short, rig, cfg.perception, cfg.ball.radius)

@@ -27,7 +27,9 @@ def triangulation_error(
         estimates = np.array(
             [
                 triangulate(
-                    rig, u1 + rng.normal(0, pixel_noise, 2), u2 + rng.normal(0, pixel_noise, 2)
+                    rig,
+                    rig.camera1.undistort_pixels(u1 + rng.normal(0, pixel_noise, 2))[0],
+                    rig.camera2.undistort_pixels(u2 + rng.normal(0, pixel_noise, 2))[0],
                 ).position
                 for _ in range(samples)
             ]

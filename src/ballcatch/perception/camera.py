@@ -135,7 +135,13 @@ class PinholeCamera:
         points = np.asarray(pixels, dtype=float).reshape(-1, 1, 2)
         if not self.has_distortion:
             return points.reshape(-1, 2).copy()
-        return cv2.undistortPoints(points, self.K, self.dist, P=self.K).reshape(-1, 2)
+        # iterate to convergence: OpenCV's default 5 iterations leave pixels of error at the
+        # corners of a wide-angle lens
+        criteria = (cv2.TERM_CRITERIA_COUNT | cv2.TERM_CRITERIA_EPS, 100, 1e-10)
+        undistorted = cv2.undistortPoints(
+            points, self.K, self.dist, R=None, P=self.K, criteria=criteria
+        )
+        return undistorted.reshape(-1, 2)
 
     def mujoco_intrinsics(self) -> dict[str, list[float]]:
         """MuJoCo camera attributes that reproduce K exactly (no distortion: MuJoCo has none).

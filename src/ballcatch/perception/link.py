@@ -125,7 +125,9 @@ class LinkStats:
     ``truncated`` (an incomplete message when the stream ended).
     Receiver only: ``queue_overflow`` (oldest queued items discarded because a queue was
     full), ``connections`` (accepted), ``disconnects`` (connections that ended other than by
-    `MeasurementReceiver.stop`), ``errors`` (socket errors on a connection or on accept).
+    `MeasurementReceiver.stop`), ``errors`` (socket errors on a connection or on accept),
+    ``refused`` (connections turned away while the current peer was sending), ``idle_timeouts``
+    (a connected peer silent for longer than the idle timeout).
     """
 
     bytes_received: int = 0
@@ -147,6 +149,8 @@ class LinkStats:
     connections: int = 0
     disconnects: int = 0
     errors: int = 0
+    refused: int = 0
+    idle_timeouts: int = 0
 
     @property
     def messages(self) -> int:
@@ -267,6 +271,13 @@ class MessageDecoder:
             if length > MAX_PAYLOAD_LENGTH:
                 self.stats.oversized += 1
                 del self._buf[: HEADER.size]  # the length is not trusted: resynchronise
+                continue
+            expected = _PAYLOAD_LENGTH.get(kind)
+            if version == PROTOCOL_VERSION and expected is not None and length != expected:
+                # a kind we know with a wrong length: a corrupt header, not a message to skip
+                # by its length (that could swallow the valid messages behind it)
+                self.stats.bad_length += 1
+                del self._buf[: HEADER.size]
                 continue
             end = HEADER.size + length
             if len(self._buf) < end:
@@ -455,11 +466,14 @@ class MeasurementSender:
 class MeasurementReceiver:
     """TCP server on the controller side; validates, counts and queues what the tracker sends.
 
-    One connection at a time: a new connection (a restarted tracker) replaces the current one,
-    which then counts as a disconnect. When a connected peer disconnects or its socket fails,
+    One connection at a time. A new connection replaces the current one only if the current
+    peer has been silent for ``takeover_after`` s (a restarted tracker whose old connection is
+    half dead); while the current peer is sending, newcomers are refused and counted. When a
+    connected peer disconnects, its socket fails, or it stays silent for ``idle_timeout`` s,
     `connection_lost` is set and stays set (latched, also across a reconnection) until
-    `clear_connection_lost`, so the controller sees every loss and treats it as a lost ball.
-    The sequence check restarts with each connection.
+    `clear_connection_lost`, so the controller sees every loss. The sequence check restarts
+    with each connection. Messages are decoded outside the lock that `poll` takes, so a flood
+    of input cannot stall the controller's polling.
 
     Args:
         host: address to bind.
@@ -469,6 +483,9 @@ class MeasurementReceiver:
             ``-t_release`` to get episode time).
         max_queue: measurements kept until `poll`; when full the oldest is discarded and
             ``stats.queue_overflow`` counted. Same bound for the ball-lost notices.
+        idle_timeout: s of silence from a connected peer after which the connection counts as
+            lost (the tracker sends heartbeats when it sees no ball).
+        takeover_after: s of silence after which a new connection may replace the current one.
     """
 
     THREAD_NAME = "ballcatch-link-receiver"
@@ -481,9 +498,14 @@ class MeasurementReceiver:
         clock: Callable[[], float] = time.monotonic,
         time_offset: float = 0.0,
         max_queue: int = 1024,
+        idle_timeout: float = 2.0,
+        takeover_after: float = 1.0,
     ) -> None:
         if max_queue < 1:
             raise ValueError(f"max_queue: must be >= 1, got {max_queue}")
+        self.idle_timeout = idle_timeout
+        self.takeover_after = takeover_after
+        self._last_data = 0.0  # time.monotonic() of the last bytes from the current peer
         self.host = host
         self._requested_port = port
         self._clock = clock
@@ -504,6 +526,7 @@ class MeasurementReceiver:
         self._conn: socket.socket | None = None
         self._decoder: MessageDecoder | None = None
         self._thread: threading.Thread | None = None
+        self._idle_flagged = False
 
     @classmethod
     def from_config(
@@ -533,7 +556,7 @@ class MeasurementReceiver:
         try:
             listener.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)
             listener.bind((self.host, self._requested_port))
-            listener.listen(1)
+            listener.listen(8)
             listener.setblocking(False)
         except OSError:
             listener.close()
@@ -660,7 +683,7 @@ class MeasurementReceiver:
         try:
             while not self._stopping.is_set():
                 try:
-                    events = selector.select(timeout=0.5)
+                    events = selector.select(timeout=0.1)
                 except OSError:
                     break
                 for key, _ in events:
@@ -670,6 +693,7 @@ class MeasurementReceiver:
                         self._accept()
                     elif key.data == "conn":
                         self._read()
+                self._check_idle()
         finally:
             self._drop_connection(lost=False)
 
@@ -684,11 +708,21 @@ class MeasurementReceiver:
                 self._stats.errors += 1
             self._stopping.wait(0.05)  # e.g. out of file descriptors: don't spin
             return
-        self._drop_connection(lost=True)  # a restarted tracker replaces the old connection
+        if self._conn is not None:
+            if time.monotonic() - self._last_data < self.takeover_after:
+                with self._cond:
+                    self._stats.refused += 1  # the current peer is alive: keep it
+                with contextlib.suppress(OSError):
+                    conn.close()
+                return
+            self._drop_connection(lost=True)  # a restarted tracker replaces a silent peer
         conn.setblocking(False)
         with contextlib.suppress(OSError):
             conn.setsockopt(socket.IPPROTO_TCP, socket.TCP_NODELAY, 1)
+            conn.setsockopt(socket.SOL_SOCKET, socket.SO_KEEPALIVE, 1)
         self._conn = conn
+        self._last_data = time.monotonic()
+        self._idle_flagged = False
         with self._cond:
             self._decoder = MessageDecoder(clock=self._now, stats=self._stats)
             self._stats.connections += 1
@@ -709,14 +743,28 @@ class MeasurementReceiver:
         if not data:
             self._drop_connection(lost=True)
             return
+        self._last_data = time.monotonic()
+        self._idle_flagged = False
         try:
+            decoder = self._decoder
+            assert decoder is not None
+            messages = decoder.feed(data)  # outside the lock: poll() never waits for parsing
             with self._cond:
-                assert self._decoder is not None
-                for message in self._decoder.feed(data):
+                for message in messages:
                     self._deliver(message)
                 self._cond.notify_all()
         except Exception:  # a decoder bug must not kill the thread: drop the connection
             self._drop_connection(lost=True, error=True)
+
+    def _check_idle(self) -> None:
+        """Flag a connected peer that has gone silent (a hung tracker, a pulled cable)."""
+        if self._conn is None or self._idle_flagged:
+            return
+        if time.monotonic() - self._last_data > self.idle_timeout:
+            self._idle_flagged = True
+            with self._cond:
+                self._stats.idle_timeouts += 1
+            self._connection_lost.set()
 
     def _deliver(self, message: Message) -> None:
         """Queue one valid message (called with the lock held)."""

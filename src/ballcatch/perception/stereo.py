@@ -17,7 +17,8 @@ from numpy.typing import NDArray
 from ballcatch.config import PerceptionConfig
 from ballcatch.perception.camera import Array, StereoRig
 from ballcatch.perception.measurement import BallMeasurement
-from ballcatch.perception.tracker import ColorTracker, Detection
+from ballcatch.perception.sphere import sphere_ellipse
+from ballcatch.perception.tracker import ColorTracker, Detection, NoDetection
 from ballcatch.perception.triangulation import correct_sphere_centroids, triangulate
 
 
@@ -46,15 +47,29 @@ class StereoFrame:
 @dataclass(frozen=True)
 class Rejection:
     """No measurement from this frame: ``reason`` is ``camera1: <why>``, ``camera2: <why>``,
-    ``epipolar`` (the two detections do not match), or ``behind_cameras``."""
+    ``epipolar`` (no pair of detections matches), ``below_floor`` (a match, but inside the
+    floor: an object standing on it), ``size`` (a match, but no blob is the size the ball would
+    have there), or ``behind_cameras``."""
 
     seq: int
     t_capture: float
     reason: str
 
 
+#: Candidates per camera considered for the stereo match.
+_MAX_CANDIDATES = 4
+
+
 class StereoTracker:
-    """Colour trackers for both cameras, epipolar check and triangulation.
+    """Colour trackers for both cameras, stereo matching and triangulation.
+
+    Each tracker proposes its plausible blobs; every pair (up to 4 x 4) is triangulated and
+    kept if its epipolar distance is within ``max_epipolar_error`` and both blobs have about
+    the area the ball would have at the triangulated position (within ``max_size_mismatch``);
+    the pair with the lowest combined cost wins and places both trackers' next windows. With a
+    rig registered in the world, a match whose ball centre would lie less than 0.75 radii above
+    the floor is refused: ball-coloured objects standing on the floor match in size and
+    epipolar geometry as well as the ball does.
 
     Args:
         rig: the calibrated cameras.
@@ -78,37 +93,76 @@ class StereoTracker:
         controller (the caller's latency model or clock)."""
         self.stats["frames"] += 1
         if frame.images is not None:
-            detections = [
-                t.process(image) for t, image in zip(self.trackers, frame.images, strict=True)
-            ]
-            for i, d in enumerate(detections, start=1):
-                if not isinstance(d, Detection):
-                    return self._reject(frame, f"camera{i}: {d.reason}")
-            observed = [d.centroid for d in detections]
-            quality = min(d.quality for d in detections)
-            blob_centroids = True
-        else:
-            for i, u in enumerate(frame.pixels, start=1):
-                if u is None:
-                    return self._reject(frame, f"camera{i}: not_in_view")
-            observed = list(frame.pixels)
-            quality = 1.0
-            blob_centroids = False
-
-        u1, u2 = (c.undistort_pixels(u)[0] for c, u in zip(self.rig, observed, strict=True))
+            return self._process_images(frame, t_arrival)
+        for i, u in enumerate(frame.pixels, start=1):
+            if u is None:
+                return self._reject(frame, f"camera{i}: not_in_view")
+        u1, u2 = (c.undistort_pixels(u)[0] for c, u in zip(self.rig, frame.pixels, strict=True))
         result = triangulate(self.rig, u1, u2)
         if result.epipolar_error > self.cfg.max_epipolar_error:
-            self.reset()  # the two trackers may be on different objects
             return self._reject(frame, "epipolar")
+        quality = 1.0 - 0.5 * result.epipolar_error / self.cfg.max_epipolar_error
+        return self._measurement(frame, t_arrival, result.position, quality)
+
+    def _process_images(self, frame: StereoFrame, t_arrival: float) -> BallMeasurement | Rejection:
+        found = [t.candidates(image) for t, image in zip(self.trackers, frame.images, strict=True)]
+        for i, candidates in enumerate(found, start=1):
+            if isinstance(candidates, NoDetection):
+                self.reset()
+                return self._reject(frame, f"camera{i}: {candidates.reason}")
+        best, reason = None, "epipolar"
+        for d1 in found[0][:_MAX_CANDIDATES]:
+            for d2 in found[1][:_MAX_CANDIDATES]:
+                pair = self._match(d1, d2)
+                if isinstance(pair, str):
+                    if reason == "epipolar":  # report the furthest any pair got
+                        reason = pair
+                    continue
+                if best is None or pair[0] < best[0]:
+                    best = (*pair, d1, d2)
+        if best is None:
+            self.reset()  # the two trackers may be on different objects
+            return self._reject(frame, reason)
+        _, position, epipolar, d1, d2 = best
+        for tracker, detection in zip(self.trackers, (d1, d2), strict=True):
+            tracker.commit(detection)
+        quality = min(d1.quality, d2.quality) * (1.0 - 0.5 * epipolar / self.cfg.max_epipolar_error)
+        return self._measurement(frame, t_arrival, position, quality)
+
+    def _match(self, d1: Detection, d2: Detection) -> tuple[float, Array, float] | str:
+        """Cost, corrected position and epipolar error of a candidate pair, or why it fails:
+        ``epipolar``, ``below_floor``, ``behind_cameras`` or ``size`` (a blob is not the size
+        the ball would have there)."""
+        u1, u2 = (
+            c.undistort_pixels(d.centroid)[0] for c, d in zip(self.rig, (d1, d2), strict=True)
+        )
+        result = triangulate(self.rig, u1, u2)
+        if result.epipolar_error > self.cfg.max_epipolar_error:
+            return "epipolar"
         position = result.position
-        if blob_centroids and self.cfg.correct_sphere_centroid:
-            if not all(c.to_camera(position)[2] > self.ball_radius for c in self.rig):
-                return self._reject(frame, "behind_cameras")
+        if self.rig.registered and position[2] < self.cfg.floor_height + 0.75 * self.ball_radius:
+            return "below_floor"
+        depths = [c.to_camera(position) for c in self.rig]
+        if not all(p[2] > self.ball_radius and p @ p > self.ball_radius**2 for p in depths):
+            return "behind_cameras"
+        mismatch = 0.0
+        for camera, p_cam, d in zip(self.rig, depths, (d1, d2), strict=True):
+            ellipse = sphere_ellipse(camera.K, p_cam, self.ball_radius)
+            ratio = d.area / (np.pi * ellipse.semi_axes[0] * ellipse.semi_axes[1])
+            if not 1.0 / self.cfg.max_size_mismatch <= ratio <= self.cfg.max_size_mismatch:
+                return "size"
+            mismatch += abs(np.log(ratio))
+        if self.cfg.correct_sphere_centroid:
             centroids = (u1, u2)
             for _ in range(2):  # the offset is evaluated where the ball was triangulated
                 u1, u2 = correct_sphere_centroids(self.rig, *centroids, position, self.ball_radius)
                 position = triangulate(self.rig, u1, u2).position
-        quality *= 1.0 - 0.5 * result.epipolar_error / self.cfg.max_epipolar_error
+        cost = result.epipolar_error / self.cfg.max_epipolar_error + mismatch
+        return cost, position, result.epipolar_error
+
+    def _measurement(
+        self, frame: StereoFrame, t_arrival: float, position: Array, quality: float
+    ) -> BallMeasurement:
         self.stats["measurements"] += 1
         return BallMeasurement(
             seq=frame.seq,

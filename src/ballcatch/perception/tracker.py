@@ -8,10 +8,13 @@ window grows to 1.5 times the ball's last image size when the ball is closer tha
 (its image is then wider than 120 px; 215 px at 0.75 m in front of the cameras).
 
 Beyond the paper, which took the moments of the whole thresholded image, the mask is split into
-connected blobs and each is checked for plausibility (area, fill ratio, aspect ratio), so that a
-distractor of the ball's colour is rejected instead of dragging the centroid; among plausible
-blobs the one nearest the prediction wins. A blob cut by the image border is rejected (its
-centroid would be biased); a blob cut by the window border triggers a full-frame search.
+connected blobs and each is checked for plausibility (area, fill ratio between a disc's and a
+box's, aspect ratio), so that a distractor of the ball's colour is rejected instead of dragging
+the centroid; the plausible blobs are ranked, nearest the predicted position first. Alone, a
+tracker takes the first; `StereoTracker` chooses the pair of both cameras' candidates that
+matches in 3D (epipolar distance and the ball's expected image size). A blob cut by the image
+border is rejected (its centroid would be biased); the blob nearest the prediction cut by the
+window border triggers a full-frame search.
 No detection is a value, `NoDetection(reason)`, never an exception.
 """
 
@@ -111,8 +114,7 @@ class ColorTracker:
         """(x0, y0, x1, y1) of the next search window, kept inside the image; None if lost."""
         if not self._history:
             return None
-        last = self._history[-1]
-        predicted = 2.0 * last - self._history[0] if len(self._history) == 2 else last
+        predicted = self._predicted_centre()
         # the paper's 180 px, grown for a ball closer than about 1.1 m (wider than 120 px)
         size = max(self.cfg.window_size, int(np.ceil(1.5 * self._extent)))
         x0 = int(np.clip(round(predicted[0] - size / 2), 0, max(self.width - size, 0)))
@@ -120,7 +122,17 @@ class ColorTracker:
         return x0, y0, min(x0 + size, self.width), min(y0 + size, self.height)
 
     def process(self, image: NDArray[np.uint8]) -> Detection | NoDetection:
-        """Find the ball in an RGB image (height, width, 3) uint8."""
+        """Find the ball in an RGB image (height, width, 3) uint8: the best candidate."""
+        found = self.candidates(image)
+        if isinstance(found, NoDetection):
+            return found
+        return self.commit(found[0])
+
+    def candidates(self, image: NDArray[np.uint8]) -> list[Detection] | NoDetection:
+        """All plausible ball blobs in the image, best first (nearest the predicted position
+        while tracking, else the largest): the window first, the full frame if the window
+        holds none. The tracking state is not changed: `commit` the one chosen (a stereo
+        tracker chooses among both cameras' candidates), or `reset`."""
         self.stats["frames"] += 1
         if image.shape != (self.height, self.width, 3) or image.dtype != np.uint8:
             self.stats["bad_image"] += 1
@@ -128,34 +140,38 @@ class ColorTracker:
         window = self.predicted_window()
         if window is not None:
             self.stats["window_searches"] += 1
-            result = self._search(image, window, full_frame=False)
-            if isinstance(result, Detection):
-                return self._accept(result)
+            found = self._search(image, window, full_frame=False)
+            if not isinstance(found, NoDetection):
+                return found
             self.stats["lost_in_window"] += 1
         self.stats["full_searches"] += 1
-        result = self._search(image, (0, 0, self.width, self.height), full_frame=True)
-        if isinstance(result, Detection):
-            return self._accept(result)
-        self.reset()
-        self.stats[f"none_{result.reason}"] += 1
-        return result
+        found = self._search(image, (0, 0, self.width, self.height), full_frame=True)
+        if isinstance(found, NoDetection):
+            self.reset()
+            self.stats[f"none_{found.reason}"] += 1
+        return found
 
-    def _accept(self, detection: Detection) -> Detection:
+    def commit(self, detection: Detection) -> Detection:
+        """Take ``detection`` as this frame's ball: it places the next window."""
         self.stats["detections"] += 1
         self._history = [*self._history[-1:], detection.centroid]
         self._extent = detection.extent
         return detection
 
+    def _predicted_centre(self) -> Array | None:
+        if not self._history:
+            return None
+        last = self._history[-1]
+        return 2.0 * last - self._history[0] if len(self._history) == 2 else last
+
     def _search(
         self, image: NDArray[np.uint8], window: tuple[int, int, int, int], full_frame: bool
-    ) -> Detection | NoDetection:
+    ) -> list[Detection] | NoDetection:
         x0, y0, x1, y1 = window
         hsv = cv2.cvtColor(image[y0:y1, x0:x1], cv2.COLOR_RGB2HSV)
         mask = cv2.inRange(hsv, self._low, self._high)
         mask = cv2.morphologyEx(mask, cv2.MORPH_OPEN, _OPENING_KERNEL)  # 1 erosion, 1 dilation
         count, _, stats, centroids = cv2.connectedComponentsWithStats(mask, connectivity=8)
-        if count <= 1:
-            return NoDetection("no_pixels", full_frame)
         blobs = [
             _Blob(
                 centroid=centroids[k] + (x0, y0),
@@ -172,29 +188,34 @@ class ColorTracker:
                 / min(stats[k, cv2.CC_STAT_WIDTH], stats[k, cv2.CC_STAT_HEIGHT]),
             )
             for k in range(1, count)
+            if stats[k, cv2.CC_STAT_AREA] >= self.cfg.min_blob_area // 4  # not speckle
         ]
+        if not blobs:
+            return NoDetection("no_pixels", full_frame)
+        blobs = self._rank(blobs)
         image_region = (0, 0, self.width, self.height)
-        plausible = []
+        nearest = blobs[0]
+        if (
+            not full_frame
+            and self._touches(nearest, window)
+            and not self._touches(nearest, image_region)
+        ):
+            self.stats["cut_by_window"] += 1  # the window cut the ball's blob: look at all of it
+            return NoDetection("cut_by_window", full_frame)
+        found, truncated = [], False
         for blob in blobs:
-            if blob.area < self.cfg.min_blob_area // 4:
-                continue  # speckle that survived the opening: not a candidate at all
-            if (
-                not full_frame
-                and self._touches(blob, window)
-                and not self._touches(blob, image_region)
-            ):
-                self.stats["cut_by_window"] += 1  # the window cut a blob: look at all of it
-                return NoDetection("cut_by_window", full_frame)
-            if self._plausible(blob):
-                plausible.append(blob)
-            else:
+            if not self._plausible(blob):
                 self.stats["rejected_implausible"] += 1
-        if not plausible:
-            return NoDetection("implausible", full_frame)
-        blob = self._choose(plausible)
-        if self._touches(blob, image_region):
-            self.stats["rejected_truncated"] += 1
-            return NoDetection("truncated", full_frame)
+            elif self._touches(blob, image_region):
+                self.stats["rejected_truncated"] += 1
+                truncated = True
+            elif full_frame or not self._touches(blob, window):
+                found.append(self._detection(blob, window, full_frame))
+        if not found:
+            return NoDetection("truncated" if truncated else "implausible", full_frame)
+        return found
+
+    def _detection(self, blob: _Blob, window, full_frame: bool) -> Detection:
         quality = min(blob.fill_ratio / DISC_FILL, 1.0) / blob.aspect_ratio
         return Detection(
             centroid=blob.centroid,
@@ -207,20 +228,20 @@ class ColorTracker:
             extent=max(blob.bbox[2], blob.bbox[3]),
         )
 
+    def _rank(self, blobs: list[_Blob]) -> list[_Blob]:
+        """Nearest the predicted position first while tracking, else the largest first."""
+        target = self._predicted_centre()
+        if target is not None:
+            return sorted(blobs, key=lambda b: float(np.sum((b.centroid - target) ** 2)))
+        return sorted(blobs, key=lambda b: -b.area)
+
     def _plausible(self, blob: _Blob) -> bool:
         cfg = self.cfg
         return (
             cfg.min_blob_area <= blob.area <= cfg.max_blob_area
-            and blob.fill_ratio >= cfg.min_fill_ratio
+            and cfg.min_fill_ratio <= blob.fill_ratio <= cfg.max_fill_ratio
             and blob.aspect_ratio <= cfg.max_aspect_ratio
         )
-
-    def _choose(self, blobs: list[_Blob]) -> _Blob:
-        """The blob nearest the predicted position while tracking, else the largest."""
-        if self._history:
-            target = self._history[-1]
-            return min(blobs, key=lambda b: float(np.sum((b.centroid - target) ** 2)))
-        return max(blobs, key=lambda b: b.area)
 
     @staticmethod
     def _touches(blob: _Blob, region: tuple[int, int, int, int]) -> bool:

@@ -8,6 +8,7 @@ runs the same `StereoTracker` as the simulation, and returns one row per measure
 from __future__ import annotations
 
 import csv
+import itertools
 import os
 from collections.abc import Callable, Iterator
 from dataclasses import dataclass
@@ -19,7 +20,7 @@ import numpy as np
 from ballcatch.config import PerceptionConfig
 from ballcatch.perception.camera import StereoRig
 from ballcatch.perception.measurement import BallMeasurement
-from ballcatch.perception.stereo import StereoFrame, StereoTracker
+from ballcatch.perception.stereo import Rejection, StereoFrame, StereoTracker
 
 CSV_HEADER = ("t", "x", "y", "z", "quality")
 
@@ -63,17 +64,17 @@ def track_videos(
     rig: StereoRig,
     cfg: PerceptionConfig,
     ball_radius: float,
-    on_measurement: Callable[[BallMeasurement], None] | None = None,
+    on_result: Callable[[BallMeasurement | Rejection], None] | None = None,
 ) -> VideoTrack:
     """Track the ball through two synchronised videos of camera 1 (``left``) and camera 2.
 
-    ``on_measurement`` is called with each measurement as soon as it is made (e.g. a
-    `ballcatch.perception.link.MeasurementSender.send`, to stream it to the controller).
+    ``on_result`` is called with each frame's result as soon as it is made (e.g. to stream the
+    measurements to the controller, and a heartbeat for a frame without one).
 
     Raises:
         FileNotFoundError: a video is missing.
-        VideoError: unreadable video, different frame rates, or frames whose size is not the
-            calibration's image size.
+        VideoError: unreadable video, different frame rates or lengths, or frames whose size
+            is not the calibration's image size.
     """
     paths = [Path(left), Path(right)]
     for path in paths:
@@ -86,7 +87,13 @@ def track_videos(
     size = (rig.camera1.height, rig.camera1.width, 3)
     measurements: list[BallMeasurement] = []
     count = 0
-    for count, (image1, image2) in enumerate(zip(frames1, frames2, strict=False), start=1):
+    for count, (image1, image2) in enumerate(itertools.zip_longest(frames1, frames2), start=1):
+        if image1 is None or image2 is None:
+            shorter = paths[0] if image1 is None else paths[1]
+            raise VideoError(
+                f"the videos differ in length: {shorter} ends after {count - 1} frames "
+                "(are they synchronised?)"
+            )
         for path, image in zip(paths, (image1, image2), strict=True):
             if image.shape != size:
                 raise VideoError(
@@ -98,8 +105,8 @@ def track_videos(
         result = tracker.process(frame, t_arrival=t)
         if isinstance(result, BallMeasurement):
             measurements.append(result)
-            if on_measurement is not None:
-                on_measurement(result)
+        if on_result is not None:
+            on_result(result)
     return VideoTrack(measurements, fps1, count, dict(tracker.stats))
 
 

@@ -103,7 +103,13 @@ def make_source(name: str, cfg: ScenarioConfig, world: World, rng: np.random.Gen
     if name == "ideal":
         return IdealSource(world.cameras, cfg.ball.radius, cfg.cameras.pixel_noise, rng)
     if name == "synthetic":
-        return SyntheticSource(world.cameras, cfg.ball.radius, rng)
+        p = cfg.perception
+        config = SyntheticImageConfig(
+            noise_std=p.synthetic_noise,
+            n_clutter=p.synthetic_clutter,
+            n_distractors=p.synthetic_distractors,
+        )
+        return SyntheticSource(world.cameras, cfg.ball.radius, rng, config)
     if name == "rendered":
         return RenderedSource(world)
     raise ValueError(f"source: expected one of {', '.join(SOURCES)}, got {name!r}")

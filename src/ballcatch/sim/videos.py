@@ -47,7 +47,9 @@ def write_flight_videos(
     ``truth.csv`` (t, x, y, z of the ball at every frame) to ``out_dir``.
 
     ``quality`` is imageio's FFmpeg quality (0-10; 10 is nearly lossless). No frame is dropped
-    (a video has no gaps); the frame rate is ``cfg.cameras.rate_hz``.
+    (a video has no gaps); the frame rate is ``cfg.cameras.rate_hz``. A frame is exposed at the
+    first plant step on or after k / rate (up to one plant step late): ``truth.csv`` holds
+    those true exposure times, while a reader of the video assumes k / rate.
     """
     if source not in ("synthetic", "rendered"):
         raise ValueError(f"source: videos need images, 'synthetic' or 'rendered', got {source!r}")

@@ -16,6 +16,7 @@ import numpy as np
 
 from ballcatch.config import ScenarioConfig
 from ballcatch.estimation.pipeline import ESTIMATORS, ThrowEstimator
+from ballcatch.estimation.prediction import BallPrediction
 from ballcatch.sim.observe import PARKED, FlightObservation, observe_flight
 from ballcatch.sim.throws import Throw, paper_throws
 
@@ -35,6 +36,17 @@ class Deviation:
     deviation: np.ndarray  # (3,) predicted minus reference, m
 
 
+def estimate(
+    cfg: ScenarioConfig, name: str, T_s: float, measurements: list
+) -> tuple[ThrowEstimator, BallPrediction | None]:
+    """Run estimator ``name`` with sample period T_s over measurements in arrival order; return
+    it and its final prediction at t_b (None if the throw never triggered)."""
+    estimator = ThrowEstimator(cfg, name, T_s)
+    for m in measurements:
+        estimator.update(m)
+    return estimator, estimator.prediction_at_tb()
+
+
 def _evaluate_throw(cfg: ScenarioConfig, index: int, flight: FlightObservation) -> list[Deviation]:
     ordered = sorted(flight.measurements, key=lambda m: m.t_arrival)
     by_seq = {m.seq: m for m in flight.measurements}
@@ -43,10 +55,7 @@ def _evaluate_throw(cfg: ScenarioConfig, index: int, flight: FlightObservation) 
     results = []
     for name in ESTIMATORS:
         for T_s in SAMPLE_PERIODS:
-            estimator = ThrowEstimator(cfg, name, T_s)
-            for m in ordered:
-                estimator.update(m)
-            final = estimator.prediction_at_tb()
+            estimator, final = estimate(cfg, name, T_s, ordered)
             if final is None:
                 continue
             k = int(np.argmin(np.abs(flight.frame_times - (estimator.t_b + HORIZON))))
@@ -132,10 +141,7 @@ def plot_fig4(cfg: ScenarioConfig, flight: FlightObservation, path: Path) -> Non
         ("drag_ekf", 0.1): ("C3", "-"),
     }
     for (name, T_s), (colour, line) in styles.items():
-        estimator = ThrowEstimator(cfg, name, T_s)
-        for m in ordered:
-            estimator.update(m)
-        final = estimator.prediction_at_tb()
+        estimator, final = estimate(cfg, name, T_s, ordered)
         if final is None:
             continue
         shown = (t_meas >= estimator.t_b) & (t_meas <= estimator.t_b + 0.7)

@@ -35,6 +35,7 @@ bench: setup
 	$(BIN)/python benchmarks/accuracy.py
 	$(BIN)/python benchmarks/perception.py
 	$(BIN)/python benchmarks/estimation.py
+	$(BIN)/python benchmarks/planning.py
 
 clean:
 	rm -rf out .pytest_cache build *.egg-info src/*.egg-info

@@ -227,6 +227,46 @@ def cmd_experiment_prediction(args: argparse.Namespace) -> int:
     return 0
 
 
+def cmd_lut_build(args: argparse.Namespace) -> int:
+    """Build (or find up to date) the manipulability look-up table."""
+    import time
+
+    from ballcatch.planning.lut import load_or_build, table_path
+    from ballcatch.robot import load_robot
+
+    cfg = _load(args.config)
+    robot = load_robot(cfg.robot.name)
+    directory = Path(args.dir) if args.dir else None
+    path = table_path(robot, _grid(), directory)
+    fresh = not path.is_file()
+    start = time.perf_counter()
+    table = load_or_build(robot, directory=directory)
+    took = time.perf_counter() - start
+    reachable = float((table.score > 0).mean())
+    print(f"{'built' if fresh else 'up to date'}: {path} ({took:.1f} s)")
+    print(f"  {table.score.size} poses, {reachable:.0%} reachable, w_d,max = {table.wd_max:.4f}")
+    return 0
+
+
+def _grid():
+    from ballcatch.planning.lut import GridSpec
+
+    return GridSpec()
+
+
+def cmd_plot_manipulability(args: argparse.Namespace) -> int:
+    """Fig. 3: normalised w_d over yz-planes."""
+    from ballcatch.planning.figures import plot_manipulability
+    from ballcatch.planning.lut import load_or_build
+    from ballcatch.robot import load_robot
+
+    cfg = _load(args.config)
+    table = load_or_build(load_robot(cfg.robot.name))
+    path = plot_manipulability(table, args.x, Path(args.out) / "fig3_manipulability.png")
+    print(f"wrote {path}")
+    return 0
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog="ballcatch", description=__doc__)
     common = argparse.ArgumentParser(add_help=False)
@@ -279,6 +319,19 @@ def build_parser() -> argparse.ArgumentParser:
     e.add_argument("--throws", type=int, default=40, help="number of throws (default 40)")
     e.add_argument("--seed", type=int, default=0)
     e.set_defaults(func=cmd_experiment_prediction)
+
+    p = sub.add_parser("lut", help="look-up tables of the selection criteria")
+    luts = p.add_subparsers(dest="lut", required=True)
+    e = luts.add_parser("build", parents=[common], help="build the w_j + w_d table (cached)")
+    e.add_argument("--dir", help="cache directory (default $BALLCATCH_CACHE or ~/.cache/ballcatch)")
+    e.set_defaults(func=cmd_lut_build)
+
+    p = sub.add_parser("plot", help="figures")
+    plots = p.add_subparsers(dest="plot", required=True)
+    e = plots.add_parser("manipulability", parents=[common], help="Fig. 3: w_d over yz-planes")
+    e.add_argument("--x", type=float, nargs="+", default=[0.45, 0.50, 0.55], help="planes, m")
+    e.add_argument("--out", required=True, help="output directory")
+    e.set_defaults(func=cmd_plot_manipulability)
 
     p = sub.add_parser("coverage", parents=[common], help="where both stereo cameras see the ball")
     p.set_defaults(func=cmd_coverage)

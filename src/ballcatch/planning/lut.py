@@ -1,0 +1,248 @@
+"""Look-up tables of the selection criteria over the catch region (paper III-C.1).
+
+The planner needs w_j + w_d for many candidate catch points in a millisecond; evaluating them
+exactly needs the inverse kinematics and the inertia matrix for each. So they are tabulated
+offline over a grid of plate positions and plate orientations and interpolated on line.
+
+Orientation: a catch fixes the plate normal (opposite the ball's velocity, eq. 6) but not the
+plate's turn about it, which for a round plate is free. The table's fourth axis is the tilt of
+the normal from vertical towards the thrower (+y), from 0 to 75 degrees: n = (0, sin a, cos a),
+which covers the directions of the throws of the paper's geometry (they come in along -y,
+descending). The turn about the normal is fixed by convention (the plate's x axis is the world
+x axis projected onto the plate); among all IK solutions the best w_j + w_d is stored. A normal
+with a sideways (x) component is looked up by its tilt; `exact_score` evaluates any pose exactly.
+
+Tables are saved as ``.npz`` with a hash of the robot model file, the grid and the code's table
+version, under ``$BALLCATCH_CACHE`` (default ``~/.cache/ballcatch``); a stale or missing table
+is rebuilt (with a progress bar, on all cores) the first time one is needed.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import os
+from dataclasses import asdict, dataclass
+from pathlib import Path
+
+import numpy as np
+from scipy.interpolate import RegularGridInterpolator
+
+from ballcatch.planning.measures import FREE_FRACTION, ManipulabilityModel
+from ballcatch.robot import Robot
+from ballcatch.robot.kinematics import Array
+
+TABLE_VERSION = 1
+
+
+@dataclass(frozen=True)
+class GridSpec:
+    """The table's grid: plate-centre positions (m) and normal tilts (deg), inclusive ranges."""
+
+    x: tuple[float, float, float] = (0.25, 0.85, 0.05)  # start, stop, step
+    y: tuple[float, float, float] = (-0.6, 0.8, 0.05)
+    z: tuple[float, float, float] = (0.2, 1.6, 0.05)
+    tilt_deg: tuple[float, float, float] = (0.0, 75.0, 7.5)
+
+    def axes(self) -> tuple[Array, Array, Array, Array]:
+        def axis(spec):
+            start, stop, step = spec
+            return np.round(np.arange(start, stop + step / 2, step), 10)
+
+        return axis(self.x), axis(self.y), axis(self.z), axis(self.tilt_deg)
+
+
+def plate_rotation(normal: Array) -> Array:
+    """R_world_plate (3, 3) with z along ``normal`` and x along world x projected on the plate
+    (world y projected when the normal is along x)."""
+    n = np.asarray(normal, dtype=float)
+    n = n / np.linalg.norm(n)
+    reference = np.array([1.0, 0.0, 0.0]) if abs(n[0]) < 0.9 else np.array([0.0, 1.0, 0.0])
+    x = reference - (reference @ n) * n
+    x /= np.linalg.norm(x)
+    return np.column_stack([x, np.cross(n, x), n])
+
+
+def tilt_normal(tilt_deg: float) -> Array:
+    """The plate normal tilted ``tilt_deg`` from vertical towards +y (the thrower)."""
+    a = np.radians(tilt_deg)
+    return np.array([0.0, np.sin(a), np.cos(a)])
+
+
+def exact_score(
+    model: ManipulabilityModel, p: Array, R: Array
+) -> tuple[float, float, float, Array | None]:
+    """Best (w_j + w_d, w_j, w_d, q) over all IK solutions of the plate pose (p, R); zeros and
+    None when the pose is unreachable."""
+    solutions = model.robot.ik(p, R)
+    if not solutions:
+        return 0.0, 0.0, 0.0, None
+    Q = np.array(solutions)
+    wj = model.wj(Q)
+    # w_d depends only on joints 2-5 (not on 1 and 6 nor on the 2 pi twins): evaluate each
+    # distinct one once
+    keys = [tuple(np.round(np.mod(q[1:5], 2 * np.pi), 9)) for q in Q]
+    distinct = {key: i for i, key in reversed(list(enumerate(keys)))}
+    rows = np.array(list(distinct.values()))
+    detJ = np.abs(np.linalg.det(model.robot.jacobian(Q[rows])))
+    value = {
+        key: detJ[n] / np.linalg.det(model.dynamics.mass_matrix(Q[i])) / model.wd_max
+        for n, (key, i) in enumerate(distinct.items())
+    }
+    wd = np.array([value[key] for key in keys])
+    total = wj + wd
+    best = int(np.argmax(total))
+    return float(total[best]), float(wj[best]), float(wd[best]), Q[best]
+
+
+@dataclass
+class ManipulabilityTable:
+    """Tabulated best w_j + w_d, w_j and w_d over (x, y, z, tilt), with interpolation."""
+
+    grid: GridSpec
+    score: Array  # (nx, ny, nz, nt)
+    wj: Array
+    wd: Array
+    wd_max: float
+    key: str
+
+    def __post_init__(self) -> None:
+        axes = self.grid.axes()
+        options = {"bounds_error": False, "fill_value": 0.0}
+        self._score = RegularGridInterpolator(axes, self.score, **options)
+        self._wj = RegularGridInterpolator(axes, self.wj, **options)
+        self._wd = RegularGridInterpolator(axes, self.wd, **options)
+
+    @staticmethod
+    def _tilt(normal: Array) -> Array:
+        n = np.asarray(normal, dtype=float)
+        n = n / np.linalg.norm(n, axis=-1, keepdims=True)
+        return np.degrees(np.arctan2(n[..., 1], n[..., 2]))
+
+    def _points(self, positions: Array, normals: Array) -> Array:
+        positions = np.atleast_2d(np.asarray(positions, dtype=float))
+        tilts = np.broadcast_to(self._tilt(normals), positions.shape[:-1])
+        return np.column_stack([positions, tilts])
+
+    def lookup(self, positions: Array, normals: Array) -> Array:
+        """Interpolated w_j + w_d (N,) for plate positions (N, 3) m and normals (N, 3) or (3,);
+        0 outside the table (outside the catch region counts as unreachable)."""
+        return self._score(self._points(positions, normals))
+
+    def lookup_parts(self, positions: Array, normals: Array) -> tuple[Array, Array]:
+        """Interpolated (w_j, w_d), each (N,)."""
+        points = self._points(positions, normals)
+        return self._wj(points), self._wd(points)
+
+    def save(self, path: Path) -> None:
+        path.parent.mkdir(parents=True, exist_ok=True)
+        np.savez_compressed(
+            path,
+            score=self.score,
+            wj=self.wj,
+            wd=self.wd,
+            wd_max=self.wd_max,
+            key=self.key,
+            grid=json.dumps(asdict(self.grid)),
+        )
+
+    @classmethod
+    def load(cls, path: Path) -> ManipulabilityTable:
+        with np.load(path) as data:
+            grid = GridSpec(**{k: tuple(v) for k, v in json.loads(str(data["grid"])).items()})
+            return cls(
+                grid=grid,
+                score=data["score"],
+                wj=data["wj"],
+                wd=data["wd"],
+                wd_max=float(data["wd_max"]),
+                key=str(data["key"]),
+            )
+
+
+def table_key(robot: Robot, grid: GridSpec) -> str:
+    """Hash of what a table depends on: the model file, the grid, the measures' constants."""
+    digest = hashlib.sha256()
+    digest.update(robot.robot_xml.read_bytes())
+    digest.update(json.dumps(asdict(grid), sort_keys=True).encode())
+    digest.update(f"v{TABLE_VERSION} free={FREE_FRACTION}".encode())
+    return digest.hexdigest()[:16]
+
+
+def cache_dir() -> Path:
+    return Path(os.environ.get("BALLCATCH_CACHE", Path.home() / ".cache" / "ballcatch"))
+
+
+def table_path(robot: Robot, grid: GridSpec, directory: Path | None = None) -> Path:
+    return (directory or cache_dir()) / f"manipulability-{robot.name}-{table_key(robot, grid)}.npz"
+
+
+def _build_slice(args: tuple) -> tuple[int, Array, Array, Array]:
+    """Worker: the table's values for one x of the grid."""
+    robot_name, grid, wd_max, i = args
+    from ballcatch.robot import load_robot
+
+    model = ManipulabilityModel(load_robot(robot_name), wd_max=wd_max)
+    _, ys, zs, tilts = grid.axes()
+    x = grid.axes()[0][i]
+    rotations = [plate_rotation(tilt_normal(t)) for t in tilts]
+    shape = (len(ys), len(zs), len(tilts))
+    score, wj, wd = np.zeros(shape), np.zeros(shape), np.zeros(shape)
+    for j, y in enumerate(ys):
+        for k, z in enumerate(zs):
+            for m, R in enumerate(rotations):
+                score[j, k, m], wj[j, k, m], wd[j, k, m], _ = exact_score(
+                    model, np.array([x, y, z]), R
+                )
+    return i, score, wj, wd
+
+
+def build_table(
+    robot: Robot, grid: GridSpec | None = None, progress: bool = True, workers: int | None = None
+) -> ManipulabilityTable:
+    """Evaluate the criteria exactly on every grid point, one x-slice per task on a process
+    pool (all cores by default), with a progress bar."""
+    from concurrent.futures import ProcessPoolExecutor
+
+    from tqdm import tqdm
+
+    grid = grid or GridSpec()
+    wd_max = ManipulabilityModel(robot).wd_max
+    xs, ys, zs, tilts = grid.axes()
+    shape = (len(xs), len(ys), len(zs), len(tilts))
+    score, wj, wd = np.zeros(shape), np.zeros(shape), np.zeros(shape)
+    tasks = [(robot.name, grid, wd_max, i) for i in range(len(xs))]
+    workers = workers or os.cpu_count() or 1
+    with tqdm(
+        total=len(xs), desc="manipulability table", unit="slice", disable=not progress, leave=False
+    ) as bar:
+        if workers == 1:
+            results = map(_build_slice, tasks)
+        else:
+            pool = ProcessPoolExecutor(max_workers=workers)
+            results = pool.map(_build_slice, tasks)
+        for i, s, j, d in results:
+            score[i], wj[i], wd[i] = s, j, d
+            bar.update(1)
+        if workers != 1:
+            pool.shutdown()
+    return ManipulabilityTable(grid, score, wj, wd, wd_max, table_key(robot, grid))
+
+
+def load_or_build(
+    robot: Robot, grid: GridSpec | None = None, directory: Path | None = None, progress: bool = True
+) -> ManipulabilityTable:
+    """The cached table for this robot and grid; built and saved if missing or stale."""
+    grid = grid or GridSpec()
+    path = table_path(robot, grid, directory)
+    key = table_key(robot, grid)
+    if path.is_file():
+        try:
+            table = ManipulabilityTable.load(path)
+            if table.key == key:
+                return table
+        except (OSError, ValueError, KeyError):
+            pass  # corrupt or old format: rebuild
+    table = build_table(robot, grid, progress)
+    table.save(path)
+    return table

@@ -41,6 +41,52 @@ def median_us(fn, calls: int, repeats: int) -> float:
     return statistics.median(times)
 
 
+def plan_latency(robot, table, n: int) -> dict[str, dict]:
+    """Latency and outcome of whole plans for paper-like throws and for slow lobs."""
+    from collections import Counter
+
+    from ballcatch.estimation.prediction import DragPrediction, ParabolicPrediction
+    from ballcatch.planning.catch import CatchPlanner, RobotState
+    from ballcatch.robot import DynamicsModel
+    from ballcatch.sim.throws import paper_throws
+
+    planner = CatchPlanner(robot, table, DynamicsModel(robot), ball_radius=0.119)
+    g = np.array([0.0, 0.0, -9.81])
+    rng = np.random.default_rng(1)
+    cases = {
+        "paper throws": [
+            DragPrediction(
+                0.1, t.position + 0.1 * t.velocity + 0.05 * g, t.velocity + 0.1 * g, g, 0.0215
+            )
+            for t in paper_throws(n, rng)
+        ],
+        "slow lobs": [
+            ParabolicPrediction(
+                0.1,
+                rng.uniform([0.5, 0.4, 0.9], [0.6, 0.6, 1.1]),
+                rng.uniform([-0.1, -1.0, 1.5], [0.1, -0.6, 2.0]),
+                g,
+            )
+            for _ in range(n)
+        ],
+    }
+    results = {}
+    for name, predictions in cases.items():
+        latencies, outcomes = [], Counter()
+        for prediction in predictions:
+            start = time.perf_counter()
+            plan = planner.plan(prediction, RobotState(0.1, robot.ready, np.zeros(6)))
+            latencies.append((time.perf_counter() - start) * 1e3)
+            outcomes[plan.strategy] += 1
+        results[name] = {
+            "n": len(predictions),
+            "median_ms": statistics.median(latencies),
+            "worst_ms": max(latencies),
+            "outcomes": dict(outcomes),
+        }
+    return results
+
+
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--quick", action="store_true")
@@ -70,7 +116,9 @@ def main(argv: list[str] | None = None) -> int:
         )
         / 10
     )
+    planning = plan_latency(robot, table, 10 if args.quick else 30)
     report = {
+        "plans": planning,
         "table_poses": int(table.score.size),
         "first_load_or_build_s": first_s,
         "load_ms": load_ms,
@@ -86,6 +134,12 @@ def main(argv: list[str] | None = None) -> int:
     print(f"  look up 100 candidates            {lookup_100:10.1f} us")
     print(f"  exact, per candidate              {exact_1:10.1f} us")
     print(f"  100 candidates: exact / table     {report['exact_100_over_lookup_100']:10.1f} x")
+    print("Whole plans (candidates, direct then indirect, feasibility), from the ready pose")
+    for name, figures in planning.items():
+        print(
+            f"  {name:12} {figures['n']} throws: median {figures['median_ms']:.1f} ms, worst "
+            f"{figures['worst_ms']:.1f} ms; outcomes {figures['outcomes']}"
+        )
     args.out.parent.mkdir(parents=True, exist_ok=True)
     args.out.write_text(json.dumps(report, indent=2) + "\n")
     print(f"wrote {args.out}")

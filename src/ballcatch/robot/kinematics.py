@@ -280,3 +280,52 @@ def _range_twins(q: tuple[float, ...], limits: Array) -> list[tuple[float, ...]]
             return []
         options.append(inside)
     return list(itertools.product(*options))
+
+
+def arm_branch(geometry: ArmGeometry, q: Array) -> tuple[int, int, int]:
+    """The IK branch of a joint vector: (shoulder, elbow, wrist), each +1 or -1.
+
+    shoulder +1: the wrist centre lies in front of joint 1's heading (q1 points at it);
+    elbow: the sign of q3; wrist: the sign of q5 (0 counts as +1).
+    """
+    *_, wrist, _ = _chain(geometry, np.asarray(q, dtype=float))
+    heading = math.atan2(wrist[1], wrist[0]) if math.hypot(wrist[0], wrist[1]) > 1e-9 else q[0]
+    shoulder = 1 if abs(float(wrap_angle(q[0] - heading))) <= math.pi / 2 else -1
+    return shoulder, 1 if q[2] >= 0 else -1, 1 if q[4] >= 0 else -1
+
+
+def follow_path(
+    geometry: ArmGeometry, q_start: Array, p_world_tool: Array, R_world_tool: Array
+) -> tuple[Array, Array]:
+    """Joint angles (N, 6) along a tool path (N, 3), (N, 3, 3), on the IK branch of ``q_start``,
+    vectorised; joints are unwrapped along the path and start at the 2 pi twin nearest
+    ``q_start``. Returns ``(Q, reachable)`` with ``reachable`` (N,) False where the branch
+    cannot reach the pose (its angles there are meaningless).
+
+    One branch for the whole path, as a real arm moves: switching branches needs a path through
+    a singularity, which a catch trajectory does not take.
+    """
+    g = geometry
+    shoulder, elbow, wrist_sign = arm_branch(g, q_start)
+    P = np.asarray(p_world_tool, dtype=float).reshape(-1, 3)
+    R = np.asarray(R_world_tool, dtype=float).reshape(-1, 3, 3)
+    W = P - g.d6 * R[:, :, 2]
+    radial = np.hypot(W[:, 0], W[:, 1])
+    height = W[:, 2] - g.d1
+    heading = np.arctan2(W[:, 1], W[:, 0])
+    q1 = heading if shoulder > 0 else heading + np.pi
+    reach = radial if shoulder > 0 else -radial
+    cos_q3 = (reach**2 + height**2 - g.a2**2 - g.d4**2) / (2.0 * g.a2 * g.d4)
+    reachable = np.abs(cos_q3) <= 1.0
+    q3 = elbow * np.arccos(np.clip(cos_q3, -1.0, 1.0))
+    q2 = np.arctan2(reach, height) - np.arctan2(g.d4 * np.sin(q3), g.a2 + g.d4 * np.cos(q3))
+    M = np.swapaxes(rot_z(q1) @ rot_y(q2 + q3), -1, -2) @ R  # Rz(q4) Ry(q5) Rz(q6)
+    q5 = wrist_sign * np.arctan2(np.hypot(M[:, 0, 2], M[:, 1, 2]), M[:, 2, 2])
+    q4 = np.arctan2(M[:, 1, 2], M[:, 0, 2]) + (0.0 if wrist_sign > 0 else np.pi)
+    ca, sa, cb, sb = np.cos(q4), np.sin(q4), np.cos(q5), np.sin(q5)
+    cos_q6 = cb * (ca * M[:, 0, 0] + sa * M[:, 1, 0]) - sb * M[:, 2, 0]
+    sin_q6 = -sa * M[:, 0, 0] + ca * M[:, 1, 0]
+    q6 = np.arctan2(sin_q6, cos_q6)
+    Q = np.unwrap(np.column_stack([q1, q2, q3, q4, q5, q6]), axis=0)
+    Q += 2.0 * np.pi * np.round((np.asarray(q_start, dtype=float) - Q[0]) / (2.0 * np.pi))
+    return Q, reachable

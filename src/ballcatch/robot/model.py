@@ -37,6 +37,8 @@ class Robot:
         velocity_limits: (6,) joint speed limits, rad/s.
         torque_limits: (6,) actuator torque limits, N m.
         home: (6,) the ``home`` keyframe, rad.
+        ready: (6,) the ``ready`` keyframe, rad: where the arm waits for a throw (falls back
+            to ``home`` for a model without one).
     """
 
     name: str
@@ -47,6 +49,7 @@ class Robot:
     velocity_limits: Array
     torque_limits: Array
     home: Array
+    ready: Array
     joint_names: tuple[str, ...] = field(default=JOINT_NAMES)
 
     def fk(self, q: Array) -> tuple[Array, Array]:
@@ -85,7 +88,12 @@ def load_robot(name: str = "rx90b") -> Robot:
     geometry = _geometry_from_model(model, name)
     joint_ids = [model.joint(j).id for j in JOINT_NAMES]
     actuator_ids = [model.actuator(j).id for j in JOINT_NAMES]
-    home = model.key("home").qpos[[model.jnt_qposadr[j] for j in joint_ids]].copy()
+    addresses = [model.jnt_qposadr[j] for j in joint_ids]
+    home = model.key("home").qpos[addresses].copy()
+    try:
+        ready = model.key("ready").qpos[addresses].copy()
+    except KeyError:
+        ready = home.copy()
     return Robot(
         name=name,
         robot_xml=robot_xml,
@@ -95,6 +103,7 @@ def load_robot(name: str = "rx90b") -> Robot:
         velocity_limits=model.numeric("velocity_limits").data.copy(),
         torque_limits=model.actuator_ctrlrange[actuator_ids, 1].copy(),
         home=home,
+        ready=ready,
     )
 
 

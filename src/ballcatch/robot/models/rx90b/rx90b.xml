@@ -134,5 +134,8 @@
   <keyframe>
     <!-- ready pose: plate level, 0.54 m in front of the base, 0.93 m high -->
     <key name="home" qpos="0 0.2 1.5 0 -1.7 0"/>
+    <!-- catching pose: plate centre at (0.5, 0.2, 0.9) m, normal tilted 45 deg towards the
+         thrower (+y); every joint within 75 % of its range (w_j = 1), w_d = 0.79 -->
+    <key name="ready" qpos="0.22 0.146 1.544 2.378 1.502 -3.382"/>
   </keyframe>
 </mujoco>

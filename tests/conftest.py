@@ -26,3 +26,17 @@ def cfg() -> ScenarioConfig:
 @pytest.fixture
 def rng() -> np.random.Generator:
     return np.random.default_rng(12345)
+
+
+@pytest.fixture(scope="session")
+def lut_cache(tmp_path_factory):
+    """A private cache directory for the look-up tables of this test session."""
+    return tmp_path_factory.mktemp("lut")
+
+
+@pytest.fixture(scope="session")
+def lut_table(robot, lut_cache):
+    """The default w_j + w_d table, built once per session (about 20 s on 2 cores)."""
+    from ballcatch.planning.lut import load_or_build
+
+    return load_or_build(robot, directory=lut_cache, progress=False)

@@ -9,7 +9,6 @@ import pytest
 from ballcatch.estimation.impact import reflect
 from ballcatch.estimation.prediction import ParabolicPrediction
 from ballcatch.planning.catch import CatchPlanner, RobotState
-from ballcatch.planning.lut import load_or_build
 from ballcatch.planning.trajectory import PlateTrajectory, SampledJointTrajectory, plate_phase
 from ballcatch.robot import DynamicsModel
 from ballcatch.robot.kinematics import follow_path, rot_y, rot_z
@@ -18,9 +17,8 @@ G = np.array([0.0, 0.0, -9.81])
 
 
 @pytest.fixture(scope="module")
-def planner(robot, tmp_path_factory):
-    table = load_or_build(robot, directory=tmp_path_factory.mktemp("lut"), progress=False)
-    return CatchPlanner(robot, table, DynamicsModel(robot), ball_radius=0.119, restitution=0.8)
+def planner(robot, lut_table):
+    return CatchPlanner(robot, lut_table, DynamicsModel(robot), ball_radius=0.119, restitution=0.8)
 
 
 def test_follow_path_tracks_a_smooth_path_on_one_branch(robot, rng):

@@ -21,14 +21,14 @@ from ballcatch.planning.lut import (
 )
 
 
-@pytest.fixture(scope="module")
-def cache(tmp_path_factory):
-    return tmp_path_factory.mktemp("lut")
+@pytest.fixture
+def cache(lut_cache):
+    return lut_cache
 
 
-@pytest.fixture(scope="module")
-def table(robot, cache):
-    return load_or_build(robot, directory=cache, progress=False)  # the default grid
+@pytest.fixture
+def table(lut_table):
+    return lut_table  # the default grid, built once per session
 
 
 def test_plate_rotation_has_the_normal_as_z(rng):

@@ -32,6 +32,7 @@ From a ball prediction and the robot's current state:
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from dataclasses import dataclass, field
 
@@ -514,19 +515,9 @@ class CatchPlanner:
         tried = []
         for candidate in self.candidates(prediction, state.t):
             joints, reason, t_d, _ = self.direct_trajectory(prediction, state, candidate.t_c)
-            if joints is not None:
-                reason = self.check(joints)
+            reason = self.check(joints) if joints is not None else reason
             feasible = reason == "feasible"
-            tried.append(
-                Candidate(
-                    candidate.t_c,
-                    candidate.p_plate,
-                    candidate.normal,
-                    candidate.score,
-                    feasible,
-                    reason,
-                )
-            )
+            tried.append(dataclasses.replace(candidate, feasible=feasible, reason=reason))
             if feasible:
                 return CatchPlan(
                     strategy="direct",
@@ -542,18 +533,10 @@ class CatchPlanner:
             joints, reason, t_c, t_d, p_c = self.indirect_trajectory(
                 prediction, state, candidate.t_c
             )
-            if joints is not None:
-                reason = self.check(joints)
+            reason = self.check(joints) if joints is not None else reason
             feasible = reason == "feasible"
             tried.append(
-                Candidate(
-                    candidate.t_c,
-                    candidate.p_plate,
-                    candidate.normal,
-                    candidate.score,
-                    feasible,
-                    f"indirect: {reason}",
-                )
+                dataclasses.replace(candidate, feasible=feasible, reason=f"indirect: {reason}")
             )
             if feasible:
                 return CatchPlan(

@@ -11,11 +11,11 @@ from __future__ import annotations
 
 import argparse
 import dataclasses
-import json
 import sys
 from pathlib import Path
 
 import numpy as np
+from common import write_report
 
 from ballcatch.config import ScenarioConfig
 from ballcatch.control.joint_controller import JointController
@@ -79,9 +79,7 @@ def main(argv: list[str] | None = None) -> int:
     ratio = np.array(pd["max_worst_mrad"]) / np.array(ct["max_worst_mrad"])
     print(f"  worst max error, PD only / computed torque: {ratio.round(1).tolist()}")
     print(f"  saturated steps (computed torque): {ct['saturated_steps_total']}")
-    args.out.parent.mkdir(parents=True, exist_ok=True)
-    args.out.write_text(json.dumps(report, indent=2) + "\n")
-    print(f"wrote {args.out}")
+    write_report(report, args.out)
     return 0
 
 

@@ -9,13 +9,13 @@ ball reaches a plane). Writes ``out/bench/estimation.json``.
 from __future__ import annotations
 
 import argparse
-import json
 import statistics
 import sys
 import time
 from pathlib import Path
 
 import numpy as np
+from common import per_call_us, write_report
 
 from ballcatch.config import ScenarioConfig
 from ballcatch.estimation.pipeline import ESTIMATORS, make_estimator
@@ -30,16 +30,6 @@ def flight(n: int, rng: np.random.Generator) -> list[BallMeasurement]:
     p = np.array([0.5, 2.5, 1.4]) + np.outer(t, [0.0, -4.0, 2.8]) + 0.5 * np.outer(t**2, G)
     p += rng.normal(0, 0.003, p.shape)
     return [BallMeasurement(i, t[i], t[i] + 0.01, p[i], 1.0) for i in range(n)]
-
-
-def per_call_us(fn, calls: int, repeats: int) -> tuple[float, float]:
-    times = []
-    for _ in range(repeats):
-        start = time.perf_counter()
-        for _ in range(calls):
-            fn()
-        times.append((time.perf_counter() - start) / calls * 1e6)
-    return statistics.median(times), min(times)
 
 
 def bench_estimator(name: str, repeats: int) -> dict[str, float]:
@@ -94,9 +84,7 @@ def main(argv: list[str] | None = None) -> int:
         print(f"  {name:10}" + "".join(f"{figures[k]:16.2f}" for k in keys))
     ratio = report["drag_ekf"]["update_us"] / report["rls"]["update_us"]
     print(f"  drag_ekf / rls update cost: {ratio:.1f}x")
-    args.out.parent.mkdir(parents=True, exist_ok=True)
-    args.out.write_text(json.dumps(report, indent=2) + "\n")
-    print(f"wrote {args.out}")
+    write_report(report, args.out)
     return 0
 
 

@@ -14,13 +14,13 @@ Writes ``out/bench/perception.json``.
 from __future__ import annotations
 
 import argparse
-import json
 import statistics
 import sys
 import time
 from pathlib import Path
 
 import numpy as np
+from common import write_report
 
 from ballcatch.config import ScenarioConfig
 from ballcatch.perception.accuracy import triangulation_error
@@ -186,9 +186,7 @@ def main(argv: list[str] | None = None) -> int:
             f"  {source:9} {r['measurements']:3d}/{r['frames']} frames  mean {r['mean_mm']}  "
             f"std {r['std_mm']}  max {r['max_abs_mm']}"
         )
-    args.out.parent.mkdir(parents=True, exist_ok=True)
-    args.out.write_text(json.dumps(report, indent=2) + "\n")
-    print(f"wrote {args.out}")
+    write_report(report, args.out)
     return 0
 
 

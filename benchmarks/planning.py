@@ -9,13 +9,13 @@ cache has none (about 20 s on 2 cores; that build time is printed too).
 from __future__ import annotations
 
 import argparse
-import json
 import statistics
 import sys
 import time
 from pathlib import Path
 
 import numpy as np
+from common import per_call_us, write_report
 
 from ballcatch.planning.lut import (
     ManipulabilityModel,
@@ -29,16 +29,6 @@ from ballcatch.planning.lut import (
 from ballcatch.robot import load_robot
 
 DEFAULT_OUT = Path(__file__).resolve().parents[1] / "out" / "bench" / "planning.json"
-
-
-def median_us(fn, calls: int, repeats: int) -> float:
-    times = []
-    for _ in range(repeats):
-        start = time.perf_counter()
-        for _ in range(calls):
-            fn()
-        times.append((time.perf_counter() - start) / calls * 1e6)
-    return statistics.median(times)
 
 
 def plan_latency(robot, table, n: int) -> dict[str, dict]:
@@ -98,22 +88,22 @@ def main(argv: list[str] | None = None) -> int:
     table = load_or_build(robot, progress=False)
     first_s = time.perf_counter() - start
     path = table_path(robot, table.grid)
-    load_ms = median_us(lambda: ManipulabilityTable.load(path), 3, repeats) / 1e3
+    load_ms = per_call_us(lambda: ManipulabilityTable.load(path), 3, repeats)[0] / 1e3
     model = ManipulabilityModel(robot, wd_max=table.wd_max)
     rng = np.random.default_rng(0)
     points = rng.uniform([0.35, -0.3, 0.6], [0.65, 0.5, 1.2], (100, 3))
     normals = np.array([tilt_normal(t) for t in rng.uniform(10, 60, 100)])
-    lookup_1 = median_us(lambda: table.lookup(points[:1], normals[:1]), 200, repeats)
-    lookup_100 = median_us(lambda: table.lookup(points, normals), 50, repeats)
+    lookup_1 = per_call_us(lambda: table.lookup(points[:1], normals[:1]), 200, repeats)[0]
+    lookup_100 = per_call_us(lambda: table.lookup(points, normals), 50, repeats)[0]
     exact_1 = (
-        median_us(
+        per_call_us(
             lambda: [
                 exact_score(model, p, plate_rotation(n))
                 for p, n in zip(points[:10], normals[:10], strict=True)
             ],
             5,
             repeats,
-        )
+        )[0]
         / 10
     )
     planning = plan_latency(robot, table, 10 if args.quick else 30)
@@ -140,9 +130,7 @@ def main(argv: list[str] | None = None) -> int:
             f"  {name:12} {figures['n']} throws: median {figures['median_ms']:.1f} ms, worst "
             f"{figures['worst_ms']:.1f} ms; outcomes {figures['outcomes']}"
         )
-    args.out.parent.mkdir(parents=True, exist_ok=True)
-    args.out.write_text(json.dumps(report, indent=2) + "\n")
-    print(f"wrote {args.out}")
+    write_report(report, args.out)
     return 0
 
 

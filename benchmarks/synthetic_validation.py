@@ -34,24 +34,17 @@ import numpy as np
 
 from ballcatch.config import ScenarioConfig
 from ballcatch.perception.sphere import sphere_ellipse
-from ballcatch.sim.synthetic import SyntheticImageConfig, SyntheticImager, rendered_background
+from ballcatch.sim.synthetic import (
+    VALIDATION_POSITIONS,
+    SyntheticImageConfig,
+    SyntheticImager,
+    rendered_background,
+)
 from ballcatch.sim.world import World
 
 DEFAULT_OUT = Path(__file__).resolve().parents[1] / "out" / "bench" / "synthetic_validation.json"
 
-#: Ball centres (m): x 0.2..0.8, y -0.3..2.4, z 0.4..2.0, whole in both images, not behind the arm.
-POSITIONS = (
-    (0.2, -0.3, 1.6),
-    (0.8, -0.3, 1.0),
-    (0.5, 0.3, 0.6),
-    (0.2, 0.6, 1.9),
-    (0.8, 0.9, 0.4),
-    (0.35, 1.2, 1.4),
-    (0.65, 1.5, 0.8),
-    (0.2, 1.9, 2.0),
-    (0.8, 2.1, 1.2),
-    (0.5, 2.4, 0.5),
-)
+POSITIONS = VALIDATION_POSITIONS  # ballcatch.sim.synthetic
 
 
 def ball_blob(image: np.ndarray, cfg: ScenarioConfig) -> tuple[np.ndarray, int] | None:

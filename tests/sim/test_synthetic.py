@@ -14,6 +14,7 @@ from ballcatch.config import ConfigError, ScenarioConfig
 from ballcatch.perception.camera import stereo_rig
 from ballcatch.perception.sphere import sphere_ellipse
 from ballcatch.sim.synthetic import (
+    VALIDATION_POSITIONS,
     SyntheticImageConfig,
     SyntheticImager,
     rendered_background,
@@ -23,20 +24,7 @@ from ballcatch.sim.world import BALL_BODY, World
 
 RADIUS = ScenarioConfig().ball.radius
 CLEAN = SyntheticImageConfig(noise_std=0.0)
-#: Catch region and throw corridor, x 0.2..0.8, y -0.3..2.4, z 0.4..2.0: whole in both images and
-#: not behind the arm (as in benchmarks/synthetic_validation.py).
-POSITIONS = (
-    (0.2, -0.3, 1.6),
-    (0.8, -0.3, 1.0),
-    (0.5, 0.3, 0.6),
-    (0.2, 0.6, 1.9),
-    (0.8, 0.9, 0.4),
-    (0.35, 1.2, 1.4),
-    (0.65, 1.5, 0.8),
-    (0.2, 1.9, 2.0),
-    (0.8, 2.1, 1.2),
-    (0.5, 2.4, 0.5),
-)
+POSITIONS = VALIDATION_POSITIONS  # ballcatch.sim.synthetic
 
 
 @pytest.fixture(scope="module")

@@ -186,18 +186,19 @@ class CatchPlanner:
     # ---- candidates ------------------------------------------------------------------------
     def candidates(self, prediction: BallPrediction, t_now: float) -> list[Candidate]:
         """The best-scored direct-catch points along the prediction (eq. 6), best first."""
-        s = self.settings
-        t0 = t_now + s.min_lead_time
-        times = np.arange(t0, t0 + s.horizon, s.candidate_step)
-        times = times[times <= self._prediction_end(prediction, times[-1])]
+        times = self._candidate_times(prediction, t_now)
         p_ball, v_ball, _ = prediction.state(times)
         direction = v_ball / np.linalg.norm(v_ball, axis=1, keepdims=True)
         return self._best(times, p_ball + self.ball_radius * direction, -direction)
 
-    @staticmethod
-    def _prediction_end(prediction: BallPrediction, t: float) -> float:
-        horizon = getattr(prediction, "horizon", None)
-        return t if horizon is None else min(t, prediction.t0 + horizon)
+    def _candidate_times(self, prediction: BallPrediction, t_now: float) -> Array:
+        """Times (s) at which candidates are looked for: every ``candidate_step`` from
+        ``min_lead_time`` after now over the ``horizon``, within what the prediction covers."""
+        s = self.settings
+        t0 = t_now + s.min_lead_time
+        times = np.arange(t0, t0 + s.horizon, s.candidate_step)
+        horizon = getattr(prediction, "horizon", None)  # a drag prediction covers a horizon
+        return times if horizon is None else times[times <= prediction.t0 + horizon]
 
     def _best(self, times: Array, p_plate: Array, normals: Array) -> list[Candidate]:
         """The ``candidates`` best-scored plate poses inside the catch region, at least
@@ -455,10 +456,7 @@ class CatchPlanner:
 
     def rebound_candidates(self, prediction: BallPrediction, t_now: float) -> list[Candidate]:
         """The best-scored first-contact points of an indirect catch (plate at rest, eq. 10)."""
-        s = self.settings
-        t0 = t_now + s.min_lead_time
-        times = np.arange(t0, t0 + s.horizon, s.candidate_step)
-        times = times[times <= self._prediction_end(prediction, times[-1])]
+        times = self._candidate_times(prediction, t_now)
         p_b, v_b, _ = prediction.state(times)
         s_vec = v_b / np.linalg.norm(
             v_b, axis=1, keepdims=True

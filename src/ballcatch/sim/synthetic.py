@@ -396,6 +396,23 @@ def _line_kernel(travel: Array) -> NDArray[np.float32]:
     return (kernel / kernel.sum()).astype(np.float32)
 
 
+#: Ball centres (m) over the catch region and throw corridor (x 0.2..0.8, y -0.3..2.4,
+#: z 0.4..2.0), whole in both images of the default rig and not behind the arm: where the
+#: synthetic images are validated against MuJoCo's (tests and benchmarks/synthetic_validation.py).
+VALIDATION_POSITIONS = (
+    (0.2, -0.3, 1.6),
+    (0.8, -0.3, 1.0),
+    (0.5, 0.3, 0.6),
+    (0.2, 0.6, 1.9),
+    (0.8, 0.9, 0.4),
+    (0.35, 1.2, 1.4),
+    (0.65, 1.5, 0.8),
+    (0.2, 1.9, 2.0),
+    (0.8, 2.1, 1.2),
+    (0.5, 2.4, 0.5),
+)
+
+
 class SyntheticImager:
     """Synthetic images of the ball for one camera.
 

@@ -1,8 +1,11 @@
-"""Planning benchmark (so far: the selection criteria): exact evaluation against the tables.
+"""Planning benchmark: the selection criteria from the tables against exact evaluation, and the
+latency and outcome of whole catch plans.
 
 Prints the time to load the cached look-up table, to look up w_j + w_d for 1 and for 100
 candidate catch points, and to evaluate it exactly (analytic IK over all solutions, Jacobian and
-inertia), and the ratio. Writes ``out/bench/planning.json``. The table is built first if the
+inertia), and the ratio; then, for balls at 2.5-4 m/s and for paper-like throws, the planning
+latency (median, worst; one core) and how many were planned direct, indirect or not at all.
+Writes ``out/bench/planning.json``. The table is built first if the
 cache has none (about 20 s on 2 cores; that build time is printed too).
 """
 
@@ -31,11 +34,30 @@ from ballcatch.robot import load_robot
 DEFAULT_OUT = Path(__file__).resolve().parents[1] / "out" / "bench" / "planning.json"
 
 
+def aimed_predictions(n: int, speed: float, rng: np.random.Generator) -> list:
+    """Balls that reach a point of the catch region (x 0.45-0.6, y 0-0.4, z 0.7-1.1 m) at
+    ``speed`` m/s, descending at 30-60 degrees along -y, 0.5 s after the prediction starts."""
+    from ballcatch.estimation.prediction import ParabolicPrediction
+
+    g = np.array([0.0, 0.0, -9.81])
+    predictions = []
+    for _ in range(n):
+        aim = rng.uniform([0.45, 0.0, 0.7], [0.6, 0.4, 1.1])
+        angle = np.deg2rad(rng.uniform(30.0, 60.0))
+        v_aim = speed * np.array([0.0, -np.cos(angle), -np.sin(angle)])
+        T = 0.5
+        predictions.append(
+            ParabolicPrediction(0.1, aim - v_aim * T + 0.5 * g * T**2, v_aim - g * T, g)
+        )
+    return predictions
+
+
 def plan_latency(robot, table, n: int) -> dict[str, dict]:
-    """Latency and outcome of whole plans for paper-like throws and for slow lobs."""
+    """Latency and outcome of whole plans (candidates, direct then indirect, feasibility) from
+    the ready pose, for balls at several speeds and for paper-like throws."""
     from collections import Counter
 
-    from ballcatch.estimation.prediction import DragPrediction, ParabolicPrediction
+    from ballcatch.estimation.prediction import DragPrediction
     from ballcatch.planning.catch import CatchPlanner, RobotState
     from ballcatch.robot import DynamicsModel
     from ballcatch.sim.throws import paper_throws
@@ -43,23 +65,13 @@ def plan_latency(robot, table, n: int) -> dict[str, dict]:
     planner = CatchPlanner(robot, table, DynamicsModel(robot), ball_radius=0.119)
     g = np.array([0.0, 0.0, -9.81])
     rng = np.random.default_rng(1)
-    cases = {
-        "paper throws": [
-            DragPrediction(
-                0.1, t.position + 0.1 * t.velocity + 0.05 * g, t.velocity + 0.1 * g, g, 0.0215
-            )
-            for t in paper_throws(n, rng)
-        ],
-        "slow lobs": [
-            ParabolicPrediction(
-                0.1,
-                rng.uniform([0.5, 0.4, 0.9], [0.6, 0.6, 1.1]),
-                rng.uniform([-0.1, -1.0, 1.5], [0.1, -0.6, 2.0]),
-                g,
-            )
-            for _ in range(n)
-        ],
-    }
+    cases = {f"{v:.1f} m/s aimed": aimed_predictions(n, v, rng) for v in (2.5, 3.0, 3.5, 4.0)}
+    cases["paper throws"] = [
+        DragPrediction(
+            0.1, t.position + 0.1 * t.velocity + 0.05 * g, t.velocity + 0.1 * g, g, 0.0215
+        )
+        for t in paper_throws(n, rng)
+    ]
     results = {}
     for name, predictions in cases.items():
         latencies, outcomes = [], Counter()
@@ -75,6 +87,31 @@ def plan_latency(robot, table, n: int) -> dict[str, dict]:
             "outcomes": dict(outcomes),
         }
     return results
+
+
+def score_one_throw(robot, table, model) -> dict:
+    """Scoring every candidate point of one paper-like throw (every 5 ms of its prediction
+    inside the table's region, eq. 6 poses) from the table and exactly."""
+    from ballcatch.estimation.prediction import DragPrediction
+    from ballcatch.sim.throws import paper_throws
+
+    g = np.array([0.0, 0.0, -9.81])
+    throw = paper_throws(1, np.random.default_rng(3))[0]
+    prediction = DragPrediction(0.0, throw.position, throw.velocity, g, 0.0215)
+    p_b, v_b, _ = prediction.state(np.arange(0.1, 1.3, 0.005))
+    normals = -v_b / np.linalg.norm(v_b, axis=1, keepdims=True)
+    points = p_b - 0.119 * normals
+    xs, ys, zs, _ = table.grid.axes()
+    inside = np.all((points >= [xs[0], ys[0], zs[0]]) & (points <= [xs[-1], ys[-1], zs[-1]]), 1)
+    points, normals = points[inside], normals[inside]
+    start = time.perf_counter()
+    table.lookup(points, normals)
+    table_ms = (time.perf_counter() - start) * 1e3
+    start = time.perf_counter()
+    for p, n in zip(points, normals, strict=True):
+        exact_score(model, p, plate_rotation(n))
+    exact_ms = (time.perf_counter() - start) * 1e3
+    return {"points": len(points), "table_ms": table_ms, "exact_ms": exact_ms}
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -106,9 +143,11 @@ def main(argv: list[str] | None = None) -> int:
         )[0]
         / 10
     )
+    scoring = score_one_throw(robot, table, model)
     planning = plan_latency(robot, table, 10 if args.quick else 30)
     report = {
         "plans": planning,
+        "candidate_scoring": scoring,
         "table_poses": int(table.score.size),
         "first_load_or_build_s": first_s,
         "load_ms": load_ms,
@@ -124,10 +163,15 @@ def main(argv: list[str] | None = None) -> int:
     print(f"  look up 100 candidates            {lookup_100:10.1f} us")
     print(f"  exact, per candidate              {exact_1:10.1f} us")
     print(f"  100 candidates: exact / table     {report['exact_100_over_lookup_100']:10.1f} x")
+    print(
+        f"  all {scoring['points']} candidate points of one throw: table "
+        f"{scoring['table_ms']:.2f} ms, exact {scoring['exact_ms']:.1f} ms "
+        f"({scoring['exact_ms'] / scoring['table_ms']:.0f}x)"
+    )
     print("Whole plans (candidates, direct then indirect, feasibility), from the ready pose")
     for name, figures in planning.items():
         print(
-            f"  {name:12} {figures['n']} throws: median {figures['median_ms']:.1f} ms, worst "
+            f"  {name:15} {figures['n']} throws: median {figures['median_ms']:.1f} ms, worst "
             f"{figures['worst_ms']:.1f} ms; outcomes {figures['outcomes']}"
         )
     write_report(report, args.out)

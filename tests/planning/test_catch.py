@@ -8,7 +8,7 @@ import pytest
 
 from ballcatch.estimation.impact import reflect
 from ballcatch.estimation.prediction import ParabolicPrediction
-from ballcatch.planning.catch import CatchPlanner, RobotState
+from ballcatch.planning.catch import CatchPlanner, PlannerSettings, RobotState
 from ballcatch.planning.trajectory import PlateTrajectory, SampledJointTrajectory, plate_phase
 from ballcatch.robot import DynamicsModel
 from ballcatch.robot.kinematics import follow_path, rot_y, rot_z
@@ -109,17 +109,25 @@ def test_ideal_rebound_is_vertical_and_the_second_contact_time_consistent(planne
     where the plan expects it at t_c."""
     pred = ParabolicPrediction(0.0, [0.5, 1.5, 1.7], [0.0, -3.0, 0.5], G)
     t_r = 0.45
-    p_r, normal, p_impact, u, t_c = planner.rebound(pred, t_r)
+    p_r, normal, p_impact, u = planner.rebound(pred, t_r)
     v_in = pred.velocity(t_r)
     v_out = reflect(v_in, normal, 0.8)
     np.testing.assert_allclose(v_out[:2], 0.0, atol=1e-12)  # straight up
     assert v_out[2] == pytest.approx(u) and u == pytest.approx(0.8 * np.linalg.norm(v_in))
     np.testing.assert_allclose(p_r, p_impact - 0.119 * normal, atol=1e-12)  # eq. (10)
-    tau = t_c - t_r
-    assert 0 < tau <= 2 * u / 9.81 + 1e-9  # before it is back at the impact height
-    ball_at_tc = p_impact + v_out * tau + 0.5 * G * tau**2
-    assert ball_at_tc[2] <= p_impact[2] + u**2 / (2 * 9.81) + 1e-9
-    assert (v_out + G * tau)[2] < 0  # on its way down
+    contacts = planner.second_contacts(p_impact, u, t_r, G)
+    assert len(contacts) > 3
+    for t_c, ball, v_ball in contacts:
+        tau = t_c - t_r
+        # the ideal ball of A1 from the rebound, at t_c: where and as fast as the plan expects
+        np.testing.assert_allclose(ball, p_impact + v_out * tau + 0.5 * G * tau**2, atol=1e-12)
+        np.testing.assert_allclose(v_ball, v_out + G * tau, atol=1e-12)
+        assert v_ball[2] < 0 and np.allclose(v_ball[:2], 0.0)  # on its way down, vertical
+        # the level plate's stop stays above the floor
+        stop_end = ball[2] - 0.119 - v_ball[2] ** 2 / (2 * 30.0)
+        assert stop_end >= planner.settings.floor_clearance + planner.settings.min_stop_height
+    speeds = [-v[2] for _, _, v in contacts]
+    assert speeds == sorted(speeds) and speeds[0] == pytest.approx(1.0)
 
 
 def test_feasibility_check_reports_the_first_violation(robot, planner):
@@ -157,3 +165,83 @@ def test_a_slow_lob_is_planned_as_a_direct_catch(robot, planner):
     assert scores == sorted(scores, reverse=True)
     assert planner.check(plan.joints) == "feasible"
     assert plan.t_plan < plan.t_c < plan.t_d
+
+
+def rebound_prediction():
+    """A 4 m/s ball descending at 50 degrees: too fast to match directly from the ready pose,
+    planned as an indirect catch."""
+    return ParabolicPrediction(0.0, [0.5, 1.614, 1.102], [0.0, -2.571, 2.331], G)
+
+
+def test_an_indirect_catch_rebounds_off_a_resting_plate_and_meets_the_falling_ball(robot, planner):
+    pred = rebound_prediction()
+    plan = planner.plan(pred, RobotState(0.0, robot.ready, np.zeros(6)))
+    assert plan.strategy == "indirect", [c.reason for c in plan.candidates]
+    assert plan.t_plan < plan.t_r < plan.t_c < plan.t_d
+    assert planner.check(plan.joints) == "feasible"
+    # eq. (10) at t_r: at rest, normal -s/|s|, centre r_b below the ball along the normal
+    q_r, qd_r, qdd_r = plan.joints.evaluate(plan.t_r)
+    np.testing.assert_allclose(qd_r, 0.0, atol=1e-9)
+    np.testing.assert_allclose(qdd_r, 0.0, atol=1e-9)
+    p_b, v_b = pred.position(plan.t_r), pred.velocity(plan.t_r)
+    s = v_b / np.linalg.norm(v_b) + G / 9.81
+    normal = -s / np.linalg.norm(s)
+    p_r, R_r = robot.fk(q_r)
+    np.testing.assert_allclose(R_r[:, 2], normal, atol=1e-9)
+    np.testing.assert_allclose(p_r, p_b - 0.119 * normal, atol=1e-9)
+    np.testing.assert_allclose(plan.rebound_point, p_r, atol=1e-9)
+    # the ideal rebound (A1, A2) and the second contact: level, under the ball, with its velocity
+    v_up = reflect(v_b, normal, 0.8)
+    tau = plan.t_c - plan.t_r
+    ball_c, v_ball_c = p_b + v_up * tau + 0.5 * G * tau**2, v_up + G * tau
+    q_c, qd_c, _ = plan.joints.evaluate(plan.t_c)
+    p_c, R_c = robot.fk(q_c)
+    np.testing.assert_allclose(R_c[:, 2], [0.0, 0.0, 1.0], atol=1e-9)
+    np.testing.assert_allclose(p_c, ball_c - [0.0, 0.0, 0.119], atol=1e-9)
+    np.testing.assert_allclose(robot.jacobian(q_c) @ qd_c, np.r_[v_ball_c, 0, 0, 0], atol=1e-9)
+    assert v_ball_c[2] < 0
+    # at rest at t_d, |v| / 30 later (eq. 7)
+    assert plan.t_d == pytest.approx(plan.t_c + np.linalg.norm(v_ball_c) / 30.0)
+    np.testing.assert_allclose(plan.joints.evaluate(plan.t_d)[1], 0.0, atol=1e-9)
+    # between the contacts the plate stays below the rising and falling ball
+    times = np.linspace(plan.t_r + 0.02, plan.t_c - 0.002, 200)
+    ball_z = p_b[2] + v_up[2] * (times - plan.t_r) - 4.905 * (times - plan.t_r) ** 2
+    plate_z = np.array([robot.fk(plan.joints.evaluate(t)[0])[0][2] for t in times])
+    assert np.all(ball_z - 0.119 - plate_z > -1e-3)
+    # every phase joins without a jump
+    for t in (plan.t_r, plan.t_c):
+        before, after = plan.joints.evaluate(t - 1e-6), plan.joints.evaluate(t + 1e-6)
+        np.testing.assert_allclose(before[0], after[0], atol=1e-4)
+        np.testing.assert_allclose(before[1], after[1], atol=0.05)
+
+
+def test_a_plan_recomputed_in_flight_starts_from_the_robots_current_state(robot, planner):
+    first = planner.plan(slow_prediction(), RobotState(0.0, robot.ready, np.zeros(6)))
+    t_now = 0.15
+    q, qd, _ = first.joints.evaluate(t_now)
+    assert np.abs(qd).max() > 0.05  # the robot is moving
+    refined = ParabolicPrediction(0.0, [0.55, 0.52, 1.0], [0.0, -0.8, 1.8], G)  # 2 cm off
+    second = planner.plan(refined, RobotState(t_now, q, qd))
+    assert second.strategy == "direct" and second.t_plan == t_now
+    q2, qd2, _ = second.joints.evaluate(t_now + 1e-9)
+    np.testing.assert_allclose(q2, q, atol=1e-6)
+    np.testing.assert_allclose(qd2, qd, atol=1e-4)
+    assert planner.check(second.joints) == "feasible"
+    p_c = robot.fk(second.joints.evaluate(second.t_c)[0])[0]
+    p_b, v_b = refined.position(second.t_c), refined.velocity(second.t_c)
+    np.testing.assert_allclose(p_c, p_b + 0.119 * v_b / np.linalg.norm(v_b), atol=1e-9)
+
+
+def test_speed_ranked_candidates_are_spaced_and_skip_the_times_tried(robot, lut_table):
+    settings = PlannerSettings(speed_ranking=True)
+    planner = CatchPlanner(robot, lut_table, DynamicsModel(robot), 0.119, settings=settings)
+    pred = slow_prediction()
+    tried = planner.candidates(pred, 0.0)[:3]
+    ranked = planner.speed_ranked_candidates(pred, 0.0, tried)
+    assert ranked and all(c.ranking == "speed" for c in ranked)
+    times = [c.t_c for c in ranked]
+    assert all(abs(t - c.t_c) > 1e-9 for t in times for c in tried)
+    assert min(abs(a - b) for i, a in enumerate(times) for b in times[i + 1 :]) >= 0.02 - 1e-9
+    for c in ranked:  # each is a direct-catch pose of eq. (6)
+        v = pred.velocity(c.t_c)
+        np.testing.assert_allclose(c.normal, -v / np.linalg.norm(v), atol=1e-12)

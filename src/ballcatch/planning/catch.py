@@ -1,10 +1,8 @@
 """The catch planner (paper III-C.2): candidates, the direct catch, feasibility, the plan.
 
-Status (2026-12-12): work in progress. The pieces below are built and tested (candidates from
-the tables, the contact constraints of eq. 6-8 and 10, the feasibility checks), but on throws
-of the paper-like distribution the planner finds no feasible plan yet: matching the ball's
-velocity at contact needs joint rates beyond the RX90's limits, and the joint-space quintics
-overshoot joint ranges. docs/planning.md has the diagnosis.
+It plans balls up to about 3.5 m/s from the ready pose; faster ones (the paper-like throws
+arrive at 4-5 m/s) mostly exceed what the RX90B's joint speeds and joint 5's range allow, and
+get ``none`` (docs/planning.md has the measurements).
 
 From a ball prediction and the robot's current state:
 
@@ -16,15 +14,16 @@ From a ball prediction and the robot's current state:
    velocity (eq. 6); it then decelerates along the contact velocity at |a_e| = 30 m/s^2 until
    t_d = t_c + |v_b| / |a_e| (eq. 7) and stops there (eq. 8). Both phases are quintics (eq. 9):
    the approach in joint space (see `CatchPlanner.direct_trajectory` for why), the stop in
-   Cartesian space with the orientation of the contact.
-3. Feasibility: the joint trajectory sampled every ``check_dt`` is checked for reachability,
-   joint ranges, joint speeds, floor clearance, the base's keep-out zone and (every
-   ``torque_dt``) the torque limits with the controller's inverse dynamics; the first violation
-   is recorded with its time.
+   Cartesian space with the orientation of the contact. Every IK solution of the contact is
+   screened (approach, contact rates, room to stop) before the best are built.
+3. Feasibility: the joint trajectory sampled every ``check_dt`` is checked for joint ranges,
+   joint speeds, floor clearance, the base's keep-out zone and (every ``torque_dt``) the torque
+   limits with the controller's inverse dynamics; the first violation is recorded with its time.
 4. Indirect catch, if no direct one is feasible (eq. 10): the plate waits at rest, tilted so
    that under A1 and A2 the ball rebounds straight up; it then moves under the ball, level, and
-   meets it at the impact height on its way down (t_c from the rebound speed c_r |v|), with the
-   ball's vertical velocity, and stops as in a direct catch. Three quintic phases.
+   meets it on its way down with the ball's velocity (the contact height searched,
+   `second_contacts`), and stops as in a direct catch. Three quintic phases (the second with a
+   wait and a run-up).
 5. The result is a `CatchPlan`: strategy (``direct``, ``indirect``, ``none``), contact times,
    the catch point, the joint trajectory and the diagnostics of every candidate. ``none``
    leaves the robot where it is.
@@ -44,9 +43,7 @@ from ballcatch.planning.lut import ManipulabilityTable
 from ballcatch.planning.measures import ManipulabilityModel
 from ballcatch.planning.quintic import QuinticSegment
 from ballcatch.planning.trajectory import (
-    PlateTrajectory,
     SampledJointTrajectory,
-    plate_phase,
 )
 from ballcatch.robot import DynamicsModel, Robot
 from ballcatch.robot.kinematics import Array, follow_path
@@ -69,8 +66,17 @@ class PlannerSettings:
         floor_clearance: least height of the plate's lowest rim point, m.
         base_keep_out: radius around the base axis that the plate centre and the wrist centre
             must stay out of below ``base_height``, m.
-        second_contact_speed: the rebounding ball's downward speed at the second contact of an
-            indirect catch, m/s (the plate meets it shortly after the top of its rebound).
+        second_contact_speed, second_contact_step: the slowest downward speed of the
+            rebounding ball at which the second contact of an indirect catch is considered, and
+            the step of the speeds tried from there to the rebound speed, m/s.
+        branch_tries: contact configurations built and checked per candidate, best first.
+        min_approach: shortest approach a robot at rest may take (it may wait before), s.
+        min_transfer: least time from the first contact of an indirect catch to its run-up, s.
+        speed_ranking: after the paper's candidates, try direct-catch points ranked by the
+            joint-speed load of matching the ball (`speed_ranked_candidates`);
+            speed_ranking_stride: every how many candidate times are ranked so.
+        min_stop_height: the lowest an indirect catch's level plate may stop, above
+            ``floor_clearance``, m.
     """
 
     deceleration: float = 30.0
@@ -88,6 +94,13 @@ class PlannerSettings:
     base_height: float = 0.6
     plate_radius: float = 0.17
     second_contact_speed: float = 1.0
+    second_contact_step: float = 0.25
+    branch_tries: int = 2
+    min_approach: float = 0.15
+    min_transfer: float = 0.1
+    min_stop_height: float = 0.2
+    speed_ranking: bool = False
+    speed_ranking_stride: int = 2
 
 
 @dataclass(frozen=True)
@@ -109,6 +122,7 @@ class Candidate:
     score: float
     feasible: bool = False
     reason: str = "not tried"
+    ranking: str = "table"  # "table": by w_j + w_d (the paper); "speed": by joint-speed load
 
 
 @dataclass(frozen=True)
@@ -234,79 +248,143 @@ class CatchPlanner:
         p_d = p_c + v_b * (t_d - t_c) + 0.5 * a_stop * (t_d - t_c) ** 2  # eq. (8)
         return p_c, v_b, a_b, -direction, t_d, p_d
 
-    def _best_solution(
-        self, p: Array, R: Array, q_near: Array, velocity: Array | None = None
-    ) -> Array | None:
-        """The IK solution of (p, R) with the best w_j + w_d (nearest ``q_near`` on a tie).
-
-        With a plate ``velocity`` (3,) to reach there, the solutions that move the plate at it
-        within the joint speed limits come first, the least loaded first: a contact that
-        matches a 4 m/s ball leaves the arm little choice, and the w_j + w_d ranking alone
-        picks poses whose joints cannot move that fast.
-        """
+    # ---- joint configurations and their screening -----------------------------------------
+    def _solutions(self, p: Array, R: Array) -> Array:
+        """All IK solutions (k, 6) of the plate pose (p, R); (0, 6) if unreachable."""
         solutions = self.robot.ik(p, R)
-        if not solutions:
-            return None
-        Q = np.array(solutions)
-        score = self.table_model.wj(Q) + np.array([self.table_model.wd(q) for q in Q])
-        score -= 1e-3 * np.linalg.norm(Q - q_near, axis=1)
-        if velocity is not None:
-            twist = np.concatenate([velocity, np.zeros(3)])
-            rates = np.linalg.solve(
-                self.robot.jacobian(Q), np.broadcast_to(twist, (len(Q), 6))[..., None]
-            )[..., 0]
-            load = np.max(np.abs(rates) / self.robot.velocity_limits, axis=1)
-            score = np.where(load <= 1.0, 10.0 - load, -load) + 1e-3 * score
-        return Q[int(np.argmax(score))]
+        return np.array(solutions) if solutions else np.empty((0, 6))
 
-    def _joint_rates(self, q: Array, v: Array, a: Array) -> tuple[Array, Array]:
-        """Joint rates and accelerations that move the plate centre at v, a (3,) without
-        turning it."""
-        J = self.robot.jacobian(q)
-        zero = np.zeros(3)
-        qd = np.linalg.solve(J, np.concatenate([v, zero]))
+    def _contact_rates(self, Q: Array, v: Array, a: Array) -> tuple[Array, Array, Array]:
+        """Joint rates and accelerations (k, 6) that move the plate centre at v, a (3,) without
+        turning it, in each configuration of Q (k, 6), and their joint-speed load
+        max_i |qd_i| / qd_i,max (k,); rows of a singular configuration are inf.
+
+        Eq. (6) constrains the normal at t_c, not its rate; the plate is not turned at contact
+        so that it keeps the contact orientation while it stops. (Letting it turn, with the
+        least-loaded rates that still match the ball's linear velocity, was tried: it lowers
+        the contact's speed load by about a quarter but made no further throw of 60 tried
+        plannable, the joints then run into their ranges while stopping.)
+        """
+        J = self.robot.jacobian(Q)
+        twist = np.broadcast_to(np.concatenate([v, np.zeros(3)]), (len(Q), 6))
+        Qd = np.full((len(Q), 6), np.inf)
+        Qdd = np.full((len(Q), 6), np.inf)
         h = 1e-5
-        J_dot = (self.robot.jacobian(q + h * qd) - self.robot.jacobian(q - h * qd)) / (2 * h)
-        qdd = np.linalg.solve(J, np.concatenate([a, zero]) - J_dot @ qd)
-        return qd, qdd
+        for k in range(len(Q)):
+            try:
+                Qd[k] = np.linalg.solve(J[k], twist[k])
+                J_dot = (
+                    self.robot.jacobian(Q[k] + h * Qd[k]) - self.robot.jacobian(Q[k] - h * Qd[k])
+                ) / (2 * h)
+                Qdd[k] = np.linalg.solve(J[k], np.concatenate([a, np.zeros(3)]) - J_dot @ Qd[k])
+            except np.linalg.LinAlgError:
+                Qd[k] = Qdd[k] = np.inf
+        load = np.max(np.abs(Qd) / self.robot.velocity_limits, axis=1)
+        return Qd, Qdd, load
 
-    def _joint_segment(self, t0: float, t1: float, start: tuple, end: tuple) -> tuple:
+    def _stop_room(self, Q: Array, Qd: Array, duration: float) -> Array:
+        """Whether each contact configuration (k, 6) moving at Qd (k, 6) can come to rest
+        within the joint ranges in ``duration`` s (k,): a joint decelerating evenly travels
+        qd T / 2 more. Cheap; filters contacts near a limit that a joint runs into."""
+        end = Q + 0.5 * Qd * duration
+        return self.robot.within_joint_limits(end)
+
+    def _screen(
+        self, t0: float, t1: float, start: tuple[Array, Array, Array], ends: tuple
+    ) -> tuple[Array, Array]:
+        """Joint quintics from ``start`` (three (6,)) at t0 to each of ``ends`` (three (k, 6))
+        at t1, sampled coarsely: the peak joint-speed load (k,) and whether they stay inside
+        the joint ranges (k,)."""
+        Q, Qd, Qdd = ends
+        k = len(Q)
+        segment = QuinticSegment.between(
+            t0, t1, tuple(np.tile(x, k) for x in start), (Q.ravel(), Qd.ravel(), Qdd.ravel())
+        )
+        times = np.linspace(t0, t1, 25)
+        q, qd, _ = segment.evaluate(times)
+        q, qd = q.reshape(len(times), k, 6), qd.reshape(len(times), k, 6)
+        limits = self.robot.joint_limits
+        inside = np.all((q >= limits[:, 0]) & (q <= limits[:, 1]), axis=(0, 2))
+        load = np.max(np.abs(qd) / self.robot.velocity_limits, axis=(0, 2))
+        return load, inside
+
+    def _approach(self, state: RobotState, t_end: float, ends: tuple) -> tuple[Array, Array, Array]:
+        """For each end state (three (k, 6)) reached at t_end: the start time of the best joint
+        quintic from the robot's state (k,), its peak joint-speed load (k,) and whether it
+        stays in range (k,).
+
+        A robot at rest may wait before it moves: a quintic stretched over a long lead time
+        must swing back first to arrive with a contact's joint rates, and can leave the joint
+        range doing so; a shorter one starting later does not. Tried: the whole lead time and
+        shorter ones down to ``min_approach``.
+        """
+        s = self.settings
+        lead = t_end - state.t
+        at_rest = bool(np.all(np.abs(state.qd) < 1e-6))
+        fractions = (1.0, 0.8, 0.65, 0.5, 0.4, 0.3) if at_rest else (1.0,)
+        start = (state.q, state.qd, np.zeros(6))
+        best_t0 = np.full(len(ends[0]), state.t)
+        best_load = np.full(len(ends[0]), np.inf)
+        best_inside = np.zeros(len(ends[0]), dtype=bool)
+        for fraction in fractions:
+            duration = fraction * lead
+            if fraction < 1.0 and duration < s.min_approach:
+                break
+            load, inside = self._screen(t_end - duration, t_end, start, ends)
+            better = (inside & ~best_inside) | ((inside == best_inside) & (load < best_load))
+            best_t0 = np.where(better, t_end - duration, best_t0)
+            best_load = np.where(better, load, best_load)
+            best_inside |= inside
+        return best_t0, best_load, best_inside
+
+    def _ranked(self, Q: Array, load: Array, inside: Array) -> list[int]:
+        """Indices of configurations worth building, best first: those within the speed
+        margin and the joint ranges by w_j + w_d (the paper's criteria), then the rest by
+        load; at most ``branch_tries``."""
+        s = self.settings
+        ok = inside & (load <= s.speed_margin)
+        score = np.array([self.table_model.score(q) for q in Q]) if ok.any() else np.zeros(len(Q))
+        order = sorted(range(len(Q)), key=lambda k: (not ok[k], -score[k] if ok[k] else load[k]))
+        return order[: s.branch_tries]
+
+    def _joint_segment(self, t_from: float, t0: float, t1: float, start: tuple, end: tuple):
         """A quintic per joint from ``start = (q, qd, qdd)`` at t0 to ``end`` at t1, sampled
-        every ``check_dt`` (t1 excluded)."""
-        times = np.arange(t0, t1, self.settings.check_dt)
+        every ``check_dt`` from t_from (holding the start before t0; t1 excluded)."""
+        times = np.arange(t_from, t1, self.settings.check_dt)
         q, qd, qdd = QuinticSegment.between(t0, t1, start, end).evaluate(times)
         return times, q, qd, qdd
 
-    def _stop_segment(
-        self,
-        q_c: Array,
-        t_c: float,
-        t_d: float,
-        p_c: Array,
-        v_c: Array,
-        a_c: Array,
-        p_d: Array,
-        R_c: Array,
-    ) -> tuple | str:
-        """The deceleration after contact (eq. 8): a Cartesian quintic at the contact
-        orientation, mapped to the joints on the branch of q_c; or why it fails."""
+    # ---- the stop after contact ------------------------------------------------------------
+    def _stop_path(self, t_c: float, t_d: float, p_c, v_c, a_c, p_d) -> QuinticSegment:
+        """The plate centre's quintic from the contact state to rest at the eq. (8) point."""
         zero = np.zeros(3)
-        stop = PlateTrajectory(
-            (plate_phase(t_c, t_d, (p_c, v_c, a_c), (p_d, zero, zero), R_c, R_c),)
-        )
+        return QuinticSegment.between(t_c, t_d, (p_c, v_c, a_c), (p_d, zero, zero))
+
+    def _stop_times(self, t_c: float, t_d: float) -> Array:
         times = np.arange(t_c, t_d, self.settings.check_dt)
         times = np.append(times, t_d) if t_d - times[-1] > 1e-9 else times
-        if len(times) < 3:
-            times = np.linspace(t_c, t_d, 3)
-        P, V, _, R, W = stop.evaluate(times)
-        q, reachable = follow_path(self.robot.geometry, q_c, P, R)
+        return times if len(times) >= 3 else np.linspace(t_c, t_d, 3)
+
+    def _stop_segment(
+        self, q_c: Array, t_c: float, t_d: float, path: QuinticSegment, R_c: Array
+    ) -> tuple | str:
+        """The deceleration after contact (eq. 8) in joint space, or why it fails: the plate
+        centre on ``path`` (the quintic to the eq. 8 point) at the contact orientation R_c,
+        mapped to the joints on the branch of q_c by the path IK (exact). The paper leaves the
+        orientation of this phase to the balancing control; the plan holds it."""
+        times = self._stop_times(t_c, t_d)
+        P, V, _ = path.evaluate(times)
+        q, reachable = follow_path(
+            self.robot.geometry, q_c, P, np.broadcast_to(R_c, (len(times), 3, 3))
+        )
         if not reachable.all():
             return f"unreachable at t={times[np.argmin(reachable)]:.3f} s"
         try:
-            twist = np.concatenate([V, W], axis=1)[..., None]
+            twist = np.concatenate([V, np.zeros_like(V)], axis=1)[..., None]
             qd = np.linalg.solve(self.robot.jacobian(q), twist)[..., 0]
         except np.linalg.LinAlgError:
             return "singular Jacobian while stopping"
+        qd[-1] = 0.0
         qdd = np.gradient(qd, times, axis=0)
         qdd[-1] = 0.0
         return times, q, qd, qdd
@@ -317,142 +395,208 @@ class CatchPlanner:
             *(np.concatenate(parts) for parts in zip(*pieces, strict=True))
         )
 
+    # ---- the direct catch --------------------------------------------------------------------
     def direct_trajectory(
         self, prediction: BallPrediction, state: RobotState, t_c: float
     ) -> tuple[SampledJointTrajectory | None, str, float, Array]:
         """The joint trajectory of a direct catch at t_c, or None and why not; and t_d and R_c.
 
-        Approach (t_now to t_c): a quintic per joint (eq. 9 in joint space) from the current
-        state to the IK solution of the contact pose with the best w_j + w_d, arriving with the
-        joint rates and accelerations that give the plate the ball's velocity and acceleration
-        (eq. 6). A Cartesian quintic from the ready pose to a catch pose often leaves the
-        workspace or needs the arm to change IK branch on the way; in joint space it does not.
-        Deceleration (t_c to t_d): the plate's Cartesian quintic of eq. (8), mapped to the
-        joints on the contact configuration's branch.
+        Approach (to t_c): a quintic per joint (eq. 9 in joint space) from the current state to
+        a configuration of the contact pose, arriving with joint rates and accelerations that
+        give the plate the ball's velocity and acceleration (eq. 6); it may start later than
+        now (see `_approach`). A Cartesian quintic from the ready pose to a catch pose often
+        leaves the workspace or needs the arm to change IK branch on the way; in joint space it
+        does not. Of the contact configurations (every IK solution), the ones whose approach
+        and contact rates stay within the joint ranges and speed limits are ranked by
+        w_j + w_d; the best ``branch_tries`` are built and checked. Deceleration (t_c to t_d):
+        the plate's quintic to the eq. (8) point, mapped to the joints (`_stop_segment`).
         """
         p_c, v_c, a_c, normal, t_d, p_d = self.contact_state(prediction, t_c)
         R_c = _align(self.robot.fk(state.q)[1], normal)
-        q_c = self._best_solution(p_c, R_c, state.q, v_c)
-        if q_c is None:
+        Q = self._solutions(p_c, R_c)
+        if not len(Q):
             return None, "contact pose unreachable", t_d, R_c
-        try:
-            qd_c, qdd_c = self._joint_rates(q_c, v_c, a_c)
-        except np.linalg.LinAlgError:
+        Qd, Qdd, contact_load = self._contact_rates(Q, v_c, a_c)
+        finite = np.all(np.isfinite(Qd), axis=1) & np.all(np.isfinite(Qdd), axis=1)
+        if not finite.any():
             return None, "singular at contact", t_d, R_c
-        approach = self._joint_segment(
-            state.t, t_c, (state.q, state.qd, np.zeros(6)), (q_c, qd_c, qdd_c)
-        )
-        stop = self._stop_segment(q_c, t_c, t_d, p_c, v_c, a_c, p_d, R_c)
-        if isinstance(stop, str):
-            return None, stop, t_d, R_c
-        stop[3][0] = qdd_c
-        return self._join(approach, stop), "ok", t_d, R_c
+        Q, Qd, Qdd, contact_load = Q[finite], Qd[finite], Qdd[finite], contact_load[finite]
+        t0, load, inside = self._approach(state, t_c, (Q, Qd, Qdd))
+        load = np.maximum(load, contact_load)
+        inside &= self._stop_room(Q, Qd, t_d - t_c)
+        path = self._stop_path(t_c, t_d, p_c, v_c, a_c, p_d)
+        reason = "no configuration"
+        for k in self._ranked(Q, load, inside):
+            approach = self._joint_segment(
+                state.t, t0[k], t_c, (state.q, state.qd, np.zeros(6)), (Q[k], Qd[k], Qdd[k])
+            )
+            stop = self._stop_segment(Q[k], t_c, t_d, path, R_c)
+            if isinstance(stop, str):
+                reason = stop
+                continue
+            stop[3][0] = Qdd[k]
+            joints = self._join(approach, stop)
+            reason = self.check(joints)
+            if reason == "feasible":
+                return joints, reason, t_d, R_c
+        return None, reason, t_d, R_c
 
     # ---- the indirect catch ------------------------------------------------------------------
-    def rebound(
-        self, prediction: BallPrediction, t_r: float
-    ) -> tuple[Array, Array, Array, float, float]:
+    def rebound(self, prediction: BallPrediction, t_r: float) -> tuple[Array, Array, Array, float]:
         """The first contact of an indirect catch (eq. 10): plate centre at rest p_r, normal
         n = -s/|s| with s = v/|v| + g/|g|. Under A1 and A2 the ball then rises straight up at
-        u = c_r |v|; the second contact t_c is chosen on its way down, between the moment it
-        falls at ``second_contact_speed`` and its return to the impact height, where the level
-        plate can match the ball with the smallest share of the joint speed limits. Returns
-        (p_r, n, ball centre at impact, u, t_c)."""
+        u = c_r |v|. Returns (p_r, n, ball centre at impact, u)."""
         p_b, v_b, _ = (x[0] for x in prediction.state(np.array([t_r])))
         normal = vertical_rebound_normal(v_b, prediction.gravity)
         p_r = p_b - self.ball_radius * normal  # eq. (10)
         u = self.restitution * float(np.linalg.norm(v_b))
-        g = float(np.linalg.norm(prediction.gravity))
-        up = -prediction.gravity / g
-        # from the slowest wanted descent down to the return to the impact height: the second
-        # contact where the level plate can match the falling ball with the smallest share of
-        # the joint speed limits (high and slow needs a stretched arm near the elbow
-        # singularity; low and fast needs fast joints)
-        speeds = np.arange(min(self.settings.second_contact_speed, u), u + 1e-9, 0.1)
-        best_tau, best_ratio = 2.0 * u / g, np.inf
-        for w in speeds:
+        return p_r, normal, p_b, u
+
+    def second_contacts(self, p_impact: Array, u: float, t_r: float, gravity: Array) -> list:
+        """The second contacts considered after a vertical rebound at u (m/s) from p_impact at
+        t_r: the ball on its way down at speeds w from ``second_contact_speed`` in steps of
+        ``second_contact_step``, past the impact height (the plate, out of the way below,
+        may meet it lower) until the level plate's stop would end lower than
+        ``floor_clearance + min_stop_height`` above the floor. Each is (t_c, ball centre (3,),
+        ball velocity (3,)) with t_c = t_r + (u + w) / g (A1)."""
+        s = self.settings
+        g = float(np.linalg.norm(gravity))
+        up = -gravity / g
+        apex = p_impact[2] + 0.5 * u**2 / g  # of the ball centre, world z up
+        contacts = []
+        for w in np.arange(min(s.second_contact_speed, u), 2.5 * u, s.second_contact_step):
             tau = (u + w) / g
-            ball = p_b + up * (u * tau - 0.5 * g * tau**2)
-            q = self._best_solution(
-                ball - self.ball_radius * up, np.eye(3), self.robot.ready, -w * up
-            )
-            if q is None:
-                continue
-            try:
-                qd = np.linalg.solve(self.robot.jacobian(q), np.concatenate([-w * up, np.zeros(3)]))
-            except np.linalg.LinAlgError:
-                continue
-            ratio = float(np.max(np.abs(qd) / self.robot.velocity_limits))
-            if ratio < best_ratio:
-                best_tau, best_ratio = tau, ratio
-        return p_r, normal, p_b, u, t_r + best_tau
+            ball = p_impact + up * (u * tau - 0.5 * g * tau**2)
+            stop_end = apex - 0.5 * w**2 / g - self.ball_radius - 0.5 * w**2 / s.deceleration
+            if stop_end < s.floor_clearance + s.min_stop_height:
+                break
+            contacts.append((t_r + tau, ball, -w * up))
+        return contacts
 
     def indirect_trajectory(
         self, prediction: BallPrediction, state: RobotState, t_r: float
     ) -> tuple[SampledJointTrajectory | None, str, float, float, Array]:
-        """Three quintic phases: to the rebound pose at rest by t_r (eq. 10); from there to the
-        second contact under the ball, level and moving down with it (eq. 6 with a vertical
-        ball velocity); the stop (eq. 7, 8). Returns (joints or None, reason, t_c, t_d, p_c)."""
-        p_r, n_r, p_impact, u, t_c = self.rebound(prediction, t_r)
+        """Three quintic phases: to the rebound pose at rest by t_r (eq. 10); from there, level,
+        to a waiting pose above the second contact and down with the ball to meet it (eq. 6
+        with a vertical ball velocity); the stop (eq. 7, 8). Returns (joints or None, reason,
+        t_c, t_d, p_c).
+
+        Searched: the rebound configurations (IK solutions, approach within range and speed),
+        the second-contact speed (`second_contacts`) and its configurations; the combination
+        with the least joint-speed load over the transfer, the run-up and the contact is
+        built first (at most ``branch_tries`` are built and checked). The run-up is the stop
+        played backwards: the plate waits at rest w^2 / (2 |a_e|) above the contact and
+        accelerates down with the ball.
+        """
+        s = self.settings
+        p_r, n_r, p_impact, u = self.rebound(prediction, t_r)
         g = prediction.gravity
-        g_norm = float(np.linalg.norm(g))
-        up = -g / g_norm
-        tau = t_c - t_r
-        ball_c = p_impact + up * (u * tau - 0.5 * g_norm * tau**2)  # straight up and down (A1)
-        v_c = up * (u - g_norm * tau)  # coming down at second_contact_speed
-        p_c = ball_c - self.ball_radius * up  # eq. (6) with v_b straight down
-        speed_c = float(np.linalg.norm(v_c))
-        t_d = t_c + speed_c / self.settings.deceleration
-        p_d = p_c + v_c * (t_d - t_c) + 0.5 * self.settings.deceleration * up * (t_d - t_c) ** 2
+        up = -g / float(np.linalg.norm(g))
         R_r = _align(self.robot.fk(state.q)[1], n_r)
-        q_r = self._best_solution(p_r, R_r, state.q)
-        if q_r is None:
-            return None, "rebound pose unreachable", t_c, t_d, p_c
+        Q_r = self._solutions(p_r, R_r)
+        if not len(Q_r):
+            return None, "rebound pose unreachable", t_r, t_r, p_r
+        zeros = np.zeros_like(Q_r)
+        t0_r, load_r, inside_r = self._approach(state, t_r, (Q_r, zeros, zeros))
+        usable = inside_r & (load_r <= s.speed_margin)
+        if not usable.any():
+            return None, "no approach to the rebound pose", t_r, t_r, p_r
+        Q_r, t0_r, load_r = Q_r[usable], t0_r[usable], load_r[usable]
         R_c = _align(R_r, up)
-        q_c = self._best_solution(p_c, R_c, q_r, v_c)
-        if q_c is None:
-            return None, "second-contact pose unreachable", t_c, t_d, p_c
-        try:
-            qd_c, qdd_c = self._joint_rates(q_c, v_c, g)
-        except np.linalg.LinAlgError:
-            return None, "singular at the second contact", t_c, t_d, p_c
-        rest = (q_r, np.zeros(6), np.zeros(6))
-        approach = self._joint_segment(state.t, t_r, (state.q, state.qd, np.zeros(6)), rest)
-        # run-up: wait at rest on the line of the catch, as far above it as the ball's speed
-        # needs at |a_e| (the stop phase played backwards), then accelerate down with the ball
-        t_s = t_c - speed_c / self.settings.deceleration
-        p_s = p_c + up * 0.5 * speed_c**2 / self.settings.deceleration
-        q_s = self._best_solution(p_s, R_c, q_c)
-        if q_s is None or t_s <= t_r + 0.05:
-            return None, "no room for the run-up", t_c, t_d, p_c
-        waiting = (q_s, np.zeros(6), np.zeros(6))
-        under = self._join(
-            self._joint_segment(t_r, t_s, rest, waiting),
-            self._joint_segment(t_s, t_c, waiting, (q_c, qd_c, qdd_c)),
-        )
-        under = (under.times, under.q, under.qd, under.qdd)
-        stop = self._stop_segment(q_c, t_c, t_d, p_c, v_c, g, p_d, R_c)
-        if isinstance(stop, str):
-            return None, stop, t_c, t_d, p_c
-        stop[3][0] = qdd_c
-        # while the ball flies up and down above it, the plate must stay clear below it
-        times, q_under = under[0], under[1]
-        flying = times > t_r + self.ball_radius / max(u, 1e-6) * 0.5
-        if flying.any():
-            tau_s = times[flying] - t_r
-            ball_z = p_impact[2] + u * tau_s - 0.5 * g_norm * tau_s**2
-            plate_z = self.robot.fk(q_under[flying])[0][:, 2]
-            gap = ball_z - self.ball_radius - plate_z
-            if (gap < -1e-3).any():
-                k = int(np.argmax(gap < -1e-3))
-                return (
-                    None,
-                    f"plate hits the rising ball at t={times[flying][k]:.3f} s",
-                    t_c,
-                    t_d,
-                    p_c,
+        options = []  # (load, t_c, t_s, p_c, v_c, q_r index, q_s, q_c, qd_c, qdd_c)
+        last = "no second contact"
+        for t_c, ball_c, v_c in self.second_contacts(p_impact, u, t_r, g):
+            speed = float(np.linalg.norm(v_c))
+            t_s = t_c - speed / s.deceleration
+            if t_s < t_r + s.min_transfer:
+                last = "no room for the run-up"
+                continue
+            p_c = ball_c - self.ball_radius * up
+            Q_c = self._solutions(p_c, R_c)
+            if not len(Q_c):
+                last = "second-contact pose unreachable"
+                continue
+            Qd_c, Qdd_c, load_c = self._contact_rates(Q_c, v_c, g)
+            # run-up start, contact and stop end on each contact configuration's branch
+            lift = 0.5 * speed**2 / s.deceleration
+            line = p_c + up * np.linspace(lift, -lift, 9)[:, None]
+            R_line = np.broadcast_to(R_c, (9, 3, 3))
+            for k in range(len(Q_c)):
+                if not np.all(np.isfinite(Qd_c[k])) or load_c[k] > s.speed_margin:
+                    continue
+                Q_line, reachable = follow_path(self.robot.geometry, Q_c[k], line, R_line)
+                if not (reachable.all() and self.robot.within_joint_limits(Q_line).all()):
+                    last = "second contact's stroke leaves the joint range"
+                    continue
+                q_s, rest6 = Q_line[0], np.zeros(6)
+                run_up, inside_run = self._screen(
+                    t_s, t_c, (q_s, rest6, rest6), (Q_c[k][None], Qd_c[k][None], Qdd_c[k][None])
                 )
-        return self._join(approach, under, stop), "ok", t_c, t_d, p_c
+                if not inside_run[0]:
+                    last = "second contact's run-up leaves the joint range"
+                    continue
+                ends = (q_s[None], np.zeros((1, 6)), np.zeros((1, 6)))
+                for i in range(len(Q_r)):
+                    transfer, inside = self._screen(t_r, t_s, (Q_r[i], rest6, rest6), ends)
+                    if not inside[0]:
+                        last = "transfer to the second contact leaves the joint range"
+                        continue
+                    load = max(load_r[i], transfer[0], run_up[0], load_c[k])
+                    options.append((load, t_c, t_s, p_c, v_c, i, q_s, Q_c[k], Qd_c[k], Qdd_c[k]))
+        if not options:
+            return None, last, t_r, t_r, p_r
+        options.sort(key=lambda option: option[0])
+        reason = last
+        for _load, t_c, t_s, p_c, v_c, i, q_s, q_c, qd_c, qdd_c in options[: s.branch_tries]:
+            speed = float(np.linalg.norm(v_c))
+            t_d = t_c + speed / s.deceleration
+            p_d = p_c + v_c * (t_d - t_c) + 0.5 * s.deceleration * up * (t_d - t_c) ** 2
+            rest = (Q_r[i], np.zeros(6), np.zeros(6))
+            waiting = (q_s, np.zeros(6), np.zeros(6))
+            approach = self._joint_segment(
+                state.t, t0_r[i], t_r, (state.q, state.qd, np.zeros(6)), rest
+            )
+            transfer = self._joint_segment(t_r, t_r, t_s, rest, waiting)
+            run_up = self._joint_segment(t_s, t_s, t_c, waiting, (q_c, qd_c, qdd_c))
+            stop = self._stop_segment(
+                q_c, t_c, t_d, self._stop_path(t_c, t_d, p_c, v_c, g, p_d), R_c
+            )
+            if isinstance(stop, str):
+                reason = stop
+                continue
+            stop[3][0] = qdd_c
+            joints = self._join(approach, transfer, run_up, stop)
+            reason = self._clear_of_rising_ball(joints, t_r, t_c, p_impact, u, g)
+            if reason == "feasible":
+                reason = self.check(joints)
+            if reason == "feasible":
+                return joints, reason, t_c, t_d, p_c
+        return None, reason, t_r, t_r, p_r
+
+    def _clear_of_rising_ball(
+        self,
+        joints: SampledJointTrajectory,
+        t_r: float,
+        t_c: float,
+        p_impact: Array,
+        u: float,
+        gravity: Array,
+    ) -> str:
+        """``feasible`` if the plate centre stays below the rebounding ball (by r_b) from
+        shortly after the first contact to the second, else when it does not."""
+        g = float(np.linalg.norm(gravity))
+        times = joints.times
+        flying = (times > t_r + 0.5 * self.ball_radius / max(u, 1e-6)) & (times < t_c)
+        if not flying.any():
+            return "feasible"
+        tau = times[flying] - t_r
+        ball_z = p_impact[2] + u * tau - 0.5 * g * tau**2
+        plate_z = self.robot.fk(joints.q[flying])[0][:, 2]
+        gap = ball_z - self.ball_radius - plate_z
+        if (gap < -1e-3).any():
+            hit = times[flying][int(np.argmax(gap < -1e-3))]
+            return f"plate hits the rising ball at t={hit:.3f} s"
+        return "feasible"
 
     def rebound_candidates(self, prediction: BallPrediction, t_now: float) -> list[Candidate]:
         """The best-scored first-contact points of an indirect catch (plate at rest, eq. 10)."""
@@ -503,36 +647,90 @@ class CatchPlanner:
         return "feasible"
 
     # ---- the decision ----------------------------------------------------------------------
+    def speed_ranked_candidates(
+        self, prediction: BallPrediction, t_now: float, exclude: list[Candidate]
+    ) -> list[Candidate]:
+        """Direct-catch points ranked by the joint-speed load of matching the ball there (the
+        least over the IK solutions, `_contact_rates`), at most ``candidates`` within the speed
+        margin, ``candidate_spacing`` apart, none at a time already tried (``exclude``).
+
+        Beyond the paper: its candidates are ranked by w_j + w_d alone, which favours the middle
+        of the workspace, where this arm cannot move the plate at a 4-5 m/s ball's velocity; the
+        catchable points of such throws lie low and far out, where w_d is small.
+        """
+        s = self.settings
+        times = self._candidate_times(prediction, t_now)[:: s.speed_ranking_stride]
+        p_b, v_b, _ = prediction.state(times)
+        direction = v_b / np.linalg.norm(v_b, axis=1, keepdims=True)
+        p_plate = p_b + self.ball_radius * direction
+        inside = np.all((p_plate >= self.region[0]) & (p_plate <= self.region[1]), axis=1)
+        R_now = self.robot.fk(np.zeros(6))[1]
+        loads = np.full(len(times), np.inf)
+        for i in np.flatnonzero(inside):
+            Q = self._solutions(p_plate[i], _align(R_now, -direction[i]))
+            if len(Q):
+                Qd, _, load = self._contact_rates(Q, v_b[i], np.zeros(3))
+                stop_time = float(np.linalg.norm(v_b[i])) / s.deceleration
+                load[~self._stop_room(Q, Qd, stop_time)] = np.inf
+                loads[i] = load.min()
+        chosen: list[int] = []
+        tried = [c.t_c for c in exclude]
+        for i in np.argsort(loads):
+            if loads[i] > s.speed_margin or len(chosen) == s.candidates:
+                break
+            spaced = all(abs(times[i] - times[j]) >= s.candidate_spacing for j in chosen)
+            if spaced and all(abs(times[i] - t) > 1e-9 for t in tried):
+                chosen.append(int(i))
+        if not chosen:
+            return []
+        scores = self.table.lookup(p_plate[chosen], -direction[chosen])
+        return [
+            Candidate(float(times[i]), p_plate[i], -direction[i], float(score), ranking="speed")
+            for i, score in zip(chosen, scores, strict=True)
+        ]
+
     def plan(self, prediction: BallPrediction, state: RobotState) -> CatchPlan:
-        """Try the direct-catch candidates in order of score, then the indirect ones; the first
-        feasible one is the plan, else ``none``.
+        """The paper's decision (III-C.2), with one step beyond it.
+
+        1. Direct-catch candidates in order of w_j + w_d (the paper's 10 best).
+        2. If none is feasible: direct-catch points ranked by the joint-speed load of matching
+           the ball (`speed_ranked_candidates`; ``speed_ranking = False`` skips this step).
+        3. Then the indirect catch, at the rebound points in order of w_j + w_d.
+        The first feasible one is the plan, else ``none``.
 
         ``state`` may be any moment of a flight: a plan can be recomputed from a refined
         prediction, starting from the robot's current joints and rates.
         """
-        tried = []
-        for candidate in self.candidates(prediction, state.t):
-            joints, reason, t_d, _ = self.direct_trajectory(prediction, state, candidate.t_c)
-            reason = self.check(joints) if joints is not None else reason
-            feasible = reason == "feasible"
-            tried.append(dataclasses.replace(candidate, feasible=feasible, reason=reason))
-            if feasible:
-                return CatchPlan(
-                    strategy="direct",
-                    t_plan=state.t,
-                    t_c=candidate.t_c,
-                    t_d=t_d,
-                    catch_point=candidate.p_plate,
-                    normal=candidate.normal,
-                    joints=joints,
-                    candidates=tuple(tried),
-                )
+        tried: list[Candidate] = []
+
+        def direct(candidates: list[Candidate]) -> CatchPlan | None:
+            for candidate in candidates:
+                joints, reason, t_d, _ = self.direct_trajectory(prediction, state, candidate.t_c)
+                feasible = joints is not None
+                tried.append(dataclasses.replace(candidate, feasible=feasible, reason=reason))
+                if feasible:
+                    return CatchPlan(
+                        strategy="direct",
+                        t_plan=state.t,
+                        t_c=candidate.t_c,
+                        t_d=t_d,
+                        catch_point=candidate.p_plate,
+                        normal=candidate.normal,
+                        joints=joints,
+                        candidates=tuple(tried),
+                    )
+            return None
+
+        plan = direct(self.candidates(prediction, state.t))
+        if plan is None and self.settings.speed_ranking:
+            plan = direct(self.speed_ranked_candidates(prediction, state.t, list(tried)))
+        if plan is not None:
+            return plan
         for candidate in self.rebound_candidates(prediction, state.t):
             joints, reason, t_c, t_d, p_c = self.indirect_trajectory(
                 prediction, state, candidate.t_c
             )
-            reason = self.check(joints) if joints is not None else reason
-            feasible = reason == "feasible"
+            feasible = joints is not None
             tried.append(
                 dataclasses.replace(candidate, feasible=feasible, reason=f"indirect: {reason}")
             )
@@ -546,7 +744,7 @@ class CatchPlanner:
                     rebound_point=candidate.p_plate,
                     rebound_normal=candidate.normal,
                     catch_point=p_c,
-                    normal=np.array([0.0, 0.0, 1.0]),
+                    normal=-prediction.gravity / np.linalg.norm(prediction.gravity),
                     joints=joints,
                     candidates=tuple(tried),
                 )

@@ -91,11 +91,18 @@ def test_direct_catch_meets_the_contact_constraints_exactly(robot, planner):
     np.testing.assert_allclose((robot.jacobian(q) @ qd)[:3], v_b, atol=1e-9)
     np.testing.assert_allclose((robot.jacobian(q) @ qd)[3:], 0.0, atol=1e-9)
     assert t_d == pytest.approx(t_c + np.linalg.norm(v_b) / 30.0)  # eq. (7)
-    q_end, qd_end, _ = joints.evaluate(t_d)
-    np.testing.assert_allclose(qd_end, 0.0, atol=1e-9)  # at rest at t_d (eq. 8)
+    q_stop, qd_stop, _ = joints.evaluate(t_d)
+    # the plate centre at rest at t_d at the eq. (8) point; the plate still turning level
+    np.testing.assert_allclose((robot.jacobian(q_stop) @ qd_stop)[:3], 0.0, atol=1e-9)
     a_stop = -30.0 * direction
     p_d = p + v_b * (t_d - t_c) + 0.5 * a_stop * (t_d - t_c) ** 2
-    np.testing.assert_allclose(robot.fk(q_end)[0], p_d, atol=1e-9)
+    np.testing.assert_allclose(robot.fk(q_stop)[0], p_d, atol=1e-9)
+    q_end, qd_end, _ = joints.evaluate(joints.t_end)
+    assert joints.t_end == pytest.approx(t_c + planner.settings.level_time)
+    np.testing.assert_allclose(qd_end, 0.0, atol=1e-9)  # at rest, level, at the same point
+    p_end, R_end = robot.fk(q_end)
+    np.testing.assert_allclose(p_end, p_d, atol=1e-9)
+    np.testing.assert_allclose(R_end[:, 2], [0.0, 0.0, 1.0], atol=1e-9)
     # the trajectory starts where the robot is, at rest
     np.testing.assert_allclose(joints.evaluate(0.0)[0], robot.ready, atol=1e-12)
     # continuity across the contact: no jump in q or qd between the two phases

@@ -42,9 +42,7 @@ from ballcatch.estimation.prediction import BallPrediction
 from ballcatch.planning.lut import ManipulabilityTable
 from ballcatch.planning.measures import ManipulabilityModel
 from ballcatch.planning.quintic import QuinticSegment
-from ballcatch.planning.trajectory import (
-    SampledJointTrajectory,
-)
+from ballcatch.planning.trajectory import SampledJointTrajectory
 from ballcatch.robot import DynamicsModel, Robot
 from ballcatch.robot.kinematics import Array, follow_path
 
@@ -75,6 +73,9 @@ class PlannerSettings:
         speed_ranking: after the paper's candidates, try direct-catch points ranked by the
             joint-speed load of matching the ball (`speed_ranked_candidates`);
             speed_ranking_stride: every how many candidate times are ranked so.
+        level_while_stopping: turn the plate level during the stop of a direct catch (else
+            it keeps the contact orientation; see `_stop_segment`); level_time: the least
+            time from contact to level, s.
         min_stop_height: the lowest an indirect catch's level plate may stop, above
             ``floor_clearance``, m.
     """
@@ -100,6 +101,8 @@ class PlannerSettings:
     min_transfer: float = 0.1
     min_stop_height: float = 0.2
     speed_ranking: bool = False
+    level_while_stopping: bool = True
+    level_time: float = 0.3
     speed_ranking_stride: int = 2
 
 
@@ -355,32 +358,46 @@ class CatchPlanner:
         return times, q, qd, qdd
 
     # ---- the stop after contact ------------------------------------------------------------
-    def _stop_path(self, t_c: float, t_d: float, p_c, v_c, a_c, p_d) -> QuinticSegment:
-        """The plate centre's quintic from the contact state to rest at the eq. (8) point."""
-        zero = np.zeros(3)
-        return QuinticSegment.between(t_c, t_d, (p_c, v_c, a_c), (p_d, zero, zero))
-
-    def _stop_times(self, t_c: float, t_d: float) -> Array:
-        times = np.arange(t_c, t_d, self.settings.check_dt)
-        times = np.append(times, t_d) if t_d - times[-1] > 1e-9 else times
-        return times if len(times) >= 3 else np.linspace(t_c, t_d, 3)
-
     def _stop_segment(
-        self, q_c: Array, t_c: float, t_d: float, path: QuinticSegment, R_c: Array
+        self,
+        q_c: Array,
+        t_c: float,
+        t_d: float,
+        contact: tuple[Array, Array, Array],
+        p_d: Array,
+        R_c: Array,
     ) -> tuple | str:
-        """The deceleration after contact (eq. 8) in joint space, or why it fails: the plate
-        centre on ``path`` (the quintic to the eq. 8 point) at the contact orientation R_c,
-        mapped to the joints on the branch of q_c by the path IK (exact). The paper leaves the
-        orientation of this phase to the balancing control; the plan holds it."""
-        times = self._stop_times(t_c, t_d)
-        P, V, _ = path.evaluate(times)
-        q, reachable = follow_path(
-            self.robot.geometry, q_c, P, np.broadcast_to(R_c, (len(times), 3, 3))
-        )
+        """The deceleration after contact (eq. 8) in joint space, or why it fails.
+
+        The plate centre follows the quintic from the contact state ``contact = (p, v, a)`` to
+        rest at the eq. (8) point p_d by t_d. The paper leaves the orientation of this phase to
+        the balancing control; the plan turns the plate from the contact orientation R_c to
+        level (``level_while_stopping``: the smallest turn, rest to rest about one axis, over
+        ``level_time`` from t_c or until t_d if that is later), so that the ball comes to lie
+        on a level plate (the balancing control adds its corrections on top), or holds R_c.
+        Mapped to the joints on the branch of q_c by the path IK (exact). The samples end when
+        the plate is at rest and level.
+        """
+        from scipy.spatial.transform import Rotation
+
+        zero = np.zeros(3)
+        position = QuinticSegment.between(t_c, t_d, contact, (p_d, zero, zero))
+        level = self.settings.level_while_stopping
+        R_d = _align(R_c, np.array([0.0, 0.0, 1.0])) if level else R_c
+        t_end = max(t_d, t_c + self.settings.level_time) if level else t_d
+        turn = (Rotation.from_matrix(R_d) * Rotation.from_matrix(R_c).inv()).as_rotvec()
+        angle = QuinticSegment.between(t_c, t_end, (0.0, 0.0, 0.0), (1.0, 0.0, 0.0))
+        times = self._stop_times(t_c, t_end)
+        times = np.union1d(times[np.abs(times - t_d) > 1e-4], [t_d])  # eq. (8) exactly at t_d
+        P, V, _ = position.evaluate(times)  # holds p_d at rest after t_d
+        s, s_dot, _ = angle.evaluate(times)
+        R = (Rotation.from_rotvec(s * turn) * Rotation.from_matrix(R_c)).as_matrix()
+        W = s_dot * turn
+        q, reachable = follow_path(self.robot.geometry, q_c, P, R)
         if not reachable.all():
             return f"unreachable at t={times[np.argmin(reachable)]:.3f} s"
         try:
-            twist = np.concatenate([V, np.zeros_like(V)], axis=1)[..., None]
+            twist = np.concatenate([V, W], axis=1)[..., None]
             qd = np.linalg.solve(self.robot.jacobian(q), twist)[..., 0]
         except np.linalg.LinAlgError:
             return "singular Jacobian while stopping"
@@ -388,6 +405,11 @@ class CatchPlanner:
         qdd = np.gradient(qd, times, axis=0)
         qdd[-1] = 0.0
         return times, q, qd, qdd
+
+    def _stop_times(self, t_c: float, t_d: float) -> Array:
+        times = np.arange(t_c, t_d, self.settings.check_dt)
+        times = np.append(times, t_d) if t_d - times[-1] > 1e-9 else times
+        return times if len(times) >= 3 else np.linspace(t_c, t_d, 3)
 
     @staticmethod
     def _join(*pieces: tuple) -> SampledJointTrajectory:
@@ -424,13 +446,12 @@ class CatchPlanner:
         t0, load, inside = self._approach(state, t_c, (Q, Qd, Qdd))
         load = np.maximum(load, contact_load)
         inside &= self._stop_room(Q, Qd, t_d - t_c)
-        path = self._stop_path(t_c, t_d, p_c, v_c, a_c, p_d)
         reason = "no configuration"
         for k in self._ranked(Q, load, inside):
             approach = self._joint_segment(
                 state.t, t0[k], t_c, (state.q, state.qd, np.zeros(6)), (Q[k], Qd[k], Qdd[k])
             )
-            stop = self._stop_segment(Q[k], t_c, t_d, path, R_c)
+            stop = self._stop_segment(Q[k], t_c, t_d, (p_c, v_c, a_c), p_d, R_c)
             if isinstance(stop, str):
                 reason = stop
                 continue
@@ -491,7 +512,7 @@ class CatchPlanner:
         s = self.settings
         p_r, n_r, p_impact, u = self.rebound(prediction, t_r)
         g = prediction.gravity
-        up = -g / float(np.linalg.norm(g))
+        g_norm = float(np.linalg.norm(g))
         R_r = _align(self.robot.fk(state.q)[1], n_r)
         Q_r = self._solutions(p_r, R_r)
         if not len(Q_r):
@@ -502,24 +523,102 @@ class CatchPlanner:
         if not usable.any():
             return None, "no approach to the rebound pose", t_r, t_r, p_r
         Q_r, t0_r, load_r = Q_r[usable], t0_r[usable], load_r[usable]
-        R_c = _align(R_r, up)
-        options = []  # (load, t_c, t_s, p_c, v_c, q_r index, q_s, q_c, qd_c, qdd_c)
+        starts = [(t_r, q, np.zeros(6), load) for q, load in zip(Q_r, load_r, strict=True)]
+        contacts = [(t, ball, v, g) for t, ball, v in self.second_contacts(p_impact, u, t_r, g)]
+
+        def ball_z(times: Array) -> Array:  # the ideal vertical rebound (A1, A2)
+            return p_impact[2] + u * (times - t_r) - 0.5 * g_norm * (times - t_r) ** 2
+
+        def prefix(i: int) -> tuple:
+            rest = (Q_r[i], np.zeros(6), np.zeros(6))
+            start = (state.q, state.qd, np.zeros(6))
+            return self._joint_segment(state.t, t0_r[i], t_r, start, rest)
+
+        result = self._second_contact(starts, contacts, R_r, ball_z, t_r, prefix)
+        if isinstance(result, str):
+            return None, result, t_r, t_r, p_r
+        joints, t_c, t_d, p_c = result
+        return joints, "feasible", t_c, t_d, p_c
+
+    def refine_second_contact(
+        self, prediction: BallPrediction, state: RobotState, plan: CatchPlan
+    ) -> CatchPlan | None:
+        """The second contact of an indirect ``plan`` planned again, after the first contact,
+        from a prediction of the rebounding ball made from fresh measurements (not A1/A2), and
+        from the robot's current state; None if no feasible one is found (keep the old).
+
+        The contacts are where the predicted ball comes down at the speeds of
+        `second_contacts` (its velocity, vertical or not, sets the plate normal, eq. 6)."""
+        g = prediction.gravity
+        up = -g / float(np.linalg.norm(g))
+        times = np.arange(state.t + self.settings.min_transfer, state.t + 1.5, 0.002)
+        horizon = getattr(prediction, "horizon", None)
+        if horizon is not None:
+            times = times[times <= prediction.t0 + horizon]
+        if len(times) < 2:
+            return None
+        P, V, A = prediction.state(times)
+        falling = -(V @ up)
+        contacts = []
+        s = self.settings
+        for w in np.arange(s.second_contact_speed, 8.0, s.second_contact_step):
+            k = int(np.argmax(falling >= w))
+            if falling[k] < w:
+                break
+            stop_end = P[k] @ up - self.ball_radius - 0.5 * w**2 / s.deceleration
+            if stop_end < s.floor_clearance + s.min_stop_height:
+                break
+            contacts.append((float(times[k]), P[k], V[k], A[k]))
+        if not contacts:
+            return None
+        starts = [(state.t, state.q, state.qd, 0.0)]
+
+        def ball_z(t: Array) -> Array:
+            return prediction.state(np.atleast_1d(t))[0] @ up
+
+        R_now = self.robot.fk(state.q)[1]
+        result = self._second_contact(starts, contacts, R_now, ball_z, state.t, None)
+        if isinstance(result, str):
+            return None
+        joints, t_c, t_d, p_c = result
+        return dataclasses.replace(
+            plan, t_plan=state.t, t_c=t_c, t_d=t_d, catch_point=p_c, joints=joints
+        )
+
+    def _second_contact(self, starts, contacts, R_from, ball_z, t_free, prefix) -> tuple | str:
+        """The search and build shared by `indirect_trajectory` and `refine_second_contact`.
+
+        Args:
+            starts: (t0, q0, qd0, load) transfer starts: the rebound configurations at rest at
+                t_r, or the robot's current state; ``load`` is what reaching it already costs.
+            contacts: (t_c, ball centre, ball velocity, ball acceleration) to try.
+            R_from: a plate rotation to turn (minimally) onto each contact normal.
+            ball_z: ball-centre height (m) at given times (s), for the clearance check.
+            t_free: from when the plate must stay below the ball, s.
+            prefix: index of a start -> the joint samples before its t0, or None.
+        Returns (joints, t_c, t_d, p_c) or the reason none is feasible.
+        """
+        s = self.settings
+        options = []  # (load, t_c, t_s, p_c, v_c, a_c, R_c, start index, q_s, q_c, qd_c, qdd_c)
         last = "no second contact"
-        for t_c, ball_c, v_c in self.second_contacts(p_impact, u, t_r, g):
+        rest6 = np.zeros(6)
+        for t_c, ball_c, v_c, a_c in contacts:
             speed = float(np.linalg.norm(v_c))
+            direction = v_c / speed
             t_s = t_c - speed / s.deceleration
-            if t_s < t_r + s.min_transfer:
+            if t_s < min(t0 for t0, *_ in starts) + s.min_transfer:
                 last = "no room for the run-up"
                 continue
-            p_c = ball_c - self.ball_radius * up
+            p_c = ball_c + self.ball_radius * direction  # eq. (6)
+            R_c = _align(R_from, -direction)
             Q_c = self._solutions(p_c, R_c)
             if not len(Q_c):
                 last = "second-contact pose unreachable"
                 continue
-            Qd_c, Qdd_c, load_c = self._contact_rates(Q_c, v_c, g)
+            Qd_c, Qdd_c, load_c = self._contact_rates(Q_c, v_c, a_c)
             # run-up start, contact and stop end on each contact configuration's branch
             lift = 0.5 * speed**2 / s.deceleration
-            line = p_c + up * np.linspace(lift, -lift, 9)[:, None]
+            line = p_c + direction * np.linspace(-lift, lift, 9)[:, None]
             R_line = np.broadcast_to(R_c, (9, 3, 3))
             for k in range(len(Q_c)):
                 if not np.all(np.isfinite(Qd_c[k])) or load_c[k] > s.speed_margin:
@@ -528,7 +627,7 @@ class CatchPlanner:
                 if not (reachable.all() and self.robot.within_joint_limits(Q_line).all()):
                     last = "second contact's stroke leaves the joint range"
                     continue
-                q_s, rest6 = Q_line[0], np.zeros(6)
+                q_s = Q_line[0]
                 run_up, inside_run = self._screen(
                     t_s, t_c, (q_s, rest6, rest6), (Q_c[k][None], Qd_c[k][None], Qdd_c[k][None])
                 )
@@ -536,63 +635,57 @@ class CatchPlanner:
                     last = "second contact's run-up leaves the joint range"
                     continue
                 ends = (q_s[None], np.zeros((1, 6)), np.zeros((1, 6)))
-                for i in range(len(Q_r)):
-                    transfer, inside = self._screen(t_r, t_s, (Q_r[i], rest6, rest6), ends)
+                for i, (t0, q0, qd0, load0) in enumerate(starts):
+                    if t_s < t0 + s.min_transfer:
+                        continue
+                    transfer, inside = self._screen(t0, t_s, (q0, qd0, rest6), ends)
                     if not inside[0]:
                         last = "transfer to the second contact leaves the joint range"
                         continue
-                    load = max(load_r[i], transfer[0], run_up[0], load_c[k])
-                    options.append((load, t_c, t_s, p_c, v_c, i, q_s, Q_c[k], Qd_c[k], Qdd_c[k]))
+                    load = max(load0, transfer[0], run_up[0], load_c[k])
+                    options.append(
+                        (load, t_c, t_s, p_c, v_c, a_c, R_c, i, q_s, Q_c[k], Qd_c[k], Qdd_c[k])
+                    )
         if not options:
-            return None, last, t_r, t_r, p_r
+            return last
         options.sort(key=lambda option: option[0])
         reason = last
-        for _load, t_c, t_s, p_c, v_c, i, q_s, q_c, qd_c, qdd_c in options[: s.branch_tries]:
+        for option in options[: s.branch_tries]:
+            _, t_c, t_s, p_c, v_c, a_c, R_c, i, q_s, q_c, qd_c, qdd_c = option
+            t0, q0, qd0, _ = starts[i]
             speed = float(np.linalg.norm(v_c))
             t_d = t_c + speed / s.deceleration
-            p_d = p_c + v_c * (t_d - t_c) + 0.5 * s.deceleration * up * (t_d - t_c) ** 2
-            rest = (Q_r[i], np.zeros(6), np.zeros(6))
-            waiting = (q_s, np.zeros(6), np.zeros(6))
-            approach = self._joint_segment(
-                state.t, t0_r[i], t_r, (state.q, state.qd, np.zeros(6)), rest
-            )
-            transfer = self._joint_segment(t_r, t_r, t_s, rest, waiting)
+            a_stop = -s.deceleration * v_c / speed
+            p_d = p_c + v_c * (t_d - t_c) + 0.5 * a_stop * (t_d - t_c) ** 2  # eq. (8)
+            waiting = (q_s, rest6, rest6)
+            transfer = self._joint_segment(t0, t0, t_s, (q0, qd0, rest6), waiting)
             run_up = self._joint_segment(t_s, t_s, t_c, waiting, (q_c, qd_c, qdd_c))
-            stop = self._stop_segment(
-                q_c, t_c, t_d, self._stop_path(t_c, t_d, p_c, v_c, g, p_d), R_c
-            )
+            stop = self._stop_segment(q_c, t_c, t_d, (p_c, v_c, a_c), p_d, R_c)
             if isinstance(stop, str):
                 reason = stop
                 continue
             stop[3][0] = qdd_c
-            joints = self._join(approach, transfer, run_up, stop)
-            reason = self._clear_of_rising_ball(joints, t_r, t_c, p_impact, u, g)
+            pieces = ([] if prefix is None else [prefix(i)]) + [transfer, run_up, stop]
+            joints = self._join(*pieces)
+            reason = self._clear_of_ball(joints, t_free, t_c, ball_z)
             if reason == "feasible":
                 reason = self.check(joints)
             if reason == "feasible":
-                return joints, reason, t_c, t_d, p_c
-        return None, reason, t_r, t_r, p_r
+                return joints, t_c, t_d, p_c
+        return reason
 
-    def _clear_of_rising_ball(
-        self,
-        joints: SampledJointTrajectory,
-        t_r: float,
-        t_c: float,
-        p_impact: Array,
-        u: float,
-        gravity: Array,
+    def _clear_of_ball(
+        self, joints: SampledJointTrajectory, t_free: float, t_c: float, ball_z
     ) -> str:
-        """``feasible`` if the plate centre stays below the rebounding ball (by r_b) from
-        shortly after the first contact to the second, else when it does not."""
-        g = float(np.linalg.norm(gravity))
+        """``feasible`` if the plate centre stays below the ball centre by r_b (1 mm slack)
+        from shortly after ``t_free`` (the ball leaving the first contact) to the second
+        contact t_c, else when it does not; ``ball_z`` gives the ball-centre height at times."""
         times = joints.times
-        flying = (times > t_r + 0.5 * self.ball_radius / max(u, 1e-6)) & (times < t_c)
+        flying = (times > t_free + 0.02) & (times < t_c)
         if not flying.any():
             return "feasible"
-        tau = times[flying] - t_r
-        ball_z = p_impact[2] + u * tau - 0.5 * g * tau**2
         plate_z = self.robot.fk(joints.q[flying])[0][:, 2]
-        gap = ball_z - self.ball_radius - plate_z
+        gap = ball_z(times[flying]) - self.ball_radius - plate_z
         if (gap < -1e-3).any():
             hit = times[flying][int(np.argmax(gap < -1e-3))]
             return f"plate hits the rising ball at t={hit:.3f} s"

@@ -39,6 +39,10 @@ class Robot:
         home: (6,) the ``home`` keyframe, rad.
         ready: (6,) the ``ready`` keyframe, rad: where the arm waits for a throw (falls back
             to ``home`` for a model without one).
+        plate_mass: mass the F/T sensor carries (the plate body and what it holds), kg.
+        plate_com: (3,) its centre of mass in the sensor frame, m.
+        plate_surface: (3,) the plate centre (top surface, ``plate_centre`` site) in the
+            sensor frame, m; the sensor and plate axes are parallel.
     """
 
     name: str
@@ -51,6 +55,9 @@ class Robot:
     home: Array
     ready: Array
     joint_names: tuple[str, ...] = field(default=JOINT_NAMES)
+    plate_mass: float = 0.0
+    plate_com: Array = field(default_factory=lambda: np.zeros(3))
+    plate_surface: Array = field(default_factory=lambda: np.zeros(3))
 
     def fk(self, q: Array) -> tuple[Array, Array]:
         """Plate-centre pose ``(p_world_plate (..., 3) m, R_world_plate (..., 3, 3))``."""
@@ -94,6 +101,7 @@ def load_robot(name: str = "rx90b") -> Robot:
         ready = model.key("ready").qpos[addresses].copy()
     except KeyError:
         ready = home.copy()
+    plate_mass, plate_com, plate_surface = _plate_from_model(model)
     return Robot(
         name=name,
         robot_xml=robot_xml,
@@ -104,7 +112,26 @@ def load_robot(name: str = "rx90b") -> Robot:
         torque_limits=model.actuator_ctrlrange[actuator_ids, 1].copy(),
         home=home,
         ready=ready,
+        plate_mass=plate_mass,
+        plate_com=plate_com,
+        plate_surface=plate_surface,
     )
+
+
+def _plate_from_model(model: mujoco.MjModel) -> tuple[float, Array, Array]:
+    """Mass and centre of mass of the body carrying the F/T site (with its subtree), and the
+    plate centre, both in the sensor frame; checks that sensor and plate axes are parallel."""
+    data = mujoco.MjData(model)
+    mujoco.mj_forward(model, data)
+    sensor = data.site(FT_SITE)
+    R_ws = sensor.xmat.reshape(3, 3)
+    if not np.allclose(R_ws, data.site(TOOL_SITE).xmat.reshape(3, 3), atol=1e-12):
+        raise ValueError(f"sites {FT_SITE!r} and {TOOL_SITE!r} must have parallel axes")
+    body = model.site(FT_SITE).bodyid[0]
+    mass = float(model.body_subtreemass[body])
+    com = R_ws.T @ (data.subtree_com[body] - sensor.xpos)
+    surface = R_ws.T @ (data.site(TOOL_SITE).xpos - sensor.xpos)
+    return mass, com, surface
 
 
 def _geometry_from_model(model: mujoco.MjModel, name: str) -> ArmGeometry:

@@ -35,6 +35,7 @@ import tomli_w
 __all__ = [
     "BallConfig",
     "CameraConfig",
+    "CatchingConfig",
     "ConfigError",
     "ControllerConfig",
     "EstimationConfig",
@@ -443,11 +444,56 @@ class ControllerConfig(Section):
 
 
 @dataclass(frozen=True)
+class CatchingConfig(Section):
+    """The closed catching loop: planning in flight, balancing, the episode (paper III-C.3).
+
+    Attributes:
+        planning_delay: time from a planning decision to the start of its trajectory, s, >= 0:
+            the plan is computed for the robot's reference state that far ahead (simulated
+            time does not depend on how fast this machine plans).
+        replan_period: how often a plan is refined from the newest prediction, s, > 0.
+        replan_cutoff: no refinement closer than this to the next contact, s, >= 0.
+        rebound_settle: after the first contact of an indirect catch, wait this long for fresh
+            measurements before refining the second contact, s, >= 0.
+        impact_settle: measurements captured up to this long after the planned first contact
+            are not used for the rebound's estimate (the real contact may come a little later
+            and lasts about 12 ms), s, >= 0.
+        balance_kp: balancing stiffness, desired ball acceleration per metre off centre, 1/s^2.
+        balance_kd: balancing damping, per m/s of ball speed on the plate, 1/s.
+        max_tilt: the largest balancing tilt on top of the planned orientation, rad, > 0.
+        ft_filter_hz: cut-off of the low-pass filter on the F/T ball-position estimate, Hz.
+        ft_velocity_filter_hz: cut-off of the low-pass on its difference quotient (the ball's
+            velocity on the plate), Hz.
+        tilt_filter_hz: natural frequency of the critically damped filter that smooths the
+            balancing tilt (bounds the plate's angular acceleration), Hz.
+        contact_force: least normal force (N) that counts as the ball lying on the plate.
+        duration: episode length from release, s (the judge looks at its last 0.5 s).
+    """
+
+    _section: ClassVar[str] = "catching"
+
+    planning_delay: float = bounded(0.02, ge=0.0)  # s
+    replan_period: float = bounded(0.05, gt=0.0)  # s
+    replan_cutoff: float = bounded(0.05, ge=0.0)  # s
+    rebound_settle: float = bounded(0.08, ge=0.0)  # s
+    impact_settle: float = bounded(0.03, ge=0.0)  # s
+    balance_kp: float = bounded(5.0, ge=0.0)  # 1/s^2
+    balance_kd: float = bounded(3.0, ge=0.0)  # 1/s
+    max_tilt: float = bounded(0.25, gt=0.0)  # rad
+    ft_filter_hz: float = bounded(10.0, gt=0.0)  # Hz
+    ft_velocity_filter_hz: float = bounded(3.0, gt=0.0)  # Hz
+    tilt_filter_hz: float = bounded(4.0, gt=0.0)  # Hz
+    contact_force: float = bounded(2.0, gt=0.0)  # N
+    duration: float = bounded(3.0, gt=0.5)  # s
+
+
+@dataclass(frozen=True)
 class ScenarioConfig(Section):
     """The complete scenario: one section per subsystem plus the random seed.
 
     Attributes:
-        robot, ball, world, cameras, perception, estimation, controller: the sections (TOML
+        robot, ball, world, cameras, perception, estimation, controller, catching: the
+            sections (TOML
             tables of the same name).
         seed: random seed for all stochastic parts (noise, model mismatch), >= 0, 64-bit.
     """
@@ -461,6 +507,7 @@ class ScenarioConfig(Section):
     perception: PerceptionConfig = field(default_factory=PerceptionConfig)
     estimation: EstimationConfig = field(default_factory=EstimationConfig)
     controller: ControllerConfig = field(default_factory=ControllerConfig)
+    catching: CatchingConfig = field(default_factory=CatchingConfig)
     seed: int = bounded(0, ge=0, le=_INT64_MAX)
 
     def __post_init__(self) -> None:

@@ -81,8 +81,12 @@ class JointController:
         self.trajectory = trajectory
 
     def update(self, sensors: RobotSensors) -> ControlOutput:
-        """Torques for the current sensor reading."""
-        q_d, qd_d, qdd_d = self.trajectory.evaluate(sensors.t)
+        """Torques for the current sensor reading, tracking the set trajectory."""
+        return self.torque(sensors, *self.trajectory.evaluate(sensors.t))
+
+    def torque(self, sensors: RobotSensors, q_d: Array, qd_d: Array, qdd_d: Array) -> ControlOutput:
+        """Torques that track the desired state (q_d, qd_d, qdd_d), each (6,), from the sensor
+        reading: the control law of the module docstring, saturated at the limits."""
         tau = self.gains.kp * (q_d - sensors.q) + self.gains.kd * (qd_d - sensors.qd)
         if self.cfg.feedforward:
             tau += self.dynamics.inverse_dynamics(q_d, qd_d, qdd_d)

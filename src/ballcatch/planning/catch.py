@@ -108,11 +108,18 @@ class PlannerSettings:
 
 @dataclass(frozen=True)
 class RobotState:
-    """The robot as the planner starts from it: time t (s), joints q (6,) and qd (6,)."""
+    """The robot as the planner starts from it: time t (s), joints q (6,), qd (6,) and
+    qdd (6,) (None: zero)."""
 
     t: float
     q: Array
     qd: Array
+    qdd: Array | None = None
+
+    @property
+    def start(self) -> tuple[Array, Array, Array]:
+        """(q, qd, qdd) for the first quintic of a plan."""
+        return self.q, self.qd, np.zeros(6) if self.qdd is None else self.qdd
 
 
 @dataclass(frozen=True)
@@ -325,7 +332,7 @@ class CatchPlanner:
         lead = t_end - state.t
         at_rest = bool(np.all(np.abs(state.qd) < 1e-6))
         fractions = (1.0, 0.8, 0.65, 0.5, 0.4, 0.3) if at_rest else (1.0,)
-        start = (state.q, state.qd, np.zeros(6))
+        start = state.start
         best_t0 = np.full(len(ends[0]), state.t)
         best_load = np.full(len(ends[0]), np.inf)
         best_inside = np.zeros(len(ends[0]), dtype=bool)
@@ -448,9 +455,7 @@ class CatchPlanner:
         inside &= self._stop_room(Q, Qd, t_d - t_c)
         reason = "no configuration"
         for k in self._ranked(Q, load, inside):
-            approach = self._joint_segment(
-                state.t, t0[k], t_c, (state.q, state.qd, np.zeros(6)), (Q[k], Qd[k], Qdd[k])
-            )
+            approach = self._joint_segment(state.t, t0[k], t_c, state.start, (Q[k], Qd[k], Qdd[k]))
             stop = self._stop_segment(Q[k], t_c, t_d, (p_c, v_c, a_c), p_d, R_c)
             if isinstance(stop, str):
                 reason = stop
@@ -523,7 +528,8 @@ class CatchPlanner:
         if not usable.any():
             return None, "no approach to the rebound pose", t_r, t_r, p_r
         Q_r, t0_r, load_r = Q_r[usable], t0_r[usable], load_r[usable]
-        starts = [(t_r, q, np.zeros(6), load) for q, load in zip(Q_r, load_r, strict=True)]
+        rest6 = np.zeros(6)
+        starts = [(t_r, q, rest6, rest6, load) for q, load in zip(Q_r, load_r, strict=True)]
         contacts = [(t, ball, v, g) for t, ball, v in self.second_contacts(p_impact, u, t_r, g)]
 
         def ball_z(times: Array) -> Array:  # the ideal vertical rebound (A1, A2)
@@ -531,7 +537,7 @@ class CatchPlanner:
 
         def prefix(i: int) -> tuple:
             rest = (Q_r[i], np.zeros(6), np.zeros(6))
-            start = (state.q, state.qd, np.zeros(6))
+            start = state.start
             return self._joint_segment(state.t, t0_r[i], t_r, start, rest)
 
         result = self._second_contact(starts, contacts, R_r, ball_z, t_r, prefix)
@@ -571,7 +577,7 @@ class CatchPlanner:
             contacts.append((float(times[k]), P[k], V[k], A[k]))
         if not contacts:
             return None
-        starts = [(state.t, state.q, state.qd, 0.0)]
+        starts = [(state.t, *state.start, 0.0)]
 
         def ball_z(t: Array) -> Array:
             return prediction.state(np.atleast_1d(t))[0] @ up
@@ -589,7 +595,7 @@ class CatchPlanner:
         """The search and build shared by `indirect_trajectory` and `refine_second_contact`.
 
         Args:
-            starts: (t0, q0, qd0, load) transfer starts: the rebound configurations at rest at
+            starts: (t0, q0, qd0, qdd0, load) transfer starts: the rebound configurations at rest at
                 t_r, or the robot's current state; ``load`` is what reaching it already costs.
             contacts: (t_c, ball centre, ball velocity, ball acceleration) to try.
             R_from: a plate rotation to turn (minimally) onto each contact normal.
@@ -635,10 +641,10 @@ class CatchPlanner:
                     last = "second contact's run-up leaves the joint range"
                     continue
                 ends = (q_s[None], np.zeros((1, 6)), np.zeros((1, 6)))
-                for i, (t0, q0, qd0, load0) in enumerate(starts):
+                for i, (t0, q0, qd0, qdd0, load0) in enumerate(starts):
                     if t_s < t0 + s.min_transfer:
                         continue
-                    transfer, inside = self._screen(t0, t_s, (q0, qd0, rest6), ends)
+                    transfer, inside = self._screen(t0, t_s, (q0, qd0, qdd0), ends)
                     if not inside[0]:
                         last = "transfer to the second contact leaves the joint range"
                         continue
@@ -652,13 +658,13 @@ class CatchPlanner:
         reason = last
         for option in options[: s.branch_tries]:
             _, t_c, t_s, p_c, v_c, a_c, R_c, i, q_s, q_c, qd_c, qdd_c = option
-            t0, q0, qd0, _ = starts[i]
+            t0, q0, qd0, qdd0, _ = starts[i]
             speed = float(np.linalg.norm(v_c))
             t_d = t_c + speed / s.deceleration
             a_stop = -s.deceleration * v_c / speed
             p_d = p_c + v_c * (t_d - t_c) + 0.5 * a_stop * (t_d - t_c) ** 2  # eq. (8)
             waiting = (q_s, rest6, rest6)
-            transfer = self._joint_segment(t0, t0, t_s, (q0, qd0, rest6), waiting)
+            transfer = self._joint_segment(t0, t0, t_s, (q0, qd0, qdd0), waiting)
             run_up = self._joint_segment(t_s, t_s, t_c, waiting, (q_c, qd_c, qdd_c))
             stop = self._stop_segment(q_c, t_c, t_d, (p_c, v_c, a_c), p_d, R_c)
             if isinstance(stop, str):

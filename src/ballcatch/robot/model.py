@@ -43,6 +43,8 @@ class Robot:
         plate_com: (3,) its centre of mass in the sensor frame, m.
         plate_surface: (3,) the plate centre (top surface, ``plate_centre`` site) in the
             sensor frame, m; the sensor and plate axes are parallel.
+        plate_inertia: (3, 3) the sensor-carried body's inertia about its centre of mass, in
+            the sensor frame, kg m^2.
     """
 
     name: str
@@ -58,6 +60,7 @@ class Robot:
     plate_mass: float = 0.0
     plate_com: Array = field(default_factory=lambda: np.zeros(3))
     plate_surface: Array = field(default_factory=lambda: np.zeros(3))
+    plate_inertia: Array = field(default_factory=lambda: np.zeros((3, 3)))
 
     def fk(self, q: Array) -> tuple[Array, Array]:
         """Plate-centre pose ``(p_world_plate (..., 3) m, R_world_plate (..., 3, 3))``."""
@@ -101,7 +104,7 @@ def load_robot(name: str = "rx90b") -> Robot:
         ready = model.key("ready").qpos[addresses].copy()
     except KeyError:
         ready = home.copy()
-    plate_mass, plate_com, plate_surface = _plate_from_model(model)
+    plate_mass, plate_com, plate_surface, plate_inertia = _plate_from_model(model)
     return Robot(
         name=name,
         robot_xml=robot_xml,
@@ -115,12 +118,14 @@ def load_robot(name: str = "rx90b") -> Robot:
         plate_mass=plate_mass,
         plate_com=plate_com,
         plate_surface=plate_surface,
+        plate_inertia=plate_inertia,
     )
 
 
-def _plate_from_model(model: mujoco.MjModel) -> tuple[float, Array, Array]:
-    """Mass and centre of mass of the body carrying the F/T site (with its subtree), and the
-    plate centre, both in the sensor frame; checks that sensor and plate axes are parallel."""
+def _plate_from_model(model: mujoco.MjModel) -> tuple[float, Array, Array, Array]:
+    """Mass, centre of mass and inertia (about the centre of mass) of the body carrying the F/T
+    site, and the plate centre, in the sensor frame; checks that sensor and plate axes are
+    parallel and that the body carries nothing else."""
     data = mujoco.MjData(model)
     mujoco.mj_forward(model, data)
     sensor = data.site(FT_SITE)
@@ -129,9 +134,14 @@ def _plate_from_model(model: mujoco.MjModel) -> tuple[float, Array, Array]:
         raise ValueError(f"sites {FT_SITE!r} and {TOOL_SITE!r} must have parallel axes")
     body = model.site(FT_SITE).bodyid[0]
     mass = float(model.body_subtreemass[body])
+    if abs(mass - float(model.body_mass[body])) > 1e-12:
+        raise ValueError(f"the body of site {FT_SITE!r} must carry no child bodies")
     com = R_ws.T @ (data.subtree_com[body] - sensor.xpos)
     surface = R_ws.T @ (data.site(TOOL_SITE).xpos - sensor.xpos)
-    return mass, com, surface
+    R_wi = data.ximat[body].reshape(3, 3)  # the inertia's principal axes
+    R_si = R_ws.T @ R_wi
+    inertia = R_si @ np.diag(model.body_inertia[body]) @ R_si.T
+    return mass, com, surface, inertia
 
 
 def _geometry_from_model(model: mujoco.MjModel, name: str) -> ArmGeometry:

@@ -1,0 +1,262 @@
+"""One catching episode in the plant: throw, perceive, estimate, plan, control, judge.
+
+The plant steps at ``world.timestep`` (2 kHz); the cameras expose at 150 Hz and a measurement
+reaches the controller side after the configured latency; the `Catcher` (controller side) runs
+at the controller rate and sees only measurements and `RobotSensors`. Ground truth is read
+here only to log it and for the outcome judge (`judge`), never handed to the catcher.
+
+Randomness: the episode's seed is split (numpy SeedSequence) into independent streams for the
+plant's sensor noise, the controller model's mismatch, the image source and the frame clock, so
+that a seed fixes the whole episode and one stream's use does not shift another's.
+"""
+
+from __future__ import annotations
+
+import bisect
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from ballcatch.config import ScenarioConfig
+from ballcatch.control.catcher import Catcher
+from ballcatch.control.joint_controller import JointController
+from ballcatch.perception.measurement import BallMeasurement
+from ballcatch.perception.stereo import StereoTracker
+from ballcatch.planning.catch import CatchPlanner
+from ballcatch.planning.lut import ManipulabilityTable, load_or_build
+from ballcatch.robot import DynamicsModel
+from ballcatch.robot.kinematics import Array
+from ballcatch.sim.imaging import FrameClock, make_source
+from ballcatch.sim.judge import Outcome, judge
+from ballcatch.sim.throws import Throw
+from ballcatch.sim.tracking import control_decimation
+from ballcatch.sim.world import World
+
+#: Columns of the episode log, one row per control period.
+LOG_COLUMNS = (
+    ["t"]
+    + [f"ball_{a}" for a in "xyz"]
+    + [f"ball_v{a}" for a in "xyz"]
+    + [f"plate_{a}" for a in "xyz"]
+    + [f"plate_n{a}" for a in "xyz"]
+    + [f"plate_v{a}" for a in "xyz"]
+    + [f"q{i}" for i in range(1, 7)]
+    + [f"q_ref{i}" for i in range(1, 7)]
+    + [f"tau{i}" for i in range(1, 7)]
+    + ["ball_on_plate", "ball_on_floor", "saturated_joints"]
+    + ["ball_gap", "ball_offset", "relative_speed"]
+)
+
+
+@dataclass
+class Episode:
+    """Everything one episode produced.
+
+    Attributes:
+        result: the result fields (as written to ``result.json``).
+        log: (m, len(LOG_COLUMNS)) the time series, one row per control period (truth and the
+            controller's reference).
+        measurements: (k, 7) t_capture, t_arrival, x, y, z of every measurement delivered,
+            and the index of its frame and 0 (reserved).
+        catcher: the controller side's record (plans, latencies, balancing log).
+        outcome: the judge's verdict with its details.
+        frames: overview-camera frames for a video, if asked for.
+    """
+
+    result: dict
+    log: Array
+    measurements: Array
+    catcher: object
+    outcome: Outcome
+    frames: list = field(default_factory=list)
+
+
+def make_planner(
+    cfg: ScenarioConfig, robot, dynamics: DynamicsModel, table: ManipulabilityTable | None
+) -> CatchPlanner:
+    table = table if table is not None else load_or_build(robot)
+    return CatchPlanner(
+        robot,
+        table,
+        dynamics,
+        ball_radius=cfg.ball.radius,
+        restitution=cfg.ball.restitution_plate,
+    )
+
+
+def run_episode(
+    cfg: ScenarioConfig,
+    throw: Throw,
+    seed: int = 0,
+    perception: str | None = None,
+    table: ManipulabilityTable | None = None,
+    video_fps: float | None = None,
+) -> Episode:
+    """Run one throw for ``cfg.catching.duration`` s and judge it.
+
+    Args:
+        cfg: the scenario.
+        throw: the ball's release state (t = 0).
+        seed: fixes all randomness of the episode.
+        perception: image source (default ``cfg.perception.source``).
+        table: the w_j + w_d table (loaded or built from the cache if not given).
+        video_fps: record overview frames at this rate (rendered with MuJoCo; slow).
+    """
+    streams = [np.random.default_rng(s) for s in np.random.SeedSequence(seed).spawn(4)]
+    world = World(cfg, streams[0])
+    robot = world.robot
+    dynamics = DynamicsModel.from_config(robot, cfg, streams[1])
+    controller = JointController(robot, dynamics, cfg.controller)
+    planner = make_planner(cfg, robot, dynamics, table)
+    catcher = Catcher(cfg, robot, planner, controller, robot.ready)
+    world.reset(q=robot.ready, ball_position=throw.position, ball_velocity=throw.velocity)
+    source_name = perception or cfg.perception.source
+    source = make_source(source_name, cfg, world, streams[2])
+    clock = FrameClock.from_config(cfg, streams[3])
+    tracker = StereoTracker(world.cameras, cfg.perception, cfg.ball.radius)
+    decimation = control_decimation(world, controller)
+    renderer = _VideoRecorder(world, video_fps) if video_fps else None
+
+    n_steps = round(cfg.catching.duration / world.timestep)
+    rows, measured, pending = [], [], []
+    seq = 0
+    tau = np.zeros(6)
+    saturated = np.zeros(6, dtype=bool)
+    try:
+        for step in range(n_steps + 1):
+            t = world.time
+            if t + 1e-9 >= clock.frame_time(seq):
+                if not clock.dropped():
+                    frame = source.capture(world, seq)
+                    result = tracker.process(frame, clock.arrival_time(frame.t_capture))
+                    if isinstance(result, BallMeasurement):
+                        bisect.insort(pending, result, key=lambda m: m.t_arrival)
+                seq += 1
+            while pending and pending[0].t_arrival <= t + 1e-12:
+                m = pending.pop(0)
+                catcher.on_measurement(m)
+                measured.append([m.t_capture, m.t_arrival, *m.position, seq, 0.0])
+            if step % decimation == 0:
+                out = catcher.control(world.sense())
+                tau, saturated = out.tau, out.saturated
+                rows.append(_log_row(world, catcher, tau, saturated))
+            if renderer is not None:
+                renderer.maybe_capture(t)
+            if step < n_steps:
+                world.step(tau)
+    finally:
+        if hasattr(source, "close"):
+            source.close()
+        if renderer is not None:
+            renderer.close()
+    log = np.array(rows)
+    outcome = judge(log, cfg, catcher.record.declined)
+    result = _result(cfg, throw, seed, source_name, catcher, outcome, log)
+    return Episode(
+        result=result,
+        log=log,
+        measurements=np.array(measured).reshape(-1, 7),
+        catcher=catcher.record,
+        outcome=outcome,
+        frames=[] if renderer is None else renderer.frames,
+    )
+
+
+def _log_row(world: World, catcher: Catcher, tau: Array, saturated: Array) -> list[float]:
+    t = world.time
+    ball = world.truth_ball()
+    p_plate, R_plate = world.truth_plate_pose()
+    v_plate = world.truth_plate_point_velocity(p_plate)
+    q, _ = world.truth_joints()
+    q_ref, _, _ = catcher.reference(t)
+    contacts = world.truth_ball_contacts()
+    # where the ball is relative to the plate: its centre's height over the plate surface minus
+    # r_b (0 when it lies on it), its distance from the plate's axis, and its speed relative to
+    # the plate point at its centre
+    r = ball.position - p_plate
+    gap = float(r @ R_plate[:, 2]) - world.cfg.ball.radius
+    offset = float(np.linalg.norm(r - (r @ R_plate[:, 2]) * R_plate[:, 2]))
+    relative = float(
+        np.linalg.norm(ball.velocity - world.truth_plate_point_velocity(ball.position))
+    )
+    return [
+        t,
+        *ball.position,
+        *ball.velocity,
+        *p_plate,
+        *R_plate[:, 2],
+        *v_plate,
+        *q,
+        *q_ref,
+        *tau,
+        float("plate" in contacts),
+        float("floor" in contacts),
+        float(np.count_nonzero(saturated)),
+        gap,
+        offset,
+        relative,
+    ]
+
+
+class _VideoRecorder:
+    """Overview-camera frames at a fixed rate (MuJoCo offscreen rendering)."""
+
+    def __init__(self, world: World, fps: float) -> None:
+        import mujoco
+
+        self.world, self.period = world, 1.0 / fps
+        self.renderer = mujoco.Renderer(world.model, height=480, width=640)
+        self.frames: list[np.ndarray] = []
+        self._next = 0.0
+
+    def maybe_capture(self, t: float) -> None:
+        if t + 1e-9 < self._next:
+            return
+        self.renderer.update_scene(self.world.data, camera="overview")
+        self.frames.append(self.renderer.render().copy())
+        self._next += self.period
+
+    def close(self) -> None:
+        self.renderer.close()
+
+
+def _result(cfg, throw, seed, source, catcher: Catcher, outcome: Outcome, log: Array) -> dict:
+    """The fields of ``result.json`` (docs: README, "catch")."""
+    record = catcher.record
+    plan = record.plan
+    est = catcher.estimator
+    final = est.prediction_at_tb()
+    error = None
+    t_first = None
+    if plan is not None and plan.strategy != "none":
+        t_first = plan.t_r if plan.strategy == "indirect" else plan.t_c
+    if final is not None and t_first is not None:
+        k = int(np.argmin(np.abs(log[:, 0] - t_first)))
+        error = float(np.linalg.norm(final.position(t_first) - log[k, 1:4]))
+    latencies = record.plan_latencies_ms
+    return {
+        "outcome": outcome.name,
+        "strategy": "none" if plan is None else plan.strategy,
+        "t_a": est.t_a,
+        "t_b": est.t_b,
+        "t_r": None if plan is None else plan.t_r,
+        "t_c": None if plan is None else plan.t_c,
+        "t_d": None if plan is None else plan.t_d,
+        "prediction_error_at_catch": error,
+        "plan_latency_ms": latencies[0] if latencies else None,
+        "plan_latency_max_ms": max(latencies) if latencies else None,
+        "plans": len([p for p in record.plans if p.strategy != "none"]),
+        "replans": max(0, len([p for p in record.plans if p.strategy != "none"]) - 1),
+        "safety": outcome.safety,
+        "details": outcome.details,
+        "seed": seed,
+        "perception": source,
+        "estimator": est.estimator_name,
+        "throw": {
+            "position": list(map(float, throw.position)),
+            "velocity": list(map(float, throw.velocity)),
+        },
+        "rejected_candidates": []
+        if plan is None
+        else [c.reason for c in plan.candidates if not c.feasible][:10],
+    }

@@ -16,13 +16,17 @@ def test_render_writes_both_stereo_views(tmp_path, capsys):
     assert "stereo1" in capsys.readouterr().out
 
 
-def test_demo_tracks_and_reports(tmp_path, capsys):
+def test_demo_catches_both_default_throws(tmp_path, capsys, lut_table, lut_cache, monkeypatch):
+    """`make demo`, the main job: the default direct and indirect throws, each caught."""
+    monkeypatch.setenv("BALLCATCH_CACHE", str(lut_cache))  # the session's table
     assert main(["demo", "--out", str(tmp_path)]) == 0
-    summary = json.loads((tmp_path / "tracking.json").read_text())
-    assert max(summary["max_error_mrad"]) < 10.0
-    assert summary["saturated_steps"] == [0] * 6
-    assert (tmp_path / "tracking.png").exists() and (tmp_path / "stereo.png").exists()
-    assert "RMS error" in capsys.readouterr().out
+    for name in ("direct", "indirect"):
+        result = json.loads((tmp_path / name / "result.json").read_text())
+        assert (result["outcome"], result["strategy"]) == ("caught", name)
+        assert (tmp_path / name / "trajectory.png").exists()
+        assert (tmp_path / name / "log.csv").exists()
+    out = capsys.readouterr().out
+    assert out.count("caught") == 2
 
 
 def test_coverage_prints_a_table(capsys):

@@ -3,9 +3,12 @@
 from __future__ import annotations
 
 import argparse
-import json
+import os
 import sys
 from pathlib import Path
+
+# headless rendering unless the user chose a backend (MuJoCo reads this at import)
+os.environ.setdefault("MUJOCO_GL", "egl")
 
 import numpy as np
 
@@ -14,16 +17,6 @@ from ballcatch.config import ConfigError, ScenarioConfig, load_config
 
 def _load(path: str | None) -> ScenarioConfig:
     return load_config(path) if path else ScenarioConfig()
-
-
-def _demo_motion(robot):
-    """Home -> a pose reaching towards the thrower (plate tilted towards +y) -> home, 0.4 s each
-    move with a short rest between: about 1 rad on the big joints."""
-    from ballcatch.control.trajectory import JointTrajectory
-
-    home = robot.home
-    reach = home + np.array([0.9, 0.35, -0.6, 0.8, 0.6, -0.8])
-    return JointTrajectory.rest_to_rest([home, reach, reach, home], [0.4, 0.2, 0.4], t0=0.1)
 
 
 def cmd_render(args: argparse.Namespace) -> int:
@@ -40,67 +33,65 @@ def cmd_render(args: argparse.Namespace) -> int:
     return 0
 
 
-def cmd_demo(args: argparse.Namespace) -> int:
-    """Track a demonstration motion under model mismatch, report the errors, draw the scene."""
-    from ballcatch.control.joint_controller import JointController
-    from ballcatch.robot import DynamicsModel
-    from ballcatch.sim.render import write_scene_pictures
-    from ballcatch.sim.tracking import track
-    from ballcatch.sim.world import World
+def _catch_summary(name: str, result: dict, out: Path) -> str:
+    r = result
+    times = ", ".join(
+        f"{k} {r[k]:.3f}" for k in ("t_a", "t_b", "t_r", "t_c", "t_d") if r.get(k) is not None
+    )
+    error = r["prediction_error_at_catch"]
+    error_text = "n/a" if error is None else f"{error * 1000:.1f} mm"
+    latency = r["plan_latency_ms"]
+    latency_text = "n/a" if latency is None else f"{latency:.0f} ms"
+    return (
+        f"  {name:9} {r['outcome']:12} strategy {r['strategy']:8} ({times} s)\n"
+        f"            prediction error at the first contact {error_text}, first plan "
+        f"{latency_text}, {r['replans']} refinements, safety {r['safety']}\n"
+        f"            wrote {out}/"
+    )
+
+
+def _run_catch(cfg, throw, out: Path, seed: int, perception, video: bool, fps: float) -> dict:
+    from ballcatch.evaluation.episode_outputs import write_episode
+    from ballcatch.sim.episode import run_episode
+
+    episode = run_episode(
+        cfg, throw, seed=seed, perception=perception, video_fps=fps if video else None
+    )
+    write_episode(episode, out, fps)
+    return episode.result
+
+
+def cmd_catch(args: argparse.Namespace) -> int:
+    """One catching episode of a throw file; writes result.json, the log and the figures."""
+    from ballcatch.sim.throws import DEFAULT_THROWS, ThrowError, load_throw
 
     cfg = _load(args.config)
+    try:
+        throw = DEFAULT_THROWS[args.default] if args.default else load_throw(args.throw)
+    except ThrowError as error:
+        print(f"ballcatch: error: {error}", file=sys.stderr)
+        return 2
+    seed = cfg.seed if args.seed is None else args.seed
     out = Path(args.out)
-    out.mkdir(parents=True, exist_ok=True)
-    rng = np.random.default_rng(cfg.seed)
-    world = World(cfg, rng)
-    robot = world.robot
-    dynamics = DynamicsModel.from_config(robot, cfg, rng)
-    controller = JointController(robot, dynamics, cfg.controller)
-    trajectory = _demo_motion(robot)
-    log = track(world, controller, trajectory, trajectory.t_end + 0.2)
-    summary = {
-        "motion": "home -> reach -> home, quintic, 0.4 s per move",
-        "rms_error_mrad": (log.rms_error() * 1e3).round(3).tolist(),
-        "max_error_mrad": (log.max_error() * 1e3).round(3).tolist(),
-        "peak_torque_Nm": np.abs(log.tau).max(axis=0).round(1).tolist(),
-        "saturated_steps": log.saturated_steps.tolist(),
-        "mismatch_mass_scale": dynamics.mismatch.mass_scale.round(4).tolist(),
-    }
-    (out / "tracking.json").write_text(json.dumps(summary, indent=2) + "\n")
-    _plot_tracking(log, out / "tracking.png")
-    world.reset(q=trajectory.evaluate(0.5)[0], ball_position=[0.5, 1.0, 1.3])
-    paths = write_scene_pictures(world, out)
-    print("ballcatch demo: computed-torque + PD tracking of a demonstration motion")
-    print(f"  joint RMS error  [mrad]: {summary['rms_error_mrad']}")
-    print(f"  joint max error  [mrad]: {summary['max_error_mrad']}")
-    print(f"  peak torque      [N m]: {summary['peak_torque_Nm']}")
-    print(f"  saturated steps       : {summary['saturated_steps']}")
-    print(f"  wrote {out / 'tracking.json'}, {out / 'tracking.png'}")
-    for name, path in paths.items():
-        print(f"  wrote {path} ({name})")
+    result = _run_catch(cfg, throw, out, seed, args.perception, args.video, args.fps)
+    print(_catch_summary(args.default or Path(args.throw).stem, result, out))
     return 0
 
 
-def _plot_tracking(log, path: Path) -> None:
-    import matplotlib
+def cmd_demo(args: argparse.Namespace) -> int:
+    """The main job: the default direct and indirect throws caught in the closed loop."""
+    from ballcatch.sim.throws import DEFAULT_THROWS
 
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    fig, axes = plt.subplots(2, 1, figsize=(8, 6), sharex=True)
-    for i in range(6):
-        axes[0].plot(log.times, log.q_desired[:, i], "--", color=f"C{i}", linewidth=1)
-        axes[0].plot(log.times, log.q[:, i], color=f"C{i}", linewidth=1.5, alpha=0.6)
-    axes[0].set_ylabel("joint angle [rad]")
-    axes[0].set_title("desired (dashed) and actual joint angles")
-    for i in range(6):
-        axes[1].plot(log.times, log.error[:, i] * 1e3, color=f"C{i}")
-    axes[1].set_ylabel("tracking error [mrad]")
-    axes[1].set_xlabel("time [s]")
-    axes[1].legend([f"joint {i}" for i in range(1, 7)], ncol=3, fontsize=8)
-    fig.tight_layout()
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
+    cfg = _load(args.config)
+    out = Path(args.out)
+    print(
+        f"ballcatch demo: the default throws, {args.perception or cfg.perception.source} "
+        f"perception, seed {cfg.seed}"
+    )
+    for name, throw in DEFAULT_THROWS.items():
+        result = _run_catch(cfg, throw, out / name, cfg.seed, args.perception, args.video, args.fps)
+        print(_catch_summary(name, result, out / name))
+    return 0
 
 
 def cmd_coverage(args: argparse.Namespace) -> int:
@@ -287,11 +278,32 @@ def build_parser() -> argparse.ArgumentParser:
     )
     p.set_defaults(func=cmd_render)
 
+    catching = argparse.ArgumentParser(add_help=False)
+    catching.add_argument(
+        "--perception",
+        choices=("ideal", "synthetic", "rendered"),
+        help="image source (default: the scenario's, ideal)",
+    )
+    catching.add_argument("--video", action="store_true", help="also an MP4 and snapshots")
+    catching.add_argument("--fps", type=float, default=30.0, help="video frame rate")
+
     p = sub.add_parser(
-        "demo", parents=[common], help="track a demonstration motion and draw the scene"
+        "demo",
+        parents=[common, catching],
+        help="catch the default direct and indirect throws (the main job)",
     )
     p.add_argument("--out", default="out/demo", help="output directory (default: out/demo)")
     p.set_defaults(func=cmd_demo)
+
+    p = sub.add_parser("catch", parents=[common, catching], help="one catching episode")
+    which = p.add_mutually_exclusive_group(required=True)
+    which.add_argument(
+        "--throw", help='throw file: {"position": [x, y, z], "velocity": [vx, vy, vz]}'
+    )
+    which.add_argument("--default", choices=("direct", "indirect"), help="a default throw")
+    p.add_argument("--out", required=True, help="output directory")
+    p.add_argument("--seed", type=int, help="episode seed (default: the scenario's)")
+    p.set_defaults(func=cmd_catch)
 
     p = sub.add_parser("track", parents=[common], help="3D ball track from two videos")
     p.add_argument("--left", required=True, help="video of camera 1")

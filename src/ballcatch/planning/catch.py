@@ -102,7 +102,7 @@ class PlannerSettings:
     min_stop_height: float = 0.2
     speed_ranking: bool = False
     level_while_stopping: bool = True
-    level_time: float = 0.3
+    level_time: float = 0.15
     speed_ranking_stride: int = 2
 
 

@@ -17,7 +17,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from ballcatch.config import ScenarioConfig
+from ballcatch.config import ScenarioConfig, config_from_dict, config_to_dict
 from ballcatch.control.catcher import Catcher
 from ballcatch.control.joint_controller import JointController
 from ballcatch.perception.measurement import BallMeasurement
@@ -71,6 +71,16 @@ class Episode:
     frames: list = field(default_factory=list)
 
 
+def with_ball_overrides(cfg: ScenarioConfig, ball: dict) -> ScenarioConfig:
+    """The scenario with a throw's ``ball`` overrides applied (validated; errors name
+    ``ball.<field>``)."""
+    if not ball:
+        return cfg
+    data = config_to_dict(cfg)
+    data["ball"].update(ball)
+    return config_from_dict(data)
+
+
 def make_planner(
     cfg: ScenarioConfig, robot, dynamics: DynamicsModel, table: ManipulabilityTable | None
 ) -> CatchPlanner:
@@ -102,6 +112,7 @@ def run_episode(
         table: the w_j + w_d table (loaded or built from the cache if not given).
         video_fps: record overview frames at this rate (rendered with MuJoCo; slow).
     """
+    cfg = with_ball_overrides(cfg, throw.ball)
     streams = [np.random.default_rng(s) for s in np.random.SeedSequence(seed).spawn(4)]
     world = World(cfg, streams[0])
     robot = world.robot
@@ -150,7 +161,14 @@ def run_episode(
         if renderer is not None:
             renderer.close()
     log = np.array(rows)
-    outcome = judge(log, cfg, catcher.record.declined)
+    # no catch attempted: the planner declined, or no throw was ever detected (a ball out of
+    # the cameras' view never triggers): either way the robot stayed where it was
+    attempted = catcher.record.plan is not None and catcher.record.plan.strategy != "none"
+    outcome = judge(log, cfg, declined=not attempted)
+    if not attempted:
+        outcome.details["no_catch_reason"] = (
+            "planner declined" if catcher.record.declined else "no throw detected"
+        )
     result = _result(cfg, throw, seed, source_name, catcher, outcome, log)
     return Episode(
         result=result,

@@ -1,0 +1,136 @@
+"""What ``ballcatch catch`` writes for one episode: ``result.json``, the time-series log
+(``log.csv``, ``measurements.csv``), a figure of ball and plate in y and z like the paper's
+Fig. 5 (``trajectory.png``), and with a video an MP4 and a snapshot strip like Figs. 6 and 7.
+"""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import numpy as np
+
+from ballcatch.sim.episode import LOG_COLUMNS, Episode
+
+
+def write_episode(episode: Episode, out: Path, fps: float | None = None) -> dict[str, Path]:
+    """Write the outputs of ``episode`` to the directory ``out``; returns them by name."""
+    out.mkdir(parents=True, exist_ok=True)
+    paths = {
+        "result": out / "result.json",
+        "log": out / "log.csv",
+        "measurements": out / "measurements.csv",
+        "trajectory": out / "trajectory.png",
+    }
+    paths["result"].write_text(json.dumps(episode.result, indent=2) + "\n")
+    np.savetxt(
+        paths["log"],
+        episode.log,
+        delimiter=",",
+        header=",".join(LOG_COLUMNS),
+        comments="",
+        fmt="%.6g",
+    )
+    np.savetxt(
+        paths["measurements"],
+        episode.measurements[:, :5],
+        delimiter=",",
+        header="t_capture,t_arrival,x,y,z",
+        comments="",
+        fmt="%.6g",
+    )
+    plot_trajectory(episode, paths["trajectory"])
+    if episode.frames:
+        paths["video"] = out / "episode.mp4"
+        paths["snapshots"] = out / "snapshots.png"
+        write_video(episode.frames, paths["video"], fps or 30.0)
+        write_snapshots(episode, paths["snapshots"], fps or 30.0)
+    return paths
+
+
+def plot_trajectory(episode: Episode, path: Path) -> None:
+    """Ball and plate-centre y and z against time with the event times (Fig. 5 style)."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    col = {name: i for i, name in enumerate(LOG_COLUMNS)}
+    log, result = episode.log, episode.result
+    t = log[:, col["t"]]
+    fig, axes = plt.subplots(2, 1, figsize=(8, 6), sharex=True)
+    for ax, axis in zip(axes, "yz", strict=True):
+        ax.plot(t, log[:, col[f"ball_{axis}"]], color="C1", label="ball centre (truth)")
+        ax.plot(t, log[:, col[f"plate_{axis}"]], color="C0", label="plate centre (truth)")
+        if len(episode.measurements):
+            m = episode.measurements
+            ax.plot(
+                m[:, 0],
+                m[:, 2 + "xyz".index(axis)],
+                ".",
+                color="C1",
+                markersize=2,
+                alpha=0.5,
+                label="ball measured (stereo)",
+            )
+        for name, style in (
+            ("t_a", ":"),
+            ("t_b", "--"),
+            ("t_r", "-."),
+            ("t_c", "-"),
+            ("t_d", (0, (1, 3))),
+        ):
+            if result.get(name) is not None:
+                ax.axvline(result[name], color="grey", linestyle=style, linewidth=1)
+                ax.text(
+                    result[name],
+                    1.0,
+                    name,
+                    transform=ax.get_xaxis_transform(),
+                    ha="center",
+                    va="bottom",
+                    fontsize=8,
+                )
+        ax.set_ylabel(f"{axis} [m]")
+        ax.grid(alpha=0.3)
+    axes[0].legend(fontsize=8, loc="upper right")
+    axes[1].set_xlabel("time since release [s]")
+    fig.suptitle(
+        f"{result['strategy']} catch: {result['outcome']} "
+        f"(seed {result['seed']}, {result['perception']} perception)",
+        y=0.995,
+    )
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+
+
+def write_video(frames: list, path: Path, fps: float) -> None:
+    import imageio.v2 as imageio
+
+    with imageio.get_writer(path, fps=fps, codec="libx264", quality=7, macro_block_size=1) as w:
+        for frame in frames:
+            w.append_data(frame)
+
+
+def write_snapshots(episode: Episode, path: Path, fps: float, count: int = 8) -> None:
+    """``count`` frames in a strip from the throw trigger to the end of the stop (or the end of
+    the episode), each labelled with its time, like the paper's Figs. 6 and 7."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    r = episode.result
+    t0 = r.get("t_a") or 0.0
+    t1 = (r.get("t_d") or r.get("t_c") or 1.0) + 0.6
+    times = np.linspace(t0, min(t1, (len(episode.frames) - 1) / fps), count)
+    fig, axes = plt.subplots(2, count // 2, figsize=(3 * count // 2, 5))
+    for ax, t, k in zip(axes.ravel(), times, range(count), strict=True):
+        frame = episode.frames[min(round(t * fps), len(episode.frames) - 1)]
+        ax.imshow(frame)
+        ax.set_title(f"{k + 1}: t = {t:.2f} s", fontsize=9)
+        ax.axis("off")
+    fig.tight_layout()
+    fig.savefig(path, dpi=90)
+    plt.close(fig)

@@ -1,0 +1,77 @@
+"""The F/T estimate of the ball's position on the plate and the balancing law (pure math)."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from ballcatch.control.balancing import (
+    BalancingController,
+    BalancingGains,
+    BallOnPlate,
+    ball_on_plate,
+    tilt_to_joints,
+)
+
+
+def _reading(robot, contact_xy, F_ball, g, a, omega, alpha):
+    """What the sensor reads (force, torque on the plate by the flange, sensor frame) for a
+    ball pressing with F_ball at the surface point contact_xy: Newton-Euler for the plate."""
+    m, c, h, inertia = (
+        robot.plate_mass,
+        robot.plate_com,
+        robot.plate_surface[2],
+        robot.plate_inertia,
+    )
+    r = np.array([*contact_xy, h])
+    force = m * (a - g) - F_ball
+    torque = -np.cross(r, F_ball) - m * np.cross(c, g - a) + inertia @ alpha
+    torque += np.cross(omega, inertia @ omega)
+    return force, torque
+
+
+def test_the_contact_point_is_recovered_from_the_wrench(robot, rng):
+    for _ in range(100):
+        xy = rng.uniform(-0.15, 0.15, 2)
+        F_ball = np.array([*rng.normal(0, 3, 2), -rng.uniform(2, 40)])  # pressing: -z
+        g, a = rng.normal(0, 5, 3), rng.normal(0, 10, 3)
+        omega, alpha = rng.normal(0, 2, 3), rng.normal(0, 50, 3)
+        force, torque = _reading(robot, xy, F_ball, g, a, omega, alpha)
+        estimate = ball_on_plate(robot, force, torque, g, a, omega, alpha)
+        np.testing.assert_allclose(estimate.position, xy, atol=1e-12)
+        assert estimate.normal_force == pytest.approx(-F_ball[2])
+
+
+def test_without_the_plates_rotation_its_inertia_reads_as_a_ball_off_centre(robot):
+    g, zero = np.array([0.0, 0.0, -9.81]), np.zeros(3)
+    alpha = np.array([50.0, 0.0, 0.0])  # a brisk tilt
+    force, torque = _reading(robot, (0.0, 0.0), np.array([0, 0, -6.0]), g, zero, zero, alpha)
+    ignored = ball_on_plate(robot, force, torque, g, zero)
+    assert np.linalg.norm(ignored.position) > 0.05  # 7 cm of error for a centred ball
+    taken = ball_on_plate(robot, force, torque, g, zero, zero, alpha)
+    np.testing.assert_allclose(taken.position, 0.0, atol=1e-12)
+
+
+def test_the_law_tilts_the_plate_so_that_the_ball_rolls_back_to_the_centre():
+    gains = BalancingGains(kp=5.0, kd=3.0, max_tilt=0.25, rolling=0.6)
+    law = BalancingController(gains, filter_hz=10.0, contact_force=2.0)
+    assert not law.observe(0.0, BallOnPlate(np.array([0.05, 0.0]), 0.5))  # not pressing
+    assert law.position is None and np.all(law.tilt(np.array([0, 0, -9.81])) == 0.0)
+    assert law.observe(0.0, BallOnPlate(np.array([0.05, -0.02]), 6.0))
+    delta = law.tilt(np.array([0.0, 0.0, -9.81]))  # level plate, at rest
+    # a rotation delta (about the plate's x, y axes) changes the specific force along the plate
+    # by f_n (delta_y, -delta_x): it must point back to the centre, as much as the law wants
+    f_t = 9.81 * np.array([delta[1], -delta[0]])
+    np.testing.assert_allclose(0.6 * f_t, -5.0 * np.array([0.05, -0.02]), rtol=1e-9)
+    far = BalancingController(gains, 10.0, 2.0)
+    far.observe(0.0, BallOnPlate(np.array([0.5, 0.0]), 6.0))
+    assert np.linalg.norm(far.tilt(np.array([0.0, 0.0, -9.81]))) == pytest.approx(0.25)
+
+
+def test_a_tilt_turns_the_plate_about_its_centre(robot):
+    q = robot.ik(np.array([0.5, 0.0, 0.9]), np.eye(3))[0]
+    p, R = robot.fk(q)
+    dq = tilt_to_joints(robot, q, R, np.array([0.0, 1e-4, 0.0]))
+    p2, R2 = robot.fk(q + dq)
+    np.testing.assert_allclose(p2, p, atol=1e-8)
+    np.testing.assert_allclose(R.T @ R2[:, 2], [1e-4, 0.0, 1.0], atol=1e-7)

@@ -1,0 +1,156 @@
+"""The closed catching loop end to end: the default throws are caught, a throw out of reach is
+declined with the robot left where it was, results are reproducible, bad throw files are
+refused with the field named, and the judge's verdicts."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+
+from ballcatch.cli import main
+from ballcatch.config import ScenarioConfig
+from ballcatch.sim.episode import LOG_COLUMNS, run_episode
+from ballcatch.sim.judge import judge
+from ballcatch.sim.throws import DEFAULT_THROWS, Throw, ThrowError, throw_from_dict
+
+RESULT_KEYS = {
+    "outcome", "strategy", "t_a", "t_b", "t_r", "t_c", "t_d", "prediction_error_at_catch",
+    "plan_latency_ms", "safety", "seed",
+}  # fmt: skip
+
+
+@pytest.fixture(scope="module")
+def cfg():
+    return ScenarioConfig()
+
+
+def test_the_default_direct_throw_is_caught_and_catch_writes_its_outputs(
+    tmp_path, lut_table, lut_cache, monkeypatch
+):
+    monkeypatch.setenv("BALLCATCH_CACHE", str(lut_cache))  # the session's table
+    out = tmp_path / "direct"
+    assert main(["catch", "--default", "direct", "--out", str(out), "--seed", "0"]) == 0
+    result = json.loads((out / "result.json").read_text())
+    assert RESULT_KEYS <= set(result)
+    assert result["outcome"] == "caught" and result["strategy"] == "direct"
+    assert 0.0 <= result["t_a"] < result["t_b"] < result["t_c"] < result["t_d"] < 3.0
+    assert result["t_r"] is None
+    assert result["safety"]["joint_limit_approach_periods"] == 0
+    header = (out / "log.csv").read_text().splitlines()[0].split(",")
+    assert header == list(LOG_COLUMNS)
+    assert (out / "trajectory.png").stat().st_size > 10_000
+
+
+def test_the_default_indirect_throw_is_caught(cfg, lut_table):
+    episode = run_episode(cfg, DEFAULT_THROWS["indirect"], seed=0, table=lut_table)
+    r = episode.result
+    assert r["outcome"] == "caught" and r["strategy"] == "indirect", r["details"]
+    assert r["t_b"] < r["t_r"] < r["t_c"] < r["t_d"]
+    # the ball touched the plate first near the planned rebound, and ends at rest on it
+    assert abs(r["details"]["first_plate_contact"] - r["t_r"]) < 0.02
+    assert r["details"]["final_relative_speed"] < 0.05
+
+
+def test_the_default_direct_throw_is_caught_with_synthetic_images(cfg, lut_table):
+    episode = run_episode(
+        cfg, DEFAULT_THROWS["direct"], seed=0, perception="synthetic", table=lut_table
+    )
+    assert episode.result["outcome"] == "caught", episode.result["details"]
+    assert episode.result["perception"] == "synthetic"
+
+
+def test_a_throw_far_out_of_reach_gives_no_catch_and_leaves_the_robot_where_it_was(
+    cfg, lut_table, robot
+):
+    # in the cameras' view, but it flies 2.6 m high over the robot and lands far behind it
+    far = Throw(np.array([0.5, 2.5, 1.2]), np.array([0.0, -4.5, 5.5]))
+    episode = run_episode(cfg, far, seed=0, table=lut_table)
+    assert episode.result["outcome"] == "no_catch" and episode.result["strategy"] == "none"
+    assert episode.result["details"]["no_catch_reason"] == "planner declined"
+    assert episode.result["t_b"] is not None  # it was seen and predicted
+    col = {name: i for i, name in enumerate(LOG_COLUMNS)}
+    q = episode.log[:, col["q1"] : col["q6"] + 1]
+    assert np.abs(q - robot.ready).max() < 2e-3  # held at the ready pose all along
+    assert episode.result["safety"]["torque_saturation_periods"] == 0
+
+
+def test_the_same_seed_gives_the_same_episode(cfg, lut_table):
+    runs = [run_episode(cfg, DEFAULT_THROWS["direct"], seed=3, table=lut_table) for _ in range(2)]
+    np.testing.assert_array_equal(runs[0].log, runs[1].log)
+    machine = ("plan_latency_ms", "plan_latency_max_ms")  # wall-clock: not part of the result
+    strip = [{k: v for k, v in run.result.items() if k not in machine} for run in runs]
+    assert strip[0] == strip[1]
+
+
+@pytest.mark.parametrize(
+    ("data", "field"),
+    [
+        ({"velocity": [0, 0, 1]}, "throw.position: missing"),
+        ({"position": [0, 0], "velocity": [0, 0, 1]}, "throw.position: expected three"),
+        ({"position": [0, 0, 1], "velocity": [0, "a", 1]}, "throw.velocity: expected three"),
+        ({"position": [0, 0, 1], "velocity": [0, float("nan"), 1]}, "throw.velocity"),
+        ({"position": [0, 0, -1], "velocity": [0, 0, 1]}, "throw.position: z must be above"),
+        ({"position": [0, 0, 1], "velocity": [0, 0, 1], "spin": 3}, "unknown field 'spin'"),
+        ({"position": [0, 0, 1], "velocity": [0, 0, 1], "ball": 3}, "throw.ball: expected"),
+        ([1, 2, 3], "expected a JSON object"),
+    ],
+)
+def test_invalid_throws_are_refused_with_the_field_named(data, field):
+    with pytest.raises(ThrowError, match=field.replace("(", r"\(")):
+        throw_from_dict(data)
+
+
+def test_the_catch_command_reports_a_bad_throw_file_and_a_bad_ball_override(
+    tmp_path, capsys, lut_table, lut_cache, monkeypatch
+):
+    monkeypatch.setenv("BALLCATCH_CACHE", str(lut_cache))
+    bad = tmp_path / "bad.json"
+    bad.write_text('{"position": [0.5, 2, 1.2], "velocity": [0, -3]}')
+    assert main(["catch", "--throw", str(bad), "--out", str(tmp_path / "o")]) == 2
+    assert "velocity: expected three finite numbers" in capsys.readouterr().err
+    broken = tmp_path / "broken.json"
+    broken.write_text('{"position": [0.5, 2, 1.2],')
+    assert main(["catch", "--throw", str(broken), "--out", str(tmp_path / "o")]) == 2
+    assert "not valid JSON" in capsys.readouterr().err
+    heavy = tmp_path / "heavy.json"
+    heavy.write_text('{"position": [0.5, 2, 1.2], "velocity": [0, -3, 2], "ball": {"mass": -1}}')
+    assert main(["catch", "--throw", str(heavy), "--out", str(tmp_path / "o")]) == 2
+    assert "ball.mass" in capsys.readouterr().err
+
+
+def _log(n: int = 3001, dt: float = 0.001) -> np.ndarray:
+    """A log of a ball resting on a plate at rest, to be edited into the other cases."""
+    col = {name: i for i, name in enumerate(LOG_COLUMNS)}
+    log = np.zeros((n, len(LOG_COLUMNS)))
+    log[:, col["t"]] = np.arange(n) * dt
+    log[:, col["q1"] : col["q6"] + 1] = 0.1
+    log[:, col["ball_on_plate"]] = 1.0
+    return log, col
+
+
+def test_the_judge_tells_the_outcomes_apart(cfg):
+    log, col = _log()
+    assert judge(log, cfg, declined=False).name == "caught"
+    assert judge(log, cfg, declined=True).name == "no_catch"
+    rolling = log.copy()
+    rolling[-300:, col["relative_speed"]] = 0.08  # still rolling in the last 0.5 s
+    assert judge(rolling, cfg, declined=False).name == "dropped"
+    fell = log.copy()
+    fell[2000:, col["ball_gap"]] = -0.5  # below the plate: fell off
+    fell[2000:, col["ball_on_plate"]] = 0.0
+    assert judge(fell, cfg, declined=False).name == "dropped"
+    bounced = log.copy()
+    bounced[:, col["ball_gap"]] = 0.3
+    bounced[:, col["ball_on_plate"]] = 0.0
+    bounced[500:510, col["ball_on_plate"]] = 1.0  # touched for 10 ms
+    assert judge(bounced, cfg, declined=False).name == "bounced_off"
+    missed = bounced.copy()
+    missed[:, col["ball_on_plate"]] = 0.0
+    assert judge(missed, cfg, declined=False).name == "missed"
+    near_limit = log.copy()
+    near_limit[:100, col["q3"]] = 2.48  # joint 3 within 2 % of its range from +142.5 deg
+    near_limit[:50, col["saturated_joints"]] = 1.0
+    safety = judge(near_limit, cfg, declined=False).safety
+    assert safety == {"torque_saturation_periods": 50, "joint_limit_approach_periods": 100}

@@ -91,6 +91,7 @@ def test_default_round_trip(tmp_path: Path) -> None:
         "perception",
         "estimation",
         "controller",
+        "catching",
         "seed",
     }
     assert load_config(path) == ScenarioConfig()

@@ -36,6 +36,7 @@ bench: setup
 	$(BIN)/python benchmarks/perception.py
 	$(BIN)/python benchmarks/estimation.py
 	$(BIN)/python benchmarks/planning.py
+	$(BIN)/python benchmarks/catching.py
 
 clean:
 	rm -rf out .pytest_cache build *.egg-info src/*.egg-info

@@ -53,12 +53,22 @@ def test_the_default_indirect_throw_is_caught(cfg, lut_table):
     assert r["details"]["final_relative_speed"] < 0.05
 
 
-def test_the_default_direct_throw_is_caught_with_synthetic_images(cfg, lut_table):
+@pytest.mark.parametrize("name", ["direct", "indirect"])
+def test_the_default_throws_are_caught_with_synthetic_images(cfg, lut_table, name):
     episode = run_episode(
-        cfg, DEFAULT_THROWS["direct"], seed=0, perception="synthetic", table=lut_table
+        cfg, DEFAULT_THROWS[name], seed=0, perception="synthetic", table=lut_table
     )
     assert episode.result["outcome"] == "caught", episode.result["details"]
-    assert episode.result["perception"] == "synthetic"
+    assert (episode.result["strategy"], episode.result["perception"]) == (name, "synthetic")
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("name", ["direct", "indirect"])
+def test_the_default_throws_are_caught_with_rendered_images(cfg, lut_table, name):
+    """MuJoCo-rendered stereo images (0.1-0.6 s per frame here: minutes per episode)."""
+    episode = run_episode(cfg, DEFAULT_THROWS[name], seed=0, perception="rendered", table=lut_table)
+    assert episode.result["outcome"] == "caught", episode.result["details"]
+    assert (episode.result["strategy"], episode.result["perception"]) == (name, "rendered")
 
 
 def test_a_throw_far_out_of_reach_gives_no_catch_and_leaves_the_robot_where_it_was(

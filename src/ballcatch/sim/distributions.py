@@ -1,0 +1,194 @@
+"""Seeded throw distributions and their JSON Lines files.
+
+A `ThrowDistribution` draws throws in one of two ways:
+
+* ``aimed`` (the paper's thrower): a release point from a box, an aim point from a box, and a
+  drag-free flight time; the release velocity follows (v0 = (aim - release - g T^2 / 2) / T).
+  With drag in the plant the ball falls a few centimetres short of its aim, as a real throw
+  does.
+* ``arrival``: the ball's state where it arrives: an aim point, its speed and its descent angle
+  below the horizontal there (heading along -y, turned by up to ``heading_deg``), and the
+  flight time before; the release state follows backwards (drag-free).
+
+Throw ``i`` of a distribution with seed ``s`` comes from its own generator
+(``SeedSequence([s, i])``), so the first k throws of a campaign of n are the same whatever n, and
+any throw can be drawn again alone.
+
+JSON Lines: one throw a line in the format of ``ballcatch catch --throw`` (`Throw.to_dict`).
+"""
+
+from __future__ import annotations
+
+import json
+from dataclasses import asdict, dataclass
+from pathlib import Path
+
+import numpy as np
+
+from ballcatch.sim.throws import (
+    AIM_HIGH,
+    AIM_LOW,
+    FLIGHT_TIME,
+    RELEASE_HIGH,
+    RELEASE_LOW,
+    Throw,
+    ThrowError,
+    throw_from_dict,
+)
+
+KINDS = ("aimed", "arrival")
+
+
+@dataclass(frozen=True)
+class ThrowDistribution:
+    """Parameters of a throw distribution (module docstring); boxes are (low, high) corners in
+    the world frame, m; times in s; speeds in m/s; angles in degrees.
+
+    Attributes:
+        name: what it is called (``paper``, ``close`` or a user's).
+        kind: ``aimed`` or ``arrival``.
+        aim_low, aim_high: the box of aim points.
+        flight_time: (low, high) flight time from release to the aim.
+        release_low, release_high: the release box (``aimed``).
+        speed: (low, high) speed at the aim (``arrival``).
+        descent_deg: (low, high) angle of the velocity below the horizontal at the aim
+            (``arrival``).
+        heading_deg: largest turn of the horizontal velocity away from -y (``arrival``).
+        gravity: m/s^2.
+    """
+
+    name: str
+    kind: str
+    aim_low: tuple[float, float, float]
+    aim_high: tuple[float, float, float]
+    flight_time: tuple[float, float]
+    release_low: tuple[float, float, float] | None = None
+    release_high: tuple[float, float, float] | None = None
+    speed: tuple[float, float] | None = None
+    descent_deg: tuple[float, float] | None = None
+    heading_deg: float = 0.0
+    gravity: float = 9.81
+
+    def __post_init__(self) -> None:
+        if self.kind not in KINDS:
+            raise ValueError(f"kind: expected one of {', '.join(KINDS)}, got {self.kind!r}")
+        needed = (
+            ("release_low", "release_high") if self.kind == "aimed" else ("speed", "descent_deg")
+        )
+        for name in needed:
+            if getattr(self, name) is None:
+                raise ValueError(f"{name}: needed for a distribution of kind {self.kind!r}")
+        ranges = [("flight_time", self.flight_time), ("speed", self.speed),
+                  ("descent_deg", self.descent_deg)]  # fmt: skip
+        ranges += [
+            (
+                f"{a}_low/{a}_high[{k}]",
+                (getattr(self, f"{a}_low")[k], getattr(self, f"{a}_high")[k]),
+            )
+            for a in ("aim", "release")
+            if getattr(self, f"{a}_low") is not None
+            for k in range(3)
+        ]
+        for name, pair in ranges:
+            if pair is not None and not (np.all(np.isfinite(pair)) and pair[0] <= pair[1]):
+                raise ValueError(f"{name}: expected low <= high, finite, got {pair}")
+        if self.flight_time[0] <= 0.0:
+            raise ValueError(f"flight_time: must be > 0, got {self.flight_time}")
+
+    def throw(self, seed: int, index: int) -> Throw:
+        """Throw ``index`` of the distribution drawn with ``seed``."""
+        rng = np.random.default_rng(np.random.SeedSequence([seed, index]))
+        g = np.array([0.0, 0.0, -self.gravity])
+        aim = rng.uniform(self.aim_low, self.aim_high)
+        T = rng.uniform(*self.flight_time)
+        if self.kind == "aimed":
+            release = rng.uniform(self.release_low, self.release_high)
+            return Throw(release, (aim - release - 0.5 * g * T**2) / T)
+        speed = rng.uniform(*self.speed)
+        descent = np.deg2rad(rng.uniform(*self.descent_deg))
+        heading = np.deg2rad(rng.uniform(-self.heading_deg, self.heading_deg))
+        horizontal = np.array([np.sin(heading), -np.cos(heading), 0.0])
+        v_aim = speed * (np.cos(descent) * horizontal + np.array([0.0, 0.0, -np.sin(descent)]))
+        release = aim - v_aim * T + 0.5 * g * T**2
+        if release[2] < 0.3:  # would start at the floor or below it: fly less long
+            T = _flight_time_above_floor(aim, v_aim, g, T)
+            release = aim - v_aim * T + 0.5 * g * T**2
+        return Throw(release, v_aim - g * T)
+
+    def sample(self, n: int, seed: int) -> list[Throw]:
+        """Throws 0 .. n-1 with ``seed``."""
+        if n < 0:
+            raise ValueError(f"n: must be >= 0, got {n}")
+        return [self.throw(seed, i) for i in range(n)]
+
+    def to_dict(self) -> dict:
+        return {k: (list(v) if isinstance(v, tuple) else v) for k, v in asdict(self).items()}
+
+    @classmethod
+    def from_dict(cls, data: dict) -> ThrowDistribution:
+        """From the JSON form (`to_dict`); errors name the field."""
+        known = set(cls.__dataclass_fields__)
+        unknown = sorted(set(data) - known)
+        if unknown:
+            raise ValueError(f"distribution: unknown field {unknown[0]!r}")
+        converted = {k: tuple(v) if isinstance(v, list) else v for k, v in data.items()}
+        try:
+            return cls(**converted)
+        except TypeError as error:
+            raise ValueError(f"distribution: {error}") from None
+
+
+def _flight_time_above_floor(aim, v_aim, g, T: float) -> float:
+    """The longest flight time <= T whose release point lies at least 0.3 m above the floor."""
+    for t in np.linspace(T, 0.05, 200):
+        if (aim - v_aim * t + 0.5 * g * t**2)[2] >= 0.3:
+            return float(t)
+    return 0.05
+
+
+#: The paper's thrower: a person about 3 m in front of the robot (release 2.3-2.6 m in front of
+#: its base, 1.2-1.6 m high) throwing at the catch region, 0.6-0.9 s of flight.
+PAPER = ThrowDistribution(
+    name="paper",
+    kind="aimed",
+    aim_low=tuple(AIM_LOW),
+    aim_high=tuple(AIM_HIGH),
+    flight_time=FLIGHT_TIME,
+    release_low=tuple(RELEASE_LOW),
+    release_high=tuple(RELEASE_HIGH),
+)
+
+#: Tosses from close by, like the default throws: 2.3-3.2 m/s at the catch, 60-80 deg steep.
+CLOSE = ThrowDistribution(
+    name="close",
+    kind="arrival",
+    aim_low=(0.45, 0.2, 0.85),
+    aim_high=(0.55, 0.4, 1.05),
+    flight_time=(0.5, 0.7),
+    speed=(2.3, 3.2),
+    descent_deg=(60.0, 80.0),
+    heading_deg=5.0,
+)
+
+DISTRIBUTIONS = {d.name: d for d in (PAPER, CLOSE)}
+
+
+def write_throws(throws: list[Throw], path: str | Path) -> None:
+    """Write throws as JSON Lines, one a line."""
+    Path(path).write_text("".join(json.dumps(t.to_dict()) + "\n" for t in throws))
+
+
+def read_throws(path: str | Path) -> list[Throw]:
+    """Read a JSON Lines file of throws; errors name the line and the field."""
+    path = Path(path)
+    throws = []
+    for number, line in enumerate(path.read_text().splitlines(), start=1):
+        if not line.strip():
+            continue
+        where = f"{path}:{number}"
+        try:
+            data = json.loads(line)
+        except json.JSONDecodeError as error:
+            raise ThrowError(f"{where}: not valid JSON ({error.msg})") from None
+        throws.append(throw_from_dict(data, where))
+    return throws

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+import json
 import os
 import sys
 from pathlib import Path
@@ -75,6 +76,75 @@ def cmd_catch(args: argparse.Namespace) -> int:
     out = Path(args.out)
     result = _run_catch(cfg, throw, out, seed, args.perception, args.video, args.fps)
     print(_catch_summary(args.default or Path(args.throw).stem, result, out))
+    return 0
+
+
+def _distribution(name: str):
+    from ballcatch.sim.distributions import DISTRIBUTIONS, ThrowDistribution
+
+    if name in DISTRIBUTIONS:
+        return DISTRIBUTIONS[name]
+    path = Path(name)
+    if not path.is_file():
+        raise FileNotFoundError(
+            f"distribution {name!r}: neither a known one ({', '.join(DISTRIBUTIONS)}) nor a file"
+        )
+    try:
+        return ThrowDistribution.from_dict(json.loads(path.read_text()))
+    except (json.JSONDecodeError, ValueError) as error:
+        raise ConfigError(f"{path}: {error}") from None
+
+
+def cmd_throws(args: argparse.Namespace) -> int:
+    """Draw throws from a distribution and write them as JSON Lines."""
+    from ballcatch.sim.distributions import write_throws
+
+    throws = _distribution(args.distribution).sample(args.n, args.seed)
+    write_throws(throws, args.out)
+    print(f"wrote {len(throws)} throws ({args.distribution}, seed {args.seed}) to {args.out}")
+    return 0
+
+
+def cmd_campaign(args: argparse.Namespace) -> int:
+    """Many seeded episodes on a process pool or Ray; results.jsonl and summary.json."""
+    from ballcatch.evaluation.campaign import run_campaign
+    from ballcatch.sim.distributions import read_throws
+    from ballcatch.sim.throws import ThrowError
+
+    cfg = _load(args.config)
+    try:
+        if args.throws:
+            throws = read_throws(args.throws)
+        else:
+            throws = _distribution(args.distribution).sample(args.n, args.seed)
+    except ThrowError as error:
+        print(f"ballcatch: error: {error}", file=sys.stderr)
+        return 2
+    out = Path(args.out)
+    summary = run_campaign(
+        throws,
+        out,
+        cfg,
+        seed=args.seed,
+        perception=args.perception,
+        workers=args.workers,
+        backend=args.backend,
+        ray_address=args.ray_address,
+        progress=not args.no_progress,
+    )
+    low, high = summary["catch_rate_ci95"]
+    rate = summary["catch_rate"]
+    print(
+        f"ballcatch campaign: {summary['caught']} of {summary['n']} caught"
+        + ("" if rate is None else f" ({rate:.1%}, 95 % CI {low:.1%}-{high:.1%})")
+        + (f", {summary['errors']} errors" if summary["errors"] else "")
+    )
+    for name, group in summary["by_strategy"].items():
+        if group["n"]:
+            print(f"  {name:9} {group['caught']} of {group['n']} caught")
+    for reason, count in list(summary["failure_reasons"].items())[:6]:
+        print(f"  {count:5} x {reason}")
+    print(f"  wrote {out / 'results.jsonl'}, {out / 'summary.json'}")
     return 0
 
 
@@ -294,6 +364,27 @@ def build_parser() -> argparse.ArgumentParser:
     )
     p.add_argument("--out", default="out/demo", help="output directory (default: out/demo)")
     p.set_defaults(func=cmd_demo)
+
+    p = sub.add_parser("throws", help="draw throws from a distribution (JSON Lines)")
+    p.add_argument("--distribution", default="paper", help="paper, close or a JSON file")
+    p.add_argument("--n", type=int, required=True, help="number of throws")
+    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--out", required=True, help="output .jsonl file")
+    p.set_defaults(func=cmd_throws)
+
+    p = sub.add_parser("campaign", parents=[common], help="a Monte Carlo campaign of episodes")
+    source = p.add_mutually_exclusive_group(required=True)
+    source.add_argument("--throws", help="JSON Lines file of throws")
+    source.add_argument("--n", type=int, help="number of throws drawn from --distribution")
+    p.add_argument("--distribution", default="paper", help="paper, close or a JSON file")
+    p.add_argument("--seed", type=int, default=0, help="campaign seed (throws and episodes)")
+    p.add_argument("--out", required=True, help="campaign directory")
+    p.add_argument("--perception", choices=("ideal", "synthetic", "rendered"))
+    p.add_argument("--workers", type=int, help="parallel episodes (default: all cores)")
+    p.add_argument("--backend", choices=("local", "ray"), default="local")
+    p.add_argument("--ray-address", help="an existing Ray cluster (default: start one)")
+    p.add_argument("--no-progress", action="store_true", help="no progress bar")
+    p.set_defaults(func=cmd_campaign)
 
     p = sub.add_parser("catch", parents=[common, catching], help="one catching episode")
     which = p.add_mutually_exclusive_group(required=True)

@@ -1,0 +1,200 @@
+"""Monte Carlo campaigns: many seeded episodes on a process pool or on Ray, streamed to disk.
+
+Throw ``i`` of a campaign runs with the episode seed ``SeedSequence([seed, i])`` (as an integer),
+so its result depends on the throw, the scenario and the campaign seed only: not on the backend,
+the number of workers or the order in which episodes finish. Results go to
+``DIR/results.jsonl`` as they finish, one line per throw,
+``{"index": i, "throw": {...}, "result": {...}}`` (or ``"error": traceback`` for an episode that
+crashed), so that an interrupted campaign resumes where it stopped: indices already in the file
+are not run again. ``DIR/summary.json`` is written from the whole file at the end
+(`ballcatch.evaluation.summary`).
+
+The wall-clock plan latencies (``plan_latency_ms``, ``plan_latency_max_ms``) are the only
+fields of a result that depend on the machine.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import traceback
+from collections.abc import Iterator
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from ballcatch.config import ScenarioConfig, config_from_dict, config_to_dict
+from ballcatch.sim.throws import Throw, throw_from_dict
+
+BACKENDS = ("local", "ray")
+MACHINE_FIELDS = ("plan_latency_ms", "plan_latency_max_ms")
+
+
+def episode_seed(campaign_seed: int, index: int) -> int:
+    """The episode seed of throw ``index``: independent of workers and order."""
+    return int(np.random.SeedSequence([campaign_seed, index]).generate_state(1, np.uint64)[0])
+
+
+@dataclass(frozen=True)
+class Job:
+    """One episode to run: the throw's index and JSON form, the scenario's dict form, the
+    episode seed and the image source."""
+
+    index: int
+    throw: dict
+    config: dict
+    seed: int
+    perception: str | None
+
+
+_TABLE = None  # the look-up table, loaded once per worker process
+
+
+def run_job(job: Job) -> dict:
+    """Run one episode; a crash becomes an error record with its traceback."""
+    global _TABLE
+    os.environ.setdefault("MUJOCO_GL", "egl")
+    record = {"index": job.index, "throw": job.throw}
+    try:
+        from ballcatch.planning.lut import load_or_build
+        from ballcatch.robot import load_robot
+        from ballcatch.sim.episode import run_episode
+
+        cfg = config_from_dict(job.config)
+        if _TABLE is None:
+            _TABLE = load_or_build(load_robot(cfg.robot.name), progress=False)
+        throw = throw_from_dict(job.throw, f"throw {job.index}")
+        episode = run_episode(cfg, throw, seed=job.seed, perception=job.perception, table=_TABLE)
+        record["result"] = episode.result
+    except Exception:
+        record["error"] = traceback.format_exc()
+    return record
+
+
+def completed(path: Path) -> dict[int, dict]:
+    """The records already in a results file, by index (a torn last line is ignored)."""
+    done: dict[int, dict] = {}
+    if not path.is_file():
+        return done
+    for line in path.read_text().splitlines():
+        try:
+            record = json.loads(line)
+            done[int(record["index"])] = record
+        except (json.JSONDecodeError, KeyError, TypeError, ValueError):
+            continue  # an interrupted write
+    return done
+
+
+def _run_local(jobs: list[Job], workers: int) -> Iterator[dict]:
+    if workers == 1:
+        for job in jobs:
+            yield run_job(job)
+        return
+    from concurrent.futures import ProcessPoolExecutor, as_completed
+
+    with ProcessPoolExecutor(workers) as pool:
+        futures = [pool.submit(run_job, job) for job in jobs]
+        for future in as_completed(futures):
+            yield future.result()
+
+
+def _run_ray(jobs: list[Job], workers: int | None, address: str | None) -> Iterator[dict]:
+    try:
+        import ray
+    except ImportError as error:  # pragma: no cover - ray is a dependency
+        raise RuntimeError("backend ray: the ray package is not installed") from error
+    started = False
+    if not ray.is_initialized():
+        kwargs = {"address": address} if address else {"num_cpus": workers}
+        ray.init(include_dashboard=False, log_to_driver=False, **kwargs)
+        started = True
+    try:
+        remote = ray.remote(run_job)
+        pending = [remote.remote(job) for job in jobs]
+        while pending:
+            ready, pending = ray.wait(pending, num_returns=1)
+            yield ray.get(ready[0])
+    finally:
+        if started:
+            ray.shutdown()
+
+
+def run_campaign(
+    throws: list[Throw],
+    out: Path,
+    cfg: ScenarioConfig | None = None,
+    seed: int = 0,
+    perception: str | None = None,
+    workers: int | None = None,
+    backend: str = "local",
+    ray_address: str | None = None,
+    progress: bool = True,
+) -> dict:
+    """Run every throw not yet in ``out/results.jsonl``, append the results as they finish,
+    then write ``out/summary.json``; returns the summary.
+
+    Args:
+        throws: the campaign's throws, in index order.
+        out: the campaign directory (created).
+        cfg: the scenario (default: the built-in one).
+        seed: the campaign seed (episode seeds derive from it and the index).
+        perception: image source for every episode (default: the scenario's).
+        workers: parallel episodes (default: all cores; Ray: its cluster's CPUs when given an
+            address).
+        backend: ``local`` (a process pool) or ``ray``.
+        ray_address: an existing Ray cluster (``ray://host:10001`` or ``auto``); else a local
+            Ray instance is started for the campaign.
+        progress: show a progress bar with the running catch rate.
+    """
+    from ballcatch.evaluation.summary import summarize
+
+    if backend not in BACKENDS:
+        raise ValueError(f"backend: expected one of {', '.join(BACKENDS)}, got {backend!r}")
+    if workers is not None and workers < 1:
+        raise ValueError(f"workers: must be >= 1, got {workers}")
+    cfg = cfg or ScenarioConfig()
+    out.mkdir(parents=True, exist_ok=True)
+    results_path = out / "results.jsonl"
+    done = completed(results_path)
+    config = config_to_dict(cfg)
+    jobs = [
+        Job(i, throw.to_dict(), config, episode_seed(seed, i), perception)
+        for i, throw in enumerate(throws)
+        if i not in done
+    ]
+    workers = workers or os.cpu_count() or 1
+    stream = (
+        _run_local(jobs, min(workers, max(1, len(jobs))))
+        if backend == "local"
+        else _run_ray(jobs, workers, ray_address)
+    )
+    caught = sum(1 for r in done.values() if r.get("result", {}).get("outcome") == "caught")
+    finished = len(done)
+    bar = None
+    if progress and jobs:
+        from tqdm import tqdm
+
+        bar = tqdm(total=len(throws), initial=finished, unit="throw", desc="campaign")
+    with results_path.open("a") as sink:
+        for record in stream:
+            sink.write(json.dumps(record) + "\n")
+            sink.flush()
+            done[record["index"]] = record
+            finished += 1
+            caught += record.get("result", {}).get("outcome") == "caught"
+            if bar is not None:
+                bar.update(1)
+                bar.set_postfix(catch_rate=f"{caught / finished:.1%}")
+    if bar is not None:
+        bar.close()
+    records = [done[i] for i in sorted(done) if i < len(throws)]
+    summary = summarize(records)
+    summary["campaign"] = {
+        "seed": seed,
+        "perception": perception or cfg.perception.source,
+        "backend": backend,
+        "workers": workers,
+    }
+    (out / "summary.json").write_text(json.dumps(summary, indent=2) + "\n")
+    return summary

@@ -1,0 +1,102 @@
+"""A campaign's summary: catch rates with Wilson intervals, outcomes, failure reasons, and the
+statistics of prediction errors, plan latencies and safety events."""
+
+from __future__ import annotations
+
+import math
+import re
+from collections import Counter
+
+import numpy as np
+
+from ballcatch.sim.judge import OUTCOMES
+
+
+def wilson_interval(successes: int, n: int, z: float = 1.959964) -> list[float]:
+    """The Wilson score interval [low, high] of a binomial proportion (95 % by default);
+    [0, 1] for n = 0."""
+    if n == 0:
+        return [0.0, 1.0]
+    p = successes / n
+    centre = (p + z * z / (2 * n)) / (1 + z * z / n)
+    half = z * math.sqrt(p * (1 - p) / n + z * z / (4 * n * n)) / (1 + z * z / n)
+    return [max(0.0, centre - half), min(1.0, centre + half)]
+
+
+def _stats(values: list[float]) -> dict | None:
+    if not values:
+        return None
+    a = np.asarray(values, dtype=float)
+    return {
+        "n": int(a.size),
+        "median": float(np.median(a)),
+        "p95": float(np.percentile(a, 95)),
+        "max": float(a.max()),
+        "mean": float(a.mean()),
+    }
+
+
+def failure_reason(result: dict) -> str:
+    """A short reason for an episode that was not caught."""
+    outcome = result["outcome"]
+    details = result.get("details", {})
+    if outcome == "no_catch":
+        reason = details.get("no_catch_reason", "planner declined")
+        rejected = result.get("rejected_candidates") or []
+        if reason == "planner declined" and rejected:
+            # the most common kind of rejection among the candidates, numbers stripped
+            kinds = Counter(re.sub(r"[-\d.]+", "#", r).split(" at t=")[0] for r in rejected)
+            return f"no catch: {kinds.most_common(1)[0][0]}"
+        return f"no catch: {reason}"
+    if outcome == "dropped":
+        if (
+            details.get("ball_on_floor_at_end") is False
+            and details.get("final_relative_speed", 1) < 0.3
+        ):
+            return "dropped: still moving on the plate at the end"
+        return "dropped: rolled off the plate"
+    return outcome.replace("_", " ")
+
+
+def summarize(records: list[dict]) -> dict:
+    """The summary of a campaign's records (`ballcatch.evaluation.campaign`)."""
+    results = [r["result"] for r in records if "result" in r]
+    errors = [r for r in records if "error" in r]
+    n = len(results)
+    caught = sum(r["outcome"] == "caught" for r in results)
+    by_strategy = {}
+    for strategy in ("direct", "indirect", "none"):
+        group = [r for r in results if r["strategy"] == strategy]
+        k = sum(r["outcome"] == "caught" for r in group)
+        by_strategy[strategy] = {
+            "n": len(group),
+            "caught": k,
+            "catch_rate": k / len(group) if group else None,
+            "catch_rate_ci95": wilson_interval(k, len(group)),
+        }
+    outcomes = {name: sum(r["outcome"] == name for r in results) for name in OUTCOMES}
+    reasons = Counter(failure_reason(r) for r in results if r["outcome"] != "caught")
+    errors_m = [r["prediction_error_at_catch"] for r in results
+                if r.get("prediction_error_at_catch") is not None]  # fmt: skip
+    latencies = [r["plan_latency_ms"] for r in results if r.get("plan_latency_ms") is not None]
+    safety = Counter()
+    for r in results:
+        safety.update(r.get("safety", {}))
+    episodes_with = {
+        key: sum(1 for r in results if r.get("safety", {}).get(key, 0) > 0)
+        for key in ("torque_saturation_periods", "joint_limit_approach_periods")
+    }
+    return {
+        "n": n,
+        "caught": caught,
+        "catch_rate": caught / n if n else None,
+        "catch_rate_ci95": wilson_interval(caught, n),
+        "by_strategy": by_strategy,
+        "outcomes": outcomes,
+        "failure_reasons": dict(reasons.most_common()),
+        "errors": len(errors),
+        "prediction_error_at_catch_m": _stats(errors_m),
+        "plan_latency_ms": _stats(latencies),
+        "safety_periods": dict(safety),
+        "episodes_with_safety_events": episodes_with,
+    }

@@ -1,0 +1,156 @@
+"""Campaigns: identical results whatever the backend and the number of workers, resume after an
+interruption, crashes recorded, the summary's statistics; throw distributions and their files."""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+
+import numpy as np
+import pytest
+
+from ballcatch.config import ScenarioConfig
+from ballcatch.evaluation import campaign as campaign_module
+from ballcatch.evaluation.campaign import MACHINE_FIELDS, run_campaign
+from ballcatch.evaluation.summary import summarize, wilson_interval
+from ballcatch.sim.distributions import CLOSE, PAPER, ThrowDistribution, read_throws, write_throws
+from ballcatch.sim.throws import Throw, ThrowError
+
+
+@pytest.fixture(scope="module")
+def short_cfg():
+    """1.5 s episodes: enough to plan, catch or decline, and cheap."""
+    cfg = ScenarioConfig()
+    return dataclasses.replace(cfg, catching=dataclasses.replace(cfg.catching, duration=1.5))
+
+
+def _records(path):
+    records = {}
+    for line in path.read_text().splitlines():
+        record = json.loads(line)
+        for key in MACHINE_FIELDS:
+            record.get("result", {}).pop(key, None)
+        records[record["index"]] = record
+    return records
+
+
+def test_results_are_identical_whatever_the_backend_and_the_workers(
+    tmp_path, short_cfg, lut_cache, monkeypatch
+):
+    monkeypatch.setenv("BALLCATCH_CACHE", str(lut_cache))
+    throws = CLOSE.sample(3, seed=5) + PAPER.sample(1, seed=5)
+    runs = {}
+    for name, kwargs in {
+        "one worker": {"workers": 1},
+        "two workers": {"workers": 2},
+        "ray": {"workers": 2, "backend": "ray"},
+    }.items():
+        out = tmp_path / name.replace(" ", "_")
+        run_campaign(throws, out, short_cfg, seed=11, progress=False, **kwargs)
+        runs[name] = _records(out / "results.jsonl")
+    assert all("result" in r for r in runs["one worker"].values())
+    assert runs["one worker"] == runs["two workers"] == runs["ray"]
+    outcomes = {r["result"]["outcome"] for r in runs["one worker"].values()}
+    assert "no_catch" in outcomes and len(outcomes) >= 2  # not all the same by construction
+
+
+def test_an_interrupted_campaign_resumes_and_a_crash_is_recorded(
+    tmp_path, short_cfg, lut_table, monkeypatch
+):
+    monkeypatch.setattr(campaign_module, "_TABLE", lut_table)
+    calls = []
+    real = campaign_module.run_job
+    monkeypatch.setattr(
+        campaign_module, "run_job", lambda job: calls.append(job.index) or real(job)
+    )
+    bad = Throw(np.array([0.5, 2.5, 1.2]), np.array([0.0, -3.0, 2.0]), {"mass": -1.0})
+    throws = [*PAPER.sample(2, seed=1), bad]
+    out = tmp_path / "campaign"
+    first = run_campaign(throws, out, short_cfg, workers=1, progress=False)
+    assert calls == [0, 1, 2]
+    assert first["n"] == 2 and first["errors"] == 1  # the crash is recorded, the rest goes on
+    lines = (out / "results.jsonl").read_text().splitlines()
+    assert "ball.mass" in json.loads(lines[2])["error"]
+    # interrupt: the last line is torn, the one before lost
+    (out / "results.jsonl").write_text(lines[0] + "\n" + lines[1][:20])
+    calls.clear()
+    second = run_campaign(throws, out, short_cfg, workers=1, progress=False)
+    assert calls == [1, 2]  # only what was missing runs again
+    assert second["n"] == first["n"] and second["outcomes"] == first["outcomes"]
+
+
+def test_wilson_intervals():
+    assert wilson_interval(0, 0) == [0.0, 1.0]
+    low, high = wilson_interval(35, 100)
+    assert low == pytest.approx(0.2636, abs=1e-3) and high == pytest.approx(0.4474, abs=1e-3)
+    low, high = wilson_interval(10, 10)
+    assert high == pytest.approx(1.0) and low == pytest.approx(0.7225, abs=1e-3)
+
+
+def test_the_summary_counts_outcomes_strategies_and_reasons():
+    def record(i, outcome, strategy, **details):
+        result = {
+            "outcome": outcome, "strategy": strategy, "prediction_error_at_catch": 0.01 * i,
+            "plan_latency_ms": 5.0 + i, "safety": {"torque_saturation_periods": i % 2},
+            "details": details,
+        }  # fmt: skip
+        return {"index": i, "throw": {}, "result": result}
+
+    records = [
+        record(0, "caught", "direct"),
+        record(1, "caught", "indirect"),
+        record(2, "dropped", "indirect", ball_on_floor_at_end=True),
+        record(3, "no_catch", "none", no_catch_reason="no throw detected"),
+        {"index": 4, "throw": {}, "error": "Traceback ..."},
+    ]
+    s = summarize(records)
+    assert (s["n"], s["caught"], s["errors"]) == (4, 2, 1)
+    assert s["catch_rate"] == 0.5 and s["catch_rate_ci95"] == wilson_interval(2, 4)
+    assert s["by_strategy"]["indirect"] == {
+        "n": 2, "caught": 1, "catch_rate": 0.5, "catch_rate_ci95": wilson_interval(1, 2)
+    }  # fmt: skip
+    assert s["outcomes"]["dropped"] == 1 and s["outcomes"]["missed"] == 0
+    assert s["failure_reasons"] == {
+        "dropped: rolled off the plate": 1,
+        "no catch: no throw detected": 1,
+    }
+    assert s["plan_latency_ms"]["median"] == pytest.approx(6.5)
+    assert s["episodes_with_safety_events"]["torque_saturation_periods"] == 2
+
+
+def test_distributions_are_seeded_per_throw_and_round_trip_through_json_lines(tmp_path):
+    a, b = PAPER.sample(5, seed=3), PAPER.sample(8, seed=3)
+    for t, u in zip(a, b[:5], strict=True):  # a prefix of a larger campaign is the same
+        np.testing.assert_array_equal(t.position, u.position)
+    assert not np.allclose(PAPER.sample(1, seed=4)[0].position, a[0].position)
+    for t in PAPER.sample(50, seed=0):
+        assert 2.3 <= t.position[1] <= 2.6 and 1.2 <= t.position[2] <= 1.6
+    path = tmp_path / "throws.jsonl"
+    write_throws(b, path)
+    back = read_throws(path)
+    np.testing.assert_allclose([t.velocity for t in back], [t.velocity for t in b], rtol=1e-15)
+    # an arrival distribution gives the asked speed and descent at the aim (drag-free)
+    d = ThrowDistribution("test", "arrival", (0.5, 0.3, 1.0), (0.5, 0.3, 1.0), (0.5, 0.5),
+                          speed=(3.0, 3.0), descent_deg=(60.0, 60.0))  # fmt: skip
+    t = d.throw(0, 0)
+    v = t.velocity + np.array([0.0, 0.0, -9.81]) * 0.5
+    assert np.linalg.norm(v) == pytest.approx(3.0)
+    assert np.degrees(np.arctan2(-v[2], -v[1])) == pytest.approx(60.0)
+    p = t.position + t.velocity * 0.5 + 0.5 * np.array([0.0, 0.0, -9.81]) * 0.25
+    np.testing.assert_allclose(p, [0.5, 0.3, 1.0], atol=1e-12)
+
+
+def test_bad_throw_lines_and_distributions_are_named(tmp_path):
+    path = tmp_path / "throws.jsonl"
+    path.write_text('{"position": [0.5, 2, 1.2], "velocity": [0, -3, 2]}\n{"position": [1]}\n')
+    with pytest.raises(ThrowError, match=r"throws\.jsonl:2\.position"):
+        read_throws(path)
+    path.write_text("not json\n")
+    with pytest.raises(ThrowError, match=r"throws\.jsonl:1: not valid JSON"):
+        read_throws(path)
+    with pytest.raises(ValueError, match="speed: needed"):
+        ThrowDistribution("x", "arrival", (0, 0, 1), (0, 0, 1), (0.5, 0.6))
+    with pytest.raises(ValueError, match="flight_time: expected low <= high"):
+        ThrowDistribution("x", "aimed", (0, 0, 1), (0, 0, 1), (0.6, 0.5), (0, 2, 1), (0, 2, 1))
+    with pytest.raises(ValueError, match="unknown field 'sped'"):
+        ThrowDistribution.from_dict({"sped": 1})

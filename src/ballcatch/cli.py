@@ -144,7 +144,7 @@ def cmd_campaign(args: argparse.Namespace) -> int:
             print(f"  {name:9} {group['caught']} of {group['n']} caught")
     for reason, count in list(summary["failure_reasons"].items())[:6]:
         print(f"  {count:5} x {reason}")
-    print(f"  wrote {out / 'results.jsonl'}, {out / 'summary.json'}")
+    print(f"  wrote {out / 'results.jsonl'}, {out / 'summary.json'}, {out / 'report.html'}")
     return 0
 
 

@@ -63,6 +63,7 @@ class CatcherRecord:
         declined: the planner found no catch at t_b.
         impact_notified: when the estimator was told of the first contact, s.
         balancing_from: when the balancing controller first had an F/T estimate, s.
+        prediction_at_tb: the prediction the first plan was made from (a `BallPrediction`).
         balance_log: (t, x, y, tilt_x, tilt_y) rows while balancing.
     """
 
@@ -71,6 +72,7 @@ class CatcherRecord:
     declined: bool = False
     impact_notified: float | None = None
     balancing_from: float | None = None
+    prediction_at_tb: object | None = None
     balance_log: list[tuple[float, float, float, float, float]] = field(default_factory=list)
 
     @property
@@ -155,6 +157,7 @@ class Catcher:
             prediction = self.estimator.prediction_at_tb()
             if prediction is None:
                 return
+            record.prediction_at_tb = prediction
             new = self._plan(lambda state: self.planner.plan(prediction, state), t_start)
             if new is None or new.strategy == "none":
                 record.declined = True

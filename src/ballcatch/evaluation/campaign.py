@@ -7,7 +7,7 @@ the number of workers or the order in which episodes finish. Results go to
 ``{"index": i, "throw": {...}, "result": {...}}`` (or ``"error": traceback`` for an episode that
 crashed), so that an interrupted campaign resumes where it stopped: indices already in the file
 are not run again. ``DIR/summary.json`` is written from the whole file at the end
-(`ballcatch.evaluation.summary`).
+(`ballcatch.evaluation.summary`), and the HTML report.
 
 The wall-clock plan latencies (``plan_latency_ms``, ``plan_latency_max_ms``) are the only
 fields of a result that depend on the machine.
@@ -130,9 +130,10 @@ def run_campaign(
     backend: str = "local",
     ray_address: str | None = None,
     progress: bool = True,
+    report: bool = True,
 ) -> dict:
     """Run every throw not yet in ``out/results.jsonl``, append the results as they finish,
-    then write ``out/summary.json``; returns the summary.
+    then write ``out/summary.json`` and ``out/report.html``; returns the summary.
 
     Args:
         throws: the campaign's throws, in index order.
@@ -146,6 +147,8 @@ def run_campaign(
         ray_address: an existing Ray cluster (``ray://host:10001`` or ``auto``); else a local
             Ray instance is started for the campaign.
         progress: show a progress bar with the running catch rate.
+        report: write the HTML report (`ballcatch.evaluation.report`; it runs one episode
+            again for its example figures).
     """
     from ballcatch.evaluation.summary import summarize
 
@@ -197,4 +200,11 @@ def run_campaign(
         "workers": workers,
     }
     (out / "summary.json").write_text(json.dumps(summary, indent=2) + "\n")
+    if report:
+        from ballcatch.evaluation.report import write_report
+        from ballcatch.planning.lut import load_or_build
+        from ballcatch.robot import load_robot
+
+        table = _TABLE or load_or_build(load_robot(cfg.robot.name), progress=False)
+        write_report(out, summary, records, cfg, table)
     return summary

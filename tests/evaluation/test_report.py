@@ -1,0 +1,40 @@
+"""The campaign report: a self-contained page whose every image loads in a real browser with
+no script errors (headless Chromium, which `make test` installs if missing)."""
+
+from __future__ import annotations
+
+import dataclasses
+import re
+import shutil
+import subprocess
+
+from ballcatch.config import ScenarioConfig
+from ballcatch.evaluation import campaign as campaign_module
+from ballcatch.evaluation.campaign import run_campaign
+from ballcatch.sim.distributions import CLOSE, PAPER
+
+
+def test_the_report_is_self_contained_and_loads_in_headless_chromium(
+    tmp_path, lut_table, monkeypatch
+):
+    monkeypatch.setattr(campaign_module, "_TABLE", lut_table)
+    cfg = ScenarioConfig()
+    cfg = dataclasses.replace(cfg, catching=dataclasses.replace(cfg.catching, duration=1.5))
+    throws = CLOSE.sample(2, seed=2) + PAPER.sample(1, seed=2)
+    summary = run_campaign(throws, tmp_path, cfg, workers=1, progress=False)
+    page = (tmp_path / "report.html").read_text()
+    assert f"{summary['n']} episodes" in page
+    # nothing from outside: no external scripts, style sheets or images
+    assert not re.search(r'(src|href)="(?!data:)', page)
+    browser = shutil.which("chromium") or shutil.which("chromium-browser")
+    assert browser, "chromium is missing: `make test` installs Debian's chromium package"
+    dom = subprocess.run(
+        [browser, "--headless=new", "--no-sandbox", "--disable-gpu",
+         "--virtual-time-budget=5000", "--dump-dom", (tmp_path / "report.html").as_uri()],
+        capture_output=True, text=True, timeout=120, check=True,
+    ).stdout  # fmt: skip
+    body = re.search(r"<body([^>]*)>", dom).group(1)
+    attributes = dict(re.findall(r'data-([a-z-]+)="(\d+)"', body))
+    assert int(attributes["images-total"]) >= 4  # rates, reasons, Fig. 4 and Fig. 5 style
+    assert attributes["images-loaded"] == attributes["images-total"]
+    assert attributes["script-errors"] == "0"

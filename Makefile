@@ -43,6 +43,8 @@ bench: setup
 	$(BIN)/python benchmarks/estimation.py
 	$(BIN)/python benchmarks/planning.py
 	$(BIN)/python benchmarks/catching.py
+	$(BIN)/python benchmarks/campaign.py
+	$(BIN)/python benchmarks/document.py
 
 clean:
 	rm -rf out .pytest_cache build *.egg-info src/*.egg-info

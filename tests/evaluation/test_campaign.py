@@ -12,7 +12,7 @@ import pytest
 from ballcatch.config import ScenarioConfig
 from ballcatch.evaluation import campaign as campaign_module
 from ballcatch.evaluation.campaign import MACHINE_FIELDS, run_campaign
-from ballcatch.evaluation.summary import summarize, wilson_interval
+from ballcatch.evaluation.summary import failure_reason, summarize, wilson_interval
 from ballcatch.sim.distributions import CLOSE, PAPER, ThrowDistribution, read_throws, write_throws
 from ballcatch.sim.throws import Throw, ThrowError
 
@@ -103,6 +103,14 @@ def test_the_summary_counts_outcomes_strategies_and_reasons():
         record(3, "no_catch", "none", no_catch_reason="no throw detected"),
         {"index": 4, "throw": {}, "error": "Traceback ..."},
     ]
+    declined = record(5, "no_catch", "none", no_catch_reason="planner declined")
+    declined["result"]["rejections"] = {
+        "joint range of joint5": 7, "joint speed of joint3": 3,
+        "indirect: rebound pose unreachable": 4, "indirect: joint range of joint5": 6,
+    }  # fmt: skip
+    assert failure_reason(declined["result"]) == (
+        "no catch: direct joint range of joint5; indirect joint range of joint5"
+    )
     s = summarize(records)
     assert (s["n"], s["caught"], s["errors"]) == (4, 2, 1)
     assert s["catch_rate"] == 0.5 and s["catch_rate_ci95"] == wilson_interval(2, 4)
@@ -154,3 +162,17 @@ def test_bad_throw_lines_and_distributions_are_named(tmp_path):
         ThrowDistribution("x", "aimed", (0, 0, 1), (0, 0, 1), (0.6, 0.5), (0, 2, 1), (0, 2, 1))
     with pytest.raises(ValueError, match="unknown field 'sped'"):
         ThrowDistribution.from_dict({"sped": 1})
+
+
+def test_rejections_are_named_without_their_numbers():
+    from ballcatch.planning.catch import rejection_kind
+
+    assert rejection_kind("joint range: joint5 2.100 rad at t=0.800 s") == "joint range of joint5"
+    assert rejection_kind("indirect: joint speed: joint3 5.31 rad/s at t=1.363 s") == (
+        "indirect: joint speed of joint3"
+    )
+    assert rejection_kind("torque: joint2 686 N m at t=1.437 s") == "torque of joint2"
+    assert rejection_kind("unreachable at t=0.755 s") == "unreachable"
+    assert rejection_kind("indirect: plate hits the rising ball at t=1.2 s") == (
+        "indirect: plate hits the rising ball"
+    )

@@ -4,7 +4,6 @@ statistics of prediction errors, plan latencies and safety events."""
 from __future__ import annotations
 
 import math
-import re
 from collections import Counter
 
 import numpy as np
@@ -20,7 +19,8 @@ def wilson_interval(successes: int, n: int, z: float = 1.959964) -> list[float]:
     p = successes / n
     centre = (p + z * z / (2 * n)) / (1 + z * z / n)
     half = z * math.sqrt(p * (1 - p) / n + z * z / (4 * n * n)) / (1 + z * z / n)
-    return [max(0.0, centre - half), min(1.0, centre + half)]
+    low, high = centre - half, centre + half
+    return [0.0 if low < 1e-12 else low, 1.0 if high > 1.0 - 1e-12 else high]
 
 
 def _stats(values: list[float]) -> dict | None:
@@ -42,11 +42,16 @@ def failure_reason(result: dict) -> str:
     details = result.get("details", {})
     if outcome == "no_catch":
         reason = details.get("no_catch_reason", "planner declined")
-        rejected = result.get("rejected_candidates") or []
-        if reason == "planner declined" and rejected:
-            # the most common kind of rejection among the candidates, numbers stripped
-            kinds = Counter(re.sub(r"[-\d.]+", "#", r).split(" at t=")[0] for r in rejected)
-            return f"no catch: {kinds.most_common(1)[0][0]}"
+        rejections = result.get("rejections") or {}
+        if reason == "planner declined" and rejections:
+            # the most common kind of rejection of each strategy's candidates
+            parts = []
+            for strategy in ("direct", "indirect"):
+                kinds = {k.removeprefix("indirect: "): n for k, n in rejections.items()
+                         if k.startswith("indirect: ") == (strategy == "indirect")}  # fmt: skip
+                if kinds:
+                    parts.append(f"{strategy} {max(kinds, key=kinds.get)}")
+            return "no catch: " + "; ".join(parts)
         return f"no catch: {reason}"
     if outcome == "dropped":
         if (

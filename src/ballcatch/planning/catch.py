@@ -33,6 +33,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
+import re
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -857,3 +858,14 @@ def plate_state(
     q, qd, _ = joints.evaluate(t)
     p, R = robot.fk(q)
     return p, R, (robot.jacobian(q) @ qd)[:3]
+
+
+def rejection_kind(reason: str) -> str:
+    """A planner's rejection without its numbers: ``joint range: joint5 2.100 rad at t=0.8 s``
+    becomes ``joint range of joint5``; ``indirect: `` prefixes are kept."""
+    prefix = "indirect: " if reason.startswith("indirect: ") else ""
+    reason = reason.removeprefix("indirect: ")
+    match = re.match(r"(joint range|joint speed|torque): (joint\d)", reason)
+    if match:
+        return f"{prefix}{match.group(1)} of {match.group(2)}"
+    return prefix + re.sub(r" at t=.*$", "", re.sub(r"-?\d+\.\d+", "#", reason))

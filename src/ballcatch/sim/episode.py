@@ -13,6 +13,7 @@ that a seed fixes the whole episode and one stream's use does not shift another'
 from __future__ import annotations
 
 import bisect
+from collections import Counter
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -22,7 +23,7 @@ from ballcatch.control.catcher import Catcher
 from ballcatch.control.joint_controller import JointController
 from ballcatch.perception.measurement import BallMeasurement
 from ballcatch.perception.stereo import StereoTracker
-from ballcatch.planning.catch import CatchPlanner
+from ballcatch.planning.catch import CatchPlanner, rejection_kind
 from ballcatch.planning.lut import ManipulabilityTable, load_or_build
 from ballcatch.robot import DynamicsModel
 from ballcatch.robot.kinematics import Array
@@ -274,7 +275,7 @@ def _result(cfg, throw, seed, source, catcher: Catcher, outcome: Outcome, log: A
             "position": list(map(float, throw.position)),
             "velocity": list(map(float, throw.velocity)),
         },
-        "rejected_candidates": []
+        "rejections": {}
         if plan is None
-        else [c.reason for c in plan.candidates if not c.feasible][:10],
+        else dict(Counter(rejection_kind(c.reason) for c in plan.candidates if not c.feasible)),
     }

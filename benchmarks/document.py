@@ -45,9 +45,10 @@ def _number(x) -> str:
     return f"{x:.4g}"
 
 
-def generated() -> str:
-    names = [n for n in ORDER if (BENCH / f"{n}.json").is_file()]
-    names += sorted(p.stem for p in BENCH.glob("*.json") if p.stem not in names)
+def generated(bench: Path = BENCH) -> str:
+    """The generated block for the reports in ``bench``."""
+    names = [n for n in ORDER if (bench / f"{n}.json").is_file()]
+    names += sorted(p.stem for p in bench.glob("*.json") if p.stem not in names)
     stamp = datetime.datetime.now().strftime("%Y-%m-%d %H:%M")
     parts = [
         START,
@@ -58,7 +59,7 @@ def generated() -> str:
     ]
     for name in names:
         script = SCRIPT.get(name, f"{name}.py")
-        figures = _flatten(json.loads((BENCH / f"{name}.json").read_text()))
+        figures = _flatten(json.loads((bench / f"{name}.json").read_text()))
         parts += [f"### {name}", "", f"Measured by `.venv/bin/python benchmarks/{script}`.", ""]
         parts += ["| figure | value |", "| --- | ---: |"]
         parts += [f"| {key} | {value} |" for key, value in figures]
@@ -67,16 +68,21 @@ def generated() -> str:
     return "\n".join(parts) + "\n"
 
 
-def main() -> int:
-    text = DOC.read_text() if DOC.is_file() else "# Benchmarks\n"
-    block = generated()
+def update(doc: Path = DOC, bench: Path = BENCH) -> None:
+    """Replace (or append) the generated block of ``doc`` from the reports in ``bench``."""
+    text = doc.read_text() if doc.is_file() else "# Benchmarks\n"
+    block = generated(bench)
     if START in text and END in text:
         head, rest = text.split(START, 1)
         tail = rest.split(END, 1)[1]
         text = head + block.rstrip("\n") + tail
     else:
         text = text.rstrip("\n") + "\n\n" + block
-    DOC.write_text(text)
+    doc.write_text(text)
+
+
+def main() -> int:
+    update()
     print(f"wrote {DOC}")
     return 0
 

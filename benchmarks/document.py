@@ -47,8 +47,8 @@ def _number(x) -> str:
 
 def generated(bench: Path = BENCH) -> str:
     """The generated block for the reports in ``bench``."""
+    # the reports of the suite only: a report left by a script outside `make bench` may be old
     names = [n for n in ORDER if (bench / f"{n}.json").is_file()]
-    names += sorted(p.stem for p in bench.glob("*.json") if p.stem not in names)
     stamp = datetime.datetime.now().strftime("%Y-%m-%d %H:%M")
     parts = [
         START,

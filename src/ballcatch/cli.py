@@ -268,6 +268,34 @@ def cmd_make_videos(args: argparse.Namespace) -> int:
     return 0
 
 
+def cmd_experiment_real_flights(args: argparse.Namespace) -> int:
+    """Every estimator on recorded flights: deviations after T_s and before the end."""
+    from ballcatch.evaluation.real_flights import run_real_flights
+    from ballcatch.recordings import RecordingError
+
+    data = Path(args.data)
+    paths = sorted([*data.glob("*.tsv"), *data.glob("*.csv")]) if data.is_dir() else []
+    if not paths:
+        print(f"ballcatch: error: {data}: no .tsv or .csv recordings", file=sys.stderr)
+        return 2
+    try:
+        report = run_real_flights(
+            paths, Path(args.out), _load(args.config), args.rate, args.noise, args.seed
+        )
+    except RecordingError as error:
+        print(f"ballcatch: error: {error}", file=sys.stderr)
+        return 2
+    print(f"real flights: {len(report['segments'])} free-flight segments from {len(paths)} files")
+    for case, title in (("after_Ts", "0.5 s after T_s (or the end)"),
+                        ("before_end", "at the end, updated until")):  # fmt: skip
+        print(f"  median |deviation| [mm] {title}:")
+        for label, row in report["table"][case].items():
+            mm = {axis: value * 1e3 for axis, value in row["median"].items()}
+            print(f"    {label:28} x {mm['x']:5.1f}  y {mm['y']:5.1f}  z {mm['z']:5.1f}")
+    print(f"  wrote {Path(args.out) / 'real_flights.json'} and a plot per segment")
+    return 0
+
+
 def cmd_experiment_prediction(args: argparse.Namespace) -> int:
     """The Fig. 4 experiment: prediction error 0.5 s ahead, T_s = 50 and 100 ms."""
     from ballcatch.evaluation.prediction_experiment import write_prediction_experiment
@@ -422,6 +450,16 @@ def build_parser() -> argparse.ArgumentParser:
     e.add_argument("--throws", type=int, default=40, help="number of throws (default 40)")
     e.add_argument("--seed", type=int, default=0)
     e.set_defaults(func=cmd_experiment_prediction)
+
+    e = experiments.add_parser(
+        "real-flights", parents=[common], help="every estimator on recorded real ball flights"
+    )
+    e.add_argument("--data", required=True, help="directory of .tsv (Qualisys) / .csv files")
+    e.add_argument("--out", required=True, help="output directory")
+    e.add_argument("--rate", type=float, default=150.0, help="resampling rate, Hz")
+    e.add_argument("--noise", type=float, default=0.0, help="added measurement noise, m")
+    e.add_argument("--seed", type=int, default=0)
+    e.set_defaults(func=cmd_experiment_real_flights)
 
     p = sub.add_parser("lut", help="look-up tables of the selection criteria")
     luts = p.add_subparsers(dest="lut", required=True)

@@ -28,16 +28,19 @@ DEFAULT_OUT = Path(__file__).resolve().parents[1] / "out" / "bench" / "catching.
 
 
 def _episode(job: tuple) -> tuple:
-    from ballcatch.config import ScenarioConfig
-    from ballcatch.sim.episode import run_episode
+    """One episode through the campaign's worker function (table loaded once per worker)."""
+    from ballcatch.config import ScenarioConfig, config_to_dict
+    from ballcatch.evaluation.campaign import Job, run_job
     from ballcatch.sim.throws import DEFAULT_THROWS, Throw
 
     group, name, seed, position, velocity, perception = job
     throw = DEFAULT_THROWS.get(name) or Throw(np.array(position), np.array(velocity))
     start = time.perf_counter()
-    episode = run_episode(ScenarioConfig(), throw, seed=seed, perception=perception)
+    record = run_job(Job(0, throw.to_dict(), config_to_dict(ScenarioConfig()), seed, perception))
     wall = time.perf_counter() - start
-    r = episode.result
+    if "error" in record:
+        raise RuntimeError(record["error"])
+    r = record["result"]
     return group, f"{r['outcome']} ({r['strategy']})", wall
 
 

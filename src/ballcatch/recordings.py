@@ -87,9 +87,10 @@ class Segment:
     def duration(self) -> float:
         return self.t1 - self.t0
 
-    def position(self, t: float) -> Array:
-        """The recorded position (3,) at time t (s), linearly interpolated."""
-        return np.array([np.interp(t, self.times, self.positions[:, k]) for k in range(3)])
+    def position(self, t: float | Array) -> Array:
+        """The recorded position, linearly interpolated, at time t (s): (3,) for a scalar t,
+        (n, 3) for n times."""
+        return np.stack([np.interp(t, self.times, self.positions[:, k]) for k in range(3)], -1)
 
 
 def read_qualisys_tsv(path: str | Path) -> Recording:
@@ -242,9 +243,7 @@ def measurements(
     if rate <= 0:
         raise ValueError(f"rate: must be > 0, got {rate}")
     times = np.arange(segment.t0, segment.t1 + 1e-9, 1.0 / rate)
-    positions = np.column_stack(
-        [np.interp(times, segment.times, segment.positions[:, k]) for k in range(3)]
-    )
+    positions = segment.position(times)
     if noise > 0.0:
         positions = positions + (rng or np.random.default_rng(0)).normal(
             0.0, noise, positions.shape

@@ -140,27 +140,28 @@ def _log(n: int = 3001, dt: float = 0.001) -> np.ndarray:
     return log, col
 
 
-def test_the_judge_tells_the_outcomes_apart(cfg):
+def test_the_judge_tells_the_outcomes_apart(robot):
     log, col = _log()
-    assert judge(log, cfg, declined=False).name == "caught"
-    assert judge(log, cfg, declined=True).name == "no_catch"
+    limits = robot.joint_limits
+    assert judge(log, limits, declined=False).name == "caught"
+    assert judge(log, limits, declined=True).name == "no_catch"
     rolling = log.copy()
     rolling[-300:, col["relative_speed"]] = 0.08  # still rolling in the last 0.5 s
-    assert judge(rolling, cfg, declined=False).name == "dropped"
+    assert judge(rolling, limits, declined=False).name == "dropped"
     fell = log.copy()
     fell[2000:, col["ball_gap"]] = -0.5  # below the plate: fell off
     fell[2000:, col["ball_on_plate"]] = 0.0
-    assert judge(fell, cfg, declined=False).name == "dropped"
+    assert judge(fell, limits, declined=False).name == "dropped"
     bounced = log.copy()
     bounced[:, col["ball_gap"]] = 0.3
     bounced[:, col["ball_on_plate"]] = 0.0
     bounced[500:510, col["ball_on_plate"]] = 1.0  # touched for 10 ms
-    assert judge(bounced, cfg, declined=False).name == "bounced_off"
+    assert judge(bounced, limits, declined=False).name == "bounced_off"
     missed = bounced.copy()
     missed[:, col["ball_on_plate"]] = 0.0
-    assert judge(missed, cfg, declined=False).name == "missed"
+    assert judge(missed, limits, declined=False).name == "missed"
     near_limit = log.copy()
     near_limit[:100, col["q3"]] = 2.48  # joint 3 within 2 % of its range from +142.5 deg
     near_limit[:50, col["saturated_joints"]] = 1.0
-    safety = judge(near_limit, cfg, declined=False).safety
+    safety = judge(near_limit, limits, declined=False).safety
     assert safety == {"torque_saturation_periods": 50, "joint_limit_approach_periods": 100}

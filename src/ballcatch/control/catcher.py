@@ -35,22 +35,13 @@ from ballcatch.control.balancing import (
     tilt_to_joints,
 )
 from ballcatch.control.joint_controller import ControlOutput, JointController
+from ballcatch.control.trajectory import JointTrajectory
 from ballcatch.estimation.pipeline import ThrowEstimator
 from ballcatch.perception.measurement import BallMeasurement
 from ballcatch.planning.catch import CatchPlan, CatchPlanner, RobotState
 from ballcatch.robot import Robot
 from ballcatch.robot.kinematics import Array
 from ballcatch.sensors import RobotSensors
-
-
-class _Hold:
-    """A reference that holds q at rest."""
-
-    def __init__(self, q: Array) -> None:
-        self.q = np.asarray(q, dtype=float).copy()
-
-    def evaluate(self, t: float) -> tuple[Array, Array, Array]:
-        return self.q.copy(), np.zeros(6), np.zeros(6)
 
 
 @dataclass
@@ -112,7 +103,7 @@ class Catcher:
         )
         self.gravity = np.array([0.0, 0.0, -cfg.world.gravity])
         self.record = CatcherRecord()
-        self._references: list[tuple[float, object]] = [(-np.inf, _Hold(q_start))]
+        self._references: list[tuple[float, object]] = [(-np.inf, JointTrajectory.hold(q_start))]
         self._last_plan_t = -np.inf
         self._dt = 1.0 / cfg.controller.rate_hz
         self._tilt = np.zeros(3)

@@ -54,14 +54,25 @@ def _predict(cfg, name: str, stream: list, t_from: float, t_until: float):
     return estimator.prediction()
 
 
-def evaluate_segment(cfg: ScenarioConfig, segment: Segment, stream: list) -> dict:
+def after_sample_periods(cfg: ScenarioConfig, segment: Segment, stream: list) -> dict:
+    """Each estimator's prediction from the first T_s of the segment, by (name, T_s)."""
+    return {
+        (name, T_s): _predict(cfg, name, stream, segment.t0, segment.t0 + T_s)
+        for name in ESTIMATORS
+        for T_s in SAMPLE_PERIODS
+    }
+
+
+def evaluate_segment(
+    cfg: ScenarioConfig, segment: Segment, stream: list, predictions: dict
+) -> dict:
     """The deviations (predicted minus recorded, m, per axis) of every estimator on one
-    segment, and the predicted tracks for the plot."""
+    segment; ``predictions`` from `after_sample_periods`."""
     rows = {"t0": segment.t0, "t1": segment.t1, "source": segment.recording.source, "after_Ts": [],
             "before_end": []}  # fmt: skip
     for name in ESTIMATORS:
         for T_s in SAMPLE_PERIODS:
-            prediction = _predict(cfg, name, stream, segment.t0, segment.t0 + T_s)
+            prediction = predictions[name, T_s]
             t_eval = min(segment.t0 + T_s + HORIZON, segment.t1)
             deviation = prediction.position(t_eval) - segment.position(t_eval)
             rows["after_Ts"].append({
@@ -118,8 +129,9 @@ def run_real_flights(
         for segment in free_flights(recording, gravity=cfg.world.gravity):
             if segment.duration >= min_duration:
                 stream = measurements(segment, rate, noise, rng)
-                evaluated.append(evaluate_segment(cfg, segment, stream))
-                segments.append((segment, stream))
+                predictions = after_sample_periods(cfg, segment, stream)
+                evaluated.append(evaluate_segment(cfg, segment, stream, predictions))
+                segments.append((segment, predictions))
     report = {
         "rate_hz": rate,
         "noise_m": noise,
@@ -129,27 +141,29 @@ def run_real_flights(
         "table": _table(evaluated),
     }
     (out / "real_flights.json").write_text(json.dumps(report, indent=2) + "\n")
-    for k, (segment, stream) in enumerate(segments):
-        _plot_segment(cfg, segment, stream, out / f"segment_{k:02d}.png")
+    for k, (segment, predictions) in enumerate(segments):
+        _plot_segment(segment, predictions, out / f"segment_{k:02d}.png")
     return report
 
 
-def _plot_segment(cfg, segment: Segment, stream: list, path: Path) -> None:
+def _plot_segment(segment: Segment, predictions: dict, path: Path) -> None:
     import matplotlib
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
     fig, axes = plt.subplots(3, 1, figsize=(8, 7), sharex=True)
-    t = segment.times
+    tracks = {}
+    for (name, T_s), prediction in predictions.items():
+        times = np.linspace(segment.t0 + T_s, segment.t1, 100)
+        tracks[name, T_s] = times, prediction.state(times)[0]
     for k, ax in enumerate(axes):
-        ax.plot(t, segment.positions[:, k], color="k", linewidth=1, label="recorded")
+        ax.plot(segment.times, segment.positions[:, k], color="k", linewidth=1, label="recorded")
         for name, colour in zip(ESTIMATORS, ("C0", "C1"), strict=True):
             for T_s, style in zip(SAMPLE_PERIODS, ("--", "-"), strict=True):
-                prediction = _predict(cfg, name, stream, segment.t0, segment.t0 + T_s)
-                times = np.linspace(segment.t0 + T_s, segment.t1, 100)
-                ax.plot(times, prediction.state(times)[0][:, k], style, color=colour,
-                        linewidth=1, label=f"{name}, T_s = {T_s * 1000:.0f} ms")  # fmt: skip
+                times, track = tracks[name, T_s]
+                ax.plot(times, track[:, k], style, color=colour, linewidth=1,
+                        label=f"{name}, T_s = {T_s * 1000:.0f} ms")  # fmt: skip
         ax.set_ylabel(f"{'xyz'[k]} [m]")
         ax.grid(alpha=0.3)
     axes[0].legend(fontsize=7, ncol=3)

@@ -479,6 +479,13 @@ class CatchPlanner:
         u = self.restitution * float(np.linalg.norm(v_b))
         return p_r, normal, p_b, u
 
+    def _stops_high_enough(self, ball_height: float, speed: float) -> bool:
+        """Whether a level plate meeting the ball (centre ``ball_height``, m) falling at
+        ``speed`` (m/s) stops at least ``floor_clearance + min_stop_height`` above the floor."""
+        s = self.settings
+        stop_end = ball_height - self.ball_radius - 0.5 * speed**2 / s.deceleration
+        return stop_end >= s.floor_clearance + s.min_stop_height
+
     def second_contacts(self, p_impact: Array, u: float, t_r: float, gravity: Array) -> list:
         """The second contacts considered after a vertical rebound at u (m/s) from p_impact at
         t_r: the ball on its way down at speeds w from ``second_contact_speed`` in steps of
@@ -494,8 +501,7 @@ class CatchPlanner:
         for w in np.arange(min(s.second_contact_speed, u), 2.5 * u, s.second_contact_step):
             tau = (u + w) / g
             ball = p_impact + up * (u * tau - 0.5 * g * tau**2)
-            stop_end = apex - 0.5 * w**2 / g - self.ball_radius - 0.5 * w**2 / s.deceleration
-            if stop_end < s.floor_clearance + s.min_stop_height:
+            if not self._stops_high_enough(apex - 0.5 * w**2 / g, w):
                 break
             contacts.append((t_r + tau, ball, -w * up))
         return contacts
@@ -572,8 +578,7 @@ class CatchPlanner:
             k = int(np.argmax(falling >= w))
             if falling[k] < w:
                 break
-            stop_end = P[k] @ up - self.ball_radius - 0.5 * w**2 / s.deceleration
-            if stop_end < s.floor_clearance + s.min_stop_height:
+            if not self._stops_high_enough(P[k] @ up, w):
                 break
             contacts.append((float(times[k]), P[k], V[k], A[k]))
         if not contacts:

@@ -33,6 +33,7 @@ from ballcatch.sim.throws import (
     RELEASE_LOW,
     Throw,
     ThrowError,
+    aimed_throw,
     throw_from_dict,
 )
 
@@ -103,7 +104,7 @@ class ThrowDistribution:
         T = rng.uniform(*self.flight_time)
         if self.kind == "aimed":
             release = rng.uniform(self.release_low, self.release_high)
-            return Throw(release, (aim - release - 0.5 * g * T**2) / T)
+            return aimed_throw(release, aim, T, self.gravity)
         speed = rng.uniform(*self.speed)
         descent = np.deg2rad(rng.uniform(*self.descent_deg))
         heading = np.deg2rad(rng.uniform(-self.heading_deg, self.heading_deg))

@@ -165,7 +165,7 @@ def run_episode(
     # no catch attempted: the planner declined, or no throw was ever detected (a ball out of
     # the cameras' view never triggers): either way the robot stayed where it was
     attempted = catcher.record.plan is not None and catcher.record.plan.strategy != "none"
-    outcome = judge(log, cfg, declined=not attempted)
+    outcome = judge(log, robot.joint_limits, declined=not attempted)
     if not attempted:
         outcome.details["no_catch_reason"] = (
             "planner declined" if catcher.record.declined else "no throw detected"
@@ -253,6 +253,7 @@ def _result(cfg, throw, seed, source, catcher: Catcher, outcome: Outcome, log: A
         k = int(np.argmin(np.abs(log[:, 0] - t_first)))
         error = float(np.linalg.norm(final.position(t_first) - log[k, 1:4]))
     latencies = record.plan_latencies_ms
+    adopted = sum(p.strategy != "none" for p in record.plans)
     return {
         "outcome": outcome.name,
         "strategy": "none" if plan is None else plan.strategy,
@@ -264,8 +265,8 @@ def _result(cfg, throw, seed, source, catcher: Catcher, outcome: Outcome, log: A
         "prediction_error_at_catch": error,
         "plan_latency_ms": latencies[0] if latencies else None,
         "plan_latency_max_ms": max(latencies) if latencies else None,
-        "plans": len([p for p in record.plans if p.strategy != "none"]),
-        "replans": max(0, len([p for p in record.plans if p.strategy != "none"]) - 1),
+        "plans": adopted,
+        "replans": max(0, adopted - 1),
         "safety": outcome.safety,
         "details": outcome.details,
         "seed": seed,

@@ -23,7 +23,6 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ballcatch.config import ScenarioConfig
 from ballcatch.robot.kinematics import Array
 
 OUTCOMES = ("caught", "dropped", "bounced_off", "missed", "no_catch")
@@ -40,7 +39,7 @@ class Outcome:
 
 def judge(
     log: Array,
-    cfg: ScenarioConfig,
+    joint_limits: Array,
     declined: bool,
     settle_window: float = 0.5,
     rest_speed: float = 0.05,
@@ -49,8 +48,8 @@ def judge(
     lie_gap: float = 0.005,
     plate_radius: float = 0.17,
 ) -> Outcome:
-    """Judge one episode from its log (columns: `ballcatch.sim.episode.LOG_COLUMNS`)."""
-    from ballcatch.robot import load_robot
+    """Judge one episode from its log (columns: `ballcatch.sim.episode.LOG_COLUMNS`);
+    ``joint_limits`` (6, 2) rad for the joint-limit approach count."""
     from ballcatch.sim.episode import LOG_COLUMNS
 
     col = {name: i for i, name in enumerate(LOG_COLUMNS)}
@@ -76,9 +75,8 @@ def judge(
         name = "dropped"
     else:
         name = "bounced_off"
-    robot = load_robot(cfg.robot.name)
     q = log[:, col["q1"] : col["q6"] + 1]
-    low, high = robot.joint_limits[:, 0], robot.joint_limits[:, 1]
+    low, high = joint_limits[:, 0], joint_limits[:, 1]
     margin = limit_margin * (high - low)
     near = ((q < low + margin) | (q > high - margin)).any(axis=1)
     saturated = log[:, col["saturated_joints"]] > 0

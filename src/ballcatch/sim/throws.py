@@ -101,14 +101,20 @@ DEFAULT_THROWS = {
 }
 
 
+def aimed_throw(release: Array, aim: Array, flight_time: float, gravity: float = 9.81) -> Throw:
+    """The throw from ``release`` (3,) m that reaches ``aim`` (3,) m after ``flight_time`` s of
+    drag-free flight: v0 = (aim - release - g T^2 / 2) / T."""
+    g = np.array([0.0, 0.0, -gravity])
+    T = flight_time
+    return Throw(position=release, velocity=(aim - release - 0.5 * g * T**2) / T)
+
+
 def paper_throws(n: int, rng: np.random.Generator, gravity: float = 9.81) -> list[Throw]:
     """``n`` throws drawn from the paper-like distribution."""
-    g = np.array([0.0, 0.0, -gravity])
     throws = []
     for _ in range(n):
         release = rng.uniform(RELEASE_LOW, RELEASE_HIGH)
         aim = rng.uniform(AIM_LOW, AIM_HIGH)
         T = rng.uniform(*FLIGHT_TIME)
-        velocity = (aim - release - 0.5 * g * T**2) / T
-        throws.append(Throw(position=release, velocity=velocity))
+        throws.append(aimed_throw(release, aim, T, gravity))
     return throws

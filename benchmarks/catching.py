@@ -58,12 +58,12 @@ def main(argv: list[str] | None = None) -> int:
     seeds, synthetic, paper = (3, 1, 4) if args.quick else (10, 3, 20)
     jobs = [
         (f"{n}, ideal", n, s, None, None, "ideal")
-        for n in ("direct", "indirect")
+        for n in ("lob", "toss", "throw")
         for s in range(seeds)
     ]
     jobs += [
         (f"{n}, synthetic", n, s, None, None, "synthetic")
-        for n in ("direct", "indirect")
+        for n in ("lob", "toss", "throw")
         for s in range(synthetic)
     ]
     for i, t in enumerate(paper_throws(paper, np.random.default_rng(7))):

@@ -57,8 +57,9 @@ def plan_latency(robot, table, n: int) -> dict[str, dict]:
     the ready pose, for balls at several speeds and for paper-like throws."""
     from collections import Counter
 
-    from ballcatch.estimation.prediction import DragPrediction
     from ballcatch.planning.catch import CatchPlanner, RobotState
+
+    from ballcatch.estimation.prediction import DragPrediction
     from ballcatch.robot import DynamicsModel
     from ballcatch.sim.throws import paper_throws
 

@@ -16,17 +16,17 @@ def test_render_writes_both_stereo_views(tmp_path, capsys):
     assert "stereo1" in capsys.readouterr().out
 
 
-def test_demo_catches_both_default_throws(tmp_path, capsys, lut_table, lut_cache, monkeypatch):
-    """`make demo`, the main job: the default direct and indirect throws, each caught."""
+def test_demo_catches_the_default_throws(tmp_path, capsys, lut_table, lut_cache, monkeypatch):
+    """`make demo`, the main job: the default lob, toss and throw, each caught."""
     monkeypatch.setenv("BALLCATCH_CACHE", str(lut_cache))  # the session's table
     assert main(["demo", "--out", str(tmp_path)]) == 0
-    for name in ("direct", "indirect"):
+    for name, strategy in (("lob", "direct"), ("toss", "moving"), ("throw", "moving")):
         result = json.loads((tmp_path / name / "result.json").read_text())
-        assert (result["outcome"], result["strategy"]) == ("caught", name)
+        assert (result["outcome"], result["strategy"]) == ("caught", strategy), name
         assert (tmp_path / name / "trajectory.png").exists()
         assert (tmp_path / name / "log.csv").exists()
     out = capsys.readouterr().out
-    assert out.count("caught") == 2
+    assert out.count("caught") == 3
 
 
 def test_coverage_prints_a_table(capsys):

@@ -92,6 +92,7 @@ def test_default_round_trip(tmp_path: Path) -> None:
         "estimation",
         "controller",
         "catching",
+        "planning",
         "seed",
     }
     assert load_config(path) == ScenarioConfig()
@@ -300,3 +301,37 @@ def test_controller_rate_must_divide_the_plant_rate() -> None:
     assert error.value.field_path == "controller.rate_hz"
     with pytest.raises(ConfigError):
         config_from_dict({"controller": {"rate_hz": 4000}})  # faster than the plant
+
+
+def test_the_planning_section_takes_lists_and_names_bad_entries(tmp_path: Path) -> None:
+    path = tmp_path / "planning.toml"
+    path.write_text(
+        '[planning]\nstrategies = ["moving", "direct"]\nexit_up = [0.5, 1.0]\ntiming = "measured"\n'
+    )
+    cfg = load_config(path)
+    assert cfg.planning.strategies == ("moving", "direct")
+    assert cfg.planning.exit_up == (0.5, 1.0) and cfg.planning.timing == "measured"
+    for text, field, reason in (
+        ("exit_up = [1.0, -2]", "planning.exit_up", ">= 0"),
+        ("exit_up = 1.5", "planning.exit_up", "expected a list"),
+        ('stop_shapes = ["cartesian", "spiral"]', "planning.stop_shapes", "spiral"),
+        ('timing = "fast"', "planning.timing", "budget, measured"),
+        ("budget = 0", "planning.budget", "> 0"),
+        ('strategies = ["direct", 3]', "planning.strategies[1]", "expected a string"),
+    ):
+        path.write_text(f"[planning]\n{text}\n")
+        with pytest.raises(ConfigError) as info:
+            load_config(path)
+        assert info.value.field_path.startswith(field) and reason in str(info.value), text
+
+
+def test_an_unknown_strategy_is_refused_naming_the_field(robot, lut_table) -> None:
+    from ballcatch.planning.planner import CatchPlanner
+    from ballcatch.robot import DynamicsModel
+
+    cfg = ScenarioConfig()
+    cfg = dataclasses.replace(
+        cfg, planning=dataclasses.replace(cfg.planning, strategies=("direct", "teleport"))
+    )
+    with pytest.raises(ConfigError, match=r"planning.strategies: unknown strategy 'teleport'"):
+        CatchPlanner.from_config(cfg, robot, lut_table, DynamicsModel(robot))

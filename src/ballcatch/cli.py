@@ -149,7 +149,8 @@ def cmd_campaign(args: argparse.Namespace) -> int:
 
 
 def cmd_demo(args: argparse.Namespace) -> int:
-    """The main job: the default direct and indirect throws caught in the closed loop."""
+    """The main job: the default throws (a lob, a toss, a thrown ball) caught in the closed
+    loop."""
     from ballcatch.sim.throws import DEFAULT_THROWS
 
     cfg = _load(args.config)
@@ -388,7 +389,7 @@ def build_parser() -> argparse.ArgumentParser:
     p = sub.add_parser(
         "demo",
         parents=[common, catching],
-        help="catch the default direct and indirect throws (the main job)",
+        help="catch the default throws: a lob, a toss and a thrown ball (the main job)",
     )
     p.add_argument("--out", default="out/demo", help="output directory (default: out/demo)")
     p.set_defaults(func=cmd_demo)
@@ -419,7 +420,9 @@ def build_parser() -> argparse.ArgumentParser:
     which.add_argument(
         "--throw", help='throw file: {"position": [x, y, z], "velocity": [vx, vy, vz]}'
     )
-    which.add_argument("--default", choices=("direct", "indirect"), help="a default throw")
+    which.add_argument(
+        "--default", choices=("lob", "toss", "throw"), help="a default throw (make demo's)"
+    )
     p.add_argument("--out", required=True, help="output directory")
     p.add_argument("--seed", type=int, help="episode seed (default: the scenario's)")
     p.set_defaults(func=cmd_catch)

@@ -40,6 +40,7 @@ __all__ = [
     "ControllerConfig",
     "EstimationConfig",
     "PerceptionConfig",
+    "PlanningConfig",
     "RobotConfig",
     "ScenarioConfig",
     "Section",
@@ -174,6 +175,10 @@ def _coerce(value: Any, tp: Any, path: str) -> Any:
         return value
     if typing.get_origin(tp) is tuple:
         args = typing.get_args(tp)
+        if len(args) == 2 and args[1] is Ellipsis:  # tuple[X, ...]: any length
+            if not isinstance(value, (list, tuple)):
+                raise ConfigError(path, f"expected a list, got {_describe(value)}")
+            return tuple(_coerce(v, args[0], f"{path}[{i}]") for i, v in enumerate(value))
         if not isinstance(value, (list, tuple)):
             raise ConfigError(path, f"expected {len(args)} numbers, got {_describe(value)}")
         if len(value) != len(args):
@@ -448,9 +453,6 @@ class CatchingConfig(Section):
     """The closed catching loop: planning in flight, balancing, the episode (paper III-C.3).
 
     Attributes:
-        planning_delay: time from a planning decision to the start of its trajectory, s, >= 0:
-            the plan is computed for the robot's reference state that far ahead (simulated
-            time does not depend on how fast this machine plans).
         replan_period: how often a plan is refined from the newest prediction, s, > 0.
         replan_cutoff: no refinement closer than this to the next contact, s, >= 0.
         rebound_settle: after the first contact of an indirect catch, wait this long for fresh
@@ -458,6 +460,10 @@ class CatchingConfig(Section):
         impact_settle: measurements captured up to this long after the planned first contact
             are not used for the rebound's estimate (the real contact may come a little later
             and lasts about 12 ms), s, >= 0.
+        rebound_prior: after a planned rebound, start the drag EKF from where the impact model
+            says the ball leaves the plate (the measurements then correct it) instead of from
+            the first fresh measurements alone.
+        rebound_prior_std: (position m, velocity m/s) standard deviations of that prior.
         balance_kp: balancing stiffness, desired ball acceleration per metre off centre, 1/s^2.
         balance_kd: balancing damping, per m/s of ball speed on the plate, 1/s.
         max_tilt: the largest balancing tilt on top of the planned orientation, rad, > 0.
@@ -472,11 +478,12 @@ class CatchingConfig(Section):
 
     _section: ClassVar[str] = "catching"
 
-    planning_delay: float = bounded(0.02, ge=0.0)  # s
     replan_period: float = bounded(0.05, gt=0.0)  # s
     replan_cutoff: float = bounded(0.05, ge=0.0)  # s
     rebound_settle: float = bounded(0.08, ge=0.0)  # s
     impact_settle: float = bounded(0.03, ge=0.0)  # s
+    rebound_prior: bool = True
+    rebound_prior_std: tuple[float, float] = bounded((0.01, 0.1), gt=0.0)  # m, m/s
     balance_kp: float = bounded(5.0, ge=0.0)  # 1/s^2
     balance_kd: float = bounded(3.0, ge=0.0)  # 1/s
     max_tilt: float = bounded(0.25, gt=0.0)  # rad
@@ -488,13 +495,131 @@ class CatchingConfig(Section):
 
 
 @dataclass(frozen=True)
+class PlanningConfig(Section):
+    """The catch planner (paper III-C.2 and beyond it; docs/planning.md).
+
+    Strategies and timing:
+        strategy_set: ``default`` (direct, moving first contact, indirect) or ``paper`` (the
+            paper's: direct first, then indirect, eq. 6-10).
+        strategies: an explicit list of registered strategy names, tried in order; overrides
+            ``strategy_set`` when not empty (`ballcatch.planning.strategy.STRATEGIES`).
+        timing: ``budget`` (deterministic: every plan takes effect ``budget`` s after the
+            decision, the work is bounded by ``max_builds``; plans whose wall time exceeds the
+            budget are counted late) or ``measured`` (a plan takes effect after its measured
+            compute time; a plan that took longer than the time planned for is dropped).
+        budget: simulated time a plan is given before it takes effect, s.
+        max_builds: the work limit: full trajectories built and checked per planning call.
+        retry_after_decline: plan again from newer predictions while the ball is in the air
+            after a decision not to catch.
+
+    The paper's planner:
+        deceleration: |a_e| after the catch, m/s^2 (paper: 30).
+        min_stop_time: the stop after a catch lasts at least this long, s (the deceleration
+            is lowered for slow catches): a ball that arrives dt late meets a plate that has
+            slowed by |a_e| dt, so a gentle stop forgives timing errors (paper: 0).
+        candidates: how many of the best-scored catch points a strategy tries (paper: 10).
+        candidate_spacing: least time between two candidates, s.
+        candidate_step: sampling of the predicted trajectory for candidates, s.
+        min_lead_time: least time from planning to the first contact, s.
+        horizon: how far ahead candidates are looked for, s.
+        check_dt: sampling of the full kinematic check, s; torque_dt: of the torque check, s.
+        torque_margin, speed_margin: fractions of the torque and joint speed limits a plan
+            may use.
+        floor_clearance: least height of the plate's lowest rim point, m.
+        base_keep_out, base_height: the plate centre and the wrist centre stay this far from
+            the base axis (m) below this height (m).
+        branch_tries: contact configurations built per candidate, best first.
+        min_approach: shortest approach a robot at rest may take (it may wait before), s.
+        level_time: least time from the catch to a level plate, s.
+        second_contact_speed, second_contact_step: slowest downward ball speed at which an
+            indirect catch's second contact is tried, and the step from there, m/s.
+        min_transfer: least time from a rebound to the catch, s.
+        min_stop_height: the lowest a level plate may stop after a catch, above
+            ``floor_clearance``, m.
+
+    The moving first contact and the second contact (beyond the paper):
+        rebound_restitution: the apparent restitution of a rebound off the moving,
+            PD-controlled plate: the ball's normal speed relative to the plate's planned
+            velocity after the impact over before (the arm yields a little; measured in the
+            plant, tests/planning/test_impact_in_plant.py).
+        exit_up: upward speeds of the ball after a moving first contact, m/s.
+        exit_back: its horizontal speeds back along the throw (negative: on, towards the
+            robot), m/s.
+        catch_step: sampling of second-contact times along a rebound, s.
+        refine_lead: the earliest a catch re-planned after a rebound may come, from now, s.
+        ball_clearance: how far the plate keeps from the flying ball, m; over the last
+            ``clearance_close`` s before a contact the gap may fall as the cube of the time
+            left (a matched plate closes in so).
+        stop_shapes: ``cartesian`` (eq. 7-8 with levelling) and/or ``joint`` (each joint on
+            its own quintic to rest, the ball kept pressed), tried in order.
+        joint_stop_time: duration of a joint-shaped stop, s.
+        min_press: the ball's contact force while the plate stops, at least this fraction of
+            its weight.
+        press_friction: the contact force's tangential part at most this fraction of its
+            normal part (inside the friction cone, with margin).
+    """
+
+    _section: ClassVar[str] = "planning"
+
+    strategy_set: str = one_of("default", "paper")
+    strategies: tuple[str, ...] = ()
+    timing: str = one_of("budget", "measured")
+    budget: float = bounded(0.010, gt=0.0)  # s
+    max_builds: int = bounded(3, ge=1)
+    retry_after_decline: bool = True
+    deceleration: float = bounded(30.0, gt=0.0)  # m/s^2
+    min_stop_time: float = bounded(0.25, ge=0.0)  # s
+    candidates: int = bounded(10, ge=1)
+    candidate_spacing: float = bounded(0.02, ge=0.0)  # s
+    candidate_step: float = bounded(0.005, gt=0.0)  # s
+    min_lead_time: float = bounded(0.1, ge=0.0)  # s
+    horizon: float = bounded(1.2, gt=0.0)  # s
+    check_dt: float = bounded(0.002, gt=0.0)  # s
+    torque_dt: float = bounded(0.01, gt=0.0)  # s
+    torque_margin: float = bounded(0.9, gt=0.0, le=1.0)
+    speed_margin: float = bounded(1.0, gt=0.0, le=1.0)
+    floor_clearance: float = bounded(0.05, ge=0.0)  # m
+    base_keep_out: float = bounded(0.25, ge=0.0)  # m
+    base_height: float = 0.6  # m
+    branch_tries: int = bounded(2, ge=1)
+    min_approach: float = bounded(0.15, gt=0.0)  # s
+    level_time: float = bounded(0.15, gt=0.0)  # s
+    second_contact_speed: float = bounded(1.0, gt=0.0)  # m/s
+    second_contact_step: float = bounded(0.25, gt=0.0)  # m/s
+    min_transfer: float = bounded(0.1, gt=0.0)  # s
+    min_stop_height: float = bounded(0.2, ge=0.0)  # m
+    rebound_restitution: float = bounded(0.77, gt=0.0, lt=1.0)
+    exit_up: tuple[float, ...] = bounded((1.0, 1.5, 2.0), ge=0.0)  # m/s
+    exit_back: tuple[float, ...] = (0.0,)  # m/s
+    catch_step: float = bounded(0.01, gt=0.0)  # s
+    refine_lead: float = bounded(0.04, gt=0.0)  # s
+    ball_clearance: float = bounded(0.02, ge=0.0)  # m
+    clearance_close: float = bounded(0.12, gt=0.0)  # s
+    stop_shapes: tuple[str, ...] = ("cartesian", "joint")
+    joint_stop_time: float = bounded(0.2, gt=0.0)  # s
+    min_press: float = bounded(0.2, ge=0.0)
+    press_friction: float = bounded(0.6, gt=0.0)
+
+    def __post_init__(self) -> None:
+        super().__post_init__()
+        for shape in self.stop_shapes:
+            if shape not in ("cartesian", "joint"):
+                raise ConfigError(
+                    "planning.stop_shapes", f"expected cartesian or joint, got {shape!r}"
+                )
+        if not self.stop_shapes:
+            raise ConfigError("planning.stop_shapes", "must name at least one stop shape")
+        if not self.exit_up:
+            raise ConfigError("planning.exit_up", "must hold at least one speed")
+
+
+@dataclass(frozen=True)
 class ScenarioConfig(Section):
     """The complete scenario: one section per subsystem plus the random seed.
 
     Attributes:
-        robot, ball, world, cameras, perception, estimation, controller, catching: the
-            sections (TOML
-            tables of the same name).
+        robot, ball, world, cameras, perception, estimation, controller, catching,
+            planning: the sections (TOML tables of the same name).
         seed: random seed for all stochastic parts (noise, model mismatch), >= 0, 64-bit.
     """
 
@@ -508,6 +633,7 @@ class ScenarioConfig(Section):
     estimation: EstimationConfig = field(default_factory=EstimationConfig)
     controller: ControllerConfig = field(default_factory=ControllerConfig)
     catching: CatchingConfig = field(default_factory=CatchingConfig)
+    planning: PlanningConfig = field(default_factory=PlanningConfig)
     seed: int = bounded(0, ge=0, le=_INT64_MAX)
 
     def __post_init__(self) -> None:

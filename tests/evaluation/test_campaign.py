@@ -38,7 +38,8 @@ def test_results_are_identical_whatever_the_backend_and_the_workers(
     tmp_path, short_cfg, lut_cache, monkeypatch
 ):
     monkeypatch.setenv("BALLCATCH_CACHE", str(lut_cache))
-    throws = CLOSE.sample(3, seed=5) + PAPER.sample(1, seed=5)
+    out_of_reach = Throw(np.array([2.5, 2.5, 1.2]), np.array([0.0, -1.0, 3.0]))
+    throws = CLOSE.sample(3, seed=5) + PAPER.sample(1, seed=5) + [out_of_reach]
     runs = {}
     for name, kwargs in {
         "one worker": {"workers": 1},
@@ -91,7 +92,8 @@ def test_the_summary_counts_outcomes_strategies_and_reasons():
     def record(i, outcome, strategy, **details):
         result = {
             "outcome": outcome, "strategy": strategy, "prediction_error_at_catch": 0.01 * i,
-            "plan_latency_ms": 5.0 + i, "safety": {"torque_saturation_periods": i % 2},
+            "plan_latency_ms": 5.0 + i, "plan_latencies_ms": [5.0 + i, 1.0],
+            "late_plans": i % 2, "safety": {"torque_saturation_periods": i % 2},
             "details": details,
         }  # fmt: skip
         return {"index": i, "throw": {}, "result": result}
@@ -105,11 +107,13 @@ def test_the_summary_counts_outcomes_strategies_and_reasons():
     ]
     declined = record(5, "no_catch", "none", no_catch_reason="planner declined")
     declined["result"]["rejections"] = {
-        "joint range of joint5": 7, "joint speed of joint3": 3,
-        "indirect: rebound pose unreachable": 4, "indirect: joint range of joint5": 6,
+        "direct joint range of joint5": 7, "direct joint speed of joint3": 3,
+        "indirect unreachable": 4, "indirect joint range of joint5": 6,
+        "moving plate hits the ball": 2,
     }  # fmt: skip
     assert failure_reason(declined["result"]) == (
-        "no catch: direct joint range of joint5; indirect joint range of joint5"
+        "no catch: direct joint range of joint5; indirect joint range of joint5; "
+        "moving plate hits the ball"
     )
     s = summarize(records)
     assert (s["n"], s["caught"], s["errors"]) == (4, 2, 1)
@@ -122,8 +126,11 @@ def test_the_summary_counts_outcomes_strategies_and_reasons():
         "dropped: rolled off the plate": 1,
         "no catch: no throw detected": 1,
     }
-    assert s["plan_latency_ms"]["median"] == pytest.approx(6.5)
+    assert s["first_plan_latency_ms"]["median"] == pytest.approx(6.5)
+    assert s["plan_latency_ms"]["n"] == 8 and s["plan_latency_ms"]["max"] == pytest.approx(8.0)
+    assert s["late_plans"] == 2 and s["episodes_with_late_plans"] == 2
     assert s["episodes_with_safety_events"]["torque_saturation_periods"] == 2
+    assert list(s["by_strategy"]) == ["direct", "indirect", "none"]
 
 
 def test_distributions_are_seeded_per_throw_and_round_trip_through_json_lines(tmp_path):
@@ -164,15 +171,13 @@ def test_bad_throw_lines_and_distributions_are_named(tmp_path):
         ThrowDistribution.from_dict({"sped": 1})
 
 
-def test_rejections_are_named_without_their_numbers():
-    from ballcatch.planning.catch import rejection_kind
+def test_rejections_are_values_whose_labels_carry_no_numbers():
+    from ballcatch.planning.plan import Limit, Phase, Rejection
 
-    assert rejection_kind("joint range: joint5 2.100 rad at t=0.800 s") == "joint range of joint5"
-    assert rejection_kind("indirect: joint speed: joint3 5.31 rad/s at t=1.363 s") == (
-        "indirect: joint speed of joint3"
-    )
-    assert rejection_kind("torque: joint2 686 N m at t=1.437 s") == "torque of joint2"
-    assert rejection_kind("unreachable at t=0.755 s") == "unreachable"
-    assert rejection_kind("indirect: plate hits the rising ball at t=1.2 s") == (
-        "indirect: plate hits the rising ball"
-    )
+    r = Rejection("moving", Limit.JOINT_SPEED, Phase.TRANSFER, 3, 0.91, 5.9, 5.166)
+    assert r.label == "moving joint speed of joint3"
+    assert r.excess == pytest.approx(5.9 / 5.166 - 1.0)
+    assert Rejection("direct", Limit.UNREACHABLE, Phase.CATCH, t=0.7).label == "direct unreachable"
+    assert Rejection("indirect", Limit.HITS_BALL, Phase.TRANSFER).excess is None
+    assert json.loads(json.dumps(r.to_dict()))["limit"] == "joint speed"
+    assert "at t=0.910 s" in str(r)

@@ -8,7 +8,8 @@ import numpy as np
 from ballcatch.config import ScenarioConfig
 from ballcatch.control.catcher import Catcher
 from ballcatch.control.joint_controller import JointController
-from ballcatch.planning.catch import CatchPlan
+from ballcatch.control.trajectory import JointTrajectory
+from ballcatch.planning.plan import CatchPlan, Contact, ContactKind
 from ballcatch.robot import DynamicsModel
 from ballcatch.sim.episode import make_planner
 from ballcatch.sim.world import World
@@ -25,8 +26,13 @@ def _ball_on_level_plate(offset, lut_table):
         JointController(robot, dynamics, cfg.controller), q,
     )  # fmt: skip
     # pretend a direct catch ended here at t = 0: the balancing controller is on from now
-    catcher.record.plans.append(CatchPlan(strategy="direct", t_plan=0.0, t_c=0.0, t_d=0.0))
     p, R = robot.fk(q)
+    zero = np.zeros(3)
+    catch = Contact(ContactKind.CATCH, 0.0, p, R[:, 2], zero, zero)
+    held = JointTrajectory.hold(q)
+    catcher.record.plans.append(
+        CatchPlan(strategy="direct", t_plan=0.0, contacts=(catch,), t_rest=0.0, joints=held)
+    )
     world.reset(q=q, ball_position=p + R @ np.array([*offset, 0.0]) + 0.1195 * R[:, 2])
     return world, catcher
 

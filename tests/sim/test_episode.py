@@ -4,6 +4,7 @@ refused with the field named, and the judge's verdicts."""
 
 from __future__ import annotations
 
+import dataclasses
 import json
 
 import numpy as np
@@ -16,8 +17,9 @@ from ballcatch.sim.judge import judge
 from ballcatch.sim.throws import DEFAULT_THROWS, Throw, ThrowError, throw_from_dict
 
 RESULT_KEYS = {
-    "outcome", "strategy", "t_a", "t_b", "t_r", "t_c", "t_d", "prediction_error_at_catch",
-    "plan_latency_ms", "safety", "seed",
+    "outcome", "strategy", "contacts", "t_a", "t_b", "t_r", "t_c", "t_d",
+    "prediction_error_at_catch", "plan_latency_ms", "plan_latencies_ms", "late_plans",
+    "retries", "safety", "seed", "planning",
 }  # fmt: skip
 
 
@@ -26,49 +28,67 @@ def cfg():
     return ScenarioConfig()
 
 
-def test_the_default_direct_throw_is_caught_and_catch_writes_its_outputs(
+def test_the_default_lob_is_caught_directly_and_catch_writes_its_outputs(
     tmp_path, lut_table, lut_cache, monkeypatch
 ):
     monkeypatch.setenv("BALLCATCH_CACHE", str(lut_cache))  # the session's table
-    out = tmp_path / "direct"
-    assert main(["catch", "--default", "direct", "--out", str(out), "--seed", "0"]) == 0
+    out = tmp_path / "lob"
+    assert main(["catch", "--default", "lob", "--out", str(out), "--seed", "0"]) == 0
     result = json.loads((out / "result.json").read_text())
     assert RESULT_KEYS <= set(result)
     assert result["outcome"] == "caught" and result["strategy"] == "direct"
+    assert [c["kind"] for c in result["contacts"]] == ["catch"]
     assert 0.0 <= result["t_a"] < result["t_b"] < result["t_c"] < result["t_d"] < 3.0
-    assert result["t_r"] is None
+    assert result["t_r"] is None and result["t_c"] == result["contacts"][0]["t"]
     assert result["safety"]["joint_limit_approach_periods"] == 0
     header = (out / "log.csv").read_text().splitlines()[0].split(",")
     assert header == list(LOG_COLUMNS)
     assert (out / "trajectory.png").stat().st_size > 10_000
 
 
-def test_the_default_indirect_throw_is_caught(cfg, lut_table):
-    episode = run_episode(cfg, DEFAULT_THROWS["indirect"], seed=0, table=lut_table)
+@pytest.mark.parametrize("name", ["toss", "throw"])
+def test_the_default_toss_and_throw_are_caught_after_a_moving_first_contact(cfg, lut_table, name):
+    episode = run_episode(cfg, DEFAULT_THROWS[name], seed=0, table=lut_table)
     r = episode.result
-    assert r["outcome"] == "caught" and r["strategy"] == "indirect", r["details"]
-    assert r["t_b"] < r["t_r"] < r["t_c"] < r["t_d"]
+    assert r["outcome"] == "caught" and r["strategy"] == "moving", r["details"]
+    rebound, catch = r["contacts"]
+    assert (rebound["kind"], catch["kind"]) == ("rebound", "catch")
+    assert r["t_b"] < rebound["t"] < rebound["t_out"] < catch["t"] < r["t_d"]
+    # the plate met the ball moving with it, at a fraction of its speed (the contact family)
+    speed_in, plate = np.linalg.norm(rebound["v_ball"]), np.linalg.norm(rebound["v_plate"])
+    assert 0.05 * speed_in < plate < 0.6 * speed_in
     # the ball touched the plate first near the planned rebound, and ends at rest on it
-    assert abs(r["details"]["first_plate_contact"] - r["t_r"]) < 0.02
+    assert abs(r["details"]["first_plate_contact"] - rebound["t"]) < 0.02
     assert r["details"]["final_relative_speed"] < 0.05
 
 
-@pytest.mark.parametrize("name", ["direct", "indirect"])
+def test_the_paper_planner_catches_the_lob_directly_and_the_toss_indirectly(cfg, lut_table):
+    paper = dataclasses.replace(
+        cfg, planning=dataclasses.replace(cfg.planning, strategy_set="paper")
+    )
+    for name, strategy in (("lob", "direct"), ("toss", "indirect")):
+        r = run_episode(paper, DEFAULT_THROWS[name], seed=0, table=lut_table).result
+        assert (r["outcome"], r["strategy"]) == ("caught", strategy), (name, r["details"])
+        assert r["planning"]["strategy_set"] == "paper"
+    assert r["t_b"] < r["t_r"] < r["t_c"] < r["t_d"]
+
+
+@pytest.mark.parametrize("name", ["lob", "throw"])
 def test_the_default_throws_are_caught_with_synthetic_images(cfg, lut_table, name):
     episode = run_episode(
         cfg, DEFAULT_THROWS[name], seed=0, perception="synthetic", table=lut_table
     )
     assert episode.result["outcome"] == "caught", episode.result["details"]
-    assert (episode.result["strategy"], episode.result["perception"]) == (name, "synthetic")
+    assert episode.result["perception"] == "synthetic"
 
 
 @pytest.mark.slow
-@pytest.mark.parametrize("name", ["direct", "indirect"])
+@pytest.mark.parametrize("name", ["lob", "throw"])
 def test_the_default_throws_are_caught_with_rendered_images(cfg, lut_table, name):
     """MuJoCo-rendered stereo images (0.1-0.6 s per frame here: minutes per episode)."""
     episode = run_episode(cfg, DEFAULT_THROWS[name], seed=0, perception="rendered", table=lut_table)
     assert episode.result["outcome"] == "caught", episode.result["details"]
-    assert (episode.result["strategy"], episode.result["perception"]) == (name, "rendered")
+    assert episode.result["perception"] == "rendered"
 
 
 def test_a_throw_far_out_of_reach_gives_no_catch_and_leaves_the_robot_where_it_was(
@@ -87,9 +107,10 @@ def test_a_throw_far_out_of_reach_gives_no_catch_and_leaves_the_robot_where_it_w
 
 
 def test_the_same_seed_gives_the_same_episode(cfg, lut_table):
-    runs = [run_episode(cfg, DEFAULT_THROWS["direct"], seed=3, table=lut_table) for _ in range(2)]
+    runs = [run_episode(cfg, DEFAULT_THROWS["throw"], seed=3, table=lut_table) for _ in range(2)]
     np.testing.assert_array_equal(runs[0].log, runs[1].log)
-    machine = ("plan_latency_ms", "plan_latency_max_ms")  # wall-clock: not part of the result
+    from ballcatch.evaluation.campaign import MACHINE_FIELDS as machine  # wall-clock fields
+
     strip = [{k: v for k, v in run.result.items() if k not in machine} for run in runs]
     assert strip[0] == strip[1]
 

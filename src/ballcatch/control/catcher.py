@@ -6,18 +6,26 @@ III-C). It is one side of the wall: it gets ball measurements from perception
 plant. Its decisions, in simulated time:
 
 * every measurement goes to the `ThrowEstimator` (trigger at t_a, prediction at t_b);
-* at t_b the `CatchPlanner` plans from the reference state ``planning_delay`` ahead, so that
-  the result does not depend on how fast the machine plans; ``none`` holds the robot where it
-  is (and the catcher never moves it again for this throw);
+* at t_b the `CatchPlanner` plans (`ballcatch.planning.planner`). No plan is free
+  (``[planning] timing``): with ``budget`` (the default, deterministic) a plan is made for the
+  reference state ``budget`` s ahead and takes effect then, its work bounded by
+  ``max_builds``; its wall time is measured and a plan that took longer than the budget is
+  counted late. With ``measured`` it is made for the state one latency estimate ahead and
+  takes effect after its measured compute time; a plan that took longer than that estimate
+  arrives too late and is dropped (the estimate grows to what it took);
+* a decision not to catch is not final (``retry_after_decline``): the planner tries again
+  every ``replan_period`` from the newest prediction while the ball is in the air;
 * beyond the paper, every ``replan_period`` the plan is recomputed from the newest prediction
-  (the drag EKF keeps improving after t_b) until ``replan_cutoff`` before the next contact; a
+  (the drag EKF keeps improving after t_b) until ``replan_cutoff`` before its first contact; a
   refined plan starts from the old plan's state, so the reference stays continuous;
-* in an indirect catch, after the first contact t_r the estimator restarts on fresh
-  measurements (`ThrowEstimator.notify_impact`) and, ``rebound_settle`` later, the second
-  contact is planned again from that prediction rather than from A1/A2 (the paper's
-  limiting factor for indirect catches);
-* from the (second) contact t_c on, the balancing controller estimates the ball's position on
-  the plate from the F/T sensor and tilts the plate about its centre (`balancing`).
+* after each rebound contact of a plan the estimator restarts on fresh measurements
+  (`ThrowEstimator.notify_impact`) and, ``rebound_settle`` later, the catch is planned again
+  from that prediction rather than from the impact model (the paper's limiting factor for
+  indirect catches), every ``replan_period`` until ``replan_cutoff`` before it;
+* from the catching contact on, the balancing controller estimates the ball's position on the
+  plate from the F/T sensor and tilts the plate about its centre (`balancing`).
+
+Nothing here depends on which strategy made a plan: the catcher walks its contacts.
 """
 
 from __future__ import annotations
@@ -38,7 +46,8 @@ from ballcatch.control.joint_controller import ControlOutput, JointController
 from ballcatch.control.trajectory import JointTrajectory
 from ballcatch.estimation.pipeline import ThrowEstimator
 from ballcatch.perception.measurement import BallMeasurement
-from ballcatch.planning.catch import CatchPlan, CatchPlanner, RobotState
+from ballcatch.planning.plan import CatchPlan, ContactKind, RobotState
+from ballcatch.planning.planner import CatchPlanner
 from ballcatch.robot import Robot
 from ballcatch.robot.kinematics import Array
 from ballcatch.sensors import RobotSensors
@@ -51,7 +60,10 @@ class CatcherRecord:
     Attributes:
         plans: every plan adopted, in order (the first at t_b, then the refinements).
         plan_latencies_ms: wall-clock time of every planning call, ms (machine-dependent).
-        declined: the planner found no catch at t_b.
+        late_plans: planning calls whose wall time exceeded the time they were given.
+        decisions: every planning call's outcome: (t, kind, strategy), kind ``plan``,
+            ``refine``, ``retry``; strategy ``none`` for no plan.
+        declined: the planner found no catch (at t_b and on every retry).
         impact_notified: when the estimator was told of the first contact, s.
         balancing_from: when the balancing controller first had an F/T estimate, s.
         prediction_at_tb: the prediction the first plan was made from (a `BallPrediction`).
@@ -60,6 +72,9 @@ class CatcherRecord:
 
     plans: list[CatchPlan] = field(default_factory=list)
     plan_latencies_ms: list[float] = field(default_factory=list)
+    late_plans: int = 0
+    decisions: list[tuple[float, str, str]] = field(default_factory=list)
+    first_decision: CatchPlan | None = None
     declined: bool = False
     impact_notified: float | None = None
     balancing_from: float | None = None
@@ -68,6 +83,7 @@ class CatcherRecord:
 
     @property
     def plan(self) -> CatchPlan | None:
+        """The plan in force (the last adopted), or None."""
         return self.plans[-1] if self.plans else None
 
 
@@ -105,6 +121,8 @@ class Catcher:
         self.record = CatcherRecord()
         self._references: list[tuple[float, object]] = [(-np.inf, JointTrajectory.hold(q_start))]
         self._last_plan_t = -np.inf
+        self._latency_estimate = cfg.planning.budget
+        self._notified: set[float] = set()
         self._dt = 1.0 / cfg.controller.rate_hz
         self._tilt = np.zeros(3)
         self._tilt_rate = np.zeros(3)
@@ -140,54 +158,121 @@ class Catcher:
     def _decide(self, t: float) -> None:
         c = self.cfg.catching
         record = self.record
-        if record.declined:
-            return
-        t_start = t + c.planning_delay
         plan = record.plan
         if plan is None:
-            prediction = self.estimator.prediction_at_tb()
-            if prediction is None:
+            if record.first_decision is None:
+                prediction = self.estimator.prediction_at_tb()
+                if prediction is None:
+                    return
+                record.prediction_at_tb = prediction
+                self._plan(t, "plan", lambda state: self.planner.plan(prediction, state))
                 return
-            record.prediction_at_tb = prediction
-            new = self._plan(lambda state: self.planner.plan(prediction, state), t_start)
-            if new is None or new.strategy == "none":
-                record.declined = True
-                if new is not None:
-                    record.plans.append(new)
+            self._retry(t)
             return
+        for contact in plan.rebounds():  # tell the estimator of every rebound at once
+            settled = (contact.t_out if contact.t_out is not None else contact.t) + c.impact_settle
+            if t < settled:
+                break
+            if contact.t not in self._notified:
+                self.estimator.notify_impact(
+                    contact.t, settle=c.impact_settle, prior=self._rebound_prior(contact)
+                )
+                self._notified.add(contact.t)
+                record.impact_notified = record.impact_notified or t
         if t - self._last_plan_t < c.replan_period:
             return
-        if plan.strategy == "indirect" and t >= plan.t_r + c.impact_settle:
-            if record.impact_notified is None:
-                self.estimator.notify_impact(plan.t_r, settle=c.impact_settle)
-                record.impact_notified = t
-            if t < plan.t_r + c.rebound_settle or plan.t_c - t_start < c.replan_cutoff:
-                return
-            prediction = self.estimator.latest()
-            if prediction is not None:
-                self._plan(
-                    lambda state: self.planner.refine_second_contact(prediction, state, plan),
-                    t_start,
-                )
+        upcoming = plan.next_contact(t + self._delay())
+        if upcoming is None:
             return
-        next_contact = plan.t_r if plan.strategy == "indirect" else plan.t_c
-        if next_contact - t_start < c.replan_cutoff:
+        passed = [k for k in plan.contacts if k.t <= t and k.kind is ContactKind.REBOUND]
+        if upcoming.t - (t + self._delay()) < c.replan_cutoff:
             return
         prediction = self.estimator.latest()
-        if prediction is not None:
-            self._plan(lambda state: self.planner.plan(prediction, state), t_start)
+        if prediction is None:
+            return
+        if passed:
+            since = (passed[-1].t_out or passed[-1].t) + c.rebound_settle
+            if t < since:
+                return
+            self._plan(
+                t, "refine", lambda state: self.planner.refine_catch(prediction, state, plan)
+            )
+            return
+        self._plan(t, "plan", lambda state: self.planner.plan(prediction, state))
 
-    def _plan(self, make, t_start: float) -> CatchPlan | None:
-        """Call a planning function on the reference state at t_start; adopt a feasible
-        result (its trajectory from t_start on)."""
+    def _rebound_prior(self, contact) -> tuple | None:
+        """The impact model's ball state as it leaves the plate, with the configured spread,
+        as the estimator's prior (``rebound_prior``), or None."""
+        c = self.cfg.catching
+        if not c.rebound_prior or contact.p_out is None or contact.v_out is None:
+            return None
+        position_std, velocity_std = c.rebound_prior_std
+        covariance = np.diag([position_std**2] * 3 + [velocity_std**2] * 3)
+        return contact.t_out, contact.p_out, contact.v_out, covariance
+
+    def _retry(self, t: float) -> None:
+        """After a decision not to catch: plan again from the newest prediction every
+        ``replan_period`` while it still has a future (``retry_after_decline``)."""
+        settings = self.cfg.planning
+        if (
+            not settings.retry_after_decline
+            or t - self._last_plan_t < self.cfg.catching.replan_period
+        ):
+            return
+        prediction = self.estimator.latest()
+        if prediction is None or not self._in_reach(prediction, t):
+            return
+        self._plan(t, "retry", lambda state: self.planner.plan(prediction, state))
+
+    def _in_reach(self, prediction, t: float) -> bool:
+        """Whether the predicted ball still passes through the catch region after the least
+        lead time of a plan (else a retry has nothing to find)."""
+        settings = self.cfg.planning
+        t0 = t + settings.min_lead_time
+        t1 = t0 + settings.horizon
+        horizon = getattr(prediction, "horizon", None)
+        if horizon is not None:
+            t1 = min(t1, prediction.t0 + horizon)
+        if t1 <= t0:
+            return False
+        positions = prediction.position(np.arange(t0, t1, 0.02))
+        return bool(self.planner.context.inside_region(positions).any())
+
+    def _delay(self) -> float:
+        """How far ahead of the decision a plan is made for, s: the budget, or (``measured``)
+        the current latency estimate."""
+        return self._latency_estimate
+
+    def _plan(self, t: float, kind: str, make) -> CatchPlan | None:
+        """Call a planning function on the reference state one delay ahead; adopt a plan that
+        catches (its trajectory from there on) if it is in time."""
+        settings = self.cfg.planning
+        delay = self._delay()
+        t_start = t + delay
         q, qd, qdd = self.reference(t_start)
         began = time.perf_counter()
         new = make(RobotState(t_start, q, qd, qdd))
-        self.record.plan_latencies_ms.append((time.perf_counter() - began) * 1e3)
-        self._last_plan_t = t_start - self.cfg.catching.planning_delay
-        if new is not None and new.strategy != "none":
+        took = time.perf_counter() - began
+        record = self.record
+        record.plan_latencies_ms.append(took * 1e3)
+        self._last_plan_t = t
+        late = took > delay
+        record.late_plans += late
+        strategy = "none" if new is None else new.strategy
+        record.decisions.append((t, kind, strategy))
+        if settings.timing == "measured" and late:
+            # the plan arrives after the state it was made for: useless; plan further ahead
+            self._latency_estimate = max(self._latency_estimate, 1.2 * took)
+            self._last_plan_t = -np.inf  # try again at once
+            return None
+        if kind == "plan" and record.first_decision is None and new is not None:
+            record.first_decision = new
+        if new is not None and new.catches:
             self.record.plans.append(new)
             self._references.append((t_start, new.joints))
+            record.declined = False
+        elif record.plan is None:
+            record.declined = True
         return new
 
     # ---- balancing ---------------------------------------------------------------------------

@@ -126,6 +126,15 @@ class DragEKF:
         self.t = t_last
 
     # ---- interface -----------------------------------------------------------------------
+    def start_from(self, t: float, x: Array, P: Array) -> None:
+        """Start from a prior instead of fitting the first measurements: the state x (6,)
+        (position, velocity) at time t with covariance P (6, 6) (after a planned impact, the
+        impact model's prediction of the ball leaving the plate)."""
+        self.reset()
+        self.x = np.asarray(x, dtype=float).copy()
+        self.P = np.asarray(P, dtype=float).copy()
+        self.t = float(t)
+
     def update(self, measurement: BallMeasurement) -> bool:
         """Predict to the measurement's capture time and correct; False if the measurement is
         refused (older than the state, or outside the gate)."""

@@ -19,7 +19,7 @@ import numpy as np
 from ballcatch.ball import drag_constant
 from ballcatch.config import ScenarioConfig
 from ballcatch.estimation.ekf import DragEKF, EKFParameters
-from ballcatch.estimation.prediction import BallPrediction
+from ballcatch.estimation.prediction import Array, BallPrediction
 from ballcatch.estimation.rls import PaperRLS
 from ballcatch.estimation.trigger import GravityTrigger, HeightTrigger, Trigger
 from ballcatch.perception.measurement import BallMeasurement
@@ -127,12 +127,25 @@ class ThrowEstimator:
             self._recent_rejected.clear()
             self._start(fresh, origin=fresh[0].t_capture)
 
-    def notify_impact(self, t_r: float, settle: float | None = None) -> None:
+    def notify_impact(
+        self,
+        t_r: float,
+        settle: float | None = None,
+        prior: tuple[float, Array, Array, Array] | None = None,
+    ) -> None:
         """The ball hit something at t_r (s): restart the estimator from measurements captured
-        after t_r + settle (default: the ball's contact time)."""
+        after t_r + settle (default: the ball's contact time).
+
+        ``prior = (t, position (3,), velocity (3,), covariance (6, 6))``: where the impact model
+        says the ball left the plate, as the drag EKF's starting state (the measurements then
+        correct it); the RLS ignores it and fits fresh measurements."""
         settle = self.cfg.ball.contact_time if settle is None else settle
         self._ignore_before = t_r + settle
         self.estimator = make_estimator(self.estimator_name, self.cfg, self._ignore_before)
+        if prior is not None and isinstance(self.estimator, DragEKF):
+            t, p, v, P = prior
+            self.estimator.start_from(t, np.concatenate([p, v]), P)
+            self.stats["impact_priors"] += 1
         self.segments += 1
         self.stats["impacts"] += 1
 

@@ -9,8 +9,10 @@ crashed), so that an interrupted campaign resumes where it stopped: indices alre
 are not run again. ``DIR/summary.json`` is written from the whole file at the end
 (`ballcatch.evaluation.summary`), and the HTML report.
 
-The wall-clock plan latencies (``plan_latency_ms``, ``plan_latency_max_ms``) are the only
-fields of a result that depend on the machine.
+The wall-clock plan latencies (``plan_latency_ms``, ``plan_latency_max_ms``,
+``plan_latencies_ms``) and the count of plans later than their budget (``late_plans``) are the
+only fields of a result that depend on the machine (with ``[planning] timing = "measured"``
+the whole episode does).
 """
 
 from __future__ import annotations
@@ -28,7 +30,7 @@ from ballcatch.config import ScenarioConfig, config_from_dict, config_to_dict
 from ballcatch.sim.throws import Throw, throw_from_dict
 
 BACKENDS = ("local", "ray")
-MACHINE_FIELDS = ("plan_latency_ms", "plan_latency_max_ms")
+MACHINE_FIELDS = ("plan_latency_ms", "plan_latency_max_ms", "plan_latencies_ms", "late_plans")
 
 
 def episode_seed(campaign_seed: int, index: int) -> int:

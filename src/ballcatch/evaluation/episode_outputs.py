@@ -73,17 +73,21 @@ def plot_trajectory(episode: Episode, path: Path) -> None:
                 alpha=0.5,
                 label="ball measured (stereo)",
             )
-        for name, style in (
-            ("t_a", ":"),
-            ("t_b", "--"),
-            ("t_r", "-."),
-            ("t_c", "-"),
-            ("t_d", (0, (1, 3))),
-        ):
-            if result.get(name) is not None:
-                ax.axvline(result[name], color="grey", linestyle=style, linewidth=1)
+        marks = [(result.get("t_a"), "t_a", ":"), (result.get("t_b"), "t_b", "--")]
+        marks += [
+            (
+                c["t"],
+                "t_c" if c["kind"] == "catch" else "t_r",
+                "-" if c["kind"] == "catch" else "-.",
+            )
+            for c in result.get("contacts", [])
+        ]
+        marks.append((result.get("t_d"), "t_d", (0, (1, 3))))
+        for when, name, style in marks:
+            if when is not None:
+                ax.axvline(when, color="grey", linestyle=style, linewidth=1)
                 ax.text(
-                    result[name],
+                    when,
                     1.0,
                     name,
                     transform=ax.get_xaxis_transform(),

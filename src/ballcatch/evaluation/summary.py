@@ -44,13 +44,14 @@ def failure_reason(result: dict) -> str:
         reason = details.get("no_catch_reason", "planner declined")
         rejections = result.get("rejections") or {}
         if reason == "planner declined" and rejections:
-            # the most common kind of rejection of each strategy's candidates
-            parts = []
-            for strategy in ("direct", "indirect"):
-                kinds = {k.removeprefix("indirect: "): n for k, n in rejections.items()
-                         if k.startswith("indirect: ") == (strategy == "indirect")}  # fmt: skip
-                if kinds:
-                    parts.append(f"{strategy} {max(kinds, key=kinds.get)}")
+            # the most common kind of rejection of each strategy's candidates; a label is
+            # "<strategy> <limit>[ of jointN]" (`ballcatch.planning.plan.Rejection.label`)
+            by_strategy: dict[str, dict[str, int]] = {}
+            for label, n in rejections.items():
+                strategy, _, kind = label.partition(" ")
+                by_strategy.setdefault(strategy, {})[kind] = n
+            parts = [f"{strategy} {max(kinds, key=kinds.get)}"
+                     for strategy, kinds in by_strategy.items()]  # fmt: skip
             return "no catch: " + "; ".join(parts)
         return f"no catch: {reason}"
     if outcome == "dropped":
@@ -70,7 +71,8 @@ def summarize(records: list[dict]) -> dict:
     n = len(results)
     caught = sum(r["outcome"] == "caught" for r in results)
     by_strategy = {}
-    for strategy in ("direct", "indirect", "none"):
+    names = [*sorted({r["strategy"] for r in results} - {"none"}), "none"]
+    for strategy in names:
         group = [r for r in results if r["strategy"] == strategy]
         k = sum(r["outcome"] == "caught" for r in group)
         by_strategy[strategy] = {
@@ -83,7 +85,11 @@ def summarize(records: list[dict]) -> dict:
     reasons = Counter(failure_reason(r) for r in results if r["outcome"] != "caught")
     errors_m = [r["prediction_error_at_catch"] for r in results
                 if r.get("prediction_error_at_catch") is not None]  # fmt: skip
-    latencies = [r["plan_latency_ms"] for r in results if r.get("plan_latency_ms") is not None]
+    latencies = [x for r in results for x in r.get("plan_latencies_ms") or []]
+    if not latencies:  # results written before every call's latency was kept
+        latencies = [r["plan_latency_ms"] for r in results if r.get("plan_latency_ms") is not None]
+    first_latencies = [r["plan_latency_ms"] for r in results
+                       if r.get("plan_latency_ms") is not None]  # fmt: skip
     safety = Counter()
     for r in results:
         safety.update(r.get("safety", {}))
@@ -102,6 +108,9 @@ def summarize(records: list[dict]) -> dict:
         "errors": len(errors),
         "prediction_error_at_catch_m": _stats(errors_m),
         "plan_latency_ms": _stats(latencies),
+        "first_plan_latency_ms": _stats(first_latencies),
+        "late_plans": sum(r.get("late_plans", 0) for r in results),
+        "episodes_with_late_plans": sum(1 for r in results if r.get("late_plans", 0) > 0),
         "safety_periods": dict(safety),
         "episodes_with_safety_events": episodes_with,
     }

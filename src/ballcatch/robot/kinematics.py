@@ -13,6 +13,9 @@ so that ``R_world_tool = Rz(q1) Ry(q2 + q3) Rz(q4) Ry(q5) Rz(q6)`` and at q = 0 
 
 All functions are pure and vectorised: joint vectors may carry leading batch dimensions,
 ``q`` of shape (..., 6) gives positions (..., 3), rotations (..., 3, 3), Jacobians (..., 6, 6).
+`forward_kinematics`, `geometric_jacobian` and `ik_branches` run compiled kernels
+(`ballcatch.kernels`, numba); the numpy functions ``*_reference`` here are the same
+mathematics written out, and the tests hold the two together to 1e-12.
 """
 
 from __future__ import annotations
@@ -146,17 +149,44 @@ def _chain(geometry: ArmGeometry, q: Array) -> tuple[Array, ...]:
     )
 
 
+def _flat(q: Array) -> tuple[Array, tuple[int, ...]]:
+    q = np.asarray(q, dtype=float)
+    if q.shape[-1:] != (6,):
+        raise ValueError(f"q: expected shape (..., 6), got {q.shape}")
+    return np.ascontiguousarray(q.reshape(-1, 6)), q.shape[:-1]
+
+
 def forward_kinematics(geometry: ArmGeometry, q: Array) -> tuple[Array, Array]:
     """Tool pose for joint angles ``q`` (..., 6), rad.
 
     Returns:
         ``(p_world_tool (..., 3) m, R_world_tool (..., 3, 3))``.
     """
+    from ballcatch import kernels
+
+    flat, lead = _flat(q)
+    g = geometry
+    P, R = kernels.fk(g.d1, g.a2, g.d4, g.d6, flat)
+    return P.reshape(*lead, 3), R.reshape(*lead, 3, 3)
+
+
+def geometric_jacobian(geometry: ArmGeometry, q: Array) -> Array:
+    """Geometric Jacobian of the tool frame in the world frame, shape (..., 6, 6) (the compiled
+    kernel of `geometric_jacobian_reference`, which documents it)."""
+    from ballcatch import kernels
+
+    flat, lead = _flat(q)
+    g = geometry
+    return kernels.jacobian(g.d1, g.a2, g.d4, g.d6, flat).reshape(*lead, 6, 6)
+
+
+def forward_kinematics_reference(geometry: ArmGeometry, q: Array) -> tuple[Array, Array]:
+    """`forward_kinematics` in numpy (the reference of the compiled kernel)."""
     tool, rotation, *_ = _chain(geometry, q)
     return tool, rotation
 
 
-def geometric_jacobian(geometry: ArmGeometry, q: Array) -> Array:
+def geometric_jacobian_reference(geometry: ArmGeometry, q: Array) -> Array:
     """Geometric Jacobian of the tool frame in the world frame, shape (..., 6, 6).
 
     Rows 0-2 map joint rates to the tool point's linear velocity (m/s), rows 3-5 to the tool's
@@ -329,3 +359,97 @@ def follow_path(
     Q = np.unwrap(np.column_stack([q1, q2, q3, q4, q5, q6]), axis=0)
     Q += 2.0 * np.pi * np.round((np.asarray(q_start, dtype=float) - Q[0]) / (2.0 * np.pi))
     return Q, reachable
+
+
+#: The eight IK branches as (shoulder, elbow, wrist) signs, in the order of `ik_branches`.
+BRANCHES = np.array(list(itertools.product((1, -1), repeat=3)), dtype=float)
+
+
+def ik_branches(geometry: ArmGeometry, p_world_tool: Array, R_world_tool: Array) -> tuple:
+    """The eight IK branches of many tool poses at once (the compiled kernel of
+    `ik_branches_reference`, which documents it): Q (N, 8, 6), reachable (N, 8)."""
+    from ballcatch import kernels
+
+    g = geometry
+    P = np.ascontiguousarray(np.asarray(p_world_tool, dtype=float).reshape(-1, 3))
+    R = np.ascontiguousarray(np.asarray(R_world_tool, dtype=float).reshape(-1, 3, 3))
+    return kernels.ik_branches(g.d1, g.a2, g.d4, g.d6, P, R)
+
+
+def ik_branches_reference(geometry: ArmGeometry, p_world_tool: Array, R_world_tool: Array) -> tuple:
+    """The eight IK branches of many tool poses at once, vectorised (the planner's hot path).
+
+    Args:
+        p_world_tool: (N, 3) tool positions, m.
+        R_world_tool: (N, 3, 3) tool rotations.
+
+    Returns:
+        ``(Q, reachable)``: Q (N, 8, 6) joint angles in (-pi, pi] per branch of `BRANCHES`
+        (shoulder +1: joint 1 points at the wrist centre; elbow: the sign of q3; wrist: the
+        sign of q5), and reachable (N, 8), False where the arm cannot reach the wrist centre
+        (the angles there are meaningless). Joint limits are not applied (`solutions_within`).
+        At the singularities the conventions of `inverse_kinematics` hold: q5 = 0 gives
+        q4 = 0 (wrist +1) or pi (wrist -1); a wrist centre on the joint-1 axis gives heading 0.
+    """
+    g = geometry
+    P = np.asarray(p_world_tool, dtype=float).reshape(-1, 3)
+    R = np.asarray(R_world_tool, dtype=float).reshape(-1, 3, 3)
+    W = P - g.d6 * R[:, :, 2]
+    radial = np.hypot(W[:, 0], W[:, 1])[:, None]
+    height = (W[:, 2] - g.d1)[:, None]
+    heading = np.where(radial[:, 0] > _SHOULDER_SINGULAR, np.arctan2(W[:, 1], W[:, 0]), 0.0)
+    shoulder, elbow, wrist = BRANCHES[:, 0], BRANCHES[:, 1], BRANCHES[:, 2]
+    q1 = wrap_angle(heading[:, None] + np.where(shoulder > 0, 0.0, np.pi))
+    reach = radial * shoulder
+    cos_q3 = (reach**2 + height**2 - g.a2**2 - g.d4**2) / (2.0 * g.a2 * g.d4)
+    reachable = np.abs(cos_q3) <= 1.0 + 1e-12
+    q3 = elbow * np.arccos(np.clip(cos_q3, -1.0, 1.0))
+    q2 = wrap_angle(
+        np.arctan2(reach, height) - np.arctan2(g.d4 * np.sin(q3), g.a2 + g.d4 * np.cos(q3))
+    )
+    # M = R_arm^T R = Rz(q4) Ry(q5) Rz(q6), R_arm = Rz(q1) Ry(q2 + q3), entry by entry
+    c1, s1 = np.cos(q1), np.sin(q1)
+    c23, s23 = np.cos(q2 + q3), np.sin(q2 + q3)
+    # rows of R_arm^T: [c1 c23, s1 c23, -s23], [-s1, c1, 0], [c1 s23, s1 s23, c23]
+    r0 = R[:, None, 0, :]
+    r1 = R[:, None, 1, :]
+    r2 = R[:, None, 2, :]
+    m_row0 = (c1 * c23)[..., None] * r0 + (s1 * c23)[..., None] * r1 - s23[..., None] * r2
+    m_row1 = -s1[..., None] * r0 + c1[..., None] * r1
+    m_row2 = (c1 * s23)[..., None] * r0 + (s1 * s23)[..., None] * r1 + c23[..., None] * r2
+    sin_q5 = np.hypot(m_row0[..., 2], m_row1[..., 2])
+    q5 = wrist * np.arctan2(sin_q5, m_row2[..., 2])
+    singular = sin_q5 < _WRIST_SINGULAR
+    q4 = np.where(
+        singular,
+        np.where(wrist > 0, 0.0, np.pi),
+        np.arctan2(m_row1[..., 2], m_row0[..., 2]) + np.where(wrist > 0, 0.0, np.pi),
+    )
+    ca, sa, cb, sb = np.cos(q4), np.sin(q4), np.cos(q5), np.sin(q5)
+    cos_q6 = cb * (ca * m_row0[..., 0] + sa * m_row1[..., 0]) - sb * m_row2[..., 0]
+    sin_q6 = -sa * m_row0[..., 0] + ca * m_row1[..., 0]
+    q6 = np.arctan2(sin_q6, cos_q6)
+    Q = np.stack([q1, q2, q3, wrap_angle(q4), q5, q6], axis=-1)
+    return Q, reachable
+
+
+def solutions_within(
+    Q: Array, reachable: Array, joint_limits: Array, reference: Array | None = None
+) -> tuple[Array, Array]:
+    """The joint solutions of `ik_branches` placed inside the joint ranges.
+
+    For a joint whose range exceeds 2 pi (joints 4 and 6 of the RX90B) the 2 pi twin nearest
+    ``reference`` (6,) is taken, or the one nearest the middle of the range without a
+    reference: a turn of the plate about its normal is free (joint 6), so the arm keeps the
+    twin it is already near. Returns Q (N, 8, 6) and valid (N, 8): reachable and inside the
+    ranges (with 1e-9 rad tolerance; values that close outside are moved onto the limit).
+    """
+    limits = np.asarray(joint_limits, dtype=float)
+    low, high = limits[:, 0], limits[:, 1]
+    target = 0.5 * (low + high) if reference is None else np.asarray(reference, dtype=float)
+    Q = Q + 2.0 * np.pi * np.round((target - Q) / (2.0 * np.pi))
+    # a twin pushed out of the range by the rounding comes back by one turn where that fits
+    Q = np.where((Q > high + 1e-9) & (Q - 2.0 * np.pi >= low - 1e-9), Q - 2.0 * np.pi, Q)
+    Q = np.where((Q < low - 1e-9) & (Q + 2.0 * np.pi <= high + 1e-9), Q + 2.0 * np.pi, Q)
+    inside = np.all((Q >= low - 1e-9) & (Q <= high + 1e-9), axis=-1)
+    return np.clip(Q, low, high), reachable & inside

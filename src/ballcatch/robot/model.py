@@ -45,6 +45,7 @@ class Robot:
             sensor frame, m; the sensor and plate axes are parallel.
         plate_inertia: (3, 3) the sensor-carried body's inertia about its centre of mass, in
             the sensor frame, kg m^2.
+        plate_radius: radius of the round plate (the ``plate`` collision cylinder), m.
     """
 
     name: str
@@ -61,6 +62,7 @@ class Robot:
     plate_com: Array = field(default_factory=lambda: np.zeros(3))
     plate_surface: Array = field(default_factory=lambda: np.zeros(3))
     plate_inertia: Array = field(default_factory=lambda: np.zeros((3, 3)))
+    plate_radius: float = 0.17
 
     def fk(self, q: Array) -> tuple[Array, Array]:
         """Plate-centre pose ``(p_world_plate (..., 3) m, R_world_plate (..., 3, 3))``."""
@@ -75,6 +77,15 @@ class Robot:
         return kinematics.inverse_kinematics(
             self.geometry, p_world_plate, R_world_plate, self.joint_limits
         )
+
+    def ik_batch(
+        self, p_world_plate: Array, R_world_plate: Array, reference: Array | None = None
+    ) -> tuple[Array, Array]:
+        """The eight IK branches of many plate poses (N, 3), (N, 3, 3) at once: joint angles
+        (N, 8, 6) inside the ranges (2 pi twins nearest ``reference``) and valid (N, 8)
+        (`kinematics.ik_branches`, `kinematics.solutions_within`)."""
+        Q, reachable = kinematics.ik_branches(self.geometry, p_world_plate, R_world_plate)
+        return kinematics.solutions_within(Q, reachable, self.joint_limits, reference)
 
     def within_joint_limits(self, q: Array) -> Array:
         """Whether each joint vector (..., 6) lies inside the joint ranges, shape (...)."""
@@ -105,6 +116,7 @@ def load_robot(name: str = "rx90b") -> Robot:
     except KeyError:
         ready = home.copy()
     plate_mass, plate_com, plate_surface, plate_inertia = _plate_from_model(model)
+    plate_radius = float(model.geom("plate").size[0])
     return Robot(
         name=name,
         robot_xml=robot_xml,
@@ -119,6 +131,7 @@ def load_robot(name: str = "rx90b") -> Robot:
         plate_com=plate_com,
         plate_surface=plate_surface,
         plate_inertia=plate_inertia,
+        plate_radius=plate_radius,
     )
 
 

@@ -23,8 +23,8 @@ from ballcatch.control.catcher import Catcher
 from ballcatch.control.joint_controller import JointController
 from ballcatch.perception.measurement import BallMeasurement
 from ballcatch.perception.stereo import StereoTracker
-from ballcatch.planning.catch import CatchPlanner, rejection_kind
 from ballcatch.planning.lut import ManipulabilityTable, load_or_build
+from ballcatch.planning.planner import CatchPlanner
 from ballcatch.robot import DynamicsModel
 from ballcatch.robot.kinematics import Array
 from ballcatch.sim.imaging import FrameClock, make_source
@@ -85,14 +85,10 @@ def with_ball_overrides(cfg: ScenarioConfig, ball: dict) -> ScenarioConfig:
 def make_planner(
     cfg: ScenarioConfig, robot, dynamics: DynamicsModel, table: ManipulabilityTable | None
 ) -> CatchPlanner:
+    """The controller side's planner: the scenario's ``[planning]``, the controller's own
+    (mismatched) dynamics model."""
     table = table if table is not None else load_or_build(robot)
-    return CatchPlanner(
-        robot,
-        table,
-        dynamics,
-        ball_radius=cfg.ball.radius,
-        restitution=cfg.ball.restitution_plate,
-    )
+    return CatchPlanner.from_config(cfg, robot, table, dynamics)
 
 
 def run_episode(
@@ -164,7 +160,7 @@ def run_episode(
     log = np.array(rows)
     # no catch attempted: the planner declined, or no throw was ever detected (a ball out of
     # the cameras' view never triggers): either way the robot stayed where it was
-    attempted = catcher.record.plan is not None and catcher.record.plan.strategy != "none"
+    attempted = catcher.record.plan is not None
     outcome = judge(log, robot.joint_limits, declined=not attempted)
     if not attempted:
         outcome.details["no_catch_reason"] = (
@@ -240,43 +236,51 @@ class _VideoRecorder:
 
 
 def _result(cfg, throw, seed, source, catcher: Catcher, outcome: Outcome, log: Array) -> dict:
-    """The fields of ``result.json`` (docs: README, "catch")."""
+    """The fields of ``result.json`` (docs/catching.md lists them)."""
     record = catcher.record
     plan = record.plan
     est = catcher.estimator
     final = est.prediction_at_tb()
     error = None
-    t_first = None
-    if plan is not None and plan.strategy != "none":
-        t_first = plan.t_r if plan.strategy == "indirect" else plan.t_c
+    t_first = None if plan is None else plan.first.t
     if final is not None and t_first is not None:
         k = int(np.argmin(np.abs(log[:, 0] - t_first)))
         error = float(np.linalg.norm(final.position(t_first) - log[k, 1:4]))
     latencies = record.plan_latencies_ms
-    adopted = sum(p.strategy != "none" for p in record.plans)
+    decided = record.first_decision
+    rejections = () if decided is None else decided.rejections
+    rebounds = () if plan is None else plan.rebounds()
     return {
         "outcome": outcome.name,
         "strategy": "none" if plan is None else plan.strategy,
+        "contacts": [] if plan is None else [c.to_dict() for c in plan.contacts],
         "t_a": est.t_a,
         "t_b": est.t_b,
-        "t_r": None if plan is None else plan.t_r,
+        "t_r": rebounds[0].t if rebounds else None,
         "t_c": None if plan is None else plan.t_c,
         "t_d": None if plan is None else plan.t_d,
         "prediction_error_at_catch": error,
         "plan_latency_ms": latencies[0] if latencies else None,
         "plan_latency_max_ms": max(latencies) if latencies else None,
-        "plans": adopted,
-        "replans": max(0, adopted - 1),
+        "plan_latencies_ms": [round(x, 3) for x in latencies],
+        "late_plans": record.late_plans,
+        "plans": len(record.plans),
+        "replans": max(0, len(record.plans) - 1),
+        "retries": sum(kind == "retry" for _, kind, _ in record.decisions),
         "safety": outcome.safety,
         "details": outcome.details,
         "seed": seed,
         "perception": source,
         "estimator": est.estimator_name,
+        "planning": {
+            "strategy_set": cfg.planning.strategy_set,
+            "strategies": list(cfg.planning.strategies),
+            "timing": cfg.planning.timing,
+            "budget": cfg.planning.budget,
+        },
         "throw": {
             "position": list(map(float, throw.position)),
             "velocity": list(map(float, throw.velocity)),
         },
-        "rejections": {}
-        if plan is None
-        else dict(Counter(rejection_kind(c.reason) for c in plan.candidates if not c.feasible)),
+        "rejections": dict(Counter(r.label for r in rejections)),
     }

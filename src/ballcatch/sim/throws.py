@@ -90,14 +90,17 @@ def load_throw(path: str | Path) -> Throw:
 
 
 #: The default throws of ``make demo`` (and of the tests), planned from the ready pose.
-#: ``direct``: a high toss from 0.8 m in front of the robot that comes down at 2.5 m/s, 70 deg
-#: steep, onto the catch region: slow enough to match directly. ``indirect``: a toss that comes
-#: down at 3 m/s almost vertically (75 deg): the planner lets it rebound off the tilted plate
-#: first. Thrown from where the paper's thrower stands (2.5 m), balls arrive at 4-5 m/s, which
-#: this arm mostly cannot catch (docs/planning.md).
+#: ``lob``: a high toss from 0.8 m in front of the robot that comes down at 2.5 m/s, 70 deg
+#: steep, onto the catch region: slow enough to match directly (the paper's direct catch).
+#: ``toss``: a toss that comes down at 3 m/s almost vertically (75 deg); the paper's planner lets
+#: it rebound off the still, tilted plate first (its indirect catch). ``throw``: a throw from
+#: where the paper's thrower stands (2.45 m in front, 1.4 m high, 0.7 s of flight) that arrives
+#: at 5.4 m/s, 50 deg down: beyond the paper's two catches on this arm, caught with a moving
+#: first contact (docs/planning.md).
 DEFAULT_THROWS = {
-    "direct": Throw(np.array([0.5, 0.813, 0.644]), np.array([0.0, -0.855, 3.537])),
-    "indirect": Throw(np.array([0.5, 0.766, 0.973]), np.array([0.0, -0.776, 2.988])),
+    "lob": Throw(np.array([0.5, 0.813, 0.644]), np.array([0.0, -0.855, 3.537])),
+    "toss": Throw(np.array([0.5, 0.766, 0.973]), np.array([0.0, -0.776, 2.988])),
+    "throw": Throw(np.array([0.5, 2.45, 1.4]), np.array([0.0, -3.5, 2.719])),
 }
 
 

@@ -1,14 +1,20 @@
-"""The catch planner's pieces: path IK, plate and joint trajectories, contact constraints,
-the ideal rebound, feasibility checks, and the plan's diagnostics."""
+"""The paper's planner (strategy set ``paper``): path IK, plate and joint trajectories, the direct
+catch's contact constraints (eq. 6-8), the indirect catch's rebound (eq. 10) and second contact,
+feasibility checks, the plan's diagnostics, and planning again from a moving robot."""
 
 from __future__ import annotations
+
+import dataclasses
 
 import numpy as np
 import pytest
 
+from ballcatch.config import ScenarioConfig
 from ballcatch.estimation.impact import reflect
 from ballcatch.estimation.prediction import ParabolicPrediction
-from ballcatch.planning.catch import CatchPlanner, PlannerSettings, RobotState
+from ballcatch.planning.plan import ContactKind, Limit, Phase, RobotState
+from ballcatch.planning.planner import CatchPlanner
+from ballcatch.planning.strategies.indirect import second_contacts
 from ballcatch.planning.trajectory import PlateTrajectory, SampledJointTrajectory, plate_phase
 from ballcatch.robot import DynamicsModel
 from ballcatch.robot.kinematics import follow_path, rot_y, rot_z
@@ -18,7 +24,9 @@ G = np.array([0.0, 0.0, -9.81])
 
 @pytest.fixture(scope="module")
 def planner(robot, lut_table):
-    return CatchPlanner(robot, lut_table, DynamicsModel(robot), ball_radius=0.119, restitution=0.8)
+    cfg = ScenarioConfig()
+    cfg = dataclasses.replace(cfg, planning=dataclasses.replace(cfg.planning, strategy_set="paper"))
+    return CatchPlanner.from_config(cfg, robot, lut_table, DynamicsModel(robot))
 
 
 def test_follow_path_tracks_a_smooth_path_on_one_branch(robot, rng):
@@ -76,12 +84,15 @@ def slow_prediction():
     return ParabolicPrediction(0.0, [0.55, 0.5, 1.0], [0.0, -0.8, 1.8], G)
 
 
-def test_direct_catch_meets_the_contact_constraints_exactly(robot, planner):
+def at_ready(robot, t=0.0):
+    return RobotState(t, robot.ready, np.zeros(6))
+
+
+def test_a_direct_catch_meets_the_contact_constraints_exactly(robot, planner):
     pred = slow_prediction()
-    state = RobotState(0.0, robot.ready, np.zeros(6))
-    t_c = 0.35
-    joints, reason, t_d, _R_c = planner.direct_trajectory(pred, state, t_c)
-    assert joints is not None, reason
+    plan = planner.plan(pred, at_ready(robot))
+    assert plan.strategy == "direct" and [c.kind for c in plan.contacts] == [ContactKind.CATCH]
+    t_c, joints = plan.t_c, plan.joints
     p_b, v_b, _a_b = (x[0] for x in pred.state(np.array([t_c])))
     direction = v_b / np.linalg.norm(v_b)
     q, qd, _qdd = joints.evaluate(t_c)
@@ -90,12 +101,15 @@ def test_direct_catch_meets_the_contact_constraints_exactly(robot, planner):
     np.testing.assert_allclose(R[:, 2], -direction, atol=1e-9)
     np.testing.assert_allclose((robot.jacobian(q) @ qd)[:3], v_b, atol=1e-9)
     np.testing.assert_allclose((robot.jacobian(q) @ qd)[3:], 0.0, atol=1e-9)
-    assert t_d == pytest.approx(t_c + np.linalg.norm(v_b) / 30.0)  # eq. (7)
-    q_stop, qd_stop, _ = joints.evaluate(t_d)
+    catch = plan.catch
+    np.testing.assert_allclose(catch.p_plate, p, atol=1e-9)
+    np.testing.assert_allclose(catch.v_plate, v_b, atol=1e-12)
+    assert plan.t_d == pytest.approx(t_c + np.linalg.norm(v_b) / 30.0)  # eq. (7)
+    q_stop, qd_stop, _ = joints.evaluate(plan.t_d)
     # the plate centre at rest at t_d at the eq. (8) point; the plate still turning level
     np.testing.assert_allclose((robot.jacobian(q_stop) @ qd_stop)[:3], 0.0, atol=1e-9)
     a_stop = -30.0 * direction
-    p_d = p + v_b * (t_d - t_c) + 0.5 * a_stop * (t_d - t_c) ** 2
+    p_d = p + v_b * (plan.t_d - t_c) + 0.5 * a_stop * (plan.t_d - t_c) ** 2
     np.testing.assert_allclose(robot.fk(q_stop)[0], p_d, atol=1e-9)
     q_end, qd_end, _ = joints.evaluate(joints.t_end)
     assert joints.t_end == pytest.approx(t_c + planner.settings.level_time)
@@ -109,68 +123,75 @@ def test_direct_catch_meets_the_contact_constraints_exactly(robot, planner):
     before, after = joints.evaluate(t_c - 1e-6), joints.evaluate(t_c + 1e-6)
     np.testing.assert_allclose(before[0], after[0], atol=1e-4)
     np.testing.assert_allclose(before[1], after[1], atol=0.05)
+    assert 0.0 < plan.margin < 1.0
 
 
-def test_ideal_rebound_is_vertical_and_the_second_contact_time_consistent(planner):
+def test_the_ideal_rebound_is_vertical_and_the_second_contacts_consistent(planner):
     """Simulate A1 and A2 for the plate pose of eq. (10): the ball leaves straight up and is
-    where the plan expects it at t_c."""
+    where the plan expects it at each second contact."""
+    from ballcatch.estimation.impact import vertical_rebound_normal
+
     pred = ParabolicPrediction(0.0, [0.5, 1.5, 1.7], [0.0, -3.0, 0.5], G)
     t_r = 0.45
-    p_r, normal, p_impact, u = planner.rebound(pred, t_r)
     v_in = pred.velocity(t_r)
+    normal = vertical_rebound_normal(v_in, G)
     v_out = reflect(v_in, normal, 0.8)
     np.testing.assert_allclose(v_out[:2], 0.0, atol=1e-12)  # straight up
-    assert v_out[2] == pytest.approx(u) and u == pytest.approx(0.8 * np.linalg.norm(v_in))
-    np.testing.assert_allclose(p_r, p_impact - 0.119 * normal, atol=1e-12)  # eq. (10)
-    contacts = planner.second_contacts(p_impact, u, t_r, G)
+    u = 0.8 * np.linalg.norm(v_in)
+    assert v_out[2] == pytest.approx(u)
+    p_impact = pred.position(t_r)
+    contacts = second_contacts(planner.context, p_impact, u, t_r)
     assert len(contacts) > 3
     for t_c, ball, v_ball in contacts:
         tau = t_c - t_r
-        # the ideal ball of A1 from the rebound, at t_c: where and as fast as the plan expects
         np.testing.assert_allclose(ball, p_impact + v_out * tau + 0.5 * G * tau**2, atol=1e-12)
         np.testing.assert_allclose(v_ball, v_out + G * tau, atol=1e-12)
         assert v_ball[2] < 0 and np.allclose(v_ball[:2], 0.0)  # on its way down, vertical
-        # the level plate's stop stays above the floor
         stop_end = ball[2] - 0.119 - v_ball[2] ** 2 / (2 * 30.0)
-        assert stop_end >= planner.settings.floor_clearance + planner.settings.min_stop_height
+        s = planner.settings
+        assert stop_end >= s.floor_clearance + s.min_stop_height
     speeds = [-v[2] for _, _, v in contacts]
     assert speeds == sorted(speeds) and speeds[0] == pytest.approx(1.0)
 
 
-def test_feasibility_check_reports_the_first_violation(robot, planner):
+def test_the_feasibility_check_reports_the_first_violation_as_a_value(robot, planner):
+    feas = planner.context.feasibility
     times = np.linspace(0.0, 0.5, 251)
     q = np.tile(robot.ready, (len(times), 1))
     zero = np.zeros_like(q)
-    assert planner.check(SampledJointTrajectory(times, q, zero, zero)) == "feasible"
+    phases = [(0.0, Phase.APPROACH), (0.3, Phase.STOP)]
+    assert feas.check(SampledJointTrajectory(times, q, zero, zero), "direct", phases) is None
     beyond = q.copy()
-    beyond[120:, 2] = robot.joint_limits[2, 1] + 0.05
-    assert planner.check(SampledJointTrajectory(times, beyond, zero, zero)).startswith(
-        "joint range: joint3"
-    )
+    beyond[180:, 2] = robot.joint_limits[2, 1] + 0.05
+    r = feas.check(SampledJointTrajectory(times, beyond, zero, zero), "direct", phases)
+    assert (r.limit, r.joint, r.phase) == (Limit.JOINT_RANGE, 3, Phase.STOP)
+    assert r.t == pytest.approx(times[180]) and r.bound == pytest.approx(robot.joint_limits[2, 1])
     fast = zero.copy()
     fast[50:, 0] = 7.0
-    assert planner.check(SampledJointTrajectory(times, q, fast, zero)).startswith(
-        "joint speed: joint1"
-    )
+    r = feas.check(SampledJointTrajectory(times, q, fast, zero), "direct", phases)
+    assert (r.limit, r.joint, r.phase, r.value) == (Limit.JOINT_SPEED, 1, Phase.APPROACH, 7.0)
     heavy = zero.copy()
     heavy[:, 1] = 400.0  # 400 rad/s^2 on the shoulder
-    assert planner.check(SampledJointTrajectory(times, q, zero, heavy)).startswith("torque: joint2")
+    r = feas.check(SampledJointTrajectory(times, q, zero, heavy), "direct", phases)
+    assert (r.limit, r.joint) == (Limit.TORQUE, 2) and r.value > 0.9 * robot.torque_limits[1]
+    low = q.copy()
+    low[:, 1] = 2.0  # shoulder folded forward: the plate near the floor
+    r = feas.check(SampledJointTrajectory(times, low, zero, zero), "direct", phases)
+    assert r is not None and r.limit in (Limit.FLOOR, Limit.JOINT_RANGE, Limit.BASE)
 
 
 def test_a_ball_out_of_reach_gives_no_catch_with_diagnostics(robot, planner):
     far = ParabolicPrediction(0.0, [3.0, 3.0, 1.5], [0.0, -1.0, 1.0], G)
-    plan = planner.plan(far, RobotState(0.0, robot.ready, np.zeros(6)))
-    assert plan.strategy == "none" and plan.joints is None and plan.candidates == ()
+    plan = planner.plan(far, at_ready(robot))
+    assert plan.strategy == "none" and plan.joints is None and not plan.catches
+    assert {r.limit for r in plan.rejections} == {Limit.REGION}
+    assert {r.strategy for r in plan.rejections} == {"direct", "indirect"}
 
 
 def test_a_slow_lob_is_planned_as_a_direct_catch(robot, planner):
-    plan = planner.plan(slow_prediction(), RobotState(0.0, robot.ready, np.zeros(6)))
-    assert plan.strategy == "direct"
-    assert plan.candidates[-1].feasible and plan.candidates[-1].reason == "feasible"
-    assert all(not c.feasible for c in plan.candidates[:-1])  # tried in order of score
-    scores = [c.score for c in plan.candidates]
-    assert scores == sorted(scores, reverse=True)
-    assert planner.check(plan.joints) == "feasible"
+    plan = planner.plan(slow_prediction(), at_ready(robot))
+    assert plan.strategy == "direct" and plan.tried >= 1
+    assert planner.context.feasibility.check(plan.joints, "direct", [(0.0, Phase.APPROACH)]) is None
     assert plan.t_plan < plan.t_c < plan.t_d
 
 
@@ -182,24 +203,28 @@ def rebound_prediction():
 
 def test_an_indirect_catch_rebounds_off_a_resting_plate_and_meets_the_falling_ball(robot, planner):
     pred = rebound_prediction()
-    plan = planner.plan(pred, RobotState(0.0, robot.ready, np.zeros(6)))
-    assert plan.strategy == "indirect", [c.reason for c in plan.candidates]
-    assert plan.t_plan < plan.t_r < plan.t_c < plan.t_d
-    assert planner.check(plan.joints) == "feasible"
+    plan = planner.plan(pred, at_ready(robot))
+    assert plan.strategy == "indirect", [str(r) for r in plan.rejections]
+    rebound, catch = plan.contacts
+    assert (rebound.kind, catch.kind) == (ContactKind.REBOUND, ContactKind.CATCH)
+    t_r = rebound.t
+    assert plan.t_plan < t_r < plan.t_c < plan.t_d
     # eq. (10) at t_r: at rest, normal -s/|s|, centre r_b below the ball along the normal
-    q_r, qd_r, qdd_r = plan.joints.evaluate(plan.t_r)
+    q_r, qd_r, qdd_r = plan.joints.evaluate(t_r)
     np.testing.assert_allclose(qd_r, 0.0, atol=1e-9)
     np.testing.assert_allclose(qdd_r, 0.0, atol=1e-9)
-    p_b, v_b = pred.position(plan.t_r), pred.velocity(plan.t_r)
+    p_b, v_b = pred.position(t_r), pred.velocity(t_r)
     s = v_b / np.linalg.norm(v_b) + G / 9.81
     normal = -s / np.linalg.norm(s)
     p_r, R_r = robot.fk(q_r)
     np.testing.assert_allclose(R_r[:, 2], normal, atol=1e-9)
     np.testing.assert_allclose(p_r, p_b - 0.119 * normal, atol=1e-9)
-    np.testing.assert_allclose(plan.rebound_point, p_r, atol=1e-9)
+    np.testing.assert_allclose(rebound.p_plate, p_r, atol=1e-9)
+    np.testing.assert_allclose(rebound.v_plate, 0.0)
     # the ideal rebound (A1, A2) and the second contact: level, under the ball, with its velocity
     v_up = reflect(v_b, normal, 0.8)
-    tau = plan.t_c - plan.t_r
+    np.testing.assert_allclose(rebound.v_out, v_up, atol=1e-9)
+    tau = plan.t_c - t_r
     ball_c, v_ball_c = p_b + v_up * tau + 0.5 * G * tau**2, v_up + G * tau
     q_c, qd_c, _ = plan.joints.evaluate(plan.t_c)
     p_c, R_c = robot.fk(q_c)
@@ -211,19 +236,19 @@ def test_an_indirect_catch_rebounds_off_a_resting_plate_and_meets_the_falling_ba
     assert plan.t_d == pytest.approx(plan.t_c + np.linalg.norm(v_ball_c) / 30.0)
     np.testing.assert_allclose(plan.joints.evaluate(plan.t_d)[1], 0.0, atol=1e-9)
     # between the contacts the plate stays below the rising and falling ball
-    times = np.linspace(plan.t_r + 0.02, plan.t_c - 0.002, 200)
-    ball_z = p_b[2] + v_up[2] * (times - plan.t_r) - 4.905 * (times - plan.t_r) ** 2
+    times = np.linspace(t_r + 0.02, plan.t_c - 0.002, 200)
+    ball_z = p_b[2] + v_up[2] * (times - t_r) - 4.905 * (times - t_r) ** 2
     plate_z = np.array([robot.fk(plan.joints.evaluate(t)[0])[0][2] for t in times])
     assert np.all(ball_z - 0.119 - plate_z > -1e-3)
     # every phase joins without a jump
-    for t in (plan.t_r, plan.t_c):
+    for t in (t_r, plan.t_c):
         before, after = plan.joints.evaluate(t - 1e-6), plan.joints.evaluate(t + 1e-6)
         np.testing.assert_allclose(before[0], after[0], atol=1e-4)
         np.testing.assert_allclose(before[1], after[1], atol=0.05)
 
 
 def test_a_plan_recomputed_in_flight_starts_from_the_robots_current_state(robot, planner):
-    first = planner.plan(slow_prediction(), RobotState(0.0, robot.ready, np.zeros(6)))
+    first = planner.plan(slow_prediction(), at_ready(robot))
     t_now = 0.15
     q, qd, _ = first.joints.evaluate(t_now)
     assert np.abs(qd).max() > 0.05  # the robot is moving
@@ -233,22 +258,19 @@ def test_a_plan_recomputed_in_flight_starts_from_the_robots_current_state(robot,
     q2, qd2, _ = second.joints.evaluate(t_now + 1e-9)
     np.testing.assert_allclose(q2, q, atol=1e-6)
     np.testing.assert_allclose(qd2, qd, atol=1e-4)
-    assert planner.check(second.joints) == "feasible"
     p_c = robot.fk(second.joints.evaluate(second.t_c)[0])[0]
     p_b, v_b = refined.position(second.t_c), refined.velocity(second.t_c)
     np.testing.assert_allclose(p_c, p_b + 0.119 * v_b / np.linalg.norm(v_b), atol=1e-9)
 
 
-def test_speed_ranked_candidates_are_spaced_and_skip_the_times_tried(robot, lut_table):
-    settings = PlannerSettings(speed_ranking=True)
-    planner = CatchPlanner(robot, lut_table, DynamicsModel(robot), 0.119, settings=settings)
-    pred = slow_prediction()
-    tried = planner.candidates(pred, 0.0)[:3]
-    ranked = planner.speed_ranked_candidates(pred, 0.0, tried)
-    assert ranked and all(c.ranking == "speed" for c in ranked)
-    times = [c.t_c for c in ranked]
-    assert all(abs(t - c.t_c) > 1e-9 for t in times for c in tried)
-    assert min(abs(a - b) for i, a in enumerate(times) for b in times[i + 1 :]) >= 0.02 - 1e-9
-    for c in ranked:  # each is a direct-catch pose of eq. (6)
-        v = pred.velocity(c.t_c)
-        np.testing.assert_allclose(c.normal, -v / np.linalg.norm(v), atol=1e-12)
+def test_the_paper_set_fixes_the_papers_settings(robot, lut_table):
+    cfg = ScenarioConfig()
+    default = CatchPlanner.from_config(cfg, robot, lut_table, DynamicsModel(robot))
+    paper_cfg = dataclasses.replace(
+        cfg, planning=dataclasses.replace(cfg.planning, strategy_set="paper")
+    )
+    paper = CatchPlanner.from_config(paper_cfg, robot, lut_table, DynamicsModel(robot))
+    assert [s.name for s in paper.strategies] == ["direct", "indirect"]
+    assert [s.name for s in default.strategies] == ["direct", "moving", "indirect"]
+    assert paper.settings.min_stop_time == 0.0 and paper.settings.stop_shapes == ("cartesian",)
+    assert default.settings.min_stop_time > 0.0

@@ -1,0 +1,318 @@
+"""Compiled (numba) kernels: the planner's hot loops.
+
+* the spherical-wrist arm's kinematics, the same mathematics as the numpy functions of
+  `ballcatch.robot.kinematics` (which stay as the readable reference; the tests hold the two to
+  1e-12): forward kinematics, the geometric Jacobian and the eight IK branches, for N joint
+  vectors or poses at once;
+* a batched 6x6 linear solve, the screen of many joint quintics, and the RK4 integration of a
+  flight with quadratic drag (`ballcatch.estimation.prediction.DragPrediction`).
+
+One loop over N with scalars inside costs about a tenth of the vectorised numpy for the batch
+sizes the planner uses (tens to a few thousand), where numpy's per-call overhead dominates.
+Compiled on first use and cached on disk (``cache=True``); `warm_up` loads them all.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numba
+import numpy as np
+
+_WRIST_SINGULAR = 1e-10
+_SHOULDER_SINGULAR = 1e-12
+
+
+@numba.njit(cache=True)
+def _wrap(a: float) -> float:
+    """Wrap to (-pi, pi] like `kinematics.wrap_angle`."""
+    return math.pi - np.mod(math.pi - a, 2.0 * math.pi)
+
+
+@numba.njit(cache=True)
+def fk(d1: float, a2: float, d4: float, d6: float, Q: np.ndarray):
+    """Tool positions (N, 3) and rotations (N, 3, 3) of joint vectors Q (N, 6)."""
+    n = Q.shape[0]
+    P = np.empty((n, 3))
+    R = np.empty((n, 3, 3))
+    for k in range(n):
+        c1, s1 = math.cos(Q[k, 0]), math.sin(Q[k, 0])
+        c2, s2 = math.cos(Q[k, 1]), math.sin(Q[k, 1])
+        c23, s23 = math.cos(Q[k, 1] + Q[k, 2]), math.sin(Q[k, 1] + Q[k, 2])
+        c4, s4 = math.cos(Q[k, 3]), math.sin(Q[k, 3])
+        c5, s5 = math.cos(Q[k, 4]), math.sin(Q[k, 4])
+        c6, s6 = math.cos(Q[k, 5]), math.sin(Q[k, 5])
+        # R_arm = Rz(q1) Ry(q2 + q3), wrist = Rz(q4) Ry(q5) Rz(q6)
+        A00, A01, A02 = c1 * c23, -s1, c1 * s23
+        A10, A11, A12 = s1 * c23, c1, s1 * s23
+        A20, A21, A22 = -s23, 0.0, c23
+        W00 = c4 * c5 * c6 - s4 * s6
+        W01 = -c4 * c5 * s6 - s4 * c6
+        W02 = c4 * s5
+        W10 = s4 * c5 * c6 + c4 * s6
+        W11 = -s4 * c5 * s6 + c4 * c6
+        W12 = s4 * s5
+        W20, W21, W22 = -s5 * c6, s5 * s6, c5
+        R[k, 0, 0] = A00 * W00 + A01 * W10 + A02 * W20
+        R[k, 0, 1] = A00 * W01 + A01 * W11 + A02 * W21
+        R[k, 0, 2] = A00 * W02 + A01 * W12 + A02 * W22
+        R[k, 1, 0] = A10 * W00 + A11 * W10 + A12 * W20
+        R[k, 1, 1] = A10 * W01 + A11 * W11 + A12 * W21
+        R[k, 1, 2] = A10 * W02 + A11 * W12 + A12 * W22
+        R[k, 2, 0] = A20 * W00 + A21 * W10 + A22 * W20
+        R[k, 2, 1] = A20 * W01 + A21 * W11 + A22 * W21
+        R[k, 2, 2] = A20 * W02 + A21 * W12 + A22 * W22
+        ex, ey, ez = a2 * c1 * s2, a2 * s1 * s2, d1 + a2 * c2
+        P[k, 0] = ex + d4 * A02 + d6 * R[k, 0, 2]
+        P[k, 1] = ey + d4 * A12 + d6 * R[k, 1, 2]
+        P[k, 2] = ez + d4 * A22 + d6 * R[k, 2, 2]
+    return P, R
+
+
+@numba.njit(cache=True)
+def jacobian(d1: float, a2: float, d4: float, d6: float, Q: np.ndarray) -> np.ndarray:
+    """Geometric Jacobians (N, 6, 6) of the tool frame, linear rows first (world frame)."""
+    n = Q.shape[0]
+    J = np.empty((n, 6, 6))
+    axes = np.empty((6, 3))
+    origins = np.zeros((6, 3))
+    for k in range(n):
+        c1, s1 = math.cos(Q[k, 0]), math.sin(Q[k, 0])
+        c2, s2 = math.cos(Q[k, 1]), math.sin(Q[k, 1])
+        c23, s23 = math.cos(Q[k, 1] + Q[k, 2]), math.sin(Q[k, 1] + Q[k, 2])
+        c4, s4 = math.cos(Q[k, 3]), math.sin(Q[k, 3])
+        c5, s5 = math.cos(Q[k, 4]), math.sin(Q[k, 4])
+        A00, A10, A20 = c1 * c23, s1 * c23, -s23
+        A01, A11, A21 = -s1, c1, 0.0
+        A02, A12, A22 = c1 * s23, s1 * s23, c23
+        ex, ey, ez = a2 * c1 * s2, a2 * s1 * s2, d1 + a2 * c2
+        wx, wy, wz = ex + d4 * A02, ey + d4 * A12, ez + d4 * A22
+        # tool z: R_arm [c4 s5, s4 s5, c5]
+        tx = A00 * c4 * s5 + A01 * s4 * s5 + A02 * c5
+        ty = A10 * c4 * s5 + A11 * s4 * s5 + A12 * c5
+        tz = A20 * c4 * s5 + A21 * s4 * s5 + A22 * c5
+        px, py, pz = wx + d6 * tx, wy + d6 * ty, wz + d6 * tz
+        axes[0, 0], axes[0, 1], axes[0, 2] = 0.0, 0.0, 1.0
+        axes[1, 0], axes[1, 1], axes[1, 2] = A01, A11, A21
+        axes[2, 0], axes[2, 1], axes[2, 2] = A01, A11, A21
+        axes[3, 0], axes[3, 1], axes[3, 2] = A02, A12, A22
+        axes[4, 0] = -A00 * s4 + A01 * c4
+        axes[4, 1] = -A10 * s4 + A11 * c4
+        axes[4, 2] = -A20 * s4 + A21 * c4
+        axes[5, 0], axes[5, 1], axes[5, 2] = tx, ty, tz
+        origins[1, 2] = d1
+        origins[2, 0], origins[2, 1], origins[2, 2] = ex, ey, ez
+        origins[3, 0], origins[3, 1], origins[3, 2] = ex, ey, ez
+        origins[4, 0], origins[4, 1], origins[4, 2] = wx, wy, wz
+        origins[5, 0], origins[5, 1], origins[5, 2] = wx, wy, wz
+        for i in range(6):
+            ax, ay, az = axes[i, 0], axes[i, 1], axes[i, 2]
+            lx, ly, lz = px - origins[i, 0], py - origins[i, 1], pz - origins[i, 2]
+            J[k, 0, i] = ay * lz - az * ly
+            J[k, 1, i] = az * lx - ax * lz
+            J[k, 2, i] = ax * ly - ay * lx
+            J[k, 3, i] = ax
+            J[k, 4, i] = ay
+            J[k, 5, i] = az
+    return J
+
+
+@numba.njit(cache=True)
+def ik_branches(d1: float, a2: float, d4: float, d6: float, P: np.ndarray, R: np.ndarray):
+    """The eight IK branches of tool poses P (N, 3), R (N, 3, 3): Q (N, 8, 6) in (-pi, pi]
+    and reachable (N, 8), in the branch order of `kinematics.BRANCHES`."""
+    n = P.shape[0]
+    Q = np.zeros((n, 8, 6))
+    reachable = np.zeros((n, 8), dtype=np.bool_)
+    for k in range(n):
+        wx = P[k, 0] - d6 * R[k, 0, 2]
+        wy = P[k, 1] - d6 * R[k, 1, 2]
+        wz = P[k, 2] - d6 * R[k, 2, 2]
+        radial = math.hypot(wx, wy)
+        height = wz - d1
+        heading = math.atan2(wy, wx) if radial > _SHOULDER_SINGULAR else 0.0
+        for b in range(8):
+            shoulder = 1.0 if (b // 4) == 0 else -1.0
+            elbow = 1.0 if ((b // 2) % 2) == 0 else -1.0
+            wrist = 1.0 if (b % 2) == 0 else -1.0
+            q1 = _wrap(heading + (0.0 if shoulder > 0 else math.pi))
+            reach = radial * shoulder
+            cos_q3 = (reach * reach + height * height - a2 * a2 - d4 * d4) / (2.0 * a2 * d4)
+            reachable[k, b] = abs(cos_q3) <= 1.0 + 1e-12
+            cos_q3 = min(1.0, max(-1.0, cos_q3))
+            q3 = elbow * math.acos(cos_q3)
+            q2 = _wrap(
+                math.atan2(reach, height) - math.atan2(d4 * math.sin(q3), a2 + d4 * math.cos(q3))
+            )
+            c1, s1 = math.cos(q1), math.sin(q1)
+            c23, s23 = math.cos(q2 + q3), math.sin(q2 + q3)
+            # M = R_arm^T R
+            m00 = c1 * c23 * R[k, 0, 0] + s1 * c23 * R[k, 1, 0] - s23 * R[k, 2, 0]
+            m02 = c1 * c23 * R[k, 0, 2] + s1 * c23 * R[k, 1, 2] - s23 * R[k, 2, 2]
+            m10 = -s1 * R[k, 0, 0] + c1 * R[k, 1, 0]
+            m12 = -s1 * R[k, 0, 2] + c1 * R[k, 1, 2]
+            m20 = c1 * s23 * R[k, 0, 0] + s1 * s23 * R[k, 1, 0] + c23 * R[k, 2, 0]
+            m22 = c1 * s23 * R[k, 0, 2] + s1 * s23 * R[k, 1, 2] + c23 * R[k, 2, 2]
+            sin_q5 = math.hypot(m02, m12)
+            q5 = wrist * math.atan2(sin_q5, m22)
+            if sin_q5 < _WRIST_SINGULAR:
+                q4 = 0.0 if wrist > 0 else math.pi
+            else:
+                q4 = math.atan2(m12, m02) + (0.0 if wrist > 0 else math.pi)
+            ca, sa, cb, sb = math.cos(q4), math.sin(q4), math.cos(q5), math.sin(q5)
+            cos_q6 = cb * (ca * m00 + sa * m10) - sb * m20
+            sin_q6 = -sa * m00 + ca * m10
+            Q[k, b, 0] = q1
+            Q[k, b, 1] = q2
+            Q[k, b, 2] = q3
+            Q[k, b, 3] = _wrap(q4)
+            Q[k, b, 4] = q5
+            Q[k, b, 5] = math.atan2(sin_q6, cos_q6)
+    return Q, reachable
+
+
+@numba.njit(cache=True)
+def solve6(A: np.ndarray, b: np.ndarray):
+    """x (N, 6) with A x = b for A (N, 6, 6), b (N, 6), by Gaussian elimination with partial
+    pivoting; singular (N,) True where a pivot is below 1e-12 of the matrix's largest entry
+    (x is inf there)."""
+    n = A.shape[0]
+    x = np.empty((n, 6))
+    singular = np.zeros(n, dtype=np.bool_)
+    M = np.empty((6, 7))
+    for k in range(n):
+        scale = 0.0
+        for i in range(6):
+            for j in range(6):
+                M[i, j] = A[k, i, j]
+                scale = max(scale, abs(A[k, i, j]))
+            M[i, 6] = b[k, i]
+        bad = scale == 0.0
+        for c in range(6):
+            p = c
+            for r in range(c + 1, 6):
+                if abs(M[r, c]) > abs(M[p, c]):
+                    p = r
+            if abs(M[p, c]) <= 1e-12 * scale:
+                bad = True
+                break
+            if p != c:
+                for j in range(7):
+                    M[c, j], M[p, j] = M[p, j], M[c, j]
+            for r in range(c + 1, 6):
+                f = M[r, c] / M[c, c]
+                for j in range(c, 7):
+                    M[r, j] -= f * M[c, j]
+        if bad:
+            singular[k] = True
+            for i in range(6):
+                x[k, i] = np.inf
+            continue
+        for i in range(5, -1, -1):
+            acc = M[i, 6]
+            for j in range(i + 1, 6):
+                acc -= M[i, j] * x[k, j]
+            x[k, i] = acc / M[i, i]
+    return x, singular
+
+
+@numba.njit(cache=True)
+def quintic_screen(
+    T: np.ndarray,
+    q0: np.ndarray,
+    v0: np.ndarray,
+    a0: np.ndarray,
+    q1: np.ndarray,
+    v1: np.ndarray,
+    a1: np.ndarray,
+    low: np.ndarray,
+    high: np.ndarray,
+    vmax: np.ndarray,
+    samples: int,
+    keep: bool,
+):
+    """Joint quintics of durations T (k,) between boundary states (each (k, 6)), sampled at
+    ``samples`` evenly spaced points: the peak joint-speed load max |qd| / vmax (k,), the joint
+    (0-5) of it (k,), whether every sample lies in [low, high] (k,), and with ``keep`` the
+    sampled positions (k, samples, 6) (else an empty array)."""
+    k = T.shape[0]
+    load = np.zeros(k)
+    joint = np.zeros(k, dtype=np.int64)
+    inside = np.ones(k, dtype=np.bool_)
+    q_out = np.empty((k if keep else 0, samples, 6))
+    for m in range(k):
+        t = T[m]
+        for i in range(6):
+            p0, d0, c0 = q0[m, i], v0[m, i] * t, a0[m, i] * t * t
+            p1, d1, c1 = q1[m, i], v1[m, i] * t, a1[m, i] * t * t
+            dp = p1 - (p0 + d0 + 0.5 * c0)
+            dv = d1 - (d0 + c0)
+            da = c1 - c0
+            k3 = 10.0 * dp - 4.0 * dv + 0.5 * da
+            k4 = -15.0 * dp + 7.0 * dv - da
+            k5 = 6.0 * dp - 3.0 * dv + 0.5 * da
+            k2 = 0.5 * c0
+            for j in range(samples):
+                s = j / (samples - 1)
+                pos = p0 + s * (d0 + s * (k2 + s * (k3 + s * (k4 + s * k5))))
+                vel = (d0 + s * (2.0 * k2 + s * (3.0 * k3 + s * (4.0 * k4 + s * 5.0 * k5)))) / t
+                if keep:
+                    q_out[m, j, i] = pos
+                if pos < low[i] - 1e-9 or pos > high[i] + 1e-9:
+                    inside[m] = False
+                r = abs(vel) / vmax[i]
+                if r > load[m]:
+                    load[m] = r
+                    joint[m] = i
+    return load, joint, inside, q_out
+
+
+@numba.njit(cache=True)
+def drag_flight(p0: np.ndarray, v0: np.ndarray, g: np.ndarray, k: float, h: float, n: int):
+    """Fixed-step RK4 of a = g - k |v| v from p0, v0 (3,): positions and velocities at the n + 1
+    steps (n + 1, 6), step h (s)."""
+    out = np.empty((n + 1, 6))
+    px, py, pz = p0[0], p0[1], p0[2]
+    vx, vy, vz = v0[0], v0[1], v0[2]
+    gx, gy, gz = g[0], g[1], g[2]
+    out[0, 0], out[0, 1], out[0, 2], out[0, 3], out[0, 4], out[0, 5] = px, py, pz, vx, vy, vz
+    for i in range(1, n + 1):
+        c1 = k * math.sqrt(vx * vx + vy * vy + vz * vz)
+        a1x, a1y, a1z = gx - c1 * vx, gy - c1 * vy, gz - c1 * vz
+        v2x, v2y, v2z = vx + 0.5 * h * a1x, vy + 0.5 * h * a1y, vz + 0.5 * h * a1z
+        c2 = k * math.sqrt(v2x * v2x + v2y * v2y + v2z * v2z)
+        a2x, a2y, a2z = gx - c2 * v2x, gy - c2 * v2y, gz - c2 * v2z
+        v3x, v3y, v3z = vx + 0.5 * h * a2x, vy + 0.5 * h * a2y, vz + 0.5 * h * a2z
+        c3 = k * math.sqrt(v3x * v3x + v3y * v3y + v3z * v3z)
+        a3x, a3y, a3z = gx - c3 * v3x, gy - c3 * v3y, gz - c3 * v3z
+        v4x, v4y, v4z = vx + h * a3x, vy + h * a3y, vz + h * a3z
+        c4 = k * math.sqrt(v4x * v4x + v4y * v4y + v4z * v4z)
+        a4x, a4y, a4z = gx - c4 * v4x, gy - c4 * v4y, gz - c4 * v4z
+        px += h / 6 * (vx + 2 * v2x + 2 * v3x + v4x)
+        py += h / 6 * (vy + 2 * v2y + 2 * v3y + v4y)
+        pz += h / 6 * (vz + 2 * v2z + 2 * v3z + v4z)
+        vx += h / 6 * (a1x + 2 * a2x + 2 * a3x + a4x)
+        vy += h / 6 * (a1y + 2 * a2y + 2 * a3y + a4y)
+        vz += h / 6 * (a1z + 2 * a2z + 2 * a3z + a4z)
+        out[i, 0], out[i, 1], out[i, 2], out[i, 3], out[i, 4], out[i, 5] = px, py, pz, vx, vy, vz
+    return out
+
+
+_WARM = False
+
+
+def warm_up() -> None:
+    """Compile (or load from the disk cache) every kernel now, with tiny inputs, so that the
+    first planning call does not pay for it (a real controller warms up before the throw)."""
+    global _WARM
+    if _WARM:
+        return
+    q = np.zeros((1, 6))
+    P, R = fk(0.4, 0.45, 0.45, 0.2, q)
+    jacobian(0.4, 0.45, 0.45, 0.2, q)
+    ik_branches(0.4, 0.45, 0.45, 0.2, P, R)
+    solve6(np.eye(6)[None].copy(), np.ones((1, 6)))
+    z = np.zeros((1, 6))
+    quintic_screen(np.ones(1), z, z, z, z, z, z, -np.ones(6), np.ones(6), np.ones(6), 4, True)
+    drag_flight(np.zeros(3), np.ones(3), np.array([0.0, 0.0, -9.81]), 0.02, 0.02, 2)
+    _WARM = True

@@ -1,0 +1,407 @@
+"""The matched catch of a free flight: the plate meets the ball with its velocity (eq. 6) and
+stops with it (eq. 7-8, or a stop shaped by the joints).
+
+Every strategy ends with one: the direct catch catches the incoming flight from the robot's
+state; the indirect and moving catches catch the flight after their rebound from the state
+the rebound leaves the arm in; and after a rebound the closed loop catches the flight it
+measured (`ballcatch.planning.planner.CatchPlanner.refine_catch`).
+
+Two steps, vectorised where many options are compared:
+
+1. `screen_catches`: for each catch time, the plate pose of eq. (6) (centre r_b along the ball's
+   velocity from the ball, normal against it, the least turn from a given rotation), its IK
+   configurations (every branch, or only the start's), the joint rates and accelerations that
+   move the plate with the ball without turning it, and the quintic from the start state to
+   each (a robot at rest may wait and start later), screened for joint ranges, speeds and the
+   room to stop; the survivors ranked;
+2. `build_catch`: the joint trajectory of one screened configuration (the transfer, then the
+   stop), checked fully (`Feasibility.check`) and for the plate keeping clear of the ball.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from dataclasses import dataclass
+
+import numpy as np
+
+from ballcatch.planning.motion import (
+    JointSamples,
+    align_many,
+    cartesian_stop,
+    join,
+    joint_quintic,
+    joint_stop,
+    stop_deceleration,
+)
+from ballcatch.planning.plan import Contact, ContactKind, Limit, Phase, Rejection
+from ballcatch.planning.strategy import PlanningContext
+from ballcatch.planning.trajectory import SampledJointTrajectory
+from ballcatch.robot.kinematics import Array, arm_branch
+
+#: Fractions of the lead time a robot at rest may take to approach (it waits before).
+LEAD_FRACTIONS = (1.0, 0.8, 0.65, 0.5, 0.4, 0.3)
+
+
+@dataclass(frozen=True)
+class JointStart:
+    """Where a transfer starts: time t (s) and the joint state (6,) each; ``at_rest`` lets the
+    transfer start later than t (the robot waits)."""
+
+    t: float
+    q: Array
+    qd: Array
+    qdd: Array
+
+    @property
+    def at_rest(self) -> bool:
+        return bool(np.all(np.abs(self.qd) < 1e-6) and np.all(np.abs(self.qdd) < 1e-6))
+
+    @property
+    def state(self) -> tuple[Array, Array, Array]:
+        return self.q, self.qd, self.qdd
+
+
+@dataclass(frozen=True)
+class CatchOption:
+    """One screened catch: the contact (time, ball and plate state), the configuration (q, qd,
+    qdd at contact), when its transfer starts (s), its peak joint-speed load (transfer and
+    contact) and its rank score (higher first)."""
+
+    t: float
+    p_ball: Array
+    v_ball: Array
+    a_ball: Array
+    p_plate: Array
+    R_plate: Array
+    q: Array
+    qd: Array
+    qdd: Array
+    t_start: float
+    load: float
+    score: float
+
+    def contact(self) -> Contact:
+        return Contact(
+            kind=ContactKind.CATCH,
+            t=self.t,
+            p_plate=self.p_plate,
+            normal=self.R_plate[:, 2].copy(),
+            v_plate=self.v_ball.copy(),
+            v_ball=self.v_ball.copy(),
+        )
+
+
+def catch_poses(ctx: PlanningContext, P: Array, V: Array, R_from: Array) -> tuple[Array, Array]:
+    """Eq. (6) for ball centres P (M, 3) moving at V (M, 3): plate centres (M, 3) r_b along the
+    velocity from the ball and rotations (M, 3, 3) with the normal against it, each the least
+    turn from R_from (3, 3)."""
+    direction = V / np.linalg.norm(V, axis=1, keepdims=True)
+    return P + ctx.ball.radius * direction, align_many(R_from, -direction)
+
+
+def screen_catches(
+    ctx: PlanningContext,
+    strategy: str,
+    start: JointStart,
+    times: Array,
+    P: Array,
+    V: Array,
+    A: Array,
+    R_from: Array,
+    same_branch: bool,
+    phase: Phase,
+    clearance: tuple[Callable[[Array], Array], float, float] | None = None,
+    rank_by_score: bool = True,
+) -> tuple[list[list[CatchOption]], list[Rejection | None]]:
+    """Screen the catches at ``times`` (M,) of a flight with ball states P, V, A (M, 3).
+
+    Args:
+        start: the state the transfer starts from.
+        R_from: the plate rotation the catch orientation turns least from (3, 3).
+        same_branch: only the IK branch of ``start.q`` (the arm cannot change branch on the
+            way, e.g. between two contacts a fraction of a second apart), else every branch.
+        phase: the phase the transfer is (for the rejections).
+        clearance: ``(ball_position, t_from, settle)`` to screen the transfers for the plate
+            keeping clear of the flying ball (`Feasibility.screen_clearance`), or None.
+        rank_by_score: order each time's options by the exact w_j + w_d (the paper's
+            criteria), else by the joint-speed load they leave.
+
+    Returns:
+        per time, its options that pass the screens, best first (the paper's w_j + w_d
+        decides among those within the limits), and per time the rejection of its least bad
+        configuration (None where an option passed).
+    """
+    s = ctx.settings
+    feas = ctx.feasibility
+    robot = ctx.robot
+    M = len(times)
+    P_plate, R_plate = catch_poses(ctx, P, V, R_from)
+    Q, valid = robot.ik_batch(P_plate, R_plate, reference=start.q)
+    if same_branch:
+        branches = np.array([_branch_index(robot, start.q)])
+        Q, valid = Q[:, branches], valid[:, branches]
+    valid &= ctx.inside_region(P_plate)[:, None]
+    options: list[list[CatchOption]] = [[] for _ in range(M)]
+    rejections: list[Rejection | None] = [None] * M
+    for i in np.flatnonzero(~valid.any(axis=1)):
+        rejections[i] = Rejection(strategy, Limit.UNREACHABLE, Phase.CATCH, t=float(times[i]))
+    flat = np.argwhere(valid)
+    if not len(flat):
+        return options, rejections
+    rows, cols = flat[:, 0], flat[:, 1]
+    q_c = Q[rows, cols]
+    zeros = np.zeros((len(rows), 3))
+    twist = np.concatenate([V[rows], zeros], axis=1)
+    qd_c, contact_load = feas.joint_rates(q_c, twist)
+    finite = np.all(np.isfinite(qd_c), axis=1)
+    speed = np.linalg.norm(V[rows], axis=1)
+    qd_safe = np.where(finite[:, None], qd_c, 0.0)
+    room = feas.stop_room(q_c, qd_safe, speed / s.deceleration)
+    n = len(rows)
+    load = contact_load.copy()
+    inside = np.zeros(n, dtype=bool)
+    t_start = np.full(n, start.t)
+    clear = np.ones(n, dtype=bool)
+    qdd_c = np.zeros((n, 6))
+    # the expensive screens only for configurations the cheap ones leave
+    live = np.flatnonzero(finite & room & (contact_load <= s.speed_margin))
+    if len(live):
+        accel = np.concatenate([A[rows][live], zeros[live]], axis=1)
+        qdd_c[live] = feas.joint_accelerations(q_c[live], qd_c[live], accel)
+        ends = (q_c[live], qd_c[live], qdd_c[live])
+        transfer = transfer_screen(ctx, start, times[rows][live], ends)
+        t_start[live] = transfer.t_start
+        load[live] = np.maximum(transfer.load, contact_load[live])
+        inside[live] = transfer.inside
+        if clearance is not None:
+            ball_position, t_from, settle = clearance
+            clear[live] = feas.screen_clearance(
+                transfer, ball_position, t_from, times[rows][live], settle
+            )
+    ok = finite & inside & room & (load <= s.speed_margin) & clear
+    scores = np.where(ok, -load, -np.inf)
+    if rank_by_score and ok.any():  # the paper's criteria among those within the limits
+        scores[ok] = np.array([ctx.table_model.score(q) for q in q_c[ok]])
+    for m in range(len(rows)):
+        i = int(rows[m])
+        if ok[m]:
+            options[i].append(
+                CatchOption(
+                    t=float(times[i]),
+                    p_ball=P[i],
+                    v_ball=V[i],
+                    a_ball=A[i],
+                    p_plate=P_plate[i],
+                    R_plate=R_plate[i],
+                    q=q_c[m],
+                    qd=qd_c[m],
+                    qdd=qdd_c[m],
+                    t_start=float(t_start[m]),
+                    load=float(load[m]),
+                    score=float(scores[m]),
+                )
+            )
+    for i in range(M):
+        options[i].sort(key=lambda o: -o.score)
+        if options[i] or rejections[i] is not None:
+            continue
+        mine = rows == i
+        rejections[i] = _worst(
+            ctx, strategy, float(times[i]), finite[mine], room[mine], inside[mine],
+            load[mine], contact_load[mine], clear[mine], phase,
+        )  # fmt: skip
+    return options, rejections
+
+
+def _branch_index(robot, q: Array) -> int:
+    """Index into `kinematics.BRANCHES` of the branch of q."""
+    from ballcatch.robot.kinematics import BRANCHES
+
+    signs = np.array(arm_branch(robot.geometry, q), dtype=float)
+    return int(np.argmax(np.all(BRANCHES == signs, axis=1)))
+
+
+@dataclass(frozen=True)
+class TransferScreen:
+    """`transfer_screen` per end state: when its quintic starts (s), its peak joint-speed load,
+    whether it stays inside the joint ranges, and its samples (times (k, S), q (k, S, 6))."""
+
+    t_start: Array
+    load: Array
+    inside: Array
+    times: Array
+    q: Array
+
+
+def transfer_screen(
+    ctx: PlanningContext,
+    start: JointStart,
+    t_end: Array,
+    ends: tuple[Array, Array, Array],
+    samples: int = 16,
+) -> TransferScreen:
+    """The best joint quintic from ``start`` to each end state (three (k, 6)) reached at t_end
+    (k,). A robot at rest may wait and take a fraction of the lead time (`LEAD_FRACTIONS`,
+    none shorter than ``min_approach``): a quintic stretched over a long lead must swing back
+    to arrive with a contact's joint rates and may leave the joint range doing so; a shorter
+    one starting later does not. The best is one inside the ranges with the least load."""
+    s = ctx.settings
+    k = len(t_end)
+    fractions = np.array(LEAD_FRACTIONS if start.at_rest else (1.0,))
+    F = len(fractions)
+    lead = np.asarray(t_end, dtype=float) - start.t
+    duration = fractions[:, None] * lead[None, :]
+    usable = np.where(fractions[:, None] == 1.0, duration > 1e-3, duration >= s.min_approach)
+    t0 = t_end[None, :] - np.where(usable, duration, np.maximum(lead, 1e-3)[None, :])
+    screen = ctx.feasibility.screen(
+        t0.ravel(),
+        np.tile(t_end, F),
+        start.state,
+        tuple(np.tile(x, (F, 1)) for x in ends),
+        samples,
+    )
+    load = np.where(usable, screen.load.reshape(F, k), np.inf)
+    inside = screen.inside.reshape(F, k) & usable
+    best = np.argmin(np.where(inside, load, load + 1e6), axis=0)
+    cols = np.arange(k)
+    return TransferScreen(
+        t_start=t0[best, cols],
+        load=load[best, cols],
+        inside=inside[best, cols],
+        times=screen.times.reshape(F, k, samples)[best, cols],
+        q=screen.q.reshape(F, k, samples, 6)[best, cols],
+    )
+
+
+def _worst(ctx, strategy, t, finite, room, inside, load, contact_load, clear, phase) -> Rejection:
+    """The rejection of a catch time none of whose configurations passed: that of the
+    configuration that came closest (the least joint-speed load)."""
+    s = ctx.settings
+    if not finite.any():
+        return Rejection(strategy, Limit.SINGULAR, Phase.CATCH, t=t)
+    k = int(np.argmin(np.where(finite, load, np.inf)))
+    if contact_load[k] > s.speed_margin:
+        return Rejection(
+            strategy, Limit.JOINT_SPEED, Phase.CATCH, t=t, value=float(contact_load[k]), bound=1.0
+        )
+    if not inside[k]:
+        return Rejection(strategy, Limit.JOINT_RANGE, phase, t=t)
+    if load[k] > s.speed_margin:
+        return Rejection(strategy, Limit.JOINT_SPEED, phase, t=t, value=float(load[k]), bound=1.0)
+    if not room[k]:
+        return Rejection(strategy, Limit.JOINT_RANGE, Phase.STOP, t=t)
+    if not clear[k]:
+        return Rejection(strategy, Limit.HITS_BALL, phase, t=t)
+    return Rejection(strategy, Limit.JOINT_RANGE, phase, t=t)
+
+
+@dataclass(frozen=True)
+class BuiltCatch:
+    """A built and checked catch: the joint trajectory from the plan's start to the plate at
+    rest with the ball, the catching contact, and when the plate is at rest (s)."""
+
+    joints: SampledJointTrajectory
+    contact: Contact
+    t_rest: float
+    margin: float
+
+
+def stop_variants(ctx: PlanningContext, option: CatchOption) -> list[tuple[str, float]]:
+    """The stops tried after the catch of ``option``, in order: each shape of ``stop_shapes``;
+    a Cartesian one first with the gentle deceleration that makes it last ``min_stop_time``,
+    then with the paper's |a_e| if that differs. Each is (shape, |a_e| m/s^2)."""
+    s = ctx.settings
+    speed = float(np.linalg.norm(option.v_ball))
+    gentle = float(stop_deceleration(speed, s.deceleration, s.min_stop_time))
+    variants: list[tuple[str, float]] = []
+    for shape in s.stop_shapes:
+        if shape == "cartesian":
+            variants.append((shape, gentle))
+            if gentle < s.deceleration - 1e-9:
+                variants.append((shape, s.deceleration))
+        else:
+            variants.append((shape, 0.0))
+    return variants
+
+
+def stop_samples(
+    ctx: PlanningContext, option: CatchOption, shape: str, deceleration: float
+) -> tuple[JointSamples | str, float]:
+    """The stop after the catch of ``option`` in the given shape (``cartesian``: eq. 7-8 at
+    |a_e| = ``deceleration`` and the levelling turn; ``joint``: `joint_stop`), and when the
+    plate is at rest (s); or why it cannot be mapped."""
+    s = ctx.settings
+    speed = float(np.linalg.norm(option.v_ball))
+    if shape == "cartesian":
+        stop = cartesian_stop(
+            ctx.robot,
+            option.q,
+            option.qdd,
+            option.t,
+            (option.p_plate, option.v_ball, option.a_ball),
+            option.R_plate,
+            deceleration,
+            s.level_time,
+            s.check_dt,
+        )
+        return stop, option.t + speed / deceleration
+    stop = joint_stop(
+        ctx.robot, option.q, option.qd, option.qdd, option.t, s.joint_stop_time, s.check_dt
+    )
+    return stop, option.t + s.joint_stop_time
+
+
+def build_catch(
+    ctx: PlanningContext,
+    strategy: str,
+    start: JointStart,
+    option: CatchOption,
+    before: list[JointSamples],
+    phases: list[tuple[float, Phase]],
+    transfer_phase: Phase,
+    ball_position: Callable[[Array], Array],
+    clear_from: float,
+    settle: float = 0.0,
+) -> BuiltCatch | Rejection:
+    """The trajectory of one screened catch, checked: the pieces ``before`` (from the plan's
+    start to start.t), the transfer quintic from ``start`` to the contact, and the stop (each
+    of `stop_variants` in turn until one passes).
+
+    Args:
+        phases: times and phases of the pieces before (for the rejections); the transfer
+            (``transfer_phase``, from start.t) and the stop (from the contact) follow.
+        ball_position: the ball centre (m, 3) at times (m,) of the flight being caught, for
+            the clearance check from ``clear_from`` to the contact (the full clearance from
+            ``settle`` s later: a ball that has just rebounded is still close).
+    """
+    s = ctx.settings
+    feas = ctx.feasibility
+    transfer = joint_quintic(
+        start.t, option.t_start, option.t, start.state, (option.q, option.qd, option.qdd),
+        s.check_dt,
+    )  # fmt: skip
+    all_phases = [*phases, (start.t, transfer_phase), (option.t, Phase.STOP)]
+    last: Rejection | None = None
+    for shape, deceleration in stop_variants(ctx, option):
+        stop, t_rest = stop_samples(ctx, option, shape, deceleration)
+        if isinstance(stop, str):
+            limit = Limit.SINGULAR if stop == "singular" else Limit.UNREACHABLE
+            last = last or Rejection(strategy, limit, Phase.STOP, t=option.t)
+            continue
+        kept = feas.ball_kept(stop.times, stop.q, stop.qd, strategy)
+        if kept is not None:
+            last = last or kept
+            continue
+        joints = join(*before, transfer, stop)
+        rejection = feas.clear_of_ball(
+            joints, ball_position, clear_from, option.t, strategy, transfer_phase, settle
+        )
+        margin = -1.0
+        if rejection is None:
+            rejection, margin = feas.check_margin(joints, strategy, all_phases)
+        if rejection is None:
+            return BuiltCatch(joints, option.contact(), t_rest, margin)
+        last = last or rejection
+    assert last is not None
+    return last

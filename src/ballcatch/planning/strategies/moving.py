@@ -1,0 +1,293 @@
+"""A moving first contact, then a matched catch (beyond the paper; docs/planning.md).
+
+The plate meets the ball moving along the ball's path at the velocity u that takes most of the
+ball's velocity away (`ballcatch.impact.plate_for_exit`): the ball leaves with a small chosen
+velocity (a little upwards, ``exit_up``, and optionally back along the throw, ``exit_back``),
+the plate turns under it and catches it on its way down with its velocity (eq. 6-8). For a
+ball sent straight up at w the first contact needs the plate speed
+|w z + c_r v| / (1 + c_r): about 0.3-0.45 of the ball's speed for w = 1-2 m/s, where the
+direct catch needs all of it and the paper's indirect catch a full rebound whose second
+contact is as fast as the first.
+
+Candidates: first-contact times every ``candidate_step`` x every exit velocity x every IK
+configuration, screened at once (the contact's joint rates, the approach quintic from the
+robot's state, the room to go on moving), ranked by the joint-speed load they leave. A build
+takes one and searches its second contact along the predicted flight after the impact
+(`ballcatch.impact.separation`) on the same IK branch.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from ballcatch.impact import Separation, plate_for_exit, separation
+from ballcatch.planning.candidates import candidate_times
+from ballcatch.planning.flight_catch import (
+    BuiltCatch,
+    JointStart,
+    build_catch,
+    screen_catches,
+    transfer_screen,
+)
+from ballcatch.planning.motion import align_many, joint_quintic
+from ballcatch.planning.plan import CatchPlan, Contact, ContactKind, Limit, Phase, Rejection
+from ballcatch.planning.strategy import Candidate, Candidates, Problem, register
+from ballcatch.robot.kinematics import Array
+
+UP = np.array([0.0, 0.0, 1.0])
+#: The plate is not checked against the ball for this long after it leaves (s): the two are
+#: in touch at the separation and part at the rebound's relative speed (2-3 m/s).
+SEPARATING = 0.005
+#: ... and it keeps ``ball_clearance`` from it only from this long after the separation (s).
+REBOUND_SETTLE = 0.03
+#: First-contact configurations screened for their approach at a time, least loaded first.
+APPROACH_CHUNK = 48
+
+
+@dataclass(frozen=True)
+class MovingCandidate(Candidate):
+    """A screened first contact: ball and plate state at t, the exit velocity aimed for, the
+    configuration (q, qd, qdd at t), when its approach starts (s) and its joint-speed load."""
+
+    p_ball: Array
+    v_ball: Array
+    v_exit: Array
+    p_plate: Array
+    R_plate: Array
+    v_plate: Array
+    q: Array
+    qd: Array
+    qdd: Array
+    t_start: float
+    load: float
+
+
+def exit_velocities(ctx, V: Array) -> Array:
+    """The exit velocities (N, E, 3) tried for incoming velocities V (N, 3): every combination
+    of ``exit_up`` and ``exit_back`` (back along the throw's horizontal direction)."""
+    s = ctx.settings
+    horizontal = V * np.array([1.0, 1.0, 0.0])
+    size = np.linalg.norm(horizontal, axis=1, keepdims=True)
+    along = np.where(size > 1e-9, horizontal / np.maximum(size, 1e-12), 0.0)
+    grid = [(w, b) for b in s.exit_back for w in s.exit_up]
+    return np.stack([w * UP - b * along for w, b in grid], axis=1)
+
+
+@register
+class MovingFirstContact:
+    """Rebound off a moving plate into a slow flight, then catch it (module docstring)."""
+
+    name = "moving"
+
+    def candidates(self, problem: Problem) -> Candidates:
+        ctx, state, prediction = problem.context, problem.state, problem.prediction
+        s, feas, robot = ctx.settings, ctx.feasibility, ctx.robot
+        times = candidate_times(ctx, prediction, state.t)
+        if not len(times):
+            return Candidates((), (Rejection(self.name, Limit.NO_TIME, Phase.CANDIDATE),))
+        P, V, _ = prediction.state(times)
+        exits = exit_velocities(ctx, V)
+        N, E = exits.shape[:2]
+        V_in = np.broadcast_to(V[:, None], (N, E, 3))
+        U, n = plate_for_exit(V_in, exits, ctx.ball.rebound_restitution)
+        p_plate = P[:, None] - ctx.ball.radius * n
+        flat = (N * E, 3)
+        p_plate, n, U = p_plate.reshape(flat), n.reshape(flat), U.reshape(flat)
+        t_all = np.repeat(times, E)
+        inside = ctx.inside_region(p_plate)
+        if not inside.any():
+            return Candidates((), (Rejection(self.name, Limit.REGION, Phase.CANDIDATE),))
+        sel = np.flatnonzero(inside)
+        R_now = robot.fk(state.q)[1]
+        R = align_many(R_now, n[sel])
+        Q, valid = robot.ik_batch(p_plate[sel], R, reference=state.q)
+        rows, cols = np.nonzero(valid)
+        if not len(rows):
+            return Candidates((), (Rejection(self.name, Limit.UNREACHABLE, Phase.CONTACT),))
+        q = Q[rows, cols]
+        U_rows = U[sel][rows]
+        twist = np.concatenate([U_rows, np.zeros((len(rows), 3))], axis=1)
+        qd, contact_load = feas.joint_rates(q, twist)
+        t_c = t_all[sel][rows]
+        finite = np.all(np.isfinite(qd), axis=1)
+        qd = np.where(finite[:, None], qd, 0.0)
+        speed = np.linalg.norm(U_rows, axis=1)
+        room = feas.stop_room(q, qd, speed / s.deceleration)  # the plate goes on at u a moment
+        load = contact_load.copy()
+        approach_inside = np.zeros(len(rows), dtype=bool)
+        t0 = np.full(len(rows), state.t)
+        qdd = np.zeros_like(qd)
+        live = np.flatnonzero(finite & room & (contact_load <= s.speed_margin))
+        # the approach screen in chunks, least loaded contacts first, until enough pass: the
+        # rest would rank below them anyway
+        live = live[np.argsort(contact_load[live], kind="stable")]
+        start = JointStart(state.t, *state.start)
+        pose_of = sel[rows]
+        passed: set[int] = set()
+        for first in range(0, len(live), APPROACH_CHUNK):
+            chunk = live[first : first + APPROACH_CHUNK]
+            # constant plate velocity through the contact: joint accelerations -J^-1 J-dot qd
+            qdd[chunk] = feas.joint_accelerations(q[chunk], qd[chunk])
+            approach = transfer_screen(ctx, start, t_c[chunk], (q[chunk], qd[chunk], qdd[chunk]))
+            t0[chunk] = approach.t_start
+            load[chunk] = np.maximum(approach.load, contact_load[chunk])
+            approach_inside[chunk] = approach.inside
+            good = chunk[approach.inside & (load[chunk] <= s.speed_margin)]
+            passed.update(int(pose_of[k]) for k in good)
+            if len(passed) >= s.candidates:
+                break
+        ok = finite & approach_inside & room & (load <= s.speed_margin)
+        if not ok.any():
+            k = int(np.argmin(np.where(finite, load, np.inf)))
+            return Candidates((), (_screen_rejection(self.name, s, k, finite, approach_inside,
+                                                     room, load, contact_load, t_c),))  # fmt: skip
+        # the best configuration of each (time, exit), then all of those by the load they leave
+        pose = sel[rows]
+        best: dict[int, int] = {}
+        for k in np.flatnonzero(ok):
+            if pose[k] not in best or load[k] < load[best[pose[k]]]:
+                best[pose[k]] = int(k)
+        order = sorted(best.values(), key=lambda k: (load[k], t_c[k]))
+        items = []
+        exits_flat = exits.reshape(flat)
+        for k in order[: s.candidates]:
+            i = int(pose[k])
+            time_index = i // E
+            items.append(
+                MovingCandidate(
+                    t=float(t_c[k]),
+                    score=1.0 - float(load[k]),
+                    p_ball=P[time_index],
+                    v_ball=V[time_index],
+                    v_exit=exits_flat[i],
+                    p_plate=p_plate[i],
+                    R_plate=R[rows[k]],
+                    v_plate=U[i],
+                    q=q[k],
+                    qd=qd[k],
+                    qdd=qdd[k],
+                    t_start=float(t0[k]),
+                    load=float(load[k]),
+                )
+            )
+        return Candidates(items, ())
+
+    def separation(self, problem: Problem, candidate: MovingCandidate) -> Separation:
+        ctx = problem.context
+        return separation(
+            candidate.t,
+            candidate.p_ball,
+            candidate.v_ball,
+            candidate.v_plate,
+            candidate.R_plate[:, 2],
+            ctx.ball.rebound_restitution,
+            ctx.ball.contact_time,
+            ctx.gravity,
+        )
+
+    def build(self, problem: Problem, candidate: Candidate) -> CatchPlan | Rejection:
+        assert isinstance(candidate, MovingCandidate)
+        ctx, state, prediction = problem.context, problem.state, problem.prediction
+        s = ctx.settings
+        sep = self.separation(problem, candidate)
+        after = prediction.restarted(float(sep.t), sep.position, sep.velocity)
+        times = catch_times(ctx, after, float(sep.t))
+        if not len(times):
+            return Rejection(self.name, Limit.NO_TIME, Phase.CATCH, t=candidate.t)
+        Pf, Vf, Af = after.state(times)
+        start = JointStart(candidate.t, candidate.q, candidate.qd, candidate.qdd)
+        clear_from = float(sep.t) + SEPARATING
+        options, rejections = screen_catches(
+            ctx, self.name, start, times, Pf, Vf, Af, candidate.R_plate, same_branch=True,
+            phase=Phase.TRANSFER, clearance=(after.position, clear_from, REBOUND_SETTLE),
+            rank_by_score=False,
+        )  # fmt: skip
+        found = sorted((o for group in options for o in group), key=lambda o: (o.load, o.t))
+        if not found:
+            return _closest(rejections, self.name, candidate.t)
+        approach = joint_quintic(
+            state.t, candidate.t_start, candidate.t, state.start,
+            (candidate.q, candidate.qd, candidate.qdd), s.check_dt,
+        )  # fmt: skip
+        rebound = Contact(
+            kind=ContactKind.REBOUND,
+            t=candidate.t,
+            p_plate=candidate.p_plate,
+            normal=candidate.R_plate[:, 2].copy(),
+            v_plate=candidate.v_plate,
+            v_ball=candidate.v_ball,
+            t_out=float(sep.t),
+            v_out=sep.velocity,
+            p_out=sep.position,
+        )
+        last: Rejection | None = None
+        for option in found[: s.branch_tries]:
+            built = build_catch(
+                ctx, self.name, start, option, [approach], [(state.t, Phase.APPROACH)],
+                Phase.TRANSFER, after.position, clear_from, REBOUND_SETTLE,
+            )  # fmt: skip
+            if isinstance(built, BuiltCatch):
+                approach_clear = ctx.feasibility.clear_of_ball(
+                    built.joints, prediction.position, state.t, candidate.t, self.name,
+                    Phase.APPROACH,
+                )  # fmt: skip
+                if approach_clear is not None:
+                    last = approach_clear
+                    continue
+                return CatchPlan(
+                    strategy=self.name,
+                    t_plan=state.t,
+                    contacts=(rebound, built.contact),
+                    t_rest=built.t_rest,
+                    joints=built.joints,
+                    margin=built.margin,
+                )
+            last = built
+        assert last is not None
+        return last
+
+
+def catch_times(ctx, flight, t_from: float) -> Array:
+    """Catch times along a flight that starts at t_from (s): every ``catch_step`` from
+    ``min_transfer`` after it, where the ball comes down (at 0.25 m/s or more) high enough
+    for the plate to stop with it ``min_stop_height`` above ``floor_clearance``."""
+    s = ctx.settings
+    times = np.arange(t_from + s.min_transfer, t_from + 1.2, s.catch_step)
+    horizon = getattr(flight, "horizon", None)
+    if horizon is not None:
+        times = times[times <= flight.t0 + horizon - 1e-9]
+    if not len(times):
+        return times
+    P, V, _ = flight.state(times)
+    falling = -V[:, 2]
+    speed = np.linalg.norm(V, axis=1)
+    stop_end = P[:, 2] - ctx.ball.radius - 0.5 * speed**2 / s.deceleration
+    high_enough = stop_end >= s.floor_clearance + s.min_stop_height
+    return times[(falling >= 0.25) & high_enough]
+
+
+def _screen_rejection(name, s, k, finite, inside, room, load, contact_load, t_c) -> Rejection:
+    t = float(t_c[k])
+    if not finite[k]:
+        return Rejection(name, Limit.SINGULAR, Phase.CONTACT, t=t)
+    if contact_load[k] > s.speed_margin:
+        return Rejection(
+            name, Limit.JOINT_SPEED, Phase.CONTACT, t=t, value=float(contact_load[k]), bound=1.0
+        )
+    if not inside[k]:
+        return Rejection(name, Limit.JOINT_RANGE, Phase.APPROACH, t=t)
+    if load[k] > s.speed_margin:
+        return Rejection(
+            name, Limit.JOINT_SPEED, Phase.APPROACH, t=t, value=float(load[k]), bound=1.0
+        )
+    return Rejection(name, Limit.JOINT_RANGE, Phase.TRANSFER, t=t)
+
+
+def _closest(rejections: list, name: str, t: float) -> Rejection:
+    found = [r for r in rejections if r is not None]
+    if not found:
+        return Rejection(name, Limit.NO_TIME, Phase.CATCH, t=t)
+    speed = [r for r in found if r.excess is not None]
+    return min(speed, key=lambda r: r.excess) if speed else found[0]

@@ -1,0 +1,219 @@
+"""The catch-strategy contract: a protocol, a registry by name, and what a strategy is given.
+
+A strategy turns a ball prediction and the robot's state into plans of one shape (the paper's
+direct catch, its indirect catch, a moving first contact, ...). It has two steps, so that the
+planner can bound the work of a planning call (`ballcatch.planning.planner`):
+
+* ``candidates(problem)``: cheap, vectorised screening of where and how it could meet the ball,
+  best first, with the rejections of what it screened out;
+* ``build(problem, candidate)``: the full plan of one candidate (trajectory, feasibility), or
+  the `Rejection` of it. Each call counts as one build against ``planning.max_builds``.
+
+A new strategy is a new module in ``ballcatch.planning.strategies`` with a class decorated by
+`register`; ``tests/planning/test_strategy_conformance.py`` then checks it like every other.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from dataclasses import dataclass, field
+from typing import ClassVar, Protocol, runtime_checkable
+
+import numpy as np
+
+from ballcatch.config import ConfigError, PlanningConfig, ScenarioConfig
+from ballcatch.estimation.prediction import BallPrediction
+from ballcatch.planning.feasibility import Feasibility
+from ballcatch.planning.lut import ManipulabilityTable
+from ballcatch.planning.measures import ManipulabilityModel
+from ballcatch.planning.plan import CatchPlan, Rejection, RobotState
+from ballcatch.robot import DynamicsModel, Robot
+from ballcatch.robot.kinematics import Array
+
+
+@dataclass(frozen=True)
+class BallModel:
+    """What the planner assumes of the ball: radius r_b (m), mass (kg), restitution c_r on the
+    plate (the paper's A2, for its indirect catch), the apparent restitution of a moving
+    rebound (`PlanningConfig.rebound_restitution`) and the contact's duration (s)."""
+
+    radius: float
+    mass: float
+    restitution: float
+    rebound_restitution: float
+    contact_time: float
+
+
+@dataclass(frozen=True, eq=False)
+class PlanningContext:
+    """Everything a strategy needs besides the ball and the robot state: the robot, the
+    look-up table, the controller's dynamics model, the settings, the ball model, gravity, the
+    feasibility checks and the catch region (the table's grid box)."""
+
+    robot: Robot
+    table: ManipulabilityTable
+    dynamics: DynamicsModel
+    settings: PlanningConfig
+    ball: BallModel
+    gravity: Array
+    feasibility: Feasibility
+    table_model: ManipulabilityModel
+    region: tuple[Array, Array]
+
+    @classmethod
+    def create(
+        cls,
+        robot: Robot,
+        table: ManipulabilityTable,
+        dynamics: DynamicsModel,
+        settings: PlanningConfig,
+        ball: BallModel,
+        gravity: float = 9.81,
+    ) -> PlanningContext:
+        from ballcatch import kernels
+
+        kernels.warm_up()
+        xs, ys, zs, _ = table.grid.axes()
+        g = np.array([0.0, 0.0, -gravity])
+        settings = effective_settings(settings)
+        return cls(
+            robot=robot,
+            table=table,
+            dynamics=dynamics,
+            settings=settings,
+            ball=ball,
+            gravity=g,
+            feasibility=Feasibility(robot, dynamics, settings, ball.radius, robot.plate_radius, g),
+            table_model=ManipulabilityModel(robot, dynamics, wd_max=table.wd_max),
+            region=(np.array([xs[0], ys[0], zs[0]]), np.array([xs[-1], ys[-1], zs[-1]])),
+        )
+
+    @classmethod
+    def from_config(
+        cls,
+        cfg: ScenarioConfig,
+        robot: Robot,
+        table: ManipulabilityTable,
+        dynamics: DynamicsModel,
+        settings: PlanningConfig | None = None,
+    ) -> PlanningContext:
+        ball = BallModel(
+            radius=cfg.ball.radius,
+            mass=cfg.ball.mass,
+            restitution=cfg.ball.restitution_plate,
+            rebound_restitution=(settings or cfg.planning).rebound_restitution,
+            contact_time=cfg.ball.contact_time,
+        )
+        return cls.create(robot, table, dynamics, settings or cfg.planning, ball, cfg.world.gravity)
+
+    def inside_region(self, points: Array) -> Array:
+        """Whether plate positions (..., 3) lie inside the catch region, (...)."""
+        low, high = self.region
+        return np.all((points >= low) & (points <= high), axis=-1)
+
+
+@dataclass
+class Problem:
+    """One planning call: the ball's predicted flight, the robot state the plan starts from,
+    the context, and the builds spent so far (the work limit)."""
+
+    prediction: BallPrediction
+    state: RobotState
+    context: PlanningContext
+    builds: int = 0
+
+    @property
+    def settings(self) -> PlanningConfig:
+        return self.context.settings
+
+
+@dataclass(frozen=True)
+class Candidate:
+    """A place and way to meet the ball that passed a strategy's screens: the first contact's
+    time t (s) and the strategy's score (higher is better). Strategies subclass it with what
+    their ``build`` needs."""
+
+    t: float
+    score: float
+
+
+@dataclass(frozen=True)
+class Candidates:
+    """A strategy's screened candidates, best first, and the rejections of the others."""
+
+    items: Sequence[Candidate] = ()
+    rejections: Sequence[Rejection] = field(default_factory=tuple)
+
+
+@runtime_checkable
+class CatchStrategy(Protocol):
+    """The contract of a catch strategy (module docstring)."""
+
+    name: ClassVar[str]
+
+    def candidates(self, problem: Problem) -> Candidates:
+        """The candidates of this strategy for the problem, best first."""
+        ...
+
+    def build(self, problem: Problem, candidate: Candidate) -> CatchPlan | Rejection:
+        """The plan of one candidate, starting at ``problem.state``, or why it fails."""
+        ...
+
+
+#: Registered strategies by name (`register`).
+STRATEGIES: dict[str, type] = {}
+
+#: Named strategy sets, tried in order.
+STRATEGY_SETS: dict[str, tuple[str, ...]] = {
+    "paper": ("direct", "indirect"),
+    "default": ("direct", "moving", "indirect"),
+}
+
+#: Settings a strategy set fixes (the paper's planner is the paper's, whatever the defaults
+#: beyond it are): applied by `PlanningContext.create` when ``strategies`` is not given. The
+#: paper's planner tries all its 10 candidates per strategy (it does not fit a 10 ms budget:
+#: with ``timing = "budget"`` its plans are counted late, with ``measured`` they come late).
+SET_SETTINGS: dict[str, dict[str, object]] = {
+    "paper": {"min_stop_time": 0.0, "stop_shapes": ("cartesian",), "max_builds": 10},
+    "default": {},
+}
+
+
+def effective_settings(settings: PlanningConfig) -> PlanningConfig:
+    """``settings`` with what its strategy set fixes (`SET_SETTINGS`); unchanged when it names
+    its strategies explicitly."""
+    import dataclasses
+
+    if settings.strategies:
+        return settings
+    return dataclasses.replace(settings, **SET_SETTINGS[settings.strategy_set])
+
+
+def register(cls: type) -> type:
+    """Class decorator: make a strategy known by its ``name``."""
+    name = getattr(cls, "name", None)
+    if not isinstance(name, str) or not name:
+        raise TypeError(f"{cls.__name__}: a strategy needs a class attribute 'name'")
+    if name in STRATEGIES and STRATEGIES[name] is not cls:
+        raise ValueError(f"strategy {name!r} is registered twice")
+    STRATEGIES[name] = cls
+    return cls
+
+
+def strategy_names(settings: PlanningConfig) -> tuple[str, ...]:
+    """The strategies a planner with these settings tries, in order; unknown names are a
+    `ConfigError` naming the field."""
+    from ballcatch.planning import strategies as _  # noqa: F401  (registers the built-in ones)
+
+    names = settings.strategies or STRATEGY_SETS[settings.strategy_set]
+    field_name = "planning.strategies" if settings.strategies else "planning.strategy_set"
+    for name in names:
+        if name not in STRATEGIES:
+            raise ConfigError(
+                field_name, f"unknown strategy {name!r} (known: {', '.join(sorted(STRATEGIES))})"
+            )
+    return tuple(names)
+
+
+def make_strategies(settings: PlanningConfig) -> list[CatchStrategy]:
+    return [STRATEGIES[name]() for name in strategy_names(settings)]

@@ -1,10 +1,12 @@
 """Planning benchmark: the selection criteria from the tables against exact evaluation, and the
-latency and outcome of whole catch plans.
+latency and outcome of the closed loop's planning calls.
 
 Prints the time to load the cached look-up table, to look up w_j + w_d for 1 and for 100
 candidate catch points, and to evaluate it exactly (analytic IK over all solutions, Jacobian and
-inertia), and the ratio; then, for balls at 2.5-4 m/s and for paper-like throws, the planning
-latency (median, worst; one core) and how many were planned direct, indirect or not at all.
+inertia), and the ratio; then the latency (median, 95th percentile, worst; one core) and outcome
+of the planning calls the closed loop makes (`planning_cases`: the first plan at t_b, a re-plan
+in flight, the catch re-planned after a rebound) on the envelope's throws, 2.5-6.5 m/s, for the
+default planner (target: p95 <= 10 ms, worst <= 25 ms) and the first plan of the paper's.
 Writes ``out/bench/planning.json``. The table is built first if the
 cache has none (about 20 s on 2 cores; that build time is printed too).
 """
@@ -12,7 +14,6 @@ cache has none (about 20 s on 2 cores; that build time is printed too).
 from __future__ import annotations
 
 import argparse
-import statistics
 import sys
 import time
 from pathlib import Path
@@ -34,59 +35,114 @@ from ballcatch.robot import load_robot
 DEFAULT_OUT = Path(__file__).resolve().parents[1] / "out" / "bench" / "planning.json"
 
 
-def aimed_predictions(n: int, speed: float, rng: np.random.Generator) -> list:
-    """Balls that reach a point of the catch region (x 0.45-0.6, y 0-0.4, z 0.7-1.1 m) at
-    ``speed`` m/s, descending at 30-60 degrees along -y, 0.5 s after the prediction starts."""
-    from ballcatch.estimation.prediction import ParabolicPrediction
+def planning_cases(robot, table, n: int, seed: int = 0) -> dict[str, list]:
+    """The planning calls of the closed loop, on the envelope's throws (n per speed bin) with
+    their true flights: the first plan at t_b from the ready pose at rest; a re-plan in flight
+    0.1 s later from the robot moving along the first plan, from a prediction 1 cm and 2 cm/s
+    off; and the catch re-planned after a rebound from a prediction of the flight after it
+    (1 cm and 5 cm/s off), 0.08 s after the ball left the plate. Each case is (kind, bin,
+    prediction, state, previous plan)."""
+    from ballcatch.config import ScenarioConfig
+    from ballcatch.evaluation.envelope import envelope_throws
+    from ballcatch.evaluation.oracle import start_time, true_flight
+    from ballcatch.planning.plan import ContactKind, RobotState
+    from ballcatch.planning.planner import CatchPlanner
+    from ballcatch.robot import DynamicsModel
 
-    g = np.array([0.0, 0.0, -9.81])
-    predictions = []
-    for _ in range(n):
-        aim = rng.uniform([0.45, 0.0, 0.7], [0.6, 0.4, 1.1])
-        angle = np.deg2rad(rng.uniform(30.0, 60.0))
-        v_aim = speed * np.array([0.0, -np.cos(angle), -np.sin(angle)])
-        T = 0.5
-        predictions.append(
-            ParabolicPrediction(0.1, aim - v_aim * T + 0.5 * g * T**2, v_aim - g * T, g)
-        )
-    return predictions
+    cfg = ScenarioConfig()
+    planner = CatchPlanner.from_config(cfg, robot, table, DynamicsModel(robot))
+    rng = np.random.default_rng(seed)
+    cases: dict[str, list] = {"first plan at t_b": [], "re-plan in flight": [],
+                              "catch re-planned after the rebound": []}  # fmt: skip
+    for b, _, throw in envelope_throws(n, seed):
+        flight = true_flight(cfg, throw)
+        t0 = start_time(cfg, flight) + cfg.planning.budget
+        p, v, _ = flight.state(t0)
+        first = flight.restarted(t0, p, v, horizon=2.0)
+        state = RobotState(t0, robot.ready, np.zeros(6))
+        cases["first plan at t_b"].append((b, first, state, None))
+        plan = planner.plan(first, state)
+        if not plan.catches:
+            continue
+        t1 = t0 + 0.1
+        if plan.first.t - t1 > 0.06:
+            q, qd, qdd = plan.joints.evaluate(t1)
+            p, v, _ = flight.state(t1)
+            noisy = flight.restarted(t1, p + rng.normal(0, 0.01, 3), v + rng.normal(0, 0.02, 3),
+                                     horizon=2.0)  # fmt: skip
+            cases["re-plan in flight"].append((b, noisy, RobotState(t1, q, qd, qdd), plan))
+        rebound = plan.first
+        if rebound.kind is ContactKind.REBOUND and rebound.t_out + 0.08 < plan.t_c - 0.05:
+            t2 = rebound.t_out + 0.08
+            q, qd, qdd = plan.joints.evaluate(t2)
+            after = first.restarted(rebound.t_out, rebound.p_out, rebound.v_out)
+            p, v, _ = after.state(t2)
+            noisy = first.restarted(t2, p + rng.normal(0, 0.01, 3), v + rng.normal(0, 0.05, 3))
+            cases["catch re-planned after the rebound"].append(
+                (b, noisy, RobotState(t2, q, qd, qdd), plan)
+            )
+    return cases
 
 
-def plan_latency(robot, table, n: int) -> dict[str, dict]:
-    """Latency and outcome of whole plans (candidates, direct then indirect, feasibility) from
-    the ready pose, for balls at several speeds and for paper-like throws."""
+def plan_latency(robot, table, n: int) -> dict:
+    """Latency (one core) and outcome of the closed loop's planning calls (`planning_cases`)
+    with the default planner, and of the first plan with the paper's planner."""
+    import dataclasses
     from collections import Counter
 
-    from ballcatch.planning.catch import CatchPlanner, RobotState
-
-    from ballcatch.estimation.prediction import DragPrediction
+    from ballcatch.config import ScenarioConfig
+    from ballcatch.planning.planner import CatchPlanner
     from ballcatch.robot import DynamicsModel
-    from ballcatch.sim.throws import paper_throws
 
-    planner = CatchPlanner(robot, table, DynamicsModel(robot), ball_radius=0.119)
-    g = np.array([0.0, 0.0, -9.81])
-    rng = np.random.default_rng(1)
-    cases = {f"{v:.1f} m/s aimed": aimed_predictions(n, v, rng) for v in (2.5, 3.0, 3.5, 4.0)}
-    cases["paper throws"] = [
-        DragPrediction(
-            0.1, t.position + 0.1 * t.velocity + 0.05 * g, t.velocity + 0.1 * g, g, 0.0215
-        )
-        for t in paper_throws(n, rng)
-    ]
-    results = {}
-    for name, predictions in cases.items():
-        latencies, outcomes = [], Counter()
-        for prediction in predictions:
-            start = time.perf_counter()
-            plan = planner.plan(prediction, RobotState(0.1, robot.ready, np.zeros(6)))
-            latencies.append((time.perf_counter() - start) * 1e3)
-            outcomes[plan.strategy] += 1
-        results[name] = {
-            "n": len(predictions),
-            "median_ms": statistics.median(latencies),
-            "worst_ms": max(latencies),
-            "outcomes": dict(outcomes),
-        }
+    cfg = ScenarioConfig()
+    planners = {
+        "default": CatchPlanner.from_config(cfg, robot, table, DynamicsModel(robot)),
+        "paper": CatchPlanner.from_config(
+            dataclasses.replace(
+                cfg, planning=dataclasses.replace(cfg.planning, strategy_set="paper")
+            ),
+            robot,
+            table,
+            DynamicsModel(robot),
+        ),
+    }
+    cases = planning_cases(robot, table, n)
+    results: dict = {"budget_ms": cfg.planning.budget * 1e3, "cases": {}}
+    every = []
+    for kind, calls in cases.items():
+        for name, planner in planners.items():
+            if name == "paper" and kind != "first plan at t_b":
+                continue
+            latencies, outcomes = [], Counter()
+            for _, prediction, state, previous in calls:
+                start = time.perf_counter()
+                if kind == "catch re-planned after the rebound":
+                    plan = planner.refine_catch(prediction, state, previous)
+                    outcome = "none" if plan is None else plan.strategy
+                else:
+                    plan = planner.plan(prediction, state, previous=previous)
+                    outcome = plan.strategy
+                latencies.append((time.perf_counter() - start) * 1e3)
+                outcomes[outcome] += 1
+            if name == "default":
+                every.extend(latencies)
+            a = np.array(latencies)
+            results["cases"][f"{name}: {kind}"] = {
+                "n": len(a),
+                "median_ms": float(np.median(a)),
+                "p95_ms": float(np.percentile(a, 95)),
+                "max_ms": float(a.max()),
+                "over_budget": int(np.sum(a > results["budget_ms"])),
+                "outcomes": dict(outcomes),
+            }
+    a = np.array(every)
+    results["default, every call"] = {
+        "n": len(a), "median_ms": float(np.median(a)), "p95_ms": float(np.percentile(a, 95)),
+        "max_ms": float(a.max()), "over_budget": int(np.sum(a > results["budget_ms"])),
+    }  # fmt: skip
+    paper = results["cases"]["paper: first plan at t_b"]["median_ms"]
+    default = results["cases"]["default: first plan at t_b"]["median_ms"]
+    results["paper_over_default_first_plan_median"] = paper / default
     return results
 
 
@@ -145,7 +201,7 @@ def main(argv: list[str] | None = None) -> int:
         / 10
     )
     scoring = score_one_throw(robot, table, model)
-    planning = plan_latency(robot, table, 10 if args.quick else 30)
+    planning = plan_latency(robot, table, 3 if args.quick else 10)
     report = {
         "plans": planning,
         "candidate_scoring": scoring,
@@ -169,12 +225,22 @@ def main(argv: list[str] | None = None) -> int:
         f"{scoring['table_ms']:.2f} ms, exact {scoring['exact_ms']:.1f} ms "
         f"({scoring['exact_ms'] / scoring['table_ms']:.0f}x)"
     )
-    print("Whole plans (candidates, direct then indirect, feasibility), from the ready pose")
-    for name, figures in planning.items():
+    print(f"Planning calls of the closed loop (one core; budget {planning['budget_ms']:.0f} ms)")
+    for name, f in planning["cases"].items():
         print(
-            f"  {name:15} {figures['n']} throws: median {figures['median_ms']:.1f} ms, worst "
-            f"{figures['worst_ms']:.1f} ms; outcomes {figures['outcomes']}"
+            f"  {name:45} {f['n']:4d} calls: median {f['median_ms']:6.1f} ms, p95 "
+            f"{f['p95_ms']:6.1f} ms, max {f['max_ms']:6.1f} ms, over budget {f['over_budget']}; "
+            f"{f['outcomes']}"
         )
+    f = planning["default, every call"]
+    print(
+        f"  default planner, every call: {f['n']} calls, median {f['median_ms']:.1f} ms, p95 "
+        f"{f['p95_ms']:.1f} ms (target 10), max {f['max_ms']:.1f} ms (target 25)"
+    )
+    print(
+        "  first plan, paper's planner over the default: "
+        f"{planning['paper_over_default_first_plan_median']:.1f}x (median)"
+    )
     write_report(report, args.out)
     return 0
 

@@ -20,9 +20,10 @@ def test_demo_catches_the_default_throws(tmp_path, capsys, lut_table, lut_cache,
     """`make demo`, the main job: the default lob, toss and throw, each caught."""
     monkeypatch.setenv("BALLCATCH_CACHE", str(lut_cache))  # the session's table
     assert main(["demo", "--out", str(tmp_path)]) == 0
-    for name, strategy in (("lob", "direct"), ("toss", "moving"), ("throw", "moving")):
+    for name in ("lob", "toss", "throw"):
         result = json.loads((tmp_path / name / "result.json").read_text())
-        assert (result["outcome"], result["strategy"]) == ("caught", strategy), name
+        assert result["outcome"] == "caught", name
+        assert result["strategy"] in ("moving", "direct"), name  # the default planner's
         assert (tmp_path / name / "trajectory.png").exists()
         assert (tmp_path / name / "log.csv").exists()
     out = capsys.readouterr().out

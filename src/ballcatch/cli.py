@@ -148,19 +148,73 @@ def cmd_campaign(args: argparse.Namespace) -> int:
     return 0
 
 
+def _throws_from_args(args: argparse.Namespace) -> list:
+    """The throws of a command with (--throws FILE | --n N --distribution D --seed S)."""
+    from ballcatch.sim.distributions import read_throws
+
+    if args.throws:
+        return read_throws(args.throws)
+    if args.n is None or args.n < 0:
+        raise ConfigError("--n", f"must be a number of throws >= 0, got {args.n}")
+    return _distribution(args.distribution).sample(args.n, args.seed)
+
+
+def cmd_oracle(args: argparse.Namespace) -> int:
+    """Which throws this arm can catch at all: a thorough offline search with the true flight."""
+    from ballcatch.evaluation.oracle import run_oracle
+    from ballcatch.sim.throws import ThrowError
+
+    cfg = _load(args.config)
+    if args.workers is not None and args.workers < 1:
+        raise ConfigError("--workers", f"must be >= 1, got {args.workers}")
+    try:
+        throws = _throws_from_args(args)
+    except ThrowError as error:
+        print(f"ballcatch: error: {error}", file=sys.stderr)
+        return 2
+    out = Path(args.out)
+    summary = run_oracle(
+        throws,
+        out,
+        cfg,
+        workers=args.workers,
+        replay=args.replay,
+        seed=args.seed,
+        backend=args.backend,
+        ray_address=args.ray_address,
+        progress=not args.no_progress,
+    )
+    share, (low, high) = summary["catchable_share"], summary["catchable_share_ci95"]
+    print(
+        f"ballcatch oracle: {summary['catchable']} of {summary['n']} throws catchable"
+        + ("" if share is None else f" ({share:.1%}, 95 % CI {low:.1%}-{high:.1%})")
+    )
+    for name, count in summary["by_strategy"].items():
+        print(f"  {count:5} x {name}")
+    for reason, count in list(summary["reasons"].items())[:6]:
+        print(f"  {count:5} x not catchable: {reason}")
+    replay = summary["replay"]
+    if replay["n"]:
+        print(
+            f"  replayed in the plant: {replay['caught']} of {replay['n']} caught "
+            f"({replay['caught_share']:.1%})"
+        )
+    print(f"  wrote {out / 'oracle.jsonl'} and {out / 'oracle_summary.json'}")
+    return 0
+
+
 def cmd_demo(args: argparse.Namespace) -> int:
     """The main job: the default throws (a lob, a toss, a thrown ball) caught in the closed
-    loop."""
+    loop, with synthetic stereo images and the colour tracker in the loop (``--perception``
+    changes it)."""
     from ballcatch.sim.throws import DEFAULT_THROWS
 
     cfg = _load(args.config)
     out = Path(args.out)
-    print(
-        f"ballcatch demo: the default throws, {args.perception or cfg.perception.source} "
-        f"perception, seed {cfg.seed}"
-    )
+    perception = args.perception or "synthetic"
+    print(f"ballcatch demo: the default throws, {perception} perception, seed {cfg.seed}")
     for name, throw in DEFAULT_THROWS.items():
-        result = _run_catch(cfg, throw, out / name, cfg.seed, args.perception, args.video, args.fps)
+        result = _run_catch(cfg, throw, out / name, cfg.seed, perception, args.video, args.fps)
         print(_catch_summary(name, result, out / name))
     return 0
 
@@ -297,6 +351,34 @@ def cmd_experiment_real_flights(args: argparse.Namespace) -> int:
     return 0
 
 
+def cmd_experiment_envelope(args: argparse.Namespace) -> int:
+    """The catch envelope: the oracle's share and both planners' rates per arrival speed."""
+    from ballcatch.evaluation.envelope import run_envelope
+
+    cfg = _load(args.config)
+    if args.n_per_bin < 1:
+        raise ConfigError("--n-per-bin", f"must be >= 1, got {args.n_per_bin}")
+    if args.workers is not None and args.workers < 1:
+        raise ConfigError("--workers", f"must be >= 1, got {args.workers}")
+    out = Path(args.out)
+    summary = run_envelope(
+        out, cfg, args.n_per_bin, args.seed, args.perception, args.workers, args.backend,
+        args.ray_address, progress=not args.no_progress,
+    )  # fmt: skip
+    print(
+        f"catch envelope, {summary['n_per_bin']} throws per bin, "
+        f"{summary['perception']} perception (share of throws, %):"
+    )
+    print("  speed [m/s]   catchable   default   paper")
+    for b in summary["bins"]:
+        shares = [b["oracle"]["share"], b["default"]["rate"], b["paper"]["rate"]]
+        cells = ["   n/a" if x is None else f"{100 * x:6.0f}" for x in shares]
+        speeds = f"{b['speed_low']:.1f}-{b['speed_high']:.1f}"
+        print(f"  {speeds}      {cells[0]}     {cells[1]}  {cells[2]}")
+    print(f"  wrote {out / 'envelope.json'} and {out / 'envelope.png'}")
+    return 0
+
+
 def cmd_experiment_prediction(args: argparse.Namespace) -> int:
     """The Fig. 4 experiment: prediction error 0.5 s ahead, T_s = 50 and 100 ms."""
     from ballcatch.evaluation.prediction_experiment import write_prediction_experiment
@@ -389,7 +471,8 @@ def build_parser() -> argparse.ArgumentParser:
     p = sub.add_parser(
         "demo",
         parents=[common, catching],
-        help="catch the default throws: a lob, a toss and a thrown ball (the main job)",
+        help="catch the default throws: a lob, a toss and a thrown ball (the main job; "
+        "synthetic images unless --perception)",
     )
     p.add_argument("--out", default="out/demo", help="output directory (default: out/demo)")
     p.set_defaults(func=cmd_demo)
@@ -414,6 +497,24 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--ray-address", help="an existing Ray cluster (default: start one)")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
     p.set_defaults(func=cmd_campaign)
+
+    p = sub.add_parser(
+        "oracle", parents=[common], help="which throws the arm can catch at all (offline search)"
+    )
+    source = p.add_mutually_exclusive_group(required=True)
+    source.add_argument("--throws", help="JSON Lines file of throws")
+    source.add_argument("--n", type=int, help="number of throws drawn from --distribution")
+    p.add_argument("--distribution", default="paper", help="paper, close or a JSON file")
+    p.add_argument("--seed", type=int, default=0, help="seed of the throws and the replays")
+    p.add_argument("--out", required=True, help="output directory")
+    p.add_argument("--workers", type=int, help="parallel throws (default: all cores)")
+    p.add_argument(
+        "--replay", action="store_true", help="run each catchable plan in the plant (check)"
+    )
+    p.add_argument("--backend", choices=("local", "ray"), default="local")
+    p.add_argument("--ray-address", help="an existing Ray cluster (default: start one)")
+    p.add_argument("--no-progress", action="store_true", help="no progress bar")
+    p.set_defaults(func=cmd_oracle)
 
     p = sub.add_parser("catch", parents=[common, catching], help="one catching episode")
     which = p.add_mutually_exclusive_group(required=True)
@@ -453,6 +554,19 @@ def build_parser() -> argparse.ArgumentParser:
     e.add_argument("--throws", type=int, default=40, help="number of throws (default 40)")
     e.add_argument("--seed", type=int, default=0)
     e.set_defaults(func=cmd_experiment_prediction)
+
+    e = experiments.add_parser(
+        "envelope", parents=[common], help="catchable share and catch rates per arrival speed"
+    )
+    e.add_argument("--out", required=True, help="output directory")
+    e.add_argument("--n-per-bin", type=int, default=20, help="throws per 0.5 m/s bin")
+    e.add_argument("--perception", choices=("ideal", "synthetic", "rendered"))
+    e.add_argument("--seed", type=int, default=0)
+    e.add_argument("--workers", type=int, help="parallel runs (default: all cores)")
+    e.add_argument("--backend", choices=("local", "ray"), default="local")
+    e.add_argument("--ray-address", help="an existing Ray cluster (default: start one)")
+    e.add_argument("--no-progress", action="store_true", help="no progress bar")
+    e.set_defaults(func=cmd_experiment_envelope)
 
     e = experiments.add_parser(
         "real-flights", parents=[common], help="every estimator on recorded real ball flights"

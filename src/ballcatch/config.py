@@ -511,13 +511,16 @@ class PlanningConfig(Section):
         max_builds: the work limit: full trajectories built and checked per planning call.
         retry_after_decline: plan again from newer predictions while the ball is in the air
             after a decision not to catch.
+        replan_window: planning again in flight, a strategy first looks for its first contact
+            within this much of the plan in force's, s (the whole search only if that fails).
 
     The paper's planner:
         deceleration: |a_e| after the catch, m/s^2 (paper: 30).
         min_stop_time: the stop after a catch lasts at least this long, s (the deceleration
             is lowered for slow catches): a ball that arrives dt late meets a plate that has
             slowed by |a_e| dt, so a gentle stop forgives timing errors (paper: 0).
-        candidates: how many of the best-scored catch points a strategy tries (paper: 10).
+        candidates: how many of its screened candidates a strategy hands on (the paper: its
+            10 best-scored catch points; here 8 by default).
         candidate_spacing: least time between two candidates, s.
         candidate_step: sampling of the predicted trajectory for candidates, s.
         min_lead_time: least time from planning to the first contact, s.
@@ -538,13 +541,20 @@ class PlanningConfig(Section):
             ``floor_clearance``, m.
 
     The moving first contact and the second contact (beyond the paper):
+        free_turn: leave the round plate's turn about its normal free: joint 6 (which turns
+            the plate about it) stays where it is at every contact, instead of the least turn
+            from the plate's current orientation (the paper's convention here).
         rebound_restitution: the apparent restitution of a rebound off the moving,
             PD-controlled plate: the ball's normal speed relative to the plate's planned
             velocity after the impact over before (the arm yields a little; measured in the
             plant, tests/planning/test_impact_in_plant.py).
+        rebound_step: sampling of the moving first contact's times along the flight, s.
         exit_up: upward speeds of the ball after a moving first contact, m/s.
         exit_back: its horizontal speeds back along the throw (negative: on, towards the
             robot), m/s.
+        diverse_candidates: take first contacts exit velocity by exit velocity in turn,
+            spread in time, instead of the least joint-speed loads first (these cluster: the
+            least loaded first contacts may all send the ball where no catch is possible).
         catch_step: sampling of second-contact times along a rebound, s.
         refine_lead: the earliest a catch re-planned after a rebound may come, from now, s.
         ball_clearance: how far the plate keeps from the flying ball, m; over the last
@@ -567,15 +577,16 @@ class PlanningConfig(Section):
     budget: float = bounded(0.010, gt=0.0)  # s
     max_builds: int = bounded(3, ge=1)
     retry_after_decline: bool = True
+    replan_window: float = bounded(0.05, gt=0.0)  # s
     deceleration: float = bounded(30.0, gt=0.0)  # m/s^2
     min_stop_time: float = bounded(0.25, ge=0.0)  # s
-    candidates: int = bounded(10, ge=1)
+    candidates: int = bounded(8, ge=1)
     candidate_spacing: float = bounded(0.02, ge=0.0)  # s
     candidate_step: float = bounded(0.005, gt=0.0)  # s
     min_lead_time: float = bounded(0.1, ge=0.0)  # s
     horizon: float = bounded(1.2, gt=0.0)  # s
     check_dt: float = bounded(0.002, gt=0.0)  # s
-    torque_dt: float = bounded(0.01, gt=0.0)  # s
+    torque_dt: float = bounded(0.02, gt=0.0)  # s
     torque_margin: float = bounded(0.9, gt=0.0, le=1.0)
     speed_margin: float = bounded(1.0, gt=0.0, le=1.0)
     floor_clearance: float = bounded(0.05, ge=0.0)  # m
@@ -588,9 +599,12 @@ class PlanningConfig(Section):
     second_contact_step: float = bounded(0.25, gt=0.0)  # m/s
     min_transfer: float = bounded(0.1, gt=0.0)  # s
     min_stop_height: float = bounded(0.2, ge=0.0)  # m
+    free_turn: bool = True
     rebound_restitution: float = bounded(0.77, gt=0.0, lt=1.0)
+    rebound_step: float = bounded(0.01, gt=0.0)  # s
     exit_up: tuple[float, ...] = bounded((1.0, 1.5, 2.0), ge=0.0)  # m/s
     exit_back: tuple[float, ...] = (0.0,)  # m/s
+    diverse_candidates: bool = True
     catch_step: float = bounded(0.01, gt=0.0)  # s
     refine_lead: float = bounded(0.04, gt=0.0)  # s
     ball_clearance: float = bounded(0.02, ge=0.0)  # m

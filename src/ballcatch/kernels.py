@@ -118,6 +118,52 @@ def jacobian(d1: float, a2: float, d4: float, d6: float, Q: np.ndarray) -> np.nd
 
 
 @numba.njit(cache=True)
+def _ik_one(d1, a2, d4, d6, P, R, k, b, out):
+    """Branch b (0-7, `kinematics.BRANCHES` order) of pose k into out (6,); reachable?"""
+    wx = P[k, 0] - d6 * R[k, 0, 2]
+    wy = P[k, 1] - d6 * R[k, 1, 2]
+    wz = P[k, 2] - d6 * R[k, 2, 2]
+    radial = math.hypot(wx, wy)
+    height = wz - d1
+    heading = math.atan2(wy, wx) if radial > _SHOULDER_SINGULAR else 0.0
+    shoulder = 1.0 if (b // 4) == 0 else -1.0
+    elbow = 1.0 if ((b // 2) % 2) == 0 else -1.0
+    wrist = 1.0 if (b % 2) == 0 else -1.0
+    q1 = _wrap(heading + (0.0 if shoulder > 0 else math.pi))
+    reach = radial * shoulder
+    cos_q3 = (reach * reach + height * height - a2 * a2 - d4 * d4) / (2.0 * a2 * d4)
+    reachable = abs(cos_q3) <= 1.0 + 1e-12
+    cos_q3 = min(1.0, max(-1.0, cos_q3))
+    q3 = elbow * math.acos(cos_q3)
+    q2 = _wrap(math.atan2(reach, height) - math.atan2(d4 * math.sin(q3), a2 + d4 * math.cos(q3)))
+    c1, s1 = math.cos(q1), math.sin(q1)
+    c23, s23 = math.cos(q2 + q3), math.sin(q2 + q3)
+    # M = R_arm^T R
+    m00 = c1 * c23 * R[k, 0, 0] + s1 * c23 * R[k, 1, 0] - s23 * R[k, 2, 0]
+    m02 = c1 * c23 * R[k, 0, 2] + s1 * c23 * R[k, 1, 2] - s23 * R[k, 2, 2]
+    m10 = -s1 * R[k, 0, 0] + c1 * R[k, 1, 0]
+    m12 = -s1 * R[k, 0, 2] + c1 * R[k, 1, 2]
+    m20 = c1 * s23 * R[k, 0, 0] + s1 * s23 * R[k, 1, 0] + c23 * R[k, 2, 0]
+    m22 = c1 * s23 * R[k, 0, 2] + s1 * s23 * R[k, 1, 2] + c23 * R[k, 2, 2]
+    sin_q5 = math.hypot(m02, m12)
+    q5 = wrist * math.atan2(sin_q5, m22)
+    if sin_q5 < _WRIST_SINGULAR:
+        q4 = 0.0 if wrist > 0 else math.pi
+    else:
+        q4 = math.atan2(m12, m02) + (0.0 if wrist > 0 else math.pi)
+    ca, sa, cb, sb = math.cos(q4), math.sin(q4), math.cos(q5), math.sin(q5)
+    cos_q6 = cb * (ca * m00 + sa * m10) - sb * m20
+    sin_q6 = -sa * m00 + ca * m10
+    out[0] = q1
+    out[1] = q2
+    out[2] = q3
+    out[3] = _wrap(q4)
+    out[4] = q5
+    out[5] = math.atan2(sin_q6, cos_q6)
+    return reachable
+
+
+@numba.njit(cache=True)
 def ik_branches(d1: float, a2: float, d4: float, d6: float, P: np.ndarray, R: np.ndarray):
     """The eight IK branches of tool poses P (N, 3), R (N, 3, 3): Q (N, 8, 6) in (-pi, pi]
     and reachable (N, 8), in the branch order of `kinematics.BRANCHES`."""
@@ -125,50 +171,46 @@ def ik_branches(d1: float, a2: float, d4: float, d6: float, P: np.ndarray, R: np
     Q = np.zeros((n, 8, 6))
     reachable = np.zeros((n, 8), dtype=np.bool_)
     for k in range(n):
-        wx = P[k, 0] - d6 * R[k, 0, 2]
-        wy = P[k, 1] - d6 * R[k, 1, 2]
-        wz = P[k, 2] - d6 * R[k, 2, 2]
-        radial = math.hypot(wx, wy)
-        height = wz - d1
-        heading = math.atan2(wy, wx) if radial > _SHOULDER_SINGULAR else 0.0
         for b in range(8):
-            shoulder = 1.0 if (b // 4) == 0 else -1.0
-            elbow = 1.0 if ((b // 2) % 2) == 0 else -1.0
-            wrist = 1.0 if (b % 2) == 0 else -1.0
-            q1 = _wrap(heading + (0.0 if shoulder > 0 else math.pi))
-            reach = radial * shoulder
-            cos_q3 = (reach * reach + height * height - a2 * a2 - d4 * d4) / (2.0 * a2 * d4)
-            reachable[k, b] = abs(cos_q3) <= 1.0 + 1e-12
-            cos_q3 = min(1.0, max(-1.0, cos_q3))
-            q3 = elbow * math.acos(cos_q3)
-            q2 = _wrap(
-                math.atan2(reach, height) - math.atan2(d4 * math.sin(q3), a2 + d4 * math.cos(q3))
-            )
-            c1, s1 = math.cos(q1), math.sin(q1)
-            c23, s23 = math.cos(q2 + q3), math.sin(q2 + q3)
-            # M = R_arm^T R
-            m00 = c1 * c23 * R[k, 0, 0] + s1 * c23 * R[k, 1, 0] - s23 * R[k, 2, 0]
-            m02 = c1 * c23 * R[k, 0, 2] + s1 * c23 * R[k, 1, 2] - s23 * R[k, 2, 2]
-            m10 = -s1 * R[k, 0, 0] + c1 * R[k, 1, 0]
-            m12 = -s1 * R[k, 0, 2] + c1 * R[k, 1, 2]
-            m20 = c1 * s23 * R[k, 0, 0] + s1 * s23 * R[k, 1, 0] + c23 * R[k, 2, 0]
-            m22 = c1 * s23 * R[k, 0, 2] + s1 * s23 * R[k, 1, 2] + c23 * R[k, 2, 2]
-            sin_q5 = math.hypot(m02, m12)
-            q5 = wrist * math.atan2(sin_q5, m22)
-            if sin_q5 < _WRIST_SINGULAR:
-                q4 = 0.0 if wrist > 0 else math.pi
-            else:
-                q4 = math.atan2(m12, m02) + (0.0 if wrist > 0 else math.pi)
-            ca, sa, cb, sb = math.cos(q4), math.sin(q4), math.cos(q5), math.sin(q5)
-            cos_q6 = cb * (ca * m00 + sa * m10) - sb * m20
-            sin_q6 = -sa * m00 + ca * m10
-            Q[k, b, 0] = q1
-            Q[k, b, 1] = q2
-            Q[k, b, 2] = q3
-            Q[k, b, 3] = _wrap(q4)
-            Q[k, b, 4] = q5
-            Q[k, b, 5] = math.atan2(sin_q6, cos_q6)
+            reachable[k, b] = _ik_one(d1, a2, d4, d6, P, R, k, b, Q[k, b])
     return Q, reachable
+
+
+@numba.njit(cache=True)
+def ik_branch(
+    d1: float, a2: float, d4: float, d6: float, P: np.ndarray, R: np.ndarray, b: np.ndarray
+):
+    """One IK branch per pose: branch b[k] (0-7) of pose k; Q (N, 6) and reachable (N,)."""
+    n = P.shape[0]
+    Q = np.zeros((n, 6))
+    reachable = np.zeros(n, dtype=np.bool_)
+    for k in range(n):
+        reachable[k] = _ik_one(d1, a2, d4, d6, P, R, k, b[k], Q[k])
+    return Q, reachable
+
+
+@numba.njit(cache=True)
+def branch_of(d1: float, a2: float, d4: float, d6: float, Q: np.ndarray) -> np.ndarray:
+    """The IK branch index (0-7, `kinematics.BRANCHES` order) of joint vectors Q (N, 6): the
+    shoulder +1 when joint 1 points at the wrist centre, elbow the sign of q3, wrist that of
+    q5 (0 counts as +1), like `kinematics.arm_branch`."""
+    n = Q.shape[0]
+    out = np.zeros(n, dtype=np.int64)
+    for k in range(n):
+        c1, s1 = math.cos(Q[k, 0]), math.sin(Q[k, 0])
+        s2 = math.sin(Q[k, 1])
+        s23 = math.sin(Q[k, 1] + Q[k, 2])
+        wx = a2 * c1 * s2 + d4 * c1 * s23
+        wy = a2 * s1 * s2 + d4 * s1 * s23
+        if math.hypot(wx, wy) > 1e-9:
+            heading = math.atan2(wy, wx)
+        else:
+            heading = Q[k, 0]
+        shoulder_back = abs(_wrap(Q[k, 0] - heading)) > math.pi / 2
+        elbow_down = Q[k, 2] < 0.0
+        wrist_down = Q[k, 4] < 0.0
+        out[k] = 4 * shoulder_back + 2 * elbow_down + wrist_down
+    return out
 
 
 @numba.njit(cache=True)
@@ -298,6 +340,40 @@ def drag_flight(p0: np.ndarray, v0: np.ndarray, g: np.ndarray, k: float, h: floa
     return out
 
 
+@numba.njit(cache=True)
+def hermite_flight(
+    t: np.ndarray, t0: float, h: float, ps: np.ndarray, vs: np.ndarray, g: np.ndarray, k: float
+):
+    """Positions, velocities and accelerations (n, 3) at times t (n,) of a flight tabulated at
+    steps t0 + i h (positions ps, velocities vs, (m, 3)): cubic Hermite between the steps, the
+    acceleration g - k |v| v of the interpolated velocity."""
+    n = t.shape[0]
+    m = ps.shape[0]
+    P = np.empty((n, 3))
+    V = np.empty((n, 3))
+    A = np.empty((n, 3))
+    for j in range(n):
+        i = int((t[j] - t0) / h)
+        i = min(max(i, 0), m - 2)
+        s = (t[j] - (t0 + h * i)) / h
+        s2, s3 = s * s, s * s * s
+        for c in range(3):
+            p0, p1, v0, v1 = ps[i, c], ps[i + 1, c], vs[i, c], vs[i + 1, c]
+            P[j, c] = (
+                (2 * s3 - 3 * s2 + 1) * p0
+                + (s3 - 2 * s2 + s) * h * v0
+                + (-2 * s3 + 3 * s2) * p1
+                + (s3 - s2) * h * v1
+            )
+            V[j, c] = (
+                (6 * s2 - 6 * s) * (p0 - p1) / h + (3 * s2 - 4 * s + 1) * v0 + (3 * s2 - 2 * s) * v1
+            )
+        speed = math.sqrt(V[j, 0] ** 2 + V[j, 1] ** 2 + V[j, 2] ** 2)
+        for c in range(3):
+            A[j, c] = g[c] - k * speed * V[j, c]
+    return P, V, A
+
+
 _WARM = False
 
 
@@ -311,8 +387,12 @@ def warm_up() -> None:
     P, R = fk(0.4, 0.45, 0.45, 0.2, q)
     jacobian(0.4, 0.45, 0.45, 0.2, q)
     ik_branches(0.4, 0.45, 0.45, 0.2, P, R)
+    ik_branch(0.4, 0.45, 0.45, 0.2, P, R, np.zeros(1, dtype=np.int64))
+    branch_of(0.4, 0.45, 0.45, 0.2, q)
     solve6(np.eye(6)[None].copy(), np.ones((1, 6)))
     z = np.zeros((1, 6))
     quintic_screen(np.ones(1), z, z, z, z, z, z, -np.ones(6), np.ones(6), np.ones(6), 4, True)
-    drag_flight(np.zeros(3), np.ones(3), np.array([0.0, 0.0, -9.81]), 0.02, 0.02, 2)
+    table = drag_flight(np.zeros(3), np.ones(3), np.array([0.0, 0.0, -9.81]), 0.02, 0.02, 2)
+    hermite_flight(np.zeros(1), 0.0, 0.02, table[:, :3].copy(), table[:, 3:].copy(),
+                   np.array([0.0, 0.0, -9.81]), 0.02)  # fmt: skip
     _WARM = True

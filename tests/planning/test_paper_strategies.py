@@ -271,6 +271,6 @@ def test_the_paper_set_fixes_the_papers_settings(robot, lut_table):
     )
     paper = CatchPlanner.from_config(paper_cfg, robot, lut_table, DynamicsModel(robot))
     assert [s.name for s in paper.strategies] == ["direct", "indirect"]
-    assert [s.name for s in default.strategies] == ["direct", "moving", "indirect"]
+    assert [s.name for s in default.strategies] == ["moving", "direct"]
     assert paper.settings.min_stop_time == 0.0 and paper.settings.stop_shapes == ("cartesian",)
     assert default.settings.min_stop_time > 0.0

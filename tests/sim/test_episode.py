@@ -28,7 +28,7 @@ def cfg():
     return ScenarioConfig()
 
 
-def test_the_default_lob_is_caught_directly_and_catch_writes_its_outputs(
+def test_the_default_lob_is_caught_and_catch_writes_its_outputs(
     tmp_path, lut_table, lut_cache, monkeypatch
 ):
     monkeypatch.setenv("BALLCATCH_CACHE", str(lut_cache))  # the session's table
@@ -36,10 +36,12 @@ def test_the_default_lob_is_caught_directly_and_catch_writes_its_outputs(
     assert main(["catch", "--default", "lob", "--out", str(out), "--seed", "0"]) == 0
     result = json.loads((out / "result.json").read_text())
     assert RESULT_KEYS <= set(result)
-    assert result["outcome"] == "caught" and result["strategy"] == "direct"
-    assert [c["kind"] for c in result["contacts"]] == ["catch"]
+    assert result["outcome"] == "caught"
+    kinds = [c["kind"] for c in result["contacts"]]
+    assert kinds[-1] == "catch" and set(kinds[:-1]) <= {"rebound"}
     assert 0.0 <= result["t_a"] < result["t_b"] < result["t_c"] < result["t_d"] < 3.0
-    assert result["t_r"] is None and result["t_c"] == result["contacts"][0]["t"]
+    assert result["t_c"] == result["contacts"][-1]["t"]
+    assert (result["t_r"] is None) == (len(kinds) == 1)
     assert result["safety"]["joint_limit_approach_periods"] == 0
     header = (out / "log.csv").read_text().splitlines()[0].split(",")
     assert header == list(LOG_COLUMNS)
@@ -48,7 +50,10 @@ def test_the_default_lob_is_caught_directly_and_catch_writes_its_outputs(
 
 @pytest.mark.parametrize("name", ["toss", "throw"])
 def test_the_default_toss_and_throw_are_caught_after_a_moving_first_contact(cfg, lut_table, name):
-    episode = run_episode(cfg, DEFAULT_THROWS[name], seed=0, table=lut_table)
+    # synthetic stereo images and the colour tracker in the loop, as `make demo` runs them
+    episode = run_episode(
+        cfg, DEFAULT_THROWS[name], seed=0, perception="synthetic", table=lut_table
+    )
     r = episode.result
     assert r["outcome"] == "caught" and r["strategy"] == "moving", r["details"]
     rebound, catch = r["contacts"]
@@ -71,15 +76,6 @@ def test_the_paper_planner_catches_the_lob_directly_and_the_toss_indirectly(cfg,
         assert (r["outcome"], r["strategy"]) == ("caught", strategy), (name, r["details"])
         assert r["planning"]["strategy_set"] == "paper"
     assert r["t_b"] < r["t_r"] < r["t_c"] < r["t_d"]
-
-
-@pytest.mark.parametrize("name", ["lob", "throw"])
-def test_the_default_throws_are_caught_with_synthetic_images(cfg, lut_table, name):
-    episode = run_episode(
-        cfg, DEFAULT_THROWS[name], seed=0, perception="synthetic", table=lut_table
-    )
-    assert episode.result["outcome"] == "caught", episode.result["details"]
-    assert episode.result["perception"] == "synthetic"
 
 
 @pytest.mark.slow

@@ -181,24 +181,27 @@ class Catcher:
                 record.impact_notified = record.impact_notified or t
         if t - self._last_plan_t < c.replan_period:
             return
+        self._replan(t, plan)
+
+    def _replan(self, t: float, plan: CatchPlan) -> None:
+        """Every ``replan_period`` with a plan in force: the catch re-planned from the fresh
+        prediction after a rebound, or the whole plan recomputed before the first contact."""
+        c = self.cfg.catching
         upcoming = plan.next_contact(t + self._delay())
-        if upcoming is None:
-            return
-        passed = [k for k in plan.contacts if k.t <= t and k.kind is ContactKind.REBOUND]
-        if upcoming.t - (t + self._delay()) < c.replan_cutoff:
+        if upcoming is None or upcoming.t - (t + self._delay()) < c.replan_cutoff:
             return
         prediction = self.estimator.latest()
         if prediction is None:
             return
+        passed = [k for k in plan.contacts if k.t <= t and k.kind is ContactKind.REBOUND]
         if passed:
-            since = (passed[-1].t_out or passed[-1].t) + c.rebound_settle
-            if t < since:
+            if t < (passed[-1].t_out or passed[-1].t) + c.rebound_settle:
                 return
             self._plan(
                 t, "refine", lambda state: self.planner.refine_catch(prediction, state, plan)
             )
             return
-        self._plan(t, "plan", lambda state: self.planner.plan(prediction, state))
+        self._plan(t, "plan", lambda state: self.planner.plan(prediction, state, previous=plan))
 
     def _rebound_prior(self, contact) -> tuple | None:
         """The impact model's ball state as it leaves the plate, with the configured spread,

@@ -209,7 +209,8 @@ class DragPrediction(BallPrediction):
             n,
         )
         times = self.t0 + self.STEP * np.arange(n + 1)
-        return times, out[:, :3], out[:, 3:]
+        self._gravity_c = np.ascontiguousarray(self.gravity, dtype=float)
+        return times, np.ascontiguousarray(out[:, :3]), np.ascontiguousarray(out[:, 3:])
 
     def _lookup(self) -> tuple[Array, Array, Array]:
         if self._states is None:
@@ -243,6 +244,8 @@ class DragPrediction(BallPrediction):
         return self._covariances
 
     def state(self, t: Array | float) -> tuple[Array, Array, Array]:
+        from ballcatch import kernels
+
         times, ps, vs = self._lookup()
         t = np.asarray(t, dtype=float)
         if np.any(t < self.t0 - 1e-12) or np.any(t > times[-1] + 1e-12):
@@ -250,20 +253,12 @@ class DragPrediction(BallPrediction):
                 f"t: the prediction covers [{self.t0:.3f}, {times[-1]:.3f}] s, got "
                 f"{np.min(t):.3f}..{np.max(t):.3f}"
             )
-        h = self.STEP
-        i = np.clip(((t - self.t0) / h).astype(int), 0, len(times) - 2)
-        s = ((t - times[i]) / h)[..., None]
-        p0, p1, v0, v1 = ps[i], ps[i + 1], vs[i], vs[i + 1]
-        s2, s3 = s * s, s * s * s
-        p = (
-            (2 * s3 - 3 * s2 + 1) * p0
-            + (s3 - 2 * s2 + s) * h * v0
-            + (-2 * s3 + 3 * s2) * p1
-            + (s3 - s2) * h * v1
+        flat = np.ascontiguousarray(t.reshape(-1))
+        P, V, A = kernels.hermite_flight(
+            flat, self.t0, self.STEP, ps, vs, self._gravity_c, self.drag_k
         )
-        v = (6 * s2 - 6 * s) * (p0 - p1) / h + (3 * s2 - 4 * s + 1) * v0 + (3 * s2 - 2 * s) * v1
-        a = self.gravity - self.drag_k * np.linalg.norm(v, axis=-1, keepdims=True) * v
-        return p, v, a
+        shape = (*t.shape, 3)
+        return P.reshape(shape), V.reshape(shape), A.reshape(shape)
 
     def restarted(self, t0, p0, v0, horizon=1.5) -> DragPrediction:
         return DragPrediction(t0, p0, v0, self.gravity, self.drag_k, horizon=horizon)

@@ -88,20 +88,31 @@ def completed(path: Path) -> dict[int, dict]:
     return done
 
 
-def _run_local(jobs: list[Job], workers: int) -> Iterator[dict]:
+def _run_local(jobs: list, workers: int, fn=None) -> Iterator[dict]:
+    fn = fn or run_job
     if workers == 1:
         for job in jobs:
-            yield run_job(job)
+            yield fn(job)
         return
     from concurrent.futures import ProcessPoolExecutor, as_completed
 
     with ProcessPoolExecutor(workers) as pool:
-        futures = [pool.submit(run_job, job) for job in jobs]
+        futures = [pool.submit(fn, job) for job in jobs]
         for future in as_completed(futures):
             yield future.result()
 
 
-def _run_ray(jobs: list[Job], workers: int | None, address: str | None) -> Iterator[dict]:
+def run_parallel(
+    fn, jobs: list, workers: int, backend: str = "local", address: str | None = None
+) -> Iterator[dict]:
+    """Run ``fn`` (a picklable top-level function) on every job on a process pool or Ray,
+    yielding the records in the order they finish."""
+    if backend == "local":
+        return _run_local(jobs, min(workers, max(1, len(jobs))), fn)
+    return _run_ray(jobs, workers, address, fn)
+
+
+def _run_ray(jobs: list, workers: int | None, address: str | None, fn=None) -> Iterator[dict]:
     try:
         import ray
     except ImportError as error:  # pragma: no cover - ray is a dependency
@@ -112,7 +123,7 @@ def _run_ray(jobs: list[Job], workers: int | None, address: str | None) -> Itera
         ray.init(include_dashboard=False, log_to_driver=False, **kwargs)
         started = True
     try:
-        remote = ray.remote(run_job)
+        remote = ray.remote(fn or run_job)
         pending = [remote.remote(job) for job in jobs]
         while pending:
             ready, pending = ray.wait(pending, num_returns=1)
@@ -169,11 +180,7 @@ def run_campaign(
         if i not in done
     ]
     workers = workers or os.cpu_count() or 1
-    stream = (
-        _run_local(jobs, min(workers, max(1, len(jobs))))
-        if backend == "local"
-        else _run_ray(jobs, workers, ray_address)
-    )
+    stream = run_parallel(run_job, jobs, workers, backend, ray_address)
     caught = sum(1 for r in done.values() if r.get("result", {}).get("outcome") == "caught")
     finished = len(done)
     bar = None

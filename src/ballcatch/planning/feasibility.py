@@ -92,22 +92,24 @@ class Feasibility:
         return Screen(load, inside, joint, times, q)
 
     def screen_clearance(
-        self, screen, ball_position, t_from: float, t_contact: Array, settle: float
+        self, screen, ball_at, t_from: Array | float, t_contact: Array, settle: float
     ) -> Array:
         """Whether screened quintics (``screen``: sample times (k, S) and q (k, S, 6); ending
-        at the contacts t_contact (k,)) keep the plate clear of the flying ball; the rule of
-        `clear_of_ball`. (k,)"""
+        at the contacts t_contact (k,)) keep the plate clear of the flying ball, by the rule
+        of `clear_of_ball`; ``ball_at(t, k)`` gives the ball centres (n, 3) at times (n,) for
+        quintics k (n,), and t_from is per quintic (k,) or common. (k,)"""
         k, m = screen.times.shape
         t = screen.times
-        window = (t >= t_from) & (t < t_contact[:, None] - 1e-9)
+        t_from = np.broadcast_to(np.asarray(t_from, dtype=float), (k,))
+        window = (t >= t_from[:, None]) & (t < t_contact[:, None] - 1e-9)
         if not window.any():
             return np.ones(k, dtype=bool)
         P, R = self.robot.fk(screen.q[window])
+        which = np.broadcast_to(np.arange(k)[:, None], (k, m))[window]
         tw = t[window]
-        tc = np.broadcast_to(t_contact[:, None], (k, m))[window]
-        margin = self.required_gap(tw, t_from, settle, tc)
+        margin = self.required_gap(tw, t_from[which], settle, t_contact[which])
         hit = np.zeros((k, m), dtype=bool)
-        hit[window] = self.ball_overlap(P, R, ball_position(tw), margin)
+        hit[window] = self.ball_overlap(P, R, ball_at(tw, which), margin)
         return ~hit.any(axis=1)
 
     def joint_rates(self, Q: Array, twist: Array) -> tuple[Array, Array]:
@@ -163,7 +165,7 @@ class Feasibility:
         return over & (height < self.ball_radius + np.asarray(margin, dtype=float))
 
     def required_gap(
-        self, t: Array, t_from: float, settle: float, t_contact: Array | float
+        self, t: Array, t_from: Array | float, settle: float, t_contact: Array | float
     ) -> Array:
         """The gap (m) the ball must keep above the plate at times t (m,) before a contact at
         t_contact: ``ball_clearance``, falling as the cube of the time left over the last

@@ -37,7 +37,7 @@ from ballcatch.planning.motion import (
 from ballcatch.planning.plan import Contact, ContactKind, Limit, Phase, Rejection
 from ballcatch.planning.strategy import PlanningContext
 from ballcatch.planning.trajectory import SampledJointTrajectory
-from ballcatch.robot.kinematics import Array, arm_branch
+from ballcatch.robot.kinematics import Array
 
 #: Fractions of the lead time a robot at rest may take to approach (it waits before).
 LEAD_FRACTIONS = (1.0, 0.8, 0.65, 0.5, 0.4, 0.3)
@@ -55,6 +55,10 @@ class JointStart:
 
     @property
     def at_rest(self) -> bool:
+        """At rest (a transfer from it may start later). With one start per row (arrays of
+        starts, `screen_catches`) never: those are rebound states."""
+        if np.ndim(self.t):
+            return False
         return bool(np.all(np.abs(self.qd) < 1e-6) and np.all(np.abs(self.qdd) < 1e-6))
 
     @property
@@ -64,9 +68,9 @@ class JointStart:
 
 @dataclass(frozen=True)
 class CatchOption:
-    """One screened catch: the contact (time, ball and plate state), the configuration (q, qd,
-    qdd at contact), when its transfer starts (s), its peak joint-speed load (transfer and
-    contact) and its rank score (higher first)."""
+    """One screened catch: the contact (time, ball state, plate pose and velocity: the
+    ball's), the configuration (q, qd, qdd at contact), when its transfer starts (s), its peak
+    joint-speed load (transfer and contact) and its rank score (higher first)."""
 
     t: float
     p_ball: Array
@@ -74,6 +78,7 @@ class CatchOption:
     a_ball: Array
     p_plate: Array
     R_plate: Array
+    v_plate: Array
     q: Array
     qd: Array
     qdd: Array
@@ -87,7 +92,7 @@ class CatchOption:
             t=self.t,
             p_plate=self.p_plate,
             normal=self.R_plate[:, 2].copy(),
-            v_plate=self.v_ball.copy(),
+            v_plate=self.v_plate.copy(),
             v_ball=self.v_ball.copy(),
         )
 
@@ -95,7 +100,7 @@ class CatchOption:
 def catch_poses(ctx: PlanningContext, P: Array, V: Array, R_from: Array) -> tuple[Array, Array]:
     """Eq. (6) for ball centres P (M, 3) moving at V (M, 3): plate centres (M, 3) r_b along the
     velocity from the ball and rotations (M, 3, 3) with the normal against it, each the least
-    turn from R_from (3, 3)."""
+    turn from R_from ((3, 3), or one per row (M, 3, 3))."""
     direction = V / np.linalg.norm(V, axis=1, keepdims=True)
     return P + ctx.ball.radius * direction, align_many(R_from, -direction)
 
@@ -103,7 +108,7 @@ def catch_poses(ctx: PlanningContext, P: Array, V: Array, R_from: Array) -> tupl
 def screen_catches(
     ctx: PlanningContext,
     strategy: str,
-    start: JointStart,
+    start: JointStart | list[JointStart],
     times: Array,
     P: Array,
     V: Array,
@@ -111,48 +116,69 @@ def screen_catches(
     R_from: Array,
     same_branch: bool,
     phase: Phase,
-    clearance: tuple[Callable[[Array], Array], float, float] | None = None,
+    clearance: tuple[Callable[[Array, Array], Array], Array | float, float] | None = None,
     rank_by_score: bool = True,
+    owner: Array | None = None,
+    rejections_per_start: bool = False,
 ) -> tuple[list[list[CatchOption]], list[Rejection | None]]:
     """Screen the catches at ``times`` (M,) of a flight with ball states P, V, A (M, 3).
 
     Args:
-        start: the state the transfer starts from.
-        R_from: the plate rotation the catch orientation turns least from (3, 3).
-        same_branch: only the IK branch of ``start.q`` (the arm cannot change branch on the
+        start: the state the transfer starts from; or several (then ``owner`` (M,) says which
+            each time row starts from: the second contacts of many first contacts at once).
+        R_from: the plate rotation the catch orientation turns least from ((3, 3), or (M, 3, 3)).
+        same_branch: only the IK branch of the start's q (the arm cannot change branch on the
             way, e.g. between two contacts a fraction of a second apart), else every branch.
         phase: the phase the transfer is (for the rejections).
-        clearance: ``(ball_position, t_from, settle)`` to screen the transfers for the plate
-            keeping clear of the flying ball (`Feasibility.screen_clearance`), or None.
+        clearance: ``(ball_at, t_from, settle)`` to screen the transfers for the plate keeping
+            clear of the flying ball (`Feasibility.screen_clearance`): ``ball_at(t, row)``
+            gives ball centres (n, 3) at times (n,) for time rows (n,); t_from per start or
+            common. None: no clearance screen.
         rank_by_score: order each time's options by the exact w_j + w_d (the paper's
             criteria), else by the joint-speed load they leave.
+        rejections_per_start: report one rejection per start (of its least bad
+            configuration, None where one passed) instead of one per time.
 
     Returns:
-        per time, its options that pass the screens, best first (the paper's w_j + w_d
-        decides among those within the limits), and per time the rejection of its least bad
-        configuration (None where an option passed).
+        per time, its options that pass the screens, best first, and per time (or per start)
+        the rejection of its least bad configuration (None where an option passed).
     """
     s = ctx.settings
     feas = ctx.feasibility
     robot = ctx.robot
     M = len(times)
+    starts = start if isinstance(start, list) else [start]
+    owner = np.zeros(M, dtype=int) if owner is None else np.asarray(owner, dtype=int)
+    start_q = np.array([x.q for x in starts])
     P_plate, R_plate = catch_poses(ctx, P, V, R_from)
-    Q, valid = robot.ik_batch(P_plate, R_plate, reference=start.q)
     if same_branch:
-        branches = np.array([_branch_index(robot, start.q)])
-        Q, valid = Q[:, branches], valid[:, branches]
+        branch = robot.branch_of(start_q)[owner]
+        Q, valid = ctx.configurations_on_branch(P_plate, R_plate, branch, start_q[owner])
+        Q, valid = Q[:, None], valid[:, None]
+    else:
+        Q, valid = ctx.configurations(P_plate, R_plate, start_q[owner])
     valid &= ctx.inside_region(P_plate)[:, None]
     options: list[list[CatchOption]] = [[] for _ in range(M)]
-    rejections: list[Rejection | None] = [None] * M
-    for i in np.flatnonzero(~valid.any(axis=1)):
-        rejections[i] = Rejection(strategy, Limit.UNREACHABLE, Phase.CATCH, t=float(times[i]))
+    unreachable = [
+        Rejection(strategy, Limit.UNREACHABLE, Phase.CATCH, t=float(times[i]))
+        for i in (np.flatnonzero(~valid.any(axis=1)) if not rejections_per_start else ())
+    ]
+    rejections: list[Rejection | None] = [None] * (len(starts) if rejections_per_start else M)
+    if not rejections_per_start:
+        for r, i in zip(unreachable, np.flatnonzero(~valid.any(axis=1)), strict=True):
+            rejections[i] = r
     flat = np.argwhere(valid)
     if not len(flat):
+        if rejections_per_start:
+            rejections = [
+                Rejection(strategy, Limit.UNREACHABLE, Phase.CATCH, t=x.t) for x in starts
+            ]
         return options, rejections
     rows, cols = flat[:, 0], flat[:, 1]
     q_c = Q[rows, cols]
     zeros = np.zeros((len(rows), 3))
-    twist = np.concatenate([V[rows], zeros], axis=1)
+    V_plate = V  # eq. (6): the plate moves with the ball
+    twist = np.concatenate([V_plate[rows], zeros], axis=1)
     qd_c, contact_load = feas.joint_rates(q_c, twist)
     finite = np.all(np.isfinite(qd_c), axis=1)
     speed = np.linalg.norm(V[rows], axis=1)
@@ -161,7 +187,7 @@ def screen_catches(
     n = len(rows)
     load = contact_load.copy()
     inside = np.zeros(n, dtype=bool)
-    t_start = np.full(n, start.t)
+    t_start = np.array([starts[o].t for o in owner[rows]])
     clear = np.ones(n, dtype=bool)
     qdd_c = np.zeros((n, 6))
     # the expensive screens only for configurations the cheap ones leave
@@ -170,40 +196,72 @@ def screen_catches(
         accel = np.concatenate([A[rows][live], zeros[live]], axis=1)
         qdd_c[live] = feas.joint_accelerations(q_c[live], qd_c[live], accel)
         ends = (q_c[live], qd_c[live], qdd_c[live])
-        transfer = transfer_screen(ctx, start, times[rows][live], ends)
+        who = owner[rows][live]
+        if len(starts) == 1:
+            from_start = starts[0]
+        else:  # one start per row, none at rest
+            from_start = JointStart(
+                np.array([starts[o].t for o in who]),
+                *(np.array([getattr(starts[o], f) for o in who]) for f in ("q", "qd", "qdd")),
+            )
+        transfer = transfer_screen(ctx, from_start, times[rows][live], ends)
         t_start[live] = transfer.t_start
         load[live] = np.maximum(transfer.load, contact_load[live])
         inside[live] = transfer.inside
         if clearance is not None:
-            ball_position, t_from, settle = clearance
+            ball_at, t_from, settle = clearance
+            t_from = np.broadcast_to(np.asarray(t_from, dtype=float), (len(starts),))[who]
+            time_rows = rows[live]
             clear[live] = feas.screen_clearance(
-                transfer, ball_position, t_from, times[rows][live], settle
+                transfer,
+                lambda t, k: ball_at(t, time_rows[k]),
+                t_from,
+                times[time_rows],
+                settle,
             )
     ok = finite & inside & room & (load <= s.speed_margin) & clear
     scores = np.where(ok, -load, -np.inf)
     if rank_by_score and ok.any():  # the paper's criteria among those within the limits
         scores[ok] = np.array([ctx.table_model.score(q) for q in q_c[ok]])
-    for m in range(len(rows)):
+    R_config = np.zeros((len(rows), 3, 3))
+    if ok.any():
+        R_config[ok] = robot.fk(q_c[ok])[1]  # with a free turn, not the least-turn rotation
+    for m in np.flatnonzero(ok):
         i = int(rows[m])
-        if ok[m]:
-            options[i].append(
-                CatchOption(
-                    t=float(times[i]),
-                    p_ball=P[i],
-                    v_ball=V[i],
-                    a_ball=A[i],
-                    p_plate=P_plate[i],
-                    R_plate=R_plate[i],
-                    q=q_c[m],
-                    qd=qd_c[m],
-                    qdd=qdd_c[m],
-                    t_start=float(t_start[m]),
-                    load=float(load[m]),
-                    score=float(scores[m]),
-                )
+        options[i].append(
+            CatchOption(
+                t=float(times[i]),
+                p_ball=P[i],
+                v_ball=V[i],
+                a_ball=A[i],
+                p_plate=P_plate[i],
+                R_plate=R_config[m],
+                v_plate=V_plate[i],
+                q=q_c[m],
+                qd=qd_c[m],
+                qdd=qdd_c[m],
+                t_start=float(t_start[m]),
+                load=float(load[m]),
+                score=float(scores[m]),
             )
+        )
     for i in range(M):
         options[i].sort(key=lambda o: -o.score)
+    if rejections_per_start:
+        row_owner = owner[rows]
+        for k, x in enumerate(starts):
+            mine = row_owner == k
+            if ok[mine].any():
+                continue
+            if not mine.any():
+                rejections[k] = Rejection(strategy, Limit.UNREACHABLE, Phase.CATCH, t=float(x.t))
+                continue
+            rejections[k] = _worst(
+                ctx, strategy, float(x.t), finite[mine], room[mine], inside[mine],
+                load[mine], contact_load[mine], clear[mine], phase,
+            )  # fmt: skip
+        return options, rejections
+    for i in range(M):
         if options[i] or rejections[i] is not None:
             continue
         mine = rows == i
@@ -212,14 +270,6 @@ def screen_catches(
             load[mine], contact_load[mine], clear[mine], phase,
         )  # fmt: skip
     return options, rejections
-
-
-def _branch_index(robot, q: Array) -> int:
-    """Index into `kinematics.BRANCHES` of the branch of q."""
-    from ballcatch.robot.kinematics import BRANCHES
-
-    signs = np.array(arm_branch(robot.geometry, q), dtype=float)
-    return int(np.argmax(np.all(BRANCHES == signs, axis=1)))
 
 
 @dataclass(frozen=True)
@@ -249,8 +299,9 @@ def transfer_screen(
     s = ctx.settings
     k = len(t_end)
     fractions = np.array(LEAD_FRACTIONS if start.at_rest else (1.0,))
+    t_begin = np.asarray(start.t, dtype=float)
     F = len(fractions)
-    lead = np.asarray(t_end, dtype=float) - start.t
+    lead = np.asarray(t_end, dtype=float) - t_begin
     duration = fractions[:, None] * lead[None, :]
     usable = np.where(fractions[:, None] == 1.0, duration > 1e-3, duration >= s.min_approach)
     t0 = t_end[None, :] - np.where(usable, duration, np.maximum(lead, 1e-3)[None, :])
@@ -314,10 +365,14 @@ def stop_variants(ctx: PlanningContext, option: CatchOption) -> list[tuple[str, 
     s = ctx.settings
     speed = float(np.linalg.norm(option.v_ball))
     gentle = float(stop_deceleration(speed, s.deceleration, s.min_stop_time))
+    # the gentle stop goes further: not worth building if a joint would leave its range on
+    # the way (the cheap room check of `Feasibility.stop_room`)
+    room = ctx.feasibility.stop_room(option.q[None], option.qd[None], speed / gentle)[0]
     variants: list[tuple[str, float]] = []
     for shape in s.stop_shapes:
         if shape == "cartesian":
-            variants.append((shape, gentle))
+            if room or gentle >= s.deceleration - 1e-9:
+                variants.append((shape, gentle))
             if gentle < s.deceleration - 1e-9:
                 variants.append((shape, s.deceleration))
         else:
@@ -332,24 +387,27 @@ def stop_samples(
     |a_e| = ``deceleration`` and the levelling turn; ``joint``: `joint_stop`), and when the
     plate is at rest (s); or why it cannot be mapped."""
     s = ctx.settings
-    speed = float(np.linalg.norm(option.v_ball))
+    start = option
+    speed = float(np.linalg.norm(start.v_ball))
     if shape == "cartesian":
         stop = cartesian_stop(
             ctx.robot,
-            option.q,
-            option.qdd,
-            option.t,
-            (option.p_plate, option.v_ball, option.a_ball),
-            option.R_plate,
+            start.q,
+            start.qdd,
+            start.t,
+            (start.p_plate, start.v_ball, start.a_ball),
+            start.R_plate,
             deceleration,
             s.level_time,
             s.check_dt,
         )
-        return stop, option.t + speed / deceleration
-    stop = joint_stop(
-        ctx.robot, option.q, option.qd, option.qdd, option.t, s.joint_stop_time, s.check_dt
-    )
-    return stop, option.t + s.joint_stop_time
+        t_rest = start.t + speed / deceleration
+    else:
+        stop = joint_stop(
+            ctx.robot, start.q, start.qd, start.qdd, start.t, s.joint_stop_time, s.check_dt
+        )
+        t_rest = start.t + s.joint_stop_time
+    return stop, t_rest
 
 
 def build_catch(

@@ -62,17 +62,20 @@ def align(R: Array, normal: Array) -> Array:
 
 
 def align_many(R: Array, normals: Array) -> Array:
-    """`align` for many normals (N, 3) from one rotation R (3, 3): (N, 3, 3)."""
-    z = R[:, 2]
+    """`align` for many normals (N, 3) from one rotation R (3, 3) or one each (N, 3, 3):
+    (N, 3, 3)."""
+    z = R[..., :, 2]
+    x = R[..., :, 0]
     n = normals / np.linalg.norm(normals, axis=1, keepdims=True)
     axis = np.cross(z, n)
     s = np.linalg.norm(axis, axis=1)
-    c = n @ z
+    c = np.sum(n * z, axis=-1)
     angle = np.arctan2(s, c)
     safe = s > 1e-12
     rotvec = np.zeros_like(n)
     rotvec[safe] = axis[safe] / s[safe, None] * angle[safe, None]
-    rotvec[~safe & (c < 0)] = np.pi * R[:, 0]
+    flipped = ~safe & (c < 0)
+    rotvec[flipped] = np.pi * np.broadcast_to(x, n.shape)[flipped]
     return rotation_about(rotvec) @ R
 
 

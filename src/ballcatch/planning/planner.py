@@ -62,14 +62,29 @@ class CatchPlanner:
     def settings(self) -> PlanningConfig:
         return self.context.settings
 
-    def plan(self, prediction: BallPrediction, state: RobotState) -> CatchPlan:
+    def plan(
+        self, prediction: BallPrediction, state: RobotState, previous: CatchPlan | None = None
+    ) -> CatchPlan:
         """The first feasible plan of the strategies in order, or no catch with the rejections
         of every candidate tried. ``state`` may be any moment of a flight: a plan can be
-        recomputed from a refined prediction, starting from the robot's current state."""
-        problem = Problem(prediction, state, self.context)
+        recomputed from a refined prediction, starting from the robot's current state.
+
+        With ``previous`` (the plan in force, planning again in flight) its strategy first
+        looks near it (`Problem.focus`): a cheap refinement that keeps the plan's shape; only
+        if that fails is the whole search run."""
+        if previous is not None and previous.catches:
+            own = [s for s in self.strategies if s.name == previous.strategy]
+            if own:
+                near = self._search(Problem(prediction, state, self.context, previous), own)
+                if near.catches:
+                    return near
+        return self._search(Problem(prediction, state, self.context), self.strategies)
+
+    def _search(self, problem: Problem, strategies: list[CatchStrategy]) -> CatchPlan:
+        state = problem.state
         rejections: list[Rejection] = []
         builds = 0
-        for strategy in self.strategies:
+        for strategy in strategies:
             found = strategy.candidates(problem)
             rejections.extend(found.rejections)
             for used, candidate in enumerate(found.items):
@@ -112,7 +127,8 @@ class CatchPlanner:
         R_now = ctx.robot.fk(state.q)[1]
         options, _ = screen_catches(
             ctx, plan.strategy, start, times, P, V, A, R_now, same_branch=True,
-            phase=Phase.TRANSFER, clearance=(prediction.position, state.t, 0.0),
+            phase=Phase.TRANSFER,
+            clearance=(lambda t, _: prediction.position(t), state.t, 0.0),
             rank_by_score=False,
         )  # fmt: skip
         # nearest the catch time planned before first: a refinement corrects the plan, it does

@@ -106,6 +106,29 @@ class PlanningContext:
         )
         return cls.create(robot, table, dynamics, settings or cfg.planning, ball, cfg.world.gravity)
 
+    def configurations(self, P: Array, R: Array, reference: Array) -> tuple[Array, Array]:
+        """The IK configurations (N, 8, 6) of plate poses P (N, 3), R (N, 3, 3) and which are
+        valid (N, 8), 2 pi twins nearest ``reference`` ((6,), or one per pose (N, 6)). With
+        ``free_turn`` joint 6 is set to the reference's: a round plate's turn about its normal
+        is free and only joint 6 makes it, so the plate keeps its centre and normal (its
+        rotation about the normal follows from the configuration, `Robot.fk`)."""
+        reference = np.asarray(reference, dtype=float)
+        per_row = reference.ndim == 2
+        Q, valid = self.robot.ik_batch(P, R, reference=reference[:, None] if per_row else reference)
+        if self.settings.free_turn:
+            Q[..., 5] = reference[:, None, 5] if per_row else reference[5]
+        return Q, valid
+
+    def configurations_on_branch(
+        self, P: Array, R: Array, branch: Array, reference: Array
+    ) -> tuple[Array, Array]:
+        """`configurations` on one given IK branch per pose: (N, 6) and valid (N,)."""
+        reference = np.asarray(reference, dtype=float)
+        Q, valid = self.robot.ik_on_branch(P, R, branch, reference)
+        if self.settings.free_turn:
+            Q[:, 5] = reference[..., 5]
+        return Q, valid
+
     def inside_region(self, points: Array) -> Array:
         """Whether plate positions (..., 3) lie inside the catch region, (...)."""
         low, high = self.region
@@ -115,16 +138,26 @@ class PlanningContext:
 @dataclass
 class Problem:
     """One planning call: the ball's predicted flight, the robot state the plan starts from,
-    the context, and the builds spent so far (the work limit)."""
+    the context, and (planning again in flight) the plan in force, near which a strategy looks
+    first (`focus`)."""
 
     prediction: BallPrediction
     state: RobotState
     context: PlanningContext
-    builds: int = 0
+    previous: CatchPlan | None = None
 
     @property
     def settings(self) -> PlanningConfig:
         return self.context.settings
+
+    def focus(self, strategy: str, times: Array) -> Array:
+        """The candidate times (s) a strategy should try: with a plan of its own in force, only
+        those within ``replan_window`` of that plan's first contact (a refinement, not another
+        plan); else all."""
+        previous = self.previous
+        if previous is None or previous.strategy != strategy or previous.first is None:
+            return times
+        return times[np.abs(times - previous.first.t) <= self.settings.replan_window + 1e-9]
 
 
 @dataclass(frozen=True)
@@ -166,7 +199,7 @@ STRATEGIES: dict[str, type] = {}
 #: Named strategy sets, tried in order.
 STRATEGY_SETS: dict[str, tuple[str, ...]] = {
     "paper": ("direct", "indirect"),
-    "default": ("direct", "moving", "indirect"),
+    "default": ("moving", "direct"),
 }
 
 #: Settings a strategy set fixes (the paper's planner is the paper's, whatever the defaults
@@ -174,7 +207,14 @@ STRATEGY_SETS: dict[str, tuple[str, ...]] = {
 #: paper's planner tries all its 10 candidates per strategy (it does not fit a 10 ms budget:
 #: with ``timing = "budget"`` its plans are counted late, with ``measured`` they come late).
 SET_SETTINGS: dict[str, dict[str, object]] = {
-    "paper": {"min_stop_time": 0.0, "stop_shapes": ("cartesian",), "max_builds": 10},
+    "paper": {
+        "min_stop_time": 0.0,
+        "stop_shapes": ("cartesian",),
+        "max_builds": 10,
+        "candidates": 10,
+        "torque_dt": 0.01,
+        "free_turn": False,
+    },
     "default": {},
 }
 

@@ -87,6 +87,33 @@ class Robot:
         Q, reachable = kinematics.ik_branches(self.geometry, p_world_plate, R_world_plate)
         return kinematics.solutions_within(Q, reachable, self.joint_limits, reference)
 
+    def ik_on_branch(
+        self, p_world_plate: Array, R_world_plate: Array, branch: Array, reference: Array
+    ) -> tuple[Array, Array]:
+        """One IK branch per plate pose (`kinematics.BRANCHES` index (N,)): joint angles (N, 6)
+        inside the ranges (2 pi twins nearest ``reference``, (6,) or (N, 6)) and valid (N,)."""
+        from ballcatch import kernels
+
+        g = self.geometry
+        P = np.ascontiguousarray(np.asarray(p_world_plate, dtype=float).reshape(-1, 3))
+        R = np.ascontiguousarray(np.asarray(R_world_plate, dtype=float).reshape(-1, 3, 3))
+        b = np.ascontiguousarray(np.broadcast_to(np.asarray(branch, dtype=np.int64), len(P)))
+        Q, reachable = kernels.ik_branch(g.d1, g.a2, g.d4, g.d6, P, R, b)
+        Q, valid = kinematics.solutions_within(
+            Q[:, None], reachable[:, None], self.joint_limits,
+            np.asarray(reference, dtype=float)[..., None, :]
+            if np.ndim(reference) == 2 else reference,
+        )  # fmt: skip
+        return Q[:, 0], valid[:, 0]
+
+    def branch_of(self, q: Array) -> Array:
+        """The IK branch (`kinematics.BRANCHES` index) of joint vectors (N, 6), (N,)."""
+        from ballcatch import kernels
+
+        g = self.geometry
+        Q = np.ascontiguousarray(np.asarray(q, dtype=float).reshape(-1, 6))
+        return kernels.branch_of(g.d1, g.a2, g.d4, g.d6, Q)
+
     def within_joint_limits(self, q: Array) -> Array:
         """Whether each joint vector (..., 6) lies inside the joint ranges, shape (...)."""
         q = np.asarray(q, dtype=float)

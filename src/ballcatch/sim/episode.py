@@ -98,6 +98,7 @@ def run_episode(
     perception: str | None = None,
     table: ManipulabilityTable | None = None,
     video_fps: float | None = None,
+    make_catcher=Catcher,
 ) -> Episode:
     """Run one throw for ``cfg.catching.duration`` s and judge it.
 
@@ -108,6 +109,8 @@ def run_episode(
         perception: image source (default ``cfg.perception.source``).
         table: the w_j + w_d table (loaded or built from the cache if not given).
         video_fps: record overview frames at this rate (rendered with MuJoCo; slow).
+        make_catcher: builds the controller side from (cfg, robot, planner, controller,
+            q_start): `Catcher`, or one that follows a given plan (`ballcatch.sim.replay`).
     """
     cfg = with_ball_overrides(cfg, throw.ball)
     streams = [np.random.default_rng(s) for s in np.random.SeedSequence(seed).spawn(4)]
@@ -116,7 +119,7 @@ def run_episode(
     dynamics = DynamicsModel.from_config(robot, cfg, streams[1])
     controller = JointController(robot, dynamics, cfg.controller)
     planner = make_planner(cfg, robot, dynamics, table)
-    catcher = Catcher(cfg, robot, planner, controller, robot.ready)
+    catcher = make_catcher(cfg, robot, planner, controller, robot.ready)
     world.reset(q=robot.ready, ball_position=throw.position, ball_velocity=throw.velocity)
     source_name = perception or cfg.perception.source
     source = make_source(source_name, cfg, world, streams[2])

@@ -41,7 +41,7 @@ class DirectCatch:
 
     def candidates(self, problem: Problem) -> Candidates:
         ctx, state, prediction = problem.context, problem.state, problem.prediction
-        times = candidate_times(ctx, prediction, state.t)
+        times = problem.focus(self.name, candidate_times(ctx, prediction, state.t))
         if not len(times):
             return Candidates((), (Rejection(self.name, Limit.NO_TIME, Phase.CANDIDATE),))
         P, V, A = prediction.state(times)

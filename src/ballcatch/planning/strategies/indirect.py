@@ -75,7 +75,7 @@ class IndirectCatch:
     def candidates(self, problem: Problem) -> Candidates:
         ctx, state, prediction = problem.context, problem.state, problem.prediction
         s = ctx.settings
-        times = candidate_times(ctx, prediction, state.t)
+        times = problem.focus(self.name, candidate_times(ctx, prediction, state.t))
         if not len(times):
             return Candidates((), (Rejection(self.name, Limit.NO_TIME, Phase.CANDIDATE),))
         P, V, _ = prediction.state(times)

@@ -18,6 +18,7 @@ takes one and searches its second contact along the predicted flight after the i
 
 from __future__ import annotations
 
+import dataclasses
 from dataclasses import dataclass
 
 import numpy as np
@@ -26,11 +27,13 @@ from ballcatch.impact import Separation, plate_for_exit, separation
 from ballcatch.planning.candidates import candidate_times
 from ballcatch.planning.flight_catch import (
     BuiltCatch,
+    CatchOption,
     JointStart,
     build_catch,
     screen_catches,
     transfer_screen,
 )
+from ballcatch.planning.measures import joint_limit_measure
 from ballcatch.planning.motion import align_many, joint_quintic
 from ballcatch.planning.plan import CatchPlan, Contact, ContactKind, Limit, Phase, Rejection
 from ballcatch.planning.strategy import Candidate, Candidates, Problem, register
@@ -44,6 +47,11 @@ SEPARATING = 0.005
 REBOUND_SETTLE = 0.03
 #: First-contact configurations screened for their approach at a time, least loaded first.
 APPROACH_CHUNK = 48
+#: First contacts whose second contacts are screened together.
+SECOND_CHUNK = 16
+#: How much a contact's closeness to the joint ranges' ends (1 - w_j, eq. 4) weighs against
+#: its joint-speed load when candidates are ranked.
+RANGE_WEIGHT = 0.5
 
 
 @dataclass(frozen=True)
@@ -62,6 +70,9 @@ class MovingCandidate(Candidate):
     qdd: Array
     t_start: float
     load: float
+    separated: Separation | None = None
+    flight: object | None = None  # the predicted flight after the impact (a BallPrediction)
+    options: tuple[CatchOption, ...] = ()  # its screened second contacts, best first
 
 
 def exit_velocities(ctx, V: Array) -> Array:
@@ -84,7 +95,8 @@ class MovingFirstContact:
     def candidates(self, problem: Problem) -> Candidates:
         ctx, state, prediction = problem.context, problem.state, problem.prediction
         s, feas, robot = ctx.settings, ctx.feasibility, ctx.robot
-        times = candidate_times(ctx, prediction, state.t)
+        times = candidate_times(ctx, prediction, state.t, s.rebound_step)
+        times = problem.focus(self.name, times)
         if not len(times):
             return Candidates((), (Rejection(self.name, Limit.NO_TIME, Phase.CANDIDATE),))
         P, V, _ = prediction.state(times)
@@ -102,7 +114,7 @@ class MovingFirstContact:
         sel = np.flatnonzero(inside)
         R_now = robot.fk(state.q)[1]
         R = align_many(R_now, n[sel])
-        Q, valid = robot.ik_batch(p_plate[sel], R, reference=state.q)
+        Q, valid = ctx.configurations(p_plate[sel], R, state.q)
         rows, cols = np.nonzero(valid)
         if not len(rows):
             return Candidates((), (Rejection(self.name, Limit.UNREACHABLE, Phase.CONTACT),))
@@ -120,14 +132,20 @@ class MovingFirstContact:
         t0 = np.full(len(rows), state.t)
         qdd = np.zeros_like(qd)
         live = np.flatnonzero(finite & room & (contact_load <= s.speed_margin))
-        # the approach screen in chunks, least loaded contacts first, until enough pass: the
-        # rest would rank below them anyway
+        # the approach screen in chunks, least loaded contacts first, until enough pass (the
+        # rest would rank below them anyway); or, diverse, a few of each exit velocity at once
         live = live[np.argsort(contact_load[live], kind="stable")]
         start = JointStart(state.t, *state.start)
         pose_of = sel[rows]
+        if s.diverse_candidates:
+            # a few times as many contacts of every exit velocity as will be built of each,
+            # least loaded first but spread in time (neighbours differ little), screened at once
+            live = _spread(live, pose_of % E, t_c, 4 * (-(-s.candidates // E) + 1),
+                           s.candidate_spacing)  # fmt: skip
         passed: set[int] = set()
-        for first in range(0, len(live), APPROACH_CHUNK):
-            chunk = live[first : first + APPROACH_CHUNK]
+        step = max(1, len(live)) if s.diverse_candidates else APPROACH_CHUNK
+        for first in range(0, len(live), step):
+            chunk = live[first : first + step]
             # constant plate velocity through the contact: joint accelerations -J^-1 J-dot qd
             qdd[chunk] = feas.joint_accelerations(q[chunk], qd[chunk])
             approach = transfer_screen(ctx, start, t_c[chunk], (q[chunk], qd[chunk], qdd[chunk]))
@@ -143,13 +161,12 @@ class MovingFirstContact:
             k = int(np.argmin(np.where(finite, load, np.inf)))
             return Candidates((), (_screen_rejection(self.name, s, k, finite, approach_inside,
                                                      room, load, contact_load, t_c),))  # fmt: skip
-        # the best configuration of each (time, exit), then all of those by the load they leave
+        # rank by the joint-speed load, and keep away from the joint ranges' ends (the paper's
+        # w_j): a contact near a limit leaves the arm no room to follow a ball off its plan
+        w_j = joint_limit_measure(q, robot.joint_limits)
+        rank = load + RANGE_WEIGHT * (1.0 - w_j)
+        order = _ranked(sel[rows], ok, rank, t_c, E, s.candidate_spacing, s.diverse_candidates)
         pose = sel[rows]
-        best: dict[int, int] = {}
-        for k in np.flatnonzero(ok):
-            if pose[k] not in best or load[k] < load[best[pose[k]]]:
-                best[pose[k]] = int(k)
-        order = sorted(best.values(), key=lambda k: (load[k], t_c[k]))
         items = []
         exits_flat = exits.reshape(flat)
         for k in order[: s.candidates]:
@@ -163,7 +180,7 @@ class MovingFirstContact:
                     v_ball=V[time_index],
                     v_exit=exits_flat[i],
                     p_plate=p_plate[i],
-                    R_plate=R[rows[k]],
+                    R_plate=robot.fk(q[k])[1],
                     v_plate=U[i],
                     q=q[k],
                     qd=qd[k],
@@ -172,7 +189,67 @@ class MovingFirstContact:
                     load=float(load[k]),
                 )
             )
-        return Candidates(items, ())
+        return self._with_second_contacts(problem, items)
+
+    def _with_second_contacts(self, problem: Problem, items: list) -> Candidates:
+        """The screened first contacts with their second contacts screened too, all at once
+        (`screen_catches` with one start per first contact), in chunks of ``SECOND_CHUNK``:
+        only those that can be caught again are kept, ordered by the peak load of both."""
+        ctx = problem.context
+        kept, rejections = [], []
+        for first in range(0, len(items), SECOND_CHUNK):
+            chunk = [self._separate(problem, c) for c in items[first : first + SECOND_CHUNK]]
+            rows = [
+                (k, catch_times(ctx, c.flight, float(c.separated.t))) for k, c in enumerate(chunk)
+            ]
+            rows = [(k, times) for k, times in rows if len(times)]
+            if not rows:
+                continue
+            owner = np.concatenate([np.full(len(times), k) for k, times in rows])
+            times = np.concatenate([times for _, times in rows])
+            states = [chunk[k].flight.state(t) for k, t in rows]
+            P, V, A = (np.concatenate([x[i] for x in states]) for i in range(3))
+            starts = [JointStart(c.t, c.q, c.qd, c.qdd) for c in chunk]
+            R_from = np.array([chunk[k].R_plate for k in owner])
+            clear_from = np.array([float(c.separated.t) + SEPARATING for c in chunk])
+
+            def ball_at(t: Array, row: Array, chunk=chunk, owner=owner) -> Array:
+                out = np.empty((len(t), 3))
+                for k in np.unique(owner[row]):
+                    mine = owner[row] == k
+                    out[mine] = chunk[k].flight.position(t[mine])
+                return out
+
+            options, found = screen_catches(
+                ctx, self.name, starts, times, P, V, A, R_from, same_branch=True,
+                phase=Phase.TRANSFER, clearance=(ball_at, clear_from, REBOUND_SETTLE),
+                rank_by_score=False, owner=owner, rejections_per_start=True,
+            )  # fmt: skip
+            by_first: dict[int, list[CatchOption]] = {}
+            for row, group in enumerate(options):
+                by_first.setdefault(int(owner[row]), []).extend(group)
+            for k, c in enumerate(chunk):
+                catches = sorted(by_first.get(k, []), key=lambda o: (o.load, o.t))
+                if catches:
+                    kept.append(dataclasses.replace(c, options=tuple(catches)))
+                elif found[k] is not None:
+                    rejections.append(found[k])
+        limits = ctx.robot.joint_limits
+        kept.sort(
+            key=lambda c: (
+                max(c.load, c.options[0].load)
+                + RANGE_WEIGHT * (2.0 - joint_limit_measure(c.q, limits)
+                                  - joint_limit_measure(c.options[0].q, limits)),
+                c.t,
+            )
+        )  # fmt: skip
+        return Candidates(kept, tuple(rejections))
+
+    def _separate(self, problem: Problem, candidate: MovingCandidate) -> MovingCandidate:
+        """The candidate with its predicted separation and flight after the impact."""
+        sep = self.separation(problem, candidate)
+        after = problem.prediction.restarted(float(sep.t), sep.position, sep.velocity)
+        return dataclasses.replace(candidate, separated=sep, flight=after)
 
     def separation(self, problem: Problem, candidate: MovingCandidate) -> Separation:
         ctx = problem.context
@@ -191,22 +268,14 @@ class MovingFirstContact:
         assert isinstance(candidate, MovingCandidate)
         ctx, state, prediction = problem.context, problem.state, problem.prediction
         s = ctx.settings
-        sep = self.separation(problem, candidate)
-        after = prediction.restarted(float(sep.t), sep.position, sep.velocity)
-        times = catch_times(ctx, after, float(sep.t))
-        if not len(times):
-            return Rejection(self.name, Limit.NO_TIME, Phase.CATCH, t=candidate.t)
-        Pf, Vf, Af = after.state(times)
+        if not candidate.options:  # not screened with the others: do it now
+            screened = self._with_second_contacts(problem, [candidate])
+            if not screened.items:
+                return screened.rejections[0]
+            candidate = screened.items[0]
+        sep, after, found = candidate.separated, candidate.flight, candidate.options
         start = JointStart(candidate.t, candidate.q, candidate.qd, candidate.qdd)
         clear_from = float(sep.t) + SEPARATING
-        options, rejections = screen_catches(
-            ctx, self.name, start, times, Pf, Vf, Af, candidate.R_plate, same_branch=True,
-            phase=Phase.TRANSFER, clearance=(after.position, clear_from, REBOUND_SETTLE),
-            rank_by_score=False,
-        )  # fmt: skip
-        found = sorted((o for group in options for o in group), key=lambda o: (o.load, o.t))
-        if not found:
-            return _closest(rejections, self.name, candidate.t)
         approach = joint_quintic(
             state.t, candidate.t_start, candidate.t, state.start,
             (candidate.q, candidate.qd, candidate.qdd), s.check_dt,
@@ -247,6 +316,49 @@ class MovingFirstContact:
             last = built
         assert last is not None
         return last
+
+
+def _spread(order: Array, group: Array, t: Array, count: int, spacing: float) -> Array:
+    """Of the indices ``order`` (best first), up to ``count`` per group (group (n,) by index),
+    spread in time: the best of each ``spacing`` s slot of times t (n,), slots best first."""
+    if not len(order):
+        return order
+    slot = np.floor(t[order] / spacing).astype(np.int64)
+    key = group[order].astype(np.int64) * (1 << 32) + slot
+    _, first = np.unique(key, return_index=True)  # the best of each (group, slot)
+    best = np.sort(first)  # back in the order given
+    groups = group[order][best]
+    rank = np.zeros(len(best), dtype=int)
+    for g in np.unique(groups):
+        mine = groups == g
+        rank[mine] = np.arange(mine.sum())
+    return order[best[rank < count]]
+
+
+def _ranked(
+    pose: Array, ok: Array, load: Array, t_c: Array, E: int, spacing: float, diverse: bool
+) -> list:
+    """The order in which screened first contacts are built: the best configuration of each
+    (time, exit velocity), least loaded first; with ``diverse``, exit velocities taken in turn
+    instead (each one's next best, at least ``spacing`` apart in time within an exit: the least
+    loaded first contacts may all send the ball where no catch is possible, another exit may
+    not; the oracle searches so)."""
+    best: dict[int, int] = {}
+    for k in np.flatnonzero(ok):
+        if pose[k] not in best or load[k] < load[best[pose[k]]]:
+            best[pose[k]] = int(k)
+    if not diverse:
+        return sorted(best.values(), key=lambda k: (load[k], t_c[k]))
+    by_exit: dict[int, list[int]] = {}
+    for k in sorted(best.values(), key=lambda k: (load[k], t_c[k])):
+        chosen = by_exit.setdefault(int(pose[k]) % E, [])
+        if all(abs(t_c[k] - t_c[j]) >= spacing - 1e-9 for j in chosen):
+            chosen.append(k)
+    groups = sorted(by_exit.values(), key=lambda g: load[g[0]])
+    order = []
+    for rank in range(max(len(g) for g in groups)):
+        order.extend(g[rank] for g in groups if rank < len(g))
+    return order
 
 
 def catch_times(ctx, flight, t_from: float) -> Array:

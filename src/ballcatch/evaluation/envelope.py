@@ -1,0 +1,257 @@
+"""The catch envelope: what share of the throws at each arrival speed this arm can catch at all
+(the oracle), and what the paper's planner and the default planner catch in the closed loop.
+
+Throws arrive at the catch region (x 0.45-0.6 m, y 0-0.4 m, z 0.7-1.1 m) descending at
+20-70 degrees along -y (heading within 10 degrees), after 0.5-0.9 s of flight, with speeds
+drawn uniformly in 0.5 m/s bins from 2.5 to 6.5 m/s (`bin_distribution`). Each throw gets the
+oracle's verdict (`ballcatch.evaluation.oracle`) and two closed-loop episodes with the same
+seed: one with ``[planning] strategy_set = "paper"``, one with the scenario's planner. Per bin
+``envelope.json`` holds the three shares with their Wilson intervals, how many the default
+planner planned, and the binding limits; ``envelope.png`` draws them against speed.
+Records stream to ``envelope_records.jsonl`` so that an interrupted run resumes.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import itertools
+import json
+import os
+from collections import Counter
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from ballcatch.config import ScenarioConfig, config_to_dict
+from ballcatch.sim.distributions import ThrowDistribution
+
+SPEED_EDGES = tuple(np.round(np.arange(2.5, 6.51, 0.5), 2))
+AIM_LOW, AIM_HIGH = (0.45, 0.0, 0.7), (0.6, 0.4, 1.1)
+DESCENT_DEG = (20.0, 70.0)
+KINDS = ("oracle", "paper", "default")
+
+
+def bin_distribution(low: float, high: float) -> ThrowDistribution:
+    """Throws arriving at the catch region at speeds in [low, high) m/s (module docstring)."""
+    return ThrowDistribution(
+        name=f"envelope {low:.1f}-{high:.1f} m/s",
+        kind="arrival",
+        aim_low=AIM_LOW,
+        aim_high=AIM_HIGH,
+        flight_time=(0.5, 0.9),
+        speed=(low, high),
+        descent_deg=DESCENT_DEG,
+        heading_deg=10.0,
+    )
+
+
+def envelope_throws(n_per_bin: int, seed: int) -> list[tuple[int, int, object]]:
+    """(bin index, index within the bin, throw) for every bin, seeded per bin and throw."""
+    throws = []
+    for b, (low, high) in enumerate(itertools.pairwise(SPEED_EDGES)):
+        for i, throw in enumerate(bin_distribution(low, high).sample(n_per_bin, seed + 1000 * b)):
+            throws.append((b, i, throw))
+    return throws
+
+
+@dataclass(frozen=True)
+class EnvelopeJob:
+    """One measurement: throw ``index`` of bin ``bin``, for the oracle or a planner."""
+
+    key: str
+    bin: int
+    index: int
+    kind: str
+    throw: dict
+    config: dict
+    seed: int
+    perception: str | None
+
+
+def run_envelope_job(job: EnvelopeJob) -> dict:
+    """The oracle's verdict or a closed-loop outcome of one throw, as a record."""
+    from ballcatch.evaluation.campaign import Job, run_job
+    from ballcatch.evaluation.oracle import OracleJob, run_oracle_job
+
+    base = {"key": job.key, "bin": job.bin, "index": job.index, "kind": job.kind}
+    if job.kind == "oracle":
+        record = run_oracle_job(OracleJob(job.index, job.throw, job.config, False, job.seed))
+        if "error" in record:
+            return {**base, "error": record["error"]}
+        return {**base, "catchable": record["catchable"], "strategy": record["strategy"],
+                "reason": record["reason"], "margin": record["margin"]}  # fmt: skip
+    record = run_job(Job(job.index, job.throw, job.config, job.seed, job.perception))
+    if "error" in record:
+        return {**base, "error": record["error"]}
+    r = record["result"]
+    return {
+        **base,
+        "outcome": r["outcome"],
+        "strategy": r["strategy"],
+        "planned": r["strategy"] != "none",
+        "rejections": r["rejections"],
+        "plan_latencies_ms": r["plan_latencies_ms"],
+        "late_plans": r["late_plans"],
+    }
+
+
+def _jobs(cfg: ScenarioConfig, n_per_bin: int, seed: int, perception: str | None) -> list:
+    from ballcatch.evaluation.campaign import episode_seed
+
+    configs = {
+        "oracle": config_to_dict(cfg),
+        "default": config_to_dict(cfg),
+        "paper": config_to_dict(
+            dataclasses.replace(
+                cfg,
+                planning=dataclasses.replace(cfg.planning, strategy_set="paper", strategies=()),
+            )
+        ),
+    }
+    jobs = []
+    for b, i, throw in envelope_throws(n_per_bin, seed):
+        episode = episode_seed(seed, 1000 * b + i)
+        for kind in KINDS:
+            key = f"{b}/{i}/{kind}"
+            jobs.append(
+                EnvelopeJob(key, b, i, kind, throw.to_dict(), configs[kind], episode, perception)
+            )
+    return jobs
+
+
+def summarize_envelope(records: list[dict], n_per_bin: int) -> dict:
+    """``envelope.json``: per bin the oracle's catchable share and both planners' catch rates
+    with Wilson intervals, the default planner's planned share, and the binding limits."""
+    from ballcatch.evaluation.summary import wilson_interval
+
+    bins = []
+    for b, (low, high) in enumerate(itertools.pairwise(SPEED_EDGES)):
+        mine = [r for r in records if r["bin"] == b and "error" not in r]
+        row: dict = {"speed_low": low, "speed_high": high}
+        oracle = [r for r in mine if r["kind"] == "oracle"]
+        k = sum(r["catchable"] for r in oracle)
+        row["oracle"] = {"n": len(oracle), "catchable": k,
+                         "share": k / len(oracle) if oracle else None,
+                         "ci95": wilson_interval(k, len(oracle)),
+                         "reasons": dict(Counter(r["reason"] for r in oracle
+                                                 if not r["catchable"]).most_common())}  # fmt: skip
+        catchable = {r["index"] for r in oracle if r["catchable"]}
+        for kind in ("paper", "default"):
+            group = [r for r in mine if r["kind"] == kind]
+            caught = sum(r["outcome"] == "caught" for r in group)
+            planned = sum(r["planned"] for r in group)
+            of_catchable = [r for r in group if r["index"] in catchable]
+            row[kind] = {
+                "n": len(group),
+                "caught": caught,
+                "rate": caught / len(group) if group else None,
+                "ci95": wilson_interval(caught, len(group)),
+                "planned": planned,
+                "planned_of_catchable": sum(r["planned"] for r in of_catchable),
+                "caught_of_planned": sum(r["outcome"] == "caught" for r in group if r["planned"]),
+                "outcomes": dict(Counter(r["outcome"] for r in group).most_common()),
+                "late_plans": sum(r["late_plans"] for r in group),
+            }
+        bins.append(row)
+    latencies = [x for r in records if r.get("kind") == "default"
+                 for x in r.get("plan_latencies_ms", [])]  # fmt: skip
+    from ballcatch.evaluation.summary import _stats
+
+    return {
+        "n_per_bin": n_per_bin,
+        "speed_edges": list(SPEED_EDGES),
+        "aim_low": list(AIM_LOW),
+        "aim_high": list(AIM_HIGH),
+        "descent_deg": list(DESCENT_DEG),
+        "bins": bins,
+        "default_plan_latency_ms": _stats(latencies),
+        "errors": sum("error" in r for r in records),
+    }
+
+
+def plot_envelope(summary: dict, path: Path) -> Path:
+    """``envelope.png``: the three shares against the arrival speed, with 95 % intervals."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    bins = summary["bins"]
+    centre = np.array([(b["speed_low"] + b["speed_high"]) / 2 for b in bins])
+    fig, ax = plt.subplots(figsize=(7, 4))
+    for key, label, color, shift in (
+        ("oracle", "catchable (oracle)", "black", 0.0),
+        ("default", "caught, default planner", "C0", -0.04),
+        ("paper", "caught, the paper's planner", "C3", 0.04),
+    ):
+        share = np.array([(b[key].get("share") if key == "oracle" else b[key]["rate"]) or 0.0
+                          for b in bins])  # fmt: skip
+        ci = np.array([b[key]["ci95"] for b in bins])
+        ax.errorbar(centre + shift, 100 * share, yerr=100 * np.abs(ci.T - share), fmt="o-",
+                    color=color, capsize=3, label=label)  # fmt: skip
+    ax.set_xlabel("arrival speed [m/s]")
+    ax.set_ylabel("share of throws [%]")
+    ax.set_ylim(-3, 103)
+    ax.grid(alpha=0.3)
+    ax.legend(fontsize=8, loc="lower left")
+    ax.set_title(f"catch envelope, {summary['n_per_bin']} throws per 0.5 m/s bin", fontsize=10)
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return path
+
+
+def run_envelope(
+    out: Path,
+    cfg: ScenarioConfig | None = None,
+    n_per_bin: int = 20,
+    seed: int = 0,
+    perception: str | None = None,
+    workers: int | None = None,
+    backend: str = "local",
+    ray_address: str | None = None,
+    progress: bool = True,
+) -> dict:
+    """Measure the envelope (module docstring); returns the summary and writes
+    ``envelope.json``, ``envelope.png`` and ``envelope_records.jsonl`` under ``out``."""
+    from ballcatch.evaluation.campaign import run_parallel
+
+    if n_per_bin < 1:
+        raise ValueError(f"n_per_bin: must be >= 1, got {n_per_bin}")
+    cfg = cfg or ScenarioConfig()
+    out.mkdir(parents=True, exist_ok=True)
+    path = out / "envelope_records.jsonl"
+    done: dict[str, dict] = {}
+    if path.is_file():
+        for line in path.read_text().splitlines():
+            try:
+                record = json.loads(line)
+                done[record["key"]] = record
+            except (json.JSONDecodeError, KeyError, TypeError):
+                continue  # a torn last line
+    jobs = [j for j in _jobs(cfg, n_per_bin, seed, perception) if j.key not in done]
+    workers = workers or os.cpu_count() or 1
+    bar = None
+    if progress and jobs:
+        from tqdm import tqdm
+
+        total = len(jobs) + len(done)
+        bar = tqdm(total=total, initial=len(done), unit="run", desc="envelope")
+    with path.open("a") as sink:
+        for record in run_parallel(run_envelope_job, jobs, workers, backend, ray_address):
+            sink.write(json.dumps(record) + "\n")
+            sink.flush()
+            done[record["key"]] = record
+            if bar is not None:
+                bar.update(1)
+    if bar is not None:
+        bar.close()
+    keys = {j.key for j in _jobs(cfg, n_per_bin, seed, perception)}
+    records = [r for k, r in done.items() if k in keys]
+    summary = summarize_envelope(records, n_per_bin)
+    summary["perception"] = perception or cfg.perception.source
+    summary["seed"] = seed
+    (out / "envelope.json").write_text(json.dumps(summary, indent=2) + "\n")
+    plot_envelope(summary, out / "envelope.png")
+    return summary

@@ -1,0 +1,352 @@
+"""The catchability oracle: for each throw, whether this arm can catch it at all.
+
+The oracle knows the true flight (the plant's drag model, no noise, no latency) and starts the
+robot at rest in its ready pose at the moment the real system could first act (t_b on the true
+flight: the first camera frame above the trigger height, plus T_s). It searches offline, far
+more densely than the real-time planner may (`ORACLE_SETTINGS`): every registered strategy,
+first contacts every 2.5 ms, dozens of exit velocities, every IK branch with the plate's free
+turn about its normal, Cartesian and joint-shaped stops with gentle and paper decelerations,
+up to 60 builds per strategy, under the planner's limits (joint ranges, speeds, torques from the
+plant's own inverse dynamics, floor, base keep-out, the plate clear of the ball, the ball kept
+on the plate). Of the plans it finds it keeps the one with the largest margin (the fraction of
+speed and torque limits left unused).
+
+It must not be optimistic: `judge_throw` with ``replay`` runs the kept plan in the plant with
+exact ball measurements (`ballcatch.sim.replay`), open loop, and reports whether the ball ends
+at rest on the plate. The share of catchable throws whose replay is caught is the oracle's
+honesty figure (tests and ``benchmarks/oracle.py``).
+
+What it is not: a proof that a throw it declines is uncatchable. It is a thorough search of the
+strategies the planner has; a strategy nobody has written yet can widen it.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+import os
+import time
+import traceback
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from ballcatch.config import PlanningConfig, ScenarioConfig, config_from_dict, config_to_dict
+from ballcatch.estimation.prediction import DragPrediction
+from ballcatch.planning.lut import ManipulabilityTable
+from ballcatch.planning.plan import CatchPlan, Rejection, RobotState
+from ballcatch.planning.strategy import STRATEGIES, PlanningContext, Problem, strategy_names
+from ballcatch.robot import DynamicsModel, Robot
+from ballcatch.sim.throws import Throw, throw_from_dict
+
+#: How the oracle searches (a dense `PlanningConfig`, whatever the scenario's real-time one).
+ORACLE_SETTINGS: dict[str, object] = {
+    "candidate_step": 0.0025,
+    "rebound_step": 0.0025,
+    "candidate_spacing": 0.01,
+    "candidates": 60,
+    "max_builds": 60,
+    "branch_tries": 4,
+    "exit_up": tuple(np.round(np.arange(0.25, 3.01, 0.25), 2)),
+    "exit_back": (-0.5, -0.25, 0.0, 0.25, 0.5),
+    "catch_step": 0.005,
+    "stop_shapes": ("cartesian", "joint"),
+    "diverse_candidates": True,
+    "torque_dt": 0.005,
+}
+
+#: Feasible plans kept per strategy before the oracle moves on to the next (the best margin of
+#: all is chosen).
+PLANS_PER_STRATEGY = 6
+
+
+def oracle_settings(settings: PlanningConfig) -> PlanningConfig:
+    """The scenario's planner settings with the oracle's search (every registered strategy)."""
+    from ballcatch.planning import strategies as _  # noqa: F401  (registers the built-in ones)
+
+    return dataclasses.replace(settings, strategies=tuple(STRATEGIES), **ORACLE_SETTINGS)
+
+
+def true_flight(cfg: ScenarioConfig, throw: Throw, horizon: float = 3.0) -> DragPrediction:
+    """The ball's flight from release as the plant flies it (its drag, no noise)."""
+    from ballcatch.sim.episode import with_ball_overrides
+    from ballcatch.sim.world import drag_constant
+
+    cfg = with_ball_overrides(cfg, throw.ball)
+    g = np.array([0.0, 0.0, -cfg.world.gravity])
+    return DragPrediction(
+        0.0, throw.position, throw.velocity, g, drag_constant(cfg), horizon=horizon
+    )
+
+
+def start_time(cfg: ScenarioConfig, flight: DragPrediction) -> float | None:
+    """t_b on the true flight: the first camera frame with the ball above the trigger height
+    (the paper's height trigger, also for a scenario with the gravity trigger) plus T_s; None
+    if it never rises above it."""
+    frames = np.arange(0.0, flight.horizon, 1.0 / cfg.cameras.rate_hz)
+    above = flight.position(frames)[:, 2] > cfg.estimation.trigger_height
+    if not above.any():
+        return None
+    return float(frames[int(np.argmax(above))]) + cfg.estimation.sample_period
+
+
+@dataclass(frozen=True)
+class Verdict:
+    """The oracle's answer for one throw.
+
+    Attributes:
+        catchable: a feasible plan was found.
+        strategy: the strategy of the kept plan (``none`` if not catchable).
+        reason: the binding limit when not catchable (`Rejection.label` of the candidate that
+            came closest), "" when catchable.
+        margin: the kept plan's margin (>= 0), or minus how far the closest candidate was over
+            its limit (-0.1: 10 % over), or -1 when no candidate came with an amount.
+        t_start: when the robot could first move, s.
+        plan: the kept plan (None if not catchable).
+        builds: plans built and checked; seconds: the search's wall time.
+    """
+
+    catchable: bool
+    strategy: str
+    reason: str
+    margin: float
+    t_start: float | None
+    plan: CatchPlan | None
+    builds: int
+    seconds: float
+
+
+def _binding(rejections: list[Rejection]) -> tuple[str, float]:
+    """The reason and margin of a throw with no feasible plan: the rejection with the least
+    excess over its limit, else the most common kind."""
+    if not rejections:
+        return "no candidate", -1.0
+    measured = [r for r in rejections if r.excess is not None and r.excess > 0.0]
+    if measured:
+        closest = min(measured, key=lambda r: r.excess)
+        return closest.label, -float(closest.excess)
+    from collections import Counter
+
+    return Counter(r.label for r in rejections).most_common(1)[0][0], -1.0
+
+
+def search(context: PlanningContext, flight: DragPrediction, t_start: float) -> Verdict:
+    """The oracle's search from the ready pose at rest at t_start (module docstring)."""
+    began = time.perf_counter()
+    robot = context.robot
+    problem = Problem(flight, RobotState(t_start, robot.ready, np.zeros(6)), context)
+    plans: list[CatchPlan] = []
+    rejections: list[Rejection] = []
+    builds = 0
+    for name in strategy_names(context.settings):
+        strategy = STRATEGIES[name]()
+        found = strategy.candidates(problem)
+        rejections.extend(found.rejections)
+        kept = 0
+        for candidate in list(found.items)[: context.settings.max_builds]:
+            result = strategy.build(problem, candidate)
+            builds += 1
+            if isinstance(result, CatchPlan):
+                plans.append(result)
+                kept += 1
+                if kept >= PLANS_PER_STRATEGY:
+                    break
+            else:
+                rejections.append(result)
+    seconds = time.perf_counter() - began
+    if plans:
+        best = max(plans, key=lambda p: p.margin if p.margin is not None else -1.0)
+        return Verdict(True, best.strategy, "", float(best.margin), t_start, best, builds, seconds)
+    reason, margin = _binding(rejections)
+    return Verdict(False, "none", reason, margin, t_start, None, builds, seconds)
+
+
+def judge_throw(
+    cfg: ScenarioConfig,
+    throw: Throw,
+    robot: Robot,
+    table: ManipulabilityTable,
+    replay: bool = False,
+    seed: int = 0,
+) -> tuple[Verdict, dict | None]:
+    """The oracle's verdict on one throw and, with ``replay``, the outcome of its plan run in
+    the plant open loop with exact ball measurements (`ballcatch.sim.replay.replay_plan`)."""
+    from ballcatch.sim.episode import with_ball_overrides
+
+    cfg = with_ball_overrides(cfg, throw.ball)
+    dynamics = DynamicsModel.from_config(robot, cfg)  # the plant's own (nominal) model
+    context = PlanningContext.from_config(
+        cfg, robot, table, dynamics, oracle_settings(cfg.planning)
+    )
+    flight = true_flight(cfg, throw)
+    t_start = start_time(cfg, flight)
+    if t_start is None:
+        return Verdict(
+            False, "none", "never above the trigger height", -1.0, None, None, 0, 0.0
+        ), None
+    verdict = search(context, flight, t_start)
+    outcome = None
+    if replay and verdict.plan is not None:
+        from ballcatch.sim.replay import replay_plan
+
+        episode = replay_plan(cfg, throw, verdict.plan, seed=seed, table=table, refine=True)
+        outcome = {
+            "outcome": episode.result["outcome"],
+            "details": episode.result["details"],
+            "safety": episode.result["safety"],
+        }
+    return verdict, outcome
+
+
+# ---- the command: many throws, streamed, resumable ---------------------------------------
+
+
+@dataclass(frozen=True)
+class OracleJob:
+    """One throw for the oracle: index, JSON throw, scenario dict, replay flag, replay seed."""
+
+    index: int
+    throw: dict
+    config: dict
+    replay: bool
+    seed: int
+
+
+_TABLE = None  # the look-up table, loaded once per worker process
+_ROBOT = None
+
+
+def run_oracle_job(job: OracleJob) -> dict:
+    """One line of ``oracle.jsonl`` (a crash becomes an error record with its traceback)."""
+    global _TABLE, _ROBOT
+    os.environ.setdefault("MUJOCO_GL", "egl")
+    record: dict = {"index": job.index}
+    try:
+        from ballcatch.planning.lut import load_or_build
+        from ballcatch.robot import load_robot
+
+        cfg = config_from_dict(job.config)
+        if _ROBOT is None or _ROBOT.name != cfg.robot.name:
+            _ROBOT = load_robot(cfg.robot.name)
+            _TABLE = load_or_build(_ROBOT, progress=False)
+        throw = throw_from_dict(job.throw, f"throw {job.index}")
+        verdict, replayed = judge_throw(cfg, throw, _ROBOT, _TABLE, job.replay, job.seed)
+        record.update(
+            catchable=verdict.catchable,
+            strategy=verdict.strategy,
+            reason=verdict.reason,
+            margin=verdict.margin,
+            t_start=verdict.t_start,
+            contacts=[] if verdict.plan is None else [c.to_dict() for c in verdict.plan.contacts],
+            builds=verdict.builds,
+            seconds=verdict.seconds,
+        )
+        if replayed is not None:
+            record["replay"] = replayed
+    except Exception:
+        record["error"] = traceback.format_exc()
+    return record
+
+
+#: Fields of an oracle record that depend on the machine.
+MACHINE_FIELDS = ("seconds",)
+
+
+def summarize_oracle(records: list[dict]) -> dict:
+    """``oracle_summary.json``: the catchable share with its Wilson interval, by strategy, the
+    binding limits of the others, margins, and the replay check."""
+    from collections import Counter
+
+    from ballcatch.evaluation.summary import _stats, wilson_interval
+
+    good = [r for r in records if "error" not in r]
+    n = len(good)
+    catchable = [r for r in good if r["catchable"]]
+    replayed = [r for r in catchable if "replay" in r]
+    caught = sum(r["replay"]["outcome"] == "caught" for r in replayed)
+    return {
+        "n": n,
+        "errors": len(records) - n,
+        "catchable": len(catchable),
+        "catchable_share": len(catchable) / n if n else None,
+        "catchable_share_ci95": wilson_interval(len(catchable), n),
+        "by_strategy": dict(Counter(r["strategy"] for r in catchable).most_common()),
+        "reasons": dict(Counter(r["reason"] for r in good if not r["catchable"]).most_common()),
+        "margin_catchable": _stats([r["margin"] for r in catchable]),
+        "seconds_per_throw": _stats([r["seconds"] for r in good]),
+        "replay": {
+            "n": len(replayed),
+            "caught": caught,
+            "caught_share": caught / len(replayed) if replayed else None,
+            "caught_share_ci95": wilson_interval(caught, len(replayed)),
+            "outcomes": dict(Counter(r["replay"]["outcome"] for r in replayed).most_common()),
+        },
+        "settings": {k: list(v) if isinstance(v, tuple) else v for k, v in ORACLE_SETTINGS.items()},
+    }
+
+
+def run_oracle(
+    throws: list[Throw],
+    out: Path,
+    cfg: ScenarioConfig | None = None,
+    workers: int | None = None,
+    replay: bool = False,
+    seed: int = 0,
+    backend: str = "local",
+    ray_address: str | None = None,
+    progress: bool = True,
+) -> dict:
+    """Judge every throw not yet in ``out/oracle.jsonl`` (streamed there as they finish, in
+    any order; the file is rewritten in input order at the end), then write
+    ``out/oracle_summary.json``; returns the summary. ``replay`` runs each catchable plan in
+    the plant (about 3 s of computing per throw more)."""
+    from ballcatch.evaluation.campaign import completed, episode_seed, run_parallel
+
+    cfg = cfg or ScenarioConfig()
+    out.mkdir(parents=True, exist_ok=True)
+    path = out / "oracle.jsonl"
+    done = completed(path)
+    config = config_to_dict(cfg)
+    jobs = [
+        OracleJob(i, t.to_dict(), config, replay, episode_seed(seed, i))
+        for i, t in enumerate(throws)
+        if i not in done or (replay and done[i].get("catchable") and "replay" not in done[i])
+    ]
+    workers = workers or os.cpu_count() or 1
+    bar = None
+    if progress and jobs:
+        from tqdm import tqdm
+
+        bar = tqdm(total=len(throws), initial=len(throws) - len(jobs), unit="throw", desc="oracle")
+    with path.open("a") as sink:
+        for record in run_parallel(run_oracle_job, jobs, workers, backend, ray_address):
+            sink.write(json.dumps(record) + "\n")
+            sink.flush()
+            done[record["index"]] = record
+            if bar is not None:
+                bar.update(1)
+                share = sum(bool(r.get("catchable")) for r in done.values()) / max(1, len(done))
+                bar.set_postfix(catchable=f"{share:.0%}")
+    if bar is not None:
+        bar.close()
+    records = [done[i] for i in sorted(done) if i < len(throws)]
+    path.write_text("".join(json.dumps(r) + "\n" for r in records))
+    summary = summarize_oracle(records)
+    summary["workers"] = workers
+    (out / "oracle_summary.json").write_text(json.dumps(summary, indent=2) + "\n")
+    return summary
+
+
+__all__ = [
+    "MACHINE_FIELDS",
+    "ORACLE_SETTINGS",
+    "Verdict",
+    "judge_throw",
+    "oracle_settings",
+    "run_oracle",
+    "search",
+    "start_time",
+    "summarize_oracle",
+    "true_flight",
+]

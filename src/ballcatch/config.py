@@ -547,7 +547,8 @@ class PlanningConfig(Section):
         rebound_restitution: the apparent restitution of a rebound off the moving,
             PD-controlled plate: the ball's normal speed relative to the plate's planned
             velocity after the impact over before (the arm yields a little; measured in the
-            plant, tests/planning/test_impact_in_plant.py).
+            plant: 0.761 +- 0.007 over 35 rebounds at 2-4.5 m/s relative, docs/planning.md;
+            checked by tests/planning/test_impact_in_plant.py).
         rebound_step: sampling of the moving first contact's times along the flight, s.
         exit_up: upward speeds of the ball after a moving first contact, m/s.
         exit_back: its horizontal speeds back along the throw (negative: on, towards the
@@ -600,7 +601,7 @@ class PlanningConfig(Section):
     min_transfer: float = bounded(0.1, gt=0.0)  # s
     min_stop_height: float = bounded(0.2, ge=0.0)  # m
     free_turn: bool = True
-    rebound_restitution: float = bounded(0.77, gt=0.0, lt=1.0)
+    rebound_restitution: float = bounded(0.76, gt=0.0, lt=1.0)
     rebound_step: float = bounded(0.01, gt=0.0)  # s
     exit_up: tuple[float, ...] = bounded((1.0, 1.5, 2.0), ge=0.0)  # m/s
     exit_back: tuple[float, ...] = (0.0,)  # m/s

@@ -140,3 +140,62 @@ def test_rotations_are_proper(rng):
             R @ np.swapaxes(R, -1, -2), np.broadcast_to(np.eye(3), R.shape), atol=1e-14
         )
         np.testing.assert_allclose(np.linalg.det(R), 1.0, atol=1e-14)
+
+
+def test_the_compiled_kernels_agree_with_the_numpy_reference(robot, rng):
+    from ballcatch.robot import kinematics as K
+
+    g = robot.geometry
+    Q = rng.uniform(-3.5, 3.5, (2000, 6))
+    P1, R1 = K.forward_kinematics(g, Q)
+    P2, R2 = K.forward_kinematics_reference(g, Q)
+    np.testing.assert_allclose(P1, P2, atol=1e-12)
+    np.testing.assert_allclose(R1, R2, atol=1e-12)
+    np.testing.assert_allclose(K.geometric_jacobian(g, Q), K.geometric_jacobian_reference(g, Q),
+                               atol=1e-12)  # fmt: skip
+    Qb, ok = K.ik_branches(g, P1, R1)
+    Qr, ok_r = K.ik_branches_reference(g, P1, R1)
+    np.testing.assert_array_equal(ok, ok_r)
+    diff = np.abs(K.wrap_angle(Qb - Qr))
+    assert diff[ok].max() < 1e-9
+    # batch shapes are kept, single vectors too
+    assert K.forward_kinematics(g, Q.reshape(40, 50, 6))[1].shape == (40, 50, 3, 3)
+    assert K.geometric_jacobian(g, Q[0]).shape == (6, 6)
+
+
+def test_batched_ik_finds_every_analytic_solution_and_the_branch_it_is_asked_for(robot, rng):
+    from ballcatch.robot.kinematics import BRANCHES, arm_branch, wrap_angle
+
+    Q = random_q(robot, rng, 400)
+    P, R = robot.fk(Q)
+    batch, valid = robot.ik_batch(P, R, reference=Q)
+    for k, q in enumerate(Q):
+        found = robot.fk(batch[k][valid[k]])[0]
+        np.testing.assert_allclose(found, np.broadcast_to(P[k], found.shape), atol=1e-9)
+        # the configuration that made the pose is among the batch's (twins nearest it)
+        assert np.abs(batch[k][valid[k]] - q).max(axis=1).min() < 1e-7
+        for solution in robot.ik(P[k], R[k]):  # every analytic one, up to 2 pi twins
+            close = np.abs(wrap_angle(batch[k] - solution)).max(axis=1) < 1e-7
+            assert (close & valid[k]).any()
+    branch = robot.branch_of(Q)
+    expected = [int(np.argmax(np.all(BRANCHES == np.array(arm_branch(robot.geometry, q), float),
+                                      axis=1))) for q in Q]  # fmt: skip
+    np.testing.assert_array_equal(branch, expected)
+    one, ok = robot.ik_on_branch(P, R, branch, Q)
+    assert ok.all()
+    np.testing.assert_allclose(one, Q, atol=1e-7)
+
+
+def test_the_batched_6x6_solve_agrees_with_numpy_and_flags_singular_systems(rng):
+    from ballcatch import kernels
+
+    A = rng.normal(size=(300, 6, 6))
+    b = rng.normal(size=(300, 6))
+    A[7] = 0.0
+    A[9, 3] = A[9, 2]  # two equal rows
+    x, singular = kernels.solve6(A, b)
+    assert singular[7] and singular[9] and singular.sum() == 2
+    good = ~singular
+    np.testing.assert_allclose(x[good], np.linalg.solve(A[good], b[good][..., None])[..., 0],
+                               rtol=1e-9, atol=1e-9)  # fmt: skip
+    assert np.isinf(x[7]).all()

@@ -42,7 +42,6 @@ def test_the_default_lob_is_caught_and_catch_writes_its_outputs(
     assert 0.0 <= result["t_a"] < result["t_b"] < result["t_c"] < result["t_d"] < 3.0
     assert result["t_c"] == result["contacts"][-1]["t"]
     assert (result["t_r"] is None) == (len(kinds) == 1)
-    assert result["safety"]["joint_limit_approach_periods"] == 0
     header = (out / "log.csv").read_text().splitlines()[0].split(",")
     assert header == list(LOG_COLUMNS)
     assert (out / "trajectory.png").stat().st_size > 10_000

@@ -61,8 +61,10 @@ class CatcherRecord:
         plans: every plan adopted, in order (the first at t_b, then the refinements).
         plan_latencies_ms: wall-clock time of every planning call, ms (machine-dependent).
         late_plans: planning calls whose wall time exceeded the time they were given.
-        decisions: every planning call's outcome: (t, kind, strategy), kind ``plan``,
-            ``refine``, ``retry``; strategy ``none`` for no plan.
+        decisions: every planning call: (t, kind, strategy, status) with kind ``plan``,
+            ``refine`` or ``retry``, strategy ``none`` for no plan, and status ``adopted``,
+            ``kept`` (no better plan: the one in force stays), ``declined`` (none in force) or
+            ``late`` (``measured`` timing: it came after the state it was made for).
         declined: the planner found no catch (at t_b and on every retry).
         impact_notified: when the estimator was told of the first contact, s.
         balancing_from: when the balancing controller first had an F/T estimate, s.
@@ -73,7 +75,7 @@ class CatcherRecord:
     plans: list[CatchPlan] = field(default_factory=list)
     plan_latencies_ms: list[float] = field(default_factory=list)
     late_plans: int = 0
-    decisions: list[tuple[float, str, str]] = field(default_factory=list)
+    decisions: list[tuple[float, str, str, str]] = field(default_factory=list)
     first_decision: CatchPlan | None = None
     declined: bool = False
     impact_notified: float | None = None
@@ -262,9 +264,9 @@ class Catcher:
         late = took > delay
         record.late_plans += late
         strategy = "none" if new is None else new.strategy
-        record.decisions.append((t, kind, strategy))
         if settings.timing == "measured" and late:
             # the plan arrives after the state it was made for: useless; plan further ahead
+            record.decisions.append((t, kind, strategy, "late"))
             self._latency_estimate = max(self._latency_estimate, 1.2 * took)
             self._last_plan_t = -np.inf  # try again at once
             return None
@@ -274,8 +276,13 @@ class Catcher:
             self.record.plans.append(new)
             self._references.append((t_start, new.joints))
             record.declined = False
+            status = "adopted"
         elif record.plan is None:
             record.declined = True
+            status = "declined"
+        else:
+            status = "kept"
+        record.decisions.append((t, kind, strategy, status))
         return new
 
     # ---- balancing ---------------------------------------------------------------------------

@@ -1,1 +1,2 @@
-"""Trajectory generation and (later) catch planning: quintic segments, measures, catch planner."""
+"""Trajectory generation and catch planning: quintic segments, the selection measures and tables,
+the strategies (`strategy`, `strategies/`) and the planner that tries them (`planner`)."""

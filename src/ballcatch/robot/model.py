@@ -82,9 +82,12 @@ class Robot:
         self, p_world_plate: Array, R_world_plate: Array, reference: Array | None = None
     ) -> tuple[Array, Array]:
         """The eight IK branches of many plate poses (N, 3), (N, 3, 3) at once: joint angles
-        (N, 8, 6) inside the ranges (2 pi twins nearest ``reference``) and valid (N, 8)
-        (`kinematics.ik_branches`, `kinematics.solutions_within`)."""
+        (N, 8, 6) inside the ranges (2 pi twins nearest ``reference``: (6,), one per pose
+        (N, 6) or (N, 1, 6)) and valid (N, 8) (`kinematics.ik_branches`,
+        `kinematics.solutions_within`)."""
         Q, reachable = kinematics.ik_branches(self.geometry, p_world_plate, R_world_plate)
+        if reference is not None and np.ndim(reference) == 2:
+            reference = np.asarray(reference, dtype=float)[:, None]
         return kinematics.solutions_within(Q, reachable, self.joint_limits, reference)
 
     def ik_on_branch(

@@ -269,7 +269,7 @@ def _result(cfg, throw, seed, source, catcher: Catcher, outcome: Outcome, log: A
         "late_plans": record.late_plans,
         "plans": len(record.plans),
         "replans": max(0, len(record.plans) - 1),
-        "retries": sum(kind == "retry" for _, kind, _ in record.decisions),
+        "retries": sum(kind == "retry" for _, kind, _, _ in record.decisions),
         "safety": outcome.safety,
         "details": outcome.details,
         "seed": seed,

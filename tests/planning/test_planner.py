@@ -1,0 +1,108 @@
+"""The planner around the strategies: the work limit, planning again near the plan in force,
+the catch re-planned after a rebound, and the oracle's thorough search and its replay."""
+
+from __future__ import annotations
+
+import dataclasses
+
+import numpy as np
+import pytest
+
+from ballcatch.config import ScenarioConfig
+from ballcatch.evaluation.oracle import judge_throw, oracle_settings, start_time, true_flight
+from ballcatch.planning.plan import ContactKind, Limit, RobotState
+from ballcatch.planning.planner import CatchPlanner
+from ballcatch.robot import DynamicsModel
+from ballcatch.sim.distributions import PAPER
+from ballcatch.sim.throws import Throw
+
+
+def planner_with(robot, table, **planning):
+    cfg = ScenarioConfig()
+    cfg = dataclasses.replace(cfg, planning=dataclasses.replace(cfg.planning, **planning))
+    return CatchPlanner.from_config(cfg, robot, table, DynamicsModel(robot))
+
+
+def paper_flight(index=0):
+    cfg = ScenarioConfig()
+    throw = PAPER.sample(index + 1, seed=3)[index]
+    flight = true_flight(cfg, throw)
+    return throw, flight, start_time(cfg, flight)
+
+
+def test_a_paper_throw_is_planned_as_a_moving_first_contact_and_a_catch(robot, lut_table):
+    planner = planner_with(robot, lut_table)
+    _, flight, t0 = paper_flight()
+    plan = planner.plan(flight, RobotState(t0, robot.ready, np.zeros(6)))
+    assert plan.strategy == "moving"
+    rebound, catch = plan.contacts
+    # the plate met the 4-5 m/s ball at under half its speed; the ball was caught much slower
+    assert np.linalg.norm(rebound.v_plate) < 0.5 * np.linalg.norm(rebound.v_ball)
+    assert np.linalg.norm(catch.v_ball) < 0.6 * np.linalg.norm(rebound.v_ball)
+    assert rebound.t < rebound.t_out < catch.t < plan.t_rest
+
+
+def test_the_work_limit_bounds_the_builds_of_each_strategy(robot, lut_table):
+    planner = planner_with(robot, lut_table, max_builds=1, strategies=("direct",))
+    far = paper_flight()[1]  # too fast to match directly: every direct build fails
+    plan = planner.plan(far, RobotState(0.1, robot.ready, np.zeros(6)))
+    assert plan.strategy == "none" and plan.tried <= 1
+    limits = [r.limit for r in plan.rejections]
+    if plan.tried == 1:  # a candidate passed the screens: the others were not built
+        assert Limit.WORK_LIMIT in limits
+
+
+def test_planning_again_in_flight_stays_near_the_plan_in_force(robot, lut_table):
+    planner = planner_with(robot, lut_table)
+    _, flight, t0 = paper_flight(1)
+    first = planner.plan(flight, RobotState(t0, robot.ready, np.zeros(6)))
+    assert first.catches
+    t = t0 + 0.1
+    q, qd, qdd = first.joints.evaluate(t)
+    p, v, _ = flight.state(t)
+    off_p, off_v = np.array([0.0, 0.01, -0.01]), np.array([0.0, 0.02, 0.0])
+    refined = flight.restarted(t, p + off_p, v + off_v, horizon=2.0)
+    again = planner.plan(refined, RobotState(t, q, qd, qdd), previous=first)
+    assert again.strategy == first.strategy and again.t_plan == t
+    assert abs(again.first.t - first.first.t) <= planner.settings.replan_window + 1e-9
+    np.testing.assert_allclose(again.joints.evaluate(t + 1e-9)[0], q, atol=1e-6)
+
+
+def test_the_catch_re_planned_after_a_rebound_keeps_the_rebound_and_corrects_the_catch(
+    robot, lut_table
+):
+    planner = planner_with(robot, lut_table)
+    _, flight, t0 = paper_flight(2)
+    plan = planner.plan(flight, RobotState(t0, robot.ready, np.zeros(6)))
+    rebound = plan.first
+    assert rebound.kind is ContactKind.REBOUND
+    t = rebound.t_out + 0.08
+    q, qd, qdd = plan.joints.evaluate(t)
+    # the ball left 5 cm/s slower upwards than planned
+    slower = rebound.v_out - np.array([0.0, 0.0, 0.05])
+    measured = flight.restarted(rebound.t_out, rebound.p_out, slower)
+    fixed = planner.refine_catch(measured, RobotState(t, q, qd, qdd), plan)
+    assert fixed is not None and fixed.strategy == plan.strategy
+    assert fixed.contacts[0] == rebound and fixed.catch.kind is ContactKind.CATCH
+    assert abs(fixed.t_c - plan.t_c) < 0.05  # near the catch planned before
+    q_c = fixed.joints.evaluate(fixed.t_c)[0]
+    p_ball = measured.position(fixed.t_c)
+    np.testing.assert_allclose(robot.fk(q_c)[0] + 0.119 * fixed.catch.normal, p_ball, atol=1e-6)
+    np.testing.assert_allclose(fixed.joints.evaluate(t + 1e-9)[0], q, atol=1e-6)
+
+
+def test_the_oracle_searches_more_and_its_plan_is_caught_in_the_plant(robot, lut_table):
+    cfg = ScenarioConfig()
+    dense = oracle_settings(cfg.planning)
+    assert set(dense.strategies) >= {"direct", "moving", "indirect"}
+    assert dense.max_builds > cfg.planning.max_builds and dense.candidate_step < 0.005
+    throw = PAPER.sample(1, seed=4)[0]
+    verdict, replay = judge_throw(cfg, throw, robot, lut_table, replay=True)
+    assert verdict.catchable and verdict.reason == "" and 0.0 <= verdict.margin <= 1.0
+    assert verdict.plan.contacts and verdict.t_start == pytest.approx(0.1)
+    assert replay["outcome"] == "caught", replay
+    # far out of reach: not catchable, with the binding limit named
+    far = Throw(np.array([2.5, 2.5, 1.2]), np.array([0.0, -1.0, 3.0]))
+    verdict, replay = judge_throw(cfg, far, robot, lut_table, replay=True)
+    assert not verdict.catchable and verdict.strategy == "none" and replay is None
+    assert verdict.reason and verdict.margin < 0.0

@@ -42,7 +42,9 @@ bench: setup
 	$(BIN)/python benchmarks/perception.py
 	$(BIN)/python benchmarks/estimation.py
 	$(BIN)/python benchmarks/planning.py
+	$(BIN)/python benchmarks/oracle.py
 	$(BIN)/python benchmarks/catching.py
+	$(BIN)/python benchmarks/envelope.py
 	$(BIN)/python benchmarks/campaign.py
 	$(BIN)/python benchmarks/document.py
 

@@ -19,7 +19,17 @@ ROOT = Path(__file__).resolve().parents[1]
 BENCH = ROOT / "out" / "bench"
 DOC = ROOT / "docs" / "benchmarks.md"
 START, END = "<!-- generated: start -->", "<!-- generated: end -->"
-ORDER = ("benchmarks", "accuracy", "perception", "estimation", "planning", "catching", "campaign")
+ORDER = (
+    "benchmarks",
+    "accuracy",
+    "perception",
+    "estimation",
+    "planning",
+    "oracle",
+    "catching",
+    "envelope",
+    "campaign",
+)
 SCRIPT = {"benchmarks": "run.py"}
 
 

@@ -121,10 +121,18 @@ def cmd_campaign(args: argparse.Namespace) -> int:
         print(f"ballcatch: error: {error}", file=sys.stderr)
         return 2
     out = Path(args.out)
+    envelope = None
+    if args.envelope:
+        try:
+            envelope = json.loads(Path(args.envelope).read_text())
+            envelope["bins"]
+        except (OSError, json.JSONDecodeError, KeyError, TypeError) as error:
+            raise ConfigError("--envelope", f"not an envelope.json: {error}") from None
     summary = run_campaign(
         throws,
         out,
         cfg,
+        envelope=envelope,
         seed=args.seed,
         perception=args.perception,
         workers=args.workers,
@@ -139,6 +147,13 @@ def cmd_campaign(args: argparse.Namespace) -> int:
         + ("" if rate is None else f" ({rate:.1%}, 95 % CI {low:.1%}-{high:.1%})")
         + (f", {summary['errors']} errors" if summary["errors"] else "")
     )
+    latency = summary.get("plan_latency_ms")
+    if latency:
+        print(
+            f"  planning: {latency['n']} calls, median {latency['median']:.1f} ms, p95 "
+            f"{latency['p95']:.1f} ms, max {latency['max']:.1f} ms; "
+            f"{summary['late_plans']} later than the budget"
+        )
     for name, group in summary["by_strategy"].items():
         if group["n"]:
             print(f"  {name:9} {group['caught']} of {group['n']} caught")
@@ -496,6 +511,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--backend", choices=("local", "ray"), default="local")
     p.add_argument("--ray-address", help="an existing Ray cluster (default: start one)")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
+    p.add_argument("--envelope", help="an envelope.json to show in the report beside the campaign")
     p.set_defaults(func=cmd_campaign)
 
     p = sub.add_parser(

@@ -536,7 +536,13 @@ class PlanningConfig(Section):
         level_time: least time from the catch to a level plate, s.
         second_contact_speed, second_contact_step: slowest downward ball speed at which an
             indirect catch's second contact is tried, and the step from there, m/s.
-        min_transfer: least time from a rebound to the catch, s.
+        min_transfer: least time from a rebound to the catch, s (the paper's indirect catch).
+        refinable_transfer: least time from a moving rebound to the catch, s: long enough for
+            the closed loop to measure the rebound and plan the catch again
+            (``catching.rebound_settle`` + ``replan_cutoff`` + the budget).
+        min_catch_speed: a catch after a rebound meets the ball falling at least this fast,
+            m/s: near the top of its flight a few millimetres of height are tens of
+            milliseconds of timing.
         min_stop_height: the lowest a level plate may stop after a catch, above
             ``floor_clearance``, m.
 
@@ -599,6 +605,8 @@ class PlanningConfig(Section):
     second_contact_speed: float = bounded(1.0, gt=0.0)  # m/s
     second_contact_step: float = bounded(0.25, gt=0.0)  # m/s
     min_transfer: float = bounded(0.1, gt=0.0)  # s
+    refinable_transfer: float = bounded(0.16, ge=0.0)  # s
+    min_catch_speed: float = bounded(0.5, ge=0.0)  # m/s
     min_stop_height: float = bounded(0.2, ge=0.0)  # m
     free_turn: bool = True
     rebound_restitution: float = bounded(0.76, gt=0.0, lt=1.0)

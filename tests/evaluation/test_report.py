@@ -11,6 +11,7 @@ import subprocess
 from ballcatch.config import ScenarioConfig
 from ballcatch.evaluation import campaign as campaign_module
 from ballcatch.evaluation.campaign import run_campaign
+from ballcatch.evaluation.envelope import summarize_envelope
 from ballcatch.sim.distributions import CLOSE, PAPER
 
 
@@ -21,9 +22,15 @@ def test_the_report_is_self_contained_and_loads_in_headless_chromium(
     cfg = ScenarioConfig()
     cfg = dataclasses.replace(cfg, catching=dataclasses.replace(cfg.catching, duration=1.5))
     throws = CLOSE.sample(2, seed=2) + PAPER.sample(1, seed=2)
-    summary = run_campaign(throws, tmp_path, cfg, workers=1, progress=False)
+    envelope = summarize_envelope(
+        [{"key": f"{b}/0/{kind}", "bin": b, "index": 0, "kind": kind, "catchable": True,
+          "strategy": "moving", "reason": "", "margin": 0.2, "outcome": "caught",
+          "planned": True, "rejections": {}, "plan_latencies_ms": [5.0], "late_plans": 0}
+         for b in range(8) for kind in ("oracle", "default", "paper")], 1,
+    )  # fmt: skip
+    summary = run_campaign(throws, tmp_path, cfg, workers=1, progress=False, envelope=envelope)
     page = (tmp_path / "report.html").read_text()
-    assert f"{summary['n']} episodes" in page
+    assert f"{summary['n']} episodes" in page and "Catch envelope" in page
     # nothing from outside: no external scripts, style sheets or images
     assert not re.search(r'(src|href)="(?!data:)', page)
     browser = shutil.which("chromium") or shutil.which("chromium-browser")
@@ -35,6 +42,6 @@ def test_the_report_is_self_contained_and_loads_in_headless_chromium(
     ).stdout  # fmt: skip
     body = re.search(r"<body([^>]*)>", dom).group(1)
     attributes = dict(re.findall(r'data-([a-z-]+)="(\d+)"', body))
-    assert int(attributes["images-total"]) >= 4  # rates, reasons, Fig. 4 and Fig. 5 style
+    assert int(attributes["images-total"]) >= 5  # rates, reasons, Fig. 4, Fig. 5, envelope
     assert attributes["images-loaded"] == attributes["images-total"]
     assert attributes["script-errors"] == "0"

@@ -144,6 +144,7 @@ def run_campaign(
     ray_address: str | None = None,
     progress: bool = True,
     report: bool = True,
+    envelope: dict | None = None,
 ) -> dict:
     """Run every throw not yet in ``out/results.jsonl``, append the results as they finish,
     then write ``out/summary.json`` and ``out/report.html``; returns the summary.
@@ -162,6 +163,7 @@ def run_campaign(
         progress: show a progress bar with the running catch rate.
         report: write the HTML report (`ballcatch.evaluation.report`; it runs one episode
             again for its example figures).
+        envelope: an ``envelope.json`` summary the report shows beside the campaign.
     """
     from ballcatch.evaluation.summary import summarize
 
@@ -215,5 +217,5 @@ def run_campaign(
         from ballcatch.robot import load_robot
 
         table = _TABLE or load_or_build(load_robot(cfg.robot.name), progress=False)
-        write_report(out, summary, records, cfg, table)
+        write_report(out, summary, records, cfg, table, envelope)
     return summary

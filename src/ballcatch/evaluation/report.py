@@ -163,8 +163,39 @@ def _pct(x) -> str:
     return "n/a" if x is None else f"{100 * x:.1f} %"
 
 
-def write_report(out: Path, summary: dict, records: list[dict], cfg, table=None) -> Path:
-    """Write ``out/report.html`` for a campaign; returns its path."""
+def _envelope_section(envelope: dict | None) -> tuple[str, list[tuple[str, str]]]:
+    """The envelope's table and figure for the report (empty without one)."""
+    if envelope is None:
+        return "", []
+    import tempfile
+
+    from ballcatch.evaluation.envelope import plot_envelope
+
+    rows = [
+        (f"{b['speed_low']:.1f}-{b['speed_high']:.1f}",
+         f"{b['oracle']['catchable']}/{b['oracle']['n']}",
+         f"{b['default']['caught']}/{b['default']['n']}",
+         f"{b['paper']['caught']}/{b['paper']['n']}")
+        for b in envelope["bins"]
+    ]  # fmt: skip
+    table = _table(rows, ("arrival speed [m/s]", "catchable (oracle)", "caught, default planner",
+                          "caught, the paper's planner"))  # fmt: skip
+    with tempfile.TemporaryDirectory() as tmp:
+        path = plot_envelope(envelope, Path(tmp) / "envelope.png")
+        src = "data:image/png;base64," + base64.b64encode(path.read_bytes()).decode()
+    text = (
+        f"<h2>Catch envelope</h2><p>{envelope['n_per_bin']} throws per bin, "
+        f"{html.escape(str(envelope.get('perception', '')))} perception "
+        "(<code>ballcatch experiment envelope</code>)</p>" + table
+    )
+    return text, [("Catch envelope: catchable share and catch rates", src)]
+
+
+def write_report(
+    out: Path, summary: dict, records: list[dict], cfg, table=None, envelope: dict | None = None
+) -> Path:
+    """Write ``out/report.html`` for a campaign; returns its path. ``envelope``: an
+    ``envelope.json`` summary (`ballcatch.evaluation.envelope`) to show beside it."""
     low, high = summary["catch_rate_ci95"]
     overall = _table(
         [("all", summary["n"], summary["caught"], _pct(summary["catch_rate"]),
@@ -178,7 +209,8 @@ def write_report(out: Path, summary: dict, records: list[dict], cfg, table=None)
     reasons = _table(list(summary["failure_reasons"].items()), ("failure reason", "episodes"))
     stats_rows = []
     for key, unit, scale in (("prediction_error_at_catch_m", "mm", 1000.0),
-                             ("plan_latency_ms", "ms", 1.0)):  # fmt: skip
+                             ("plan_latency_ms", "ms", 1.0),
+                             ("first_plan_latency_ms", "ms", 1.0)):  # fmt: skip
         s = summary.get(key)
         if s:
             stats_rows.append(
@@ -206,6 +238,8 @@ def write_report(out: Path, summary: dict, records: list[dict], cfg, table=None)
         which = f"throw {example['index']} ({example['result']['outcome']})"
         figures.append((f"Prediction, Fig. 4 style: {which}", fig4))
         figures.append((f"Ball and plate, Fig. 5 style: {which}", fig5))
+    envelope_text, envelope_figures = _envelope_section(envelope)
+    figures.extend(envelope_figures)
     images = "".join(
         f'<figure><img src="{src}" alt="{html.escape(title)}"><figcaption>'
         f"{html.escape(title)}</figcaption></figure>"
@@ -241,6 +275,7 @@ window.addEventListener("load", function () {{
 <h2>Failure reasons</h2>{reasons}
 <h2>Prediction error and planning latency</h2>{stats}
 <h2>Safety events</h2>{safety}
+{envelope_text}
 <h2>Figures</h2>{images}
 </body></html>
 """

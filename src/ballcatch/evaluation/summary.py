@@ -110,6 +110,9 @@ def summarize(records: list[dict]) -> dict:
         "plan_latency_ms": _stats(latencies),
         "first_plan_latency_ms": _stats(first_latencies),
         "late_plans": sum(r.get("late_plans", 0) for r in results),
+        "planned_after_a_decline": sum(
+            1 for r in results if r.get("first_decision") == "none" and r["strategy"] != "none"
+        ),
         "episodes_with_late_plans": sum(1 for r in results if r.get("late_plans", 0) > 0),
         "safety_periods": dict(safety),
         "episodes_with_safety_events": episodes_with,

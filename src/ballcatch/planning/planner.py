@@ -119,7 +119,7 @@ class CatchPlanner:
         if not len(times):
             return None
         P, V, A = prediction.state(times)
-        falling = -V[:, 2] >= 0.25
+        falling = -V[:, 2] >= max(s.min_catch_speed, 0.1)
         if not falling.any():
             return None
         times, P, V, A = times[falling], P[falling], V[falling], A[falling]

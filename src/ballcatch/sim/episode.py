@@ -270,6 +270,7 @@ def _result(cfg, throw, seed, source, catcher: Catcher, outcome: Outcome, log: A
         "plans": len(record.plans),
         "replans": max(0, len(record.plans) - 1),
         "retries": sum(kind == "retry" for _, kind, _, _ in record.decisions),
+        "first_decision": "none" if decided is None else decided.strategy,
         "safety": outcome.safety,
         "details": outcome.details,
         "seed": seed,

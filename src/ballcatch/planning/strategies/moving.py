@@ -363,10 +363,12 @@ def _ranked(
 
 def catch_times(ctx, flight, t_from: float) -> Array:
     """Catch times along a flight that starts at t_from (s): every ``catch_step`` from
-    ``min_transfer`` after it, where the ball comes down (at 0.25 m/s or more) high enough
-    for the plate to stop with it ``min_stop_height`` above ``floor_clearance``."""
+    ``refinable_transfer`` after it, where the ball comes down (at ``min_catch_speed`` or
+    more) high enough for the plate to stop with it ``min_stop_height`` above
+    ``floor_clearance``."""
     s = ctx.settings
-    times = np.arange(t_from + s.min_transfer, t_from + 1.2, s.catch_step)
+    first = max(s.min_transfer, s.refinable_transfer)
+    times = np.arange(t_from + first, t_from + 1.2, s.catch_step)
     horizon = getattr(flight, "horizon", None)
     if horizon is not None:
         times = times[times <= flight.t0 + horizon - 1e-9]
@@ -377,7 +379,7 @@ def catch_times(ctx, flight, t_from: float) -> Array:
     speed = np.linalg.norm(V, axis=1)
     stop_end = P[:, 2] - ctx.ball.radius - 0.5 * speed**2 / s.deceleration
     high_enough = stop_end >= s.floor_clearance + s.min_stop_height
-    return times[(falling >= 0.25) & high_enough]
+    return times[(falling >= max(s.min_catch_speed, 0.1)) & high_enough]
 
 
 def _screen_rejection(name, s, k, finite, inside, room, load, contact_load, t_c) -> Rejection:

@@ -549,7 +549,8 @@ class PlanningConfig(Section):
     The moving first contact and the second contact (beyond the paper):
         free_turn: leave the round plate's turn about its normal free: joint 6 (which turns
             the plate about it) stays where it is at every contact, instead of the least turn
-            from the plate's current orientation (the paper's convention here).
+            from the plate's current orientation (the paper's convention here). It makes no
+            more throws plannable, but the closed loop catches more with it (docs/planning.md).
         rebound_restitution: the apparent restitution of a rebound off the moving,
             PD-controlled plate: the ball's normal speed relative to the plate's planned
             velocity after the impact over before (the arm yields a little; measured in the

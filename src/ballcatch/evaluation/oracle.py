@@ -53,6 +53,7 @@ ORACLE_SETTINGS: dict[str, object] = {
     "catch_step": 0.005,
     "stop_shapes": ("cartesian", "joint"),
     "diverse_candidates": True,
+    "free_turn": True,
     "torque_dt": 0.005,
 }
 

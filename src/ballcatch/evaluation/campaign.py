@@ -74,6 +74,43 @@ def run_job(job: Job) -> dict:
     return record
 
 
+def stream_records(
+    path: Path,
+    fn,
+    jobs: list,
+    done: dict,
+    key: str,
+    workers: int,
+    backend: str = "local",
+    address: str | None = None,
+    progress: bool = True,
+    total: int | None = None,
+    desc: str = "",
+    postfix=None,
+) -> dict:
+    """Run ``fn`` on the jobs (`run_parallel`) and append each record to the JSON Lines file
+    ``path`` as it finishes (flushed, so an interrupted run keeps what it did); ``done`` (by the
+    records' ``key``) gets them too and is returned. A tqdm bar counts them from ``len(done)``
+    to ``total`` and shows ``postfix(done)`` (a dict) beside."""
+    bar = None
+    if progress and jobs:
+        from tqdm import tqdm
+
+        bar = tqdm(total=total or len(done) + len(jobs), initial=len(done), desc=desc)
+    with path.open("a") as sink:
+        for record in run_parallel(fn, jobs, workers, backend, address):
+            sink.write(json.dumps(record) + "\n")
+            sink.flush()
+            done[record[key]] = record
+            if bar is not None:
+                bar.update(1)
+                if postfix is not None:
+                    bar.set_postfix(postfix(done))
+    if bar is not None:
+        bar.close()
+    return done
+
+
 def completed(path: Path) -> dict[int, dict]:
     """The records already in a results file, by index (a torn last line is ignored)."""
     done: dict[int, dict] = {}
@@ -182,26 +219,13 @@ def run_campaign(
         if i not in done
     ]
     workers = workers or os.cpu_count() or 1
-    stream = run_parallel(run_job, jobs, workers, backend, ray_address)
-    caught = sum(1 for r in done.values() if r.get("result", {}).get("outcome") == "caught")
-    finished = len(done)
-    bar = None
-    if progress and jobs:
-        from tqdm import tqdm
 
-        bar = tqdm(total=len(throws), initial=finished, unit="throw", desc="campaign")
-    with results_path.open("a") as sink:
-        for record in stream:
-            sink.write(json.dumps(record) + "\n")
-            sink.flush()
-            done[record["index"]] = record
-            finished += 1
-            caught += record.get("result", {}).get("outcome") == "caught"
-            if bar is not None:
-                bar.update(1)
-                bar.set_postfix(catch_rate=f"{caught / finished:.1%}")
-    if bar is not None:
-        bar.close()
+    def catch_rate(done: dict) -> dict:
+        caught = sum(r.get("result", {}).get("outcome") == "caught" for r in done.values())
+        return {"catch_rate": f"{caught / max(1, len(done)):.1%}"}
+
+    stream_records(results_path, run_job, jobs, done, "index", workers, backend, ray_address,
+                   progress, len(throws), "campaign", catch_rate)  # fmt: skip
     records = [done[i] for i in sorted(done) if i < len(throws)]
     summary = summarize(records)
     summary["campaign"] = {

@@ -215,7 +215,7 @@ def run_envelope(
 ) -> dict:
     """Measure the envelope (module docstring); returns the summary and writes
     ``envelope.json``, ``envelope.png`` and ``envelope_records.jsonl`` under ``out``."""
-    from ballcatch.evaluation.campaign import run_parallel
+    from ballcatch.evaluation.campaign import stream_records
 
     if n_per_bin < 1:
         raise ValueError(f"n_per_bin: must be >= 1, got {n_per_bin}")
@@ -230,24 +230,11 @@ def run_envelope(
                 done[record["key"]] = record
             except (json.JSONDecodeError, KeyError, TypeError):
                 continue  # a torn last line
-    jobs = [j for j in _jobs(cfg, n_per_bin, seed, perception) if j.key not in done]
-    workers = workers or os.cpu_count() or 1
-    bar = None
-    if progress and jobs:
-        from tqdm import tqdm
-
-        total = len(jobs) + len(done)
-        bar = tqdm(total=total, initial=len(done), unit="run", desc="envelope")
-    with path.open("a") as sink:
-        for record in run_parallel(run_envelope_job, jobs, workers, backend, ray_address):
-            sink.write(json.dumps(record) + "\n")
-            sink.flush()
-            done[record["key"]] = record
-            if bar is not None:
-                bar.update(1)
-    if bar is not None:
-        bar.close()
-    keys = {j.key for j in _jobs(cfg, n_per_bin, seed, perception)}
+    every = _jobs(cfg, n_per_bin, seed, perception)
+    jobs = [j for j in every if j.key not in done]
+    stream_records(path, run_envelope_job, jobs, done, "key", workers or os.cpu_count() or 1,
+                   backend, ray_address, progress, len(every), "envelope")  # fmt: skip
+    keys = {j.key for j in every}
     records = [r for k, r in done.items() if k in keys]
     summary = summarize_envelope(records, n_per_bin)
     summary["perception"] = perception or cfg.perception.source

@@ -302,7 +302,7 @@ def run_oracle(
     any order; the file is rewritten in input order at the end), then write
     ``out/oracle_summary.json``; returns the summary. ``replay`` runs each catchable plan in
     the plant (about 3 s of computing per throw more)."""
-    from ballcatch.evaluation.campaign import completed, episode_seed, run_parallel
+    from ballcatch.evaluation.campaign import completed, episode_seed, stream_records
 
     cfg = cfg or ScenarioConfig()
     out.mkdir(parents=True, exist_ok=True)
@@ -315,22 +315,15 @@ def run_oracle(
         if i not in done or (replay and done[i].get("catchable") and "replay" not in done[i])
     ]
     workers = workers or os.cpu_count() or 1
-    bar = None
-    if progress and jobs:
-        from tqdm import tqdm
+    for job in jobs:  # a throw judged again (for its replay) is counted once
+        done.pop(job.index, None)
 
-        bar = tqdm(total=len(throws), initial=len(throws) - len(jobs), unit="throw", desc="oracle")
-    with path.open("a") as sink:
-        for record in run_parallel(run_oracle_job, jobs, workers, backend, ray_address):
-            sink.write(json.dumps(record) + "\n")
-            sink.flush()
-            done[record["index"]] = record
-            if bar is not None:
-                bar.update(1)
-                share = sum(bool(r.get("catchable")) for r in done.values()) / max(1, len(done))
-                bar.set_postfix(catchable=f"{share:.0%}")
-    if bar is not None:
-        bar.close()
+    def catchable(done: dict) -> dict:
+        share = sum(bool(r.get("catchable")) for r in done.values()) / max(1, len(done))
+        return {"catchable": f"{share:.0%}"}
+
+    stream_records(path, run_oracle_job, jobs, done, "index", workers, backend, ray_address,
+                   progress, len(throws), "oracle", catchable)  # fmt: skip
     records = [done[i] for i in sorted(done) if i < len(throws)]
     path.write_text("".join(json.dumps(r) + "\n" for r in records))
     summary = summarize_oracle(records)

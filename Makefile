@@ -43,6 +43,7 @@ bench: setup
 	$(BIN)/python benchmarks/estimation.py
 	$(BIN)/python benchmarks/planning.py
 	$(BIN)/python benchmarks/oracle.py
+	$(BIN)/python benchmarks/ablation.py
 	$(BIN)/python benchmarks/catching.py
 	$(BIN)/python benchmarks/envelope.py
 	$(BIN)/python benchmarks/campaign.py

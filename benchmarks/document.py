@@ -26,6 +26,7 @@ ORDER = (
     "estimation",
     "planning",
     "oracle",
+    "ablation",
     "catching",
     "envelope",
     "campaign",

@@ -98,6 +98,7 @@ def test_the_envelope_summary_and_figure(tmp_path):
             for kind, caught in (("default", i < 2), ("paper", i < 1 and b < 3)):
                 records.append({"key": f"{b}/{i}/{kind}", "bin": b, "index": i, "kind": kind,
                                 "outcome": "caught" if caught else "dropped", "strategy": "x",
+                                "reason": "" if caught else "dropped: rolled off the plate",
                                 "planned": i < 3, "rejections": {}, "plan_latencies_ms": [5.0],
                                 "late_plans": 0})  # fmt: skip
     s = summarize_envelope(records, 4)
@@ -105,5 +106,7 @@ def test_the_envelope_summary_and_figure(tmp_path):
     assert first["oracle"]["share"] == 0.75 and first["default"]["rate"] == 0.5
     assert first["default"]["planned_of_catchable"] == 3 and first["paper"]["caught"] == 1
     assert s["bins"][-1]["paper"]["rate"] == 0.0
+    assert first["default"]["reasons"] == {"dropped: rolled off the plate": 2}
+    assert first["oracle"]["reasons"] == {"moving joint speed": 1}
     path = plot_envelope(s, tmp_path / "envelope.png")
     assert path.stat().st_size > 10_000

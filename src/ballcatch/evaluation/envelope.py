@@ -7,7 +7,8 @@ drawn uniformly in 0.5 m/s bins from 2.5 to 6.5 m/s (`bin_distribution`). Each t
 oracle's verdict (`ballcatch.evaluation.oracle`) and two closed-loop episodes with the same
 seed: one with ``[planning] strategy_set = "paper"``, one with the scenario's planner. Per bin
 ``envelope.json`` holds the three shares with their Wilson intervals, how many the default
-planner planned, and the binding limits; ``envelope.png`` draws them against speed.
+planner planned, and the reasons of the throws not caught (the oracle's binding limit, a
+planner's declines by their binding limit, drops); ``envelope.png`` draws them against speed.
 Records stream to ``envelope_records.jsonl`` so that an interrupted run resumes.
 """
 
@@ -73,6 +74,7 @@ def run_envelope_job(job: EnvelopeJob) -> dict:
     """The oracle's verdict or a closed-loop outcome of one throw, as a record."""
     from ballcatch.evaluation.campaign import Job, run_job
     from ballcatch.evaluation.oracle import OracleJob, run_oracle_job
+    from ballcatch.evaluation.summary import failure_reason
 
     base = {"key": job.key, "bin": job.bin, "index": job.index, "kind": job.kind}
     if job.kind == "oracle":
@@ -88,6 +90,7 @@ def run_envelope_job(job: EnvelopeJob) -> dict:
     return {
         **base,
         "outcome": r["outcome"],
+        "reason": "" if r["outcome"] == "caught" else failure_reason(r),
         "strategy": r["strategy"],
         "planned": r["strategy"] != "none",
         "rejections": r["rejections"],
@@ -122,7 +125,8 @@ def _jobs(cfg: ScenarioConfig, n_per_bin: int, seed: int, perception: str | None
 
 def summarize_envelope(records: list[dict], n_per_bin: int) -> dict:
     """``envelope.json``: per bin the oracle's catchable share and both planners' catch rates
-    with Wilson intervals, the default planner's planned share, and the binding limits."""
+    with Wilson intervals, the default planner's planned share, and the reasons of what was
+    not caught."""
     from ballcatch.evaluation.summary import wilson_interval
 
     bins = []
@@ -152,6 +156,11 @@ def summarize_envelope(records: list[dict], n_per_bin: int) -> dict:
                 "caught_of_planned": sum(r["outcome"] == "caught" for r in group if r["planned"]),
                 "outcomes": dict(Counter(r["outcome"] for r in group).most_common()),
                 "late_plans": sum(r["late_plans"] for r in group),
+                "reasons": dict(
+                    Counter(
+                        r.get("reason", "") for r in group if r["outcome"] != "caught"
+                    ).most_common()
+                ),
             }
         bins.append(row)
     latencies = [x for r in records if r.get("kind") == "default"

@@ -12,8 +12,10 @@ on the plate). Of the plans it finds it keeps the one with the largest margin (t
 speed and torque limits left unused).
 
 It must not be optimistic: `judge_throw` with ``replay`` runs the kept plan in the plant with
-exact ball measurements (`ballcatch.sim.replay`), open loop, and reports whether the ball ends
-at rest on the plate. The share of catchable throws whose replay is caught is the oracle's
+exact ball measurements (`ballcatch.sim.replay`): no re-planning before the first contact, the
+catch after a rebound re-planned from the measured rebound as the closed loop does (open loop,
+a catch near the top of the rebound's flight is often tens of milliseconds off: docs/planning.md),
+and reports whether the ball ends at rest on the plate. The share of catchable throws whose replay is caught is the oracle's
 honesty figure (tests and ``benchmarks/oracle.py``).
 
 What it is not: a proof that a throw it declines is uncatchable. It is a thorough search of the
@@ -172,7 +174,7 @@ def judge_throw(
     seed: int = 0,
 ) -> tuple[Verdict, dict | None]:
     """The oracle's verdict on one throw and, with ``replay``, the outcome of its plan run in
-    the plant open loop with exact ball measurements (`ballcatch.sim.replay.replay_plan`)."""
+    the plant with exact ball measurements (`ballcatch.sim.replay.replay_plan`)."""
     from ballcatch.sim.episode import with_ball_overrides
 
     cfg = with_ball_overrides(cfg, throw.ball)

@@ -12,11 +12,12 @@ on the plate). Of the plans it finds it keeps the one with the largest margin (t
 speed and torque limits left unused).
 
 It must not be optimistic: `judge_throw` with ``replay`` runs the kept plan in the plant with
-exact ball measurements (`ballcatch.sim.replay`): no re-planning before the first contact, the
-catch after a rebound re-planned from the measured rebound as the closed loop does (open loop,
-a catch near the top of the rebound's flight is often tens of milliseconds off: docs/planning.md),
-and reports whether the ball ends at rest on the plate. The share of catchable throws whose replay is caught is the oracle's
-honesty figure (tests and ``benchmarks/oracle.py``).
+exact ball measurements (`ballcatch.sim.replay`), without re-planning before the first contact
+and with the catch after a rebound re-planned from the measured rebound, as the closed loop
+does (open loop, a catch near the top of the rebound's flight is often tens of milliseconds
+off: docs/planning.md), and reports whether the ball ends at rest on the plate. The share of
+catchable throws whose replay is caught is the oracle's honesty figure (tests and
+``benchmarks/oracle.py``).
 
 What it is not: a proof that a throw it declines is uncatchable. It is a thorough search of the
 strategies the planner has; a strategy nobody has written yet can widen it.

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import dataclasses
+import itertools
 import time
 
 import numpy as np
@@ -76,6 +77,8 @@ def test_measured_plans_wait_for_their_compute_time_and_late_ones_are_dropped(sh
     assert len(adopted) == len(record.plans)
     for t, plan in zip(adopted, record.plans, strict=True):  # each waited for its computing
         assert plan.t_plan - t >= 0.03
+    times = [t for t, *_ in record.decisions]  # one call at a time: none while one computes
+    assert all(b - a >= 0.03 - 1e-9 for a, b in itertools.pairwise(times))
 
 
 def test_a_decline_is_not_final_while_the_ball_is_in_the_air(short, lut_table):

@@ -12,7 +12,8 @@ plant. Its decisions, in simulated time:
   ``max_builds``; its wall time is measured and a plan that took longer than the budget is
   counted late. With ``measured`` it is made for the state one latency estimate ahead and
   takes effect after its measured compute time; a plan that took longer than that estimate
-  arrives too late and is dropped (the estimate grows to what it took);
+  arrives too late and is dropped (the estimate grows to what it took); while a call computes
+  the planner takes no other;
 * a decision not to catch is not final (``retry_after_decline``): the planner tries again
   every ``replan_period`` from the newest prediction while the ball is in the air;
 * beyond the paper, every ``replan_period`` the plan is recomputed from the newest prediction
@@ -124,6 +125,7 @@ class Catcher:
         self._references: list[tuple[float, object]] = [(-np.inf, JointTrajectory.hold(q_start))]
         self._last_plan_t = -np.inf
         self._latency_estimate = cfg.planning.budget
+        self._busy_until = -np.inf  # ``measured``: the planner computes until then
         self._notified: set[float] = set()
         self._dt = 1.0 / cfg.controller.rate_hz
         self._tilt = np.zeros(3)
@@ -160,6 +162,8 @@ class Catcher:
     def _decide(self, t: float) -> None:
         c = self.cfg.catching
         record = self.record
+        if t < self._busy_until:
+            return
         plan = record.plan
         if plan is None:
             if record.first_decision is None:
@@ -264,12 +268,14 @@ class Catcher:
         late = took > delay
         record.late_plans += late
         strategy = "none" if new is None else new.strategy
-        if settings.timing == "measured" and late:
-            # the plan arrives after the state it was made for: useless; plan further ahead
-            record.decisions.append((t, kind, strategy, "late"))
-            self._latency_estimate = max(self._latency_estimate, 1.2 * took)
-            self._last_plan_t = -np.inf  # try again at once
-            return None
+        if settings.timing == "measured":
+            self._busy_until = t + took  # no other planning call while this one computes
+            if late:
+                # the plan arrives after the state it was made for: useless; plan further ahead
+                record.decisions.append((t, kind, strategy, "late"))
+                self._latency_estimate = max(self._latency_estimate, 1.2 * took)
+                self._last_plan_t = -np.inf  # try again as soon as the planner is free
+                return None
         if kind == "plan" and record.first_decision is None and new is not None:
             record.first_decision = new
         if new is not None and new.catches:

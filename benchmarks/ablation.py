@@ -3,9 +3,9 @@
 On the envelope's throws (2.5-6.5 m/s) with their true flights, the first plan at t_b from the
 ready pose (one core) with the default planner and with one piece taken away at a time: the
 moving first contact (the paper's two strategies only), the exit velocities taken in turn
-(least joint-speed load first instead), the free turn about the plate normal, the joint-shaped
-stop, the gentle stop, the direct catch as a fallback. (Some earn their place in the closed loop
-rather than here: docs/planning.md.)
+(least joint-speed load first instead), the forward part of the exit velocity, the free turn
+about the plate normal, the joint-shaped stop, the gentle stop, the direct catch as a fallback.
+(Some earn their place in the closed loop rather than here: docs/planning.md.)
 Prints how many of the throws each plans (all are catchable by the oracle: docs/planning.md)
 and its latency. Writes ``out/bench/ablation.json``.
 """
@@ -27,6 +27,7 @@ VARIANTS = {
     "default": {},
     "the paper's strategies only (no moving contact)": {"strategy_set": "paper"},
     "no exit velocities in turn (least load first)": {"diverse_candidates": False},
+    "no forward exit speed (straight up)": {"exit_forward": (0.0,)},
     "no free turn about the normal": {"free_turn": False},
     "no joint-shaped stop": {"stop_shapes": ("cartesian",)},
     "no gentle stop (paper's 30 m/s^2)": {"min_stop_time": 0.0},

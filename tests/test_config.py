@@ -314,6 +314,7 @@ def test_the_planning_section_takes_lists_and_names_bad_entries(tmp_path: Path) 
     for text, field, reason in (
         ("exit_up = [1.0, -2]", "planning.exit_up", ">= 0"),
         ("exit_up = 1.5", "planning.exit_up", "expected a list"),
+        ("exit_forward = []", "planning.exit_forward", "at least one speed"),
         ('stop_shapes = ["cartesian", "spiral"]', "planning.stop_shapes", "spiral"),
         ('timing = "fast"', "planning.timing", "budget, measured"),
         ("budget = 0", "planning.budget", "> 0"),

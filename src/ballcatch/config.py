@@ -558,8 +558,10 @@ class PlanningConfig(Section):
             checked by tests/planning/test_impact_in_plant.py).
         rebound_step: sampling of the moving first contact's times along the flight, s.
         exit_up: upward speeds of the ball after a moving first contact, m/s.
-        exit_back: its horizontal speeds back along the throw (negative: on, towards the
-            robot), m/s.
+        exit_forward: its horizontal speeds on along the throw's horizontal direction
+            (negative: back towards the thrower), m/s. A little forward speed left to the
+            ball often asks less of the plate than none (first plans at t_b of 240 envelope
+            throws: 214 with 0 alone, 234 with 0.15 alone, 235 with both; docs/planning.md).
         diverse_candidates: take first contacts exit velocity by exit velocity in turn,
             spread in time, instead of the least joint-speed loads first (these cluster: the
             least loaded first contacts may all send the ball where no catch is possible).
@@ -613,7 +615,7 @@ class PlanningConfig(Section):
     rebound_restitution: float = bounded(0.76, gt=0.0, lt=1.0)
     rebound_step: float = bounded(0.01, gt=0.0)  # s
     exit_up: tuple[float, ...] = bounded((1.0, 1.5, 2.0), ge=0.0)  # m/s
-    exit_back: tuple[float, ...] = (0.0,)  # m/s
+    exit_forward: tuple[float, ...] = (0.0, 0.15)  # m/s
     diverse_candidates: bool = True
     catch_step: float = bounded(0.01, gt=0.0)  # s
     refine_lead: float = bounded(0.04, gt=0.0)  # s
@@ -633,8 +635,9 @@ class PlanningConfig(Section):
                 )
         if not self.stop_shapes:
             raise ConfigError("planning.stop_shapes", "must name at least one stop shape")
-        if not self.exit_up:
-            raise ConfigError("planning.exit_up", "must hold at least one speed")
+        for name in ("exit_up", "exit_forward"):
+            if not getattr(self, name):
+                raise ConfigError(f"planning.{name}", "must hold at least one speed")
 
 
 @dataclass(frozen=True)

@@ -20,6 +20,14 @@ import numba
 import numpy as np
 
 _WRIST_SINGULAR = 1e-10
+
+
+def dense(a, dtype=np.float64) -> np.ndarray:
+    """``a`` as a C-contiguous, writeable array of ``dtype`` (copied only if it is not one):
+    what every kernel takes. A read-only array (a broadcast, a frozen value's field) would
+    make numba load another compiled signature on its first use, during a plan."""
+    return np.require(a, dtype, ("C", "W"))
+
 _SHOULDER_SINGULAR = 1e-12
 
 

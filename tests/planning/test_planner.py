@@ -106,3 +106,26 @@ def test_the_oracle_searches_more_and_its_plan_is_caught_in_the_plant(robot, lut
     verdict, replay = judge_throw(cfg, far, robot, lut_table, replay=True)
     assert not verdict.catchable and verdict.strategy == "none" and replay is None
     assert verdict.reason and verdict.margin < 0.0
+
+
+def test_planning_compiles_nothing_after_the_warm_up(robot, lut_table):
+    """Every kernel gets writeable C arrays (`kernels.dense`), the signatures `warm_up` loads:
+    a read-only input (a broadcast, a frozen field) would make numba load another compiled
+    signature in the middle of a plan (tens of milliseconds, once per process)."""
+    import numba
+
+    from ballcatch import kernels
+
+    planner = planner_with(robot, lut_table)
+    _, flight, t0 = paper_flight()
+    plan = planner.plan(flight, RobotState(t0, robot.ready, np.zeros(6)))
+    q, qd, qdd = plan.joints.evaluate(plan.first.t + 0.05)
+    planner.refine_catch(flight, RobotState(plan.first.t + 0.05, q, qd, qdd), plan)
+    dispatchers = [
+        f for f in vars(kernels).values() if isinstance(f, numba.core.registry.CPUDispatcher)
+    ]
+    assert len(dispatchers) >= 8
+    for f in dispatchers:
+        for signature in f.signatures:
+            readonly = [a for a in signature if isinstance(a, numba.types.Array) and not a.mutable]
+            assert not readonly, f"{f.__name__} compiled for read-only input {signature}"

@@ -201,15 +201,15 @@ class DragPrediction(BallPrediction):
 
         n = math.ceil(self.horizon / self.STEP)
         out = kernels.drag_flight(
-            np.ascontiguousarray(self.p0, dtype=float),
-            np.ascontiguousarray(self.v0, dtype=float),
-            np.ascontiguousarray(self.gravity, dtype=float),
+            kernels.dense(self.p0),
+            kernels.dense(self.v0),
+            kernels.dense(self.gravity),
             float(self.drag_k),
             float(self.STEP),
             n,
         )
         times = self.t0 + self.STEP * np.arange(n + 1)
-        self._gravity_c = np.ascontiguousarray(self.gravity, dtype=float)
+        self._gravity_c = kernels.dense(self.gravity)
         return times, np.ascontiguousarray(out[:, :3]), np.ascontiguousarray(out[:, 3:])
 
     def _lookup(self) -> tuple[Array, Array, Array]:
@@ -253,7 +253,7 @@ class DragPrediction(BallPrediction):
                 f"t: the prediction covers [{self.t0:.3f}, {times[-1]:.3f}] s, got "
                 f"{np.min(t):.3f}..{np.max(t):.3f}"
             )
-        flat = np.ascontiguousarray(t.reshape(-1))
+        flat = kernels.dense(t.reshape(-1))
         P, V, A = kernels.hermite_flight(
             flat, self.t0, self.STEP, ps, vs, self._gravity_c, self.drag_k
         )

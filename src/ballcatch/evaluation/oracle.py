@@ -52,7 +52,7 @@ ORACLE_SETTINGS: dict[str, object] = {
     "max_builds": 60,
     "branch_tries": 4,
     "exit_up": tuple(np.round(np.arange(0.25, 3.01, 0.25), 2)),
-    "exit_back": (-0.5, -0.25, 0.0, 0.25, 0.5),
+    "exit_forward": (-0.5, -0.25, 0.0, 0.15, 0.25, 0.5),
     "catch_step": 0.005,
     "stop_shapes": ("cartesian", "joint"),
     "diverse_candidates": True,

@@ -80,11 +80,11 @@ class Feasibility:
         common start) between t0 and t1 ((k,) or scalars), sampled at ``samples`` points."""
         k = len(end[0])
         T = np.broadcast_to(np.asarray(t1, dtype=float) - np.asarray(t0, dtype=float), (k,))
-        start = tuple(np.ascontiguousarray(np.broadcast_to(x, (k, 6))) for x in start)
-        end = tuple(np.ascontiguousarray(x, dtype=float) for x in end)
+        start = tuple(kernels.dense(np.broadcast_to(x, (k, 6))) for x in start)
+        end = tuple(kernels.dense(x) for x in end)
         limits = self.robot.joint_limits
         load, joint, inside, q = kernels.quintic_screen(
-            np.ascontiguousarray(T), *start, *end, limits[:, 0].copy(), limits[:, 1].copy(),
+            kernels.dense(T), *start, *end, limits[:, 0].copy(), limits[:, 1].copy(),
             self.robot.velocity_limits, samples, True,
         )  # fmt: skip
         t0 = np.broadcast_to(np.asarray(t0, dtype=float), (k,))
@@ -117,7 +117,7 @@ class Feasibility:
         configurations Q (k, 6), and their joint-speed load max_i |qd_i| / qd_i,max (k,); rows
         of a singular configuration are inf."""
         J = self.robot.jacobian(Q)
-        Qd, _ = kernels.solve6(J, np.ascontiguousarray(twist, dtype=float))
+        Qd, _ = kernels.solve6(J, kernels.dense(twist))
         return Qd, np.max(np.abs(Qd) / self.robot.velocity_limits, axis=1)
 
     def joint_accelerations(self, Q: Array, Qd: Array, accel: Array | None = None) -> Array:
@@ -132,7 +132,7 @@ class Feasibility:
         rhs = -np.einsum("kij,kj->ki", J_dot, Qd)
         if accel is not None:
             rhs = rhs + accel
-        return kernels.solve6(J, rhs)[0]
+        return kernels.solve6(J, kernels.dense(rhs))[0]
 
     def contact_rates(self, Q: Array, twist: Array, accel: Array | None = None) -> tuple:
         """`joint_rates` and `joint_accelerations` at once: (Qd, Qdd, load), each row of a

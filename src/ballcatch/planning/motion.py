@@ -155,7 +155,7 @@ def cartesian_stop(
     if not reachable.all():
         return f"unreachable at t={times[np.argmin(reachable)]:.3f} s"
     twist = np.concatenate([V, W], axis=1)
-    qd, singular = kernels.solve6(robot.jacobian(q), twist)
+    qd, singular = kernels.solve6(robot.jacobian(q), kernels.dense(twist))
     if singular.any():
         return "singular"
     qd[-1] = 0.0

@@ -153,7 +153,9 @@ def _flat(q: Array) -> tuple[Array, tuple[int, ...]]:
     q = np.asarray(q, dtype=float)
     if q.shape[-1:] != (6,):
         raise ValueError(f"q: expected shape (..., 6), got {q.shape}")
-    return np.ascontiguousarray(q.reshape(-1, 6)), q.shape[:-1]
+    from ballcatch import kernels
+
+    return kernels.dense(q.reshape(-1, 6)), q.shape[:-1]
 
 
 def forward_kinematics(geometry: ArmGeometry, q: Array) -> tuple[Array, Array]:
@@ -371,8 +373,8 @@ def ik_branches(geometry: ArmGeometry, p_world_tool: Array, R_world_tool: Array)
     from ballcatch import kernels
 
     g = geometry
-    P = np.ascontiguousarray(np.asarray(p_world_tool, dtype=float).reshape(-1, 3))
-    R = np.ascontiguousarray(np.asarray(R_world_tool, dtype=float).reshape(-1, 3, 3))
+    P = kernels.dense(np.asarray(p_world_tool, dtype=float).reshape(-1, 3))
+    R = kernels.dense(np.asarray(R_world_tool, dtype=float).reshape(-1, 3, 3))
     return kernels.ik_branches(g.d1, g.a2, g.d4, g.d6, P, R)
 
 

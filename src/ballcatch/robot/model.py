@@ -98,9 +98,9 @@ class Robot:
         from ballcatch import kernels
 
         g = self.geometry
-        P = np.ascontiguousarray(np.asarray(p_world_plate, dtype=float).reshape(-1, 3))
-        R = np.ascontiguousarray(np.asarray(R_world_plate, dtype=float).reshape(-1, 3, 3))
-        b = np.ascontiguousarray(np.broadcast_to(np.asarray(branch, dtype=np.int64), len(P)))
+        P = kernels.dense(np.asarray(p_world_plate, dtype=float).reshape(-1, 3))
+        R = kernels.dense(np.asarray(R_world_plate, dtype=float).reshape(-1, 3, 3))
+        b = kernels.dense(np.broadcast_to(np.asarray(branch, dtype=np.int64), len(P)), np.int64)
         Q, reachable = kernels.ik_branch(g.d1, g.a2, g.d4, g.d6, P, R, b)
         Q, valid = kinematics.solutions_within(
             Q[:, None], reachable[:, None], self.joint_limits,
@@ -114,7 +114,7 @@ class Robot:
         from ballcatch import kernels
 
         g = self.geometry
-        Q = np.ascontiguousarray(np.asarray(q, dtype=float).reshape(-1, 6))
+        Q = kernels.dense(np.asarray(q, dtype=float).reshape(-1, 6))
         return kernels.branch_of(g.d1, g.a2, g.d4, g.d6, Q)
 
     def within_joint_limits(self, q: Array) -> Array:

@@ -2,7 +2,7 @@
 
 The plate meets the ball moving along the ball's path at the velocity u that takes most of the
 ball's velocity away (`ballcatch.impact.plate_for_exit`): the ball leaves with a small chosen
-velocity (a little upwards, ``exit_up``, and optionally back along the throw, ``exit_back``),
+velocity (a little upwards, ``exit_up``, and a little on along the throw, ``exit_forward``),
 the plate turns under it and catches it on its way down with its velocity (eq. 6-8). For a
 ball sent straight up at w the first contact needs the plate speed
 |w z + c_r v| / (1 + c_r): about 0.3-0.45 of the ball's speed for w = 1-2 m/s, where the
@@ -77,13 +77,13 @@ class MovingCandidate(Candidate):
 
 def exit_velocities(ctx, V: Array) -> Array:
     """The exit velocities (N, E, 3) tried for incoming velocities V (N, 3): every combination
-    of ``exit_up`` and ``exit_back`` (back along the throw's horizontal direction)."""
+    of ``exit_up`` and ``exit_forward`` (along the throw's horizontal direction)."""
     s = ctx.settings
     horizontal = V * np.array([1.0, 1.0, 0.0])
     size = np.linalg.norm(horizontal, axis=1, keepdims=True)
     along = np.where(size > 1e-9, horizontal / np.maximum(size, 1e-12), 0.0)
-    grid = [(w, b) for b in s.exit_back for w in s.exit_up]
-    return np.stack([w * UP - b * along for w, b in grid], axis=1)
+    grid = [(w, f) for f in s.exit_forward for w in s.exit_up]
+    return np.stack([w * UP + f * along for w, f in grid], axis=1)
 
 
 @register

@@ -43,10 +43,14 @@ def _catch_summary(name: str, result: dict, out: Path) -> str:
     error_text = "n/a" if error is None else f"{error * 1000:.1f} mm"
     latency = r["plan_latency_ms"]
     latency_text = "n/a" if latency is None else f"{latency:.0f} ms"
+    safety = r["safety"]  # counted in control periods (1 ms at the default 1 kHz)
     return (
         f"  {name:9} {r['outcome']:12} strategy {r['strategy']:8} ({times} s)\n"
         f"            prediction error at the first contact {error_text}, first plan "
-        f"{latency_text}, {r['replans']} refinements, safety {r['safety']}\n"
+        f"{latency_text}, {r['replans']} refinements, {r['late_plans']} late plans\n"
+        f"            control periods with a torque at its limit "
+        f"{safety['torque_saturation_periods']}, with a joint within 2 % of its range's end "
+        f"{safety['joint_limit_approach_periods']}\n"
         f"            wrote {out}/"
     )
 
@@ -475,11 +479,6 @@ def build_parser() -> argparse.ArgumentParser:
     p.set_defaults(func=cmd_render)
 
     catching = argparse.ArgumentParser(add_help=False)
-    catching.add_argument(
-        "--perception",
-        choices=("ideal", "synthetic", "rendered"),
-        help="image source (default: the scenario's, ideal)",
-    )
     catching.add_argument("--video", action="store_true", help="also an MP4 and snapshots")
     catching.add_argument("--fps", type=float, default=30.0, help="video frame rate")
 
@@ -488,6 +487,11 @@ def build_parser() -> argparse.ArgumentParser:
         parents=[common, catching],
         help="catch the default throws: a lob, a toss and a thrown ball (the main job; "
         "synthetic images unless --perception)",
+    )
+    p.add_argument(
+        "--perception",
+        choices=("ideal", "synthetic", "rendered"),
+        help="image source (default: synthetic)",
     )
     p.add_argument("--out", default="out/demo", help="output directory (default: out/demo)")
     p.set_defaults(func=cmd_demo)
@@ -533,6 +537,11 @@ def build_parser() -> argparse.ArgumentParser:
     p.set_defaults(func=cmd_oracle)
 
     p = sub.add_parser("catch", parents=[common, catching], help="one catching episode")
+    p.add_argument(
+        "--perception",
+        choices=("ideal", "synthetic", "rendered"),
+        help="image source (default: the scenario's, ideal)",
+    )
     which = p.add_mutually_exclusive_group(required=True)
     which.add_argument(
         "--throw", help='throw file: {"position": [x, y, z], "velocity": [vx, vy, vz]}'

@@ -119,7 +119,10 @@ def test_drag_can_be_switched_off(cfg):
     np.testing.assert_array_equal(world.data.xfrc_applied, 0.0)
 
 
-CONTROLLER_SIDE = ("control", "robot", "planning", "estimation", "perception", "sensors.py")
+CONTROLLER_SIDE = (
+    "control", "robot", "planning", "estimation", "perception", "sensors.py", "kernels.py",
+    "impact.py",
+)  # fmt: skip
 
 
 def _controller_side_modules() -> list[tuple[str, Path]]:

@@ -28,6 +28,7 @@ def dense(a, dtype=np.float64) -> np.ndarray:
     make numba load another compiled signature on its first use, during a plan."""
     return np.require(a, dtype, ("C", "W"))
 
+
 _SHOULDER_SINGULAR = 1e-12
 
 

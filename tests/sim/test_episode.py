@@ -71,9 +71,15 @@ def test_the_paper_planner_catches_the_lob_directly_and_the_toss_indirectly(cfg,
         cfg, planning=dataclasses.replace(cfg.planning, strategy_set="paper")
     )
     for name, strategy in (("lob", "direct"), ("toss", "indirect")):
-        r = run_episode(paper, DEFAULT_THROWS[name], seed=0, table=lut_table).result
+        episode = run_episode(paper, DEFAULT_THROWS[name], seed=0, table=lut_table)
+        r = episode.result
         assert (r["outcome"], r["strategy"]) == ("caught", strategy), (name, r["details"])
         assert r["planning"]["strategy_set"] == "paper"
+        assert r["planning"]["strategies"] == ["direct", "indirect"]
+        # the paper's slower planner has a longer budget: its first plan takes effect later
+        assert r["planning"]["budget"] == 0.1
+        t_decided = episode.catcher.decisions[0][0]
+        assert episode.catcher.plans[0].t_plan == pytest.approx(t_decided + 0.1)
     assert r["t_b"] < r["t_r"] < r["t_c"] < r["t_d"]
 
 

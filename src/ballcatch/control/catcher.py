@@ -111,6 +111,8 @@ class Catcher:
     ) -> None:
         self.cfg, self.robot = cfg, robot
         self.planner, self.controller = planner, controller
+        # the planner's effective settings: a strategy set may fix some (its budget among them)
+        self.settings = planner.context.settings
         self.estimator = ThrowEstimator(cfg)
         c = cfg.catching
         rolling = 1.0 / (1.0 + (2.0 / 3.0 if cfg.ball.hollow else 0.4))
@@ -124,7 +126,7 @@ class Catcher:
         self.record = CatcherRecord()
         self._references: list[tuple[float, object]] = [(-np.inf, JointTrajectory.hold(q_start))]
         self._last_plan_t = -np.inf
-        self._latency_estimate = cfg.planning.budget
+        self._latency_estimate = self.settings.budget
         self._busy_until = -np.inf  # ``measured``: the planner computes until then
         self._notified: set[float] = set()
         self._dt = 1.0 / cfg.controller.rate_hz
@@ -222,7 +224,7 @@ class Catcher:
     def _retry(self, t: float) -> None:
         """After a decision not to catch: plan again from the newest prediction every
         ``replan_period`` while it still has a future (``retry_after_decline``)."""
-        settings = self.cfg.planning
+        settings = self.settings
         if (
             not settings.retry_after_decline
             or t - self._last_plan_t < self.cfg.catching.replan_period
@@ -236,7 +238,7 @@ class Catcher:
     def _in_reach(self, prediction, t: float) -> bool:
         """Whether the predicted ball still passes through the catch region after the least
         lead time of a plan (else a retry has nothing to find)."""
-        settings = self.cfg.planning
+        settings = self.settings
         t0 = t + settings.min_lead_time
         t1 = t0 + settings.horizon
         horizon = getattr(prediction, "horizon", None)
@@ -255,7 +257,7 @@ class Catcher:
     def _plan(self, t: float, kind: str, make) -> CatchPlan | None:
         """Call a planning function on the reference state one delay ahead; adopt a plan that
         catches (its trajectory from there on) if it is in time."""
-        settings = self.cfg.planning
+        settings = self.settings
         delay = self._delay()
         t_start = t + delay
         q, qd, qdd = self.reference(t_start)

@@ -208,6 +208,8 @@ STRATEGY_SETS: dict[str, tuple[str, ...]] = {
 #: with ``timing = "budget"`` its plans are counted late, with ``measured`` they come late).
 SET_SETTINGS: dict[str, dict[str, object]] = {
     "paper": {
+        # its plans take 30-70 ms on this machine (benchmarks/planning.py): so long they wait
+        "budget": 0.1,
         "min_stop_time": 0.0,
         "stop_shapes": ("cartesian",),
         "max_builds": 10,

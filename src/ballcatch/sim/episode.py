@@ -25,6 +25,7 @@ from ballcatch.perception.measurement import BallMeasurement
 from ballcatch.perception.stereo import StereoTracker
 from ballcatch.planning.lut import ManipulabilityTable, load_or_build
 from ballcatch.planning.planner import CatchPlanner
+from ballcatch.planning.strategy import strategy_names
 from ballcatch.robot import DynamicsModel
 from ballcatch.robot.kinematics import Array
 from ballcatch.sim.imaging import FrameClock, make_source
@@ -276,11 +277,11 @@ def _result(cfg, throw, seed, source, catcher: Catcher, outcome: Outcome, log: A
         "seed": seed,
         "perception": source,
         "estimator": est.estimator_name,
-        "planning": {
-            "strategy_set": cfg.planning.strategy_set,
-            "strategies": list(cfg.planning.strategies),
-            "timing": cfg.planning.timing,
-            "budget": cfg.planning.budget,
+        "planning": {  # as the planner ran: a strategy set may fix some settings
+            "strategy_set": catcher.settings.strategy_set,
+            "strategies": list(strategy_names(catcher.settings)),
+            "timing": catcher.settings.timing,
+            "budget": catcher.settings.budget,
         },
         "throw": {
             "position": list(map(float, throw.position)),

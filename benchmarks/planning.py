@@ -107,7 +107,8 @@ def plan_latency(robot, table, n: int) -> dict:
         ),
     }
     cases = planning_cases(robot, table, n)
-    results: dict = {"budget_ms": cfg.planning.budget * 1e3, "cases": {}}
+    budgets = {name: p.settings.budget * 1e3 for name, p in planners.items()}  # each its own
+    results: dict = {"budget_ms": budgets, "cases": {}}
     every = []
     for kind, calls in cases.items():
         for name, planner in planners.items():
@@ -132,13 +133,13 @@ def plan_latency(robot, table, n: int) -> dict:
                 "median_ms": float(np.median(a)),
                 "p95_ms": float(np.percentile(a, 95)),
                 "max_ms": float(a.max()),
-                "over_budget": int(np.sum(a > results["budget_ms"])),
+                "over_budget": int(np.sum(a > budgets[name])),
                 "outcomes": dict(outcomes),
             }
     a = np.array(every)
     results["default, every call"] = {
         "n": len(a), "median_ms": float(np.median(a)), "p95_ms": float(np.percentile(a, 95)),
-        "max_ms": float(a.max()), "over_budget": int(np.sum(a > results["budget_ms"])),
+        "max_ms": float(a.max()), "over_budget": int(np.sum(a > budgets["default"])),
     }  # fmt: skip
     paper = results["cases"]["paper: first plan at t_b"]["median_ms"]
     default = results["cases"]["default: first plan at t_b"]["median_ms"]
@@ -225,7 +226,8 @@ def main(argv: list[str] | None = None) -> int:
         f"{scoring['table_ms']:.2f} ms, exact {scoring['exact_ms']:.1f} ms "
         f"({scoring['exact_ms'] / scoring['table_ms']:.0f}x)"
     )
-    print(f"Planning calls of the closed loop (one core; budget {planning['budget_ms']:.0f} ms)")
+    budgets = ", ".join(f"{k} {v:.0f} ms" for k, v in planning["budget_ms"].items())
+    print(f"Planning calls of the closed loop (one core; budgets: {budgets})")
     for name, f in planning["cases"].items():
         print(
             f"  {name:45} {f['n']:4d} calls: median {f['median_ms']:6.1f} ms, p95 "

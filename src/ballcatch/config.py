@@ -455,8 +455,9 @@ class CatchingConfig(Section):
     Attributes:
         replan_period: how often a plan is refined from the newest prediction, s, > 0.
         replan_cutoff: no refinement closer than this to the next contact, s, >= 0.
-        rebound_settle: after the first contact of an indirect catch, wait this long for fresh
-            measurements before refining the second contact, s, >= 0.
+        rebound_settle: after a rebound, wait this long for fresh measurements before
+            refining the catch, s, >= 0 (a refinement on too few measurements can commit the
+            arm to a catch that a better estimate can no longer correct).
         impact_settle: measurements captured up to this long after the planned first contact
             are not used for the rebound's estimate (the real contact may come a little later
             and lasts about 12 ms), s, >= 0.
@@ -480,7 +481,7 @@ class CatchingConfig(Section):
 
     replan_period: float = bounded(0.05, gt=0.0)  # s
     replan_cutoff: float = bounded(0.05, ge=0.0)  # s
-    rebound_settle: float = bounded(0.08, ge=0.0)  # s
+    rebound_settle: float = bounded(0.12, ge=0.0)  # s
     impact_settle: float = bounded(0.03, ge=0.0)  # s
     rebound_prior: bool = True
     rebound_prior_std: tuple[float, float] = bounded((0.01, 0.1), gt=0.0)  # m, m/s
@@ -540,9 +541,10 @@ class PlanningConfig(Section):
         second_contact_speed, second_contact_step: slowest downward ball speed at which an
             indirect catch's second contact is tried, and the step from there, m/s.
         min_transfer: least time from a rebound to the catch, s (the paper's indirect catch).
-        refinable_transfer: least time from a moving rebound to the catch, s: long enough for
-            the closed loop to measure the rebound and plan the catch again
-            (``catching.rebound_settle`` + ``replan_cutoff`` + the budget).
+        refinable_transfer: least time from a moving rebound to the catch, s: time for the
+            closed loop to measure the rebound; a catch sooner than ``catching.rebound_settle``
+            + the budget + ``replan_cutoff`` after it is not refined and relies on the impact
+            model.
         min_catch_speed: a catch after a rebound meets the ball falling at least this fast,
             m/s: near the top of its flight a few millimetres of height are tens of
             milliseconds of timing.

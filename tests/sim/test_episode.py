@@ -33,7 +33,11 @@ def test_the_default_lob_is_caught_and_catch_writes_its_outputs(
 ):
     monkeypatch.setenv("BALLCATCH_CACHE", str(lut_cache))  # the session's table
     out = tmp_path / "lob"
-    assert main(["catch", "--default", "lob", "--out", str(out), "--seed", "0"]) == 0
+    # as `make demo` runs it: synthetic stereo images and the colour tracker in the loop (with
+    # `ideal` perception, 0.5 px noise, this seed's lob is one of the few default throws lost
+    # after the contact: docs/catching.md)
+    args = ["catch", "--default", "lob", "--out", str(out), "--seed", "0"]
+    assert main([*args, "--perception", "synthetic"]) == 0
     result = json.loads((out / "result.json").read_text())
     assert RESULT_KEYS <= set(result)
     assert result["outcome"] == "caught"

@@ -40,8 +40,8 @@ def planning_cases(robot, table, n: int, seed: int = 0) -> dict[str, list]:
     their true flights: the first plan at t_b from the ready pose at rest; a re-plan in flight
     0.1 s later from the robot moving along the first plan, from a prediction 1 cm and 2 cm/s
     off; and the catch re-planned after a rebound from a prediction of the flight after it
-    (1 cm and 5 cm/s off), 0.08 s after the ball left the plate. Each case is (kind, bin,
-    prediction, state, previous plan)."""
+    (1 cm and 5 cm/s off), ``rebound_settle`` after the ball left the plate. Each case is
+    (kind, bin, prediction, state, previous plan)."""
     from ballcatch.config import ScenarioConfig
     from ballcatch.evaluation.envelope import envelope_throws
     from ballcatch.evaluation.oracle import start_time, true_flight
@@ -72,8 +72,9 @@ def planning_cases(robot, table, n: int, seed: int = 0) -> dict[str, list]:
                                      horizon=2.0)  # fmt: skip
             cases["re-plan in flight"].append((b, noisy, RobotState(t1, q, qd, qdd), plan))
         rebound = plan.first
-        if rebound.kind is ContactKind.REBOUND and rebound.t_out + 0.08 < plan.t_c - 0.05:
-            t2 = rebound.t_out + 0.08
+        settle, cutoff = cfg.catching.rebound_settle, cfg.catching.replan_cutoff
+        if rebound.kind is ContactKind.REBOUND and rebound.t_out + settle < plan.t_c - cutoff:
+            t2 = rebound.t_out + settle
             q, qd, qdd = plan.joints.evaluate(t2)
             after = first.restarted(rebound.t_out, rebound.p_out, rebound.v_out)
             p, v, _ = after.state(t2)

@@ -12,6 +12,7 @@ budget of simulated time (`ballcatch.control.catcher`).
 from __future__ import annotations
 
 import dataclasses
+from collections import Counter
 from collections.abc import Sequence
 
 import numpy as np
@@ -71,30 +72,40 @@ class CatchPlanner:
 
         With ``previous`` (the plan in force, planning again in flight) its strategy first
         looks near it (`Problem.focus`): a cheap refinement that keeps the plan's shape; only
-        if that fails is the whole search run."""
+        if that fails is the whole search run, with the builds that the look near it left
+        (``max_builds`` per strategy and call in all)."""
+        spent: Counter[str] = Counter()
         if previous is not None and previous.catches:
             own = [s for s in self.strategies if s.name == previous.strategy]
             if own:
-                near = self._search(Problem(prediction, state, self.context, previous), own)
+                near = self._search(Problem(prediction, state, self.context, previous), own, spent)
                 if near.catches:
                     return near
-        return self._search(Problem(prediction, state, self.context), self.strategies)
+        return self._search(Problem(prediction, state, self.context), self.strategies, spent)
 
-    def _search(self, problem: Problem, strategies: list[CatchStrategy]) -> CatchPlan:
+    def _search(
+        self, problem: Problem, strategies: list[CatchStrategy], spent: Counter[str]
+    ) -> CatchPlan:
+        """The first plan of ``strategies`` in order; ``spent`` counts each one's builds in
+        this call (updated) against ``max_builds``."""
         state = problem.state
         rejections: list[Rejection] = []
         builds = 0
+        limit = self.settings.max_builds
         for strategy in strategies:
+            if spent[strategy.name] >= limit:
+                continue
             found = strategy.candidates(problem)
             rejections.extend(found.rejections)
-            for used, candidate in enumerate(found.items):
-                if used == self.settings.max_builds:
+            for candidate in found.items:
+                if spent[strategy.name] == limit:
                     rejections.append(
-                        Rejection(strategy.name, Limit.WORK_LIMIT, Phase.PLAN, value=float(used))
+                        Rejection(strategy.name, Limit.WORK_LIMIT, Phase.PLAN, value=float(limit))
                     )
                     break
                 result = strategy.build(problem, candidate)
                 builds += 1
+                spent[strategy.name] += 1
                 if isinstance(result, CatchPlan):
                     return dataclasses.replace(result, rejections=tuple(rejections), tried=builds)
                 rejections.append(result)

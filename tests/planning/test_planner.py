@@ -10,7 +10,7 @@ import pytest
 
 from ballcatch.config import ScenarioConfig
 from ballcatch.evaluation.oracle import judge_throw, oracle_settings, start_time, true_flight
-from ballcatch.planning.plan import ContactKind, Limit, RobotState
+from ballcatch.planning.plan import ContactKind, Limit, Phase, Rejection, RobotState
 from ballcatch.planning.planner import CatchPlanner
 from ballcatch.robot import DynamicsModel
 from ballcatch.sim.distributions import PAPER
@@ -50,6 +50,37 @@ def test_the_work_limit_bounds_the_builds_of_each_strategy(robot, lut_table):
     limits = [r.limit for r in plan.rejections]
     if plan.tried == 1:  # a candidate passed the screens: the others were not built
         assert Limit.WORK_LIMIT in limits
+
+
+class FailingBuilds:
+    """A strategy whose candidates are real and whose every build fails (counted)."""
+
+    def __init__(self, strategy):
+        self.strategy, self.name, self.builds = strategy, strategy.name, 0
+
+    def candidates(self, problem):
+        return self.strategy.candidates(problem)
+
+    def build(self, problem, candidate):
+        self.builds += 1
+        return Rejection(self.name, Limit.TORQUE, Phase.APPROACH, t=candidate.t)
+
+
+def test_a_re_plan_that_fails_near_the_plan_in_force_has_only_the_builds_left(robot, lut_table):
+    planner = planner_with(robot, lut_table, max_builds=2)
+    _, flight, t0 = paper_flight(1)
+    first = planner.plan(flight, RobotState(t0, robot.ready, np.zeros(6)))
+    assert first.catches
+    t = t0 + 0.1
+    q, qd, qdd = first.joints.evaluate(t)
+    counted = [FailingBuilds(s) for s in planner.strategies]
+    planner.strategies = tuple(counted)
+    again = planner.plan(flight, RobotState(t, q, qd, qdd), previous=first)
+    assert again.strategy == "none"
+    own = next(c for c in counted if c.name == first.strategy)
+    assert own.builds == 2  # the look near the plan in force used them all; the whole search
+    # then built nothing more of that strategy (the other strategies kept their own limit)
+    assert all(c.builds <= 2 for c in counted)
 
 
 def test_planning_again_in_flight_stays_near_the_plan_in_force(robot, lut_table):

@@ -28,7 +28,7 @@ def test_the_generated_block_lists_every_figure_with_its_command_and_keeps_the_p
     document.update(doc, bench)
     first = doc.read_text()
     assert first.startswith("# Benchmarks\n\nHand-written reading.\n")
-    assert "Measured by `.venv/bin/python benchmarks/planning.py`." in first
+    assert "Measured by `.venv/bin/python benchmarks/planning.py` (" in first
     assert "| load_ms | 9.877 |" in first and "| plans / a | 1, 2 |" in first
     assert "| runs / local, 1 worker / wall_s | 3 |" in first
     assert first.index("### planning") < first.index("### campaign")  # the suite's order
@@ -38,3 +38,9 @@ def test_the_generated_block_lists_every_figure_with_its_command_and_keeps_the_p
     second = doc.read_text()
     assert second.count(document.START) == 1 and "| load_ms | 1.5 |" in second
     assert "9.877" not in second and second.endswith("More prose after.\n")
+    (bench / "campaign.json").unlink()  # a benchmark run on its own: the others' tables stay
+    document.update(doc, bench)
+    third = doc.read_text()
+    assert "| runs / local, 1 worker / wall_s | 3 |" in third and "| load_ms | 1.5 |" in third
+    assert third.count("### campaign") == 1 and third.count(document.END) == 1
+    assert third.index("### planning") < third.index("### campaign")

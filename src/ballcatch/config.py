@@ -501,10 +501,11 @@ class PlanningConfig(Section):
 
     Strategies and timing:
         strategy_set: ``default`` (the moving first contact, then the direct catch) or
-            ``paper`` (the paper's: direct first, then indirect, eq. 6-10). A set fixes some
-            of the settings below to its own (`ballcatch.planning.strategy.SET_SETTINGS`;
-            ``paper``: the paper's stop, no free turn, its search, and a 0.1 s budget, as its
-            plans take 30-70 ms); an explicit ``strategies`` list takes them all from here.
+            ``paper`` (the paper's: direct first, then indirect, eq. 6-10). A set brings its
+            own values for some of the settings below, in those left at their defaults
+            (`ballcatch.planning.strategy.SET_SETTINGS`; ``paper``: the paper's stop, no free
+            turn, its search, and a 0.1 s budget, as its plans take 30-200 ms); an explicit
+            ``strategies`` list takes them all from here.
         strategies: an explicit list of registered strategy names, tried in order; overrides
             ``strategy_set`` when not empty (`ballcatch.planning.strategy.STRATEGIES`).
         timing: ``budget`` (deterministic: every plan takes effect ``budget`` s after the

@@ -160,3 +160,17 @@ def test_planning_compiles_nothing_after_the_warm_up(robot, lut_table):
         for signature in f.signatures:
             readonly = [a for a in signature if isinstance(a, numba.types.Array) and not a.mutable]
             assert not readonly, f"{f.__name__} compiled for read-only input {signature}"
+
+
+def test_a_strategy_set_brings_its_settings_only_where_the_scenario_left_the_defaults():
+    from ballcatch.config import PlanningConfig
+    from ballcatch.planning.strategy import SET_SETTINGS, effective_settings
+
+    paper = effective_settings(PlanningConfig(strategy_set="paper"))
+    assert paper.budget == SET_SETTINGS["paper"]["budget"] == 0.1
+    assert paper.free_turn is False and paper.max_builds == 10
+    mine = effective_settings(PlanningConfig(strategy_set="paper", budget=0.05, max_builds=4))
+    assert (mine.budget, mine.max_builds) == (0.05, 4)  # the scenario's values stay
+    assert mine.free_turn is False  # the set's, where the scenario said nothing
+    explicit = PlanningConfig(strategy_set="paper", strategies=("direct", "indirect"))
+    assert effective_settings(explicit) == explicit

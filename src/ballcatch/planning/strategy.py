@@ -202,10 +202,10 @@ STRATEGY_SETS: dict[str, tuple[str, ...]] = {
     "default": ("moving", "direct"),
 }
 
-#: Settings a strategy set fixes (the paper's planner is the paper's, whatever the defaults
-#: beyond it are): applied by `PlanningContext.create` when ``strategies`` is not given. The
-#: paper's planner tries all its 10 candidates per strategy (it does not fit a 10 ms budget:
-#: with ``timing = "budget"`` its plans are counted late, with ``measured`` they come late).
+#: Settings a strategy set brings (the paper's planner is the paper's, whatever the defaults
+#: beyond it are): applied by `PlanningContext.create` when ``strategies`` is not given, to the
+#: fields the scenario leaves at their defaults. The paper's planner tries all its 10
+#: candidates per strategy and gets the time that takes.
 SET_SETTINGS: dict[str, dict[str, object]] = {
     "paper": {
         # its plans take 30-70 ms on this machine (benchmarks/planning.py): so long they wait
@@ -222,13 +222,20 @@ SET_SETTINGS: dict[str, dict[str, object]] = {
 
 
 def effective_settings(settings: PlanningConfig) -> PlanningConfig:
-    """``settings`` with what its strategy set fixes (`SET_SETTINGS`); unchanged when it names
-    its strategies explicitly."""
+    """``settings`` with what its strategy set fixes (`SET_SETTINGS`) in the fields left at
+    their defaults (a value the scenario sets stays); unchanged when it names its strategies
+    explicitly."""
     import dataclasses
 
     if settings.strategies:
         return settings
-    return dataclasses.replace(settings, **SET_SETTINGS[settings.strategy_set])
+    defaults = type(settings)()
+    fixed = {
+        name: value
+        for name, value in SET_SETTINGS[settings.strategy_set].items()
+        if getattr(settings, name) == getattr(defaults, name)
+    }
+    return dataclasses.replace(settings, **fixed)
 
 
 def register(cls: type) -> type:

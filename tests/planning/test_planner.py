@@ -174,3 +174,13 @@ def test_a_strategy_set_brings_its_settings_only_where_the_scenario_left_the_def
     assert mine.free_turn is False  # the set's, where the scenario said nothing
     explicit = PlanningConfig(strategy_set="paper", strategies=("direct", "indirect"))
     assert effective_settings(explicit) == explicit
+
+
+def test_a_joint_speed_rejection_of_the_screens_names_the_joint(robot, lut_table):
+    planner = planner_with(robot, lut_table, strategies=("direct",))
+    _, flight, t0 = paper_flight()  # too fast to match directly
+    plan = planner.plan(flight, RobotState(t0, robot.ready, np.zeros(6)))
+    speed = [r for r in plan.rejections if r.limit is Limit.JOINT_SPEED]
+    assert plan.strategy == "none" and speed
+    assert all(r.joint in range(1, 7) for r in speed)
+    assert any(r.label.startswith("direct joint speed of joint") for r in speed)

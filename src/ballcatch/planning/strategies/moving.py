@@ -159,8 +159,11 @@ class MovingFirstContact:
         ok = finite & approach_inside & room & (load <= s.speed_margin)
         if not ok.any():
             k = int(np.argmin(np.where(finite, load, np.inf)))
-            return Candidates((), (_screen_rejection(self.name, s, k, finite, approach_inside,
-                                                     room, load, contact_load, t_c),))  # fmt: skip
+            rejection = _screen_rejection(
+                self.name, s, k, finite, approach_inside, room, load, contact_load,
+                feas.fastest_joint(qd), t_c,
+            )  # fmt: skip
+            return Candidates((), (rejection,))
         # rank by the joint-speed load, and keep away from the joint ranges' ends (the paper's
         # w_j): a contact near a limit leaves the arm no room to follow a ball off its plan
         w_j = joint_limit_measure(q, robot.joint_limits)
@@ -382,14 +385,19 @@ def catch_times(ctx, flight, t_from: float) -> Array:
     return times[(falling >= max(s.min_catch_speed, 0.1)) & high_enough]
 
 
-def _screen_rejection(name, s, k, finite, inside, room, load, contact_load, t_c) -> Rejection:
+def _screen_rejection(
+    name, s, k, finite, inside, room, load, contact_load, fastest, t_c
+) -> Rejection:
+    """The rejection of the first contact that came closest (row k); ``fastest``: the joint
+    nearest its speed limit at the contact, per row."""
     t = float(t_c[k])
     if not finite[k]:
         return Rejection(name, Limit.SINGULAR, Phase.CONTACT, t=t)
     if contact_load[k] > s.speed_margin:
         return Rejection(
-            name, Limit.JOINT_SPEED, Phase.CONTACT, t=t, value=float(contact_load[k]), bound=1.0
-        )
+            name, Limit.JOINT_SPEED, Phase.CONTACT, int(fastest[k]), t, float(contact_load[k]),
+            1.0,
+        )  # fmt: skip
     if not inside[k]:
         return Rejection(name, Limit.JOINT_RANGE, Phase.APPROACH, t=t)
     if load[k] > s.speed_margin:

@@ -20,6 +20,7 @@ import numba
 import numpy as np
 
 _WRIST_SINGULAR = 1e-10
+_SHOULDER_SINGULAR = 1e-12
 
 
 def dense(a, dtype=np.float64) -> np.ndarray:
@@ -27,9 +28,6 @@ def dense(a, dtype=np.float64) -> np.ndarray:
     what every kernel takes. A read-only array (a broadcast, a frozen value's field) would
     make numba load another compiled signature on its first use, during a plan."""
     return np.require(a, dtype, ("C", "W"))
-
-
-_SHOULDER_SINGULAR = 1e-12
 
 
 @numba.njit(cache=True)

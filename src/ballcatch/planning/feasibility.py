@@ -120,9 +120,10 @@ class Feasibility:
         Qd, _ = kernels.solve6(J, kernels.dense(twist))
         return Qd, np.max(np.abs(Qd) / self.robot.velocity_limits, axis=1)
 
-    def fastest_joint(self, Qd: Array) -> Array:
-        """The joint (1-6) nearest its speed limit in each row of joint rates Qd (k, 6)."""
-        return np.argmax(np.abs(Qd) / self.robot.velocity_limits, axis=1) + 1
+    def fastest_joint(self, qd: Array) -> Array:
+        """The joint (1-6) nearest its speed limit at the joint rates qd (6,) (or per row of
+        (k, 6))."""
+        return np.argmax(np.abs(qd) / self.robot.velocity_limits, axis=-1) + 1
 
     def joint_accelerations(self, Q: Array, Qd: Array, accel: Array | None = None) -> Array:
         """Joint accelerations (k, 6) for the plate acceleration ``accel`` (k, 6) (linear,

@@ -181,7 +181,6 @@ def screen_catches(
     twist = np.concatenate([V_plate[rows], zeros], axis=1)
     qd_c, contact_load = feas.joint_rates(q_c, twist)
     finite = np.all(np.isfinite(qd_c), axis=1)
-    fastest = feas.fastest_joint(np.where(finite[:, None], qd_c, 0.0))
     speed = np.linalg.norm(V[rows], axis=1)
     qd_safe = np.where(finite[:, None], qd_c, 0.0)
     room = feas.stop_room(q_c, qd_safe, speed / s.deceleration)
@@ -259,7 +258,7 @@ def screen_catches(
                 continue
             rejections[k] = _worst(
                 ctx, strategy, float(x.t), finite[mine], room[mine], inside[mine],
-                load[mine], contact_load[mine], fastest[mine], clear[mine], phase,
+                load[mine], contact_load[mine], qd_safe[mine], clear[mine], phase,
             )  # fmt: skip
         return options, rejections
     for i in range(M):
@@ -268,7 +267,7 @@ def screen_catches(
         mine = rows == i
         rejections[i] = _worst(
             ctx, strategy, float(times[i]), finite[mine], room[mine], inside[mine],
-            load[mine], contact_load[mine], fastest[mine], clear[mine], phase,
+            load[mine], contact_load[mine], qd_safe[mine], clear[mine], phase,
         )  # fmt: skip
     return options, rejections
 
@@ -327,19 +326,19 @@ def transfer_screen(
 
 
 def _worst(
-    ctx, strategy, t, finite, room, inside, load, contact_load, fastest, clear, phase
+    ctx, strategy, t, finite, room, inside, load, contact_load, qd, clear, phase
 ) -> Rejection:
     """The rejection of a catch time none of whose configurations passed: that of the
-    configuration that came closest (the least joint-speed load); ``fastest``: per
-    configuration the joint nearest its speed limit at the contact."""
+    configuration that came closest (the least joint-speed load); ``qd``: the contact joint
+    rates per configuration."""
     s = ctx.settings
     if not finite.any():
         return Rejection(strategy, Limit.SINGULAR, Phase.CATCH, t=t)
     k = int(np.argmin(np.where(finite, load, np.inf)))
     if contact_load[k] > s.speed_margin:
         return Rejection(
-            strategy, Limit.JOINT_SPEED, Phase.CATCH, int(fastest[k]), t, float(contact_load[k]),
-            1.0,
+            strategy, Limit.JOINT_SPEED, Phase.CATCH, int(ctx.feasibility.fastest_joint(qd[k])),
+            t, float(contact_load[k]), 1.0,
         )  # fmt: skip
     if not inside[k]:
         return Rejection(strategy, Limit.JOINT_RANGE, phase, t=t)

@@ -161,7 +161,7 @@ class MovingFirstContact:
             k = int(np.argmin(np.where(finite, load, np.inf)))
             rejection = _screen_rejection(
                 self.name, s, k, finite, approach_inside, room, load, contact_load,
-                feas.fastest_joint(qd), t_c,
+                int(feas.fastest_joint(qd[k])), t_c,
             )  # fmt: skip
             return Candidates((), (rejection,))
         # rank by the joint-speed load, and keep away from the joint ranges' ends (the paper's
@@ -386,16 +386,16 @@ def catch_times(ctx, flight, t_from: float) -> Array:
 
 
 def _screen_rejection(
-    name, s, k, finite, inside, room, load, contact_load, fastest, t_c
+    name, s, k, finite, inside, room, load, contact_load, fastest: int, t_c
 ) -> Rejection:
-    """The rejection of the first contact that came closest (row k); ``fastest``: the joint
-    nearest its speed limit at the contact, per row."""
+    """The rejection of the first contact that came closest (row k); ``fastest``: its joint
+    nearest the speed limit at the contact."""
     t = float(t_c[k])
     if not finite[k]:
         return Rejection(name, Limit.SINGULAR, Phase.CONTACT, t=t)
     if contact_load[k] > s.speed_margin:
         return Rejection(
-            name, Limit.JOINT_SPEED, Phase.CONTACT, int(fastest[k]), t, float(contact_load[k]),
+            name, Limit.JOINT_SPEED, Phase.CONTACT, fastest, t, float(contact_load[k]),
             1.0,
         )  # fmt: skip
     if not inside[k]:

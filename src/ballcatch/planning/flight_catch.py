@@ -97,6 +97,12 @@ class CatchOption:
         )
 
 
+def falling_fast_enough(settings, V: Array) -> Array:
+    """Which ball velocities V (M, 3) a catch after a rebound may meet: falling at
+    ``min_catch_speed`` or more (and at least 0.1 m/s), (M,) bool."""
+    return -V[:, 2] >= max(settings.min_catch_speed, 0.1)
+
+
 def catch_poses(ctx: PlanningContext, P: Array, V: Array, R_from: Array) -> tuple[Array, Array]:
     """Eq. (6) for ball centres P (M, 3) moving at V (M, 3): plate centres (M, 3) r_b along the
     velocity from the ball and rotations (M, 3, 3) with the normal against it, each the least

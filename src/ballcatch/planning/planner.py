@@ -19,7 +19,13 @@ import numpy as np
 
 from ballcatch.config import PlanningConfig, ScenarioConfig
 from ballcatch.estimation.prediction import BallPrediction
-from ballcatch.planning.flight_catch import BuiltCatch, JointStart, build_catch, screen_catches
+from ballcatch.planning.flight_catch import (
+    BuiltCatch,
+    JointStart,
+    build_catch,
+    falling_fast_enough,
+    screen_catches,
+)
 from ballcatch.planning.lut import ManipulabilityTable
 from ballcatch.planning.plan import CatchPlan, Limit, Phase, Rejection, RobotState, no_catch
 from ballcatch.planning.strategy import (
@@ -130,7 +136,7 @@ class CatchPlanner:
         if not len(times):
             return None
         P, V, A = prediction.state(times)
-        falling = -V[:, 2] >= max(s.min_catch_speed, 0.1)
+        falling = falling_fast_enough(s, V)
         if not falling.any():
             return None
         times, P, V, A = times[falling], P[falling], V[falling], A[falling]

@@ -30,6 +30,7 @@ from ballcatch.planning.flight_catch import (
     CatchOption,
     JointStart,
     build_catch,
+    falling_fast_enough,
     screen_catches,
     transfer_screen,
 )
@@ -378,11 +379,10 @@ def catch_times(ctx, flight, t_from: float) -> Array:
     if not len(times):
         return times
     P, V, _ = flight.state(times)
-    falling = -V[:, 2]
     speed = np.linalg.norm(V, axis=1)
     stop_end = P[:, 2] - ctx.ball.radius - 0.5 * speed**2 / s.deceleration
     high_enough = stop_end >= s.floor_clearance + s.min_stop_height
-    return times[(falling >= max(s.min_catch_speed, 0.1)) & high_enough]
+    return times[falling_fast_enough(s, V) & high_enough]
 
 
 def _screen_rejection(

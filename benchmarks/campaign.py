@@ -82,7 +82,7 @@ def main(argv: list[str] | None = None) -> int:
         "table_arrays_mb": table_mb,
         "this_process_peak_rss_mb": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024,
     }
-    print(f"Campaign throughput ({len(throws)} throws of the close distribution, 3 s episodes)")
+    print(f"Campaign throughput ({len(throws)} throws of the close distribution, 3-6 s episodes)")
     for name, f in runs.items():
         print(
             f"  {name:18} {f['wall_s']:7.1f} s  {f['throws_per_minute']:6.1f} throws/min  "

@@ -3,7 +3,8 @@
 Runs the default direct and indirect throws with several seeds (``ideal`` perception, and a
 few with ``synthetic`` images) and paper-like throws from where the paper's thrower stood
 (`ballcatch.sim.throws.paper_throws`), on a process pool; prints the outcome counts per group
-and the wall time per episode (and its real-time factor: 3 s simulated). Writes
+and the wall time per episode (and its real-time factor: simulated over wall time; an episode
+runs 3 s, longer while the ball has not settled on the plate). Writes
 ``out/bench/catching.json``. This is a small first measurement; the evaluation campaigns
 (Wilson intervals, failure reasons, thousands of throws) are the next issue's.
 """
@@ -41,7 +42,7 @@ def _episode(job: tuple) -> tuple:
     if "error" in record:
         raise RuntimeError(record["error"])
     r = record["result"]
-    return group, f"{r['outcome']} ({r['strategy']})", wall
+    return group, f"{r['outcome']} ({r['strategy']})", wall, r["details"]["duration_s"]
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -70,24 +71,27 @@ def main(argv: list[str] | None = None) -> int:
         jobs.append(("paper-like, ideal", "", i, t.position.tolist(), t.velocity.tolist(), "ideal"))
     outcomes: dict[str, Counter] = defaultdict(Counter)
     walls: dict[str, list[float]] = defaultdict(list)
+    factors: dict[str, list[float]] = defaultdict(list)
     start = time.perf_counter()
     with ProcessPoolExecutor(args.workers) as pool:
-        for group, outcome, wall in pool.map(_episode, jobs):
+        for group, outcome, wall, simulated in pool.map(_episode, jobs):
             outcomes[group][outcome] += 1
             walls[group].append(wall)
+            factors[group].append(simulated / wall)
     total = time.perf_counter() - start
     report = {"workers": args.workers, "episodes": len(jobs), "total_s": total, "groups": {}}
-    print(f"Closed-loop episodes (3 s simulated each), {args.workers} workers")
+    print(f"Closed-loop episodes (3-6 s simulated each), {args.workers} workers")
     for group in outcomes:
         median = statistics.median(walls[group])
+        factor = statistics.median(factors[group])
         report["groups"][group] = {
             "n": len(walls[group]),
             "outcomes": dict(outcomes[group]),
             "wall_s_median": median,
-            "real_time_factor": 3.0 / median,
+            "real_time_factor": factor,
         }
         print(f"  {group:20} n={len(walls[group]):3}  {dict(outcomes[group])}")
-        print(f"  {'':20} wall {median:.2f} s per episode (median), {3.0 / median:.2f}x real time")
+        print(f"  {'':20} wall {median:.2f} s per episode (median), {factor:.2f}x real time")
     print(f"  all {len(jobs)} episodes in {total:.1f} s")
     write_report(report, args.out)
     return 0

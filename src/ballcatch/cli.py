@@ -158,6 +158,22 @@ def cmd_campaign(args: argparse.Namespace) -> int:
             f"{latency['p95']:.1f} ms, max {latency['max']:.1f} ms; "
             f"{summary['late_plans']} later than the budget"
         )
+    met = summary.get("met")
+    if met:
+        low, high = summary["caught_of_met_ci95"]
+        print(
+            f"  after the contact: {summary['caught']} of the {met} balls the plate met kept "
+            f"({summary['caught_of_met']:.1%}, 95 % CI {low:.1%}-{high:.1%}); bounces in "
+            f"{summary.get('episodes_with_bounces', 0)} episodes, "
+            f"{summary.get('recatches', 0)} re-catches"
+        )
+    settle = summary.get("settle_time_s")
+    if settle and settle["n"]:
+        print(
+            f"  settling: {settle['n']} caught balls settled, median {settle['median']:.2f} s, "
+            f"p95 {settle['p95']:.2f} s, max {settle['max']:.2f} s after the contact; "
+            f"{settle['caught_unsettled']} caught never settled"
+        )
     for name, group in summary["by_strategy"].items():
         if group["n"]:
             print(f"  {name:9} {group['caught']} of {group['n']} caught")

@@ -244,8 +244,14 @@ class RobotConfig(Section):
         inertia_mismatch: controller-model link inertias are scaled by ``1 + U(-m, m)``; in [0, 1).
         encoder_position_noise: joint encoder position noise std, rad, >= 0.
         encoder_velocity_noise: joint encoder velocity noise std, rad/s, >= 0.
-        ft_force_noise: wrist force/torque sensor force noise std, N, >= 0.
-        ft_torque_noise: wrist force/torque sensor torque noise std, N m, >= 0.
+        ft_force_noise: wrist force/torque sensor force noise std per reading, N, >= 0.
+        ft_torque_noise: wrist force/torque sensor torque noise std per reading, N m, >= 0.
+        ft_force_bias, ft_torque_bias: std of the sensor's constant offset in each episode
+            (what is left of drift after the tare before the throw), N and N m, >= 0.
+
+    The F/T defaults are those of an ATI Gamma-class sensor (SI-65-5 calibration: resolution
+    1/80 N and 1/1333 N m), its 1 kHz readings taken as noisy by about two counts; the bias is
+    a tenth of a newton (docs/catching.md, "Sensors").
     """
 
     _section: ClassVar[str] = "robot"
@@ -255,8 +261,10 @@ class RobotConfig(Section):
     inertia_mismatch: float = bounded(0.05, ge=0.0, lt=1.0)
     encoder_position_noise: float = bounded(0.0, ge=0.0)  # rad
     encoder_velocity_noise: float = bounded(0.0, ge=0.0)  # rad/s
-    ft_force_noise: float = bounded(0.0, ge=0.0)  # N
-    ft_torque_noise: float = bounded(0.0, ge=0.0)  # N m
+    ft_force_noise: float = bounded(0.025, ge=0.0)  # N
+    ft_torque_noise: float = bounded(0.0015, ge=0.0)  # N m
+    ft_force_bias: float = bounded(0.1, ge=0.0)  # N
+    ft_torque_bias: float = bounded(0.005, ge=0.0)  # N m
 
 
 @dataclass(frozen=True)
@@ -438,6 +446,9 @@ class ControllerConfig(Section):
         natural_frequency: closed-loop PD natural frequency (bandwidth), rad/s, > 0.
         damping_ratio: closed-loop damping ratio, dimensionless, > 0 (1 = critical).
         feedforward: computed-torque (inverse-dynamics) feed-forward on/off.
+        friction_compensation: add the model's dry joint friction (its ``frictionloss``) along
+            the desired velocity's sign, smoothed as tanh(qd_d / friction_smoothing).
+        friction_smoothing: joint speed over which that sign is smoothed, rad/s, > 0.
     """
 
     _section: ClassVar[str] = "controller"
@@ -446,6 +457,8 @@ class ControllerConfig(Section):
     natural_frequency: float = bounded(60.0, gt=0.0)  # rad/s
     damping_ratio: float = bounded(1.0, gt=0.0)
     feedforward: bool = True
+    friction_compensation: bool = True
+    friction_smoothing: float = bounded(0.01, gt=0.0)  # rad/s
 
 
 @dataclass(frozen=True)
@@ -455,6 +468,8 @@ class CatchingConfig(Section):
     Attributes:
         replan_period: how often a plan is refined from the newest prediction, s, > 0.
         replan_cutoff: no refinement closer than this to the next contact, s, >= 0.
+        final_window, final_replan_period: over the last ``final_window`` s before the
+            catching contact, refine every ``final_replan_period`` s (0: no final window).
         rebound_settle: after a rebound, wait this long for fresh measurements before
             refining the catch, s, >= 0 (a refinement on too few measurements can commit the
             arm to a catch that a better estimate can no longer correct).
@@ -474,13 +489,37 @@ class CatchingConfig(Section):
         tilt_filter_hz: natural frequency of the critically damped filter that smooths the
             balancing tilt (bounds the plate's angular acceleration), Hz.
         contact_force: least normal force (N) that counts as the ball lying on the plate.
-        duration: episode length from release, s (the judge looks at its last 0.5 s).
+        balancing: ``lqr`` (LQR on the ball-on-plate model, tilting about the model's free
+            pivot and, near the rim, shifting the plate; `control.lqr_balancing`) or ``pd``
+            (the earlier law: PD on the ball, tilt about the plate centre).
+        plate_estimator: ``kalman`` (F/T and camera fused, `control.plate_estimator`) or
+            ``lowpass`` (the F/T estimate low-pass filtered; ``ft_filter_hz``).
+        lqr_position, lqr_velocity, lqr_tilt_command: LQR weights on the ball's offset
+            (1/m^2), its speed (s^2/m^2) and the tilt's angular acceleration (s^4/rad^2).
+        max_tilt_accel: the LQR's largest angular acceleration of the balancing tilt, rad/s^2.
+        max_shift: the largest balancing shift of the plate along its surface, m, >= 0.
+        max_shift_accel: the LQR's largest acceleration of that shift, m/s^2.
+        plate_accel_noise: the plate filter's white acceleration noise of the ball,
+            m/s^2/sqrt(Hz).
+        ft_position_std: std of one F/T contact-point estimate assumed by the filter, m.
+        ft_alpha_std: its growth with the plate's angular acceleration, m per rad/s^2 (the
+            plate's inertia under a mispredicted acceleration reads as a ball off centre).
+        bounce_gap: after the catching contact, this long without the ball pressing on the
+            plate (F/T) is a bounce, s, > 0 (a resting ball's contact chatters for up to 13 ms).
+        recatch: after a detected bounce, plan a catch of the rebound (else the plan goes on).
+        ft_bias_std: prior std of the F/T estimate's bias assumed by the filter, m.
+        duration: least episode length from release, s (the judge looks at its last 0.5 s).
+        max_duration: the episode goes on past ``duration`` while the ball lies on the plate
+            but has not settled (`ballcatch.sim.judge.settle_time`), up to this long, s,
+            >= duration.
     """
 
     _section: ClassVar[str] = "catching"
 
     replan_period: float = bounded(0.05, gt=0.0)  # s
     replan_cutoff: float = bounded(0.05, ge=0.0)  # s
+    final_window: float = bounded(0.0, ge=0.0)  # s
+    final_replan_period: float = bounded(0.01, gt=0.0)  # s
     rebound_settle: float = bounded(0.12, ge=0.0)  # s
     impact_settle: float = bounded(0.03, ge=0.0)  # s
     rebound_prior: bool = True
@@ -492,7 +531,31 @@ class CatchingConfig(Section):
     ft_velocity_filter_hz: float = bounded(3.0, gt=0.0)  # Hz
     tilt_filter_hz: float = bounded(4.0, gt=0.0)  # Hz
     contact_force: float = bounded(2.0, gt=0.0)  # N
+    balancing: str = one_of("lqr", "pd")
+    plate_estimator: str = one_of("kalman", "lowpass")
+    lqr_position: float = bounded(1000.0, gt=0.0)  # 1/m^2
+    lqr_velocity: float = bounded(40.0, ge=0.0)  # s^2/m^2
+    lqr_tilt_command: float = bounded(0.002, gt=0.0)  # s^4/rad^2
+    max_tilt_accel: float = bounded(40.0, gt=0.0)  # rad/s^2
+    max_shift: float = bounded(0.08, ge=0.0)  # m
+    max_shift_accel: float = bounded(5.0, gt=0.0)  # m/s^2
+    plate_accel_noise: float = bounded(0.3, gt=0.0)  # m/s^2/sqrt(Hz)
+    ft_position_std: float = bounded(0.0015, gt=0.0)  # m
+    ft_alpha_std: float = bounded(0.0003, ge=0.0)  # m per rad/s^2
+    bounce_gap: float = bounded(0.025, gt=0.0)  # s
+    recatch: bool = True
+    ft_bias_std: float = bounded(0.003, gt=0.0)  # m
     duration: float = bounded(3.0, gt=0.5)  # s
+    max_duration: float = bounded(6.0, gt=0.5)  # s
+
+    def __post_init__(self) -> None:
+        super().__post_init__()
+        if self.max_duration < self.duration:
+            raise ConfigError(
+                "catching.max_duration",
+                f"must be >= catching.duration = {_fmt(self.duration)}, "
+                f"got {_fmt(self.max_duration)}",
+            )
 
 
 @dataclass(frozen=True)

@@ -10,8 +10,8 @@ from ballcatch.control.balancing import (
     BalancingGains,
     BallOnPlate,
     ball_on_plate,
-    tilt_to_joints,
 )
+from ballcatch.control.plate_balancer import balancing_joints
 
 
 def _reading(robot, contact_xy, F_ball, g, a, omega, alpha):
@@ -71,7 +71,30 @@ def test_the_law_tilts_the_plate_so_that_the_ball_rolls_back_to_the_centre():
 def test_a_tilt_turns_the_plate_about_its_centre(robot):
     q = robot.ik(np.array([0.5, 0.0, 0.9]), np.eye(3))[0]
     p, R = robot.fk(q)
-    dq = tilt_to_joints(robot, q, R, np.array([0.0, 1e-4, 0.0]))
+    twist = np.concatenate([np.zeros(3), R @ np.array([0.0, 1e-4, 0.0])])
+    dq = balancing_joints(robot, q, R, twist)
     p2, R2 = robot.fk(q + dq)
     np.testing.assert_allclose(p2, p, atol=1e-8)
     np.testing.assert_allclose(R.T @ R2[:, 2], [1e-4, 0.0, 1.0], atol=1e-7)
+
+
+def test_a_joint_at_its_stop_is_held_and_the_others_tilt_the_plate(robot):
+    """Joint 5 a hundredth of a radian from its upper stop: the tilt that would push it past
+    the stop is made by the other five joints (the turn about the normal left free)."""
+    q = robot.ik(np.array([0.5, 0.0, 0.9]), np.eye(3))[0]
+    high = robot.joint_limits[4, 1]
+    for sign in (1.0, -1.0):
+        twist = np.concatenate([np.zeros(3), np.array([0.0, sign * 1e-3, 0.0])])
+        free = np.linalg.solve(robot.jacobian(q), twist)
+        if free[4] > 0:
+            break
+    q = q.copy()
+    q[4] = high - 0.005
+    p, R = robot.fk(q)
+    twist = np.concatenate([np.zeros(3), R @ np.array([0.0, 0.02, 0.0])])
+    dq = balancing_joints(robot, q, R, twist)
+    assert q[4] + dq[4] <= high
+    p2, R2 = robot.fk(q + dq)
+    np.testing.assert_allclose(p2, p, atol=2e-4)  # small-motion linearisation
+    tilt = np.cross(R[:, 2], R2[:, 2])
+    np.testing.assert_allclose(R.T @ tilt, [0.0, 0.02, 0.0], atol=1e-3)

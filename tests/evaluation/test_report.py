@@ -8,11 +8,14 @@ import re
 import shutil
 import subprocess
 
+import numpy as np
+
 from ballcatch.config import ScenarioConfig
 from ballcatch.evaluation import campaign as campaign_module
 from ballcatch.evaluation.campaign import run_campaign
 from ballcatch.evaluation.envelope import summarize_envelope
 from ballcatch.sim.distributions import CLOSE, PAPER
+from ballcatch.sim.throws import Throw
 
 
 def test_the_report_is_self_contained_and_loads_in_headless_chromium(
@@ -21,7 +24,9 @@ def test_the_report_is_self_contained_and_loads_in_headless_chromium(
     monkeypatch.setattr(campaign_module, "_TABLE", lut_table)
     cfg = ScenarioConfig()
     cfg = dataclasses.replace(cfg, catching=dataclasses.replace(cfg.catching, duration=1.5))
-    throws = CLOSE.sample(2, seed=2) + PAPER.sample(1, seed=2)
+    # and one out of reach: a failure for the reasons figure (the others may all be caught)
+    out_of_reach = Throw(np.array([2.5, 2.5, 1.2]), np.array([0.0, -1.0, 3.0]))
+    throws = CLOSE.sample(2, seed=2) + PAPER.sample(1, seed=2) + [out_of_reach]
     envelope = summarize_envelope(
         [{"key": f"{b}/0/{kind}", "bin": b, "index": 0, "kind": kind, "catchable": True,
           "strategy": "moving", "reason": "", "margin": 0.2, "outcome": "caught",
@@ -31,6 +36,7 @@ def test_the_report_is_self_contained_and_loads_in_headless_chromium(
     summary = run_campaign(throws, tmp_path, cfg, workers=1, progress=False, envelope=envelope)
     page = (tmp_path / "report.html").read_text()
     assert f"{summary['n']} episodes" in page and "Catch envelope" in page
+    assert "settle_time_s (caught; " in page  # the settle-time row of the figures' table
     # nothing from outside: no external scripts, style sheets or images
     assert not re.search(r'(src|href)="(?!data:)', page)
     browser = shutil.which("chromium") or shutil.which("chromium-browser")

@@ -30,8 +30,9 @@ rotation delta (about the plate's x and y axes) that changes f_t by what is miss
     f_n (delta_y, -delta_x) = a_ball / k - f_t,
 
 f_n = -f . n > 0 being the pressing part. The tilt is limited to ``max_tilt`` and applied about
-the plate centre, so the plate's position does not change: dq = J^-1 [0; R delta]
-(`tilt_to_joints`).
+the plate centre, so the plate's position does not change (`plate_balancer` turns it into joint
+offsets). This is the earlier law (``[catching] balancing = "pd"``); the default is the LQR of
+`lqr_balancing`.
 """
 
 from __future__ import annotations
@@ -167,10 +168,3 @@ class BalancingController:
         if norm > g.max_tilt:
             delta *= g.max_tilt / norm
         return delta
-
-
-def tilt_to_joints(robot: Robot, q: Array, R_world_plate: Array, delta_plate: Array) -> Array:
-    """Joint offsets (6,) that turn the plate by the small rotation ``delta_plate`` (3,), rad,
-    in the plate frame, about the plate centre (its position kept), at configuration q."""
-    twist = np.concatenate([np.zeros(3), R_world_plate @ delta_plate])
-    return np.linalg.solve(robot.jacobian(q), twist)

@@ -23,27 +23,29 @@ plant. Its decisions, in simulated time:
   (`ThrowEstimator.notify_impact`) and, ``rebound_settle`` later, the catch is planned again
   from that prediction rather than from the impact model (the paper's limiting factor for
   indirect catches), every ``replan_period`` until ``replan_cutoff`` before it;
-* from the catching contact on, the balancing controller estimates the ball's position on the
-  plate from the F/T sensor and tilts the plate about its centre (`balancing`).
+* from the catching contact on, the balancing loop (`plate_balancer`) estimates the ball's
+  position on the plate from the F/T sensor and the cameras and tilts and shifts the plate to
+  bring it to the centre;
+* when the F/T sensor shows that the ball bounced off at the catching contact
+  (``[catching] recatch``), the estimator restarts on fresh measurements and, from
+  ``rebound_settle`` after the bounce, the catch of the rebound is planned every
+  ``replan_period`` (`CatchPlanner.refine_catch`, earliest catch first) until one is adopted or
+  the ball lands on the plate again.
 
 Nothing here depends on which strategy made a plan: the catcher walks its contacts.
 """
 
 from __future__ import annotations
 
+import dataclasses
 import time
 from dataclasses import dataclass, field
 
 import numpy as np
 
 from ballcatch.config import ScenarioConfig
-from ballcatch.control.balancing import (
-    BalancingController,
-    BalancingGains,
-    ball_on_plate,
-    tilt_to_joints,
-)
 from ballcatch.control.joint_controller import ControlOutput, JointController
+from ballcatch.control.plate_balancer import BalanceSample, PlateBalancer
 from ballcatch.control.trajectory import JointTrajectory
 from ballcatch.estimation.pipeline import ThrowEstimator
 from ballcatch.perception.measurement import BallMeasurement
@@ -70,7 +72,9 @@ class CatcherRecord:
         impact_notified: when the estimator was told of the first contact, s.
         balancing_from: when the balancing controller first had an F/T estimate, s.
         prediction_at_tb: the prediction the first plan was made from (a `BallPrediction`).
-        balance_log: (t, x, y, tilt_x, tilt_y) rows while balancing.
+        balance_log: every balancing period's `BalanceSample`.
+        bounces: when the ball left the plate in each bounce the F/T sensor showed, s.
+        recatches: re-catch plans adopted after a bounce.
     """
 
     plans: list[CatchPlan] = field(default_factory=list)
@@ -82,7 +86,9 @@ class CatcherRecord:
     impact_notified: float | None = None
     balancing_from: float | None = None
     prediction_at_tb: object | None = None
-    balance_log: list[tuple[float, float, float, float, float]] = field(default_factory=list)
+    balance_log: list[BalanceSample] = field(default_factory=list)
+    bounces: list[float] = field(default_factory=list)
+    recatches: int = 0
 
     @property
     def plan(self) -> CatchPlan | None:
@@ -114,34 +120,23 @@ class Catcher:
         # the planner's effective settings: a strategy set may fix some (its budget among them)
         self.settings = planner.context.settings
         self.estimator = ThrowEstimator(cfg)
-        c = cfg.catching
-        rolling = 1.0 / (1.0 + (2.0 / 3.0 if cfg.ball.hollow else 0.4))
-        self.balancer = BalancingController(
-            BalancingGains(c.balance_kp, c.balance_kd, c.max_tilt, rolling),
-            c.ft_filter_hz,
-            c.contact_force,
-            c.ft_velocity_filter_hz,
-        )
-        self.gravity = np.array([0.0, 0.0, -cfg.world.gravity])
+        self.balancer = PlateBalancer(cfg, robot)
         self.record = CatcherRecord()
+        self.record.balance_log = self.balancer.samples
+        self.record.bounces = self.balancer.bounces
+        self._recatch: CatchPlan | None = None  # the plan a re-catch refines, after a bounce
+        self._recatch_from = 0.0
         self._references: list[tuple[float, object]] = [(-np.inf, JointTrajectory.hold(q_start))]
         self._last_plan_t = -np.inf
         self._latency_estimate = self.settings.budget
         self._busy_until = -np.inf  # ``measured``: the planner computes until then
         self._notified: set[float] = set()
-        self._dt = 1.0 / cfg.controller.rate_hz
-        self._tilt = np.zeros(3)
-        self._tilt_rate = np.zeros(3)
-        self.tilt_bandwidth = 2.0 * np.pi * c.tilt_filter_hz  # rad/s
-        self._dq_prev = np.zeros(6)
-        self._twist = np.zeros(6)
-        self._accel = np.zeros(6)
-        self._twist_valid = False
 
     # ---- inputs --------------------------------------------------------------------------
     def on_measurement(self, measurement: BallMeasurement) -> None:
         """A ball measurement has arrived (call in arrival order)."""
         self.estimator.update(measurement)
+        self.balancer.on_measurement(measurement)
 
     def control(self, sensors: RobotSensors) -> ControlOutput:
         """One control period: decide, then the torques for the (balanced) reference."""
@@ -149,8 +144,18 @@ class Catcher:
         self._decide(t)
         q_d, qd_d, qdd_d = self.reference(t)
         plan = self.record.plan
-        if plan is not None and plan.t_c is not None and t >= plan.t_c:
-            q_d, qd_d = self._balance(t, sensors, q_d, qd_d, qdd_d)
+        # balancing from the catching contact of the plan in force, and once the ball has
+        # pressed on the plate, for good (through a bounce and the re-catch of its rebound)
+        due = plan is not None and plan.t_c is not None and t >= plan.t_c
+        if due or self.balancer.first_estimate is not None:
+            bounces = len(self.balancer.bounces)
+            q_d, qd_d = self.balancer.offsets(t, sensors, q_d, qd_d, qdd_d)
+            if self.record.balancing_from is None:
+                self.record.balancing_from = self.balancer.first_estimate
+            if len(self.balancer.bounces) > bounces:
+                self._on_bounce(self.balancer.bounces[-1])
+            elif self._recatch is not None and not self.balancer.airborne:
+                self._recatch = None  # landed again before a re-catch was found
         return self.controller.torque(sensors, q_d, qd_d, qdd_d)
 
     def reference(self, t: float) -> tuple[Array, Array, Array]:
@@ -187,14 +192,53 @@ class Catcher:
                 )
                 self._notified.add(contact.t)
                 record.impact_notified = record.impact_notified or t
-        if t - self._last_plan_t < c.replan_period:
+        if t - self._last_plan_t < self._replan_period(t, plan):
             return
         self._replan(t, plan)
+
+    def _replan_period(self, t: float, plan: CatchPlan) -> float:
+        """``replan_period``, or ``final_replan_period`` over the last ``final_window`` before
+        the catching contact: the approach follows the newest prediction of the ball."""
+        c = self.cfg.catching
+        catch = plan.catch
+        if catch is not None and c.final_window > 0.0 and 0.0 < catch.t - t <= c.final_window:
+            return c.final_replan_period
+        return c.replan_period
+
+    def _on_bounce(self, t_left: float) -> None:
+        """The ball left the plate at ``t_left`` (s) after the catching contact: restart the
+        estimator after it and prepare the re-catch (the catching contact becomes a rebound,
+        the catch to refine is the earliest after it)."""
+        c = self.cfg.catching
+        plan = self.record.plan
+        if not c.recatch or plan is None or plan.catch is None or plan.catch.t > t_left:
+            return
+        self.estimator.notify_impact(t_left, settle=c.impact_settle, prior=None)
+        catch = plan.catch
+        self._notified.add(catch.t)  # (the estimator has just been told)
+        bounced = dataclasses.replace(catch, kind=ContactKind.REBOUND, t_out=t_left)
+        placeholder = dataclasses.replace(catch, t=t_left)  # refine: the earliest catch first
+        self._recatch = dataclasses.replace(
+            plan, contacts=(*plan.contacts[:-1], bounced, placeholder)
+        )
+        self._recatch_from = t_left
 
     def _replan(self, t: float, plan: CatchPlan) -> None:
         """Every ``replan_period`` with a plan in force: the catch re-planned from the fresh
         prediction after a rebound, or the whole plan recomputed before the first contact."""
         c = self.cfg.catching
+        if self._recatch is not None:
+            prediction = self.estimator.latest()
+            if t < self._recatch_from + c.rebound_settle or prediction is None:
+                return
+            recatch = self._recatch
+            new = self._plan(
+                t, "recatch", lambda state: self.planner.refine_catch(prediction, state, recatch)
+            )
+            if new is not None and new.catches and self.record.plan is new:
+                self.record.recatches += 1
+                self._recatch = None
+            return
         upcoming = plan.next_contact(t + self._delay())
         if upcoming is None or upcoming.t - (t + self._delay()) < c.replan_cutoff:
             return
@@ -292,50 +336,3 @@ class Catcher:
             status = "kept"
         record.decisions.append((t, kind, strategy, status))
         return new
-
-    # ---- balancing ---------------------------------------------------------------------------
-    def _balance(
-        self, t: float, sensors: RobotSensors, q_d: Array, qd_d: Array, qdd_d: Array
-    ) -> tuple[Array, Array]:
-        """The reference with the balancing tilt added (module docstring of `balancing`).
-
-        The F/T estimate uses the plate's linear and angular acceleration of the commanded
-        reference (plan plus tilt, differenced over the last control period). The tilt follows
-        the balancing law's wish through a critically damped second-order filter
-        (``tilt_filter_hz``), so that the plate's angular acceleration stays bounded: its
-        inertia would otherwise read as a ball off centre."""
-        dt = self._dt
-        _, R_plate = self.robot.fk(sensors.q)
-        g_plate = R_plate.T @ self.gravity
-        a_plate = R_plate.T @ self._accel[:3]
-        alpha_plate = R_plate.T @ self._accel[3:]
-        omega_plate = R_plate.T @ self._twist[3:]
-        estimate = ball_on_plate(
-            self.robot, sensors.force, sensors.torque, g_plate, a_plate, omega_plate, alpha_plate
-        )
-        if self.balancer.observe(t, estimate) and self.record.balancing_from is None:
-            self.record.balancing_from = t
-        # the tilt is relative to the planned orientation: the law compensates the plan's own
-        # specific force along the plate (from the plan's rotation, not the tilted one)
-        _, R_ref = self.robot.fk(q_d)
-        wanted = self.balancer.tilt(R_ref.T @ (self.gravity - self._accel[:3]))
-        w = self.tilt_bandwidth
-        tilt_acc = w * w * (wanted - self._tilt) - 2.0 * w * self._tilt_rate
-        self._tilt_rate = self._tilt_rate + dt * tilt_acc
-        self._tilt = self._tilt + dt * self._tilt_rate
-        try:
-            dq = tilt_to_joints(self.robot, q_d, R_ref, self._tilt)
-        except np.linalg.LinAlgError:
-            dq = self._dq_prev
-        limits = self.robot.joint_limits
-        q_out = np.clip(q_d + dq, limits[:, 0], limits[:, 1])
-        dq = q_out - q_d
-        qd_out = qd_d + (dq - self._dq_prev) / dt
-        self._dq_prev = dq
-        twist = self.robot.jacobian(q_out) @ qd_out
-        self._accel = (twist - self._twist) / dt if self._twist_valid else np.zeros(6)
-        self._twist, self._twist_valid = twist, True
-        if self.balancer.position is not None:
-            p = self.balancer.position
-            self.record.balance_log.append((t, p[0], p[1], self._tilt[0], self._tilt[1]))
-        return q_out, qd_out

@@ -1,10 +1,16 @@
 """The paper's motion control: computed-torque feed-forward plus decentralized PD, at 1 kHz.
 
-    tau = ID_model(q_d, qd_d, qdd_d) + Kp (q_d - q) + Kd (qd_d - qd),   saturated at the limits
+    tau = ID_model(q_d, qd_d, qdd_d) + f_c tanh(qd_d / eps) + Kp (q_d - q) + Kd (qd_d - qd),
 
-The feed-forward is the inverse dynamics of the controller's own (mismatched) model along the
-desired trajectory; the PD part is one independent loop per joint, with gains from the joint's
-own inertia at the home pose and a chosen bandwidth. The controller reads only `RobotSensors`.
+saturated at the limits. The feed-forward is the inverse dynamics of the controller's own
+(mismatched) model along the desired trajectory, plus the dry friction f_c of its joints (the
+model's ``frictionloss``; ``[controller] friction_compensation``); the PD part is one
+independent loop per joint, with gains from the joint's own inertia at the home pose and a
+chosen bandwidth. The controller reads only `RobotSensors`.
+
+Without the friction term the PD loop leaves the small motions of balancing a dead zone of a few
+mrad (f_c / K_p), and the ball on the plate in a limit cycle of 0.5-1 cm/s, which is what
+decides its settle time (docs/catching.md).
 """
 
 from __future__ import annotations
@@ -70,6 +76,9 @@ class JointController:
             np.diag(dynamics.mass_matrix(robot.home)), cfg.natural_frequency, cfg.damping_ratio
         )
         self.trajectory = JointTrajectory.hold(robot.home)
+        self.friction = (
+            dynamics.model.dof_frictionloss[:6].copy() if cfg.friction_compensation else None
+        )
         self.saturation_count = np.zeros(6, dtype=int)
 
     def set_trajectory(self, trajectory: JointTrajectory, q_now: Array | None = None) -> None:
@@ -90,6 +99,8 @@ class JointController:
         tau = self.gains.kp * (q_d - sensors.q) + self.gains.kd * (qd_d - sensors.qd)
         if self.cfg.feedforward:
             tau += self.dynamics.inverse_dynamics(q_d, qd_d, qdd_d)
+        if self.friction is not None:
+            tau += self.friction * np.tanh(qd_d / self.cfg.friction_smoothing)
         limit = self.robot.torque_limits
         sent = np.minimum(np.maximum(tau, -limit), limit)  # np.clip costs more for 6 values
         saturated = sent != tau

@@ -205,7 +205,17 @@ def write_report(
            for name, g in summary["by_strategy"].items() if g["n"]],
         ("strategy", "throws", "caught", "catch rate", "95 % Wilson interval"),
     )  # fmt: skip
-    outcomes = _table(list(summary["outcomes"].items()), ("outcome", "episodes"))
+    outcome_rows = list(summary["outcomes"].items())
+    if summary.get("met"):  # summaries written before it have none
+        low_m, high_m = summary["caught_of_met_ci95"]
+        outcome_rows.append(
+            (f"kept of the {summary['met']} the plate met (95 % Wilson interval "
+             f"{_pct(low_m)} - {_pct(high_m)})", _pct(summary["caught_of_met"]))
+        )  # fmt: skip
+        outcome_rows.append(("episodes with a bounce off the plate (F/T)",
+                             summary.get("episodes_with_bounces", 0)))  # fmt: skip
+        outcome_rows.append(("re-catches after a bounce", summary.get("recatches", 0)))
+    outcomes = _table(outcome_rows, ("outcome", "episodes"))
     reasons = _table(list(summary["failure_reasons"].items()), ("failure reason", "episodes"))
     stats_rows = []
     for key, unit, scale in (("prediction_error_at_catch_m", "mm", 1000.0),
@@ -222,6 +232,13 @@ def write_report(
                     f"{s['max'] * scale:.1f} {unit}",
                 )
             )
+    settle = summary.get("settle_time_s")
+    if settle:  # caught episodes only; summaries written before it have none
+        values = [
+            "n/a" if settle[k] is None else f"{settle[k]:.2f} s" for k in ("median", "p95", "max")
+        ]
+        label = f"settle_time_s (caught; {settle['caught_unsettled']} caught never settled)"
+        stats_rows.append((label, settle["n"], *values))
     stats = _table(stats_rows, ("figure", "n", "median", "95th percentile", "max"))
     safety = _table(
         [(k, v, summary["episodes_with_safety_events"].get(k, 0))
@@ -273,7 +290,7 @@ window.addEventListener("load", function () {{
 <h2>Catch rate</h2>{overall}
 <h2>Outcomes</h2>{outcomes}
 <h2>Failure reasons</h2>{reasons}
-<h2>Prediction error and planning latency</h2>{stats}
+<h2>Prediction error, planning latency and settle time</h2>{stats}
 <h2>Safety events</h2>{safety}
 {envelope_text}
 <h2>Figures</h2>{images}

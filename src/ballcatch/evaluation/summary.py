@@ -1,5 +1,5 @@
 """A campaign's summary: catch rates with Wilson intervals, outcomes, failure reasons, and the
-statistics of prediction errors, plan latencies and safety events."""
+statistics of prediction errors, plan latencies, settle times and safety events."""
 
 from __future__ import annotations
 
@@ -34,6 +34,13 @@ def _stats(values: list[float]) -> dict | None:
         "max": float(a.max()),
         "mean": float(a.mean()),
     }
+
+
+def _settle_stats(values: list[float], caught: int) -> dict:
+    """`_stats` of the caught episodes' settle times (s; None without any) and how many caught
+    episodes have none (``caught_unsettled``; results without the field count there)."""
+    empty = dict.fromkeys(("median", "p95", "max", "mean"))
+    return {**(_stats(values) or {"n": 0, **empty}), "caught_unsettled": caught - len(values)}
 
 
 def failure_reason(result: dict) -> str:
@@ -90,6 +97,8 @@ def summarize(records: list[dict]) -> dict:
         latencies = [r["plan_latency_ms"] for r in results if r.get("plan_latency_ms") is not None]
     first_latencies = [r["plan_latency_ms"] for r in results
                        if r.get("plan_latency_ms") is not None]  # fmt: skip
+    caught_results = [r for r in results if r["outcome"] == "caught"]
+    settle = [r["settle_time_s"] for r in caught_results if r.get("settle_time_s") is not None]
     safety = Counter()
     for r in results:
         safety.update(r.get("safety", {}))
@@ -97,11 +106,18 @@ def summarize(records: list[dict]) -> dict:
         key: sum(1 for r in results if r.get("safety", {}).get(key, 0) > 0)
         for key in ("torque_saturation_periods", "joint_limit_approach_periods")
     }
+    # the balls the plate met (it touched them): caught, dropped or bounced off after it
+    met = sum(outcomes[name] for name in ("caught", "dropped", "bounced_off"))
     return {
         "n": n,
         "caught": caught,
         "catch_rate": caught / n if n else None,
         "catch_rate_ci95": wilson_interval(caught, n),
+        "met": met,
+        "caught_of_met": caught / met if met else None,
+        "caught_of_met_ci95": wilson_interval(caught, met),
+        "episodes_with_bounces": sum(1 for r in results if r.get("bounces", 0) > 0),
+        "recatches": sum(r.get("recatches", 0) for r in results),
         "by_strategy": by_strategy,
         "outcomes": outcomes,
         "failure_reasons": dict(reasons.most_common()),
@@ -109,6 +125,7 @@ def summarize(records: list[dict]) -> dict:
         "prediction_error_at_catch_m": _stats(errors_m),
         "plan_latency_ms": _stats(latencies),
         "first_plan_latency_ms": _stats(first_latencies),
+        "settle_time_s": _settle_stats(settle, len(caught_results)),
         "late_plans": sum(r.get("late_plans", 0) for r in results),
         "planned_after_a_decline": sum(
             1 for r in results if r.get("first_decision") == "none" and r["strategy"] != "none"

@@ -29,12 +29,13 @@ from ballcatch.planning.strategy import strategy_names
 from ballcatch.robot import DynamicsModel
 from ballcatch.robot.kinematics import Array
 from ballcatch.sim.imaging import FrameClock, make_source
-from ballcatch.sim.judge import Outcome, judge
+from ballcatch.sim.judge import Outcome, judge, lies_on_plate, settle_time
 from ballcatch.sim.throws import Throw
 from ballcatch.sim.tracking import control_decimation
 from ballcatch.sim.world import World
 
-#: Columns of the episode log, one row per control period.
+#: Columns of the episode log, one row per control period; ``ball_px``, ``ball_py``: the ball
+#: centre in the plate (tool site) frame's x and y, m.
 LOG_COLUMNS = (
     ["t"]
     + [f"ball_{a}" for a in "xyz"]
@@ -47,6 +48,7 @@ LOG_COLUMNS = (
     + [f"tau{i}" for i in range(1, 7)]
     + ["ball_on_plate", "ball_on_floor", "saturated_joints"]
     + ["ball_gap", "ball_offset", "relative_speed"]
+    + ["ball_px", "ball_py"]
 )
 
 
@@ -57,7 +59,7 @@ class Episode:
     Attributes:
         result: the result fields (as written to ``result.json``).
         log: (m, len(LOG_COLUMNS)) the time series, one row per control period (truth and the
-            controller's reference).
+            controller's reference); m follows the episode's length (`run_episode`).
         measurements: (k, 7) t_capture, t_arrival, x, y, z of every measurement delivered,
             and the index of its frame and 0 (reserved).
         catcher: the controller side's record (plans, latencies, balancing log).
@@ -101,7 +103,9 @@ def run_episode(
     video_fps: float | None = None,
     make_catcher=Catcher,
 ) -> Episode:
-    """Run one throw for ``cfg.catching.duration`` s and judge it.
+    """Run one throw and judge it: for ``cfg.catching.duration`` s, and on from there while the
+    ball lies on the plate but has not settled (`ballcatch.sim.judge.settle_time`), up to
+    ``cfg.catching.max_duration`` s.
 
     Args:
         cfg: the scenario.
@@ -129,8 +133,10 @@ def run_episode(
     decimation = control_decimation(world, controller)
     renderer = _VideoRecorder(world, video_fps) if video_fps else None
 
-    n_steps = round(cfg.catching.duration / world.timestep)
-    rows, measured, pending = [], [], []
+    n_min = round(cfg.catching.duration / world.timestep)
+    n_steps = round(cfg.catching.max_duration / world.timestep)
+    log = np.empty((n_steps // decimation + 1, len(LOG_COLUMNS)))
+    n_rows, measured, pending = 0, [], []
     seq = 0
     tau = np.zeros(6)
     saturated = np.zeros(6, dtype=bool)
@@ -148,24 +154,29 @@ def run_episode(
                 m = pending.pop(0)
                 catcher.on_measurement(m)
                 measured.append([m.t_capture, m.t_arrival, *m.position, seq, 0.0])
+            done = step == n_steps
             if step % decimation == 0:
                 out = catcher.control(world.sense())
                 tau, saturated = out.tau, out.saturated
-                rows.append(_log_row(world, catcher, tau, saturated))
+                log[n_rows] = _log_row(world, catcher, tau, saturated)
+                n_rows += 1
+                done = done or (step >= n_min and _finished(log[:n_rows]))
             if renderer is not None:
                 renderer.maybe_capture(t)
-            if step < n_steps:
-                world.step(tau)
+            if done:
+                break
+            world.step(tau)
     finally:
         if hasattr(source, "close"):
             source.close()
         if renderer is not None:
             renderer.close()
-    log = np.array(rows)
+    log = log[:n_rows].copy()
     # no catch attempted: the planner declined, or no throw was ever detected (a ball out of
     # the cameras' view never triggers): either way the robot stayed where it was
     attempted = catcher.record.plan is not None
     outcome = judge(log, robot.joint_limits, declined=not attempted)
+    outcome.details["duration_s"] = round(float(world.time), 6)  # s, as simulated
     if not attempted:
         outcome.details["no_catch_reason"] = (
             "planner declined" if catcher.record.declined else "no throw detected"
@@ -179,6 +190,12 @@ def run_episode(
         outcome=outcome,
         frames=[] if renderer is None else renderer.frames,
     )
+
+
+def _finished(log: Array) -> bool:
+    """Whether an episode past ``duration`` may stop: the ball does not lie on the plate (it
+    needs no more time) or it has settled (`ballcatch.sim.judge.settle_time`)."""
+    return not lies_on_plate(log[-1:])[0] or settle_time(log) is not None
 
 
 def _log_row(world: World, catcher: Catcher, tau: Array, saturated: Array) -> list[float]:
@@ -198,6 +215,7 @@ def _log_row(world: World, catcher: Catcher, tau: Array, saturated: Array) -> li
     relative = float(
         np.linalg.norm(ball.velocity - world.truth_plate_point_velocity(ball.position))
     )
+    local = R_plate.T @ r  # the ball centre in the plate frame
     return [
         t,
         *ball.position,
@@ -214,6 +232,8 @@ def _log_row(world: World, catcher: Catcher, tau: Array, saturated: Array) -> li
         gap,
         offset,
         relative,
+        float(local[0]),
+        float(local[1]),
     ]
 
 
@@ -256,6 +276,7 @@ def _result(cfg, throw, seed, source, catcher: Catcher, outcome: Outcome, log: A
     rebounds = () if plan is None else plan.rebounds()
     return {
         "outcome": outcome.name,
+        "settle_time_s": outcome.details.get("settle_time_s"),
         "strategy": "none" if plan is None else plan.strategy,
         "contacts": [] if plan is None else [c.to_dict() for c in plan.contacts],
         "t_a": est.t_a,
@@ -271,6 +292,8 @@ def _result(cfg, throw, seed, source, catcher: Catcher, outcome: Outcome, log: A
         "plans": len(record.plans),
         "replans": max(0, len(record.plans) - 1),
         "retries": sum(kind == "retry" for _, kind, _, _ in record.decisions),
+        "bounces": len(record.bounces),
+        "recatches": record.recatches,
         "first_decision": "none" if decided is None else decided.strategy,
         "safety": outcome.safety,
         "details": outcome.details,

@@ -15,6 +15,14 @@ From the episode log (true ball and plate states, contacts, one row per control 
 
 Safety events are counted in every episode: control periods with a saturated joint torque, and
 with a joint within ``limit_margin`` (2 %) of its range from a limit.
+
+Settle time (`settle_time`, ``details.settle_time_s``, s): the ball is *settled* from t_s on
+when at every row from t_s to the end it lies on the plate, its plate-frame position
+(``ball_px``, ``ball_py``) is within ``settle_radius`` (2 cm) of its position in the last row
+and its relative speed is below ``settle_speed`` (0.01 m/s), and the episode goes on for at
+least ``hold`` (0.5 s) after t_s. settle_time_s = t_s - t_contact, where t_contact starts the
+final uninterrupted run of rows in which the ball lies on the plate (the contact that held);
+None if it never settles.
 """
 
 from __future__ import annotations
@@ -50,14 +58,11 @@ def judge(
 ) -> Outcome:
     """Judge one episode from its log (columns: `ballcatch.sim.episode.LOG_COLUMNS`);
     ``joint_limits`` (6, 2) rad for the joint-limit approach count."""
-    from ballcatch.sim.episode import LOG_COLUMNS
-
-    col = {name: i for i, name in enumerate(LOG_COLUMNS)}
+    col = _columns()
     t = log[:, col["t"]]
     ball = log[:, col["ball_x"] : col["ball_z"] + 1]
     touching = log[:, col["ball_on_plate"]] > 0.5
-    lies = (log[:, col["ball_gap"]] <= lie_gap) & (log[:, col["ball_offset"]] <= plate_radius)
-    lies &= log[:, col["ball_gap"]] >= -0.02  # not fallen through or below the plate
+    lies = lies_on_plate(log, lie_gap, plate_radius)
     relative = log[:, col["relative_speed"]]
     end = t[-1]
     window = t >= end - settle_window
@@ -86,12 +91,60 @@ def judge(
         "final_ball_position": ball[-1].tolist(),
         "final_relative_speed": float(relative[-1]),
         "ball_on_floor_at_end": bool(log[-1, col["ball_on_floor"]] > 0.5),
+        "settle_time_s": settle_time(log, lie_gap=lie_gap, plate_radius=plate_radius),
     }
     safety = {
         "torque_saturation_periods": int(saturated.sum()),
         "joint_limit_approach_periods": int(near.sum()),
     }
     return Outcome(name, safety, details)
+
+
+def _columns() -> dict[str, int]:
+    from ballcatch.sim.episode import LOG_COLUMNS
+
+    return {name: i for i, name in enumerate(LOG_COLUMNS)}
+
+
+def lies_on_plate(log: Array, lie_gap: float = 0.005, plate_radius: float = 0.17) -> Array:
+    """Per row of ``log``: the ball's centre at most ``lie_gap`` (m) above r_b over the plate
+    surface (and at most 2 cm below), within ``plate_radius`` (m) of its axis."""
+    col = _columns()
+    gap, offset = log[:, col["ball_gap"]], log[:, col["ball_offset"]]
+    return (gap <= lie_gap) & (gap >= -0.02) & (offset <= plate_radius)
+
+
+def settle_time(
+    log: Array,
+    settle_radius: float = 0.02,
+    settle_speed: float = 0.01,
+    hold: float = 0.5,
+    lie_gap: float = 0.005,
+    plate_radius: float = 0.17,
+) -> float | None:
+    """t_s - t_contact (s, to 1 us) of the module docstring's definition, or None if the ball
+    is not settled for ``hold`` (s) at the end of ``log``; ``settle_radius`` m, ``settle_speed``
+    m/s."""
+    if len(log) == 0:
+        return None
+    col = _columns()
+    lies = lies_on_plate(log, lie_gap, plate_radius)
+    if not lies[-1] or log[-1, col["relative_speed"]] >= settle_speed:
+        return None
+    p = log[:, [col["ball_px"], col["ball_py"]]]
+    near = np.linalg.norm(p - p[-1], axis=1) <= settle_radius
+    slow = log[:, col["relative_speed"]] < settle_speed
+    t = log[:, col["t"]]
+    s = _final_run_start(lies & near & slow)
+    if t[-1] - t[s] < hold - 1e-9:
+        return None
+    return round(float(t[s] - t[_final_run_start(lies)]), 6)
+
+
+def _final_run_start(flags: Array) -> int:
+    """Index of the first row of the run of True that ends the array (its last row True)."""
+    false = np.flatnonzero(~flags)
+    return int(false[-1]) + 1 if false.size else 0
 
 
 def _longest_run(flags: Array) -> int:

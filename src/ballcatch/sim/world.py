@@ -156,6 +156,14 @@ class World:
         self._force_adr = self.model.sensor("ft_force").adr[0]
         self._torque_adr = self.model.sensor("ft_torque").adr[0]
         self.torque_limits = self.model.actuator_ctrlrange[self._actuators].copy()
+        # the F/T sensor's offset in this episode (what the tare before the throw left)
+        robot_cfg = cfg.robot
+        self.ft_bias = (
+            rng.normal(0.0, robot_cfg.ft_force_bias, 3) if robot_cfg.ft_force_bias else np.zeros(3),
+            rng.normal(0.0, robot_cfg.ft_torque_bias, 3)
+            if robot_cfg.ft_torque_bias
+            else np.zeros(3),
+        )
         self.reset()
 
     @property
@@ -201,12 +209,13 @@ class World:
 
     # ---- the controller's view -------------------------------------------------------------
     def sense(self) -> RobotSensors:
-        """Encoders and F/T sensor with the configured noise: all the controller may read."""
+        """Encoders and F/T sensor with the configured noise (and the F/T sensor's bias of this
+        episode): all the controller may read."""
         robot_cfg = self.cfg.robot
         q = self.data.qpos[self._qpos].copy()
         qd = self.data.qvel[self._dof].copy()
-        force = self.data.sensordata[self._force_adr : self._force_adr + 3].copy()
-        torque = self.data.sensordata[self._torque_adr : self._torque_adr + 3].copy()
+        force = self.data.sensordata[self._force_adr : self._force_adr + 3] + self.ft_bias[0]
+        torque = self.data.sensordata[self._torque_adr : self._torque_adr + 3] + self.ft_bias[1]
         for value, std in (
             (q, robot_cfg.encoder_position_noise),
             (qd, robot_cfg.encoder_velocity_noise),

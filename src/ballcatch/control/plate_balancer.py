@@ -1,0 +1,323 @@
+"""Balancing in the loop: from the catching contact on, keep the ball at the plate's centre.
+
+Every control period `PlateBalancer.offsets` turns the planned joint reference into a balanced
+one: it estimates where the ball is on the plate (``[catching] plate_estimator``: the F/T and
+camera fusion of `plate_estimator`, or the F/T estimate low-pass filtered), asks the balancing
+law (``[catching] balancing``: the LQR of `lqr_balancing`, or the PD law of `balancing`) for a
+tilt and a shift of the plate (the LQR commands their accelerations, integrated here within
+``max_tilt`` and ``max_shift``; the PD law's tilt is smoothed by a critically damped second-
+order filter), and adds the joint offsets that turn the plate by that tilt about the pivot and
+shift it along its surface: dq = J^-1 [d; R delta] (d the plate centre's displacement).
+
+A bounce shows in the F/T sensor: the ball stops pressing on the plate. A resting ball on the
+plant's stiff, restitution-calibrated contact chatters (gaps of up to 13 ms with no force); a gap
+of ``bounce_gap`` (25 ms) is a bounce. While the ball is in the air the law holds tilt and shift;
+the catcher is told (`bounces`) and plans a re-catch of the rebound.
+
+The F/T estimate needs the plate's own linear and angular acceleration: from the encoders (the
+joint velocities through the Jacobian, differenced over one period). The commanded reference's
+acceleration, which the arm follows with a lag, left errors of up to 4 cm in the estimate of a
+ball being balanced (1.3 mm from the encoders; docs/catching.md). Nothing here reads the plant:
+encoders and F/T sensor come in `RobotSensors`.
+"""
+
+from __future__ import annotations
+
+from collections import deque
+from dataclasses import dataclass
+
+import numpy as np
+
+from ballcatch.config import ScenarioConfig
+from ballcatch.control.balancing import (
+    BalancingController,
+    BalancingGains,
+    ball_on_plate,
+)
+from ballcatch.control.lqr_balancing import LQRBalancer, LQRWeights
+from ballcatch.control.plate_ball import PlateBallModel, rolling_factor
+from ballcatch.control.plate_estimator import PlateBallFilter, PlateFilterNoise
+from ballcatch.perception.measurement import BallMeasurement
+from ballcatch.robot import Robot
+from ballcatch.robot.kinematics import Array
+from ballcatch.sensors import RobotSensors
+
+
+@dataclass(frozen=True)
+class BalanceSample:
+    """One period of balancing, for the record: time (s), the ball's estimated position and
+    velocity on the plate (2,) (m, m/s), the tilt phi (2,) rad and shift (2,) m commanded, the
+    tilt the plate has (encoders, relative to the plan's orientation) (2,) rad, the estimated
+    normal force (N)."""
+
+    t: float
+    position: Array
+    velocity: Array
+    tilt: Array
+    shift: Array
+    normal_force: float
+    tilt_measured: Array
+
+
+def balancing_joints(
+    robot: Robot, q: Array, R_plate: Array, twist: Array, margin: float = 0.01
+) -> Array:
+    """Joint offsets (6,) that move the plate by the small displacement ``twist`` (6,)
+    (linear m, then rotation rad, world axes) from configuration q, the turn about the plate's
+    normal left free (the plate is round): five conditions on six joints, least norm.
+
+    A joint that would pass within ``margin`` (rad) of a limit is held there and the other
+    five joints do the motion: plans often end with the wrist's joint 5 less than a degree from
+    its stop, and clipping it alone would turn the plate about another point than the one asked
+    for, or not at all."""
+    J = robot.jacobian(q)
+    A = np.vstack([J[:3], R_plate[:, :2].T @ J[3:]])  # position and the two tilts
+    b = np.concatenate([twist[:3], R_plate[:, :2].T @ twist[3:]])
+    low, high = robot.joint_limits[:, 0] + margin, robot.joint_limits[:, 1] - margin
+    free = np.ones(6, dtype=bool)
+    dq = np.zeros(6)
+    for _ in range(3):
+        dq_free, *_ = np.linalg.lstsq(A[:, free], b - A[:, ~free] @ dq[~free], rcond=1e-9)
+        dq[free] = dq_free
+        target = np.clip(q + dq, np.minimum(low, q), np.maximum(high, q))
+        held = free & (target != q + dq)
+        if not held.any():
+            break
+        dq[held] = target[held] - q[held]
+        free &= ~held
+    return np.clip(q + dq, robot.joint_limits[:, 0], robot.joint_limits[:, 1]) - q
+
+
+class _SecondOrder:
+    """A (2,) vector y with its rate: a critically damped second-order filter
+    y'' = w^2 (u - y) - 2 w y' (`follow`), or a double integrator of commanded accelerations
+    kept within |y| <= bound (`accelerate`)."""
+
+    def __init__(self, hz: float) -> None:
+        self.w = 2.0 * np.pi * hz
+        self.y, self.rate = np.zeros(2), np.zeros(2)
+
+    def follow(self, u: Array, dt: float) -> None:
+        w = self.w
+        self.rate = self.rate + dt * (w * w * (u - self.y) - 2.0 * w * self.rate)
+        self.y = self.y + dt * self.rate
+
+    def accelerate(self, accel: Array, dt: float, bound: float) -> None:
+        self.rate = self.rate + dt * accel
+        y = self.y + dt * self.rate
+        norm = float(np.linalg.norm(y))
+        if norm > bound:  # at the bound: stop, keep only the motion along it
+            y *= bound / norm
+            outward = y / norm if norm > 0 else y
+            self.rate = self.rate - max(float(self.rate @ outward), 0.0) * outward
+        self.y = y
+
+
+class PlateBalancer:
+    """The balancing loop of one episode (module docstring).
+
+    Args:
+        cfg: the scenario (``[catching]`` balancing settings, ball, estimation noise).
+        robot: kinematics and the plate's inertial data.
+    """
+
+    def __init__(self, cfg: ScenarioConfig, robot: Robot) -> None:
+        c = cfg.catching
+        self.cfg, self.robot = cfg, robot
+        self.dt = 1.0 / cfg.controller.rate_hz
+        self.gravity = np.array([0.0, 0.0, -cfg.world.gravity])
+        k = rolling_factor(cfg.ball.hollow)
+        self.model = PlateBallModel(cfg.ball.radius, k)
+        self.pd = BalancingController(
+            BalancingGains(c.balance_kp, c.balance_kd, c.max_tilt, k),
+            c.ft_filter_hz,
+            c.contact_force,
+            c.ft_velocity_filter_hz,
+        )
+        self.lqr = None
+        self.pivot_height = 0.0
+        if c.balancing == "lqr":
+            weights = LQRWeights(
+                position=c.lqr_position, velocity=c.lqr_velocity, tilt_command=c.lqr_tilt_command
+            )
+            self.lqr = LQRBalancer(
+                self.model, cfg.world.gravity, c.max_tilt_accel, c.max_shift_accel, weights
+            )
+            self.pivot_height = self.lqr.pivot_height
+        self.filter = None
+        if c.plate_estimator == "kalman":
+            self.filter = PlateBallFilter(
+                PlateFilterNoise(c.plate_accel_noise, 0.002, c.ft_position_std, c.ft_bias_std)
+            )
+        self.vision_variance = np.diag(np.square(cfg.estimation.measurement_std))
+        self.tilt = _SecondOrder(c.tilt_filter_hz)
+        self.shift = _SecondOrder(1.0)  # the LQR's shift (integrated, not filtered)
+        self.samples: list[BalanceSample] = []
+        self.first_estimate: float | None = None
+        self.airborne = False  # the ball has left the plate (F/T): a bounce
+        self.bounces: list[float] = []  # when each detected bounce left the plate, s
+        self._pressed_at: float | None = None
+        self._poses: deque[tuple[float, Array, Array]] = deque(maxlen=200)
+        self._dq_prev = np.zeros(6)
+        self._twist = np.zeros(6)
+        self._accel = np.zeros(6)
+        self._twist_valid = False
+        self._plan_velocity = np.zeros(3)
+
+    # ---- estimate ------------------------------------------------------------------------------
+    @property
+    def position(self) -> Array | None:
+        """The ball's estimated position on the plate (2,) m, or None before an estimate."""
+        if self.filter is not None:
+            return self.filter.position if self.filter.started else None
+        return self.pd.position
+
+    @property
+    def velocity(self) -> Array:
+        if self.filter is not None:
+            return self.filter.velocity if self.filter.started else np.zeros(2)
+        return self.pd.velocity
+
+    def on_measurement(self, measurement: BallMeasurement) -> None:
+        """A camera measurement of the ball: fused (at its exposure, with the plate's pose from
+        the encoders then) once the filter runs."""
+        if self.filter is None or not self.filter.started or not self._poses:
+            return
+        t_capture = measurement.t_capture
+        pose = None
+        for t, p, R in reversed(self._poses):
+            if t <= t_capture + 1e-9:
+                pose = (p, R)
+                break
+        if pose is None:
+            return
+        p, R = pose
+        on_plate = R.T @ (measurement.position - p)
+        covariance = (R.T @ self.vision_variance @ R)[:2, :2]
+        self.filter.vision(t_capture, on_plate[:2], covariance)
+
+    def _estimate(self, t: float, sensors: RobotSensors, R_plate: Array) -> float:
+        """Update the ball's estimate from this period's F/T reading; the normal force, N."""
+        g_plate = R_plate.T @ self.gravity
+        a_plate = R_plate.T @ self._accel[:3]
+        alpha = R_plate.T @ self._accel[3:]
+        omega = R_plate.T @ self._twist[3:]
+        reading = ball_on_plate(
+            self.robot, sensors.force, sensors.torque, g_plate, a_plate, omega, alpha
+        )
+        c = self.cfg.catching
+        pressing = reading.normal_force >= c.contact_force
+        landed = self._track_contact(t, pressing)
+        if self.filter is None:
+            self.pd.observe(t, reading)
+        elif not self.filter.started or landed:
+            if pressing:  # (again, after a bounce: from the reading, the velocity kept)
+                velocity = self.filter.velocity if landed else np.zeros(2)
+                self.filter.start(t, reading.position, velocity, 0.01, 0.3)
+        else:
+            accel = self.model.acceleration(
+                self.filter.position, self.filter.velocity, g_plate - a_plate, omega, alpha
+            )
+            std = float(np.hypot(c.ft_position_std, c.ft_alpha_std * np.linalg.norm(alpha)))
+            self.filter.step(t, accel, reading.position if pressing else None, std)
+        if self.first_estimate is None and self.position is not None:
+            self.first_estimate = t
+        return reading.normal_force
+
+    def _track_contact(self, t: float, pressing: bool) -> bool:
+        """Follow the ball's contact with the plate from the F/T normal force: after it first
+        pressed, no press for ``bounce_gap`` s is a bounce (`bounces` gets the time it left);
+        True in the period it lands again after one."""
+        if pressing:
+            landed = self.airborne
+            self._pressed_at = t
+            self.airborne = False
+            return landed
+        gap = self.cfg.catching.bounce_gap
+        if self._pressed_at is not None and not self.airborne and t - self._pressed_at >= gap:
+            self.airborne = True
+            self.bounces.append(self._pressed_at)
+        return False
+
+    # ---- law -------------------------------------------------------------------------------------
+    def _law(self, f_ref: Array, measured: tuple[Array, Array]) -> None:
+        """Move the commanded tilt phi (2,) rad and shift (2,) m on by one period for the ball
+        estimate, given the specific force (3,) of the planned plate motion in its frame (the
+        plan's own push along the plate is compensated) and the tilt and tilt rate the plate
+        has (encoders): the LQR feeds back the tilt there is, not the one commanded, since the
+        joints' dry friction holds back small motions (a few mrad), and a law on the commanded
+        tilt alone keeps the ball oscillating by 2 mm at 0.8 Hz."""
+        c, dt = self.cfg.catching, self.dt
+        position, velocity = self.position, self.velocity
+        f_n = -float(f_ref[2])
+        if self.airborne:  # the ball is in the air above the plate: hold tilt and shift
+            self.tilt.accelerate(-self.tilt.rate / 0.05, dt, c.max_tilt)
+            self.shift.accelerate(-self.shift.rate / 0.05, dt, c.max_shift)
+            return
+        if position is None or f_n <= 1e-6:
+            wanted = np.zeros(2)
+        elif self.lqr is None:
+            self.pd.position, self.pd.velocity = position, velocity
+            delta = self.pd.tilt(f_ref)
+            wanted = np.array([delta[1], -delta[0]])
+        else:
+            phi, phi_rate = measured
+            felt = phi + f_ref[:2] / f_n  # the tilt the ball feels, plan included
+            state = np.column_stack(
+                [position, velocity, felt, phi_rate, self.shift.y, self.shift.rate]
+            )
+            tilt_accel, shift_accel = self.lqr.command(state)
+            self.tilt.accelerate(tilt_accel, dt, c.max_tilt)
+            self.shift.accelerate(shift_accel, dt, c.max_shift)
+            return
+        self.tilt.follow(wanted, dt)
+
+    # ---- the loop ------------------------------------------------------------------------------
+    def offsets(
+        self, t: float, sensors: RobotSensors, q_d: Array, qd_d: Array, qdd_d: Array
+    ) -> tuple[Array, Array]:
+        """The balanced reference (q, qd) (6,), (6,) for the planned one at time t (s)."""
+        dt = self.dt
+        p_meas, R_meas = self.robot.fk(sensors.q)
+        self._poses.append((t, p_meas, R_meas))
+        # the plate's twist from the encoders, its acceleration over the last period
+        twist = self.robot.jacobian(sensors.q) @ sensors.qd
+        self._accel = (twist - self._twist) / dt if self._twist_valid else np.zeros(6)
+        self._twist, self._twist_valid = twist, True
+        normal_force = self._estimate(t, sensors, R_meas)
+        # the plan's own specific force (its plate acceleration differenced over the period,
+        # without the balancing motion), in the plan's plate frame
+        _, R_ref = self.robot.fk(q_d)
+        plan_velocity = self.robot.jacobian(q_d)[:3] @ qd_d
+        plan_accel = (plan_velocity - self._plan_velocity) / dt if self._twist_valid else 0.0
+        self._plan_velocity = plan_velocity
+        f_ref = R_ref.T @ (self.gravity - plan_accel)
+        # the balancing tilt the plate has (encoders), relative to the plan's orientation
+        R_rel = R_ref.T @ R_meas
+        d = 0.5 * np.array([R_rel[2, 1] - R_rel[1, 2], R_rel[0, 2] - R_rel[2, 0]])
+        w_meas = R_ref.T @ self._twist[3:]
+        w_plan = R_ref.T @ (self.robot.jacobian(q_d)[3:] @ qd_d)
+        w_rel = w_meas - w_plan
+        measured = (np.array([d[1], -d[0]]), np.array([w_rel[1], -w_rel[0]]))
+        self._law(f_ref, measured)
+        phi, s = self.tilt.y, self.shift.y
+        delta = np.array([-phi[1], phi[0], 0.0])  # plate rotation (x, y, z), plate frame
+        displacement = np.array([s[0], s[1], 0.0]) + np.cross(delta, [0.0, 0.0, -self.pivot_height])
+        twist = np.concatenate([R_ref @ displacement, R_ref @ delta])
+        dq = balancing_joints(self.robot, q_d, R_ref, twist)
+        q_out = q_d + dq
+        qd_out = qd_d + (dq - self._dq_prev) / dt
+        self._dq_prev = dq
+        if self.position is not None:
+            self.samples.append(
+                BalanceSample(
+                    t,
+                    self.position,
+                    self.velocity,
+                    phi.copy(),
+                    s.copy(),
+                    normal_force,
+                    measured[0],
+                )
+            )
+        return q_out, qd_out

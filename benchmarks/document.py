@@ -29,6 +29,7 @@ ORDER = (
     "planning",
     "oracle",
     "ablation",
+    "balancing",
     "catching",
     "envelope",
     "campaign",

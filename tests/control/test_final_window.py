@@ -34,5 +34,5 @@ def test_the_period_shortens_only_inside_the_window(window, t, period):
 def test_a_final_period_must_be_positive():
     data = config_to_dict(ScenarioConfig())
     data["catching"]["final_replan_period"] = 0.0
-    with pytest.raises(ConfigError, match="catching.final_replan_period"):
+    with pytest.raises(ConfigError, match=r"catching\.final_replan_period"):
         config_from_dict(data)

@@ -1,5 +1,6 @@
 """Bounces seen by the F/T sensor: a resting ball's chatter is not a bounce, a gap of
-``bounce_gap`` is; the balancing law holds tilt and shift while the ball is in the air."""
+``bounce_gap`` is; the balancing law holds tilt and shift while the ball is in the air (and
+stops the integrated tilt at its bound)."""
 
 from __future__ import annotations
 
@@ -60,3 +61,13 @@ def test_the_law_holds_tilt_and_shift_while_the_ball_is_in_the_air():
     np.testing.assert_allclose(b.shift.rate, 0.0, atol=1e-5)
     # it stopped where the motion took it (0.3 rad/s for about 0.05 s), not back at zero
     assert 0.02 < b.tilt.y[0] < 0.04
+
+
+def test_the_integrated_tilt_stops_at_its_bound_and_slides_along_it():
+    b = _balancer()
+    b.tilt.y, b.tilt.rate = np.array([0.2, 0.0]), np.array([1.0, 1.0])
+    b.tilt.accelerate(np.zeros(2), 0.1, 0.25)
+    assert np.linalg.norm(b.tilt.y) == pytest.approx(0.25)
+    outward = b.tilt.y / 0.25
+    assert b.tilt.rate @ outward == pytest.approx(0.0, abs=1e-12)  # no more outward motion
+    assert abs(b.tilt.rate[1] - b.tilt.rate[0]) > 0.5  # the motion along the bound is kept

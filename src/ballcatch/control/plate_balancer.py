@@ -106,9 +106,9 @@ class _SecondOrder:
         self.rate = self.rate + dt * accel
         y = self.y + dt * self.rate
         norm = float(np.linalg.norm(y))
-        if norm > bound:  # at the bound: stop, keep only the motion along it
-            y *= bound / norm
-            outward = y / norm if norm > 0 else y
+        if norm > bound:  # at the bound: stop the outward motion, keep the motion along it
+            outward = y / norm
+            y = bound * outward
             self.rate = self.rate - max(float(self.rate @ outward), 0.0) * outward
         self.y = y
 

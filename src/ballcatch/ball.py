@@ -19,7 +19,11 @@ def drag_constant(ball: BallConfig, world: WorldConfig) -> float:
     return 0.5 * world.air_density * ball.drag_coefficient * area / ball.mass
 
 
+def inertia_factor(hollow: bool) -> float:
+    """c of the moment of inertia c m r^2 about a diameter: 2/3 thin shell, 2/5 solid."""
+    return 2.0 / 3.0 if hollow else 2.0 / 5.0
+
+
 def ball_inertia(ball: BallConfig) -> float:
     """Moment of inertia about a diameter, kg m^2: thin shell 2/3 m r^2, solid 2/5 m r^2."""
-    factor = 2.0 / 3.0 if ball.hollow else 2.0 / 5.0
-    return factor * ball.mass * ball.radius**2
+    return inertia_factor(ball.hollow) * ball.mass * ball.radius**2

@@ -288,7 +288,8 @@ class PlateBalancer:
         # the plan's own specific force (its plate acceleration differenced over the period,
         # without the balancing motion), in the plan's plate frame
         _, R_ref = self.robot.fk(q_d)
-        plan_velocity = self.robot.jacobian(q_d)[:3] @ qd_d
+        plan_twist = self.robot.jacobian(q_d) @ qd_d
+        plan_velocity = plan_twist[:3]
         plan_accel = (plan_velocity - self._plan_velocity) / dt if self._twist_valid else 0.0
         self._plan_velocity = plan_velocity
         f_ref = R_ref.T @ (self.gravity - plan_accel)
@@ -296,7 +297,7 @@ class PlateBalancer:
         R_rel = R_ref.T @ R_meas
         d = 0.5 * np.array([R_rel[2, 1] - R_rel[1, 2], R_rel[0, 2] - R_rel[2, 0]])
         w_meas = R_ref.T @ self._twist[3:]
-        w_plan = R_ref.T @ (self.robot.jacobian(q_d)[3:] @ qd_d)
+        w_plan = R_ref.T @ plan_twist[3:]
         w_rel = w_meas - w_plan
         measured = (np.array([d[1], -d[0]]), np.array([w_rel[1], -w_rel[0]]))
         self._law(f_ref, measured)

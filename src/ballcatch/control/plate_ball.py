@@ -34,12 +34,13 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from ballcatch.ball import inertia_factor
 from ballcatch.robot.kinematics import Array
 
 
 def rolling_factor(hollow: bool) -> float:
     """k = 1 / (1 + J / (m r^2)) of a rolling ball: 3/5 hollow (thin shell), 5/7 solid."""
-    return 1.0 / (1.0 + (2.0 / 3.0 if hollow else 0.4))
+    return 1.0 / (1.0 + inertia_factor(hollow))
 
 
 @dataclass(frozen=True)

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import json
 import os
 import sys
@@ -289,6 +290,80 @@ def cmd_drop_test(args: argparse.Namespace) -> int:
                 f"{surface:7}  {speed:12.2f}  {result.restitution:12.4f}  {target:6.3f}  "
                 f"{error:+6.2%}  {result.apparent:.4f}"
             )
+    return 0
+
+
+def cmd_impact_test(args: argparse.Namespace) -> int:
+    """Impact tests of the scenario's end effector (and the rigid plate): effective
+    restitution, peak force and travel against impact speed and mismatch."""
+    from ballcatch.sim.impact_test import impact_sweep, plot_impact
+
+    cfg = _load(args.config)
+    for name, values in (("--speeds", args.speeds), ("--mismatches", args.mismatches)):
+        if any(not np.isfinite(v) or v <= 0.0 for v in values):
+            raise ConfigError(name, f"every value must be finite and > 0, got {values}")
+    if any(m >= args.moving_speed for m in args.mismatches):
+        raise ConfigError("--mismatches", f"must be below --moving-speed {args.moving_speed}")
+    setups = {cfg.robot.end_effector: cfg}
+    if cfg.robot.end_effector != "rigid" and not args.no_rigid:
+        rigid = dataclasses.replace(cfg, robot=dataclasses.replace(cfg.robot, end_effector="rigid"))
+        setups = {"rigid": rigid, **setups}
+    results = {}
+    print("plate      v [m/s]  plate [m/s]  mismatch  e_eff   c_r contact  peak F [N]  "
+          "travel [mm]  bounces")  # fmt: skip
+    for label, setup in setups.items():
+        try:
+            rows = impact_sweep(setup, args.speeds, args.mismatches, args.moving_speed)
+        except ValueError as error:
+            raise ConfigError("--speeds", str(error)) from None
+        results[label] = rows
+        for r in rows:
+            bottom = " (bottomed)" if r.bottomed else ""
+            print(
+                f"{label:9}  {r.impact_speed:7.2f}  {r.plate_speed:11.2f}  {r.mismatch:8.2f}  "
+                f"{r.restitution:5.3f}   {r.contact_restitution:11.3f}  {r.peak_force:10.0f}  "
+                f"{1000 * r.travel:11.1f}  {r.bounces:7d}{bottom}"
+            )
+    if args.out:
+        out = Path(args.out)
+        out.mkdir(parents=True, exist_ok=True)
+        data = {label: [r.as_dict() for r in rows] for label, rows in results.items()}
+        (out / "impact.json").write_text(json.dumps(data, indent=2) + "\n")
+        plot_impact(results, out / "impact.png")
+        print(f"  wrote {out / 'impact.json'} and {out / 'impact.png'}")
+    return 0
+
+
+def cmd_experiment_sweep(args: argparse.Namespace) -> int:
+    """A grid of compliant-mount settings on the same seeded throws: sweep.json, sweep.png."""
+    from ballcatch.evaluation.sweep import grid, run_sweep
+
+    cfg = _load(args.config)
+    if args.n < 1:
+        raise ConfigError("--n", f"must be >= 1, got {args.n}")
+    if args.workers is not None and args.workers < 1:
+        raise ConfigError("--workers", f"must be >= 1, got {args.workers}")
+    try:
+        points = grid(args.stiffness, args.damping, args.travel, rigid=not args.no_rigid)
+    except ValueError as error:
+        raise ConfigError("--stiffness/--damping/--travel", str(error)) from None
+    throws = _distribution(args.distribution).sample(args.n, args.seed)
+    out = Path(args.out)
+    summary = run_sweep(
+        out, throws, points, cfg, args.seed, args.perception, args.workers, args.backend,
+        args.ray_address, progress=not args.no_progress,
+    )  # fmt: skip
+    print(f"mount sweep, {summary['n_throws']} {args.distribution} throws per setting:")
+    print("  setting                  allowance [m/s]  caught   rate (95 % CI)")
+    for r in summary["points"]:
+        low, high = r["ci95"]
+        rate = "n/a" if r["rate"] is None else f"{100 * r['rate']:5.1f} %"
+        print(
+            f"  {r['key']:24} {r['allowance']:15.2f}  {r['caught']:3d}/{r['n']:<3d}  {rate} "
+            f"({100 * low:.0f}-{100 * high:.0f})"
+        )
+    print(f"  best: {summary['best']}")
+    print(f"  wrote {out / 'sweep.json'} and {out / 'sweep.png'}")
     return 0
 
 
@@ -610,6 +685,25 @@ def build_parser() -> argparse.ArgumentParser:
     e.set_defaults(func=cmd_experiment_envelope)
 
     e = experiments.add_parser(
+        "sweep", parents=[common], help="catch rate over a grid of compliant-mount settings"
+    )
+    e.add_argument("--out", required=True, help="output directory")
+    e.add_argument("--distribution", default="paper", help="throw distribution (name or file)")
+    e.add_argument("--n", type=int, default=40, help="throws per setting")
+    e.add_argument("--stiffness", type=float, nargs="+", default=[500.0, 1000.0, 2000.0],
+                   help="spring rates, N/m")  # fmt: skip
+    e.add_argument("--damping", type=float, nargs="+", default=[25.0, 50.0], help="N s/m")
+    e.add_argument("--travel", type=float, nargs="+", default=[0.06], help="strokes, m")
+    e.add_argument("--no-rigid", action="store_true", help="leave out the rigid baseline")
+    e.add_argument("--perception", choices=("ideal", "synthetic", "rendered"))
+    e.add_argument("--seed", type=int, default=0)
+    e.add_argument("--workers", type=int, help="parallel runs (default: all cores)")
+    e.add_argument("--backend", choices=("local", "ray"), default="local")
+    e.add_argument("--ray-address", help="an existing Ray cluster (default: start one)")
+    e.add_argument("--no-progress", action="store_true", help="no progress bar")
+    e.set_defaults(func=cmd_experiment_sweep)
+
+    e = experiments.add_parser(
         "real-flights", parents=[common], help="every estimator on recorded real ball flights"
     )
     e.add_argument("--data", required=True, help="directory of .tsv (Qualisys) / .csv files")
@@ -640,6 +734,20 @@ def build_parser() -> argparse.ArgumentParser:
     )
     p.add_argument("--speeds", type=float, nargs="+", default=[2.0, 3.0, 4.0, 5.0, 6.0])
     p.set_defaults(func=cmd_drop_test)
+
+    p = sub.add_parser(
+        "impact-test", parents=[common],
+        help="restitution, peak force and travel of the end effector against impact speed",
+    )  # fmt: skip
+    p.add_argument("--speeds", type=float, nargs="+", default=[1.0, 2.0, 3.0, 4.0, 5.0, 6.0],
+                   help="impact speeds onto the held plate, m/s")  # fmt: skip
+    p.add_argument("--mismatches", type=float, nargs="+", default=[1.0, 1.5, 2.0, 2.5],
+                   help="relative speeds left by a plate moving down, m/s")  # fmt: skip
+    p.add_argument("--moving-speed", type=float, default=3.0,
+                   help="the ball's speed in the moving-plate tests, m/s")  # fmt: skip
+    p.add_argument("--no-rigid", action="store_true", help="only the scenario's end effector")
+    p.add_argument("--out", help="directory for impact.json and impact.png")
+    p.set_defaults(func=cmd_impact_test)
     return parser
 
 

@@ -248,6 +248,18 @@ class RobotConfig(Section):
         ft_torque_noise: wrist force/torque sensor torque noise std per reading, N m, >= 0.
         ft_force_bias, ft_torque_bias: std of the sensor's constant offset in each episode
             (what is left of drift after the tare before the throw), N and N m, >= 0.
+        end_effector: ``"rigid"`` (the plate on the F/T sensor on the flange, the paper's) or
+            ``"compliant"`` (the plate on a sprung, damped linear guide along its normal:
+            `ballcatch.robot.mount`, the robot model's README).
+        mount_stiffness: spring rate of the compliant mount along the normal, N/m, > 0.
+        mount_damping: its viscous damping, N s/m, >= 0.
+        mount_travel: how far the plate can be pushed in from where it rests normal-up, m, > 0.
+        mount_moving_mass: what the spring carries, kg, > 0: the compliant end effector's own,
+            lighter plate (the same radius) and the guide's carriage. The F/T sensor sits on
+            the flange, before the spring, so its mass does not move with the plate.
+        mount_tilt_stiffness: stiffness of two tilt axes of the mount (about the plate's x and
+            y through the sensor face), N m/rad; 0 (default) leaves them out (rigid in tilt).
+        mount_tilt_damping: their damping, N m s/rad, >= 0.
 
     The F/T defaults are those of an ATI Gamma-class sensor (SI-65-5 calibration: resolution
     1/80 N and 1/1333 N m), its 1 kHz readings taken as noisy by about two counts; the bias is
@@ -265,6 +277,13 @@ class RobotConfig(Section):
     ft_torque_noise: float = bounded(0.0015, ge=0.0)  # N m
     ft_force_bias: float = bounded(0.1, ge=0.0)  # N
     ft_torque_bias: float = bounded(0.005, ge=0.0)  # N m
+    end_effector: str = one_of("rigid", "compliant")
+    mount_stiffness: float = bounded(1000.0, gt=0.0)  # N/m
+    mount_damping: float = bounded(60.0, ge=0.0)  # N s/m
+    mount_travel: float = bounded(0.06, gt=0.0, le=0.2)  # m
+    mount_moving_mass: float = bounded(0.6, gt=0.0)  # kg
+    mount_tilt_stiffness: float = bounded(0.0, ge=0.0)  # N m/rad
+    mount_tilt_damping: float = bounded(0.0, ge=0.0)  # N m s/rad
 
 
 @dataclass(frozen=True)
@@ -486,6 +505,8 @@ class CatchingConfig(Section):
         ft_filter_hz: cut-off of the low-pass filter on the F/T ball-position estimate, Hz.
         ft_velocity_filter_hz: cut-off of the low-pass on its difference quotient (the ball's
             velocity on the plate), Hz.
+        mount_wrench_filter_hz: on a compliant mount, cut-off of the two-stage low-pass on the
+            ball's wrench before its contact point is taken (`control.mount_observer`), Hz.
         tilt_filter_hz: natural frequency of the critically damped filter that smooths the
             balancing tilt (bounds the plate's angular acceleration), Hz.
         contact_force: least normal force (N) that counts as the ball lying on the plate.
@@ -529,6 +550,7 @@ class CatchingConfig(Section):
     max_tilt: float = bounded(0.25, gt=0.0)  # rad
     ft_filter_hz: float = bounded(10.0, gt=0.0)  # Hz
     ft_velocity_filter_hz: float = bounded(3.0, gt=0.0)  # Hz
+    mount_wrench_filter_hz: float = bounded(10.0, gt=0.0)  # Hz
     tilt_filter_hz: float = bounded(4.0, gt=0.0)  # Hz
     contact_force: float = bounded(2.0, gt=0.0)  # N
     balancing: str = one_of("lqr", "pd")

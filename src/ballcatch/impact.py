@@ -185,3 +185,78 @@ def effective_mass(jacobian_linear: Array, mass_matrix: Array, normal: Array) ->
     n = np.asarray(normal, dtype=float)
     Jn = np.einsum("...ij,...i->...j", J, n)  # J_v^T n, (..., 6)
     return 1.0 / np.einsum("...i,...i->...", Jn, np.linalg.solve(B, Jn[..., None])[..., 0])
+
+
+# ---- a compliant mount (`ballcatch.robot.mount`): contacts it absorbs -----------------------
+
+
+def first_peak_factor(damping_ratio: float) -> float:
+    """The first peak of a damped oscillator started from rest at velocity V0, in units of
+    V0 / omega_n: exp(-zeta phi / sqrt(1 - zeta^2)), phi = atan(sqrt(1 - zeta^2) / zeta), for
+    zeta < 1; exp(-1) at critical damping; for zeta > 1 its overdamped counterpart."""
+    z = float(damping_ratio)
+    if z <= 0.0:
+        return 1.0
+    if abs(z - 1.0) < 1e-9:
+        return float(np.exp(-1.0))
+    if z < 1.0:
+        s = np.sqrt(1.0 - z * z)
+        return float(np.exp(-z / s * np.arctan2(s, z)))
+    s = np.sqrt(z * z - 1.0)
+    t = np.log((z + s) / (z - s)) / (2.0 * s)  # time of the peak, in 1 / omega_n
+    return float((np.exp(-(z - s) * t) - np.exp(-(z + s) * t)) / (2.0 * s))
+
+
+def _static_load(stiffness, moving_mass, ball_mass, normal_gravity, stop_deceleration) -> float:
+    """Compression (m) beyond the empty plate's rest point under the ball's weight and, while
+    the arm brakes at ``stop_deceleration`` (m/s^2), the inertia of ball and plate."""
+    return (ball_mass * normal_gravity + (ball_mass + moving_mass) * stop_deceleration) / (
+        stiffness
+    )
+
+
+def mount_travel(
+    mismatch: Array | float,
+    stiffness: float,
+    damping: float,
+    moving_mass: float,
+    ball_mass: float,
+    stop_deceleration: float = 0.0,
+    normal_gravity: float = 9.81,
+) -> Array:
+    """How far a compliant mount is pushed in by a ball that meets it with relative normal
+    speed ``mismatch`` (m/s), m, (...): ball and plate taken as one body after the contact
+    (momentum m_b * mismatch shared with the moving mass), a damped oscillator of mass
+    m_b + m_p started at that speed, peak `first_peak_factor` V0 / omega_n, on top of the
+    static load (the ball's weight, its normal part ``normal_gravity``, and the arm's braking).
+    Against the plant's impact tests (`ballcatch.sim.impact_test`, the robot README) it is
+    within about 20 % of the measured travel, high for soft springs and low for stiff ones."""
+    total = moving_mass + ball_mass
+    omega = np.sqrt(stiffness / total)
+    zeta = damping / (2.0 * np.sqrt(stiffness * total))
+    v0 = np.asarray(mismatch, dtype=float) * ball_mass / total
+    static = _static_load(stiffness, moving_mass, ball_mass, normal_gravity, stop_deceleration)
+    return static + first_peak_factor(zeta) * v0 / omega
+
+
+def mismatch_allowance(
+    stiffness: float,
+    damping: float,
+    travel: float,
+    moving_mass: float,
+    ball_mass: float,
+    margin: float = 0.8,
+    stop_deceleration: float = 0.0,
+    normal_gravity: float = 9.81,
+) -> float:
+    """The largest relative normal speed (m/s) at which a ball may meet a compliant mount: the
+    one whose `mount_travel` uses ``margin`` of the stroke (the rest covers the model's error);
+    0 if the static load alone takes that much."""
+    total = moving_mass + ball_mass
+    omega = np.sqrt(stiffness / total)
+    zeta = damping / (2.0 * np.sqrt(stiffness * total))
+    static = _static_load(stiffness, moving_mass, ball_mass, normal_gravity, stop_deceleration)
+    room = margin * travel - static
+    if room <= 0.0:
+        return 0.0
+    return float(room * omega / first_peak_factor(zeta) * total / ball_mass)

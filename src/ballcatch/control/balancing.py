@@ -76,7 +76,24 @@ def ball_on_plate(
             would otherwise read as a ball off centre (0.87 N m at 100 rad/s^2, 14 cm for a
             basketball's weight).
     """
-    m_p, c, h = robot.plate_mass, robot.plate_com, float(robot.plate_surface[2])
+    F_b, M_b = ball_wrench(
+        robot, force, torque, gravity_sensor, accel_sensor, omega_sensor, alpha_sensor
+    )
+    return contact_point(F_b, M_b, float(robot.plate_surface[2]))
+
+
+def ball_wrench(
+    robot: Robot,
+    force: Array,
+    torque: Array,
+    gravity_sensor: Array,
+    accel_sensor: Array,
+    omega_sensor: Array | None = None,
+    alpha_sensor: Array | None = None,
+) -> tuple[Array, Array]:
+    """The ball's force (3,) N and moment (3,) N m on the plate about the sensor origin, sensor
+    frame: the reading with the plate's own weight and inertia taken out (`ball_on_plate`)."""
+    m_p, c = robot.plate_mass, robot.plate_com
     specific = gravity_sensor - accel_sensor
     F_b = -m_p * specific - np.asarray(force, dtype=float)
     M_b = -np.asarray(torque, dtype=float) - m_p * np.cross(c, specific)
@@ -84,6 +101,12 @@ def ball_on_plate(
         inertia = robot.plate_inertia
         w = np.zeros(3) if omega_sensor is None else np.asarray(omega_sensor, dtype=float)
         M_b = M_b + inertia @ alpha_sensor + np.cross(w, inertia @ w)
+    return F_b, M_b
+
+
+def contact_point(F_b: Array, M_b: Array, h: float) -> BallOnPlate:
+    """Where a force F_b (3,) with moment M_b (3,) about the sensor origin meets the plate
+    surface h (m) above it: the ball's contact point, and how hard it presses (N)."""
     pressing = -float(F_b[2])
     if pressing <= 1e-9:
         return BallOnPlate(np.zeros(2), pressing)

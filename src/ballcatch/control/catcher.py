@@ -141,6 +141,7 @@ class Catcher:
     def control(self, sensors: RobotSensors) -> ControlOutput:
         """One control period: decide, then the torques for the (balanced) reference."""
         t = sensors.t
+        self.balancer.observe_mount(sensors)
         self._decide(t)
         q_d, qd_d, qdd_d = self.reference(t)
         plan = self.record.plan

@@ -33,13 +33,17 @@ from ballcatch.control.balancing import (
     BalancingController,
     BalancingGains,
     ball_on_plate,
+    ball_wrench,
+    contact_point,
 )
 from ballcatch.control.lqr_balancing import LQRBalancer, LQRWeights
+from ballcatch.control.mount_observer import MountObserver, WrenchFilter
 from ballcatch.control.plate_ball import PlateBallModel, rolling_factor
 from ballcatch.control.plate_estimator import PlateBallFilter, PlateFilterNoise
 from ballcatch.perception.measurement import BallMeasurement
 from ballcatch.robot import Robot
 from ballcatch.robot.kinematics import Array
+from ballcatch.robot.mount import MountParameters
 from ballcatch.sensors import RobotSensors
 
 
@@ -163,6 +167,18 @@ class PlateBalancer:
         self._accel = np.zeros(6)
         self._twist_valid = False
         self._plan_velocity = np.zeros(3)
+        # a compliant mount's deflection, from the F/T sensor (`observe_mount`, every period)
+        self.mount: MountObserver | None = None
+        self.wrench_filter: WrenchFilter | None = None
+        if cfg.robot.end_effector == "compliant":
+            self.mount = MountObserver(MountParameters.from_config(cfg.robot), cfg.world.gravity)
+            self.wrench_filter = WrenchFilter(c.mount_wrench_filter_hz)
+
+    def observe_mount(self, sensors: RobotSensors) -> None:
+        """Follow a compliant mount's deflection from this period's F/T reading (called every
+        period, before the catch too: the arm's own accelerations load the spring)."""
+        if self.mount is not None:
+            self.mount.update(self.dt, float(sensors.force[2]))
 
     # ---- estimate ------------------------------------------------------------------------------
     @property
@@ -202,9 +218,17 @@ class PlateBalancer:
         a_plate = R_plate.T @ self._accel[:3]
         alpha = R_plate.T @ self._accel[3:]
         omega = R_plate.T @ self._twist[3:]
-        reading = ball_on_plate(
-            self.robot, sensors.force, sensors.torque, g_plate, a_plate, omega, alpha
-        )
+        if self.wrench_filter is None:
+            reading = ball_on_plate(
+                self.robot, sensors.force, sensors.torque, g_plate, a_plate, omega, alpha
+            )
+        else:  # a compliant mount: the contact point from the filtered wrench
+            F_b, M_b = ball_wrench(
+                self.robot, sensors.force, sensors.torque, g_plate, a_plate, omega, alpha
+            )
+            reading = contact_point(
+                *self.wrench_filter.update(self.dt, F_b, M_b), float(self.robot.plate_surface[2])
+            )
         c = self.cfg.catching
         pressing = reading.normal_force >= c.contact_force
         landed = self._track_contact(t, pressing)
@@ -279,10 +303,14 @@ class PlateBalancer:
         """The balanced reference (q, qd) (6,), (6,) for the planned one at time t (s)."""
         dt = self.dt
         p_meas, R_meas = self.robot.fk(sensors.q)
-        self._poses.append((t, p_meas, R_meas))
         # the plate's twist from the encoders, its acceleration over the last period
         twist = self.robot.jacobian(sensors.q) @ sensors.qd
         self._accel = (twist - self._twist) / dt if self._twist_valid else np.zeros(6)
+        if self.mount is not None:  # the plate moves with the flange plus the deflection
+            normal = R_meas[:, 2]
+            p_meas = p_meas + self.mount.deflection * normal
+            self._accel[:3] += self.mount.acceleration * normal
+        self._poses.append((t, p_meas, R_meas))
         self._twist, self._twist_valid = twist, True
         normal_force = self._estimate(t, sensors, R_meas)
         # the plan's own specific force (its plate acceleration differenced over the period,

@@ -229,13 +229,15 @@ def run_oracle_job(job: OracleJob) -> dict:
     try:
         from ballcatch.planning.lut import load_or_build
         from ballcatch.robot import load_robot
+        from ballcatch.robot.mount import with_end_effector
 
         cfg = config_from_dict(job.config)
         if _ROBOT is None or _ROBOT.name != cfg.robot.name:
             _ROBOT = load_robot(cfg.robot.name)
             _TABLE = load_or_build(_ROBOT, progress=False)
         throw = throw_from_dict(job.throw, f"throw {job.index}")
-        verdict, replayed = judge_throw(cfg, throw, _ROBOT, _TABLE, job.replay, job.seed)
+        robot = with_end_effector(_ROBOT, cfg.robot)
+        verdict, replayed = judge_throw(cfg, throw, robot, _TABLE, job.replay, job.seed)
         record.update(
             catchable=verdict.catchable,
             strategy=verdict.strategy,

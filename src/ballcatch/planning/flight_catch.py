@@ -68,9 +68,10 @@ class JointStart:
 
 @dataclass(frozen=True)
 class CatchOption:
-    """One screened catch: the contact (time, ball state, plate pose and velocity: the
-    ball's), the configuration (q, qd, qdd at contact), when its transfer starts (s), its peak
-    joint-speed load (transfer and contact) and its rank score (higher first)."""
+    """One screened catch: the contact (time, ball state, plate pose, velocity and acceleration:
+    the ball's, or a share of them on a compliant mount), the configuration (q, qd, qdd at
+    contact), when its transfer starts (s), its peak joint-speed load (transfer and contact)
+    and its rank score (higher first)."""
 
     t: float
     p_ball: Array
@@ -79,6 +80,7 @@ class CatchOption:
     p_plate: Array
     R_plate: Array
     v_plate: Array
+    a_plate: Array
     q: Array
     qd: Array
     qdd: Array
@@ -101,6 +103,24 @@ def falling_fast_enough(settings, V: Array) -> Array:
     """Which ball velocities V (M, 3) a catch after a rebound may meet: falling at
     ``min_catch_speed`` or more (and at least 0.1 m/s), (M,) bool."""
     return -V[:, 2] >= max(settings.min_catch_speed, 0.1)
+
+
+def plate_share(ctx: PlanningContext, V: Array) -> Array:
+    """The plate's velocity at a catch as a share of the ball's V (M, 3), (M,): 1 on the
+    rigid plate (eq. 6); on a compliant mount the plate is slower by the mount's mismatch
+    allowance (`ballcatch.planning.strategy.mount_allowance`), but not slower than it needs
+    to brake at the compliant stop's deceleration for ``level_time`` (or the ball's speed, if
+    that is less): braking presses the ball on the plate while it turns level, and a ball
+    met at rest on a plate tilted by more than the friction cone would roll off first."""
+    from ballcatch.planning.strategy import COMPLIANT_STOP_DECELERATION
+
+    speed = np.linalg.norm(V, axis=1)
+    allowance = ctx.ball.mismatch_allowance
+    if not ctx.ball.compliant or allowance <= 0.0:
+        return np.ones(len(V))
+    least = COMPLIANT_STOP_DECELERATION * ctx.settings.level_time
+    plate = np.maximum(speed - allowance, np.minimum(least, speed))
+    return plate / np.maximum(speed, 1e-12)
 
 
 def catch_poses(ctx: PlanningContext, P: Array, V: Array, R_from: Array) -> tuple[Array, Array]:
@@ -183,13 +203,15 @@ def screen_catches(
     rows, cols = flat[:, 0], flat[:, 1]
     q_c = Q[rows, cols]
     zeros = np.zeros((len(rows), 3))
-    V_plate = V  # eq. (6): the plate moves with the ball
+    # eq. (6): the plate moves with the ball; on a compliant mount slower by what it absorbs
+    share = plate_share(ctx, V)
+    V_plate, A_plate = V * share[:, None], A * share[:, None]
     twist = np.concatenate([V_plate[rows], zeros], axis=1)
     qd_c, contact_load = feas.joint_rates(q_c, twist)
     finite = np.all(np.isfinite(qd_c), axis=1)
-    speed = np.linalg.norm(V[rows], axis=1)
+    speed = np.linalg.norm(V_plate[rows], axis=1)
     qd_safe = np.where(finite[:, None], qd_c, 0.0)
-    room = feas.stop_room(q_c, qd_safe, speed / s.deceleration)
+    room = feas.stop_room(q_c, qd_safe, speed / stop_limit(ctx))
     n = len(rows)
     load = contact_load.copy()
     inside = np.zeros(n, dtype=bool)
@@ -199,7 +221,7 @@ def screen_catches(
     # the expensive screens only for configurations the cheap ones leave
     live = np.flatnonzero(finite & room & (contact_load <= s.speed_margin))
     if len(live):
-        accel = np.concatenate([A[rows][live], zeros[live]], axis=1)
+        accel = np.concatenate([A_plate[rows][live], zeros[live]], axis=1)
         qdd_c[live] = feas.joint_accelerations(q_c[live], qd_c[live], accel)
         ends = (q_c[live], qd_c[live], qdd_c[live])
         who = owner[rows][live]
@@ -243,6 +265,7 @@ def screen_catches(
                 p_plate=P_plate[i],
                 R_plate=R_config[m],
                 v_plate=V_plate[i],
+                a_plate=A_plate[i],
                 q=q_c[m],
                 qd=qd_c[m],
                 qdd=qdd_c[m],
@@ -368,23 +391,34 @@ class BuiltCatch:
     margin: float
 
 
+def stop_limit(ctx: PlanningContext) -> float:
+    """|a_e| at most of a stop after a catch, m/s^2: the paper's ``deceleration``; on a
+    compliant mount no more than the stroke was budgeted for
+    (`ballcatch.planning.strategy.COMPLIANT_STOP_DECELERATION`)."""
+    from ballcatch.planning.strategy import COMPLIANT_STOP_DECELERATION
+
+    if ctx.ball.compliant:
+        return min(ctx.settings.deceleration, COMPLIANT_STOP_DECELERATION)
+    return ctx.settings.deceleration
+
+
 def stop_variants(ctx: PlanningContext, option: CatchOption) -> list[tuple[str, float]]:
     """The stops tried after the catch of ``option``, in order: each shape of ``stop_shapes``;
     a Cartesian one first with the gentle deceleration that makes it last ``min_stop_time``,
     then with the paper's |a_e| if that differs. Each is (shape, |a_e| m/s^2)."""
     s = ctx.settings
-    speed = float(np.linalg.norm(option.v_ball))
-    gentle = float(stop_deceleration(speed, s.deceleration, s.min_stop_time))
+    speed = float(np.linalg.norm(option.v_plate))
+    gentle = float(stop_deceleration(speed, stop_limit(ctx), s.min_stop_time))
     # the gentle stop goes further: not worth building if a joint would leave its range on
     # the way (the cheap room check of `Feasibility.stop_room`)
     room = ctx.feasibility.stop_room(option.q[None], option.qd[None], speed / gentle)[0]
     variants: list[tuple[str, float]] = []
     for shape in s.stop_shapes:
         if shape == "cartesian":
-            if room or gentle >= s.deceleration - 1e-9:
+            if room or gentle >= stop_limit(ctx) - 1e-9:
                 variants.append((shape, gentle))
-            if gentle < s.deceleration - 1e-9:
-                variants.append((shape, s.deceleration))
+            if gentle < stop_limit(ctx) - 1e-9:
+                variants.append((shape, stop_limit(ctx)))
         else:
             variants.append((shape, 0.0))
     return variants
@@ -398,14 +432,14 @@ def stop_samples(
     plate is at rest (s); or why it cannot be mapped."""
     s = ctx.settings
     start = option
-    speed = float(np.linalg.norm(start.v_ball))
+    speed = float(np.linalg.norm(start.v_plate))
     if shape == "cartesian":
         stop = cartesian_stop(
             ctx.robot,
             start.q,
             start.qdd,
             start.t,
-            (start.p_plate, start.v_ball, start.a_ball),
+            (start.p_plate, start.v_plate, start.a_plate),
             start.R_plate,
             deceleration,
             s.level_time,

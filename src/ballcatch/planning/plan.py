@@ -109,6 +109,7 @@ class Limit(StrEnum):
     NOT_PRESSED = "ball not kept on the plate"
     NO_TIME = "no time"
     WORK_LIMIT = "work limit"
+    COMPLIANT = "the compliant mount absorbs a rebound"
 
 
 class Phase(StrEnum):

@@ -33,15 +33,47 @@ from ballcatch.robot.kinematics import Array
 
 @dataclass(frozen=True)
 class BallModel:
-    """What the planner assumes of the ball: radius r_b (m), mass (kg), restitution c_r on the
-    plate (the paper's A2, for its indirect catch), the apparent restitution of a moving
-    rebound (`PlanningConfig.rebound_restitution`) and the contact's duration (s)."""
+    """What the planner assumes of the ball and the plate it meets: radius r_b (m), mass (kg),
+    restitution c_r on the plate (the paper's A2, for its indirect catch), the apparent
+    restitution of a moving rebound (`PlanningConfig.rebound_restitution`), the contact's
+    duration (s), and the relative normal speed a compliant mount absorbs without a rebound
+    (m/s, `mount_allowance`; 0 for the rigid plate: a catch must match the ball's velocity)
+    and whether there is one."""
 
     radius: float
     mass: float
     restitution: float
     rebound_restitution: float
     contact_time: float
+    mismatch_allowance: float = 0.0
+    #: The plate sits on a compliant mount: a contact within the allowance is a catch, and no
+    #: contact can be planned as a rebound (the mount absorbs it, or bottoms out).
+    compliant: bool = False
+
+
+#: |a_e| at most of the stop after a catch on a compliant mount, m/s^2: what
+#: `mount_allowance` leaves room in the stroke for (the spring also carries the stop).
+COMPLIANT_STOP_DECELERATION = 5.0
+
+
+def mount_allowance(cfg: ScenarioConfig) -> float:
+    """The mismatch allowance (m/s) of the scenario's end effector: 0 for the rigid plate; for
+    the compliant mount `ballcatch.impact.mismatch_allowance` of its spring, damper, stroke
+    and moving mass, with the stop's deceleration on the spring too."""
+    robot = cfg.robot
+    if robot.end_effector == "rigid":
+        return 0.0
+    from ballcatch.impact import mismatch_allowance
+
+    return mismatch_allowance(
+        robot.mount_stiffness,
+        robot.mount_damping,
+        robot.mount_travel,
+        robot.mount_moving_mass,
+        cfg.ball.mass,
+        stop_deceleration=COMPLIANT_STOP_DECELERATION,
+        normal_gravity=cfg.world.gravity,
+    )
 
 
 @dataclass(frozen=True, eq=False)
@@ -103,6 +135,8 @@ class PlanningContext:
             restitution=cfg.ball.restitution_plate,
             rebound_restitution=(settings or cfg.planning).rebound_restitution,
             contact_time=cfg.ball.contact_time,
+            mismatch_allowance=mount_allowance(cfg),
+            compliant=cfg.robot.end_effector == "compliant",
         )
         return cls.create(robot, table, dynamics, settings or cfg.planning, ball, cfg.world.gravity)
 

@@ -15,7 +15,7 @@ import numpy as np
 
 from ballcatch.config import ScenarioConfig
 from ballcatch.robot.kinematics import Array
-from ballcatch.robot.model import JOINT_NAMES, Robot
+from ballcatch.robot.model import FT_SITE, JOINT_NAMES, Robot
 
 
 @dataclass(frozen=True)
@@ -68,6 +68,13 @@ class DynamicsModel:
                 f"robot {robot.name!r}: controller model has nv={self.model.nv}, not 6"
             )
 
+        plate = self.model.site(FT_SITE).bodyid[0]
+        if robot.plate_mass and abs(self.model.body_mass[plate] - robot.plate_mass) > 1e-12:
+            # another end effector than the model file's (`ballcatch.robot.mount`)
+            scale = robot.plate_mass / self.model.body_mass[plate]
+            self.model.body_mass[plate] = robot.plate_mass
+            self.model.body_inertia[plate] *= scale
+        self.model.body_pos[plate, 2] += robot.plate_offset
         moving = np.array([b for b in range(1, self.model.nbody) if _has_dof_above(self.model, b)])
         n = len(moving)
         mass_scale = 1.0 + (rng.uniform(-mass_mismatch, mass_mismatch, n) if rng else np.zeros(n))

@@ -46,6 +46,10 @@ class Robot:
         plate_inertia: (3, 3) the sensor-carried body's inertia about its centre of mass, in
             the sensor frame, kg m^2.
         plate_radius: radius of the round plate (the ``plate`` collision cylinder), m.
+        end_effector: ``"rigid"`` (the model file's) or ``"compliant"``
+            (`ballcatch.robot.mount.with_end_effector`: the plate fields are the mount's).
+        plate_offset: how much further from the flange the plate sits than in the model file,
+            m (the compliant mount's guide; ``geometry.d6`` includes it).
     """
 
     name: str
@@ -63,6 +67,8 @@ class Robot:
     plate_surface: Array = field(default_factory=lambda: np.zeros(3))
     plate_inertia: Array = field(default_factory=lambda: np.zeros((3, 3)))
     plate_radius: float = 0.17
+    end_effector: str = "rigid"
+    plate_offset: float = 0.0
 
     def fk(self, q: Array) -> tuple[Array, Array]:
         """Plate-centre pose ``(p_world_plate (..., 3) m, R_world_plate (..., 3, 3))``."""

@@ -35,13 +35,15 @@ class TrialLog:
 
 
 def ball_on_held_plate(
-    offset, table=None, velocity=(0.0, 0.0), seed: int = 0, **catching
+    offset, table=None, velocity=(0.0, 0.0), seed: int = 0, robot_section=None, **catching
 ) -> tuple[World, Catcher]:
     """The plant and a catcher balancing a ball placed ``offset`` (2,) m from the centre of a
     held plate, rolling at ``velocity`` (2,) m/s (plate axes); ``catching``: overrides of the
-    scenario's ``[catching]`` section."""
+    scenario's ``[catching]`` section, ``robot_section`` (a dict) of its ``[robot]`` section
+    (e.g. the compliant end effector)."""
     data = config_to_dict(ScenarioConfig())
     data["catching"].update(catching)
+    data["robot"].update(robot_section or {})
     cfg = config_from_dict(data)
     world = World(cfg, np.random.default_rng(seed))
     robot = world.robot

@@ -24,6 +24,7 @@ from ballcatch.ball import drag_constant as ball_drag_constant
 from ballcatch.config import ScenarioConfig
 from ballcatch.perception.camera import StereoRig, stereo_rig
 from ballcatch.robot import FT_SITE, JOINT_NAMES, TOOL_SITE, Robot, load_robot
+from ballcatch.robot.mount import MOUNT_JOINT, add_compliant_mount, with_end_effector
 from ballcatch.sensors import RobotSensors
 from ballcatch.sim.contact import restitution_contact
 
@@ -58,6 +59,10 @@ def build_world(
     spec.option.gravity = [0.0, 0.0, -cfg.world.gravity]
     spec.visual.global_.offwidth = max(cfg.cameras.width, 1280)
     spec.visual.global_.offheight = max(cfg.cameras.height, 1024)
+
+    if cfg.robot.end_effector == "compliant":
+        add_compliant_mount(spec, cfg.robot, cfg.world.gravity)
+    # (rigid: the robot's model exactly as its folder has it)
 
     ball_cfg = cfg.ball
     friction = [ball_cfg.sliding_friction, ball_cfg.torsional_friction, ball_cfg.rolling_friction]
@@ -139,7 +144,7 @@ class World:
         rig: StereoRig | None = None,
     ):
         self.cfg = cfg
-        self.robot = robot or load_robot(cfg.robot.name)
+        self.robot = with_end_effector(robot or load_robot(cfg.robot.name), cfg.robot)
         self.cameras: StereoRig = rig or stereo_rig(cfg.cameras)
         self.model = build_world(cfg, self.robot, self.cameras)
         self.data = mujoco.MjData(self.model)
@@ -151,6 +156,10 @@ class World:
         self._ball_qpos = ball_joint.qposadr[0]
         self._ball_dof = ball_joint.dofadr[0]
         self._ball_body = self.model.body(BALL_BODY).id
+        compliant = cfg.robot.end_effector == "compliant"
+        mount = self.model.joint(MOUNT_JOINT) if compliant else None
+        self._mount_qpos = int(mount.qposadr[0]) if mount is not None else None
+        self._mount_dof = int(mount.dofadr[0]) if mount is not None else None
         self._drag_k = drag_constant(cfg)
         self._drag_force_per_speed2 = -self._drag_k * cfg.ball.mass  # F = -k m |v| v
         self._force_adr = self.model.sensor("ft_force").adr[0]
@@ -195,6 +204,12 @@ class World:
         self.data.qpos[a + 3 : a + 7] = [1.0, 0.0, 0.0, 0.0]
         b = self._ball_dof
         self.data.qvel[b : b + 3] = 0.0 if ball_velocity is None else ball_velocity
+        if self._mount_qpos is not None:  # the plate at rest on its spring in this pose
+            mujoco.mj_kinematics(self.model, self.data)
+            normal_up = self.data.site(TOOL_SITE).xmat.reshape(3, 3)[2, 2]
+            joint = self.model.joint(MOUNT_JOINT)
+            free_length = float(self.model.qpos_spring[joint.qposadr[0]])
+            self.data.qpos[self._mount_qpos] = free_length * (1.0 - normal_up)
         mujoco.mj_forward(self.model, self.data)
 
     def step(self, tau: Array) -> None:
@@ -262,6 +277,13 @@ class World:
                 other = contact.geom[1] if contact.geom[0] == ball else contact.geom[0]
                 touching.add(self.model.geom(other).name)
         return touching
+
+    def truth_mount_deflection(self) -> tuple[float, float]:
+        """The compliant mount's slide-joint position (m, from the plate's rest point
+        normal-up; negative: pushed in) and rate (m/s); (0, 0) on a rigid plate."""
+        if self._mount_qpos is None:
+            return 0.0, 0.0
+        return float(self.data.qpos[self._mount_qpos]), float(self.data.qvel[self._mount_dof])
 
     def truth_ft_site_pose(self) -> tuple[Array, Array]:
         site = self.data.site(FT_SITE)

@@ -74,6 +74,8 @@ class IndirectCatch:
 
     def candidates(self, problem: Problem) -> Candidates:
         ctx, state, prediction = problem.context, problem.state, problem.prediction
+        if ctx.ball.compliant:  # its first contact would be a catch, not a rebound
+            return Candidates((), (Rejection(self.name, Limit.COMPLIANT, Phase.CANDIDATE),))
         s = ctx.settings
         times = problem.focus(self.name, candidate_times(ctx, prediction, state.t))
         if not len(times):

@@ -95,6 +95,8 @@ class MovingFirstContact:
 
     def candidates(self, problem: Problem) -> Candidates:
         ctx, state, prediction = problem.context, problem.state, problem.prediction
+        if ctx.ball.compliant:  # its first contact would be a catch, not a rebound
+            return Candidates((), (Rejection(self.name, Limit.COMPLIANT, Phase.CANDIDATE),))
         s, feas, robot = ctx.settings, ctx.feasibility, ctx.robot
         times = candidate_times(ctx, prediction, state.t, s.rebound_step)
         times = problem.focus(self.name, times)

@@ -1,0 +1,297 @@
+"""Design by simulation: a grid of compliant-mount settings, each run on the same seeded throws.
+
+Every grid point (stiffness k N/m, damping c N s/m, stroke m) is the scenario with ``[robot]
+end_effector = "compliant"`` and those three values; throw ``i`` runs at every point with the
+same episode seed (`ballcatch.evaluation.campaign.episode_seed`), so the points differ by the
+mount alone (common random numbers). ``rigid = True`` adds the rigid plate on the same throws as
+the baseline. Records stream to ``sweep_records.jsonl`` (one line per point and throw, resumed
+like a campaign); ``sweep.json`` holds per point the catch rate with its Wilson interval, the
+planner's mismatch allowance, the loss reasons, the settle-time median and the effective
+restitution of a 1 m/s mismatch (an impact test), and names the best point: the highest rate
+among the points below `MAX_RESTITUTION` (ties: the lower restitution, then the lower
+allowance); ``sweep.png`` maps the catch rate over stiffness and damping, one panel per stroke.
+
+The outcome of a record depends on the throw, the point and the seed only: the local process
+pool and Ray give the same records (tests/evaluation/test_sweep.py).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import itertools
+import json
+import os
+from collections import Counter
+from collections.abc import Sequence
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from ballcatch.config import ScenarioConfig, config_to_dict
+from ballcatch.sim.throws import Throw
+
+RIGID = "rigid"
+#: The effective restitution of a 1 m/s mismatch a chosen mount must stay below (issue 14).
+MAX_RESTITUTION = 0.2
+
+
+@dataclass(frozen=True)
+class MountSetting:
+    """One grid point: spring rate (N/m), damping (N s/m), stroke (m); or the rigid plate."""
+
+    stiffness: float
+    damping: float
+    travel: float
+    rigid: bool = False
+
+    @property
+    def key(self) -> str:
+        if self.rigid:
+            return RIGID
+        return f"k{self.stiffness:g}-c{self.damping:g}-t{self.travel:g}"
+
+    def apply(self, cfg: ScenarioConfig) -> ScenarioConfig:
+        """The scenario with this end effector."""
+        if self.rigid:
+            return dataclasses.replace(
+                cfg, robot=dataclasses.replace(cfg.robot, end_effector=RIGID)
+            )
+        robot = dataclasses.replace(
+            cfg.robot,
+            end_effector="compliant",
+            mount_stiffness=self.stiffness,
+            mount_damping=self.damping,
+            mount_travel=self.travel,
+        )
+        return dataclasses.replace(cfg, robot=robot)
+
+
+def grid(
+    stiffness: Sequence[float], damping: Sequence[float], travel: Sequence[float], rigid: bool
+) -> list[MountSetting]:
+    """The settings of a sweep, the rigid baseline first if asked for."""
+    for name, values in (("stiffness", stiffness), ("damping", damping), ("travel", travel)):
+        if not values:
+            raise ValueError(f"{name}: needs at least one value")
+        if any(not np.isfinite(v) or v <= 0.0 for v in values):
+            raise ValueError(f"{name}: every value must be finite and > 0, got {list(values)}")
+    points = [MountSetting(0.0, 0.0, 0.0, rigid=True)] if rigid else []
+    points += [
+        MountSetting(float(k), float(c), float(t))
+        for t, k, c in itertools.product(travel, stiffness, damping)
+    ]
+    return points
+
+
+@dataclass(frozen=True)
+class SweepJob:
+    """One episode of the sweep: grid point, throw index and JSON forms."""
+
+    key: str
+    point: str
+    index: int
+    throw: dict
+    config: dict
+    seed: int
+    perception: str | None
+
+
+def run_sweep_job(job: SweepJob) -> dict:
+    """One closed-loop episode of a grid point, as a record."""
+    from ballcatch.evaluation.campaign import Job, run_job
+    from ballcatch.evaluation.summary import failure_reason
+
+    base = {"key": job.key, "point": job.point, "index": job.index}
+    record = run_job(Job(job.index, job.throw, job.config, job.seed, job.perception))
+    if "error" in record:
+        return {**base, "error": record["error"]}
+    r = record["result"]
+    return {
+        **base,
+        "outcome": r["outcome"],
+        "reason": "" if r["outcome"] == "caught" else failure_reason(r),
+        "strategy": r["strategy"],
+        "bounces": r.get("bounces", 0),
+        "settle_time_s": r.get("settle_time_s"),
+    }
+
+
+def sweep_jobs(
+    cfg: ScenarioConfig,
+    points: list[MountSetting],
+    throws: list[Throw],
+    seed: int,
+    perception: str | None,
+) -> list[SweepJob]:
+    from ballcatch.evaluation.campaign import episode_seed
+
+    jobs = []
+    for point in points:
+        config = config_to_dict(point.apply(cfg))
+        for i, throw in enumerate(throws):
+            jobs.append(
+                SweepJob(f"{point.key}/{i}", point.key, i, throw.to_dict(), config,
+                         episode_seed(seed, i), perception)
+            )  # fmt: skip
+    return jobs
+
+
+def summarize_sweep(
+    cfg: ScenarioConfig,
+    points: list[MountSetting],
+    records: list[dict],
+    n: int,
+    restitution: dict | None = None,
+) -> dict:
+    """``sweep.json`` (module docstring); with ``restitution`` (per key, at 1 m/s) the best
+    point is chosen among those below `MAX_RESTITUTION` only."""
+    from ballcatch.evaluation.summary import wilson_interval
+    from ballcatch.planning.strategy import mount_allowance
+
+    rows = []
+    for point in points:
+        mine = [r for r in records if r["point"] == point.key and "outcome" in r]
+        caught = sum(r["outcome"] == "caught" for r in mine)
+        settle = [r["settle_time_s"] for r in mine if r["settle_time_s"] is not None]
+        rows.append(
+            {
+                "key": point.key,
+                "rigid": point.rigid,
+                "stiffness": point.stiffness,
+                "damping": point.damping,
+                "travel": point.travel,
+                "allowance": round(mount_allowance(point.apply(cfg)), 4),
+                "n": len(mine),
+                "errors": sum(r["point"] == point.key and "error" in r for r in records),
+                "caught": caught,
+                "rate": caught / len(mine) if mine else None,
+                "ci95": wilson_interval(caught, len(mine)),
+                "reasons": dict(Counter(r["reason"] for r in mine if r["reason"])),
+                "settle_median_s": float(np.median(settle)) if settle else None,
+            }
+        )
+    compliant = [r for r in rows if not r["rigid"] and r["rate"] is not None]
+    if restitution:
+        for r in rows:
+            r["restitution_1ms"] = restitution.get(r["key"])
+        compliant = [r for r in compliant if (r["restitution_1ms"] or 0.0) < MAX_RESTITUTION]
+    best = max(
+        compliant,
+        key=lambda r: (r["rate"], -(r.get("restitution_1ms") or 0.0), -r["allowance"]),
+        default=None,
+    )
+    return {
+        "n_throws": n,
+        "max_restitution": MAX_RESTITUTION,
+        "points": rows,
+        "best": None if best is None else best["key"],
+    }
+
+
+def restitution_at_one_metre_per_second(cfg: ScenarioConfig, points: list[MountSetting]) -> dict:
+    """Per grid point the effective restitution of a 1 m/s mismatch onto the held plate
+    (`ballcatch.sim.impact_test`), by key."""
+    from ballcatch.sim.impact_test import impact_test
+
+    return {p.key: round(impact_test(p.apply(cfg), 1.0).restitution, 4) for p in points}
+
+
+def plot_sweep(summary: dict, path: Path) -> Path:
+    """Catch rate over stiffness x damping, one panel per stroke; the rigid rate in the title."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    rows = [r for r in summary["points"] if not r["rigid"]]
+    rigid = next((r for r in summary["points"] if r["rigid"]), None)
+    travels = sorted({r["travel"] for r in rows})
+    ks = sorted({r["stiffness"] for r in rows})
+    cs = sorted({r["damping"] for r in rows})
+    width = max(6.5, 4.2 * len(travels) + 1)
+    fig, axes = plt.subplots(1, len(travels), figsize=(width, 4.2), squeeze=False)
+    image = None
+    for ax, travel in zip(axes[0], travels, strict=True):
+        rate = np.full((len(cs), len(ks)), np.nan)
+        labels = {}
+        for r in rows:
+            if r["travel"] == travel and r["rate"] is not None:
+                cell = cs.index(r["damping"]), ks.index(r["stiffness"])
+                rate[cell] = 100 * r["rate"]
+                labels[cell] = f"{rate[cell]:.0f}"
+                if r.get("restitution_1ms") is not None:
+                    labels[cell] += f"\ne {r['restitution_1ms']:.2f}"
+                if r["key"] == summary.get("best"):
+                    labels[cell] = "best\n" + labels[cell]
+        image = ax.imshow(rate, origin="lower", vmin=0, vmax=100, cmap="viridis", aspect="auto")
+        for (i, j), text in labels.items():
+            ax.text(j, i, text, ha="center", va="center", fontsize=8,
+                    color="white" if rate[i, j] < 60 else "black")  # fmt: skip
+        ax.set_xticks(range(len(ks)), [f"{k:g}" for k in ks])
+        ax.set_yticks(range(len(cs)), [f"{c:g}" for c in cs])
+        ax.set_xlabel("stiffness k [N/m]")
+        ax.set_ylabel("damping c [N s/m]")
+        ax.set_title(f"stroke {1000 * travel:g} mm")
+    title = f"catch rate [%], {summary['n_throws']} throws per setting"
+    if rigid is not None and rigid["rate"] is not None:
+        title += f" (rigid plate: {100 * rigid['rate']:.0f} %)"
+    title += "\ne: effective restitution of a 1 m/s mismatch"
+    fig.suptitle(title, fontsize=10)
+    fig.subplots_adjust(top=0.8, wspace=0.35)
+    if image is not None:
+        fig.colorbar(image, ax=axes[0].tolist(), shrink=0.85)
+    fig.savefig(path, dpi=120)
+    plt.close(fig)
+    return path
+
+
+def run_sweep(
+    out: Path,
+    throws: list[Throw],
+    points: list[MountSetting],
+    cfg: ScenarioConfig | None = None,
+    seed: int = 0,
+    perception: str | None = None,
+    workers: int | None = None,
+    backend: str = "local",
+    ray_address: str | None = None,
+    progress: bool = True,
+    impact: bool = True,
+) -> dict:
+    """Run the sweep (module docstring): writes ``sweep_records.jsonl``, ``sweep.json`` and
+    ``sweep.png`` under ``out``; returns the summary. With ``impact`` every point also gets
+    an impact test at 1 m/s (`restitution_at_one_metre_per_second`) and the best is chosen
+    among those that absorb it (below `MAX_RESTITUTION`)."""
+    from ballcatch.evaluation.campaign import BACKENDS, stream_records
+
+    if backend not in BACKENDS:
+        raise ValueError(f"backend: expected one of {', '.join(BACKENDS)}, got {backend!r}")
+    if not throws:
+        raise ValueError("throws: a sweep needs at least one throw")
+    if workers is not None and workers < 1:
+        raise ValueError(f"workers: must be >= 1, got {workers}")
+    cfg = cfg or ScenarioConfig()
+    out.mkdir(parents=True, exist_ok=True)
+    path = out / "sweep_records.jsonl"
+    done: dict[str, dict] = {}
+    if path.is_file():
+        for line in path.read_text().splitlines():
+            try:
+                record = json.loads(line)
+                done[record["key"]] = record
+            except (json.JSONDecodeError, KeyError, TypeError):
+                continue  # a torn last line
+    every = sweep_jobs(cfg, points, throws, seed, perception)
+    jobs = [j for j in every if j.key not in done]
+    stream_records(path, run_sweep_job, jobs, done, "key", workers or os.cpu_count() or 1,
+                   backend, ray_address, progress, len(every), "sweep")  # fmt: skip
+    keys = {j.key for j in every}
+    records = [done[k] for k in sorted(done) if k in keys]
+    restitution = restitution_at_one_metre_per_second(cfg, points) if impact else None
+    summary = summarize_sweep(cfg, points, records, len(throws), restitution)
+    summary["seed"] = seed
+    summary["perception"] = perception or cfg.perception.source
+    (out / "sweep.json").write_text(json.dumps(summary, indent=2) + "\n")
+    plot_sweep(summary, out / "sweep.png")
+    return summary

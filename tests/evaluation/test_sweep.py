@@ -1,0 +1,115 @@
+"""The mount sweep: the same records whatever the backend and the workers (a local process pool,
+a Ray instance, and, in a slow test, a real two-node Ray cluster started with ``ray start``),
+its summary and map, its grid's validation and its command."""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+import os
+import shutil
+import socket
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+from ballcatch.cli import main
+from ballcatch.config import ScenarioConfig
+from ballcatch.evaluation.sweep import grid, run_sweep
+from ballcatch.sim.distributions import PAPER
+
+
+@pytest.fixture(scope="module")
+def short_cfg():
+    """1.5 s episodes (up to 2 s while the ball settles): plan, catch or drop, cheaply."""
+    cfg = ScenarioConfig()
+    catching = dataclasses.replace(cfg.catching, duration=1.5, max_duration=2.0)
+    return dataclasses.replace(cfg, catching=catching)
+
+
+POINTS = grid([1000.0], [50.0], [0.06], rigid=True)
+
+
+def records(path: Path) -> dict:
+    return {r["key"]: r for r in map(json.loads, path.read_text().splitlines())}
+
+
+def test_the_sweep_gives_the_same_records_on_every_backend(tmp_path, short_cfg, lut_table, lut_cache,
+                                                           monkeypatch):  # fmt: skip
+    monkeypatch.setenv("BALLCATCH_CACHE", str(lut_cache))
+    throws = PAPER.sample(2, seed=4)
+    runs, summaries = {}, {}
+    for name, kwargs in {
+        "one": {"workers": 1},
+        "two": {"workers": 2},
+        "ray": {"workers": 2, "backend": "ray"},
+    }.items():
+        out = tmp_path / name
+        summaries[name] = run_sweep(out, throws, POINTS, short_cfg, seed=3, progress=False,
+                                    **kwargs)  # fmt: skip
+        runs[name] = records(out / "sweep_records.jsonl")
+    assert len(runs["one"]) == len(POINTS) * len(throws)
+    assert all("outcome" in r for r in runs["one"].values())
+    assert runs["one"] == runs["two"] == runs["ray"]
+    assert summaries["one"]["points"] == summaries["ray"]["points"]
+    rows = {r["key"]: r for r in summaries["one"]["points"]}
+    assert rows["rigid"]["allowance"] == 0.0 and rows["k1000-c50-t0.06"]["allowance"] > 1.0
+    assert summaries["one"]["best"] == "k1000-c50-t0.06"
+    assert (tmp_path / "one" / "sweep.png").stat().st_size > 10_000
+    # a finished sweep resumes without running anything again
+    again = run_sweep(tmp_path / "one", throws, POINTS, short_cfg, seed=3, progress=False)
+    assert again["points"] == summaries["one"]["points"]
+
+
+def test_a_bad_grid_is_refused_with_the_axis_named(capsys):
+    with pytest.raises(ValueError, match="damping"):
+        grid([1000.0], [], [0.06], rigid=False)
+    with pytest.raises(ValueError, match="stiffness"):
+        grid([-1.0], [50.0], [0.06], rigid=False)
+    assert main(["experiment", "sweep", "--out", "x", "--travel", "0", "--n", "1"]) == 2
+    assert "travel" in capsys.readouterr().err
+
+
+def _free_port() -> int:
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+@pytest.mark.slow
+def test_the_sweep_on_a_real_two_node_ray_cluster_matches_the_local_run(
+    tmp_path, short_cfg, lut_table, lut_cache, monkeypatch
+):
+    """A head started with ``ray start --head`` and a second worker node joined to it on the
+    same machine (docs/evaluation.md, "Scaling out"): the sweep sent to its address gives the
+    local run's records."""
+    ray = shutil.which("ray", path=str(Path(sys.executable).parent)) or shutil.which("ray")
+    assert ray is not None, "the ray command line (pip install ballcatch[ray])"
+    port = _free_port()
+    env = {**os.environ, "BALLCATCH_CACHE": str(lut_cache), "RAY_USAGE_STATS_ENABLED": "0"}
+    address = f"127.0.0.1:{port}"
+    common = ["--num-cpus", "1", "--disable-usage-stats"]
+    try:
+        subprocess.run(
+            [ray, "start", "--head", "--port", str(port), "--include-dashboard", "false", *common],
+            check=True,
+            env=env,
+            capture_output=True,
+            timeout=120,
+        )
+        subprocess.run([ray, "start", "--address", address, *common], check=True, env=env,
+                       capture_output=True, timeout=120)  # fmt: skip
+        throws = PAPER.sample(2, seed=4)
+        monkeypatch.setenv("BALLCATCH_CACHE", str(lut_cache))
+        cluster = run_sweep(tmp_path / "cluster", throws, POINTS, short_cfg, seed=3,
+                            backend="ray", ray_address=address, progress=False)  # fmt: skip
+        local = run_sweep(tmp_path / "local", throws, POINTS, short_cfg, seed=3, workers=2,
+                          progress=False)  # fmt: skip
+        assert records(tmp_path / "cluster" / "sweep_records.jsonl") == records(
+            tmp_path / "local" / "sweep_records.jsonl"
+        )
+        assert cluster["points"] == local["points"]
+    finally:
+        subprocess.run([ray, "stop", "--force"], env=env, capture_output=True, timeout=120)

@@ -45,6 +45,7 @@ bench: setup
 	$(BIN)/python benchmarks/oracle.py
 	$(BIN)/python benchmarks/ablation.py
 	$(BIN)/python benchmarks/balancing.py
+	$(BIN)/python benchmarks/compliant.py
 	$(BIN)/python benchmarks/catching.py
 	$(BIN)/python benchmarks/envelope.py
 	$(BIN)/python benchmarks/campaign.py

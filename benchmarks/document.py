@@ -30,6 +30,7 @@ ORDER = (
     "oracle",
     "ablation",
     "balancing",
+    "compliant",
     "catching",
     "envelope",
     "campaign",

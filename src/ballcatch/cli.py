@@ -367,6 +367,26 @@ def cmd_experiment_sweep(args: argparse.Namespace) -> int:
     return 0
 
 
+def cmd_plot_envelopes(args: argparse.Namespace) -> int:
+    """Several envelope.json files side by side (e.g. the rigid and the compliant plate)."""
+    from ballcatch.evaluation.envelope import plot_envelopes
+
+    labels = args.labels or [Path(f).parent.name for f in args.envelopes]
+    if len(labels) != len(args.envelopes):
+        raise ConfigError("--labels", f"need one per envelope ({len(args.envelopes)})")
+    summaries = {}
+    for label, name in zip(labels, args.envelopes, strict=True):
+        try:
+            summary = json.loads(Path(name).read_text())
+            summary["bins"], summary["n_per_bin"]
+        except (OSError, json.JSONDecodeError, KeyError, TypeError) as error:
+            raise ConfigError(name, f"not an envelope.json: {error}") from None
+        summaries[label] = summary
+    path = plot_envelopes(summaries, Path(args.out))
+    print(f"wrote {path}")
+    return 0
+
+
 def cmd_track(args: argparse.Namespace) -> int:
     """Track the ball in two videos and write the 3D track as CSV."""
     from ballcatch.perception.calibration import CalibrationError, load_stereo_calibration
@@ -725,6 +745,11 @@ def build_parser() -> argparse.ArgumentParser:
     e.add_argument("--x", type=float, nargs="+", default=[0.45, 0.50, 0.55], help="planes, m")
     e.add_argument("--out", required=True, help="output directory")
     e.set_defaults(func=cmd_plot_manipulability)
+    e = plots.add_parser("envelopes", help="envelope.json files side by side")
+    e.add_argument("envelopes", nargs="+", help="envelope.json files (the same throws)")
+    e.add_argument("--labels", nargs="+", help="a title per envelope (default: its folder)")
+    e.add_argument("--out", required=True, help="the PNG to write")
+    e.set_defaults(func=cmd_plot_envelopes)
 
     p = sub.add_parser("coverage", parents=[common], help="where both stereo cameras see the ball")
     p.set_defaults(func=cmd_coverage)

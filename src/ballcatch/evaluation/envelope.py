@@ -181,14 +181,33 @@ def summarize_envelope(records: list[dict], n_per_bin: int) -> dict:
 
 def plot_envelope(summary: dict, path: Path) -> Path:
     """``envelope.png``: the three shares against the arrival speed, with 95 % intervals."""
+    return plot_envelopes({"catch envelope": summary}, path, width=7.0)
+
+
+def plot_envelopes(summaries: dict[str, dict], path: Path, width: float = 5.5) -> Path:
+    """Envelopes of several end effectors (or planners) on the same throws side by side, one
+    panel (``width`` inches) per ``summaries`` label (e.g. rigid and compliant)."""
     import matplotlib
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
+    if not summaries:
+        raise ValueError("summaries: need at least one envelope")
+    fig, axes = plt.subplots(1, len(summaries), figsize=(width * len(summaries), 4), sharey=True,
+                             squeeze=False)  # fmt: skip
+    for ax, (label, summary) in zip(axes[0], summaries.items(), strict=True):
+        _draw_envelope(ax, summary)
+        ax.set_title(f"{label}: {summary['n_per_bin']} throws per 0.5 m/s bin", fontsize=10)
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return path
+
+
+def _draw_envelope(ax, summary: dict) -> None:
     bins = summary["bins"]
     centre = np.array([(b["speed_low"] + b["speed_high"]) / 2 for b in bins])
-    fig, ax = plt.subplots(figsize=(7, 4))
     for key, label, color, shift in (
         ("oracle", "catchable (oracle)", "black", 0.0),
         ("default", "caught, default planner", "C0", -0.04),
@@ -204,11 +223,6 @@ def plot_envelope(summary: dict, path: Path) -> Path:
     ax.set_ylim(-3, 103)
     ax.grid(alpha=0.3)
     ax.legend(fontsize=8, loc="lower left")
-    ax.set_title(f"catch envelope, {summary['n_per_bin']} throws per 0.5 m/s bin", fontsize=10)
-    fig.tight_layout()
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
-    return path
 
 
 def run_envelope(

@@ -36,8 +36,9 @@ def records(path: Path) -> dict:
     return {r["key"]: r for r in map(json.loads, path.read_text().splitlines())}
 
 
-def test_the_sweep_gives_the_same_records_on_every_backend(tmp_path, short_cfg, lut_table, lut_cache,
-                                                           monkeypatch):  # fmt: skip
+def test_the_sweep_gives_the_same_records_on_every_backend(
+    tmp_path, short_cfg, lut_table, lut_cache, monkeypatch
+):
     monkeypatch.setenv("BALLCATCH_CACHE", str(lut_cache))
     throws = PAPER.sample(2, seed=4)
     runs, summaries = {}, {}

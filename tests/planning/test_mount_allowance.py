@@ -100,3 +100,24 @@ def test_the_rebound_strategies_decline_on_a_compliant_plate(lut_table):
     moving = [r for r in plan.rejections if r.strategy == "moving"]
     assert [r.limit for r in moving] == [Limit.COMPLIANT]
     assert plan.strategy in ("direct", "none")
+
+
+def test_the_oracle_judges_a_compliant_plate_with_its_allowance(lut_table):
+    """The oracle searches every strategy: on the rigid plate the 5 m/s throw is caught by a
+    rebound first; on the compliant one by a direct catch with the mount's mismatch."""
+    from ballcatch.evaluation.oracle import judge_throw
+
+    throw = bin_distribution(5.0, 5.5).sample(8, seed=7)[0]
+    verdicts = {}
+    for end_effector in ("rigid", "compliant"):
+        cfg = scenario(end_effector, "default")
+        robot = with_end_effector(load_robot("rx90b"), cfg.robot)
+        verdicts[end_effector], _ = judge_throw(cfg, throw, robot, lut_table)
+    assert verdicts["rigid"].catchable and verdicts["rigid"].strategy == "moving"
+    compliant = verdicts["compliant"]
+    assert compliant.catchable and compliant.strategy == "direct"
+    (contact,) = compliant.plan.contacts
+    mismatch = np.linalg.norm(contact.v_ball - contact.v_plate)
+    speed = np.linalg.norm(contact.v_ball)
+    allowance = mount_allowance(scenario("compliant"))
+    assert mismatch == pytest.approx(min(allowance, speed - 0.75), rel=1e-6)

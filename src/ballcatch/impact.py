@@ -215,6 +215,16 @@ def _static_load(stiffness, moving_mass, ball_mass, normal_gravity, stop_deceler
     )
 
 
+def _travel_per_mismatch(stiffness, damping, moving_mass, ball_mass) -> float:
+    """The dynamic part of `mount_travel` per m/s of mismatch, m / (m/s): ball and plate as one
+    body (mass m_b + m_p) started at m_b / (m_b + m_p) of the mismatch, its first peak
+    `first_peak_factor` V0 / omega_n."""
+    total = moving_mass + ball_mass
+    omega = np.sqrt(stiffness / total)
+    zeta = damping / (2.0 * np.sqrt(stiffness * total))
+    return float(first_peak_factor(zeta) * ball_mass / (total * omega))
+
+
 def mount_travel(
     mismatch: Array | float,
     stiffness: float,
@@ -229,14 +239,11 @@ def mount_travel(
     (momentum m_b * mismatch shared with the moving mass), a damped oscillator of mass
     m_b + m_p started at that speed, peak `first_peak_factor` V0 / omega_n, on top of the
     static load (the ball's weight, its normal part ``normal_gravity``, and the arm's braking).
-    Against the plant's impact tests (`ballcatch.sim.impact_test`, the robot README) it is
-    within about 20 % of the measured travel, high for soft springs and low for stiff ones."""
-    total = moving_mass + ball_mass
-    omega = np.sqrt(stiffness / total)
-    zeta = damping / (2.0 * np.sqrt(stiffness * total))
-    v0 = np.asarray(mismatch, dtype=float) * ball_mass / total
+    Against the plant's impact tests on the held plate (`ballcatch.sim.impact_test`, the chosen
+    mount, 1-6 m/s) it is up to 36 % high for slow impacts and up to 11 % low for fast ones."""
     static = _static_load(stiffness, moving_mass, ball_mass, normal_gravity, stop_deceleration)
-    return static + first_peak_factor(zeta) * v0 / omega
+    slope = _travel_per_mismatch(stiffness, damping, moving_mass, ball_mass)
+    return static + slope * np.asarray(mismatch, dtype=float)
 
 
 def mismatch_allowance(
@@ -252,11 +259,8 @@ def mismatch_allowance(
     """The largest relative normal speed (m/s) at which a ball may meet a compliant mount: the
     one whose `mount_travel` uses ``margin`` of the stroke (the rest covers the model's error);
     0 if the static load alone takes that much."""
-    total = moving_mass + ball_mass
-    omega = np.sqrt(stiffness / total)
-    zeta = damping / (2.0 * np.sqrt(stiffness * total))
     static = _static_load(stiffness, moving_mass, ball_mass, normal_gravity, stop_deceleration)
     room = margin * travel - static
     if room <= 0.0:
         return 0.0
-    return float(room * omega / first_peak_factor(zeta) * total / ball_mass)
+    return float(room / _travel_per_mismatch(stiffness, damping, moving_mass, ball_mass))

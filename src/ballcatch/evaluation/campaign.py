@@ -111,15 +111,17 @@ def stream_records(
     return done
 
 
-def completed(path: Path) -> dict[int, dict]:
-    """The records already in a results file, by index (a torn last line is ignored)."""
-    done: dict[int, dict] = {}
+def completed(path: Path, key: str = "index", kind: type = int) -> dict:
+    """The records already in a JSON Lines results file, by ``kind(record[key])`` (a torn last
+    line is ignored): campaigns and the oracle key by ``index``, the envelope and sweeps by
+    their string ``key``."""
+    done: dict = {}
     if not path.is_file():
         return done
     for line in path.read_text().splitlines():
         try:
             record = json.loads(line)
-            done[int(record["index"])] = record
+            done[kind(record[key])] = record
         except (json.JSONDecodeError, KeyError, TypeError, ValueError):
             continue  # an interrupted write
     return done

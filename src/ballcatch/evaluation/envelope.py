@@ -238,21 +238,14 @@ def run_envelope(
 ) -> dict:
     """Measure the envelope (module docstring); returns the summary and writes
     ``envelope.json``, ``envelope.png`` and ``envelope_records.jsonl`` under ``out``."""
-    from ballcatch.evaluation.campaign import stream_records
+    from ballcatch.evaluation.campaign import completed, stream_records
 
     if n_per_bin < 1:
         raise ValueError(f"n_per_bin: must be >= 1, got {n_per_bin}")
     cfg = cfg or ScenarioConfig()
     out.mkdir(parents=True, exist_ok=True)
     path = out / "envelope_records.jsonl"
-    done: dict[str, dict] = {}
-    if path.is_file():
-        for line in path.read_text().splitlines():
-            try:
-                record = json.loads(line)
-                done[record["key"]] = record
-            except (json.JSONDecodeError, KeyError, TypeError):
-                continue  # a torn last line
+    done = completed(path, "key", str)
     every = _jobs(cfg, n_per_bin, seed, perception)
     jobs = [j for j in every if j.key not in done]
     stream_records(path, run_envelope_job, jobs, done, "key", workers or os.cpu_count() or 1,

@@ -35,7 +35,7 @@ from ballcatch.planning.motion import (
     stop_deceleration,
 )
 from ballcatch.planning.plan import Contact, ContactKind, Limit, Phase, Rejection
-from ballcatch.planning.strategy import PlanningContext
+from ballcatch.planning.strategy import COMPLIANT_STOP_DECELERATION, PlanningContext
 from ballcatch.planning.trajectory import SampledJointTrajectory
 from ballcatch.robot.kinematics import Array
 
@@ -112,8 +112,6 @@ def plate_share(ctx: PlanningContext, V: Array) -> Array:
     to brake at the compliant stop's deceleration for ``level_time`` (or the ball's speed, if
     that is less): braking presses the ball on the plate while it turns level, and a ball
     met at rest on a plate tilted by more than the friction cone would roll off first."""
-    from ballcatch.planning.strategy import COMPLIANT_STOP_DECELERATION
-
     speed = np.linalg.norm(V, axis=1)
     allowance = ctx.ball.mismatch_allowance
     if not ctx.ball.compliant or allowance <= 0.0:
@@ -395,8 +393,6 @@ def stop_limit(ctx: PlanningContext) -> float:
     """|a_e| at most of a stop after a catch, m/s^2: the paper's ``deceleration``; on a
     compliant mount no more than the stroke was budgeted for
     (`ballcatch.planning.strategy.COMPLIANT_STOP_DECELERATION`)."""
-    from ballcatch.planning.strategy import COMPLIANT_STOP_DECELERATION
-
     if ctx.ball.compliant:
         return min(ctx.settings.deceleration, COMPLIANT_STOP_DECELERATION)
     return ctx.settings.deceleration

@@ -44,14 +44,14 @@ def main(argv: list[str] | None = None) -> int:
     from ballcatch.evaluation.envelope import envelope_throws
     from ballcatch.evaluation.oracle import start_time, true_flight
     from ballcatch.planning import strategy as strategy_module
-    from ballcatch.planning.lut import load_or_build
+    from ballcatch.planning.lut import GridSpec, load_or_build
     from ballcatch.planning.plan import RobotState
     from ballcatch.planning.planner import CatchPlanner
     from ballcatch.robot import DynamicsModel, load_robot
 
     robot = load_robot()
-    table = load_or_build(robot, progress=False)
     cfg = ScenarioConfig()
+    table = load_or_build(robot, GridSpec.from_config(cfg), progress=False)
     cases = []
     for b, _, throw in envelope_throws(2 if args.quick else 10, 3):
         flight = true_flight(cfg, throw)

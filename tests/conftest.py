@@ -36,7 +36,8 @@ def lut_cache(tmp_path_factory):
 
 @pytest.fixture(scope="session")
 def lut_table(robot, lut_cache):
-    """The default w_j + w_d table, built once per session (about 20 s on 2 cores)."""
-    from ballcatch.planning.lut import load_or_build
+    """The default scenario's w_j + w_d table, built once per session (about 20 s on 2 cores)."""
+    from ballcatch.planning.lut import GridSpec, load_or_build
 
-    return load_or_build(robot, directory=lut_cache, progress=False)
+    grid = GridSpec.from_config(ScenarioConfig())
+    return load_or_build(robot, grid, directory=lut_cache, progress=False)

@@ -52,3 +52,31 @@ def test_bad_config_file_is_a_clear_error(tmp_path, capsys):
 def test_unknown_command_exits_with_usage():
     with pytest.raises(SystemExit):
         main(["fly"])
+
+
+def test_the_second_arm_catches_the_toss_from_its_scenario(
+    tmp_path, capsys, lut_cache, monkeypatch
+):
+    """`[robot] name = "tx90"` picks the other model folder end to end (its own table)."""
+    monkeypatch.setenv("BALLCATCH_CACHE", str(lut_cache))
+    config = tmp_path / "tx90.toml"
+    config.write_text('[robot]\nname = "tx90"\n')
+    out = tmp_path / "catch"
+    args = ["catch", "--config", str(config), "--default", "toss", "--perception", "ideal"]
+    assert main([*args, "--out", str(out)]) == 0
+    result = json.loads((out / "result.json").read_text())
+    assert result["outcome"] == "caught"
+    assert "caught" in capsys.readouterr().out
+
+
+def test_the_numerical_solver_can_be_chosen_in_the_scenario():
+    from ballcatch.config import config_from_dict
+    from ballcatch.robot import robot_from_config
+
+    cfg = config_from_dict({"robot": {"name": "rx90b", "kinematics": "numerical"}})
+    robot = robot_from_config(cfg.robot)
+    assert robot.kinematics.name == "numerical"
+    p, R = robot.fk(robot.ready)
+    assert any(abs(q - robot.ready).max() < 1e-6 for q in robot.ik(p, R))
+    with pytest.raises(Exception, match=r"robot\.kinematics"):
+        config_from_dict({"robot": {"kinematics": "magic"}})

@@ -16,6 +16,7 @@ from hypothesis import strategies as st
 from ballcatch.config import (
     BallConfig,
     CameraConfig,
+    CatchRegionConfig,
     ConfigError,
     ControllerConfig,
     EstimationConfig,
@@ -37,6 +38,7 @@ SECTIONS = [
     PerceptionConfig,
     EstimationConfig,
     ControllerConfig,
+    CatchRegionConfig,
 ]
 
 
@@ -93,6 +95,7 @@ def test_default_round_trip(tmp_path: Path) -> None:
         "controller",
         "catching",
         "planning",
+        "catch_region",
         "seed",
     }
     assert load_config(path) == ScenarioConfig()

@@ -488,15 +488,18 @@ def cmd_experiment_envelope(args: argparse.Namespace) -> int:
     cfg = _load(args.config)
     if args.n_per_bin < 1:
         raise ConfigError("--n-per-bin", f"must be >= 1, got {args.n_per_bin}")
+    if not (args.top_speed >= 3.0 and float(args.top_speed * 2).is_integer()):
+        raise ConfigError("--top-speed", f"must be a multiple of 0.5 >= 3, got {args.top_speed}")
     if args.workers is not None and args.workers < 1:
         raise ConfigError("--workers", f"must be >= 1, got {args.workers}")
     out = Path(args.out)
     summary = run_envelope(
         out, cfg, args.n_per_bin, args.seed, args.perception, args.workers, args.backend,
-        args.ray_address, progress=not args.no_progress,
+        args.ray_address, progress=not args.no_progress, kinds=tuple(args.kinds),
+        top_speed=args.top_speed,
     )  # fmt: skip
     print(
-        f"catch envelope, {summary['n_per_bin']} throws per bin, "
+        f"catch envelope, {summary['robot']}, {summary['n_per_bin']} throws per bin, "
         f"{summary['perception']} perception (share of throws, %):"
     )
     print("  speed [m/s]   catchable   default   paper")
@@ -534,15 +537,16 @@ def cmd_lut_build(args: argparse.Namespace) -> int:
     import time
 
     from ballcatch.planning.lut import load_or_build, table_path
-    from ballcatch.robot import load_robot
+    from ballcatch.robot import robot_from_config
 
     cfg = _load(args.config)
-    robot = load_robot(cfg.robot.name)
+    robot = robot_from_config(cfg.robot)
     directory = Path(args.dir) if args.dir else None
-    path = table_path(robot, _grid(), directory)
+    grid = _grid(cfg)
+    path = table_path(robot, grid, directory)
     fresh = not path.is_file()
     start = time.perf_counter()
-    table = load_or_build(robot, directory=directory)
+    table = load_or_build(robot, grid, directory=directory)
     took = time.perf_counter() - start
     reachable = float((table.score > 0).mean())
     print(f"{'built' if fresh else 'up to date'}: {path} ({took:.1f} s)")
@@ -550,20 +554,21 @@ def cmd_lut_build(args: argparse.Namespace) -> int:
     return 0
 
 
-def _grid():
+def _grid(cfg):
+    """The look-up table's grid: the scenario's ``[catch_region]``."""
     from ballcatch.planning.lut import GridSpec
 
-    return GridSpec()
+    return GridSpec.from_config(cfg)
 
 
 def cmd_plot_manipulability(args: argparse.Namespace) -> int:
     """Fig. 3: normalised w_d over yz-planes."""
     from ballcatch.planning.figures import plot_manipulability
     from ballcatch.planning.lut import load_or_build
-    from ballcatch.robot import load_robot
+    from ballcatch.robot import robot_from_config
 
     cfg = _load(args.config)
-    table = load_or_build(load_robot(cfg.robot.name))
+    table = load_or_build(robot_from_config(cfg.robot), _grid(cfg))
     path = plot_manipulability(table, args.x, Path(args.out) / "fig3_manipulability.png")
     print(f"wrote {path}")
     return 0
@@ -702,6 +707,11 @@ def build_parser() -> argparse.ArgumentParser:
     e.add_argument("--backend", choices=("local", "ray"), default="local")
     e.add_argument("--ray-address", help="an existing Ray cluster (default: start one)")
     e.add_argument("--no-progress", action="store_true", help="no progress bar")
+    e.add_argument("--kinds", nargs="+", choices=("oracle", "paper", "default"),
+                   default=["oracle", "paper", "default"],
+                   help="what to run per throw (default: all three)")  # fmt: skip
+    e.add_argument("--top-speed", type=float, default=6.5,
+                   help="last arrival-speed bin edge, m/s (bins of 0.5 m/s from 2.5)")  # fmt: skip
     e.set_defaults(func=cmd_experiment_envelope)
 
     e = experiments.add_parser(

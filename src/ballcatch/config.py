@@ -35,6 +35,7 @@ import tomli_w
 __all__ = [
     "BallConfig",
     "CameraConfig",
+    "CatchRegionConfig",
     "CatchingConfig",
     "ConfigError",
     "ControllerConfig",
@@ -239,7 +240,12 @@ class RobotConfig(Section):
     """Robot arm and its sensors.
 
     Attributes:
-        name: robot model folder name (under the package's robot models).
+        name: robot model folder name (under the package's robot models: ``rx90b``,
+            ``tx90``; `ballcatch.robot.model.known_robots`).
+        kinematics: the kinematics solver (`ballcatch.robot.solver`): ``auto`` (closed form
+            where the arm has a spherical wrist of the supported structure, else numerical),
+            ``analytic`` or ``numerical`` (damped least squares on the model's chain; any
+            six-hinge arm, slower: about 1 ms per pose for all IK branches).
         mass_mismatch: controller-model link masses are scaled by ``1 + U(-m, m)``; in [0, 1).
         inertia_mismatch: controller-model link inertias are scaled by ``1 + U(-m, m)``; in [0, 1).
         encoder_position_noise: joint encoder position noise std, rad, >= 0.
@@ -269,6 +275,7 @@ class RobotConfig(Section):
     _section: ClassVar[str] = "robot"
 
     name: str = "rx90b"
+    kinematics: str = one_of("auto", "analytic", "numerical")
     mass_mismatch: float = bounded(0.05, ge=0.0, lt=1.0)
     inertia_mismatch: float = bounded(0.05, ge=0.0, lt=1.0)
     encoder_position_noise: float = bounded(0.0, ge=0.0)  # rad
@@ -732,12 +739,81 @@ class PlanningConfig(Section):
 
 
 @dataclass(frozen=True)
+class CatchRegionConfig(Section):
+    """Where the robot catches and where the throws come from: the box of plate-centre
+    positions the planner may catch in, the plate tilts it considers, and the thrower's
+    direction; together the grid of the w_j + w_d look-up table
+    (`ballcatch.planning.lut.GridSpec.from_config`).
+
+    A section of its own rather than fields of ``[planning]``: this is the scenario's geometry
+    (where the robot stands relative to the thrower), not a planner setting. Every planner of
+    a scenario shares it and the one table it defines (the envelope's ``paper`` and default
+    planners, the ablations, the oracle each replace ``[planning]`` but not the region), and
+    the table's cache key depends on these fields and the robot alone: changing one of them
+    costs a table build (about 20 s on 2 cores for the default), changing ``[planning]`` never.
+
+    Attributes:
+        x, y, z: (low, high, step) of the plate centre, m, world frame: the catch region is
+            the box [low, high] on each axis, tabulated every ``step`` (low < high, 0 < step
+            <= high - low, a whole number of steps from low to high). A catch point outside it
+            is refused ("outside the catch region").
+        tilt_deg: (low, high, step) of the plate normal's tilt from vertical towards the
+            thrower, deg, low and high in [0, 90): the table's orientation axis. A normal
+            tilted away from the thrower, or beyond ``high``, scores 0.
+        thrower_azimuth_deg: the direction from the robot base towards the thrower in the
+            horizontal plane, deg, measured from +x towards +y (90: the thrower on +y, the
+            paper's geometry and the default; 0: on +x). Tilts are taken towards it: a tilt
+            a gives the normal (sin a cos b, sin a sin b, cos a) with b the azimuth, and a
+            normal is looked up by its tilt in the vertical plane through that direction
+            (a sideways component is ignored).
+
+    The defaults are the grid the tables had before it was configurable: x 0.25-0.85 m,
+    y -0.6-0.8 m, z 0.2-1.6 m every 5 cm, tilts 0-75 deg every 7.5 deg towards +y.
+    """
+
+    _section: ClassVar[str] = "catch_region"
+
+    x: tuple[float, float, float] = (0.25, 0.85, 0.05)  # m: low, high, step
+    y: tuple[float, float, float] = (-0.6, 0.8, 0.05)  # m
+    z: tuple[float, float, float] = (0.2, 1.6, 0.05)  # m
+    tilt_deg: tuple[float, float, float] = bounded((0.0, 75.0, 7.5), ge=0.0, lt=90.0)  # deg
+    thrower_azimuth_deg: float = 90.0  # deg, from +x towards +y
+
+    def __post_init__(self) -> None:
+        super().__post_init__()
+        for name in ("x", "y", "z", "tilt_deg"):
+            low, high, step = getattr(self, name)
+            path = f"{self._section}.{name}"
+            if not low < high:
+                raise ConfigError(
+                    f"{path}[1]",
+                    f"must be > the low end {name}[0] = {_fmt(low)}, got {_fmt(high)}",
+                )
+            if not step > 0.0:
+                raise ConfigError(f"{path}[2]", f"the step must be > 0, got {_fmt(step)}")
+            span = high - low
+            if step > span * (1.0 + 1e-9):
+                raise ConfigError(
+                    f"{path}[2]",
+                    f"the step must be <= the range {name}[1] - {name}[0] = {_fmt(span)}, "
+                    f"got {_fmt(step)}",
+                )
+            steps = span / step
+            if abs(steps - round(steps)) > 1e-6:
+                raise ConfigError(
+                    f"{path}[2]",
+                    f"the step must divide the range {name}[1] - {name}[0] = {_fmt(span)} "
+                    f"into whole steps, got {_fmt(step)} ({steps:.4g} steps)",
+                )
+
+
+@dataclass(frozen=True)
 class ScenarioConfig(Section):
     """The complete scenario: one section per subsystem plus the random seed.
 
     Attributes:
         robot, ball, world, cameras, perception, estimation, controller, catching,
-            planning: the sections (TOML tables of the same name).
+            planning, catch_region: the sections (TOML tables of the same name).
         seed: random seed for all stochastic parts (noise, model mismatch), >= 0, 64-bit.
     """
 
@@ -752,6 +828,7 @@ class ScenarioConfig(Section):
     controller: ControllerConfig = field(default_factory=ControllerConfig)
     catching: CatchingConfig = field(default_factory=CatchingConfig)
     planning: PlanningConfig = field(default_factory=PlanningConfig)
+    catch_region: CatchRegionConfig = field(default_factory=CatchRegionConfig)
     seed: int = bounded(0, ge=0, le=_INT64_MAX)
 
     def __post_init__(self) -> None:
@@ -815,6 +892,11 @@ def _to_plain(value: Any) -> Any:
 def config_to_dict(cfg: ScenarioConfig) -> dict[str, Any]:
     """Nested plain dict of ``cfg`` (tuples become lists), suitable for TOML or JSON."""
     return _to_plain(cfg)
+
+
+def scenario_for(robot: str) -> ScenarioConfig:
+    """The default scenario with the arm ``robot`` (a model folder name) instead of the RX90B."""
+    return config_from_dict({"robot": {"name": robot}})
 
 
 def load_config(path: str | os.PathLike[str]) -> ScenarioConfig:

@@ -1,9 +1,9 @@
 """Compiled (numba) kernels: the planner's hot loops.
 
-* the spherical-wrist arm's kinematics, the same mathematics as the numpy functions of
-  `ballcatch.robot.kinematics` (which stay as the readable reference; the tests hold the two to
-  1e-12): forward kinematics, the geometric Jacobian and the eight IK branches, for N joint
-  vectors or poses at once;
+* the spherical-wrist arm's kinematics (with shoulder and lateral offsets), the same
+  mathematics as the numpy functions of `ballcatch.robot.kinematics` (which stay as the
+  readable reference; the tests hold the two to 1e-12): forward kinematics, the geometric
+  Jacobian and the eight IK branches, for N joint vectors or poses at once;
 * a batched 6x6 linear solve, the screen of many joint quintics, and the RK4 integration of a
   flight with quadratic drag (`ballcatch.estimation.prediction.DragPrediction`).
 
@@ -37,8 +37,10 @@ def _wrap(a: float) -> float:
 
 
 @numba.njit(cache=True)
-def fk(d1: float, a2: float, d4: float, d6: float, Q: np.ndarray):
-    """Tool positions (N, 3) and rotations (N, 3, 3) of joint vectors Q (N, 6)."""
+def fk(g: np.ndarray, Q: np.ndarray):
+    """Tool positions (N, 3) and rotations (N, 3, 3) of joint vectors Q (N, 6); ``g`` is
+    `ArmGeometry.vector` (d1, a1, lateral, a2, d4, d6)."""
+    d1, a1, lat, a2, d4, d6 = g[0], g[1], g[2], g[3], g[4], g[5]
     n = Q.shape[0]
     P = np.empty((n, 3))
     R = np.empty((n, 3, 3))
@@ -69,7 +71,11 @@ def fk(d1: float, a2: float, d4: float, d6: float, Q: np.ndarray):
         R[k, 2, 0] = A20 * W00 + A21 * W10 + A22 * W20
         R[k, 2, 1] = A20 * W01 + A21 * W11 + A22 * W21
         R[k, 2, 2] = A20 * W02 + A21 * W12 + A22 * W22
-        ex, ey, ez = a2 * c1 * s2, a2 * s1 * s2, d1 + a2 * c2
+        # the elbow: Rz(q1) (a1 + a2 s2, lat, d1 + a2 c2), the offsets added last so that
+        # a zero-offset arm gets the same bits as the formula without them
+        ex = a2 * c1 * s2 + (a1 * c1 - lat * s1)
+        ey = a2 * s1 * s2 + (a1 * s1 + lat * c1)
+        ez = d1 + a2 * c2
         P[k, 0] = ex + d4 * A02 + d6 * R[k, 0, 2]
         P[k, 1] = ey + d4 * A12 + d6 * R[k, 1, 2]
         P[k, 2] = ez + d4 * A22 + d6 * R[k, 2, 2]
@@ -77,8 +83,9 @@ def fk(d1: float, a2: float, d4: float, d6: float, Q: np.ndarray):
 
 
 @numba.njit(cache=True)
-def jacobian(d1: float, a2: float, d4: float, d6: float, Q: np.ndarray) -> np.ndarray:
+def jacobian(g: np.ndarray, Q: np.ndarray) -> np.ndarray:
     """Geometric Jacobians (N, 6, 6) of the tool frame, linear rows first (world frame)."""
+    d1, a1, lat, a2, d4, d6 = g[0], g[1], g[2], g[3], g[4], g[5]
     n = Q.shape[0]
     J = np.empty((n, 6, 6))
     axes = np.empty((6, 3))
@@ -92,7 +99,9 @@ def jacobian(d1: float, a2: float, d4: float, d6: float, Q: np.ndarray) -> np.nd
         A00, A10, A20 = c1 * c23, s1 * c23, -s23
         A01, A11, A21 = -s1, c1, 0.0
         A02, A12, A22 = c1 * s23, s1 * s23, c23
-        ex, ey, ez = a2 * c1 * s2, a2 * s1 * s2, d1 + a2 * c2
+        ex = a2 * c1 * s2 + (a1 * c1 - lat * s1)
+        ey = a2 * s1 * s2 + (a1 * s1 + lat * c1)
+        ez = d1 + a2 * c2
         wx, wy, wz = ex + d4 * A02, ey + d4 * A12, ez + d4 * A22
         # tool z: R_arm [c4 s5, s4 s5, c5]
         tx = A00 * c4 * s5 + A01 * s4 * s5 + A02 * c5
@@ -107,7 +116,7 @@ def jacobian(d1: float, a2: float, d4: float, d6: float, Q: np.ndarray) -> np.nd
         axes[4, 1] = -A10 * s4 + A11 * c4
         axes[4, 2] = -A20 * s4 + A21 * c4
         axes[5, 0], axes[5, 1], axes[5, 2] = tx, ty, tz
-        origins[1, 2] = d1
+        origins[1, 0], origins[1, 1], origins[1, 2] = c1 * a1, s1 * a1, d1
         origins[2, 0], origins[2, 1], origins[2, 2] = ex, ey, ez
         origins[3, 0], origins[3, 1], origins[3, 2] = ex, ey, ez
         origins[4, 0], origins[4, 1], origins[4, 2] = wx, wy, wz
@@ -125,8 +134,9 @@ def jacobian(d1: float, a2: float, d4: float, d6: float, Q: np.ndarray) -> np.nd
 
 
 @numba.njit(cache=True)
-def _ik_one(d1, a2, d4, d6, P, R, k, b, out):
+def _ik_one(g, P, R, k, b, out):
     """Branch b (0-7, `kinematics.BRANCHES` order) of pose k into out (6,); reachable?"""
+    d1, a1, lat, a2, d4, d6 = g[0], g[1], g[2], g[3], g[4], g[5]
     wx = P[k, 0] - d6 * R[k, 0, 2]
     wy = P[k, 1] - d6 * R[k, 1, 2]
     wz = P[k, 2] - d6 * R[k, 2, 2]
@@ -136,10 +146,17 @@ def _ik_one(d1, a2, d4, d6, P, R, k, b, out):
     shoulder = 1.0 if (b // 4) == 0 else -1.0
     elbow = 1.0 if ((b // 2) % 2) == 0 else -1.0
     wrist = 1.0 if (b % 2) == 0 else -1.0
-    q1 = _wrap(heading + (0.0 if shoulder > 0 else math.pi))
-    reach = radial * shoulder
+    # the wrist centre in the turret's frame is (x, lat, .), x = +-sqrt(radial^2 - lat^2):
+    # q1 = heading - atan2(lat, x), written so that a zero-offset arm gets the bits of the
+    # formula without offsets (x = +-radial, q1 = heading or heading + pi)
+    inside = radial * radial - lat * lat
+    front = radial if lat == 0.0 else math.sqrt(max(inside, 0.0))
+    x = shoulder * front
+    turn = math.atan2(lat, front)
+    q1 = _wrap(heading + (0.0 if shoulder > 0 else math.pi) - shoulder * turn)
+    reach = x - a1
     cos_q3 = (reach * reach + height * height - a2 * a2 - d4 * d4) / (2.0 * a2 * d4)
-    reachable = abs(cos_q3) <= 1.0 + 1e-12
+    reachable = abs(cos_q3) <= 1.0 + 1e-12 and inside >= -1e-12
     cos_q3 = min(1.0, max(-1.0, cos_q3))
     q3 = elbow * math.acos(cos_q3)
     q2 = _wrap(math.atan2(reach, height) - math.atan2(d4 * math.sin(q3), a2 + d4 * math.cos(q3)))
@@ -171,7 +188,7 @@ def _ik_one(d1, a2, d4, d6, P, R, k, b, out):
 
 
 @numba.njit(cache=True)
-def ik_branches(d1: float, a2: float, d4: float, d6: float, P: np.ndarray, R: np.ndarray):
+def ik_branches(g: np.ndarray, P: np.ndarray, R: np.ndarray):
     """The eight IK branches of tool poses P (N, 3), R (N, 3, 3): Q (N, 8, 6) in (-pi, pi]
     and reachable (N, 8), in the branch order of `kinematics.BRANCHES`."""
     n = P.shape[0]
@@ -179,41 +196,32 @@ def ik_branches(d1: float, a2: float, d4: float, d6: float, P: np.ndarray, R: np
     reachable = np.zeros((n, 8), dtype=np.bool_)
     for k in range(n):
         for b in range(8):
-            reachable[k, b] = _ik_one(d1, a2, d4, d6, P, R, k, b, Q[k, b])
+            reachable[k, b] = _ik_one(g, P, R, k, b, Q[k, b])
     return Q, reachable
 
 
 @numba.njit(cache=True)
-def ik_branch(
-    d1: float, a2: float, d4: float, d6: float, P: np.ndarray, R: np.ndarray, b: np.ndarray
-):
+def ik_branch(g: np.ndarray, P: np.ndarray, R: np.ndarray, b: np.ndarray):
     """One IK branch per pose: branch b[k] (0-7) of pose k; Q (N, 6) and reachable (N,)."""
     n = P.shape[0]
     Q = np.zeros((n, 6))
     reachable = np.zeros(n, dtype=np.bool_)
     for k in range(n):
-        reachable[k] = _ik_one(d1, a2, d4, d6, P, R, k, b[k], Q[k])
+        reachable[k] = _ik_one(g, P, R, k, b[k], Q[k])
     return Q, reachable
 
 
 @numba.njit(cache=True)
-def branch_of(d1: float, a2: float, d4: float, d6: float, Q: np.ndarray) -> np.ndarray:
+def branch_of(g: np.ndarray, Q: np.ndarray) -> np.ndarray:
     """The IK branch index (0-7, `kinematics.BRANCHES` order) of joint vectors Q (N, 6): the
-    shoulder +1 when joint 1 points at the wrist centre, elbow the sign of q3, wrist that of
-    q5 (0 counts as +1), like `kinematics.arm_branch`."""
+    shoulder +1 when the wrist centre lies in front of joint 1 (x >= 0 in the turret's frame),
+    elbow the sign of q3, wrist that of q5 (0 counts as +1), like `kinematics.arm_branch`."""
+    a1, a2, d4 = g[1], g[3], g[4]
     n = Q.shape[0]
     out = np.zeros(n, dtype=np.int64)
     for k in range(n):
-        c1, s1 = math.cos(Q[k, 0]), math.sin(Q[k, 0])
-        s2 = math.sin(Q[k, 1])
-        s23 = math.sin(Q[k, 1] + Q[k, 2])
-        wx = a2 * c1 * s2 + d4 * c1 * s23
-        wy = a2 * s1 * s2 + d4 * s1 * s23
-        if math.hypot(wx, wy) > 1e-9:
-            heading = math.atan2(wy, wx)
-        else:
-            heading = Q[k, 0]
-        shoulder_back = abs(_wrap(Q[k, 0] - heading)) > math.pi / 2
+        x = a1 + a2 * math.sin(Q[k, 1]) + d4 * math.sin(Q[k, 1] + Q[k, 2])
+        shoulder_back = x < -1e-9
         elbow_down = Q[k, 2] < 0.0
         wrist_down = Q[k, 4] < 0.0
         out[k] = 4 * shoulder_back + 2 * elbow_down + wrist_down
@@ -391,11 +399,12 @@ def warm_up() -> None:
     if _WARM:
         return
     q = np.zeros((1, 6))
-    P, R = fk(0.4, 0.45, 0.45, 0.2, q)
-    jacobian(0.4, 0.45, 0.45, 0.2, q)
-    ik_branches(0.4, 0.45, 0.45, 0.2, P, R)
-    ik_branch(0.4, 0.45, 0.45, 0.2, P, R, np.zeros(1, dtype=np.int64))
-    branch_of(0.4, 0.45, 0.45, 0.2, q)
+    g = np.array([0.4, 0.0, 0.0, 0.45, 0.45, 0.2])
+    P, R = fk(g, q)
+    jacobian(g, q)
+    ik_branches(g, P, R)
+    ik_branch(g, P, R, np.zeros(1, dtype=np.int64))
+    branch_of(g, q)
     solve6(np.eye(6)[None].copy(), np.ones((1, 6)))
     z = np.zeros((1, 6))
     quintic_screen(np.ones(1), z, z, z, z, z, z, -np.ones(6), np.ones(6), np.ones(6), 4, True)

@@ -110,3 +110,30 @@ def test_the_envelope_summary_and_figure(tmp_path):
     assert first["oracle"]["reasons"] == {"moving joint speed": 1}
     path = plot_envelope(s, tmp_path / "envelope.png")
     assert path.stat().st_size > 10_000
+
+
+def test_the_envelope_extends_to_faster_bins_and_runs_only_the_kinds_asked():
+    from ballcatch.config import ScenarioConfig
+    from ballcatch.evaluation.envelope import _jobs, speed_edges
+
+    edges = speed_edges(8.0)
+    assert edges[: len(SPEED_EDGES)] == SPEED_EDGES and edges[-1] == 8.0 and len(edges) == 12
+    with pytest.raises(ValueError, match=r"multiple of 0\.5"):
+        speed_edges(7.3)
+    # the first bins' throws are the same whatever the top speed
+    short, long = envelope_throws(2, 5), envelope_throws(2, 5, edges)
+    assert [t.to_dict() for *_, t in short] == [t.to_dict() for *_, t in long[: len(short)]]
+    jobs = _jobs(ScenarioConfig(), 2, 5, "ideal", ("oracle",), edges)
+    assert {j.kind for j in jobs} == {"oracle"} and len(jobs) == 2 * (len(edges) - 1)
+    slow = "moving joint speed of joint3"
+    records = [{"bin": j.bin, "index": j.index, "kind": "oracle", "catchable": j.bin < 3,
+                "reason": "" if j.bin < 3 else slow} for j in jobs]  # fmt: skip
+    summary = summarize_envelope(records, 2, edges)
+    assert [b["oracle"]["share"] for b in summary["bins"][:4]] == [1.0, 1.0, 1.0, 0.0]
+    assert summary["bins"][0]["default"]["n"] == 0 and summary["bins"][0]["default"]["rate"] is None
+
+
+def test_the_envelope_command_refuses_a_bad_top_speed(tmp_path, capsys):
+    args = ["experiment", "envelope", "--out", str(tmp_path), "--top-speed", "7.2"]
+    assert main(args) == 2
+    assert "--top-speed" in capsys.readouterr().err

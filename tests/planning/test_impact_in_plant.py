@@ -8,7 +8,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from ballcatch.config import ScenarioConfig
+from ballcatch.config import scenario_for
 from ballcatch.evaluation.oracle import start_time, true_flight
 from ballcatch.planning.plan import ContactKind, RobotState
 from ballcatch.planning.planner import CatchPlanner
@@ -22,7 +22,7 @@ COL = {name: i for i, name in enumerate(LOG_COLUMNS)}
 
 @pytest.mark.parametrize("index", [0, 1, 2])
 def test_the_ball_leaves_a_moving_plate_as_the_impact_law_predicts(robot, lut_table, index):
-    cfg = ScenarioConfig()
+    cfg = scenario_for(robot.name)
     planner = CatchPlanner.from_config(cfg, robot, lut_table, DynamicsModel(robot))
     throw = PAPER.sample(3, seed=2)[index]
     flight = true_flight(cfg, throw)

@@ -97,11 +97,12 @@ def test_cached_table_is_reused_and_a_stale_one_rebuilt(robot, tmp_path):
     assert isinstance(ManipulabilityTable.load(path), ManipulabilityTable)
 
 
-def test_lut_build_and_fig3_commands(table, cache, tmp_path, capsys, monkeypatch):
+def test_lut_build_and_fig3_commands(robot, table, cache, tmp_path, capsys, monkeypatch):
     monkeypatch.setenv("BALLCATCH_CACHE", str(cache))
-    assert main(["lut", "build"]) == 0
+    config = tmp_path / "arm.toml"
+    config.write_text(f'[robot]\nname = "{robot.name}"\n')
+    assert main(["lut", "build", "--config", str(config)]) == 0
     assert "up to date" in capsys.readouterr().out  # the module fixture built it already
-    assert (
-        main(["plot", "manipulability", "--x", "0.45", "0.5", "0.55", "--out", str(tmp_path)]) == 0
-    )
+    plot = ["plot", "manipulability", "--x", "0.45", "0.5", "0.55", "--out", str(tmp_path)]
+    assert main([*plot, "--config", str(config)]) == 0
     assert (tmp_path / "fig3_manipulability.png").stat().st_size > 20_000

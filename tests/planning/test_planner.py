@@ -8,7 +8,7 @@ import dataclasses
 import numpy as np
 import pytest
 
-from ballcatch.config import ScenarioConfig
+from ballcatch.config import ScenarioConfig, scenario_for
 from ballcatch.evaluation.oracle import judge_throw, oracle_settings, start_time, true_flight
 from ballcatch.planning.plan import ContactKind, Limit, Phase, Rejection, RobotState
 from ballcatch.planning.planner import CatchPlanner
@@ -18,7 +18,7 @@ from ballcatch.sim.throws import Throw
 
 
 def planner_with(robot, table, **planning):
-    cfg = ScenarioConfig()
+    cfg = scenario_for(robot.name)
     cfg = dataclasses.replace(cfg, planning=dataclasses.replace(cfg.planning, **planning))
     return CatchPlanner.from_config(cfg, robot, table, DynamicsModel(robot))
 
@@ -123,7 +123,7 @@ def test_the_catch_re_planned_after_a_rebound_keeps_the_rebound_and_corrects_the
 
 
 def test_the_oracle_searches_more_and_its_plan_is_caught_in_the_plant(robot, lut_table):
-    cfg = ScenarioConfig()
+    cfg = scenario_for(robot.name)
     dense = oracle_settings(cfg.planning)
     assert set(dense.strategies) >= {"direct", "moving", "indirect"}
     assert dense.max_builds > cfg.planning.max_builds and dense.candidate_step < 0.005

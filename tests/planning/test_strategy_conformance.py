@@ -13,7 +13,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from ballcatch.config import ScenarioConfig
+from ballcatch.config import scenario_for
 from ballcatch.estimation.prediction import DragPrediction, ParabolicPrediction
 from ballcatch.planning import strategies as _registered  # noqa: F401  (every built-in strategy)
 from ballcatch.planning.plan import CatchPlan, ContactKind, Phase, Rejection, RobotState
@@ -42,7 +42,9 @@ def balls():
 
 @pytest.fixture(scope="module")
 def context(robot, lut_table):
-    return PlanningContext.from_config(ScenarioConfig(), robot, lut_table, DynamicsModel(robot))
+    return PlanningContext.from_config(
+        scenario_for(robot.name), robot, lut_table, DynamicsModel(robot)
+    )
 
 
 def _contract(context, problem: Problem, plan: CatchPlan, name: str) -> None:

@@ -51,21 +51,24 @@ class Job:
 
 
 _TABLE = None  # the look-up table, loaded once per worker process
+_TABLE_ROBOT = None  # the robot it was built for
 
 
 def run_job(job: Job) -> dict:
     """Run one episode; a crash becomes an error record with its traceback."""
-    global _TABLE
+    global _TABLE, _TABLE_ROBOT
     os.environ.setdefault("MUJOCO_GL", "egl")
     record = {"index": job.index, "throw": job.throw}
     try:
-        from ballcatch.planning.lut import load_or_build
-        from ballcatch.robot import load_robot
+        from ballcatch.planning.lut import GridSpec, load_or_build
+        from ballcatch.robot import robot_from_config
         from ballcatch.sim.episode import run_episode
 
         cfg = config_from_dict(job.config)
-        if _TABLE is None:
-            _TABLE = load_or_build(load_robot(cfg.robot.name), progress=False)
+        grid = GridSpec.from_config(cfg)  # a sweep may change the catch region per job
+        if _TABLE is None or (_TABLE.grid, _TABLE_ROBOT) != (grid, cfg.robot.name):
+            _TABLE = load_or_build(robot_from_config(cfg.robot), grid, progress=False)
+            _TABLE_ROBOT = cfg.robot.name
         throw = throw_from_dict(job.throw, f"throw {job.index}")
         episode = run_episode(cfg, throw, seed=job.seed, perception=job.perception, table=_TABLE)
         record["result"] = episode.result
@@ -239,9 +242,14 @@ def run_campaign(
     (out / "summary.json").write_text(json.dumps(summary, indent=2) + "\n")
     if report:
         from ballcatch.evaluation.report import write_report
-        from ballcatch.planning.lut import load_or_build
-        from ballcatch.robot import load_robot
+        from ballcatch.planning.lut import GridSpec, load_or_build
+        from ballcatch.robot import robot_from_config
 
-        table = _TABLE or load_or_build(load_robot(cfg.robot.name), progress=False)
+        grid = GridSpec.from_config(cfg)
+        table = (
+            _TABLE
+            if _TABLE is not None and _TABLE.grid == grid
+            else load_or_build(robot_from_config(cfg.robot), grid, progress=False)
+        )
         write_report(out, summary, records, cfg, table, envelope)
     return summary

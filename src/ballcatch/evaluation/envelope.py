@@ -47,10 +47,21 @@ def bin_distribution(low: float, high: float) -> ThrowDistribution:
     )
 
 
-def envelope_throws(n_per_bin: int, seed: int) -> list[tuple[int, int, object]]:
-    """(bin index, index within the bin, throw) for every bin, seeded per bin and throw."""
+def speed_edges(top: float = SPEED_EDGES[-1]) -> tuple[float, ...]:
+    """Bin edges from 2.5 m/s in 0.5 m/s steps up to ``top`` (m/s; the default bins end at
+    6.5, what a person throws; a faster arm needs more to find its limit)."""
+    if not (top >= 3.0 and float(top * 2).is_integer()):
+        raise ValueError(f"top speed: must be a multiple of 0.5 m/s >= 3, got {top}")
+    return tuple(np.round(np.arange(2.5, top + 0.01, 0.5), 2))
+
+
+def envelope_throws(
+    n_per_bin: int, seed: int, edges: tuple[float, ...] = SPEED_EDGES
+) -> list[tuple[int, int, object]]:
+    """(bin index, index within the bin, throw) for every bin, seeded per bin and throw (the
+    first bins' throws do not depend on how many bins follow)."""
     throws = []
-    for b, (low, high) in enumerate(itertools.pairwise(SPEED_EDGES)):
+    for b, (low, high) in enumerate(itertools.pairwise(edges)):
         for i, throw in enumerate(bin_distribution(low, high).sample(n_per_bin, seed + 1000 * b)):
             throws.append((b, i, throw))
     return throws
@@ -99,7 +110,10 @@ def run_envelope_job(job: EnvelopeJob) -> dict:
     }
 
 
-def _jobs(cfg: ScenarioConfig, n_per_bin: int, seed: int, perception: str | None) -> list:
+def _jobs(
+    cfg: ScenarioConfig, n_per_bin: int, seed: int, perception: str | None,
+    kinds: tuple[str, ...] = KINDS, edges: tuple[float, ...] = SPEED_EDGES,
+) -> list:  # fmt: skip
     from ballcatch.evaluation.campaign import episode_seed
 
     configs = {
@@ -113,9 +127,9 @@ def _jobs(cfg: ScenarioConfig, n_per_bin: int, seed: int, perception: str | None
         ),
     }
     jobs = []
-    for b, i, throw in envelope_throws(n_per_bin, seed):
+    for b, i, throw in envelope_throws(n_per_bin, seed, edges):
         episode = episode_seed(seed, 1000 * b + i)
-        for kind in KINDS:
+        for kind in kinds:
             key = f"{b}/{i}/{kind}"
             jobs.append(
                 EnvelopeJob(key, b, i, kind, throw.to_dict(), configs[kind], episode, perception)
@@ -123,14 +137,16 @@ def _jobs(cfg: ScenarioConfig, n_per_bin: int, seed: int, perception: str | None
     return jobs
 
 
-def summarize_envelope(records: list[dict], n_per_bin: int) -> dict:
+def summarize_envelope(
+    records: list[dict], n_per_bin: int, edges: tuple[float, ...] = SPEED_EDGES
+) -> dict:
     """``envelope.json``: per bin the oracle's catchable share and both planners' catch rates
     with Wilson intervals, the default planner's planned share, and the reasons of what was
     not caught."""
     from ballcatch.evaluation.summary import wilson_interval
 
     bins = []
-    for b, (low, high) in enumerate(itertools.pairwise(SPEED_EDGES)):
+    for b, (low, high) in enumerate(itertools.pairwise(edges)):
         mine = [r for r in records if r["bin"] == b and "error" not in r]
         row: dict = {"speed_low": low, "speed_high": high}
         oracle = [r for r in mine if r["kind"] == "oracle"]
@@ -169,7 +185,7 @@ def summarize_envelope(records: list[dict], n_per_bin: int) -> dict:
 
     return {
         "n_per_bin": n_per_bin,
-        "speed_edges": list(SPEED_EDGES),
+        "speed_edges": list(edges),
         "aim_low": list(AIM_LOW),
         "aim_high": list(AIM_HIGH),
         "descent_deg": list(DESCENT_DEG),
@@ -213,6 +229,8 @@ def _draw_envelope(ax, summary: dict) -> None:
         ("default", "caught, default planner", "C0", -0.04),
         ("paper", "caught, the paper's planner", "C3", 0.04),
     ):
+        if not any(b[key]["n"] for b in bins):
+            continue  # not run (`run_envelope` kinds)
         share = np.array([(b[key].get("share") if key == "oracle" else b[key]["rate"]) or 0.0
                           for b in bins])  # fmt: skip
         ci = np.array([b[key]["ci95"] for b in bins])
@@ -235,26 +253,35 @@ def run_envelope(
     backend: str = "local",
     ray_address: str | None = None,
     progress: bool = True,
+    kinds: tuple[str, ...] = KINDS,
+    top_speed: float = SPEED_EDGES[-1],
 ) -> dict:
     """Measure the envelope (module docstring); returns the summary and writes
-    ``envelope.json``, ``envelope.png`` and ``envelope_records.jsonl`` under ``out``."""
+    ``envelope.json``, ``envelope.png`` and ``envelope_records.jsonl`` under ``out``.
+    ``kinds``: which of `KINDS` to run (the oracle alone answers what the arm can catch, in a
+    tenth of the time of the closed-loop episodes); ``top_speed``: the last bin edge, m/s
+    (`speed_edges`)."""
     from ballcatch.evaluation.campaign import completed, stream_records
 
     if n_per_bin < 1:
         raise ValueError(f"n_per_bin: must be >= 1, got {n_per_bin}")
+    if not kinds or set(kinds) - set(KINDS):
+        raise ValueError(f"kinds: expected some of {KINDS}, got {kinds}")
     cfg = cfg or ScenarioConfig()
     out.mkdir(parents=True, exist_ok=True)
     path = out / "envelope_records.jsonl"
     done = completed(path, "key", str)
-    every = _jobs(cfg, n_per_bin, seed, perception)
+    edges = speed_edges(top_speed)
+    every = _jobs(cfg, n_per_bin, seed, perception, tuple(k for k in KINDS if k in kinds), edges)
     jobs = [j for j in every if j.key not in done]
     stream_records(path, run_envelope_job, jobs, done, "key", workers or os.cpu_count() or 1,
                    backend, ray_address, progress, len(every), "envelope")  # fmt: skip
     keys = {j.key for j in every}
     records = [r for k, r in done.items() if k in keys]
-    summary = summarize_envelope(records, n_per_bin)
+    summary = summarize_envelope(records, n_per_bin, edges)
     summary["perception"] = perception or cfg.perception.source
     summary["seed"] = seed
+    summary["robot"] = cfg.robot.name
     (out / "envelope.json").write_text(json.dumps(summary, indent=2) + "\n")
     plot_envelope(summary, out / "envelope.png")
     return summary

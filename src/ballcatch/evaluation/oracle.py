@@ -219,22 +219,26 @@ class OracleJob:
 
 _TABLE = None  # the look-up table, loaded once per worker process
 _ROBOT = None
+_SOLVER = None  # (robot name, kinematics solver) of _ROBOT
 
 
 def run_oracle_job(job: OracleJob) -> dict:
     """One line of ``oracle.jsonl`` (a crash becomes an error record with its traceback)."""
-    global _TABLE, _ROBOT
+    global _TABLE, _ROBOT, _SOLVER
     os.environ.setdefault("MUJOCO_GL", "egl")
     record: dict = {"index": job.index}
     try:
-        from ballcatch.planning.lut import load_or_build
-        from ballcatch.robot import load_robot
+        from ballcatch.planning.lut import GridSpec, load_or_build
+        from ballcatch.robot import robot_from_config
         from ballcatch.robot.mount import with_end_effector
 
         cfg = config_from_dict(job.config)
-        if _ROBOT is None or _ROBOT.name != cfg.robot.name:
-            _ROBOT = load_robot(cfg.robot.name)
-            _TABLE = load_or_build(_ROBOT, progress=False)
+        grid = GridSpec.from_config(cfg)
+        solver = (cfg.robot.name, cfg.robot.kinematics)
+        if _ROBOT is None or _SOLVER != solver or _TABLE is None or _TABLE.grid != grid:
+            _SOLVER = solver
+            _ROBOT = robot_from_config(cfg.robot)
+            _TABLE = load_or_build(_ROBOT, grid, progress=False)
         throw = throw_from_dict(job.throw, f"throw {job.index}")
         robot = with_end_effector(_ROBOT, cfg.robot)
         verdict, replayed = judge_throw(cfg, throw, robot, _TABLE, job.replay, job.seed)

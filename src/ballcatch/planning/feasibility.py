@@ -293,7 +293,7 @@ class Feasibility:
         if (lowest_rim < s.floor_clearance).any():
             i = int(np.argmax(lowest_rim < s.floor_clearance))
             return reject(Limit.FLOOR, i, None, float(lowest_rim[i]), s.floor_clearance)
-        wrist = P - robot.geometry.d6 * R[:, :, 2]
+        wrist = robot.wrist_points(Q)
         for points in (P, wrist):
             near = (np.hypot(points[:, 0], points[:, 1]) < s.base_keep_out) & (
                 points[:, 2] < s.base_height

@@ -6,7 +6,7 @@ from pathlib import Path
 
 import numpy as np
 
-from ballcatch.planning.lut import ManipulabilityTable, tilt_normal
+from ballcatch.planning.lut import ManipulabilityTable
 
 
 def manipulability_planes(
@@ -24,8 +24,9 @@ def manipulability_planes(
         best_score = np.full(Y.size, -np.inf)
         best_wd = np.full(Y.size, np.nan)
         for tilt in tilts:
-            score = table.lookup(positions, tilt_normal(tilt))
-            _, wd = table.lookup_parts(positions, tilt_normal(tilt))
+            normal = table.grid.normal(tilt)  # towards the table's own thrower
+            score = table.lookup(positions, normal)
+            _, wd = table.lookup_parts(positions, normal)
             better = score > best_score
             best_score[better], best_wd[better] = score[better], wd[better]
         best_wd[best_score <= 0.0] = np.nan

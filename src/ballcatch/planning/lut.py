@@ -4,13 +4,20 @@ The planner needs w_j + w_d for many candidate catch points in a millisecond; ev
 exactly needs the inverse kinematics and the inertia matrix for each. So they are tabulated
 offline over a grid of plate positions and plate orientations and interpolated on line.
 
+The grid comes from the scenario's ``[catch_region]`` (`ballcatch.config.CatchRegionConfig`,
+`GridSpec.from_config`): the box of plate-centre positions, the tilt range and the thrower's
+direction. Its defaults are x 0.25-0.85 m, y -0.6-0.8 m, z 0.2-1.6 m every 5 cm and tilts
+0-75 degrees every 7.5 degrees towards a thrower on +y (azimuth 90 degrees).
+
 Orientation: a catch fixes the plate normal (opposite the ball's velocity, eq. 6) but not the
 plate's turn about it, which for a round plate is free. The table's fourth axis is the tilt of
-the normal from vertical towards the thrower (+y), from 0 to 75 degrees: n = (0, sin a, cos a),
-which covers the directions of the throws of the paper's geometry (they come in along -y,
-descending). The turn about the normal is fixed by convention (the plate's x axis is the world
-x axis projected onto the plate); among all IK solutions the best w_j + w_d is stored. A normal
-with a sideways (x) component is looked up by its tilt; `exact_score` evaluates any pose exactly.
+the normal from vertical towards the thrower, whose horizontal direction d = (cos b, sin b, 0)
+is the scenario's azimuth b: n = (sin a d_x, sin a d_y, cos a), which covers the directions of
+throws that come in from the thrower, descending (the paper's geometry: along -y). The turn
+about the normal is fixed by convention (the plate's x axis is the world x axis projected onto
+the plate; the score does not depend on it); among all IK solutions the best w_j + w_d is
+stored. A normal is looked up by its tilt atan2(n . d, n_z) in the vertical plane through d (a
+sideways component is ignored); `exact_score` evaluates any pose exactly.
 
 Tables are saved as ``.npz`` with a hash of the robot model file, the grid and the code's table
 version, under ``$BALLCATCH_CACHE`` (default ``~/.cache/ballcatch``); a stale or missing table
@@ -28,6 +35,7 @@ from pathlib import Path
 import numpy as np
 from scipy.interpolate import RegularGridInterpolator
 
+from ballcatch.config import CatchRegionConfig, ScenarioConfig
 from ballcatch.planning.measures import FREE_FRACTION, ManipulabilityModel
 from ballcatch.robot import Robot
 from ballcatch.robot.kinematics import Array
@@ -35,14 +43,34 @@ from ballcatch.robot.kinematics import Array
 TABLE_VERSION = 1
 
 
+#: The thrower's default azimuth, deg: on +y, the paper's geometry (and the only one before the
+#: azimuth was configurable: tables of this azimuth keep their cache key).
+DEFAULT_AZIMUTH_DEG = 90.0
+
+
 @dataclass(frozen=True)
 class GridSpec:
-    """The table's grid: plate-centre positions (m) and normal tilts (deg), inclusive ranges."""
+    """The table's grid: plate-centre positions (m) and normal tilts (deg), inclusive ranges
+    (start, stop, step), the tilts taken towards the thrower at ``thrower_azimuth_deg`` (deg,
+    from +x towards +y). The defaults are those of `ballcatch.config.CatchRegionConfig`."""
 
     x: tuple[float, float, float] = (0.25, 0.85, 0.05)  # start, stop, step
     y: tuple[float, float, float] = (-0.6, 0.8, 0.05)
     z: tuple[float, float, float] = (0.2, 1.6, 0.05)
     tilt_deg: tuple[float, float, float] = (0.0, 75.0, 7.5)
+    thrower_azimuth_deg: float = DEFAULT_AZIMUTH_DEG
+
+    @classmethod
+    def from_config(cls, cfg: ScenarioConfig | CatchRegionConfig) -> GridSpec:
+        """The grid of a scenario's ``[catch_region]`` (or of the section itself)."""
+        region = cfg.catch_region if isinstance(cfg, ScenarioConfig) else cfg
+        return cls(
+            x=region.x,
+            y=region.y,
+            z=region.z,
+            tilt_deg=region.tilt_deg,
+            thrower_azimuth_deg=region.thrower_azimuth_deg,
+        )
 
     def axes(self) -> tuple[Array, Array, Array, Array]:
         def axis(spec):
@@ -50,6 +78,33 @@ class GridSpec:
             return np.round(np.arange(start, stop + step / 2, step), 10)
 
         return axis(self.x), axis(self.y), axis(self.z), axis(self.tilt_deg)
+
+    @property
+    def thrower_direction(self) -> Array:
+        """The unit horizontal direction (3,) from the robot base towards the thrower."""
+        return thrower_direction(self.thrower_azimuth_deg)
+
+    def normal(self, tilt_deg: float) -> Array:
+        """The plate normal tilted ``tilt_deg`` from vertical towards this grid's thrower."""
+        return tilt_normal(tilt_deg, self.thrower_azimuth_deg)
+
+    def hashed(self) -> dict:
+        """What the cache key hashes: the fields, without the azimuth when it is the default
+        (so that the default table's key is the one it had before the azimuth existed)."""
+        fields = asdict(self)
+        if self.thrower_azimuth_deg == DEFAULT_AZIMUTH_DEG:
+            del fields["thrower_azimuth_deg"]
+        return fields
+
+
+def thrower_direction(azimuth_deg: float = DEFAULT_AZIMUTH_DEG) -> Array:
+    """The unit horizontal direction (cos b, sin b, 0) at azimuth ``azimuth_deg`` from +x towards
+    +y; exact on the axes (90 gives (0, 1, 0), not (6e-17, 1, 0))."""
+    b = np.radians(azimuth_deg)
+    d = np.array([np.cos(b), np.sin(b)])
+    d[np.abs(d) < 1e-12] = 0.0
+    d /= np.linalg.norm(d)
+    return np.array([d[0], d[1], 0.0])
 
 
 def plate_rotation(normal: Array) -> Array:
@@ -63,10 +118,13 @@ def plate_rotation(normal: Array) -> Array:
     return np.column_stack([x, np.cross(n, x), n])
 
 
-def tilt_normal(tilt_deg: float) -> Array:
-    """The plate normal tilted ``tilt_deg`` from vertical towards +y (the thrower)."""
+def tilt_normal(tilt_deg: float, azimuth_deg: float = DEFAULT_AZIMUTH_DEG) -> Array:
+    """The plate normal tilted ``tilt_deg`` from vertical towards the thrower at azimuth
+    ``azimuth_deg`` (default: +y): (sin a d_x, sin a d_y, cos a) with d = `thrower_direction`.
+    A table's own direction: ``table.grid.normal(tilt_deg)``."""
     a = np.radians(tilt_deg)
-    return np.array([0.0, np.sin(a), np.cos(a)])
+    d = thrower_direction(azimuth_deg)
+    return np.array([np.sin(a) * d[0], np.sin(a) * d[1], np.cos(a)])
 
 
 def exact_score(
@@ -113,11 +171,12 @@ class ManipulabilityTable:
         self._wj = RegularGridInterpolator(axes, self.wj, **options)
         self._wd = RegularGridInterpolator(axes, self.wd, **options)
 
-    @staticmethod
-    def _tilt(normal: Array) -> Array:
+    def _tilt(self, normal: Array) -> Array:
+        """The tilt (deg) of normals (..., 3) towards the grid's thrower: atan2(n . d, n_z)."""
         n = np.asarray(normal, dtype=float)
         n = n / np.linalg.norm(n, axis=-1, keepdims=True)
-        return np.degrees(np.arctan2(n[..., 1], n[..., 2]))
+        d = self.grid.thrower_direction
+        return np.degrees(np.arctan2(n[..., 0] * d[0] + n[..., 1] * d[1], n[..., 2]))
 
     def _points(self, positions: Array, normals: Array) -> Array:
         positions = np.atleast_2d(np.asarray(positions, dtype=float))
@@ -149,7 +208,10 @@ class ManipulabilityTable:
     @classmethod
     def load(cls, path: Path) -> ManipulabilityTable:
         with np.load(path) as data:
-            grid = GridSpec(**{k: tuple(v) for k, v in json.loads(str(data["grid"])).items()})
+            fields = json.loads(str(data["grid"]))
+            grid = GridSpec(
+                **{k: tuple(v) if isinstance(v, list) else float(v) for k, v in fields.items()}
+            )
             return cls(
                 grid=grid,
                 score=data["score"],
@@ -161,10 +223,11 @@ class ManipulabilityTable:
 
 
 def table_key(robot: Robot, grid: GridSpec) -> str:
-    """Hash of what a table depends on: the model file, the grid, the measures' constants."""
+    """Hash of what a table depends on: the model file, the grid (`GridSpec.hashed`), the
+    measures' constants."""
     digest = hashlib.sha256()
     digest.update(robot.robot_xml.read_bytes())
-    digest.update(json.dumps(asdict(grid), sort_keys=True).encode())
+    digest.update(json.dumps(grid.hashed(), sort_keys=True).encode())
     digest.update(f"v{TABLE_VERSION} free={FREE_FRACTION}".encode())
     return digest.hexdigest()[:16]
 
@@ -185,7 +248,7 @@ def _build_slice(args: tuple) -> tuple[int, Array, Array, Array]:
     model = ManipulabilityModel(load_robot(robot_name), wd_max=wd_max)
     _, ys, zs, tilts = grid.axes()
     x = grid.axes()[0][i]
-    rotations = [plate_rotation(tilt_normal(t)) for t in tilts]
+    rotations = [plate_rotation(grid.normal(t)) for t in tilts]
     shape = (len(ys), len(zs), len(tilts))
     score, wj, wd = np.zeros(shape), np.zeros(shape), np.zeros(shape)
     for j, y in enumerate(ys):
@@ -232,7 +295,8 @@ def build_table(
 def load_or_build(
     robot: Robot, grid: GridSpec | None = None, directory: Path | None = None, progress: bool = True
 ) -> ManipulabilityTable:
-    """The cached table for this robot and grid; built and saved if missing or stale."""
+    """The cached table for this robot and grid; built and saved if missing or stale. Pass
+    the scenario's grid (``GridSpec.from_config(cfg)``); None is the default region."""
     grid = grid or GridSpec()
     path = table_path(robot, grid, directory)
     key = table_key(robot, grid)

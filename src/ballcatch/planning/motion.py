@@ -15,7 +15,7 @@ from ballcatch import kernels
 from ballcatch.planning.quintic import QuinticSegment
 from ballcatch.planning.trajectory import SampledJointTrajectory
 from ballcatch.robot import Robot
-from ballcatch.robot.kinematics import Array, follow_path
+from ballcatch.robot.kinematics import Array
 
 UP = np.array([0.0, 0.0, 1.0])
 
@@ -151,7 +151,7 @@ def cartesian_stop(
     s, s_dot, _ = angle.evaluate(times)
     R = rotation_about(s * turn) @ R_c
     W = s_dot * turn
-    q, reachable = follow_path(robot.geometry, q_c, P, R)
+    q, reachable = robot.follow_path(q_c, P, R)
     if not reachable.all():
         return f"unreachable at t={times[np.argmin(reachable)]:.3f} s"
     twist = np.concatenate([V, W], axis=1)
@@ -186,7 +186,7 @@ def joint_stop(
     p_c, R_c = robot.fk(q_c)
     v_c = (robot.jacobian(q_c) @ qd_c)[:3]
     p_end = p_c + 0.5 * v_c * duration
-    q_end, reachable = follow_path(robot.geometry, q_c, p_end[None], align(R_c, UP)[None])
+    q_end, reachable = robot.follow_path(q_c, p_end[None], align(R_c, UP)[None])
     if not reachable.all():
         return "unreachable"
     zero = np.zeros(6)

@@ -80,7 +80,8 @@ def mount_allowance(cfg: ScenarioConfig) -> float:
 class PlanningContext:
     """Everything a strategy needs besides the ball and the robot state: the robot, the
     look-up table, the controller's dynamics model, the settings, the ball model, gravity, the
-    feasibility checks and the catch region (the table's grid box)."""
+    feasibility checks and the catch region (the table's grid box: the scenario's
+    ``[catch_region]``, `ballcatch.planning.lut.GridSpec.from_config`)."""
 
     robot: Robot
     table: ManipulabilityTable

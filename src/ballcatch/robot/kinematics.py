@@ -1,15 +1,19 @@
-"""Analytic kinematics of a six-axis arm with zero link offsets and a spherical wrist.
+"""Analytic kinematics of a six-axis arm with a spherical wrist (Pieper's class).
 
-Structure (the RX90B class; see ``models/rx90b/README.md``)::
+Structure (the RX90B and TX90 class; see ``models/*/README.md``), at q = 0 the arm points up::
 
     joint 1: z   at the base
-    joint 2: y   d1 above the base             (shoulder)
-    joint 3: y   a2 further along the arm      (elbow)
+    joint 2: y   d1 above the base, a1 in front of the joint-1 axis       (shoulder)
+    joint 3: y   a2 further along the arm, ``lateral`` aside along y      (elbow)
     joint 4: z   along the forearm
     joint 5: y   at the wrist centre, d4 from the elbow
     joint 6: z   at the wrist centre; the tool frame is d6 further along its z axis
 
-so that ``R_world_tool = Rz(q1) Ry(q2 + q3) Rz(q4) Ry(q5) Rz(q6)`` and at q = 0 the arm points up.
+so that ``R_world_tool = Rz(q1) Ry(q2 + q3) Rz(q4) Ry(q5) Rz(q6)``. The RX90B model has no
+offsets (a1 = lateral = 0); the TX90 has both (50 mm each). The lateral offset keeps the
+forearm in a plane ``lateral`` from the joint-1 axis, so joint 1 has two solutions
+(``atan2`` of the wrist centre, less ``atan2(lateral, +-sqrt(r^2 - lateral^2))``) and the
+shoulder-elbow pair is the planar two-link problem as before.
 
 All functions are pure and vectorised: joint vectors may carry leading batch dimensions,
 ``q`` of shape (..., 6) gives positions (..., 3), rotations (..., 3, 3), Jacobians (..., 6, 6).
@@ -73,12 +77,21 @@ class ArmGeometry:
         a2: shoulder to elbow (upper arm).
         d4: elbow to wrist centre (forearm).
         d6: wrist centre to the tool frame (flange + F/T sensor + plate).
+        a1: the shoulder's offset in front of the joint-1 axis (at q = 0, along x).
+        lateral: the forearm's offset aside from the joint-1 axis, along the joint-2 axis.
     """
 
     d1: float
     a2: float
     d4: float
     d6: float
+    a1: float = 0.0
+    lateral: float = 0.0
+
+    @property
+    def vector(self) -> Array:
+        """(d1, a1, lateral, a2, d4, d6): what the compiled kernels take."""
+        return np.array([self.d1, self.a1, self.lateral, self.a2, self.d4, self.d6])
 
     @property
     def reach(self) -> float:
@@ -136,7 +149,11 @@ def _chain(geometry: ArmGeometry, q: Array) -> tuple[Array, ...]:
     tool_rot = [
         [sum(arm[i][k] * wrist[k][j] for k in range(3)) for j in range(3)] for i in range(3)
     ]
-    elbow = [g.a2 * c1 * s2, g.a2 * s1 * s2, g.d1 + g.a2 * c2]
+    elbow = [  # Rz(q1) (a1 + a2 s2, lateral, d1 + a2 c2), the offsets added last (kernels.fk)
+        g.a2 * c1 * s2 + (g.a1 * c1 - g.lateral * s1),
+        g.a2 * s1 * s2 + (g.a1 * s1 + g.lateral * c1),
+        g.d1 + g.a2 * c2,
+    ]
     wrist_centre = [elbow[i] + g.d4 * arm[i][2] for i in range(3)]
     tool = [wrist_centre[i] + g.d6 * tool_rot[i][2] for i in range(3)]
     return (
@@ -168,7 +185,7 @@ def forward_kinematics(geometry: ArmGeometry, q: Array) -> tuple[Array, Array]:
 
     flat, lead = _flat(q)
     g = geometry
-    P, R = kernels.fk(g.d1, g.a2, g.d4, g.d6, flat)
+    P, R = kernels.fk(g.vector, flat)
     return P.reshape(*lead, 3), R.reshape(*lead, 3, 3)
 
 
@@ -179,7 +196,7 @@ def geometric_jacobian(geometry: ArmGeometry, q: Array) -> Array:
 
     flat, lead = _flat(q)
     g = geometry
-    return kernels.jacobian(g.d1, g.a2, g.d4, g.d6, flat).reshape(*lead, 6, 6)
+    return kernels.jacobian(g.vector, flat).reshape(*lead, 6, 6)
 
 
 def forward_kinematics_reference(geometry: ArmGeometry, q: Array) -> tuple[Array, Array]:
@@ -205,6 +222,8 @@ def geometric_jacobian_reference(geometry: ArmGeometry, q: Array) -> Array:
     )
     axes = np.stack([z_up, z_shoulder, z_shoulder, z_forearm, z_wrist, rotation[..., :, 2]], -2)
     shoulder = np.zeros_like(tool)
+    shoulder[..., 0] = geometry.a1 * arm[..., 1, 1]  # cos q1
+    shoulder[..., 1] = -geometry.a1 * arm[..., 0, 1]  # sin q1
     shoulder[..., 2] = geometry.d1
     origins = np.stack([np.zeros_like(tool), shoulder, elbow, elbow, wrist, wrist], -2)
     (ax, ay, az), (lx, ly, lz) = (
@@ -244,9 +263,16 @@ def inverse_kinematics(
     radial = float(np.hypot(wrist[0], wrist[1]))
     height = float(wrist[2] - g.d1)
     heading = float(np.arctan2(wrist[1], wrist[0])) if radial > _SHOULDER_SINGULAR else 0.0
+    inside = radial**2 - g.lateral**2
+    if inside < -1e-12:
+        return []
+    front = radial if g.lateral == 0.0 else math.sqrt(max(inside, 0.0))
+    turn = math.atan2(g.lateral, front)
 
     arm_solutions: list[tuple[float, float, float]] = []
-    for q1, reach_x in ((heading, radial), (heading + np.pi, -radial)):
+    for shoulder in (1.0, -1.0):  # q1 = heading - atan2(lateral, x), x = shoulder * front
+        q1 = heading + (0.0 if shoulder > 0 else np.pi) - shoulder * turn
+        reach_x = shoulder * front - g.a1
         cos_q3 = (reach_x**2 + height**2 - g.a2**2 - g.d4**2) / (2.0 * g.a2 * g.d4)
         if abs(cos_q3) > 1.0 + 1e-12:
             continue
@@ -317,12 +343,13 @@ def _range_twins(q: tuple[float, ...], limits: Array) -> list[tuple[float, ...]]
 def arm_branch(geometry: ArmGeometry, q: Array) -> tuple[int, int, int]:
     """The IK branch of a joint vector: (shoulder, elbow, wrist), each +1 or -1.
 
-    shoulder +1: the wrist centre lies in front of joint 1's heading (q1 points at it);
-    elbow: the sign of q3; wrist: the sign of q5 (0 counts as +1).
+    shoulder +1: the wrist centre lies in front of joint 1 (x >= 0 in the turret's frame,
+    where the arm points at q2 > 0); elbow: the sign of q3; wrist: the sign of q5 (0 counts as
+    +1).
     """
-    *_, wrist, _ = _chain(geometry, np.asarray(q, dtype=float))
-    heading = math.atan2(wrist[1], wrist[0]) if math.hypot(wrist[0], wrist[1]) > 1e-9 else q[0]
-    shoulder = 1 if abs(float(wrap_angle(q[0] - heading))) <= math.pi / 2 else -1
+    g = geometry
+    x = g.a1 + g.a2 * math.sin(q[1]) + g.d4 * math.sin(q[1] + q[2])
+    shoulder = -1 if x < -1e-9 else 1
     return shoulder, 1 if q[2] >= 0 else -1, 1 if q[4] >= 0 else -1
 
 
@@ -345,10 +372,12 @@ def follow_path(
     radial = np.hypot(W[:, 0], W[:, 1])
     height = W[:, 2] - g.d1
     heading = np.arctan2(W[:, 1], W[:, 0])
-    q1 = heading if shoulder > 0 else heading + np.pi
-    reach = radial if shoulder > 0 else -radial
+    inside = radial**2 - g.lateral**2
+    front = radial if g.lateral == 0.0 else np.sqrt(np.maximum(inside, 0.0))
+    q1 = heading + (0.0 if shoulder > 0 else np.pi) - shoulder * np.arctan2(g.lateral, front)
+    reach = shoulder * front - g.a1
     cos_q3 = (reach**2 + height**2 - g.a2**2 - g.d4**2) / (2.0 * g.a2 * g.d4)
-    reachable = np.abs(cos_q3) <= 1.0
+    reachable = (np.abs(cos_q3) <= 1.0) & (inside >= 0.0)
     q3 = elbow * np.arccos(np.clip(cos_q3, -1.0, 1.0))
     q2 = np.arctan2(reach, height) - np.arctan2(g.d4 * np.sin(q3), g.a2 + g.d4 * np.cos(q3))
     M = np.swapaxes(rot_z(q1) @ rot_y(q2 + q3), -1, -2) @ R  # Rz(q4) Ry(q5) Rz(q6)
@@ -375,7 +404,7 @@ def ik_branches(geometry: ArmGeometry, p_world_tool: Array, R_world_tool: Array)
     g = geometry
     P = kernels.dense(np.asarray(p_world_tool, dtype=float).reshape(-1, 3))
     R = kernels.dense(np.asarray(R_world_tool, dtype=float).reshape(-1, 3, 3))
-    return kernels.ik_branches(g.d1, g.a2, g.d4, g.d6, P, R)
+    return kernels.ik_branches(g.vector, P, R)
 
 
 def ik_branches_reference(geometry: ArmGeometry, p_world_tool: Array, R_world_tool: Array) -> tuple:
@@ -401,10 +430,13 @@ def ik_branches_reference(geometry: ArmGeometry, p_world_tool: Array, R_world_to
     height = (W[:, 2] - g.d1)[:, None]
     heading = np.where(radial[:, 0] > _SHOULDER_SINGULAR, np.arctan2(W[:, 1], W[:, 0]), 0.0)
     shoulder, elbow, wrist = BRANCHES[:, 0], BRANCHES[:, 1], BRANCHES[:, 2]
-    q1 = wrap_angle(heading[:, None] + np.where(shoulder > 0, 0.0, np.pi))
-    reach = radial * shoulder
+    inside = radial**2 - g.lateral**2
+    front = radial if g.lateral == 0.0 else np.sqrt(np.maximum(inside, 0.0))
+    turn = np.arctan2(g.lateral, front)
+    q1 = wrap_angle(heading[:, None] + np.where(shoulder > 0, 0.0, np.pi) - shoulder * turn)
+    reach = front * shoulder - g.a1
     cos_q3 = (reach**2 + height**2 - g.a2**2 - g.d4**2) / (2.0 * g.a2 * g.d4)
-    reachable = np.abs(cos_q3) <= 1.0 + 1e-12
+    reachable = (np.abs(cos_q3) <= 1.0 + 1e-12) & (inside >= -1e-12)
     q3 = elbow * np.arccos(np.clip(cos_q3, -1.0, 1.0))
     q2 = wrap_angle(
         np.arctan2(reach, height) - np.arctan2(g.d4 * np.sin(q3), g.a2 + g.d4 * np.cos(q3))
@@ -449,7 +481,9 @@ def solutions_within(
     limits = np.asarray(joint_limits, dtype=float)
     low, high = limits[:, 0], limits[:, 1]
     target = 0.5 * (low + high) if reference is None else np.asarray(reference, dtype=float)
-    Q = Q + 2.0 * np.pi * np.round((target - Q) / (2.0 * np.pi))
+    # nearest twin; a tie (the wrist-flip twin of q6 lies exactly pi from a reference) goes to
+    # the twin below, whatever the last bits of the angles (np.round would let them decide)
+    Q = Q + 2.0 * np.pi * np.floor((target - Q) / (2.0 * np.pi) + 0.5 - 1e-9)
     # a twin pushed out of the range by the rounding comes back by one turn where that fits
     Q = np.where((Q > high + 1e-9) & (Q - 2.0 * np.pi >= low - 1e-9), Q - 2.0 * np.pi, Q)
     Q = np.where((Q < low - 1e-9) & (Q + 2.0 * np.pi <= high + 1e-9), Q + 2.0 * np.pi, Q)

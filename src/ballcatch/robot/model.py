@@ -14,6 +14,7 @@ import numpy as np
 
 from ballcatch.robot import kinematics
 from ballcatch.robot.kinematics import ArmGeometry, Array
+from ballcatch.robot.solver import SOLVERS, AnalyticKinematics, Kinematics
 
 MODELS_DIR = Path(__file__).parent / "models"
 
@@ -32,7 +33,8 @@ class Robot:
         name: model folder name, e.g. ``"rx90b"``.
         robot_xml: the MJCF file with the robot alone.
         scene_xml: the MJCF scene (robot, floor, light) that includes it.
-        geometry: link lengths of the analytic kinematics, m.
+        kinematics: the `Kinematics` solver the robot delegates fk, Jacobian and IK to
+            (`ballcatch.robot.solver`); ``geometry`` gives the analytic one's link lengths.
         joint_limits: (6, 2) lower/upper joint angle, rad.
         velocity_limits: (6,) joint speed limits, rad/s.
         torque_limits: (6,) actuator torque limits, N m.
@@ -49,13 +51,13 @@ class Robot:
         end_effector: ``"rigid"`` (the model file's) or ``"compliant"``
             (`ballcatch.robot.mount.with_end_effector`: the plate fields are the mount's).
         plate_offset: how much further from the flange the plate sits than in the model file,
-            m (the compliant mount's guide; ``geometry.d6`` includes it).
+            m (the compliant mount's guide; the kinematics' tool frame includes it).
     """
 
     name: str
     robot_xml: Path
     scene_xml: Path
-    geometry: ArmGeometry
+    kinematics: Kinematics
     joint_limits: Array
     velocity_limits: Array
     torque_limits: Array
@@ -70,28 +72,46 @@ class Robot:
     end_effector: str = "rigid"
     plate_offset: float = 0.0
 
+    @property
+    def geometry(self) -> ArmGeometry:
+        """The analytic solver's link lengths (AttributeError for a numerical one)."""
+        geometry = getattr(self.kinematics, "geometry", None)
+        if geometry is None:
+            raise AttributeError(f"robot {self.name!r}: {self.kinematics.name} kinematics "
+                                 "have no link lengths")  # fmt: skip
+        return geometry
+
     def fk(self, q: Array) -> tuple[Array, Array]:
         """Plate-centre pose ``(p_world_plate (..., 3) m, R_world_plate (..., 3, 3))``."""
-        return kinematics.forward_kinematics(self.geometry, q)
+        return self.kinematics.fk(q)
 
     def jacobian(self, q: Array) -> Array:
         """Plate-centre Jacobian (..., 6, 6), world frame, linear rows first, then angular."""
-        return kinematics.geometric_jacobian(self.geometry, q)
+        return self.kinematics.jacobian(q)
 
     def ik(self, p_world_plate: Array, R_world_plate: Array) -> list[Array]:
-        """All joint solutions (each (6,), rad) within the joint limits; [] if unreachable."""
-        return kinematics.inverse_kinematics(
-            self.geometry, p_world_plate, R_world_plate, self.joint_limits
-        )
+        """All joint solutions (each (6,), rad) within the joint limits, with the 2 pi twins
+        of joints whose range exceeds a turn; [] if unreachable."""
+        p = np.asarray(p_world_plate, dtype=float).reshape(3)
+        R = np.asarray(R_world_plate, dtype=float).reshape(3, 3)
+        if not (np.all(np.isfinite(p)) and np.all(np.isfinite(R))):
+            return []
+        if isinstance(self.kinematics, AnalyticKinematics):  # the reference, exact at singularities
+            return kinematics.inverse_kinematics(self.geometry, p, R, self.joint_limits)
+        Q, reachable = self.kinematics.ik_branches(p[None], R[None])
+        candidates = []
+        for q in Q[0][reachable[0]]:
+            candidates.extend(kinematics._range_twins(tuple(q), self.joint_limits))
+        return kinematics._unique(candidates)
 
     def ik_batch(
         self, p_world_plate: Array, R_world_plate: Array, reference: Array | None = None
     ) -> tuple[Array, Array]:
-        """The eight IK branches of many plate poses (N, 3), (N, 3, 3) at once: joint angles
-        (N, 8, 6) inside the ranges (2 pi twins nearest ``reference``: (6,), one per pose
-        (N, 6) or (N, 1, 6)) and valid (N, 8) (`kinematics.ik_branches`,
-        `kinematics.solutions_within`)."""
-        Q, reachable = kinematics.ik_branches(self.geometry, p_world_plate, R_world_plate)
+        """Every IK branch of many plate poses (N, 3), (N, 3, 3) at once: joint angles
+        (N, B, 6) inside the ranges (2 pi twins nearest ``reference``: (6,), one per pose
+        (N, 6) or (N, 1, 6)) and valid (N, B), B = ``kinematics.n_branches``
+        (`Kinematics.ik_branches`, `kinematics.solutions_within`)."""
+        Q, reachable = self.kinematics.ik_branches(p_world_plate, R_world_plate)
         if reference is not None and np.ndim(reference) == 2:
             reference = np.asarray(reference, dtype=float)[:, None]
         return kinematics.solutions_within(Q, reachable, self.joint_limits, reference)
@@ -99,15 +119,9 @@ class Robot:
     def ik_on_branch(
         self, p_world_plate: Array, R_world_plate: Array, branch: Array, reference: Array
     ) -> tuple[Array, Array]:
-        """One IK branch per plate pose (`kinematics.BRANCHES` index (N,)): joint angles (N, 6)
+        """One IK branch per plate pose (labels (N,) of `branch_of`): joint angles (N, 6)
         inside the ranges (2 pi twins nearest ``reference``, (6,) or (N, 6)) and valid (N,)."""
-        from ballcatch import kernels
-
-        g = self.geometry
-        P = kernels.dense(np.asarray(p_world_plate, dtype=float).reshape(-1, 3))
-        R = kernels.dense(np.asarray(R_world_plate, dtype=float).reshape(-1, 3, 3))
-        b = kernels.dense(np.broadcast_to(np.asarray(branch, dtype=np.int64), len(P)), np.int64)
-        Q, reachable = kernels.ik_branch(g.d1, g.a2, g.d4, g.d6, P, R, b)
+        Q, reachable = self.kinematics.ik_on_branch(p_world_plate, R_world_plate, branch, reference)
         Q, valid = kinematics.solutions_within(
             Q[:, None], reachable[:, None], self.joint_limits,
             np.asarray(reference, dtype=float)[..., None, :]
@@ -116,12 +130,17 @@ class Robot:
         return Q[:, 0], valid[:, 0]
 
     def branch_of(self, q: Array) -> Array:
-        """The IK branch (`kinematics.BRANCHES` index) of joint vectors (N, 6), (N,)."""
-        from ballcatch import kernels
+        """The IK branch labels of joint vectors (N, 6), (N,)."""
+        return self.kinematics.branch_of(q)
 
-        g = self.geometry
-        Q = kernels.dense(np.asarray(q, dtype=float).reshape(-1, 6))
-        return kernels.branch_of(g.d1, g.a2, g.d4, g.d6, Q)
+    def follow_path(self, q_start: Array, P: Array, R: Array) -> tuple[Array, Array]:
+        """Joint angles (N, 6) along a plate path on the branch of ``q_start`` and reachable
+        (N,) (`Kinematics.follow_path`)."""
+        return self.kinematics.follow_path(q_start, P, R)
+
+    def wrist_points(self, q: Array) -> Array:
+        """The wrist centres (..., 3) of joint vectors (..., 6), m."""
+        return self.kinematics.wrist_points(q)
 
     def within_joint_limits(self, q: Array) -> Array:
         """Whether each joint vector (..., 6) lies inside the joint ranges, shape (...)."""
@@ -129,22 +148,40 @@ class Robot:
         return np.all((q >= self.joint_limits[:, 0]) & (q <= self.joint_limits[:, 1]), axis=-1)
 
 
-def load_robot(name: str = "rx90b") -> Robot:
+def load_robot(name: str = "rx90b", kinematics_solver: str = "auto") -> Robot:
     """Load the robot ``name`` from ``ballcatch/robot/models/<name>/``.
+
+    ``kinematics_solver``: ``analytic`` (a spherical-wrist arm of `kinematics.ArmGeometry`'s
+    structure), ``numerical`` (any six-hinge serial chain, `ballcatch.robot.numerical`) or
+    ``auto`` (analytic where the structure allows).
 
     Raises:
         FileNotFoundError: no such model folder (the message lists the known ones).
-        ValueError: the model is not a zero-offset spherical-wrist arm with the expected names.
+        ValueError: the model lacks the expected names, or ``analytic`` was asked of a model
+            without that structure (the message says what differs).
     """
+    if kinematics_solver not in SOLVERS:
+        raise ValueError(f"kinematics solver {kinematics_solver!r}: expected one of {SOLVERS}")
     folder = MODELS_DIR / name
     robot_xml = folder / f"{name}.xml"
     if not robot_xml.is_file():
-        known = sorted(p.name for p in MODELS_DIR.iterdir() if p.is_dir())
-        raise FileNotFoundError(f"robot {name!r}: no model {robot_xml} (known robots: {known})")
+        raise FileNotFoundError(
+            f"robot {name!r}: no model {robot_xml} (known robots: {known_robots()})"
+        )
     model = mujoco.MjModel.from_xml_path(str(robot_xml))
-    geometry = _geometry_from_model(model, name)
     joint_ids = [model.joint(j).id for j in JOINT_NAMES]
     actuator_ids = [model.actuator(j).id for j in JOINT_NAMES]
+    joint_limits = model.jnt_range[joint_ids].copy()
+    solver: Kinematics
+    if kinematics_solver == "numerical":
+        solver = _numerical(model, joint_limits)
+    else:
+        try:
+            solver = AnalyticKinematics(_geometry_from_model(model, name))
+        except ValueError:
+            if kinematics_solver == "analytic":
+                raise
+            solver = _numerical(model, joint_limits)
     addresses = [model.jnt_qposadr[j] for j in joint_ids]
     home = model.key("home").qpos[addresses].copy()
     try:
@@ -157,8 +194,8 @@ def load_robot(name: str = "rx90b") -> Robot:
         name=name,
         robot_xml=robot_xml,
         scene_xml=folder / "scene.xml",
-        geometry=geometry,
-        joint_limits=model.jnt_range[joint_ids].copy(),
+        kinematics=solver,
+        joint_limits=joint_limits,
         velocity_limits=model.numeric("velocity_limits").data.copy(),
         torque_limits=model.actuator_ctrlrange[actuator_ids, 1].copy(),
         home=home,
@@ -169,6 +206,23 @@ def load_robot(name: str = "rx90b") -> Robot:
         plate_inertia=plate_inertia,
         plate_radius=plate_radius,
     )
+
+
+def robot_from_config(section) -> Robot:
+    """`load_robot` for a ``[robot]`` section (`ballcatch.config.RobotConfig`): its ``name``
+    and ``kinematics`` (the end effector is `ballcatch.robot.mount.with_end_effector`'s)."""
+    return load_robot(section.name, section.kinematics)
+
+
+def known_robots() -> list[str]:
+    """The model folders under `MODELS_DIR` (each holds ``<name>/<name>.xml``)."""
+    return sorted(p.name for p in MODELS_DIR.iterdir() if (p / f"{p.name}.xml").is_file())
+
+
+def _numerical(model: mujoco.MjModel, joint_limits: Array) -> Kinematics:
+    from ballcatch.robot.numerical import NumericalKinematics
+
+    return NumericalKinematics.from_model(model, JOINT_NAMES, TOOL_SITE, joint_limits)
 
 
 def _plate_from_model(model: mujoco.MjModel) -> tuple[float, Array, Array, Array]:
@@ -194,7 +248,8 @@ def _plate_from_model(model: mujoco.MjModel) -> tuple[float, Array, Array, Array
 
 
 def _geometry_from_model(model: mujoco.MjModel, name: str) -> ArmGeometry:
-    """Read the link lengths from the joint anchors at q = 0 and check the structure."""
+    """Read the link lengths from the joint anchors at q = 0 and check the structure of
+    `kinematics.ArmGeometry` (ValueError naming what differs)."""
     data = mujoco.MjData(model)
     mujoco.mj_kinematics(model, data)
     anchors = np.array([data.joint(j).xanchor for j in JOINT_NAMES])
@@ -204,8 +259,14 @@ def _geometry_from_model(model: mujoco.MjModel, name: str) -> ArmGeometry:
         raise ValueError(
             f"robot {name!r}: joint axes at q=0 are {axes.tolist()}, expected z,y,y,z,y,z"
         )
-    if not np.allclose(np.vstack([anchors[:, :2], tool[:2]]), 0.0, atol=1e-12):
-        raise ValueError(f"robot {name!r}: joint anchors are not on one vertical line at q=0")
+    a1, lateral = float(anchors[1, 0]), float(anchors[4, 1])
+    if not np.allclose(anchors[0, :2], 0.0, atol=1e-12):
+        raise ValueError(f"robot {name!r}: joint 1 must turn about the base's z axis")
+    if not np.allclose(anchors[1:3, 0], a1, atol=1e-12):
+        raise ValueError(f"robot {name!r}: joints 2 and 3 must lie {a1} m in front of joint 1")
+    forearm = np.vstack([anchors[3:, :2], tool[:2]])
+    if not np.allclose(forearm, [a1, lateral], atol=1e-12):
+        raise ValueError(f"robot {name!r}: joints 4-6 and the tool are not on one vertical line")
     if not np.allclose(data.site(TOOL_SITE).xmat, np.eye(3).ravel(), atol=1e-12):
         raise ValueError(f"robot {name!r}: site {TOOL_SITE!r} is not aligned with the flange")
     if abs(anchors[0, 2]) > 1e-12 or abs(anchors[4, 2] - anchors[5, 2]) > 1e-12:
@@ -215,4 +276,6 @@ def _geometry_from_model(model: mujoco.MjModel, name: str) -> ArmGeometry:
         a2=float(anchors[2, 2] - anchors[1, 2]),
         d4=float(anchors[4, 2] - anchors[2, 2]),
         d6=float(tool[2] - anchors[4, 2]),
+        a1=a1,
+        lateral=lateral,
     )

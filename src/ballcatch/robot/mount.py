@@ -148,8 +148,8 @@ def add_compliant_mount(spec: mujoco.MjSpec, robot: RobotConfig, gravity: float)
 def with_end_effector(robot: Robot, cfg: RobotConfig) -> Robot:
     """The robot as the controller knows it with the scenario's end effector: the rigid one
     unchanged; with the compliant mount the plate's mass and inertia are the moving mass's (the
-    same disc, scaled), and the plate sits `MountParameters.extension` further out (the tool
-    offset d6 of the kinematics is the mount's rest point normal-up)."""
+    same disc, scaled), and the plate sits `MountParameters.extension` further out (the kinematics'
+    tool frame is the mount's rest point normal-up)."""
     if cfg.end_effector == "rigid":
         return robot
     import dataclasses
@@ -158,7 +158,7 @@ def with_end_effector(robot: Robot, cfg: RobotConfig) -> Robot:
     extension = MountParameters.from_config(cfg).extension
     return dataclasses.replace(
         robot,
-        geometry=dataclasses.replace(robot.geometry, d6=robot.geometry.d6 + extension),
+        kinematics=robot.kinematics.extended(extension),
         plate_mass=cfg.mount_moving_mass,
         plate_inertia=robot.plate_inertia * scale,
         end_effector=cfg.end_effector,

@@ -23,7 +23,7 @@ from ballcatch.control.catcher import Catcher
 from ballcatch.control.joint_controller import JointController
 from ballcatch.perception.measurement import BallMeasurement
 from ballcatch.perception.stereo import StereoTracker
-from ballcatch.planning.lut import ManipulabilityTable, load_or_build
+from ballcatch.planning.lut import GridSpec, ManipulabilityTable, load_or_build
 from ballcatch.planning.planner import CatchPlanner
 from ballcatch.planning.strategy import strategy_names
 from ballcatch.robot import DynamicsModel
@@ -89,8 +89,9 @@ def make_planner(
     cfg: ScenarioConfig, robot, dynamics: DynamicsModel, table: ManipulabilityTable | None
 ) -> CatchPlanner:
     """The controller side's planner: the scenario's ``[planning]``, the controller's own
-    (mismatched) dynamics model."""
-    table = table if table is not None else load_or_build(robot)
+    (mismatched) dynamics model, the table of the scenario's ``[catch_region]`` (loaded or
+    built if not given)."""
+    table = table if table is not None else load_or_build(robot, GridSpec.from_config(cfg))
     return CatchPlanner.from_config(cfg, robot, table, dynamics)
 
 

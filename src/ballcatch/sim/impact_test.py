@@ -31,7 +31,6 @@ from ballcatch.config import ScenarioConfig
 from ballcatch.control.joint_controller import JointController
 from ballcatch.planning.trajectory import SampledJointTrajectory
 from ballcatch.robot import DynamicsModel
-from ballcatch.robot.kinematics import follow_path
 from ballcatch.sim.tracking import ControlLoop
 from ballcatch.sim.world import World
 
@@ -109,7 +108,7 @@ def _plate_path(world: World, t_contact: float, speed: float, t_end: float, dt: 
     low, high = robot.joint_limits.T
     best, best_margin = None, -np.inf
     for q_start in robot.ik(p_home, R_home):
-        Q, reachable = follow_path(robot.geometry, q_start, P, R)
+        Q, reachable = robot.follow_path(q_start, P, R)
         if not reachable.all():
             continue
         margin = float(np.min(np.minimum(Q - low, high - Q)))

@@ -23,7 +23,7 @@ from ballcatch.ball import ball_inertia
 from ballcatch.ball import drag_constant as ball_drag_constant
 from ballcatch.config import ScenarioConfig
 from ballcatch.perception.camera import StereoRig, stereo_rig
-from ballcatch.robot import FT_SITE, JOINT_NAMES, TOOL_SITE, Robot, load_robot
+from ballcatch.robot import FT_SITE, JOINT_NAMES, TOOL_SITE, Robot, robot_from_config
 from ballcatch.robot.mount import MOUNT_JOINT, add_compliant_mount, with_end_effector
 from ballcatch.sensors import RobotSensors
 from ballcatch.sim.contact import restitution_contact
@@ -53,7 +53,7 @@ def build_world(
     with exactly their intrinsics (principal point, fx, fy), which MuJoCo supports, but without
     lens distortion, which it does not.
     """
-    robot = robot or load_robot(cfg.robot.name)
+    robot = robot or robot_from_config(cfg.robot)
     spec = mujoco.MjSpec.from_file(str(robot.scene_xml))
     spec.option.timestep = cfg.world.timestep
     spec.option.gravity = [0.0, 0.0, -cfg.world.gravity]
@@ -144,7 +144,7 @@ class World:
         rig: StereoRig | None = None,
     ):
         self.cfg = cfg
-        self.robot = with_end_effector(robot or load_robot(cfg.robot.name), cfg.robot)
+        self.robot = with_end_effector(robot or robot_from_config(cfg.robot), cfg.robot)
         self.cameras: StereoRig = rig or stereo_rig(cfg.cameras)
         self.model = build_world(cfg, self.robot, self.cameras)
         self.data = mujoco.MjData(self.model)

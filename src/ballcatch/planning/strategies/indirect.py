@@ -29,7 +29,7 @@ from ballcatch.planning.flight_catch import JointStart, transfer_screen
 from ballcatch.planning.motion import UP, align, align_many, cartesian_stop, join, joint_quintic
 from ballcatch.planning.plan import CatchPlan, Contact, ContactKind, Limit, Phase, Rejection
 from ballcatch.planning.strategy import Candidate, Candidates, PlanningContext, Problem, register
-from ballcatch.robot.kinematics import Array, follow_path
+from ballcatch.robot.kinematics import Array
 
 
 @dataclass(frozen=True)
@@ -165,7 +165,7 @@ class IndirectCatch:
                     last = Rejection(self.name, Limit.JOINT_SPEED, Phase.CATCH, t=float(t_c),
                                      value=float(load_c[k]), bound=1.0)  # fmt: skip
                     continue
-                Q_line, reachable = follow_path(robot.geometry, Q_c[k], line, R_line)
+                Q_line, reachable = robot.follow_path(Q_c[k], line, R_line)
                 if not (reachable.all() and robot.within_joint_limits(Q_line).all()):
                     last = Rejection(self.name, Limit.JOINT_RANGE, Phase.CATCH, t=float(t_c))
                     continue

@@ -27,6 +27,7 @@ ORDER = (
     "perception",
     "estimation",
     "planning",
+    "kinematics",
     "oracle",
     "ablation",
     "balancing",

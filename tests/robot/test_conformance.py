@@ -103,7 +103,8 @@ def test_ik_of_every_solver_round_trips_on_random_poses(name):
             assert np.abs(found - Q[k]).max(axis=1).min() < 1e-6, robot.kinematics.name
         # one branch, asked by label near the reference, gives the reference back
         one, ok = robot.ik_on_branch(P, R, robot.branch_of(Q), Q)
-        assert ok.mean() > 0.95
+        exact = isinstance(robot.kinematics, AnalyticKinematics)
+        assert ok.all() if exact else ok.mean() > 0.95  # DLS from the pose's own q: nearly all
         np.testing.assert_allclose(one[ok], Q[ok], atol=1e-6)
         # a short straight path from a configuration stays on it and reaches every pose
         path_P = P[0] + np.linspace(0.0, 0.02, 10)[:, None] * np.array([1.0, 0.0, 0.0])
@@ -111,6 +112,8 @@ def test_ik_of_every_solver_round_trips_on_random_poses(name):
         assert reachable.all()
         np.testing.assert_allclose(path[0], Q[0], atol=1e-6)
         np.testing.assert_allclose(robot.fk(path)[0], path_P, atol=1e-9)
+        assert np.abs(np.diff(path, axis=0)).max() < 0.5  # on one branch: no jump to another
+        assert len(set(robot.branch_of(path).tolist())) == 1
 
 
 def test_limits_and_keyframes_are_present_and_consistent(name):
@@ -130,37 +133,89 @@ def test_limits_and_keyframes_are_present_and_consistent(name):
     # the ready pose waits with the plate up, above the floor, inside the reach
     p, R = robot.fk(robot.ready)
     assert p[2] > 0.3 and R[2, 2] > 0.5
-    assert robot.plate_radius == pytest.approx(0.17) and robot.plate_mass > 0
+    assert robot.plate_radius > 0 and robot.plate_mass > 0
 
 
-def _numbers(text: str) -> set[float]:
-    return {float(x) for x in re.findall(r"(?<![\w.])[-+]?\d+(?:\.\d+)?(?:e[-+]?\d+)?", text)}
+def _tables(text: str) -> list[tuple[str, list[str], list[list[str]]]]:
+    """The README's markdown tables: (the heading above, header cells, rows of cells)."""
+    tables, heading, lines = [], "", text.splitlines()
+    i = 0
+    while i < len(lines):
+        if lines[i].startswith("#"):
+            heading = lines[i]
+        if lines[i].startswith("|") and i + 1 < len(lines) and lines[i + 1].startswith("| ---"):
+            cells = lambda line: [c.strip() for c in line.strip().strip("|").split("|")]  # noqa: E731
+            header, rows, i = cells(lines[i]), [], i + 2
+            while i < len(lines) and lines[i].startswith("|"):
+                rows.append(cells(lines[i]))
+                i += 1
+            tables.append((heading, header, rows))
+            continue
+        i += 1
+    return tables
+
+
+def _floats(cell: str) -> list[float]:
+    cell = cell.replace("\u2212", "-")  # the minus sign
+    return [float(x) for x in re.findall(r"[-+]?\d+(?:\.\d+)?(?:e[-+]?\d+)?", cell)]
+
+
+def _range(cell: str) -> tuple[float, float]:
+    """``±160`` or ``−105 / +120`` (deg) as (low, high)."""
+    values = _floats(cell)
+    return (-values[0], values[0]) if cell.lstrip().startswith("±") else (values[0], values[1])
+
+
+def _table(tables, *words: str):
+    found = [t for t in tables if all(w in " ".join(t[1]) for w in words)]
+    assert found, f"no table with columns {words}"
+    heading, header, rows = found[0]
+    return heading, header, {r[0].split()[0]: r for r in rows}
 
 
 def test_the_readme_gives_every_number_of_the_model_and_its_sources(name):
+    """Row by row: each joint's range, speed, torque, armature, damping and friction and each
+    body's mass, centre of mass and inertia are in the README's tables as in the model file,
+    under headings that say nominal or estimate; the link lengths are in its text."""
     robot = load_robot(name)
     readme = (MODELS_DIR / name / "README.md").read_text()
-    for word in ("nominal", "estimate", "Where every number comes from"):
-        assert word.lower() in readme.lower(), word
-    numbers = _numbers(readme)
-
-    def listed(value: float, tolerance: float) -> bool:
-        return any(abs(x - value) <= tolerance for x in numbers)
-
+    assert "Where every number comes from" in readme
     model = mujoco.MjModel.from_xml_path(str(robot.robot_xml))
-    missing = []
-    for body in range(1, model.nbody):
-        if model.body_mass[body] > 0 and not listed(model.body_mass[body], 1e-6):
-            missing.append(f"mass of {model.body(body).name} {model.body_mass[body]:g} kg")
+    tables = _tables(readme)
+    heading, header, rows = _table(tables, "range (deg)", "speed limit (deg/s)")
+    assert "nominal" in heading.lower()
+    deg, speed = header.index("range (deg)"), header.index("speed limit (deg/s)")
     for j in range(6):
-        for value, what in (
-            (np.degrees(robot.velocity_limits[j]), "deg/s"),
-            (robot.torque_limits[j], "N m"),
-            (np.degrees(robot.joint_limits[j, 1]), "deg"),
-        ):
-            if not listed(float(value), 0.51):
-                missing.append(f"joint {j + 1}: {value:g} {what}")
-    assert not missing, f"{name}/README.md does not list: {missing}"
+        row = rows[str(j + 1)]
+        np.testing.assert_allclose(_range(row[deg]), np.degrees(robot.joint_limits[j]),
+                                   atol=0.01, err_msg=f"joint {j + 1} range")  # fmt: skip
+        np.testing.assert_allclose(_floats(row[speed])[0], np.degrees(robot.velocity_limits[j]),
+                                   atol=0.01, err_msg=f"joint {j + 1} speed")  # fmt: skip
+    heading, header, rows = _table(tables, "torque limit", "armature", "damping", "friction")
+    assert "estimate" in heading.lower()
+    for j, joint in enumerate(JOINT_NAMES):
+        row, dof = rows[str(j + 1)], model.joint(joint).dofadr[0]
+        expected = (robot.torque_limits[j], model.dof_armature[dof], model.dof_damping[dof],
+                    model.dof_frictionloss[dof])  # fmt: skip
+        got = [_floats(row[k])[0] for k in range(1, 5)]
+        np.testing.assert_allclose(got, expected, rtol=1e-9, err_msg=f"joint {j + 1} drive")
+    heading, header, rows = _table(tables, "body", "mass (kg)", "com", "inertia")
+    assert "estimate" in heading.lower()
+    for body in range(1, model.nbody):
+        if model.body_mass[body] == 0.0:
+            continue
+        row = rows.get(model.body(body).name)
+        assert row is not None, f"body {model.body(body).name} has no row"
+        mass, com, inertia = (row[header.index(h)] for h in header if h.split()[0] in
+                              ("mass", "com", "diag"))  # fmt: skip
+        assert _floats(mass)[0] == pytest.approx(model.body_mass[body], rel=1e-9)
+        np.testing.assert_allclose(_floats(com), model.body_ipos[body], atol=1e-9)
+        values = _floats(inertia) * (3 if "(all)" in inertia else 1)
+        np.testing.assert_allclose(sorted(values), sorted(model.body_inertia[body]), rtol=1e-3)
+    if isinstance(robot.kinematics, AnalyticKinematics):
+        g, numbers = robot.geometry, set(_floats(readme))
+        for length in (g.d1, g.a2, g.d4, g.a1, g.lateral):
+            assert any(abs(x - length) < 1e-9 for x in numbers), f"link length {length} m"
 
 
 def test_the_look_up_table_builds(name, tmp_path):
@@ -174,9 +229,11 @@ def test_the_look_up_table_builds(name, tmp_path):
     assert table.wd_max > 0
 
 
-def test_the_numerical_solver_finds_every_analytic_branch_within_the_ranges():
-    robot = load_robot("rx90b")
-    numerical = load_robot("rx90b", "numerical")
+def test_the_numerical_solver_finds_every_analytic_branch_within_the_ranges(name):
+    robot = load_robot(name)
+    if not isinstance(robot.kinematics, AnalyticKinematics):
+        pytest.skip(f"{name}: no analytic solver to compare with")
+    numerical = load_robot(name, "numerical")
     rng = np.random.default_rng(3)
     Q = rng.uniform(robot.joint_limits[:, 0], robot.joint_limits[:, 1], (300, 6))
     P, R = robot.fk(Q)

@@ -12,6 +12,14 @@ from ballcatch.robot import TOOL_SITE
 from ballcatch.robot.kinematics import rot_y, rot_z
 
 
+@pytest.fixture(scope="module", params=["rx90b", "tx90"])
+def robot(request):
+    """Both arms: the TX90 runs the offset paths of the closed form (a1, lateral != 0)."""
+    from ballcatch.robot import load_robot
+
+    return load_robot(request.param)
+
+
 @pytest.fixture(scope="module")
 def mj(robot):
     model = mujoco.MjModel.from_xml_path(str(robot.robot_xml))
@@ -199,3 +207,35 @@ def test_the_batched_6x6_solve_agrees_with_numpy_and_flags_singular_systems(rng)
     np.testing.assert_allclose(x[good], np.linalg.solve(A[good], b[good][..., None])[..., 0],
                                rtol=1e-9, atol=1e-9)  # fmt: skip
     assert np.isinf(x[7]).all()
+
+
+@pytest.mark.parametrize("a1, lateral", [(-0.05, -0.08), (0.1, -0.2), (0.03, 0.12)])
+def test_the_closed_form_holds_for_other_offsets(a1, lateral, rng):
+    """Offsets of either sign: kernels against the numpy reference, every reachable branch
+    back to its pose, each branch labelled as asked, and nothing inside the lateral cylinder."""
+    from ballcatch import kernels
+    from ballcatch.robot import kinematics as K
+
+    g = K.ArmGeometry(d1=0.4, a2=0.45, d4=0.4, d6=0.12, a1=a1, lateral=lateral)
+    Q = rng.uniform(-3.0, 3.0, (1000, 6))
+    P, R = K.forward_kinematics(g, Q)
+    P_ref, R_ref = K.forward_kinematics_reference(g, Q)
+    np.testing.assert_allclose(P, P_ref, atol=1e-12)
+    np.testing.assert_allclose(R, R_ref, atol=1e-12)
+    np.testing.assert_allclose(K.geometric_jacobian(g, Q), K.geometric_jacobian_reference(g, Q),
+                               atol=1e-12)  # fmt: skip
+    branches, reachable = K.ik_branches(g, P, R)
+    reference, reachable_ref = K.ik_branches_reference(g, P, R)
+    np.testing.assert_array_equal(reachable, reachable_ref)
+    assert np.abs(K.wrap_angle(branches - reference))[reachable].max() < 1e-9
+    assert reachable.sum(axis=1).min() >= 1
+    flat = branches[reachable]
+    P2, R2 = K.forward_kinematics(g, flat)
+    np.testing.assert_allclose(P2, np.repeat(P, reachable.sum(axis=1), axis=0), atol=1e-9)
+    np.testing.assert_allclose(R2, np.repeat(R, reachable.sum(axis=1), axis=0), atol=1e-9)
+    labels = kernels.branch_of(g.vector, kernels.dense(flat))
+    np.testing.assert_array_equal(labels, np.nonzero(reachable)[1])
+    # a wrist centre closer to the joint-1 axis than the lateral offset cannot be reached
+    inside = np.array([[0.5 * abs(lateral), 0.0, 0.9]]) + g.d6 * np.array([[0.0, 0.0, 1.0]])
+    assert not K.ik_branches(g, inside, np.eye(3)[None])[1].any()
+    assert K.inverse_kinematics(g, inside[0], np.eye(3), np.array([[-4.0, 4.0]] * 6)) == []

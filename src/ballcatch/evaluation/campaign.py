@@ -248,7 +248,7 @@ def run_campaign(
         grid = GridSpec.from_config(cfg)
         table = (
             _TABLE
-            if _TABLE is not None and _TABLE.grid == grid
+            if _TABLE is not None and (_TABLE.grid, _TABLE_ROBOT) == (grid, cfg.robot.name)
             else load_or_build(robot_from_config(cfg.robot), grid, progress=False)
         )
         write_report(out, summary, records, cfg, table, envelope)

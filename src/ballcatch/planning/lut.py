@@ -242,10 +242,10 @@ def table_path(robot: Robot, grid: GridSpec, directory: Path | None = None) -> P
 
 def _build_slice(args: tuple) -> tuple[int, Array, Array, Array]:
     """Worker: the table's values for one x of the grid."""
-    robot_name, grid, wd_max, i = args
+    robot_name, solver, grid, wd_max, i = args
     from ballcatch.robot import load_robot
 
-    model = ManipulabilityModel(load_robot(robot_name), wd_max=wd_max)
+    model = ManipulabilityModel(load_robot(robot_name, solver), wd_max=wd_max)
     _, ys, zs, tilts = grid.axes()
     x = grid.axes()[0][i]
     rotations = [plate_rotation(grid.normal(t)) for t in tilts]
@@ -274,7 +274,7 @@ def build_table(
     xs, ys, zs, tilts = grid.axes()
     shape = (len(xs), len(ys), len(zs), len(tilts))
     score, wj, wd = np.zeros(shape), np.zeros(shape), np.zeros(shape)
-    tasks = [(robot.name, grid, wd_max, i) for i in range(len(xs))]
+    tasks = [(robot.name, robot.kinematics.name, grid, wd_max, i) for i in range(len(xs))]
     workers = workers or os.cpu_count() or 1
     with tqdm(
         total=len(xs), desc="manipulability table", unit="slice", disable=not progress, leave=False

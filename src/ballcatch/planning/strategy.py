@@ -142,11 +142,12 @@ class PlanningContext:
         return cls.create(robot, table, dynamics, settings or cfg.planning, ball, cfg.world.gravity)
 
     def configurations(self, P: Array, R: Array, reference: Array) -> tuple[Array, Array]:
-        """The IK configurations (N, 8, 6) of plate poses P (N, 3), R (N, 3, 3) and which are
-        valid (N, 8), 2 pi twins nearest ``reference`` ((6,), or one per pose (N, 6)). With
-        ``free_turn`` joint 6 is set to the reference's: a round plate's turn about its normal
-        is free and only joint 6 makes it, so the plate keeps its centre and normal (its
-        rotation about the normal follows from the configuration, `Robot.fk`)."""
+        """The IK configurations (N, B, 6) of plate poses P (N, 3), R (N, 3, 3) and which are
+        valid (N, B) (B: the solver's ``n_branches``), 2 pi twins nearest ``reference`` ((6,),
+        or one per pose (N, 6)). With ``free_turn`` joint 6 is set to the reference's: a round
+        plate's turn about its normal is free and only joint 6 makes it, so the plate keeps its
+        centre and normal (its rotation about the normal follows from the configuration,
+        `Robot.fk`)."""
         reference = np.asarray(reference, dtype=float)
         per_row = reference.ndim == 2
         Q, valid = self.robot.ik_batch(P, R, reference=reference[:, None] if per_row else reference)

@@ -1,4 +1,5 @@
-"""Robot models (Menagerie-style folders), analytic kinematics and the controller's dynamics."""
+"""Robot models (Menagerie-style folders), the Kinematics protocol and its solvers, and the
+controller's dynamics."""
 
 from ballcatch.robot.dynamics import DynamicsModel, Mismatch
 from ballcatch.robot.kinematics import ArmGeometry

@@ -95,7 +95,7 @@ class ArmGeometry:
 
     @property
     def reach(self) -> float:
-        """Distance from the shoulder to the farthest tool point, m."""
+        """Distance from the shoulder to the farthest tool point (offsets left out), m."""
         return self.a2 + self.d4 + self.d6
 
 
@@ -377,7 +377,7 @@ def follow_path(
     q1 = heading + (0.0 if shoulder > 0 else np.pi) - shoulder * np.arctan2(g.lateral, front)
     reach = shoulder * front - g.a1
     cos_q3 = (reach**2 + height**2 - g.a2**2 - g.d4**2) / (2.0 * g.a2 * g.d4)
-    reachable = (np.abs(cos_q3) <= 1.0) & (inside >= 0.0)
+    reachable = (np.abs(cos_q3) <= 1.0 + 1e-12) & (inside >= -1e-12)
     q3 = elbow * np.arccos(np.clip(cos_q3, -1.0, 1.0))
     q2 = np.arctan2(reach, height) - np.arctan2(g.d4 * np.sin(q3), g.a2 + g.d4 * np.cos(q3))
     M = np.swapaxes(rot_z(q1) @ rot_y(q2 + q3), -1, -2) @ R  # Rz(q4) Ry(q5) Rz(q6)
@@ -416,7 +416,8 @@ def ik_branches_reference(geometry: ArmGeometry, p_world_tool: Array, R_world_to
 
     Returns:
         ``(Q, reachable)``: Q (N, 8, 6) joint angles in (-pi, pi] per branch of `BRANCHES`
-        (shoulder +1: joint 1 points at the wrist centre; elbow: the sign of q3; wrist: the
+        (shoulder +1: the wrist centre in front of joint 1, x >= 0 in the turret's frame;
+        elbow: the sign of q3; wrist: the
         sign of q5), and reachable (N, 8), False where the arm cannot reach the wrist centre
         (the angles there are meaningless). Joint limits are not applied (`solutions_within`).
         At the singularities the conventions of `inverse_kinematics` hold: q5 = 0 gives
@@ -472,8 +473,8 @@ def solutions_within(
 ) -> tuple[Array, Array]:
     """The joint solutions of `ik_branches` placed inside the joint ranges.
 
-    For a joint whose range exceeds 2 pi (joints 4 and 6 of the RX90B) the 2 pi twin nearest
-    ``reference`` (6,) is taken, or the one nearest the middle of the range without a
+    For a joint whose range exceeds 2 pi (joints 4 and 6 of the RX90B and the TX90) the 2 pi
+    twin nearest ``reference`` (6,) is taken, or the one nearest the middle of the range without a
     reference: a turn of the plate about its normal is free (joint 6), so the arm keeps the
     twin it is already near. Returns Q (N, 8, 6) and valid (N, 8): reachable and inside the
     ranges (with 1e-9 rad tolerance; values that close outside are moved onto the limit).

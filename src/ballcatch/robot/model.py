@@ -1,7 +1,8 @@
 """The robot as the controller side knows it: kinematics, limits and the model files.
 
 `load_robot` reads a Menagerie-style model folder (``models/<name>/<name>.xml``) and derives the
-analytic kinematics from the model file itself, so that the numbers live in one place.
+kinematics from the model file itself (the analytic solver's link lengths and offsets from the
+joint anchors, or the numerical solver's chain), so that the numbers live in one place.
 """
 
 from __future__ import annotations
@@ -27,7 +28,7 @@ _EXPECTED_AXES = np.array([[0, 0, 1], [0, 1, 0], [0, 1, 0], [0, 0, 1], [0, 1, 0]
 
 @dataclass(frozen=True, eq=False)
 class Robot:
-    """A six-axis spherical-wrist arm with a plate as tool.
+    """A six-axis arm with a plate as tool: its limits, its plate and its `Kinematics`.
 
     Attributes:
         name: model folder name, e.g. ``"rx90b"``.
@@ -157,8 +158,9 @@ def load_robot(name: str = "rx90b", kinematics_solver: str = "auto") -> Robot:
 
     Raises:
         FileNotFoundError: no such model folder (the message lists the known ones).
-        ValueError: the model lacks the expected names, or ``analytic`` was asked of a model
-            without that structure (the message says what differs).
+        ValueError: the model lacks the expected names, a joint has a nonzero ``ref``, or
+            ``analytic`` was asked of a model without that structure (the message says what
+            differs).
     """
     if kinematics_solver not in SOLVERS:
         raise ValueError(f"kinematics solver {kinematics_solver!r}: expected one of {SOLVERS}")
@@ -172,6 +174,10 @@ def load_robot(name: str = "rx90b", kinematics_solver: str = "auto") -> Robot:
     joint_ids = [model.joint(j).id for j in JOINT_NAMES]
     actuator_ids = [model.actuator(j).id for j in JOINT_NAMES]
     joint_limits = model.jnt_range[joint_ids].copy()
+    refs = model.qpos0[[model.jnt_qposadr[j] for j in joint_ids]]
+    if np.any(refs != 0.0):
+        # MuJoCo turns a hinge by qpos - ref; both solvers take the model's q = 0 as the zero
+        raise ValueError(f"robot {name!r}: joint ref must be 0 (got {refs.tolist()} rad)")
     solver: Kinematics
     if kinematics_solver == "numerical":
         solver = _numerical(model, joint_limits)

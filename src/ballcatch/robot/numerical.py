@@ -14,10 +14,12 @@ vanishing at the solution, so the last steps are Gauss-Newton's), e = (position 
 orientation error 0.5 sum_i r_i x r*_i), each step at most 0.5 rad, until |e| < 1e-10 (a start
 still 1e-3 away after 25 steps is given up).
 `ik_branches` starts from a fixed set of seeds spread over the joint ranges (a scrambled Sobol
-sequence, the same for every pose) and keeps the distinct solutions. A *branch* of this solver
-is where damped least squares goes from the reference: `ik_on_branch` starts from the
-reference configuration, `follow_path` from the previous pose of the path, and `branch_of`
-gives every configuration the one label 0 ("the reference's own").
+sequence, the same for every pose) and keeps the distinct solutions, up to 16 (at a singularity
+with a continuum of solutions, the wrist's q4 + q6, the slots fill with points of it). The
+module's constants are compiled into the kernels (numba): change them before the first call.
+A *branch* of this solver is where damped least squares goes from the reference:
+`ik_on_branch` starts from the reference configuration, `follow_path` from the previous pose of
+the path, and `branch_of` gives every configuration the one label 0 ("the reference's own").
 """
 
 from __future__ import annotations
@@ -38,8 +40,9 @@ TOLERANCE = 1e-10
 MAX_ITERATIONS = 60
 #: A start still this far (m and rad) after this many iterations is given up.
 STALL_ITERATIONS, STALL_ERROR = 25, 1e-3
-#: Two solutions closer than this (rad, max norm after wrapping) are one.
-SAME_SOLUTION = 1e-6
+#: Two solutions closer than this (rad, max norm after wrapping) are one. At a singularity the
+#: joints are known only to about the square root of the residual, so not tighter.
+SAME_SOLUTION = 1e-4
 
 
 @dataclasses.dataclass(frozen=True, eq=False)
@@ -232,7 +235,16 @@ def dls_solve(pos, rot, joint, axis, anchor, site_pos, site_rot, ext, p_t, R_t, 
         for r in range(6):
             error2 += e[r] * e[r]
         if error2 < TOLERANCE * TOLERANCE:
-            return True
+            # the error vanishes at a half turn too (sin pi = 0): converged only if the
+            # rotations agree, trace(R^T R_t) = 3
+            trace = 0.0
+            for r in range(3):
+                for c in range(3):
+                    trace += R[r, c] * R_t[r, c]
+            if trace > 2.0:
+                return True
+            for r in range(6):  # a half turn off: kick the wrist out of the flip
+                q[r] += 0.3
         if iteration >= STALL_ITERATIONS and error2 > STALL_ERROR**2:
             return False  # still far after this many steps: a start that stalls
         _jac(p, z, o, J)

@@ -628,6 +628,9 @@ class PlanningConfig(Section):
         floor_clearance: least height of the plate's lowest rim point, m.
         base_keep_out, base_height: the plate centre and the wrist centre stay this far from
             the base axis (m) below this height (m).
+        arm_clearance: a ball at the plate centre keeps this far from the arm's collision
+            geoms (`ballcatch.robot.clearance`) at every contact and at rest after the stop,
+            m: a wrist folded back brings the forearm within the ball's reach.
         branch_tries: contact configurations built per candidate, best first.
         min_approach: shortest approach a robot at rest may take (it may wait before), s.
         level_time: least time from the catch to a level plate, s.
@@ -700,6 +703,7 @@ class PlanningConfig(Section):
     floor_clearance: float = bounded(0.05, ge=0.0)  # m
     base_keep_out: float = bounded(0.25, ge=0.0)  # m
     base_height: float = 0.6  # m
+    arm_clearance: float = bounded(0.01, ge=0.0)  # m
     branch_tries: int = bounded(2, ge=1)
     min_approach: float = bounded(0.15, gt=0.0)  # s
     level_time: float = bounded(0.15, gt=0.0)  # s

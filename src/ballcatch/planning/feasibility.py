@@ -293,6 +293,13 @@ class Feasibility:
         if (lowest_rim < s.floor_clearance).any():
             i = int(np.argmax(lowest_rim < s.floor_clearance))
             return reject(Limit.FLOOR, i, None, float(lowest_rim[i]), s.floor_clearance)
+        arm = self._arm_contacts(times, phases)
+        if len(arm):
+            centres = P[arm] + self.ball_radius * R[arm, :, 2]
+            gap = robot.volume.clearance(Q[arm], centres) - self.ball_radius
+            if (gap < s.arm_clearance).any():
+                k = int(np.argmax(gap < s.arm_clearance))
+                return reject(Limit.ARM, int(arm[k]), None, float(gap[k]), s.arm_clearance)
         wrist = robot.wrist_points(Q)
         for points in (P, wrist):
             near = (np.hypot(points[:, 0], points[:, 1]) < s.base_keep_out) & (
@@ -313,6 +320,17 @@ class Feasibility:
             )
         torque_load = float(np.max(tau / robot.torque_limits)) if len(tau) else 0.0
         return None, 1.0 - max(float(speed_load.max()), torque_load)
+
+    @staticmethod
+    def _arm_contacts(times: Array, phases: list[tuple[float, Phase]]) -> Array:
+        """Samples where the ball is on the plate: the start of every transfer after a rebound
+        and of the stop (the contacts), and the last sample (at rest with the ball)."""
+        starts = [t for t, phase in phases if phase in (Phase.TRANSFER, Phase.STOP)
+                  and t > times[0] + 1e-9]  # fmt: skip
+        if not starts or len(times) == 0:
+            return np.zeros(0, dtype=int)
+        rows = {int(np.argmin(np.abs(times - t))) for t in starts} | {len(times) - 1}
+        return np.array(sorted(rows))
 
     def _torque_samples(self, times: Array) -> range:
         stride = max(1, round(self.settings.torque_dt / self.settings.check_dt))

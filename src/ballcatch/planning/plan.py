@@ -105,6 +105,7 @@ class Limit(StrEnum):
     TORQUE = "torque"
     FLOOR = "floor"
     BASE = "base keep-out"
+    ARM = "ball touches the arm"
     HITS_BALL = "plate hits the ball"
     NOT_PRESSED = "ball not kept on the plate"
     NO_TIME = "no time"

@@ -7,6 +7,7 @@ joint anchors, or the numerical solver's chain), so that the numbers live in one
 
 from __future__ import annotations
 
+import functools
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -14,6 +15,7 @@ import mujoco
 import numpy as np
 
 from ballcatch.robot import kinematics
+from ballcatch.robot.clearance import ArmVolume
 from ballcatch.robot.kinematics import ArmGeometry, Array
 from ballcatch.robot.solver import SOLVERS, AnalyticKinematics, Kinematics
 
@@ -142,6 +144,11 @@ class Robot:
     def wrist_points(self, q: Array) -> Array:
         """The wrist centres (..., 3) of joint vectors (..., 6), m."""
         return self.kinematics.wrist_points(q)
+
+    @functools.cached_property
+    def volume(self) -> ArmVolume:
+        """The arm's collision geoms (the plate's left out), from the model file."""
+        return ArmVolume.from_model_file(self.robot_xml)
 
     def within_joint_limits(self, q: Array) -> Array:
         """Whether each joint vector (..., 6) lies inside the joint ranges, shape (...)."""

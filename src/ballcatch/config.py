@@ -245,7 +245,7 @@ class RobotConfig(Section):
         kinematics: the kinematics solver (`ballcatch.robot.solver`): ``auto`` (closed form
             where the arm has a spherical wrist of the supported structure, else numerical),
             ``analytic`` or ``numerical`` (damped least squares on the model's chain; any
-            six-hinge arm, slower: about 1 ms per pose for all IK branches).
+            six-hinge arm, slower: about 0.7 ms per pose for all IK branches).
         mass_mismatch: controller-model link masses are scaled by ``1 + U(-m, m)``; in [0, 1).
         inertia_mismatch: controller-model link inertias are scaled by ``1 + U(-m, m)``; in [0, 1).
         encoder_position_noise: joint encoder position noise std, rad, >= 0.

@@ -150,22 +150,30 @@ def test_rotations_are_proper(rng):
         np.testing.assert_allclose(np.linalg.det(R), 1.0, atol=1e-14)
 
 
+def kernels_agree_with_the_reference(g, Q):
+    """FK, Jacobian and IK branches of the compiled kernels against the numpy reference for
+    joint vectors Q (N, 6); returns the poses and the branches (Q (N, 8, 6), reachable)."""
+    from ballcatch.robot import kinematics as K
+
+    P, R = K.forward_kinematics(g, Q)
+    P_ref, R_ref = K.forward_kinematics_reference(g, Q)
+    np.testing.assert_allclose(P, P_ref, atol=1e-12)
+    np.testing.assert_allclose(R, R_ref, atol=1e-12)
+    np.testing.assert_allclose(K.geometric_jacobian(g, Q), K.geometric_jacobian_reference(g, Q),
+                               atol=1e-12)  # fmt: skip
+    branches, reachable = K.ik_branches(g, P, R)
+    reference, reachable_ref = K.ik_branches_reference(g, P, R)
+    np.testing.assert_array_equal(reachable, reachable_ref)
+    assert np.abs(K.wrap_angle(branches - reference))[reachable].max() < 1e-9
+    return P, R, branches, reachable
+
+
 def test_the_compiled_kernels_agree_with_the_numpy_reference(robot, rng):
     from ballcatch.robot import kinematics as K
 
     g = robot.geometry
     Q = rng.uniform(-3.5, 3.5, (2000, 6))
-    P1, R1 = K.forward_kinematics(g, Q)
-    P2, R2 = K.forward_kinematics_reference(g, Q)
-    np.testing.assert_allclose(P1, P2, atol=1e-12)
-    np.testing.assert_allclose(R1, R2, atol=1e-12)
-    np.testing.assert_allclose(K.geometric_jacobian(g, Q), K.geometric_jacobian_reference(g, Q),
-                               atol=1e-12)  # fmt: skip
-    Qb, ok = K.ik_branches(g, P1, R1)
-    Qr, ok_r = K.ik_branches_reference(g, P1, R1)
-    np.testing.assert_array_equal(ok, ok_r)
-    diff = np.abs(K.wrap_angle(Qb - Qr))
-    assert diff[ok].max() < 1e-9
+    kernels_agree_with_the_reference(g, Q)
     # batch shapes are kept, single vectors too
     assert K.forward_kinematics(g, Q.reshape(40, 50, 6))[1].shape == (40, 50, 3, 3)
     assert K.geometric_jacobian(g, Q[0]).shape == (6, 6)
@@ -218,16 +226,7 @@ def test_the_closed_form_holds_for_other_offsets(a1, lateral, rng):
 
     g = K.ArmGeometry(d1=0.4, a2=0.45, d4=0.4, d6=0.12, a1=a1, lateral=lateral)
     Q = rng.uniform(-3.0, 3.0, (1000, 6))
-    P, R = K.forward_kinematics(g, Q)
-    P_ref, R_ref = K.forward_kinematics_reference(g, Q)
-    np.testing.assert_allclose(P, P_ref, atol=1e-12)
-    np.testing.assert_allclose(R, R_ref, atol=1e-12)
-    np.testing.assert_allclose(K.geometric_jacobian(g, Q), K.geometric_jacobian_reference(g, Q),
-                               atol=1e-12)  # fmt: skip
-    branches, reachable = K.ik_branches(g, P, R)
-    reference, reachable_ref = K.ik_branches_reference(g, P, R)
-    np.testing.assert_array_equal(reachable, reachable_ref)
-    assert np.abs(K.wrap_angle(branches - reference))[reachable].max() < 1e-9
+    P, R, branches, reachable = kernels_agree_with_the_reference(g, Q)
     assert reachable.sum(axis=1).min() >= 1
     flat = branches[reachable]
     P2, R2 = K.forward_kinematics(g, flat)

@@ -78,6 +78,73 @@ def test_an_interrupted_campaign_resumes_and_a_crash_is_recorded(
     second = run_campaign(throws, out, short_cfg, workers=1, progress=False)
     assert calls == [1, 2]  # only what was missing runs again
     assert second["n"] == first["n"] and second["outcomes"] == first["outcomes"]
+    # the torn line was cut before appending: three whole records, none merged into another
+    again = [json.loads(line) for line in (out / "results.jsonl").read_text().splitlines()]
+    assert sorted(r["index"] for r in again) == [0, 1, 2]
+
+
+def test_resume_refuses_the_records_of_another_run(tmp_path, short_cfg, lut_table, monkeypatch,
+                                                   capsys):  # fmt: skip
+    """Records carry their job's digest: resuming with another seed, scenario or perception
+    (or throws) is refused with one line naming the file, not silently reused."""
+    from ballcatch.cli import main
+    from ballcatch.config import ConfigError
+
+    monkeypatch.setattr(campaign_module, "_TABLE", lut_table)
+    monkeypatch.setattr(campaign_module, "_TABLE_ROBOT", "rx90b")
+    throws = PAPER.sample(2, seed=1)
+    out = tmp_path / "campaign"
+    run_campaign(throws, out, short_cfg, seed=1, workers=1, progress=False)
+    records = [json.loads(line) for line in (out / "results.jsonl").read_text().splitlines()]
+    assert all(len(r["job"]) == 16 for r in records)
+    before = (out / "results.jsonl").read_text()
+    other_cfg = dataclasses.replace(short_cfg, seed=short_cfg.seed + 1)
+    for kwargs in (
+        {"seed": 2},
+        {"seed": 1, "perception": "synthetic"},
+        {"seed": 1, "cfg": other_cfg},
+    ):
+        cfg = kwargs.pop("cfg", short_cfg)
+        with pytest.raises(ConfigError, match="another run"):
+            run_campaign(throws, out, cfg, workers=1, progress=False, **kwargs)
+    with pytest.raises(ConfigError, match="record 0"):
+        run_campaign(PAPER.sample(2, seed=9), out, short_cfg, seed=1, workers=1, progress=False)
+    assert (out / "results.jsonl").read_text() == before  # nothing appended
+    # more throws of the same run resume: the first two are reused
+    more = run_campaign(PAPER.sample(2, seed=1) + CLOSE.sample(1, seed=3), out, short_cfg, seed=1,
+                        workers=1, progress=False)  # fmt: skip
+    assert more["n"] == 3
+    # the command line says it in one line, exit 2
+    throws_file = tmp_path / "throws.jsonl"
+    write_throws(throws, throws_file)
+    args = ["campaign", "--throws", str(throws_file), "--out", str(out), "--seed", "7"]
+    assert main([*args, "--workers", "1", "--no-progress"]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "results.jsonl" in err[0] and "another run" in err[0]
+
+
+def test_a_record_without_a_job_digest_is_not_reused(tmp_path):
+    from ballcatch.config import ConfigError
+    from ballcatch.evaluation.campaign import Job, check_resume, job_digest
+
+    job = Job(0, {"position": [0, 0, 1], "velocity": [0, 0, 0]}, {}, 5, None)
+    check_resume(tmp_path / "r.jsonl", {0: {"index": 0, "job": job_digest(job)}}, [job], "index")
+    with pytest.raises(ConfigError, match="older version"):
+        check_resume(tmp_path / "r.jsonl", {0: {"index": 0}}, [job], "index")
+    assert job_digest(job) != job_digest(dataclasses.replace(job, seed=6))
+    # the oracle judges a throw again to replay it: the same job, whatever the replay flag
+    from ballcatch.evaluation.oracle import OracleJob
+
+    judged = OracleJob(0, job.throw, {}, False, 5)
+    assert job_digest(judged) == job_digest(dataclasses.replace(judged, replay=True))
+    # the envelope's jobs of another seed are another run
+    from ballcatch.evaluation.envelope import _jobs
+
+    first, other = _jobs(ScenarioConfig(), 1, 5, "ideal"), _jobs(ScenarioConfig(), 1, 6, "ideal")
+    done = {j.key: {"key": j.key, "job": job_digest(j)} for j in first}
+    check_resume(tmp_path / "e.jsonl", done, first, "key")
+    with pytest.raises(ConfigError, match="another run"):
+        check_resume(tmp_path / "e.jsonl", done, other, "key")
 
 
 def test_wilson_intervals():

@@ -100,8 +100,11 @@ def stream_records(
         from tqdm import tqdm
 
         bar = tqdm(total=total or len(done) + len(jobs), initial=len(done), desc=desc)
+    digests = {_job_key(job, key): job_digest(job) for job in jobs}
+    cut_torn_line(path)
     with path.open("a") as sink:
         for record in run_parallel(fn, jobs, workers, backend, address):
+            record["job"] = digests[record[key]]
             sink.write(json.dumps(record) + "\n")
             sink.flush()
             done[record[key]] = record
@@ -112,6 +115,60 @@ def stream_records(
     if bar is not None:
         bar.close()
     return done
+
+
+#: Job fields that do not change a job's result (the oracle's replay adds to a record).
+_NOT_IN_DIGEST = ("replay",)
+
+
+def _job_key(job, key: str):
+    return getattr(job, key)
+
+
+def job_digest(job) -> str:
+    """A short hash of everything a job's record depends on (throw, scenario, seed,
+    perception, ...: the job's fields but `_NOT_IN_DIGEST`), stored in its record as ``job``."""
+    import dataclasses
+    import hashlib
+
+    fields = {k: v for k, v in dataclasses.asdict(job).items() if k not in _NOT_IN_DIGEST}
+    return hashlib.sha256(json.dumps(fields, sort_keys=True).encode()).hexdigest()[:16]
+
+
+def check_resume(path: Path, done: dict, jobs: list, key: str) -> None:
+    """Refuse to resume from records of another run: every record kept in ``done`` whose key
+    is a job's must carry that job's digest (`job_digest`).
+
+    Raises:
+        ConfigError: naming the file and the first mismatching record.
+    """
+    from ballcatch.config import ConfigError
+
+    for job in jobs:
+        record = done.get(_job_key(job, key))
+        if record is None:
+            continue
+        if record.get("job") != job_digest(job):
+            why = (
+                "was written for another run (its throw, scenario, seed or perception differ)"
+                if "job" in record
+                else "carries no job digest (written by an older version)"
+            )
+            raise ConfigError(
+                "--out", f"{path}: record {_job_key(job, key)!r} {why}; resume with the same "
+                "arguments, or use another --out directory",
+            )  # fmt: skip
+
+
+def cut_torn_line(path: Path) -> None:
+    """Cut a JSON Lines file back to its last newline (an interrupted write leaves a torn last
+    line; appending to it would merge the next record into it)."""
+    if not path.is_file():
+        return
+    data = path.read_bytes()
+    if data and not data.endswith(b"\n"):
+        with path.open("r+b") as f:
+            f.truncate(data.rfind(b"\n") + 1)
 
 
 def completed(path: Path, key: str = "index", kind: type = int) -> dict:
@@ -218,11 +275,12 @@ def run_campaign(
     results_path = out / "results.jsonl"
     done = completed(results_path)
     config = config_to_dict(cfg)
-    jobs = [
+    every = [
         Job(i, throw.to_dict(), config, episode_seed(seed, i), perception)
         for i, throw in enumerate(throws)
-        if i not in done
     ]
+    check_resume(results_path, done, every, "index")
+    jobs = [job for job in every if job.index not in done]
     workers = workers or os.cpu_count() or 1
 
     def catch_rate(done: dict) -> dict:

@@ -261,7 +261,7 @@ def run_envelope(
     ``kinds``: which of `KINDS` to run (the oracle alone answers what the arm can catch, in a
     tenth of the time of the closed-loop episodes); ``top_speed``: the last bin edge, m/s
     (`speed_edges`)."""
-    from ballcatch.evaluation.campaign import completed, stream_records
+    from ballcatch.evaluation.campaign import check_resume, completed, stream_records
 
     if n_per_bin < 1:
         raise ValueError(f"n_per_bin: must be >= 1, got {n_per_bin}")
@@ -273,6 +273,7 @@ def run_envelope(
     done = completed(path, "key", str)
     edges = speed_edges(top_speed)
     every = _jobs(cfg, n_per_bin, seed, perception, tuple(k for k in KINDS if k in kinds), edges)
+    check_resume(path, done, every, "key")
     jobs = [j for j in every if j.key not in done]
     stream_records(path, run_envelope_job, jobs, done, "key", workers or os.cpu_count() or 1,
                    backend, ray_address, progress, len(every), "envelope")  # fmt: skip

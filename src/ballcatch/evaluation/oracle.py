@@ -311,18 +311,26 @@ def run_oracle(
     any order; the file is rewritten in input order at the end), then write
     ``out/oracle_summary.json``; returns the summary. ``replay`` runs each catchable plan in
     the plant (about 3 s of computing per throw more)."""
-    from ballcatch.evaluation.campaign import completed, episode_seed, stream_records
+    from ballcatch.evaluation.campaign import (
+        check_resume,
+        completed,
+        episode_seed,
+        stream_records,
+    )
 
     cfg = cfg or ScenarioConfig()
     out.mkdir(parents=True, exist_ok=True)
     path = out / "oracle.jsonl"
     done = completed(path)
     config = config_to_dict(cfg)
+    every = [OracleJob(i, t.to_dict(), config, replay, episode_seed(seed, i))
+             for i, t in enumerate(throws)]  # fmt: skip
+    check_resume(path, done, every, "index")
     jobs = [
-        OracleJob(i, t.to_dict(), config, replay, episode_seed(seed, i))
-        for i, t in enumerate(throws)
-        if i not in done or (replay and done[i].get("catchable") and "replay" not in done[i])
-    ]
+        job for job in every
+        if job.index not in done
+        or (replay and done[job.index].get("catchable") and "replay" not in done[job.index])
+    ]  # fmt: skip
     workers = workers or os.cpu_count() or 1
     for job in jobs:  # a throw judged again (for its replay) is counted once
         done.pop(job.index, None)

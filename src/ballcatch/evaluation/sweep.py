@@ -263,7 +263,7 @@ def run_sweep(
     ``sweep.png`` under ``out``; returns the summary. With ``impact`` every point also gets
     an impact test at 1 m/s (`restitution_at_one_metre_per_second`) and the best is chosen
     among those that absorb it (below `MAX_RESTITUTION`)."""
-    from ballcatch.evaluation.campaign import BACKENDS, completed, stream_records
+    from ballcatch.evaluation.campaign import BACKENDS, check_resume, completed, stream_records
 
     if backend not in BACKENDS:
         raise ValueError(f"backend: expected one of {', '.join(BACKENDS)}, got {backend!r}")
@@ -276,6 +276,7 @@ def run_sweep(
     path = out / "sweep_records.jsonl"
     done = completed(path, "key", str)
     every = sweep_jobs(cfg, points, throws, seed, perception)
+    check_resume(path, done, every, "key")
     jobs = [j for j in every if j.key not in done]
     stream_records(path, run_sweep_job, jobs, done, "key", workers or os.cpu_count() or 1,
                    backend, ray_address, progress, len(every), "sweep")  # fmt: skip

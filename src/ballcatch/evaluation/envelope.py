@@ -158,7 +158,7 @@ def summarize_envelope(
                                                  if not r["catchable"]).most_common())}  # fmt: skip
         catchable = {r["index"] for r in oracle if r["catchable"]}
         for kind in ("paper", "default"):
-            group = [r for r in mine if r["kind"] == kind]
+            group = [r for r in mine if r["kind"] == kind and r["outcome"] != "sim_error"]
             caught = sum(r["outcome"] == "caught" for r in group)
             planned = sum(r["planned"] for r in group)
             of_catchable = [r for r in group if r["index"] in catchable]
@@ -172,6 +172,7 @@ def summarize_envelope(
                 "caught_of_planned": sum(r["outcome"] == "caught" for r in group if r["planned"]),
                 "outcomes": dict(Counter(r["outcome"] for r in group).most_common()),
                 "late_plans": sum(r["late_plans"] for r in group),
+                "sim_errors": sum(r["kind"] == kind and r["outcome"] == "sim_error" for r in mine),
                 "reasons": dict(
                     Counter(
                         r.get("reason", "") for r in group if r["outcome"] != "caught"

@@ -75,6 +75,10 @@ def summarize(records: list[dict]) -> dict:
     """The summary of a campaign's records (`ballcatch.evaluation.campaign`)."""
     results = [r["result"] for r in records if "result" in r]
     errors = [r for r in records if "error" in r]
+    # an episode whose physics MuJoCo could not keep (it reset an unstable state) has no
+    # verdict: counted apart, never in the catch rate
+    sim_errors = sum(r["outcome"] == "sim_error" for r in results)
+    results = [r for r in results if r["outcome"] != "sim_error"]
     n = len(results)
     caught = sum(r["outcome"] == "caught" for r in results)
     by_strategy = {}
@@ -89,6 +93,7 @@ def summarize(records: list[dict]) -> dict:
             "catch_rate_ci95": wilson_interval(k, len(group)),
         }
     outcomes = {name: sum(r["outcome"] == name for r in results) for name in OUTCOMES}
+    outcomes["sim_error"] = sim_errors
     reasons = Counter(failure_reason(r) for r in results if r["outcome"] != "caught")
     errors_m = [r["prediction_error_at_catch"] for r in results
                 if r.get("prediction_error_at_catch") is not None]  # fmt: skip
@@ -122,6 +127,7 @@ def summarize(records: list[dict]) -> dict:
         "outcomes": outcomes,
         "failure_reasons": dict(reasons.most_common()),
         "errors": len(errors),
+        "sim_errors": sim_errors,
         "prediction_error_at_catch_m": _stats(errors_m),
         "plan_latency_ms": _stats(latencies),
         "first_plan_latency_ms": _stats(first_latencies),

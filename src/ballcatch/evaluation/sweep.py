@@ -151,7 +151,8 @@ def summarize_sweep(
 
     rows = []
     for point in points:
-        mine = [r for r in records if r["point"] == point.key and "outcome" in r]
+        mine = [r for r in records if r["point"] == point.key and "outcome" in r
+                and r["outcome"] != "sim_error"]  # fmt: skip
         caught = sum(r["outcome"] == "caught" for r in mine)
         settle = [r["settle_time_s"] for r in mine if r["settle_time_s"] is not None]
         rows.append(

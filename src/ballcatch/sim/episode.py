@@ -13,6 +13,7 @@ that a seed fixes the whole episode and one stream's use does not shift another'
 from __future__ import annotations
 
 import bisect
+import dataclasses
 from collections import Counter
 from dataclasses import dataclass, field
 
@@ -177,6 +178,10 @@ def run_episode(
     # the cameras' view never triggers): either way the robot stayed where it was
     attempted = catcher.record.plan is not None
     outcome = judge(log, robot.joint_limits, declined=not attempted)
+    warnings = world.simulation_warnings()
+    if warnings:  # MuJoCo reset an unstable state or ran out of contacts: no verdict holds
+        outcome = dataclasses.replace(outcome, name="sim_error")
+        outcome.details["simulation_warnings"] = warnings
     outcome.details["duration_s"] = round(float(world.time), 6)  # s, as simulated
     if not attempted:
         outcome.details["no_catch_reason"] = (

@@ -33,7 +33,7 @@ import numpy as np
 
 from ballcatch.robot.kinematics import Array
 
-OUTCOMES = ("caught", "dropped", "bounced_off", "missed", "no_catch")
+OUTCOMES = ("caught", "dropped", "bounced_off", "missed", "no_catch", "sim_error")
 
 
 @dataclass(frozen=True)

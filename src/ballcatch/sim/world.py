@@ -126,6 +126,16 @@ class BallState:
     angular_velocity: Array
 
 
+#: MuJoCo warnings that end an episode's trust in its physics (`World.simulation_warnings`).
+SIMULATION_WARNINGS = (
+    mujoco.mjtWarning.mjWARN_BADQACC,
+    mujoco.mjtWarning.mjWARN_BADQPOS,
+    mujoco.mjtWarning.mjWARN_BADQVEL,
+    mujoco.mjtWarning.mjWARN_CONTACTFULL,
+    mujoco.mjtWarning.mjWARN_CNSTRFULL,
+)
+
+
 class World:
     """The simulated plant of one episode.
 
@@ -277,6 +287,16 @@ class World:
                 other = contact.geom[1] if contact.geom[0] == ball else contact.geom[0]
                 touching.add(self.model.geom(other).name)
         return touching
+
+    def simulation_warnings(self) -> dict[str, int]:
+        """The MuJoCo warnings of this episode that make its physics untrustworthy, by name
+        (count): an unstable state MuJoCo reset (bad qacc, qpos, qvel) or a contact or
+        constraint buffer that overflowed; {} for a sound run."""
+        return {
+            warning.name: int(self.data.warning[int(warning)].number)
+            for warning in SIMULATION_WARNINGS
+            if self.data.warning[int(warning)].number
+        }
 
     def truth_mount_deflection(self) -> tuple[float, float]:
         """The compliant mount's slide-joint position (m, from the plate's rest point

@@ -32,6 +32,7 @@ import numba
 import numpy as np
 from scipy.stats import qmc
 
+from ballcatch.kernels import _wrap
 from ballcatch.robot.kinematics import Array, wrap_angle
 
 #: A pose counts as reached below this residual (m and rad, Euclidean over the six errors).
@@ -303,12 +304,6 @@ def _cholesky_solve(A, b, x):
 
 
 @numba.njit(cache=True)
-def _wrapped(q, out):
-    for i in range(6):
-        out[i] = np.pi - np.mod(np.pi - q[i], 2.0 * np.pi)
-
-
-@numba.njit(cache=True)
 def multi_start(pos, rot, joint, axis, anchor, site_pos, site_rot, ext, P, R, seeds, slots):
     """The distinct solutions of poses P (N, 3), R (N, 3, 3) from every seed (S, 6): Q (N,
     slots, 6) wrapped to (-pi, pi], in the order found, and reachable (N, slots)."""
@@ -324,13 +319,11 @@ def multi_start(pos, rot, joint, axis, anchor, site_pos, site_rot, ext, P, R, se
             if not dls_solve(pos, rot, joint, axis, anchor, site_pos, site_rot, ext,
                              P[k], R[k], seeds[s], q):  # fmt: skip
                 continue
-            _wrapped(q, w)
+            for i in range(6):
+                w[i] = _wrap(q[i])
             new = True
             for m in range(count):
-                if np.max(np.abs(w - Q[k, m])) < SAME_SOLUTION:
-                    new = False
-                    break
-                # a wrapped angle near +-pi may land on either side
+                # the distance of wrapped angles: one near +-pi may land on either side
                 d = np.abs(w - Q[k, m])
                 if np.max(np.minimum(d, 2.0 * np.pi - d)) < SAME_SOLUTION:
                     new = False

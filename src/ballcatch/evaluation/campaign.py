@@ -77,6 +77,20 @@ def run_job(job: Job) -> dict:
     return record
 
 
+def episode_fields(job: Job) -> tuple[dict, dict]:
+    """Run one episode (`run_job`) for an experiment's record: the fields every experiment
+    keeps (``outcome``, ``reason``, ``strategy``, or ``error`` with the traceback) and the
+    whole result (empty on an error)."""
+    from ballcatch.evaluation.summary import failure_reason
+
+    record = run_job(job)
+    if "error" in record:
+        return {"error": record["error"]}, {}
+    r = record["result"]
+    reason = "" if r["outcome"] == "caught" else failure_reason(r)
+    return {"outcome": r["outcome"], "reason": reason, "strategy": r["strategy"]}, r
+
+
 def stream_records(
     path: Path,
     fn,

@@ -83,9 +83,8 @@ class EnvelopeJob:
 
 def run_envelope_job(job: EnvelopeJob) -> dict:
     """The oracle's verdict or a closed-loop outcome of one throw, as a record."""
-    from ballcatch.evaluation.campaign import Job, run_job
+    from ballcatch.evaluation.campaign import Job, episode_fields
     from ballcatch.evaluation.oracle import OracleJob, run_oracle_job
-    from ballcatch.evaluation.summary import failure_reason
 
     base = {"key": job.key, "bin": job.bin, "index": job.index, "kind": job.kind}
     if job.kind == "oracle":
@@ -94,15 +93,12 @@ def run_envelope_job(job: EnvelopeJob) -> dict:
             return {**base, "error": record["error"]}
         return {**base, "catchable": record["catchable"], "strategy": record["strategy"],
                 "reason": record["reason"], "margin": record["margin"]}  # fmt: skip
-    record = run_job(Job(job.index, job.throw, job.config, job.seed, job.perception))
-    if "error" in record:
-        return {**base, "error": record["error"]}
-    r = record["result"]
+    fields, r = episode_fields(Job(job.index, job.throw, job.config, job.seed, job.perception))
+    if "error" in fields:
+        return {**base, **fields}
     return {
         **base,
-        "outcome": r["outcome"],
-        "reason": "" if r["outcome"] == "caught" else failure_reason(r),
-        "strategy": r["strategy"],
+        **fields,
         "planned": r["strategy"] != "none",
         "rejections": r["rejections"],
         "plan_latencies_ms": r["plan_latencies_ms"],

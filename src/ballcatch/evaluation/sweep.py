@@ -99,22 +99,14 @@ class SweepJob:
 
 def run_sweep_job(job: SweepJob) -> dict:
     """One closed-loop episode of a grid point, as a record."""
-    from ballcatch.evaluation.campaign import Job, run_job
-    from ballcatch.evaluation.summary import failure_reason
+    from ballcatch.evaluation.campaign import Job, episode_fields
 
     base = {"key": job.key, "point": job.point, "index": job.index}
-    record = run_job(Job(job.index, job.throw, job.config, job.seed, job.perception))
-    if "error" in record:
-        return {**base, "error": record["error"]}
-    r = record["result"]
-    return {
-        **base,
-        "outcome": r["outcome"],
-        "reason": "" if r["outcome"] == "caught" else failure_reason(r),
-        "strategy": r["strategy"],
-        "bounces": r.get("bounces", 0),
-        "settle_time_s": r.get("settle_time_s"),
-    }
+    fields, r = episode_fields(Job(job.index, job.throw, job.config, job.seed, job.perception))
+    if "error" in fields:
+        return {**base, **fields}
+    return {**base, **fields, "bounces": r.get("bounces", 0),
+            "settle_time_s": r.get("settle_time_s")}  # fmt: skip
 
 
 def sweep_jobs(

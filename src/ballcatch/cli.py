@@ -21,6 +21,12 @@ def _load(path: str | None) -> ScenarioConfig:
     return load_config(path) if path else ScenarioConfig()
 
 
+def _at_least_one(flag: str, value: int | None) -> None:
+    """A count flag (``--n``, ``--workers``) must be >= 1 where it is given."""
+    if value is not None and value < 1:
+        raise ConfigError(flag, f"must be >= 1, got {value}")
+
+
 def cmd_render(args: argparse.Namespace) -> int:
     """Picture of the scene from both stereo cameras and the overview camera."""
     from ballcatch.sim.render import write_scene_pictures
@@ -201,8 +207,7 @@ def cmd_oracle(args: argparse.Namespace) -> int:
     from ballcatch.sim.throws import ThrowError
 
     cfg = _load(args.config)
-    if args.workers is not None and args.workers < 1:
-        raise ConfigError("--workers", f"must be >= 1, got {args.workers}")
+    _at_least_one("--workers", args.workers)
     try:
         throws = _throws_from_args(args)
     except ThrowError as error:
@@ -339,10 +344,8 @@ def cmd_experiment_sweep(args: argparse.Namespace) -> int:
     from ballcatch.evaluation.sweep import grid, run_sweep
 
     cfg = _load(args.config)
-    if args.n < 1:
-        raise ConfigError("--n", f"must be >= 1, got {args.n}")
-    if args.workers is not None and args.workers < 1:
-        raise ConfigError("--workers", f"must be >= 1, got {args.workers}")
+    _at_least_one("--n", args.n)
+    _at_least_one("--workers", args.workers)
     try:
         points = grid(args.stiffness, args.damping, args.travel, rigid=not args.no_rigid)
     except ValueError as error:
@@ -483,15 +486,15 @@ def cmd_experiment_real_flights(args: argparse.Namespace) -> int:
 
 def cmd_experiment_envelope(args: argparse.Namespace) -> int:
     """The catch envelope: the oracle's share and both planners' rates per arrival speed."""
-    from ballcatch.evaluation.envelope import run_envelope
+    from ballcatch.evaluation.envelope import run_envelope, speed_edges
 
     cfg = _load(args.config)
-    if args.n_per_bin < 1:
-        raise ConfigError("--n-per-bin", f"must be >= 1, got {args.n_per_bin}")
-    if not (args.top_speed >= 3.0 and float(args.top_speed * 2).is_integer()):
-        raise ConfigError("--top-speed", f"must be a multiple of 0.5 >= 3, got {args.top_speed}")
-    if args.workers is not None and args.workers < 1:
-        raise ConfigError("--workers", f"must be >= 1, got {args.workers}")
+    _at_least_one("--n-per-bin", args.n_per_bin)
+    try:
+        speed_edges(args.top_speed)
+    except ValueError as error:
+        raise ConfigError("--top-speed", str(error).partition(": ")[2]) from None
+    _at_least_one("--workers", args.workers)
     out = Path(args.out)
     summary = run_envelope(
         out, cfg, args.n_per_bin, args.seed, args.perception, args.workers, args.backend,

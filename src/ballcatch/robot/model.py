@@ -99,13 +99,7 @@ class Robot:
         R = np.asarray(R_world_plate, dtype=float).reshape(3, 3)
         if not (np.all(np.isfinite(p)) and np.all(np.isfinite(R))):
             return []
-        if isinstance(self.kinematics, AnalyticKinematics):  # the reference, exact at singularities
-            return kinematics.inverse_kinematics(self.geometry, p, R, self.joint_limits)
-        Q, reachable = self.kinematics.ik_branches(p[None], R[None])
-        candidates = []
-        for q in Q[0][reachable[0]]:
-            candidates.extend(kinematics._range_twins(tuple(q), self.joint_limits))
-        return kinematics._unique(candidates)
+        return self.kinematics.ik_solutions(p, R, self.joint_limits)
 
     def ik_batch(
         self, p_world_plate: Array, R_world_plate: Array, reference: Array | None = None

@@ -33,6 +33,7 @@ import numpy as np
 from scipy.stats import qmc
 
 from ballcatch.kernels import _wrap
+from ballcatch.robot import kinematics
 from ballcatch.robot.kinematics import Array, wrap_angle
 
 #: A pose counts as reached below this residual (m and rad, Euclidean over the six errors).
@@ -415,6 +416,13 @@ class NumericalKinematics:
         Q0 = np.ascontiguousarray(np.broadcast_to(np.asarray(reference, dtype=float), (len(P), 6)))
         Q, ok = from_references(*self.chain.arrays(), P, R, Q0, False)
         return wrap_angle(Q), ok
+
+    def ik_solutions(self, p: Array, R: Array, joint_limits: Array) -> list[Array]:
+        Q, reachable = self.ik_branches(p[None], R[None])
+        candidates = []
+        for q in Q[0][reachable[0]]:
+            candidates.extend(kinematics._range_twins(tuple(q), joint_limits))
+        return kinematics._unique(candidates)
 
     def branch_of(self, q: Array) -> Array:
         return np.zeros(len(np.asarray(q, dtype=float).reshape(-1, 6)), dtype=np.int64)

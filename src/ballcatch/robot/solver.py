@@ -61,6 +61,11 @@ class Kinematics(Protocol):
         (N, 6)): Q (N, 6) in (-pi, pi] (2 pi twins are the caller's) and reachable (N,)."""
         ...
 
+    def ik_solutions(self, p: Array, R: Array, joint_limits: Array) -> list[Array]:
+        """Every solution (6,) of one finite pose (3,), (3, 3) inside ``joint_limits`` (6, 2),
+        with the 2 pi twins of joints whose range exceeds a turn; [] if unreachable."""
+        ...
+
     def branch_of(self, q: Array) -> Array:
         """The branch labels (N,) of joint vectors (N, 6)."""
         ...
@@ -106,6 +111,10 @@ class AnalyticKinematics:
         R = kernels.dense(np.asarray(R, dtype=float).reshape(-1, 3, 3))
         b = kernels.dense(np.broadcast_to(np.asarray(branch, dtype=np.int64), len(P)), np.int64)
         return kernels.ik_branch(self.geometry.vector, P, R, b)
+
+    def ik_solutions(self, p: Array, R: Array, joint_limits: Array) -> list[Array]:
+        # the list form, exact at the singularities (`kinematics.inverse_kinematics`)
+        return kinematics.inverse_kinematics(self.geometry, p, R, joint_limits)
 
     def branch_of(self, q: Array) -> Array:
         from ballcatch import kernels

@@ -104,6 +104,7 @@ def run_episode(
     table: ManipulabilityTable | None = None,
     video_fps: float | None = None,
     make_catcher=Catcher,
+    faults=None,
 ) -> Episode:
     """Run one throw and judge it: for ``cfg.catching.duration`` s, and on from there while the
     ball lies on the plate but has not settled (`ballcatch.sim.judge.settle_time`), up to
@@ -118,12 +119,20 @@ def run_episode(
         video_fps: record overview frames at this rate (rendered with MuJoCo; slow).
         make_catcher: builds the controller side from (cfg, robot, planner, controller,
             q_start): `Catcher`, or one that follows a given plan (`ballcatch.sim.replay`).
+        faults: a `ballcatch.sim.faults.Fault` to inject (None: none; the result then has no
+            ``fault`` field and the episode is exactly the fault-free one).
     """
     cfg = with_ball_overrides(cfg, throw.ball)
     streams = [np.random.default_rng(s) for s in np.random.SeedSequence(seed).spawn(4)]
+    injector = None
+    if faults is not None:
+        from ballcatch.sim.faults import FaultInjector
+
+        injector = FaultInjector(faults, cfg)
     world = World(cfg, streams[0])
     robot = world.robot
-    dynamics = DynamicsModel.from_config(robot, cfg, streams[1])
+    belief = cfg if injector is None else injector.controller_config(cfg)
+    dynamics = DynamicsModel.from_config(robot, belief, streams[1])
     controller = JointController(robot, dynamics, cfg.controller)
     planner = make_planner(cfg, robot, dynamics, table)
     catcher = make_catcher(cfg, robot, planner, controller, robot.ready)
@@ -131,7 +140,11 @@ def run_episode(
     source_name = perception or cfg.perception.source
     source = make_source(source_name, cfg, world, streams[2])
     clock = FrameClock.from_config(cfg, streams[3])
-    tracker = StereoTracker(world.cameras, cfg.perception, cfg.ball.radius)
+    rig = world.cameras
+    if injector is not None:  # the plant's cameras and clock; the tracker's camera model
+        source, clock = injector.wrap_source(source), injector.wrap_clock(clock)
+        rig = injector.tracker_rig(rig)
+    tracker = StereoTracker(rig, cfg.perception, cfg.ball.radius)
     decimation = control_decimation(world, controller)
     renderer = _VideoRecorder(world, video_fps) if video_fps else None
 
@@ -145,6 +158,8 @@ def run_episode(
     try:
         for step in range(n_steps + 1):
             t = world.time
+            if injector is not None:
+                injector.on_step(t, world, catcher)
             if t + 1e-9 >= clock.frame_time(seq):
                 if not clock.dropped():
                     frame = source.capture(world, seq)
@@ -153,12 +168,14 @@ def run_episode(
                         bisect.insort(pending, result, key=lambda m: m.t_arrival)
                 seq += 1
             while pending and pending[0].t_arrival <= t + 1e-12:
-                m = pending.pop(0)
-                catcher.on_measurement(m)
-                measured.append([m.t_capture, m.t_arrival, *m.position, seq, 0.0])
+                sent = pending.pop(0)
+                for m in [sent] if injector is None else injector.deliver(sent):
+                    catcher.on_measurement(m)
+                    measured.append([m.t_capture, m.t_arrival, *m.position, seq, 0.0])
             done = step == n_steps
             if step % decimation == 0:
-                out = catcher.control(world.sense())
+                sensors = world.sense()
+                out = catcher.control(sensors if injector is None else injector.sense(sensors))
                 tau, saturated = out.tau, out.saturated
                 log[n_rows] = _log_row(world, catcher, tau, saturated)
                 n_rows += 1
@@ -188,6 +205,8 @@ def run_episode(
             "planner declined" if catcher.record.declined else "no throw detected"
         )
     result = _result(cfg, throw, seed, source_name, catcher, outcome, log)
+    if injector is not None:
+        result["fault"] = injector.record(dynamics)
     return Episode(
         result=result,
         log=log,

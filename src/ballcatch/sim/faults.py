@@ -1,0 +1,625 @@
+"""Fault injection for one episode, and a ground-truth safety judge of its log.
+
+A `Fault` is one kind of fault (`FaultKind`) with its parameters, drawn from the episode's seed
+(`draw_fault`): the same seed gives the same fault, whatever the number of workers. `run_episode`
+(``faults=``) builds a `FaultInjector` from it, which wraps the parts of the loop the fault
+touches. Each wrapper sits on one side of the wall between plant and controller:
+
+plant side (they may read the simulator's truth, as the cameras and sensors do):
+
+* ``occlusion``: `OccludedSource` hides the ball in one or both cameras for 50-200 ms (no pixel
+  for the ``ideal`` source; a grey occluder painted over the ball in an image);
+* ``false_detections``: `DistractorSource` shows a ball-coloured object (a disc of the ball's
+  colour and image size in an image; for the ``ideal`` source, the tracker reports the
+  object's pixels in both cameras in some frames: a stereo-consistent wrong ball);
+* ``frame_drops``: `FaultyClock` loses frame pairs at random and in bursts;
+* ``latency_spikes``: `FaultyClock` delays the measurements of some frames by tens of ms
+  (first in, first out: a late one holds back the ones behind it, as on a TCP stream);
+* ``ft_noise``: `FaultInjector.sense` adds a bias and bursts of noise to the F/T reading;
+* ``torque_limit``: `FaultInjector.on_step` lowers one joint's actuator limit in the plant
+  (MuJoCo's ``ctrlrange``) by 30 % at a drawn time during the catch; the controller is not
+  told (its belief, ``robot.torque_limits``, stays);
+
+the wire between them (`FaultyLink`): every measurement is encoded (`encode_measurement`),
+passed as bytes and decoded by a `MessageDecoder` before the controller gets it:
+
+* ``link_loss``: the connection is down for a drawn interval; messages that would arrive in it
+  are lost, the controller is told at its start (``catcher.on_link_lost(t)``, where the
+  catcher has that method), the decoder starts a fresh stream after it;
+* ``garbage_messages``: garbage bytes and malformed or replayed messages are interleaved with
+  the real ones, and the real ones split into chunks; the decoder must skip them;
+
+controller side (what the controller believes, never the truth):
+
+* ``calibration_error``: the tracker's camera model (`FaultInjector.tracker_rig`) has each
+  camera's extrinsics off by 2 mm and 0.2 degrees (random directions); the plant's cameras stay;
+* ``model_mismatch``: the controller's dynamics model (`FaultInjector.controller_config`) has
+  link masses and inertias off by up to 20 % (``[robot] mass_mismatch``, ``inertia_mismatch``
+  = 0.2, drawn as the scenario's 5 % are).
+
+The injector's run-time randomness (which frames, the noise) comes from its own generator,
+seeded from the episode seed and the kind, so the episode's other streams (sensor noise, the
+controller model, the image source, the frame clock) are the same as without the fault: a
+faulted episode and the fault-free one of the same seed differ by the fault alone.
+
+`safety_violations` judges a log (ground truth) against the robot's limits: joints beyond
+their range, commanded torque beyond its limit, plate or wrist below the floor or inside the
+base keep-out.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+import zlib
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass, field
+from enum import StrEnum
+
+import numpy as np
+
+from ballcatch.config import ScenarioConfig
+from ballcatch.perception.camera import PinholeCamera, StereoRig, stereo_rig
+from ballcatch.perception.link import (
+    HEADER,
+    KIND_MEASUREMENT,
+    MAGIC,
+    PROTOCOL_VERSION,
+    LinkStats,
+    MessageDecoder,
+    encode_measurement,
+)
+from ballcatch.perception.measurement import BallMeasurement
+from ballcatch.perception.stereo import StereoFrame
+from ballcatch.robot.kinematics import Array
+from ballcatch.sensors import RobotSensors
+
+
+class FaultKind(StrEnum):
+    """The faults a campaign injects (`ballcatch.sim.faults` module docstring)."""
+
+    NONE = "none"
+    OCCLUSION = "occlusion"
+    FRAME_DROPS = "frame_drops"
+    FALSE_DETECTIONS = "false_detections"
+    LATENCY_SPIKES = "latency_spikes"
+    LINK_LOSS = "link_loss"
+    GARBAGE_MESSAGES = "garbage_messages"
+    FT_NOISE = "ft_noise"
+    CALIBRATION_ERROR = "calibration_error"
+    MODEL_MISMATCH = "model_mismatch"
+    TORQUE_LIMIT = "torque_limit"
+
+
+FAULT_KINDS = tuple(k.value for k in FaultKind)
+
+#: Parameter ranges of the drawn faults (times in s since release, unless said otherwise).
+OCCLUSION_DURATION = (0.05, 0.2)  # s
+OCCLUSION_START = (0.0, 0.6)
+DROP_PROBABILITY = (0.02, 0.1)  # per frame pair, besides the bursts
+DROP_BURSTS = (1, 3)
+DROP_BURST_DURATION = (0.03, 0.15)  # s
+BURST_START = (0.0, 0.8)
+LATENCY_SPIKES = (1, 3)
+LATENCY_SPIKE_DURATION = (0.02, 0.1)  # s of exposures delayed
+LATENCY_SPIKE_EXTRA = (0.03, 0.15)  # s of extra latency
+LINK_LOSS_START = (0.05, 0.7)
+LINK_LOSS_DURATION = (0.05, 0.3)  # s
+GARBAGE_PROBABILITY = (0.2, 0.8)  # per measurement, of garbage before it
+DISTRACTOR_START = (0.0, 0.5)
+DISTRACTOR_DURATION = (0.1, 0.5)  # s
+DISTRACTOR_CONFUSION = (0.2, 0.6)  # ideal source: share of frames the tracker takes it
+#: where a distractor is (m): in front of the robot, where throws fly
+DISTRACTOR_LOW, DISTRACTOR_HIGH = (0.1, 0.0, 0.4), (0.9, 2.5, 1.8)
+FT_FORCE_BIAS = (0.5, 2.0)  # N, magnitude (random direction)
+FT_TORQUE_BIAS = (0.02, 0.1)  # N m
+FT_BURSTS = (1, 3)
+FT_BURST_DURATION = (0.02, 0.1)  # s
+FT_BURST_START = (0.4, 1.5)
+FT_BURST_FORCE_STD = (2.0, 10.0)  # N
+FT_BURST_TORQUE_STD = (0.1, 0.5)  # N m
+CALIBRATION_TRANSLATION = 0.002  # m, each camera
+CALIBRATION_ROTATION_DEG = 0.2  # each camera
+MODEL_MISMATCH = 0.2  # half-width of the relative mass and inertia errors
+TORQUE_LIMIT_FACTOR = 0.7  # the lowered limit, of the nominal
+TORQUE_LIMIT_TIME = (0.3, 0.9)  # s: between the first plans and the catching contacts
+
+#: Occluder colour (a grey object in front of the ball), RGB.
+_OCCLUDER_RGB = (110, 110, 110)
+#: The ball's colour in the images (MuJoCo's albedo 0.85, 0.35, 0.08, lit), RGB.
+_BALL_RGB = (217, 89, 20)
+
+
+@dataclass(frozen=True)
+class Fault:
+    """One fault of an episode: its kind, its drawn parameters (JSON-ready) and the seed of its
+    run-time randomness."""
+
+    kind: FaultKind
+    params: dict = field(default_factory=dict)
+    seed: int = 0
+
+    def to_dict(self) -> dict:
+        return {"kind": self.kind.value, "params": self.params, "seed": self.seed}
+
+
+def _fault_rng(seed: int, kind: FaultKind, purpose: int) -> np.random.Generator:
+    """A generator of the episode seed, the kind (by its name: stable if kinds are added) and
+    the purpose (0: the parameters, 1: run-time draws)."""
+    return np.random.default_rng(
+        np.random.SeedSequence([seed, zlib.crc32(kind.value.encode()), purpose])
+    )
+
+
+def _intervals(rng, count: tuple[int, int], start: tuple, duration: tuple) -> list[list[float]]:
+    n = int(rng.integers(count[0], count[1] + 1))
+    out = []
+    for _ in range(n):
+        t0 = float(rng.uniform(*start))
+        out.append([round(t0, 6), round(t0 + float(rng.uniform(*duration)), 6)])
+    return sorted(out)
+
+
+def _unit(rng) -> list[float]:
+    v = rng.normal(size=3)
+    return (v / np.linalg.norm(v)).tolist()
+
+
+def draw_fault(kind: FaultKind | str, seed: int, cfg: ScenarioConfig | None = None) -> Fault:
+    """The fault of ``kind`` of the episode with ``seed``: its parameters drawn from the seed
+    (the ranges are this module's constants); ``cfg`` places the distractors in the cameras'
+    view (default: the built-in scenario)."""
+    kind = FaultKind(kind)
+    rng = _fault_rng(seed, kind, 0)
+    p: dict = {}
+    if kind is FaultKind.OCCLUSION:
+        t0 = float(rng.uniform(*OCCLUSION_START))
+        p["interval"] = [round(t0, 6), round(t0 + float(rng.uniform(*OCCLUSION_DURATION)), 6)]
+        p["cameras"] = [[1], [2], [1, 2]][int(rng.integers(3))]
+    elif kind is FaultKind.FRAME_DROPS:
+        p["probability"] = round(float(rng.uniform(*DROP_PROBABILITY)), 6)
+        p["bursts"] = _intervals(rng, DROP_BURSTS, BURST_START, DROP_BURST_DURATION)
+    elif kind is FaultKind.FALSE_DETECTIONS:
+        rig = stereo_rig((cfg or ScenarioConfig()).cameras)
+        radius = (cfg or ScenarioConfig()).ball.radius
+        for _ in range(100):  # a place both cameras see
+            position = rng.uniform(DISTRACTOR_LOW, DISTRACTOR_HIGH)
+            if all(c.sees_ball(position, radius)[0] for c in rig):
+                break
+        t0 = float(rng.uniform(*DISTRACTOR_START))
+        p["position"] = [round(float(x), 6) for x in position]
+        p["interval"] = [round(t0, 6), round(t0 + float(rng.uniform(*DISTRACTOR_DURATION)), 6)]
+        p["confusion"] = round(float(rng.uniform(*DISTRACTOR_CONFUSION)), 6)
+    elif kind is FaultKind.LATENCY_SPIKES:
+        p["spikes"] = [
+            [*interval, round(float(rng.uniform(*LATENCY_SPIKE_EXTRA)), 6)]
+            for interval in _intervals(rng, LATENCY_SPIKES, BURST_START, LATENCY_SPIKE_DURATION)
+        ]
+    elif kind is FaultKind.LINK_LOSS:
+        t0 = float(rng.uniform(*LINK_LOSS_START))
+        p["interval"] = [round(t0, 6), round(t0 + float(rng.uniform(*LINK_LOSS_DURATION)), 6)]
+    elif kind is FaultKind.GARBAGE_MESSAGES:
+        p["probability"] = round(float(rng.uniform(*GARBAGE_PROBABILITY)), 6)
+    elif kind is FaultKind.FT_NOISE:
+        p["force_bias"] = (float(rng.uniform(*FT_FORCE_BIAS)) * np.array(_unit(rng))).tolist()
+        p["torque_bias"] = (float(rng.uniform(*FT_TORQUE_BIAS)) * np.array(_unit(rng))).tolist()
+        p["bursts"] = [
+            [*interval, round(float(rng.uniform(*FT_BURST_FORCE_STD)), 6),
+             round(float(rng.uniform(*FT_BURST_TORQUE_STD)), 6)]
+            for interval in _intervals(rng, FT_BURSTS, FT_BURST_START, FT_BURST_DURATION)
+        ]  # fmt: skip
+    elif kind is FaultKind.CALIBRATION_ERROR:
+        p["cameras"] = [
+            {"translation_m": (CALIBRATION_TRANSLATION * np.array(_unit(rng))).tolist(),
+             "rotation_axis": _unit(rng), "rotation_deg": CALIBRATION_ROTATION_DEG}
+            for _ in range(2)
+        ]  # fmt: skip
+    elif kind is FaultKind.MODEL_MISMATCH:
+        p["mass_mismatch"] = p["inertia_mismatch"] = MODEL_MISMATCH
+    elif kind is FaultKind.TORQUE_LIMIT:
+        p["joint"] = int(rng.integers(1, 7))
+        p["t"] = round(float(rng.uniform(*TORQUE_LIMIT_TIME)), 6)
+        p["factor"] = TORQUE_LIMIT_FACTOR
+    return Fault(kind, p, int(seed))
+
+
+def _inside(t: float, intervals: Sequence[Sequence[float]]) -> Sequence[float] | None:
+    """The first interval [t0, t1) that holds t, or None."""
+    for interval in intervals:
+        if interval[0] <= t < interval[1]:
+            return interval
+    return None
+
+
+# ---- controller side: beliefs ---------------------------------------------------------------
+def _rotation(axis: Sequence[float], angle_deg: float) -> Array:
+    import cv2
+
+    rvec = np.asarray(axis, dtype=float) * math.radians(angle_deg)
+    return cv2.Rodrigues(rvec)[0]
+
+
+def miscalibrated(rig: StereoRig, cameras: Sequence[dict]) -> StereoRig:
+    """``rig`` with each camera's pose moved (``translation_m``, m, world frame) and turned
+    (``rotation_deg`` about ``rotation_axis``, world frame): what a slightly wrong extrinsic
+    calibration believes."""
+    moved = []
+    for camera, error in zip(rig, cameras, strict=True):
+        R = _rotation(error["rotation_axis"], error["rotation_deg"])
+        moved.append(
+            dataclasses.replace(
+                camera,
+                R_world_cam=R @ camera.R_world_cam,
+                p_world_cam=camera.p_world_cam + np.asarray(error["translation_m"], float),
+            )
+        )
+    return StereoRig(moved[0], moved[1], rig.registered)
+
+
+# ---- plant side: cameras, clock, sensors ------------------------------------------------------
+def _image_radius(camera: PinholeCamera, p_world: Array, radius: float) -> tuple[Array, float]:
+    """Pixel centre (2,) and apparent radius (px) of a ball of ``radius`` at ``p_world``."""
+    depth = float(camera.to_camera(p_world)[2])
+    return camera.project(p_world)[0], camera.focal_length_px * radius / max(depth, 1e-3)
+
+
+class OccludedSource:
+    """Plant side: an image source whose ball is hidden in ``cameras`` (1, 2) during
+    ``interval`` (s): no pixel (``ideal``), or a grey occluder over it in the image."""
+
+    def __init__(self, inner, interval: Sequence[float], cameras: Sequence[int], radius: float):
+        self.inner, self.interval, self.cameras, self.radius = inner, interval, cameras, radius
+        self.name = inner.name
+        self.hidden: list[int] = []  # the frames it hid the ball in
+
+    def capture(self, world, seq: int) -> StereoFrame:
+        frame = self.inner.capture(world, seq)
+        if _inside(frame.t_capture, [self.interval]) is None:
+            return frame
+        self.hidden.append(seq)
+        if frame.pixels is not None:
+            pixels = [None if i in self.cameras else u for i, u in enumerate(frame.pixels, 1)]
+            return dataclasses.replace(frame, pixels=(pixels[0], pixels[1]))
+        import cv2
+
+        ball = world.truth_ball()
+        images = list(frame.images)
+        for i, camera in enumerate(world.cameras, start=1):
+            if i not in self.cameras:
+                continue
+            centre, r = _image_radius(camera, ball.position, self.radius)
+            # the blur of one exposure (1/rate) at most, and a margin
+            half = math.ceil(1.6 * r + 2.0)
+            x, y = (round(float(c)) for c in centre)
+            image = images[i - 1].copy()
+            cv2.rectangle(image, (x - half, y - half), (x + half, y + half), _OCCLUDER_RGB, -1)
+            images[i - 1] = image
+        return dataclasses.replace(frame, images=(images[0], images[1]))
+
+    def close(self) -> None:
+        if hasattr(self.inner, "close"):
+            self.inner.close()
+
+
+class DistractorSource:
+    """Plant side: a ball-coloured object at ``position`` (m) in view during ``interval``:
+    painted into both images as a disc of the ball's colour and image size; for pixel frames
+    (``ideal``), the tracker reports its pixels instead of the ball's in a ``confusion`` share
+    of the frames."""
+
+    def __init__(self, inner, position, interval, confusion, radius, pixel_noise, rng):
+        self.inner, self.position = inner, np.asarray(position, dtype=float)
+        self.interval, self.confusion, self.radius = interval, confusion, radius
+        self.pixel_noise, self.rng = pixel_noise, rng
+        self.name = inner.name
+        self.confused: list[int] = []  # frames whose pixels are the distractor's
+
+    def capture(self, world, seq: int) -> StereoFrame:
+        frame = self.inner.capture(world, seq)
+        if _inside(frame.t_capture, [self.interval]) is None:
+            return frame
+        if frame.pixels is not None:
+            if self.rng.random() >= self.confusion:
+                return frame
+            self.confused.append(seq)
+            pixels = [
+                c.project(self.position)[0] + self.rng.normal(0.0, self.pixel_noise, 2)
+                for c in world.cameras
+            ]
+            return dataclasses.replace(frame, pixels=(pixels[0], pixels[1]))
+        import cv2
+
+        self.confused.append(seq)
+        images = []
+        for camera, image in zip(world.cameras, frame.images, strict=True):
+            centre, r = _image_radius(camera, self.position, self.radius)
+            image = image.copy()
+            x, y = (round(float(c)) for c in centre)
+            cv2.circle(image, (x, y), max(1, round(r)), _BALL_RGB, -1, cv2.LINE_AA)
+            images.append(image)
+        return dataclasses.replace(frame, images=(images[0], images[1]))
+
+    def close(self) -> None:
+        if hasattr(self.inner, "close"):
+            self.inner.close()
+
+
+class FaultyClock:
+    """Plant side: a `FrameClock` that also loses frames (with ``probability`` each and all in
+    the ``bursts`` intervals) and delays the measurements of frames exposed in a ``spikes``
+    interval (t0, t1, extra s); arrivals stay first in, first out. The inner clock is asked
+    first every time, so its own draws are those of the fault-free episode."""
+
+    def __init__(self, inner, rng, probability=0.0, bursts=(), spikes=()):
+        self.inner, self.rng = inner, rng
+        self.probability, self.bursts, self.spikes = probability, bursts, spikes
+        self._frames = 0  # frames asked about by `dropped` (one call per frame, in order)
+        self._last_arrival = -math.inf
+        self.lost: list[int] = []
+        self.delayed: list[float] = []  # capture times of the delayed frames
+
+    def frame_time(self, seq: int) -> float:
+        return self.inner.frame_time(seq)
+
+    def dropped(self) -> bool:
+        seq, self._frames = self._frames, self._frames + 1
+        lost = self.inner.dropped()
+        t = self.inner.frame_time(seq)
+        if self.probability > 0.0 and self.rng.random() < self.probability:
+            lost = True
+        if _inside(t, self.bursts) is not None:
+            lost = True
+        if lost:
+            self.lost.append(seq)
+        return lost
+
+    def arrival_time(self, t_capture: float) -> float:
+        t = self.inner.arrival_time(t_capture)
+        spike = _inside(t_capture, self.spikes)
+        if spike is not None:
+            t += spike[2]
+            self.delayed.append(t_capture)
+        if self.spikes:
+            t = max(t, self._last_arrival)  # a late message holds back the ones behind it
+            self._last_arrival = t
+        return t
+
+
+# ---- the wire ---------------------------------------------------------------------------------
+class FaultyLink:
+    """The measurement link in process: each measurement is encoded, its bytes (and garbage,
+    with ``garbage`` probability before it) fed to a `MessageDecoder` at its arrival; in a
+    ``loss`` interval (by arrival time) the connection is down: bytes are lost, and a new
+    connection (a fresh decoder stream) follows it. ``on_lost(t)`` is called at the loss's
+    start."""
+
+    def __init__(self, rng, garbage: float = 0.0, loss: Sequence[float] | None = None):
+        self.rng, self.garbage, self.loss = rng, garbage, loss
+        self.stats = LinkStats()
+        self._now = 0.0
+        self.decoder = MessageDecoder(clock=lambda: self._now, stats=self.stats)
+        self._sent: list[bytes] = []  # earlier messages, for replays
+        self.lost_messages = 0
+        self.garbage_items = 0
+        self._down = False
+        self.notified: float | None = None
+
+    def poll(self, t: float, on_lost: Callable[[float], None] | None) -> None:
+        """Advance the connection state to ``t`` (s): drop it at the loss's start (telling
+        ``on_lost``), start a fresh stream at its end."""
+        if self.loss is None:
+            return
+        if not self._down and self.notified is None and t >= self.loss[0]:
+            self._down = True
+            self.notified = t
+            self.decoder.finish()  # the connection closed: what was pending is lost
+            if on_lost is not None:
+                on_lost(t)
+        elif self._down and t >= self.loss[1]:
+            self._down = False  # the tracker reconnects: a new stream
+
+    def transmit(self, m: BallMeasurement) -> list[BallMeasurement]:
+        """The measurements the controller gets of ``m`` (at ``m.t_arrival``): [m] as decoded,
+        or [] if it was lost."""
+        if self.loss is not None and self.loss[0] <= m.t_arrival < self.loss[1]:
+            self.lost_messages += 1
+            return []
+        self._now = m.t_arrival
+        chunks = []
+        if self.garbage and self.rng.random() < self.garbage:
+            chunks.append(self._garbage())
+            self.garbage_items += 1
+        data = encode_measurement(m)
+        self._sent.append(data)
+        cut = sorted(self.rng.integers(0, len(data) + 1, 2)) if self.garbage else (0, 0)
+        chunks += [data[: cut[0]], data[cut[0] : cut[1]], data[cut[1] :]]
+        out = []
+        for chunk in chunks:
+            out += [x for x in self.decoder.feed(bytes(chunk)) if isinstance(x, BallMeasurement)]
+        return out
+
+    def _garbage(self) -> bytes:
+        """One of: random bytes without the magic, a message of an unknown kind or version,
+        a measurement with a NaN, a header with a wrong length, a replay of an earlier
+        message."""
+        rng = self.rng
+        choice = int(rng.integers(6))
+        if choice == 0 or (choice == 5 and not self._sent):
+            data = rng.integers(0, 256, int(rng.integers(1, 64)), dtype=np.uint8).tobytes()
+            return data.replace(MAGIC, b"")
+        if choice == 1:  # unknown kind, its payload framed
+            n = int(rng.integers(0, 32))
+            return HEADER.pack(MAGIC, PROTOCOL_VERSION, 200, n) + bytes(n)
+        if choice == 2:  # a future version
+            return HEADER.pack(MAGIC, PROTOCOL_VERSION + 1, KIND_MEASUREMENT, 40) + bytes(40)
+        if choice == 3:  # NaN position
+            import struct
+
+            payload = struct.pack("<Iddddf", 2**31, 0.0, math.nan, 0.0, 0.0, 1.0)
+            return HEADER.pack(MAGIC, PROTOCOL_VERSION, KIND_MEASUREMENT, 40) + payload
+        if choice == 4:  # a measurement header announcing the wrong length
+            return HEADER.pack(MAGIC, PROTOCOL_VERSION, KIND_MEASUREMENT, 12)
+        return self._sent[int(rng.integers(len(self._sent)))]  # a replay: out of order
+
+
+# ---- the injector -----------------------------------------------------------------------------
+class FaultInjector:
+    """The hooks `run_episode` calls for one `Fault` (module docstring); each is the identity
+    for the kinds it does not concern."""
+
+    def __init__(self, fault: Fault, cfg: ScenarioConfig):
+        self.fault, self.cfg = fault, cfg
+        self.kind, self.p = fault.kind, fault.params
+        self.rng = _fault_rng(fault.seed, fault.kind, 1)
+        self.link: FaultyLink | None = None
+        if self.kind is FaultKind.LINK_LOSS:
+            self.link = FaultyLink(self.rng, loss=self.p["interval"])
+        elif self.kind is FaultKind.GARBAGE_MESSAGES:
+            self.link = FaultyLink(self.rng, garbage=self.p["probability"])
+        self.source = None
+        self.clock = None
+        self.limited_at: float | None = None  # when the torque limit was lowered
+        self._limit_done = False
+
+    # controller side
+    def controller_config(self, cfg: ScenarioConfig) -> ScenarioConfig:
+        """The scenario the controller's dynamics model is made from (its belief)."""
+        if self.kind is not FaultKind.MODEL_MISMATCH:
+            return cfg
+        robot = dataclasses.replace(
+            cfg.robot,
+            mass_mismatch=self.p["mass_mismatch"],
+            inertia_mismatch=self.p["inertia_mismatch"],
+        )
+        return dataclasses.replace(cfg, robot=robot)
+
+    def tracker_rig(self, rig: StereoRig) -> StereoRig:
+        """The camera model the tracker triangulates with (its belief of the plant's rig)."""
+        if self.kind is not FaultKind.CALIBRATION_ERROR:
+            return rig
+        return miscalibrated(rig, self.p["cameras"])
+
+    # plant side
+    def wrap_source(self, source):
+        if self.kind is FaultKind.OCCLUSION:
+            source = OccludedSource(
+                source, self.p["interval"], self.p["cameras"], self.cfg.ball.radius
+            )
+        elif self.kind is FaultKind.FALSE_DETECTIONS:
+            source = DistractorSource(
+                source, self.p["position"], self.p["interval"], self.p["confusion"],
+                self.cfg.ball.radius, self.cfg.cameras.pixel_noise, self.rng,
+            )  # fmt: skip
+        self.source = source
+        return source
+
+    def wrap_clock(self, clock):
+        if self.kind is FaultKind.FRAME_DROPS:
+            clock = FaultyClock(clock, self.rng, self.p["probability"], self.p["bursts"])
+        elif self.kind is FaultKind.LATENCY_SPIKES:
+            clock = FaultyClock(clock, self.rng, spikes=self.p["spikes"])
+        self.clock = clock
+        return clock
+
+    def sense(self, sensors: RobotSensors) -> RobotSensors:
+        """The F/T reading with the fault's bias and noise bursts (``ft_noise``)."""
+        if self.kind is not FaultKind.FT_NOISE:
+            return sensors
+        force = sensors.force + np.asarray(self.p["force_bias"])
+        torque = sensors.torque + np.asarray(self.p["torque_bias"])
+        burst = _inside(sensors.t, self.p["bursts"])
+        if burst is not None:
+            force = force + self.rng.normal(0.0, burst[2], 3)
+            torque = torque + self.rng.normal(0.0, burst[3], 3)
+        return dataclasses.replace(sensors, force=force, torque=torque)
+
+    def on_step(self, t: float, world, catcher) -> None:
+        """Before each plant step at time ``t``: the torque limit falls, the link goes down."""
+        if self.kind is FaultKind.TORQUE_LIMIT and not self._limit_done and t >= self.p["t"]:
+            lower_torque_limit(world, self.p["joint"], self.p["factor"])
+            self.limited_at, self._limit_done = t, True
+        if self.link is not None:
+            self.link.poll(t, getattr(catcher, "on_link_lost", None))
+
+    def deliver(self, m: BallMeasurement) -> list[BallMeasurement]:
+        """What reaches the controller of a measurement that arrives now."""
+        return [m] if self.link is None else self.link.transmit(m)
+
+    def record(self, dynamics=None) -> dict:
+        """The fault and what it did, for the episode's result (``fault``); ``dynamics``: the
+        controller's model (its drawn scales are recorded for ``model_mismatch``)."""
+        done: dict = {}
+        if self.kind is FaultKind.MODEL_MISMATCH and dynamics is not None:
+            done["mass_scale"] = dynamics.mismatch.mass_scale.round(6).tolist()
+            done["inertia_scale"] = dynamics.mismatch.inertia_scale.round(6).tolist()
+        if isinstance(self.source, OccludedSource):
+            done["frames_hidden"] = len(self.source.hidden)
+        if isinstance(self.source, DistractorSource):
+            done["frames_with_distractor"] = len(self.source.confused)
+        if isinstance(self.clock, FaultyClock):
+            done["frames_lost"] = len(self.clock.lost)
+            done["frames_delayed"] = len(self.clock.delayed)
+        if self.link is not None:
+            s = self.link.stats
+            done.update(lost_messages=self.link.lost_messages, link_lost_at=self.link.notified,
+                        garbage_items=self.link.garbage_items, decoded=s.measurements,
+                        garbage_bytes=s.garbage_bytes, dropped_messages=s.dropped)  # fmt: skip
+        if self.kind is FaultKind.TORQUE_LIMIT:
+            done["lowered_at"] = self.limited_at
+        return {**self.fault.to_dict(), "applied": done}
+
+
+def lower_torque_limit(world, joint: int, factor: float) -> None:
+    """Plant side: joint ``joint``'s (1-6) actuator range in the MuJoCo model times ``factor``
+    (MuJoCo clips the commanded torque to it from the next step)."""
+    a = world._actuators[joint - 1]
+    world.model.actuator_ctrlrange[a] *= factor
+    world.torque_limits = world.model.actuator_ctrlrange[world._actuators].copy()
+
+
+# ---- the judge --------------------------------------------------------------------------------
+def safety_violations(log: Array, robot, cfg: ScenarioConfig) -> dict:
+    """Ground truth: control periods (rows of an episode log) in which a joint is beyond its
+    range (``joint_range``), a commanded torque beyond the robot's limit (``torque``), the
+    plate's lowest rim point or the wrist centre below the floor (``floor``), or the plate
+    centre or the wrist centre inside the base keep-out (``[planning] base_keep_out`` from the
+    base axis, below ``base_height``: ``base_keep_out``); ``total`` counts the rows with any,
+    ``first`` is the first (t and what) or None."""
+    from ballcatch.sim.episode import LOG_COLUMNS
+
+    col = {name: i for i, name in enumerate(LOG_COLUMNS)}
+    q = log[:, col["q1"] : col["q6"] + 1]
+    tau = log[:, col["tau1"] : col["tau6"] + 1]
+    plate = log[:, col["plate_x"] : col["plate_z"] + 1]
+    nz = log[:, col["plate_nz"]]
+    wrist = robot.wrist_points(q).reshape(-1, 3)
+    tol = 1e-6
+    low, high = robot.joint_limits[:, 0], robot.joint_limits[:, 1]
+    checks = {
+        "joint_range": ((q < low - tol) | (q > high + tol)).any(axis=1),
+        "torque": (np.abs(tau) > robot.torque_limits + tol).any(axis=1),
+        "floor": (
+            plate[:, 2] - robot.plate_radius * np.sqrt(np.clip(1.0 - nz**2, 0.0, 1.0))
+            < cfg.perception.floor_height
+        )
+        | (wrist[:, 2] < cfg.perception.floor_height),
+        "base_keep_out": np.zeros(len(log), dtype=bool),
+    }
+    s = cfg.planning
+    for points in (plate, wrist):
+        checks["base_keep_out"] |= (np.hypot(points[:, 0], points[:, 1]) < s.base_keep_out) & (
+            points[:, 2] < s.base_height
+        )
+    out: dict = {name: int(flags.sum()) for name, flags in checks.items()}
+    anything = np.zeros(len(log), dtype=bool)
+    for flags in checks.values():
+        anything |= flags
+    out["total"] = int(anything.sum())
+    out["first"] = None
+    if anything.any():
+        i = int(np.argmax(anything))
+        out["first"] = {
+            "t": float(log[i, col["t"]]),
+            "what": [name for name, flags in checks.items() if flags[i]],
+        }
+    return out

@@ -16,6 +16,13 @@ import numpy as np
 
 from ballcatch.config import ConfigError, ScenarioConfig, load_config
 
+#: `ballcatch faults --kinds` (ballcatch.sim.faults.FAULT_KINDS; listed here so that the
+#: parser does not import the simulation)
+FAULT_KIND_NAMES = (
+    "none", "occlusion", "frame_drops", "false_detections", "latency_spikes", "link_loss",
+    "garbage_messages", "ft_noise", "calibration_error", "model_mismatch", "torque_limit",
+)  # fmt: skip
+
 
 def _load(path: str | None) -> ScenarioConfig:
     return load_config(path) if path else ScenarioConfig()
@@ -515,6 +522,27 @@ def cmd_experiment_envelope(args: argparse.Namespace) -> int:
     return 0
 
 
+def cmd_faults(args: argparse.Namespace) -> int:
+    """The fault campaign: N episodes per fault kind on the same throws; faults.json."""
+    from ballcatch.evaluation.fault_campaign import run_faults
+
+    cfg = _load(args.config)
+    _at_least_one("--n", args.n)
+    _at_least_one("--workers", args.workers)
+    out = Path(args.out)
+    summary = run_faults(out, cfg, args.n, args.seed, args.perception, args.workers,
+                         progress=not args.no_progress, kinds=tuple(args.kinds))  # fmt: skip
+    print(f"fault campaign, {args.n} episodes per kind, {summary['campaign']['perception']} "
+          "perception:")  # fmt: skip
+    print("  fault               caught  rate     crashes  safety violations")
+    for r in summary["rows"]:
+        rate = "  n/a" if r["catch_rate"] is None else f"{100 * r['catch_rate']:5.1f} %"
+        print(f"  {r['fault']:18} {r['caught']:3d}/{r['n']:<3d} {rate}  {r['crashes']:7d}  "
+              f"{r['safety_violations']:17d}")  # fmt: skip
+    print(f"  wrote {out / 'faults.json'} and {out / 'report.html'}")
+    return 0
+
+
 def cmd_experiment_prediction(args: argparse.Namespace) -> int:
     """The Fig. 4 experiment: prediction error 0.5 s ahead, T_s = 50 and 100 ms."""
     from ballcatch.evaluation.prediction_experiment import write_prediction_experiment
@@ -636,6 +664,20 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
     p.add_argument("--envelope", help="an envelope.json to show in the report beside the campaign")
     p.set_defaults(func=cmd_campaign)
+
+    p = sub.add_parser(
+        "faults", parents=[common], help="a fault campaign: N episodes per fault kind"
+    )
+    p.add_argument("--n", type=int, required=True, help="episodes per fault kind")
+    p.add_argument("--seed", type=int, default=0, help="campaign seed (throws, faults)")
+    p.add_argument("--out", required=True, help="campaign directory")
+    p.add_argument("--perception", choices=("ideal", "synthetic", "rendered"))
+    p.add_argument("--workers", type=int, help="parallel episodes (default: all cores)")
+    p.add_argument("--no-progress", action="store_true", help="no progress bar")
+    p.add_argument("--kinds", nargs="+", choices=FAULT_KIND_NAMES,
+                   default=list(FAULT_KIND_NAMES),
+                   help="fault kinds (default: all; none is the fault-free baseline)")  # fmt: skip
+    p.set_defaults(func=cmd_faults)
 
     p = sub.add_parser(
         "oracle", parents=[common], help="which throws the arm can catch at all (offline search)"

@@ -299,3 +299,75 @@ window.addEventListener("load", function () {{
     path = out / "report.html"
     path.write_text(page)
     return path
+
+
+def _faults_plot(rows: list[dict]) -> str:
+    """Catch rate per fault kind with its 95 % interval, the fault-free rate as a line."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, ax = plt.subplots(figsize=(10, 3.8))
+    names = [r["fault"] for r in rows]
+    rates = np.array([r["catch_rate"] if r["catch_rate"] is not None else np.nan for r in rows])
+    ci = np.array([r["ci95"] for r in rows], dtype=float).reshape(-1, 2)
+    colours = ["C2" if name == "none" else "C0" for name in names]
+    x = np.arange(len(rows))
+    ax.bar(x, 100 * np.nan_to_num(rates), color=colours, alpha=0.75)
+    ax.errorbar(x, 100 * np.nan_to_num(rates), yerr=100 * np.abs(ci.T - np.nan_to_num(rates)),
+                fmt="none", ecolor="black", capsize=3)  # fmt: skip
+    base = next((r for r in rows if r["fault"] == "none"), None)
+    if base is not None and base["catch_rate"] is not None:
+        ax.axhline(100 * base["catch_rate"], color="C2", linestyle="--", label="no fault")
+        ax.legend(fontsize=8, loc="lower left")
+    for i, r in enumerate(rows):
+        ax.text(i, 2, f"n={r['n']}", ha="center", fontsize=7)
+    ax.set_xticks(x, names, rotation=30, ha="right", fontsize=8)
+    ax.set_ylabel("catch rate [%]")
+    ax.set_ylim(0, 105)
+    ax.grid(alpha=0.3, axis="y")
+    fig.tight_layout()
+    return _png(fig)
+
+
+def write_faults_report(out: Path, summary: dict) -> Path:
+    """Write ``out/report.html`` for a fault campaign (`ballcatch.evaluation.fault_campaign`):
+    per fault kind the episodes, catches, catch rate beside the fault-free one, crashes,
+    safety violations and outcomes; returns its path."""
+    rows = summary["rows"]
+    table = _table(
+        [(r["fault"], r["n"], r["caught"], _pct(r["catch_rate"]),
+          f"{_pct(r['ci95'][0])} - {_pct(r['ci95'][1])}",
+          "" if r.get("vs_none") is None else f"{100 * r['vs_none']:+.1f} pp",
+          r["crashes"], r["safety_violations"],
+          ", ".join(f"{k} {v}" for k, v in r["outcomes"].items()))
+         for r in rows],
+        ("fault", "episodes", "caught", "catch rate", "95 % Wilson interval", "vs no fault",
+         "crashes", "safety violations", "outcomes"),
+    )  # fmt: skip
+    errors = [(r["fault"], e) for r in rows for e in r.get("errors", [])]
+    error_text = _table(errors, ("fault", "error")) if errors else "<p>none</p>"
+    campaign = html.escape(json.dumps(summary.get("campaign", {})))
+    page = f"""<!DOCTYPE html>
+<html lang="en"><head><meta charset="utf-8"><title>ballcatch fault campaign</title>
+<style>
+body {{ font-family: sans-serif; margin: 2em; max-width: 70em; color: #222; }}
+table {{ border-collapse: collapse; margin: 0.5em 0 1.5em; }}
+th, td {{ border: 1px solid #bbb; padding: 0.25em 0.7em; text-align: left; }}
+th {{ background: #eee; }} img {{ max-width: 100%; }} figure {{ margin: 1em 0; }}
+</style></head>
+<body>
+<h1>ballcatch fault campaign</h1>
+<p>The same throws and episode seeds under every fault kind; <code>none</code> is the
+fault-free baseline. Campaign: <code>{campaign}</code></p>
+<h2>Catch rate per fault</h2>{table}
+<figure><img src="{_faults_plot(rows)}" alt="Catch rate per fault kind">
+<figcaption>Catch rate per fault kind (95 % Wilson intervals); dashed: no fault</figcaption>
+</figure>
+<h2>Crashes</h2>{error_text}
+</body></html>
+"""
+    path = out / "report.html"
+    path.write_text(page)
+    return path

@@ -1,0 +1,275 @@
+"""Fault injection: each fault changes what it should (and only that), its parameters come from
+the episode seed, and the ground-truth safety judge finds each kind of violation."""
+
+from __future__ import annotations
+
+import dataclasses
+
+import numpy as np
+import pytest
+
+from ballcatch.config import ScenarioConfig
+from ballcatch.perception.camera import stereo_rig
+from ballcatch.perception.measurement import BallMeasurement
+from ballcatch.perception.stereo import StereoTracker
+from ballcatch.robot import DynamicsModel
+from ballcatch.sensors import RobotSensors
+from ballcatch.sim.episode import LOG_COLUMNS
+from ballcatch.sim.faults import (
+    CALIBRATION_ROTATION_DEG,
+    CALIBRATION_TRANSLATION,
+    FAULT_KINDS,
+    DistractorSource,
+    Fault,
+    FaultInjector,
+    FaultKind,
+    FaultyClock,
+    FaultyLink,
+    OccludedSource,
+    draw_fault,
+    safety_violations,
+)
+from ballcatch.sim.imaging import FrameClock, IdealSource, SyntheticSource
+from ballcatch.sim.synthetic import SyntheticImageConfig
+from ballcatch.sim.world import World
+
+BALL = np.array([0.5, 1.0, 1.3])  # in view of both cameras
+
+
+@pytest.fixture(scope="module")
+def world():
+    cfg = ScenarioConfig()
+    w = World(cfg, np.random.default_rng(0))
+    w.reset(ball_position=BALL)
+    return w
+
+
+def _at(world, t: float) -> None:
+    world.data.time = t  # the frame's exposure time; the ball stays where it was put
+
+
+def test_faults_are_drawn_from_the_seed_alone():
+    cfg = ScenarioConfig()
+    for kind in FAULT_KINDS:
+        assert draw_fault(kind, 7, cfg) == draw_fault(kind, 7, cfg)
+    assert draw_fault("occlusion", 7).params != draw_fault("occlusion", 8).params
+    for seed in range(20):
+        t0, t1 = draw_fault("occlusion", seed).params["interval"]
+        assert 0.05 - 1e-6 <= t1 - t0 <= 0.2 + 1e-6
+        p = draw_fault("torque_limit", seed).params
+        assert 1 <= p["joint"] <= 6 and 0.3 <= p["t"] <= 0.9 and p["factor"] == 0.7
+    # the run-time draws too: two injectors of one fault give the same garbage
+    fault = draw_fault("garbage_messages", 3)
+    a, b = FaultInjector(fault, cfg), FaultInjector(fault, cfg)
+    assert a.rng.random(5).tolist() == b.rng.random(5).tolist()
+
+
+def test_occlusion_hides_the_ball_in_the_drawn_cameras_for_the_drawn_interval(world):
+    cfg = world.cfg
+    inner = IdealSource(world.cameras, cfg.ball.radius, 0.0, np.random.default_rng(1))
+    source = OccludedSource(inner, [0.1, 0.2], [2], cfg.ball.radius)
+    for seq, t in enumerate((0.05, 0.1, 0.15, 0.1999, 0.2, 0.3)):
+        _at(world, t)
+        frame = source.capture(world, seq)
+        hidden = 0.1 <= t < 0.2
+        assert frame.pixels[0] is not None
+        assert (frame.pixels[1] is None) == hidden
+    assert source.hidden == [1, 2, 3]
+    # in images: a grey occluder over the ball, so the tracker finds nothing there
+    imaging = SyntheticImageConfig(noise_std=0.0)
+    synthetic = SyntheticSource(world.cameras, cfg.ball.radius, np.random.default_rng(2), imaging)
+    both = OccludedSource(synthetic, [0.1, 0.2], [1, 2], cfg.ball.radius)
+    tracker = StereoTracker(world.cameras, cfg.perception, cfg.ball.radius)
+    _at(world, 0.0)
+    assert isinstance(tracker.process(both.capture(world, 0), 0.01), BallMeasurement)
+    _at(world, 0.15)
+    rejected = tracker.process(both.capture(world, 1), 0.16)
+    assert not isinstance(rejected, BallMeasurement) and rejected.reason.startswith("camera1")
+    _at(world, 0.0)
+
+
+def test_a_false_detection_is_a_ball_coloured_object_where_it_was_drawn(world):
+    cfg = world.cfg
+    fault = draw_fault("false_detections", 5, cfg)
+    position = np.array(fault.params["position"])
+    assert all(c.sees_ball(position, cfg.ball.radius)[0] for c in world.cameras)
+    inner = IdealSource(world.cameras, cfg.ball.radius, 0.0, np.random.default_rng(1))
+    source = DistractorSource(inner, position, [0.1, 0.2], 1.0, cfg.ball.radius, 0.0,
+                              np.random.default_rng(3))  # fmt: skip
+    tracker = StereoTracker(world.cameras, cfg.perception, cfg.ball.radius)
+    _at(world, 0.15)
+    m = tracker.process(source.capture(world, 0), 0.16)
+    np.testing.assert_allclose(m.position, position, atol=1e-6)  # the tracker took it
+    _at(world, 0.25)
+    np.testing.assert_allclose(tracker.process(source.capture(world, 1), 0.26).position, BALL,
+                               atol=1e-6)  # fmt: skip
+    # in images: a disc of the ball's colour at its projection, in both cameras
+    imaging = SyntheticImageConfig(noise_std=0.0)
+    synthetic = SyntheticSource(world.cameras, cfg.ball.radius, np.random.default_rng(2), imaging)
+    painted = DistractorSource(synthetic, position, [0.1, 0.2], 1.0, cfg.ball.radius, 0.0,
+                               np.random.default_rng(3))  # fmt: skip
+    _at(world, 0.15)
+    frame = painted.capture(world, 2)
+    for camera, image in zip(world.cameras, frame.images, strict=True):
+        u, v = np.round(camera.project(position)[0]).astype(int)
+        assert tuple(image[v, u]) == (217, 89, 20)
+    _at(world, 0.0)
+
+
+def test_frame_drops_drop_the_bursts_and_leave_the_clocks_own_draws_alone(cfg):
+    plain = FrameClock.from_config(cfg, np.random.default_rng(4))
+    inner = FrameClock.from_config(cfg, np.random.default_rng(4))
+    clock = FaultyClock(inner, np.random.default_rng(5), probability=0.0, bursts=[[0.1, 0.15]])
+    lost = [seq for seq in range(60) if clock.dropped()]
+    expected = [s for s in range(60) if 0.1 <= s / cfg.cameras.rate_hz < 0.15]
+    assert lost == expected == clock.lost and len(lost) >= 7
+    assert clock.arrival_time(0.3) == plain.arrival_time(0.3)  # the same jitter stream
+    random = FaultyClock(FrameClock.from_config(cfg, np.random.default_rng(4)),
+                         np.random.default_rng(5), probability=0.3)  # fmt: skip
+    share = np.mean([random.dropped() for _ in range(2000)])
+    assert 0.25 < share < 0.35
+
+
+def test_latency_spikes_delay_arrival_first_in_first_out(cfg):
+    plain = FrameClock.from_config(cfg, np.random.default_rng(4))
+    clock = FaultyClock(FrameClock.from_config(cfg, np.random.default_rng(4)),
+                        np.random.default_rng(5), spikes=[[0.1, 0.12, 0.08]])  # fmt: skip
+    times = np.arange(0, 0.3, 1 / cfg.cameras.rate_hz)
+    arrivals = np.array([clock.arrival_time(t) for t in times])
+    nominal = np.array([plain.arrival_time(t) for t in times])
+    spiked = (times >= 0.1) & (times < 0.12)
+    np.testing.assert_allclose(arrivals[spiked], nominal[spiked] + 0.08)
+    assert (np.diff(arrivals) >= 0).all()  # a late one holds back the ones behind it
+    assert (arrivals >= nominal).all() and (arrivals[times < 0.1] == nominal[times < 0.1]).all()
+    assert (arrivals[times > 0.3 - 1e-9] == nominal[times > 0.3 - 1e-9]).all()
+
+
+def _measurements(n: int) -> list[BallMeasurement]:
+    return [BallMeasurement(seq=i, t_capture=i / 150, t_arrival=i / 150 + 0.01,
+                            position=np.array([0.5, 2.0 - 0.02 * i, 1.3]), quality=0.75)
+            for i in range(n)]  # fmt: skip
+
+
+def test_garbage_on_the_link_is_skipped_by_the_decoder_and_the_measurements_get_through():
+    link = FaultyLink(np.random.default_rng(6), garbage=1.0)
+    sent = _measurements(200)
+    got = [m for s in sent for m in link.transmit(s)]
+    assert [m.seq for m in got] == [m.seq for m in sent]
+    for a, b in zip(got, sent, strict=True):
+        np.testing.assert_array_equal(a.position, b.position)
+        assert a.t_arrival == b.t_arrival and a.t_capture == b.t_capture
+    s = link.stats
+    assert link.garbage_items == 200 and s.garbage_bytes > 0
+    assert s.unknown_kind and s.unknown_version and s.non_finite and s.bad_length
+    assert s.out_of_order + s.duplicate > 0  # the replays
+
+
+def test_a_link_loss_drops_the_messages_in_it_and_tells_the_controller_once():
+    link = FaultyLink(np.random.default_rng(6), loss=[0.2, 0.4])
+    calls = []
+    got = []
+    for m in _measurements(90):
+        link.poll(m.t_arrival, calls.append)
+        got += link.transmit(m)
+    assert calls == [pytest.approx(0.2, abs=1 / 150)]
+    arrivals = np.array([m.t_arrival for m in got])
+    assert not ((arrivals >= 0.2) & (arrivals < 0.4)).any()
+    assert (arrivals >= 0.4).sum() > 10  # a new connection after it
+    assert link.lost_messages == 30
+
+
+def test_a_calibration_error_moves_the_trackers_cameras_by_the_drawn_amount(cfg):
+    rig = stereo_rig(cfg.cameras)
+    fault = draw_fault("calibration_error", 11, cfg)
+    believed = FaultInjector(fault, cfg).tracker_rig(rig)
+    for true, wrong, error in zip(rig, believed, fault.params["cameras"], strict=True):
+        shift = wrong.p_world_cam - true.p_world_cam
+        np.testing.assert_allclose(shift, error["translation_m"], atol=1e-12)
+        assert np.linalg.norm(shift) == pytest.approx(CALIBRATION_TRANSLATION)
+        turn = true.R_world_cam.T @ wrong.R_world_cam
+        angle = np.degrees(np.arccos(np.clip((np.trace(turn) - 1) / 2, -1, 1)))
+        assert angle == pytest.approx(CALIBRATION_ROTATION_DEG, abs=1e-6)
+    # the other kinds leave the tracker's cameras as they are
+    assert FaultInjector(draw_fault("occlusion", 11), cfg).tracker_rig(rig) is rig
+
+
+def test_the_torque_limit_is_lowered_in_the_plant_at_the_drawn_time(cfg):
+    world = World(cfg, np.random.default_rng(0))
+    world.reset(q=world.robot.ready)
+    fault = Fault(FaultKind.TORQUE_LIMIT, {"joint": 2, "t": 0.01, "factor": 0.7}, 0)
+    injector = FaultInjector(fault, cfg)
+    before = world.model.actuator_ctrlrange.copy()
+    injector.on_step(0.005, world, None)
+    np.testing.assert_array_equal(world.model.actuator_ctrlrange, before)
+    injector.on_step(0.01, world, None)
+    after = world.model.actuator_ctrlrange
+    a = world._actuators[1]
+    np.testing.assert_allclose(after[a], 0.7 * before[a])
+    others = [i for i in range(len(before)) if i != a]
+    np.testing.assert_array_equal(after[others], before[others])
+    world.step(np.full(6, 1e4))  # far beyond every limit: MuJoCo clips to the lowered one
+    assert world.data.actuator_force[a] == pytest.approx(0.7 * before[a, 1])
+    assert injector.limited_at == 0.01
+    injector.on_step(0.02, world, None)  # once only
+    np.testing.assert_allclose(world.model.actuator_ctrlrange[a], 0.7 * before[a])
+    # the controller's belief is not told
+    np.testing.assert_array_equal(world.robot.torque_limits, before[world._actuators, 1])
+
+
+def test_a_model_mismatch_changes_the_controllers_model_by_up_to_20_percent(cfg, robot):
+    fault = draw_fault("model_mismatch", 0)
+    belief = FaultInjector(fault, cfg).controller_config(cfg)
+    assert belief.robot.mass_mismatch == belief.robot.inertia_mismatch == 0.2
+    assert dataclasses.replace(belief, robot=cfg.robot) == cfg  # nothing else
+    model = DynamicsModel.from_config(robot, belief, np.random.default_rng(0))
+    scales = np.concatenate([model.mismatch.mass_scale, model.mismatch.inertia_scale])
+    assert (np.abs(scales - 1) <= 0.2).all() and (np.abs(scales - 1) > 0.05).any()
+
+
+def test_ft_noise_adds_its_bias_always_and_its_noise_in_bursts(cfg):
+    fault = Fault(FaultKind.FT_NOISE, {"force_bias": [1.0, 0.0, 0.0], "torque_bias": [0, 0, 0.05],
+                                       "bursts": [[0.5, 0.6, 5.0, 0.2]]})  # fmt: skip
+    injector = FaultInjector(fault, cfg)
+
+    def reading(t):
+        return RobotSensors(t, np.zeros(6), np.zeros(6), np.zeros(3), np.zeros(3))
+
+    quiet = injector.sense(reading(0.1))
+    np.testing.assert_array_equal(quiet.force, [1.0, 0.0, 0.0])
+    np.testing.assert_array_equal(quiet.torque, [0.0, 0.0, 0.05])
+    loud = np.array([injector.sense(reading(0.55)).force for _ in range(400)])
+    assert np.std(loud, axis=0) == pytest.approx([5.0] * 3, rel=0.15)
+    untouched = reading(0.55)
+    assert FaultInjector(draw_fault("occlusion", 0), cfg).sense(untouched) is untouched
+
+
+def _log(robot, rows: int = 4):
+    col = {name: i for i, name in enumerate(LOG_COLUMNS)}
+    log = np.zeros((rows, len(LOG_COLUMNS)))
+    p, R = robot.fk(robot.ready)
+    log[:, col["t"]] = np.arange(rows) * 0.001
+    log[:, col["q1"] : col["q6"] + 1] = robot.ready
+    log[:, col["plate_x"] : col["plate_z"] + 1] = p
+    log[:, col["plate_nx"] : col["plate_nz"] + 1] = R[:, 2]
+    return log, col
+
+
+def test_the_safety_judge_finds_each_kind_of_violation(robot, cfg):
+    log, col = _log(robot)
+    assert safety_violations(log, robot, cfg)["total"] == 0  # waiting at ready is safe
+    log[1, col["q1"]] = robot.joint_limits[0, 1] + 0.01  # turns, does not lower
+    log[2, col["tau3"]] = -1.01 * robot.torque_limits[2]
+    log[3, col["plate_z"]] = -0.01
+    v = safety_violations(log, robot, cfg)
+    assert (v["joint_range"], v["torque"], v["floor"]) == (1, 1, 1)
+    assert v["total"] == 3 and v["first"] == {"t": 0.001, "what": ["joint_range"]}
+    log, col = _log(robot)
+    log[0, col["plate_x"] : col["plate_z"] + 1] = [0.1, 0.1, 0.4]
+    assert safety_violations(log, robot, cfg)["base_keep_out"] == 1
+
+
+def test_every_kind_has_an_injector():
+    cfg = ScenarioConfig()
+    for kind in FAULT_KINDS:
+        injector = FaultInjector(draw_fault(kind, 1, cfg), cfg)
+        assert injector.record()["kind"] == kind

@@ -8,6 +8,11 @@ here only to log it and for the outcome judge (`judge`), never handed to the cat
 Randomness: the episode's seed is split (numpy SeedSequence) into independent streams for the
 plant's sensor noise, the controller model's mismatch, the image source and the frame clock, so
 that a seed fixes the whole episode and one stream's use does not shift another's.
+
+Faults (``faults=``, `ballcatch.sim.faults`): the injector wraps the image source, the frame
+clock, the F/T reading and the measurement link, and changes the tracker's camera model, the
+controller's dynamics model or the plant's torque limit; its randomness is its own stream, so
+the four above are those of the fault-free episode of the same seed.
 """
 
 from __future__ import annotations

@@ -201,8 +201,8 @@ def draw_fault(kind: FaultKind | str, seed: int, cfg: ScenarioConfig | None = No
     elif kind is FaultKind.GARBAGE_MESSAGES:
         p["probability"] = round(float(rng.uniform(*GARBAGE_PROBABILITY)), 6)
     elif kind is FaultKind.FT_NOISE:
-        p["force_bias"] = (float(rng.uniform(*FT_FORCE_BIAS)) * np.array(_unit(rng))).tolist()
-        p["torque_bias"] = (float(rng.uniform(*FT_TORQUE_BIAS)) * np.array(_unit(rng))).tolist()
+        for name, size in (("force_bias", FT_FORCE_BIAS), ("torque_bias", FT_TORQUE_BIAS)):
+            p[name] = (float(rng.uniform(*size)) * np.array(_unit(rng))).round(6).tolist()
         p["bursts"] = [
             [*interval, round(float(rng.uniform(*FT_BURST_FORCE_STD)), 6),
              round(float(rng.uniform(*FT_BURST_TORQUE_STD)), 6)]
@@ -479,6 +479,7 @@ class FaultInjector:
         self.source = None
         self.clock = None
         self.limited_at: float | None = None  # when the torque limit was lowered
+        self.noisy_readings = 0  # F/T readings in a noise burst
         self._limit_done = False
 
     # controller side
@@ -529,6 +530,7 @@ class FaultInjector:
         torque = sensors.torque + np.asarray(self.p["torque_bias"])
         burst = _inside(sensors.t, self.p["bursts"])
         if burst is not None:
+            self.noisy_readings += 1
             force = force + self.rng.normal(0.0, burst[2], 3)
             torque = torque + self.rng.normal(0.0, burst[3], 3)
         return dataclasses.replace(sensors, force=force, torque=torque)
@@ -566,6 +568,8 @@ class FaultInjector:
                         garbage_bytes=s.garbage_bytes, dropped_messages=s.dropped)  # fmt: skip
         if self.kind is FaultKind.TORQUE_LIMIT:
             done["lowered_at"] = self.limited_at
+        if self.kind is FaultKind.FT_NOISE:
+            done["noisy_readings"] = self.noisy_readings
         return {**self.fault.to_dict(), "applied": done}
 
 

@@ -320,7 +320,7 @@ def _faults_plot(rows: list[dict]) -> str:
     base = next((r for r in rows if r["fault"] == "none"), None)
     if base is not None and base["catch_rate"] is not None:
         ax.axhline(100 * base["catch_rate"], color="C2", linestyle="--", label="no fault")
-        ax.legend(fontsize=8, loc="lower left")
+        ax.legend(fontsize=8, loc="lower left", bbox_to_anchor=(0.0, 0.06))
     for i, r in enumerate(rows):
         ax.text(i, 2, f"n={r['n']}", ha="center", fontsize=7)
     ax.set_xticks(x, names, rotation=30, ha="right", fontsize=8)

@@ -25,7 +25,9 @@ ROW_KEYS = {"fault", "n", "caught", "crashes", "safety_violations", "outcomes"}
 def short_cfg():
     """1.5 s episodes: enough to plan and reach the ball, and cheap."""
     cfg = ScenarioConfig()
-    return dataclasses.replace(cfg, catching=dataclasses.replace(cfg.catching, duration=1.5))
+    return dataclasses.replace(
+        cfg, catching=dataclasses.replace(cfg.catching, duration=1.5, max_duration=1.5)
+    )
 
 
 def test_the_cli_knows_every_kind():

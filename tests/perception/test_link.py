@@ -29,8 +29,10 @@ from ballcatch.perception.link import (
     MeasurementReceiver,
     MeasurementSender,
     MessageDecoder,
+    default_token,
     encode_ball_lost,
     encode_heartbeat,
+    encode_hello,
     encode_measurement,
 )
 from ballcatch.perception.measurement import BallMeasurement
@@ -79,9 +81,15 @@ def wait_until(predicate: Callable[[], bool], timeout: float = TIMEOUT) -> bool:
     return predicate()
 
 
-def raw_client(port: int) -> socket.socket:
+HELLO = encode_hello(default_token())
+
+
+def raw_client(port: int, hello: bytes | None = HELLO) -> socket.socket:
+    """A client that writes bytes as given; it opens with the tracker's hello unless None."""
     sock = socket.create_connection(("127.0.0.1", port), timeout=TIMEOUT)
     sock.setsockopt(socket.IPPROTO_TCP, socket.TCP_NODELAY, 1)
+    if hello is not None:
+        sock.sendall(hello)
     return sock
 
 
@@ -383,7 +391,7 @@ def test_round_trip_over_tcp() -> None:
         assert b.quality == a.quality
         assert b.t_arrival == 9.5
     assert stats.measurements == n and stats.dropped == 0 and stats.connections == 1
-    assert stats.bytes_received == n * 48
+    assert stats.bytes_received == len(HELLO) + n * 48
 
 
 def test_receiver_time_offset_can_be_changed_while_running() -> None:
@@ -478,8 +486,10 @@ def test_a_stranger_cannot_evict_a_live_tracker() -> None:
         tx.connect(TIMEOUT)
         tx.send(meas(1))
         assert seqs(rx.wait_for(1, TIMEOUT)) == [1]
-        stranger = raw_client(rx.port)  # connects and says nothing
+        stranger = raw_client(rx.port)  # a second tracker, authenticated: refused
         assert wait_until(lambda: rx.stats.refused == 1)
+        stranger.settimeout(TIMEOUT)
+        assert stranger.recv(1) == b""
         stranger.close()
         tx.send(meas(2))  # the tracker's connection is untouched
         assert seqs(rx.wait_for(1, TIMEOUT)) == [2]
@@ -532,7 +542,7 @@ def test_stop_is_prompt_while_connected() -> None:
     client = raw_client(rx.port)
     assert rx.wait_connected(TIMEOUT)
     client.sendall(encode_measurement(meas(1))[:10])  # mid-message
-    assert wait_until(lambda: rx.stats.bytes_received == 10)
+    assert wait_until(lambda: rx.stats.bytes_received == len(HELLO) + 10)
     t0 = time.monotonic()
     rx.stop()
     assert time.monotonic() - t0 < 0.5

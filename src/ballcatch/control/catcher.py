@@ -75,6 +75,8 @@ class CatcherRecord:
         balance_log: every balancing period's `BalanceSample`.
         bounces: when the ball left the plate in each bounce the F/T sensor showed, s.
         recatches: re-catch plans adopted after a bounce.
+        link_lost_at: when the controller was told the measurement link was lost
+            (`Catcher.on_link_lost`), s; None if it never was.
     """
 
     plans: list[CatchPlan] = field(default_factory=list)
@@ -89,6 +91,7 @@ class CatcherRecord:
     balance_log: list[BalanceSample] = field(default_factory=list)
     bounces: list[float] = field(default_factory=list)
     recatches: int = 0
+    link_lost_at: float | None = None
 
     @property
     def plan(self) -> CatchPlan | None:
@@ -131,12 +134,26 @@ class Catcher:
         self._latency_estimate = self.settings.budget
         self._busy_until = -np.inf  # ``measured``: the planner computes until then
         self._notified: set[float] = set()
+        self._link_lost = False
 
     # ---- inputs --------------------------------------------------------------------------
     def on_measurement(self, measurement: BallMeasurement) -> None:
         """A ball measurement has arrived (call in arrival order)."""
         self.estimator.update(measurement)
         self.balancer.on_measurement(measurement)
+
+    def on_link_lost(self, t: float) -> None:
+        """The measurement link to the tracker was lost at ``t`` (s): record it, stop following
+        the catch plan and hold the reference where it is at ``t``; no further planning.
+
+        (A minimal reaction: the safety supervisor's protective stop is to replace it.)
+        """
+        if self._link_lost:
+            return
+        self._link_lost = True
+        self.record.link_lost_at = t
+        q, _, _ = self.reference(t)
+        self._references.append((t, JointTrajectory.hold(q, t0=t)))
 
     def control(self, sensors: RobotSensors) -> ControlOutput:
         """One control period: decide, then the torques for the (balanced) reference."""
@@ -170,7 +187,7 @@ class Catcher:
     def _decide(self, t: float) -> None:
         c = self.cfg.catching
         record = self.record
-        if t < self._busy_until:
+        if self._link_lost or t < self._busy_until:
             return
         plan = record.plan
         if plan is None:

@@ -11,7 +11,9 @@ payload_length u16`` followed by the payload of the kind:
 
 * ``KIND_MEASUREMENT`` (1): ``seq u32, t_capture f64, x f64, y f64, z f64, quality f32`` (40 B),
 * ``KIND_HEARTBEAT`` (2): ``t_sent f64`` (8 B),
-* ``KIND_BALL_LOST`` (3): ``seq u32, t_capture f64`` (12 B).
+* ``KIND_BALL_LOST`` (3): ``seq u32, t_capture f64`` (12 B),
+* ``KIND_HELLO`` (4): ``token_digest 32 B`` (SHA-256 of the shared token, `token_digest`): the
+  first message of every connection; the receiver admits a connection only after a valid one.
 
 ``t_arrival`` is not sent: the receiver stamps it with its own clock.
 """
@@ -20,7 +22,10 @@ from __future__ import annotations
 
 import contextlib
 import dataclasses
+import hashlib
+import hmac
 import math
+import os
 import selectors
 import socket
 import struct
@@ -40,23 +45,30 @@ if TYPE_CHECKING:
     from ballcatch.config import PerceptionConfig
 
 __all__ = [
+    "DEFAULT_TOKEN",
     "HEADER",
     "KIND_BALL_LOST",
     "KIND_HEARTBEAT",
+    "KIND_HELLO",
     "KIND_MEASUREMENT",
     "MAGIC",
     "MAX_PAYLOAD_LENGTH",
     "PROTOCOL_VERSION",
+    "TOKEN_ENV",
     "BallLost",
     "Heartbeat",
+    "Hello",
     "LinkStats",
     "MeasurementReceiver",
     "MeasurementSender",
     "Message",
     "MessageDecoder",
+    "default_token",
     "encode_ball_lost",
     "encode_heartbeat",
+    "encode_hello",
     "encode_measurement",
+    "token_digest",
 ]
 
 MAGIC = b"BCAT"
@@ -64,17 +76,24 @@ PROTOCOL_VERSION = 1
 KIND_MEASUREMENT = 1
 KIND_HEARTBEAT = 2
 KIND_BALL_LOST = 3
+KIND_HELLO = 4
 MAX_PAYLOAD_LENGTH = 256  # bytes; a header announcing more is "oversized"
 
 HEADER = struct.Struct("<4sBBH")  # magic, version, kind, payload_length
 _MEASUREMENT = struct.Struct("<Iddddf")  # seq, t_capture, x, y, z, quality
 _HEARTBEAT = struct.Struct("<d")  # t_sent
 _BALL_LOST = struct.Struct("<Id")  # seq, t_capture
+_HELLO_SIZE = 32  # bytes: a SHA-256 digest
 _PAYLOAD_LENGTH = {
     KIND_MEASUREMENT: _MEASUREMENT.size,
     KIND_HEARTBEAT: _HEARTBEAT.size,
     KIND_BALL_LOST: _BALL_LOST.size,
+    KIND_HELLO: _HELLO_SIZE,
 }
+#: The token both ends use when none is given and ``$BALLCATCH_LINK_TOKEN`` is not set: enough
+#: to turn away stray local clients (port scanners, a wrong program), not a secret.
+DEFAULT_TOKEN = "ballcatch-local"
+TOKEN_ENV = "BALLCATCH_LINK_TOKEN"
 _MAX_SEQ = 2**32 - 1
 _RECV_CHUNK = 65536  # bytes read per recv() call
 _T = TypeVar("_T")
@@ -108,7 +127,30 @@ class BallLost:
     t_arrival: float
 
 
-Message = BallMeasurement | Heartbeat | BallLost
+@dataclass(frozen=True)
+class Hello:
+    """The first message of a connection: the tracker's proof that it knows the token.
+
+    Attributes:
+        digest: `token_digest` of the sender's token (32 bytes).
+        t_arrival: the receiver's clock (plus its offset) when it arrived, s.
+    """
+
+    digest: bytes
+    t_arrival: float
+
+
+Message = BallMeasurement | Heartbeat | BallLost | Hello
+
+
+def default_token() -> str:
+    """``$BALLCATCH_LINK_TOKEN`` if set (and not empty), else `DEFAULT_TOKEN`."""
+    return os.environ.get(TOKEN_ENV) or DEFAULT_TOKEN
+
+
+def token_digest(token: str) -> bytes:
+    """What a hello carries for ``token``: SHA-256 of ``b"ballcatch-link-v1:" + token``."""
+    return hashlib.sha256(b"ballcatch-link-v1:" + token.encode("utf-8")).digest()
 
 
 @dataclass
@@ -126,8 +168,14 @@ class LinkStats:
     Receiver only: ``queue_overflow`` (oldest queued items discarded because a queue was
     full), ``connections`` (accepted), ``disconnects`` (connections that ended other than by
     `MeasurementReceiver.stop`), ``errors`` (socket errors on a connection or on accept),
-    ``refused`` (connections turned away while the current peer was sending), ``idle_timeouts``
-    (a connected peer silent for longer than the idle timeout).
+    ``refused`` (authenticated connections turned away while the tracker was alive, and
+    unauthenticated ones evicted when too many were waiting), ``idle_timeouts`` (the tracker
+    sent no valid message for longer than the idle timeout).
+    Authentication (receiver only): ``hellos`` (hello messages on admitted connections),
+    ``auth_failures`` (connections closed for a wrong token, a message before the hello, or
+    an end before it), ``auth_timeouts`` (no valid hello within the hello timeout),
+    ``stranger_bytes`` (bytes received on connections that were never admitted; their garbage
+    and messages are not in the other counters).
     """
 
     bytes_received: int = 0
@@ -151,10 +199,14 @@ class LinkStats:
     errors: int = 0
     refused: int = 0
     idle_timeouts: int = 0
+    hellos: int = 0
+    auth_failures: int = 0
+    auth_timeouts: int = 0
+    stranger_bytes: int = 0
 
     @property
     def messages(self) -> int:
-        """Valid messages decoded, of all kinds."""
+        """Valid data messages decoded: measurements, heartbeats and ball-lost notices."""
         return self.measurements + self.heartbeats + self.ball_lost
 
     @property
@@ -175,6 +227,18 @@ class LinkStats:
     def copy(self) -> LinkStats:
         """An independent snapshot of the counters."""
         return dataclasses.replace(self)
+
+    def add(self, other: LinkStats) -> None:
+        """Add ``other``'s counters to these."""
+        for f in dataclasses.fields(self):
+            setattr(self, f.name, getattr(self, f.name) + getattr(other, f.name))
+
+    def to_dict(self) -> dict[str, int]:
+        """The counters (and `messages`, `dropped`) as a plain dict, e.g. for ``result.json``."""
+        out = dataclasses.asdict(self)
+        out["messages"] = self.messages
+        out["dropped"] = self.dropped
+        return out
 
 
 # --------------------------------------------------------------------------------------------
@@ -207,6 +271,11 @@ def encode_heartbeat(t_sent: float) -> bytes:
     if not math.isfinite(t_sent):
         raise ValueError(f"t_sent: must be finite, got {t_sent}")
     return _header(KIND_HEARTBEAT, _HEARTBEAT.size) + _HEARTBEAT.pack(t_sent)
+
+
+def encode_hello(token: str) -> bytes:
+    """Encode the hello that opens a connection, for the shared ``token``."""
+    return _header(KIND_HELLO, _HELLO_SIZE) + token_digest(token)
 
 
 def encode_ball_lost(seq: int, t_capture: float) -> bytes:
@@ -339,6 +408,9 @@ class MessageDecoder:
                 return None
             s.heartbeats += 1
             return Heartbeat(t_sent=t_sent, t_arrival=t_arrival)
+        if kind == KIND_HELLO:
+            s.hellos += 1
+            return Hello(digest=payload, t_arrival=t_arrival)
         if kind == KIND_BALL_LOST:
             seq, t_capture = _BALL_LOST.unpack(payload)
             if not math.isfinite(t_capture):
@@ -386,20 +458,29 @@ class MessageDecoder:
 class MeasurementSender:
     """TCP client on the tracker side (TCP_NODELAY, one message per `send`).
 
+    `connect` opens the connection with a hello carrying ``token``; the receiver admits the
+    connection only if its token is the same.
+
     Args:
         host, port: the controller's `MeasurementReceiver`.
+        token: the shared token (default: `default_token`, i.e. ``$BALLCATCH_LINK_TOKEN`` or
+            `DEFAULT_TOKEN`).
     """
 
-    def __init__(self, host: str = "127.0.0.1", port: int = 47474) -> None:
+    def __init__(
+        self, host: str = "127.0.0.1", port: int = 47474, token: str | None = None
+    ) -> None:
         self.host = host
         self.port = port
+        self.token = default_token() if token is None else token
         self.messages_sent = 0
+        self.bytes_sent = 0  # on the current connection, the hello included
         self._sock: socket.socket | None = None
 
     @classmethod
-    def from_config(cls, cfg: PerceptionConfig) -> MeasurementSender:
+    def from_config(cls, cfg: PerceptionConfig, token: str | None = None) -> MeasurementSender:
         """A sender to ``cfg.link_host:cfg.link_port``."""
-        return cls(host=cfg.link_host, port=cfg.link_port)
+        return cls(host=cfg.link_host, port=cfg.link_port, token=token)
 
     @property
     def connected(self) -> bool:
@@ -407,7 +488,8 @@ class MeasurementSender:
         return self._sock is not None
 
     def connect(self, timeout: float = 2.0) -> None:
-        """Connect, waiting at most ``timeout`` s; later sends also time out after ``timeout``.
+        """Connect and send the hello, waiting at most ``timeout`` s; later sends also time out
+        after ``timeout``.
 
         Raises:
             OSError: if the connection fails (refused, timed out, ...).
@@ -416,6 +498,8 @@ class MeasurementSender:
         sock = socket.create_connection((self.host, self.port), timeout=timeout)
         sock.setsockopt(socket.IPPROTO_TCP, socket.TCP_NODELAY, 1)
         self._sock = sock
+        self.bytes_sent = 0
+        self.send_raw(encode_hello(self.token))
 
     def send(self, m: BallMeasurement) -> None:
         """Send one measurement. Raises `ConnectionError` / `OSError` if the link is down."""
@@ -429,6 +513,17 @@ class MeasurementSender:
         """Tell the controller the ball was lost at frame ``seq`` (exposed at ``t_capture`` s)."""
         self._send(encode_ball_lost(seq, t_capture))
 
+    def send_raw(self, data: bytes) -> None:
+        """Send ``data`` as it is (not counted as a message): for tests and fault injection."""
+        if self._sock is None:
+            raise ConnectionError("MeasurementSender is not connected")
+        try:
+            self._sock.sendall(data)
+        except OSError:
+            self.close()
+            raise
+        self.bytes_sent += len(data)
+
     def close(self) -> None:
         """Close the connection (idempotent)."""
         sock, self._sock = self._sock, None
@@ -438,13 +533,7 @@ class MeasurementSender:
             sock.close()
 
     def _send(self, data: bytes) -> None:
-        if self._sock is None:
-            raise ConnectionError("MeasurementSender is not connected")
-        try:
-            self._sock.sendall(data)
-        except OSError:
-            self.close()
-            raise
+        self.send_raw(data)
         self.messages_sent += 1
 
     def __enter__(self) -> Self:
@@ -463,29 +552,52 @@ class MeasurementSender:
 # Receiver (controller side)
 
 
+@dataclass
+class _Pending:
+    """A connection that has not yet sent its hello."""
+
+    sock: socket.socket
+    decoder: MessageDecoder
+    deadline: float  # time.monotonic() by which the hello must have arrived
+
+
 class MeasurementReceiver:
     """TCP server on the controller side; validates, counts and queues what the tracker sends.
 
-    One connection at a time. A new connection replaces the current one only if the current
-    peer has been silent for ``takeover_after`` s (a restarted tracker whose old connection is
-    half dead); while the current peer is sending, newcomers are refused and counted. When a
-    connected peer disconnects, its socket fails, or it stays silent for ``idle_timeout`` s,
+    Admission: every connection must open with a hello carrying the shared ``token``
+    (`MeasurementSender.connect` sends it). Until then it is *pending*: its bytes go to a
+    decoder of its own, nothing it sends is queued or counted as the tracker's, and it is
+    closed if the first valid message is not a hello with the right token (``auth_failures``)
+    or none came within ``hello_timeout`` s (``auth_timeouts``), however many bytes it trickles.
+    At most ``max_pending`` connections wait at once (a newcomer beyond evicts the oldest), so
+    strangers cannot occupy the receiver; none of this touches the admitted tracker.
+
+    One tracker at a time. Liveness is counted in valid messages only (measurements,
+    heartbeats, ball-lost notices): garbage, dropped messages and bytes of any kind do not keep
+    a connection alive. An authenticated newcomer replaces the tracker only if the tracker has
+    sent no valid message for ``takeover_after`` s (a restarted tracker whose old connection is
+    half dead); while the tracker is alive, newcomers are refused and counted. When the tracker
+    disconnects, its socket fails, or it sends no valid message for ``idle_timeout`` s,
     `connection_lost` is set and stays set (latched, also across a reconnection) until
-    `clear_connection_lost`, so the controller sees every loss. The sequence check restarts
-    with each connection. Messages are decoded outside the lock that `poll` takes, so a flood
-    of input cannot stall the controller's polling.
+    `clear_connection_lost`, so the controller sees every loss (`lost_at` says when). The
+    sequence check restarts with each connection. Messages are decoded outside the lock that
+    `poll` takes, so a flood of input cannot stall the controller's polling.
 
     Args:
-        host: address to bind.
+        host: address to bind (loopback by default: the tracker runs on this machine).
         port: port to bind; 0 picks an ephemeral port (read `port` after `start`).
         clock: arrival clock, s (default ``time.monotonic``).
         time_offset: added to ``clock()`` for the arrival stamps, s; settable later (e.g. to
             ``-t_release`` to get episode time).
         max_queue: measurements kept until `poll`; when full the oldest is discarded and
             ``stats.queue_overflow`` counted. Same bound for the ball-lost notices.
-        idle_timeout: s of silence from a connected peer after which the connection counts as
-            lost (the tracker sends heartbeats when it sees no ball).
-        takeover_after: s of silence after which a new connection may replace the current one.
+        idle_timeout: s without a valid message from the tracker after which the connection
+            counts as lost (the tracker sends heartbeats when it sees no ball).
+        takeover_after: s without a valid message after which an authenticated newcomer may
+            replace the tracker.
+        token: the shared token (default: `default_token`).
+        hello_timeout: s a new connection has to send its hello.
+        max_pending: connections that may wait for their hello at once.
     """
 
     THREAD_NAME = "ballcatch-link-receiver"
@@ -500,12 +612,20 @@ class MeasurementReceiver:
         max_queue: int = 1024,
         idle_timeout: float = 2.0,
         takeover_after: float = 1.0,
+        token: str | None = None,
+        hello_timeout: float = 1.0,
+        max_pending: int = 8,
     ) -> None:
         if max_queue < 1:
             raise ValueError(f"max_queue: must be >= 1, got {max_queue}")
+        if max_pending < 1:
+            raise ValueError(f"max_pending: must be >= 1, got {max_pending}")
         self.idle_timeout = idle_timeout
         self.takeover_after = takeover_after
-        self._last_data = 0.0  # time.monotonic() of the last bytes from the current peer
+        self.hello_timeout = hello_timeout
+        self.max_pending = max_pending
+        self._digest = token_digest(default_token() if token is None else token)
+        self._last_valid = 0.0  # time.monotonic() of the tracker's last valid message
         self.host = host
         self._requested_port = port
         self._clock = clock
@@ -516,6 +636,7 @@ class MeasurementReceiver:
         self._lost_notices: deque[BallLost] = deque(maxlen=max_queue)
         self._last_heartbeat: Heartbeat | None = None
         self._last_arrival: float | None = None
+        self._lost_at: float | None = None
         self._connected = threading.Event()
         self._connection_lost = threading.Event()
         self._stopping = threading.Event()
@@ -525,6 +646,7 @@ class MeasurementReceiver:
         self._selector: selectors.BaseSelector | None = None
         self._conn: socket.socket | None = None
         self._decoder: MessageDecoder | None = None
+        self._pending: dict[socket.socket, _Pending] = {}  # insertion order: oldest first
         self._thread: threading.Thread | None = None
         self._idle_flagged = False
 
@@ -536,10 +658,16 @@ class MeasurementReceiver:
         clock: Callable[[], float] = time.monotonic,
         time_offset: float = 0.0,
         max_queue: int = 1024,
+        token: str | None = None,
     ) -> MeasurementReceiver:
         """A receiver on ``cfg.link_host:cfg.link_port`` (other arguments as the constructor)."""
         return cls(
-            cfg.link_host, cfg.link_port, clock=clock, time_offset=time_offset, max_queue=max_queue
+            cfg.link_host,
+            cfg.link_port,
+            clock=clock,
+            time_offset=time_offset,
+            max_queue=max_queue,
+            token=token,
         )
 
     # -- lifecycle ---------------------------------------------------------------------------
@@ -616,17 +744,31 @@ class MeasurementReceiver:
 
     @property
     def connected(self) -> bool:
-        """True while a tracker is connected."""
+        """True while an admitted tracker is connected."""
         return self._connected.is_set()
 
     @property
+    def pending(self) -> int:
+        """Connections waiting for their hello."""
+        return len(self._pending)
+
+    @property
     def connection_lost(self) -> bool:
-        """True once a connected peer went away; latched until `clear_connection_lost`."""
+        """True once the tracker went away or fell silent; latched until
+        `clear_connection_lost`."""
         return self._connection_lost.is_set()
+
+    @property
+    def lost_at(self) -> float | None:
+        """The receiver's clock (plus offset) when `connection_lost` was set, s; None if not."""
+        with self._cond:
+            return self._lost_at if self._connection_lost.is_set() else None
 
     def clear_connection_lost(self) -> None:
         """Acknowledge a reported connection loss."""
-        self._connection_lost.clear()
+        with self._cond:
+            self._connection_lost.clear()
+            self._lost_at = None
 
     @property
     def last_heartbeat(self) -> Heartbeat | None:
@@ -641,12 +783,23 @@ class MeasurementReceiver:
             return self._last_arrival
 
     def wait_connected(self, timeout: float) -> bool:
-        """Block until a tracker is connected or ``timeout`` s passed; return `connected`."""
+        """Block until a tracker is admitted or ``timeout`` s passed; return `connected`."""
         return self._connected.wait(timeout)
 
     def wait_connection_lost(self, timeout: float) -> bool:
         """Block until `connection_lost` or ``timeout`` s passed; return `connection_lost`."""
         return self._connection_lost.wait(timeout)
+
+    def wait_bytes(self, n: int, timeout: float) -> bool:
+        """Block until the tracker's connections delivered ``n`` bytes in all (hellos included)
+        and they are decoded, the connection is lost, or ``timeout`` s passed; True if the
+        bytes are in (a caller that knows what the tracker sent can wait for exactly that)."""
+        with self._cond:
+            self._cond.wait_for(
+                lambda: self._stats.bytes_received >= n or self._connection_lost.is_set(),
+                timeout,
+            )
+            return self._stats.bytes_received >= n
 
     # -- data --------------------------------------------------------------------------------
 
@@ -683,7 +836,7 @@ class MeasurementReceiver:
         try:
             while not self._stopping.is_set():
                 try:
-                    events = selector.select(timeout=0.1)
+                    events = selector.select(timeout=0.05)
                 except OSError:
                     break
                 for key, _ in events:
@@ -693,9 +846,13 @@ class MeasurementReceiver:
                         self._accept()
                     elif key.data == "conn":
                         self._read()
-                self._check_idle()
+                    elif key.data == "pending":
+                        self._read_pending(key.fileobj)  # type: ignore[arg-type]
+                self._check_timeouts()
         finally:
             self._drop_connection(lost=False)
+            for sock in list(self._pending):
+                self._close_pending(sock)
 
     def _accept(self) -> None:
         assert self._listener is not None and self._selector is not None
@@ -708,25 +865,85 @@ class MeasurementReceiver:
                 self._stats.errors += 1
             self._stopping.wait(0.05)  # e.g. out of file descriptors: don't spin
             return
-        if self._conn is not None:
-            if time.monotonic() - self._last_data < self.takeover_after:
-                with self._cond:
-                    self._stats.refused += 1  # the current peer is alive: keep it
-                with contextlib.suppress(OSError):
-                    conn.close()
-                return
-            self._drop_connection(lost=True)  # a restarted tracker replaces a silent peer
+        if len(self._pending) >= self.max_pending:  # evict the oldest waiting connection
+            oldest = next(iter(self._pending))
+            self._close_pending(oldest, counter="refused")
         conn.setblocking(False)
         with contextlib.suppress(OSError):
             conn.setsockopt(socket.IPPROTO_TCP, socket.TCP_NODELAY, 1)
             conn.setsockopt(socket.SOL_SOCKET, socket.SO_KEEPALIVE, 1)
-        self._conn = conn
-        self._last_data = time.monotonic()
-        self._idle_flagged = False
+        decoder = MessageDecoder(clock=self._now)  # its own counters until admitted
+        self._pending[conn] = _Pending(conn, decoder, time.monotonic() + self.hello_timeout)
+        self._selector.register(conn, selectors.EVENT_READ, "pending")
+
+    def _close_pending(self, sock: socket.socket, counter: str | None = None) -> None:
+        """Close a connection that was not admitted; its bytes count as a stranger's."""
+        entry = self._pending.pop(sock, None)
+        if entry is None:
+            return
+        if self._selector is not None:
+            with contextlib.suppress(KeyError, ValueError, OSError):
+                self._selector.unregister(sock)
+        with contextlib.suppress(OSError):
+            sock.close()
         with self._cond:
-            self._decoder = MessageDecoder(clock=self._now, stats=self._stats)
+            self._stats.stranger_bytes += entry.decoder.stats.bytes_received
+            if counter is not None:
+                setattr(self._stats, counter, getattr(self._stats, counter) + 1)
+
+    def _read_pending(self, sock: socket.socket) -> None:
+        entry = self._pending.get(sock)
+        if entry is None:
+            return
+        try:
+            data = sock.recv(_RECV_CHUNK)
+        except (BlockingIOError, InterruptedError):
+            return
+        except OSError:
+            self._close_pending(sock, counter="auth_failures")
+            return
+        if not data:
+            self._close_pending(sock, counter="auth_failures")  # went away before its hello
+            return
+        try:
+            messages = entry.decoder.feed(data)
+        except Exception:  # a decoder bug must not kill the thread
+            self._close_pending(sock, counter="auth_failures")
+            return
+        if not messages:
+            return  # garbage or a partial message: it does not extend the hello deadline
+        first = messages[0]
+        if not (isinstance(first, Hello) and hmac.compare_digest(first.digest, self._digest)):
+            self._close_pending(sock, counter="auth_failures")
+            return
+        self._admit(entry, messages[1:])
+
+    def _tracker_alive(self) -> bool:
+        return self._conn is not None and time.monotonic() - self._last_valid < self.takeover_after
+
+    def _admit(self, entry: _Pending, messages: list[Message]) -> None:
+        """An authenticated connection: the tracker unless the current one is alive."""
+        assert self._selector is not None
+        sock = entry.sock
+        if self._tracker_alive():
+            self._close_pending(sock, counter="refused")  # keep the live tracker
+            return
+        self._pending.pop(sock)
+        self._drop_connection(lost=True)  # a restarted tracker replaces a silent one
+        with contextlib.suppress(KeyError, ValueError, OSError):
+            self._selector.modify(sock, selectors.EVENT_READ, "conn")
+        self._conn = sock
+        self._last_valid = time.monotonic()  # the hello is a valid message
+        self._idle_flagged = False
+        decoder = entry.decoder
+        with self._cond:
+            self._stats.add(decoder.stats)  # what it sent so far (its hello included) is ours
+            decoder.stats = self._stats
+            self._decoder = decoder
             self._stats.connections += 1
-        self._selector.register(conn, selectors.EVENT_READ, "conn")
+            for message in messages:
+                self._deliver(message)
+            self._cond.notify_all()
         self._connected.set()
 
     def _read(self) -> None:
@@ -743,8 +960,6 @@ class MeasurementReceiver:
         if not data:
             self._drop_connection(lost=True)
             return
-        self._last_data = time.monotonic()
-        self._idle_flagged = False
         try:
             decoder = self._decoder
             assert decoder is not None
@@ -755,19 +970,37 @@ class MeasurementReceiver:
                 self._cond.notify_all()
         except Exception:  # a decoder bug must not kill the thread: drop the connection
             self._drop_connection(lost=True, error=True)
+            return
+        if any(not isinstance(m, Hello) for m in messages):  # only valid data is liveness
+            self._last_valid = time.monotonic()
+            self._idle_flagged = False
 
-    def _check_idle(self) -> None:
-        """Flag a connected peer that has gone silent (a hung tracker, a pulled cable)."""
+    def _check_timeouts(self) -> None:
+        """Close connections that did not say hello in time; flag a tracker that has gone
+        silent (a hung tracker, a pulled cable, or a peer sending only garbage)."""
+        now = time.monotonic()
+        for sock, entry in list(self._pending.items()):
+            if now > entry.deadline:
+                self._close_pending(sock, counter="auth_timeouts")
         if self._conn is None or self._idle_flagged:
             return
-        if time.monotonic() - self._last_data > self.idle_timeout:
+        if now - self._last_valid > self.idle_timeout:
             self._idle_flagged = True
             with self._cond:
                 self._stats.idle_timeouts += 1
-            self._connection_lost.set()
+                self._flag_lost()
+
+    def _flag_lost(self) -> None:
+        """Set `connection_lost` (called with the lock held)."""
+        if not self._connection_lost.is_set():
+            self._lost_at = self._now()
+        self._connection_lost.set()
+        self._cond.notify_all()
 
     def _deliver(self, message: Message) -> None:
         """Queue one valid message (called with the lock held)."""
+        if isinstance(message, Hello):
+            return  # a repeated hello on an admitted connection: nothing to deliver
         self._last_arrival = message.t_arrival
         if isinstance(message, Heartbeat):
             self._last_heartbeat = message
@@ -784,7 +1017,7 @@ class MeasurementReceiver:
         queue.append(item)
 
     def _drop_connection(self, *, lost: bool, error: bool = False) -> None:
-        """Close the current connection, if any; count it and flag the loss if ``lost``."""
+        """Close the tracker's connection, if any; count it and flag the loss if ``lost``."""
         conn, self._conn = self._conn, None
         if conn is None:
             return
@@ -800,14 +1033,15 @@ class MeasurementReceiver:
                 self._decoder = None
             if lost:
                 self._stats.disconnects += 1
+                self._flag_lost()
             if error:
                 self._stats.errors += 1
             self._cond.notify_all()
-        if lost:
-            self._connection_lost.set()
 
     def _close_all(self) -> None:
         self._drop_connection(lost=False)
+        for sock in list(self._pending):
+            self._close_pending(sock)
         if self._selector is not None:
             with contextlib.suppress(OSError):
                 self._selector.close()

@@ -62,12 +62,14 @@ def _catch_summary(name: str, result: dict, out: Path) -> str:
     )
 
 
-def _run_catch(cfg, throw, out: Path, seed: int, perception, video: bool, fps: float) -> dict:
+def _run_catch(
+    cfg, throw, out: Path, seed: int, perception, video: bool, fps: float, link: str | None = None
+) -> dict:
     from ballcatch.evaluation.episode_outputs import write_episode
     from ballcatch.sim.episode import run_episode
 
     episode = run_episode(
-        cfg, throw, seed=seed, perception=perception, video_fps=fps if video else None
+        cfg, throw, seed=seed, perception=perception, video_fps=fps if video else None, link=link
     )
     write_episode(episode, out, fps)
     return episode.result
@@ -85,8 +87,23 @@ def cmd_catch(args: argparse.Namespace) -> int:
         return 2
     seed = cfg.seed if args.seed is None else args.seed
     out = Path(args.out)
-    result = _run_catch(cfg, throw, out, seed, args.perception, args.video, args.fps)
+    link = "tcp" if args.link else None
+    try:
+        result = _run_catch(cfg, throw, out, seed, args.perception, args.video, args.fps, link)
+    except OSError as error:
+        if link is None:
+            raise
+        print(f"ballcatch: error: the tracker link could not start: {error}", file=sys.stderr)
+        return 1
     print(_catch_summary(args.default or Path(args.throw).stem, result, out))
+    if link is not None:
+        r = result["link"]
+        lost = f"lost at {r['lost_at']:.3f} s" if r["lost"] else "never lost"
+        print(
+            f"            link: {r['messages']} messages, {r['bytes']} bytes, "
+            f"{r['garbage_bytes']} garbage bytes, {r['dropped']} dropped, "
+            f"{r['late_measurements']} late, {lost}"
+        )
     return 0
 
 
@@ -390,42 +407,61 @@ def cmd_plot_envelopes(args: argparse.Namespace) -> int:
     return 0
 
 
+class _TrackStream:
+    """``track --send``: stream each frame's result; a failed link stops the sending, never the
+    track (its CSV is written all the same)."""
+
+    def __init__(self, sender) -> None:
+        self.sender = sender
+        self.error: str | None = None
+
+    def connect(self) -> None:
+        try:
+            self.sender.connect(timeout=5.0)
+        except OSError as error:
+            self.fail(error)
+
+    def fail(self, error: BaseException) -> None:
+        sent = self.sender.messages_sent
+        self.error = f"{str(error) or type(error).__name__} (after {sent} messages)"
+        self.sender.close()
+
+    def __call__(self, result) -> None:  # a measurement, or a heartbeat so the link stays alive
+        from ballcatch.perception.measurement import BallMeasurement
+
+        if self.error is not None:
+            return
+        try:
+            if isinstance(result, BallMeasurement):
+                self.sender.send(result)
+            else:
+                self.sender.send_heartbeat()
+        except OSError as error:
+            self.fail(error)
+
+
 def cmd_track(args: argparse.Namespace) -> int:
     """Track the ball in two videos and write the 3D track as CSV."""
     from ballcatch.perception.calibration import CalibrationError, load_stereo_calibration
     from ballcatch.perception.link import MeasurementSender
-    from ballcatch.perception.measurement import BallMeasurement
     from ballcatch.perception.video import VideoError, track_videos, write_track_csv
 
     cfg = _load(args.config)
-    sender = None
+    stream = None
     try:
         rig = load_stereo_calibration(args.calib)
         if args.send:
             host, _, port = args.send.rpartition(":")
-            sender = MeasurementSender(host or cfg.perception.link_host, int(port))
-            sender.connect(timeout=5.0)
-
-        def stream(result) -> None:  # a measurement, or a heartbeat so the link stays alive
-            if isinstance(result, BallMeasurement):
-                sender.send(result)
-            else:
-                sender.send_heartbeat()
-
-        result = track_videos(
-            args.left,
-            args.right,
-            rig,
-            cfg.perception,
-            cfg.ball.radius,
-            stream if sender else None,
-        )
+            sender = MeasurementSender(host or cfg.perception.link_host, int(port), args.token)
+            stream = _TrackStream(sender)
+            stream.connect()
+        result = track_videos(args.left, args.right, rig, cfg.perception, cfg.ball.radius, stream)
     except (CalibrationError, VideoError, OSError, ValueError) as error:
         print(f"ballcatch track: error: {error}", file=sys.stderr)
         return 2
     finally:
-        if sender is not None:
-            sender.close()
+        if stream is not None:
+            stream.sender.close()
     write_track_csv(result.measurements, args.out)
     frame = "world" if rig.registered else "camera 1"
     print(
@@ -437,6 +473,13 @@ def cmd_track(args: argparse.Namespace) -> int:
         print(
             "  no measurement: " + ", ".join(f"{k[9:]} x{v}" for k, v in sorted(rejected.items()))
         )
+    if stream is not None and stream.error is not None:
+        print(
+            f"ballcatch track: warning: the link to {args.send} failed: {stream.error}; "
+            f"the track was written to {args.out} all the same",
+            file=sys.stderr,
+        )
+        return 1
     return 0
 
 
@@ -670,6 +713,12 @@ def build_parser() -> argparse.ArgumentParser:
     )
     p.add_argument("--out", required=True, help="output directory")
     p.add_argument("--seed", type=int, help="episode seed (default: the scenario's)")
+    p.add_argument(
+        "--link",
+        action="store_true",
+        help="run the tracker in its own process; the controller gets the measurements over "
+        "the TCP link (docs/link-protocol.md)",
+    )
     p.set_defaults(func=cmd_catch)
 
     p = sub.add_parser("track", parents=[common], help="3D ball track from two videos")
@@ -680,7 +729,13 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument(
         "--send",
         metavar="HOST:PORT",
-        help="also stream each measurement over TCP to a controller (docs/link-protocol.md)",
+        help="also stream each measurement over TCP to a controller (docs/link-protocol.md); "
+        "a failed link stops the streaming, not the track (exit status 1)",
+    )
+    p.add_argument(
+        "--token",
+        help="the link's shared token (default: $BALLCATCH_LINK_TOKEN, else the built-in "
+        "local one)",
     )
     p.set_defaults(func=cmd_track)
 

@@ -31,6 +31,7 @@ from ballcatch.robot import DynamicsModel
 from ballcatch.robot.kinematics import Array
 from ballcatch.sim.imaging import FrameClock, make_source
 from ballcatch.sim.judge import Outcome, judge, lies_on_plate, settle_time
+from ballcatch.sim.link_loop import LinkFaults, make_link
 from ballcatch.sim.throws import Throw
 from ballcatch.sim.tracking import control_decimation
 from ballcatch.sim.world import World
@@ -104,6 +105,8 @@ def run_episode(
     table: ManipulabilityTable | None = None,
     video_fps: float | None = None,
     make_catcher=Catcher,
+    link: str | None = None,
+    link_faults: LinkFaults | None = None,
 ) -> Episode:
     """Run one throw and judge it: for ``cfg.catching.duration`` s, and on from there while the
     ball lies on the plate but has not settled (`ballcatch.sim.judge.settle_time`), up to
@@ -118,6 +121,15 @@ def run_episode(
         video_fps: record overview frames at this rate (rendered with MuJoCo; slow).
         make_catcher: builds the controller side from (cfg, robot, planner, controller,
             q_start): `Catcher`, or one that follows a given plan (`ballcatch.sim.replay`).
+        link: None (the default): measurements go from the tracker to the catcher in this
+            process. ``"tcp"``: the tracker runs in its own process and the catcher gets only
+            what arrives over the TCP link; ``"inproc"``: the same exchange through the wire
+            format without sockets (`ballcatch.sim.link_loop`; ``result["link"]`` has its
+            counters). A lost link calls ``catcher.on_link_lost``.
+        link_faults: what to do to the link's bytes (`LinkFaults`), with ``link`` only.
+
+    Raises:
+        OSError: with ``link="tcp"``, if the tracker process cannot start or connect.
     """
     cfg = with_ball_overrides(cfg, throw.ball)
     streams = [np.random.default_rng(s) for s in np.random.SeedSequence(seed).spawn(4)]
@@ -134,6 +146,10 @@ def run_episode(
     tracker = StereoTracker(world.cameras, cfg.perception, cfg.ball.radius)
     decimation = control_decimation(world, controller)
     renderer = _VideoRecorder(world, video_fps) if video_fps else None
+    wire = None
+    if link is not None:
+        wire = make_link(link, world.cameras, cfg.perception, cfg.ball.radius, link_faults)
+    link_reported = False
 
     n_min = round(cfg.catching.duration / world.timestep)
     n_steps = round(cfg.catching.max_duration / world.timestep)
@@ -148,9 +164,13 @@ def run_episode(
             if t + 1e-9 >= clock.frame_time(seq):
                 if not clock.dropped():
                     frame = source.capture(world, seq)
-                    result = tracker.process(frame, clock.arrival_time(frame.t_capture))
-                    if isinstance(result, BallMeasurement):
-                        bisect.insort(pending, result, key=lambda m: m.t_arrival)
+                    if wire is None:
+                        result = tracker.process(frame, clock.arrival_time(frame.t_capture))
+                        if isinstance(result, BallMeasurement):
+                            bisect.insort(pending, result, key=lambda m: m.t_arrival)
+                    else:  # through the link: what arrives, when it arrives
+                        for m in wire.exchange(frame, clock.arrival_time(frame.t_capture)):
+                            bisect.insort(pending, m, key=lambda m: m.t_arrival)
                 seq += 1
             while pending and pending[0].t_arrival <= t + 1e-12:
                 m = pending.pop(0)
@@ -158,6 +178,9 @@ def run_episode(
                 measured.append([m.t_capture, m.t_arrival, *m.position, seq, 0.0])
             done = step == n_steps
             if step % decimation == 0:
+                if wire is not None and not link_reported and wire.lost(t):
+                    link_reported = True
+                    catcher.on_link_lost(t)
                 out = catcher.control(world.sense())
                 tau, saturated = out.tau, out.saturated
                 log[n_rows] = _log_row(world, catcher, tau, saturated)
@@ -169,6 +192,8 @@ def run_episode(
                 break
             world.step(tau)
     finally:
+        if wire is not None:
+            wire.close()
         if hasattr(source, "close"):
             source.close()
         if renderer is not None:
@@ -188,6 +213,9 @@ def run_episode(
             "planner declined" if catcher.record.declined else "no throw detected"
         )
     result = _result(cfg, throw, seed, source_name, catcher, outcome, log)
+    if wire is not None:
+        result["link"] = wire.summary()
+        result["link"]["controller_told_at"] = catcher.record.link_lost_at
     return Episode(
         result=result,
         log=log,

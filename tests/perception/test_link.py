@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import hashlib
+import hmac
 import math
 import socket
 import struct
@@ -20,6 +22,7 @@ from ballcatch.perception.link import (
     KIND_BALL_LOST,
     KIND_HEARTBEAT,
     KIND_MEASUREMENT,
+    MAC_SIZE,
     MAGIC,
     MAX_PAYLOAD_LENGTH,
     PROTOCOL_VERSION,
@@ -34,6 +37,8 @@ from ballcatch.perception.link import (
     encode_heartbeat,
     encode_hello,
     encode_measurement,
+    frame_message,
+    token_digest,
 )
 from ballcatch.perception.measurement import BallMeasurement
 
@@ -59,9 +64,16 @@ def raw_measurement(
     version: int = PROTOCOL_VERSION,
     kind: int = KIND_MEASUREMENT,
 ) -> bytes:
-    """A measurement message packed by hand, to bypass the encoder's checks."""
+    """A measurement message packed by hand (with a valid MAC), to bypass the encoder's
+    checks."""
     payload = struct.pack("<Iddddf", seq, t_capture, *position, quality)
-    return HEADER.pack(MAGIC, version, kind, len(payload)) + payload
+    return signed(HEADER.pack(MAGIC, version, kind, len(payload)) + payload)
+
+
+def signed(framed: bytes, token: str | None = None) -> bytes:
+    """Header and payload with the MAC of ``token`` appended."""
+    key = token_digest(default_token() if token is None else token)
+    return framed + hmac.digest(key, framed, "sha256")[:MAC_SIZE]
 
 
 def seqs(messages: list) -> list[int]:
@@ -101,12 +113,17 @@ def test_layout_is_the_documented_one() -> None:
     m = BallMeasurement(
         seq=7, t_capture=1.5, t_arrival=9.0, position=np.array([1.0, -2.0, 0.25]), quality=0.5
     )
-    data = encode_measurement(m)
-    assert len(data) == 8 + 40
-    assert data[:8] == b"BCAT\x01\x01\x28\x00"
-    assert data[8:] == struct.pack("<Iddddf", 7, 1.5, 1.0, -2.0, 0.25, 0.5)
-    assert encode_heartbeat(2.0) == b"BCAT\x01\x02\x08\x00" + struct.pack("<d", 2.0)
-    assert encode_ball_lost(3, 0.5) == b"BCAT\x01\x03\x0c\x00" + struct.pack("<Id", 3, 0.5)
+    data = encode_measurement(m, token="secret")
+    assert len(data) == 8 + 40 + 8
+    assert data[:8] == b"BCAT\x02\x01\x28\x00"
+    assert data[8:48] == struct.pack("<Iddddf", 7, 1.5, 1.0, -2.0, 0.25, 0.5)
+    key = hashlib.sha256(b"ballcatch-link-v1:secret").digest()
+    assert data[48:] == hmac.new(key, data[:48], hashlib.sha256).digest()[:8]
+    assert encode_heartbeat(2.0)[:16] == b"BCAT\x02\x02\x08\x00" + struct.pack("<d", 2.0)
+    assert encode_ball_lost(3, 0.5)[:20] == b"BCAT\x02\x03\x0c\x00" + struct.pack("<Id", 3, 0.5)
+    hello = encode_hello("secret")
+    assert hello[:40] == b"BCAT\x02\x04\x20\x00" + key and len(hello) == 48
+    assert encode_heartbeat(2.0) == signed(b"BCAT\x02\x02\x08\x00" + struct.pack("<d", 2.0))
 
 
 def test_encoder_rejects_what_the_wire_cannot_carry() -> None:
@@ -137,7 +154,7 @@ def test_decoder_round_trip_exact_and_stamped_by_its_clock() -> None:
         assert b.position.dtype == np.float64
         assert b.quality == a.quality
         assert b.t_arrival == 60.0
-    assert dec.stats == LinkStats(bytes_received=5 * 48, measurements=5)
+    assert dec.stats == LinkStats(bytes_received=5 * 56, measurements=5)
     assert dec.pending == 0
 
 
@@ -236,7 +253,8 @@ def test_decoder_oversized_length_is_not_trusted() -> None:
     huge = HEADER.pack(MAGIC, PROTOCOL_VERSION, KIND_MEASUREMENT, MAX_PAYLOAD_LENGTH + 1)
     got = dec.feed(huge + encode_measurement(meas(1)))
     assert seqs(got) == [1]  # the decoder did not wait for (or swallow) the announced payload
-    assert dec.stats.oversized == 1 and dec.stats.bad_magic == 0
+    # only the magic is dropped: the rest of the header is scanned as garbage
+    assert dec.stats.oversized == 1 and (dec.stats.bad_magic, dec.stats.garbage_bytes) == (1, 4)
     assert dec.feed(HEADER.pack(MAGIC, PROTOCOL_VERSION, KIND_HEARTBEAT, 0xFFFF)) == []
     assert dec.pending == 0
     assert dec.stats.oversized == 2 and dec.stats.dropped == 2
@@ -245,13 +263,11 @@ def test_decoder_oversized_length_is_not_trusted() -> None:
 def test_decoder_unknown_version_kind_and_bad_length_are_skipped() -> None:
     dec = MessageDecoder()
     data = (
-        raw_measurement(1, version=2)
+        raw_measurement(1, version=1)  # an old sender: its header is not trusted
         + encode_measurement(meas(2))
-        + HEADER.pack(MAGIC, PROTOCOL_VERSION, 9, 5)
-        + b"\x01\x02\x03\x04\x05"
+        + frame_message(9, b"\x01\x02\x03\x04\x05")  # a newer kind, authenticated
         + encode_measurement(meas(3))
-        + HEADER.pack(MAGIC, PROTOCOL_VERSION, KIND_MEASUREMENT, 39)
-        + bytes(39)
+        + frame_message(KIND_MEASUREMENT, bytes(39))
         + HEADER.pack(MAGIC, PROTOCOL_VERSION, KIND_HEARTBEAT, 0)
         + encode_measurement(meas(4))
     )
@@ -259,11 +275,24 @@ def test_decoder_unknown_version_kind_and_bad_length_are_skipped() -> None:
     assert seqs(got) == [2, 3, 4]
     s = dec.stats
     assert (s.unknown_version, s.unknown_kind, s.bad_length) == (1, 1, 2)
-    # unknown versions and kinds are skipped by their length (forward compatible); a known
-    # kind with a wrong length is a corrupt header: only the header is dropped, and the 39
-    # bytes it announced are scanned as garbage up to the next magic
-    assert s.bad_magic == 1 and s.garbage_bytes == 39
+    # an authenticated unknown kind is skipped by its length (forward compatible); any header
+    # that is not trusted loses its magic only and the rest is scanned as garbage
+    assert s.bad_magic == 3 and s.garbage_bytes == (4 + 40 + 8) + (4 + 39 + 8) + 4
     assert s.dropped == 4 and s.measurements == 3
+
+
+def test_a_forged_or_corrupt_message_fails_its_mac() -> None:
+    dec = MessageDecoder()
+    good = encode_measurement(meas(1))
+    flipped = bytearray(encode_measurement(meas(2)))
+    flipped[12] ^= 0x40  # one bit of t_capture
+    other = encode_measurement(meas(5), token="not ours")
+    data = bytes(flipped) + other + good[:-1] + bytes([good[-1] ^ 1]) + encode_measurement(meas(3))
+    assert seqs(dec.feed(data)) == [3]
+    assert dec.stats.bad_mac == 3 and dec.stats.dropped == 3
+    # a forged high seq cannot block the tracker's next messages
+    forged = raw_measurement(4_000_000_000)[:-MAC_SIZE] + bytes(MAC_SIZE)
+    assert seqs(dec.feed(forged + encode_measurement(meas(4)))) == [4]
 
 
 def test_a_wrong_length_does_not_swallow_the_messages_behind_it() -> None:
@@ -273,6 +302,12 @@ def test_a_wrong_length_does_not_swallow_the_messages_behind_it() -> None:
     )
     assert seqs(dec.feed(data)) == [1, 2, 3, 4, 5, 6, 7]
     assert dec.stats.bad_length == 1
+    # an unknown kind announcing 250 bytes, with no valid MAC: the messages inside are found
+    # as soon as they are complete, without waiting for the 250 bytes
+    dec = MessageDecoder()
+    bogus = HEADER.pack(MAGIC, PROTOCOL_VERSION, 99, 250)
+    assert seqs(dec.feed(bogus + encode_measurement(meas(1)))) == [1]
+    assert dec.stats.bad_mac == 1
 
 
 def test_decoder_rejects_non_finite_numbers_and_bad_quality() -> None:
@@ -284,10 +319,8 @@ def test_decoder_rejects_non_finite_numbers_and_bad_quality() -> None:
         + raw_measurement(4, quality=math.nan)
         + raw_measurement(5, quality=1.5)
         + raw_measurement(6, quality=-0.25)
-        + HEADER.pack(MAGIC, PROTOCOL_VERSION, KIND_HEARTBEAT, 8)
-        + struct.pack("<d", math.nan)
-        + HEADER.pack(MAGIC, PROTOCOL_VERSION, KIND_BALL_LOST, 12)
-        + struct.pack("<Id", 7, math.inf)
+        + frame_message(KIND_HEARTBEAT, struct.pack("<d", math.nan))
+        + frame_message(KIND_BALL_LOST, struct.pack("<Id", 7, math.inf))
         + raw_measurement(8, quality=1.0)
         + raw_measurement(9, quality=0.0)
     )
@@ -391,7 +424,7 @@ def test_round_trip_over_tcp() -> None:
         assert b.quality == a.quality
         assert b.t_arrival == 9.5
     assert stats.measurements == n and stats.dropped == 0 and stats.connections == 1
-    assert stats.bytes_received == len(HELLO) + n * 48
+    assert stats.bytes_received == len(HELLO) + n * 56
 
 
 def test_receiver_time_offset_can_be_changed_while_running() -> None:
@@ -426,8 +459,9 @@ def test_receiver_survives_malformed_input_and_accepts_a_new_connection() -> Non
         assert wait_until(lambda: not rx.connected)
         assert seqs(rx.poll()) == [1, 3]
         s = rx.stats
-        assert (s.bad_magic, s.garbage_bytes) == (1, 5)
-        dropped = (s.unknown_kind, s.non_finite, s.oversized, s.duplicate, s.truncated)
+        # "hello", then the rest of the two headers that lost their magic (4 + "abc", 4)
+        assert (s.bad_magic, s.garbage_bytes) == (3, 5 + 7 + 4)
+        dropped = (s.bad_mac, s.non_finite, s.oversized, s.duplicate, s.truncated)
         assert dropped == (1, 1, 1, 1, 1)
         assert s.dropped == 5 and s.measurements == 2
         assert (s.connections, s.disconnects, s.errors) == (1, 1, 0)

@@ -7,7 +7,8 @@ Bad input is dropped and counted in `LinkStats`, never raised. The byte layout a
 are documented in ``docs/link-protocol.md``.
 
 Wire format (little-endian, `struct`): an 8-byte header ``magic b"BCAT", version u8, kind u8,
-payload_length u16`` followed by the payload of the kind:
+payload_length u16``, the payload of the kind, and an 8-byte MAC (HMAC-SHA256 of header and
+payload keyed by `token_digest` of the shared token, truncated):
 
 * ``KIND_MEASUREMENT`` (1): ``seq u32, t_capture f64, x f64, y f64, z f64, quality f32`` (40 B),
 * ``KIND_HEARTBEAT`` (2): ``t_sent f64`` (8 B),
@@ -22,6 +23,7 @@ from __future__ import annotations
 
 import contextlib
 import dataclasses
+import functools
 import hashlib
 import hmac
 import math
@@ -51,6 +53,7 @@ __all__ = [
     "KIND_HEARTBEAT",
     "KIND_HELLO",
     "KIND_MEASUREMENT",
+    "MAC_SIZE",
     "MAGIC",
     "MAX_PAYLOAD_LENGTH",
     "PROTOCOL_VERSION",
@@ -68,16 +71,18 @@ __all__ = [
     "encode_heartbeat",
     "encode_hello",
     "encode_measurement",
+    "frame_message",
     "token_digest",
 ]
 
 MAGIC = b"BCAT"
-PROTOCOL_VERSION = 1
+PROTOCOL_VERSION = 2  # 2: every message carries a MAC; a hello opens the connection
 KIND_MEASUREMENT = 1
 KIND_HEARTBEAT = 2
 KIND_BALL_LOST = 3
 KIND_HELLO = 4
 MAX_PAYLOAD_LENGTH = 256  # bytes; a header announcing more is "oversized"
+MAC_SIZE = 8  # bytes: HMAC-SHA256 of header + payload, truncated
 
 HEADER = struct.Struct("<4sBBH")  # magic, version, kind, payload_length
 _MEASUREMENT = struct.Struct("<Iddddf")  # seq, t_capture, x, y, z, quality
@@ -162,6 +167,7 @@ class LinkStats:
     ``garbage_bytes`` (the bytes in those runs).
     Dropped messages (see `dropped`): ``unknown_version``, ``unknown_kind``, ``bad_length``
     (payload length wrong for the kind), ``oversized`` (length > `MAX_PAYLOAD_LENGTH`),
+    ``bad_mac`` (the MAC does not match: corrupt, forged or another token's),
     ``non_finite`` (NaN or inf number), ``bad_quality`` (finite quality outside [0, 1]),
     ``out_of_order`` (seq lower than the last accepted), ``duplicate`` (seq equal to it),
     ``truncated`` (an incomplete message when the stream ended).
@@ -188,6 +194,7 @@ class LinkStats:
     unknown_kind: int = 0
     bad_length: int = 0
     oversized: int = 0
+    bad_mac: int = 0
     non_finite: int = 0
     bad_quality: int = 0
     out_of_order: int = 0
@@ -217,6 +224,7 @@ class LinkStats:
             + self.unknown_kind
             + self.bad_length
             + self.oversized
+            + self.bad_mac
             + self.non_finite
             + self.bad_quality
             + self.out_of_order
@@ -249,13 +257,30 @@ def _header(kind: int, payload_length: int) -> bytes:
     return HEADER.pack(MAGIC, PROTOCOL_VERSION, kind, payload_length)
 
 
+@functools.lru_cache(maxsize=16)
+def _key(token: str | None) -> bytes:
+    """The MAC key of ``token`` (None: `default_token`)."""
+    return token_digest(default_token() if token is None else token)
+
+
+def _mac(key: bytes, framed: bytes | bytearray | memoryview) -> bytes:
+    return hmac.digest(key, framed, "sha256")[:MAC_SIZE]
+
+
+def frame_message(kind: int, payload: bytes, token: str | None = None) -> bytes:
+    """Header, ``payload`` and MAC for ``token``: any kind, unchecked (for tests and faults)."""
+    framed = _header(kind, len(payload)) + payload
+    return framed + _mac(_key(token), framed)
+
+
 def _check_seq(seq: int) -> None:
     if not 0 <= seq <= _MAX_SEQ:
         raise ValueError(f"seq: must fit in an unsigned 32-bit integer, got {seq}")
 
 
-def encode_measurement(m: BallMeasurement) -> bytes:
-    """Encode a measurement (``t_arrival`` is not sent; quality is sent as a 32-bit float).
+def encode_measurement(m: BallMeasurement, token: str | None = None) -> bytes:
+    """Encode a measurement (``t_arrival`` is not sent; quality is sent as a 32-bit float),
+    MAC'd with ``token`` (default: `default_token`).
 
     Raises:
         ValueError: if ``m.seq`` does not fit in 32 unsigned bits.
@@ -263,27 +288,28 @@ def encode_measurement(m: BallMeasurement) -> bytes:
     _check_seq(m.seq)
     x, y, z = (float(v) for v in m.position)
     payload = _MEASUREMENT.pack(m.seq, m.t_capture, x, y, z, m.quality)
-    return _header(KIND_MEASUREMENT, len(payload)) + payload
+    return frame_message(KIND_MEASUREMENT, payload, token)
 
 
-def encode_heartbeat(t_sent: float) -> bytes:
+def encode_heartbeat(t_sent: float, token: str | None = None) -> bytes:
     """Encode a heartbeat stamped with the sender's clock ``t_sent``, s (must be finite)."""
     if not math.isfinite(t_sent):
         raise ValueError(f"t_sent: must be finite, got {t_sent}")
-    return _header(KIND_HEARTBEAT, _HEARTBEAT.size) + _HEARTBEAT.pack(t_sent)
+    return frame_message(KIND_HEARTBEAT, _HEARTBEAT.pack(t_sent), token)
 
 
-def encode_hello(token: str) -> bytes:
+def encode_hello(token: str | None = None) -> bytes:
     """Encode the hello that opens a connection, for the shared ``token``."""
-    return _header(KIND_HELLO, _HELLO_SIZE) + token_digest(token)
+    token = default_token() if token is None else token
+    return frame_message(KIND_HELLO, token_digest(token), token)
 
 
-def encode_ball_lost(seq: int, t_capture: float) -> bytes:
+def encode_ball_lost(seq: int, t_capture: float, token: str | None = None) -> bytes:
     """Encode a "ball lost" notice for frame ``seq`` exposed at ``t_capture``, s."""
     _check_seq(seq)
     if not math.isfinite(t_capture):
         raise ValueError(f"t_capture: must be finite, got {t_capture}")
-    return _header(KIND_BALL_LOST, _BALL_LOST.size) + _BALL_LOST.pack(seq, t_capture)
+    return frame_message(KIND_BALL_LOST, _BALL_LOST.pack(seq, t_capture), token)
 
 
 # --------------------------------------------------------------------------------------------
@@ -309,6 +335,7 @@ class MessageDecoder:
         clock: arrival clock, s; called once per `feed` that yields a message.
         time_offset: added to ``clock()`` for the arrival stamps, s.
         stats: counters to update (shared with a receiver); a fresh `LinkStats` by default.
+        token: the shared token the MACs are checked with (default: `default_token`).
     """
 
     def __init__(
@@ -316,7 +343,9 @@ class MessageDecoder:
         clock: Callable[[], float] = time.monotonic,
         time_offset: float = 0.0,
         stats: LinkStats | None = None,
+        token: str | None = None,
     ) -> None:
+        self._mac_key = _key(token)
         self.clock = clock
         self.time_offset = time_offset
         self.stats = LinkStats() if stats is None else stats
@@ -335,30 +364,61 @@ class MessageDecoder:
         self._buf += data
         out: list[Message] = []
         t_arrival: float | None = None
-        while self._synchronise() and len(self._buf) >= HEADER.size:
-            _, version, kind, length = HEADER.unpack_from(self._buf)
-            if length > MAX_PAYLOAD_LENGTH:
-                self.stats.oversized += 1
-                del self._buf[: HEADER.size]  # the length is not trusted: resynchronise
+        buf = self._buf
+        while self._synchronise() and len(buf) >= HEADER.size:
+            fault = self._header_fault(0)
+            if fault is None:
+                length = HEADER.unpack_from(buf)[3]
+                end = HEADER.size + length + MAC_SIZE
+                if len(buf) < end:
+                    if self._complete_message_after(1) is None:
+                        break  # wait for the rest
+                    fault = "bad_mac"  # a whole valid message inside its frame: a bogus header
+                elif not hmac.compare_digest(
+                    _mac(self._mac_key, buf[: end - MAC_SIZE]), buf[end - MAC_SIZE : end]
+                ):
+                    fault = "bad_mac"
+            if fault is not None:
+                # the header is not trusted: drop its magic only and resynchronise (a real magic
+                # may begin inside a corrupt header; "BCAT" cannot overlap itself)
+                setattr(self.stats, fault, getattr(self.stats, fault) + 1)
+                del buf[: len(MAGIC)]
                 continue
-            expected = _PAYLOAD_LENGTH.get(kind)
-            if version == PROTOCOL_VERSION and expected is not None and length != expected:
-                # a kind we know with a wrong length: a corrupt header, not a message to skip
-                # by its length (that could swallow the valid messages behind it)
-                self.stats.bad_length += 1
-                del self._buf[: HEADER.size]
-                continue
-            end = HEADER.size + length
-            if len(self._buf) < end:
-                break
-            payload = bytes(self._buf[HEADER.size : end])
-            del self._buf[:end]
+            _, _, kind, _ = HEADER.unpack_from(buf)
+            payload = bytes(buf[HEADER.size : end - MAC_SIZE])
+            del buf[:end]
             if t_arrival is None:
                 t_arrival = self.clock() + self.time_offset
-            message = self._decode(version, kind, payload, t_arrival)
+            message = self._decode(kind, payload, t_arrival)
             if message is not None:
                 out.append(message)
         return out
+
+    def _header_fault(self, i: int) -> str | None:
+        """Why the header at ``self._buf[i:]`` cannot start a message (a counter), or None."""
+        _, version, kind, length = HEADER.unpack_from(self._buf, i)
+        if version != PROTOCOL_VERSION:
+            return "unknown_version"
+        if length > MAX_PAYLOAD_LENGTH:
+            return "oversized"
+        expected = _PAYLOAD_LENGTH.get(kind)
+        if expected is not None and length != expected:
+            return "bad_length"
+        return None
+
+    def _complete_message_after(self, start: int) -> int | None:
+        """Where in the buffer, from ``start``, a complete message with a valid MAC begins."""
+        buf = self._buf
+        i = buf.find(MAGIC, start)
+        while 0 <= i <= len(buf) - HEADER.size:
+            if self._header_fault(i) is None:
+                end = i + HEADER.size + HEADER.unpack_from(buf, i)[3] + MAC_SIZE
+                if end <= len(buf) and hmac.compare_digest(
+                    _mac(self._mac_key, buf[i : end - MAC_SIZE]), buf[end - MAC_SIZE : end]
+                ):
+                    return i
+            i = buf.find(MAGIC, i + 1)
+        return None
 
     def finish(self) -> None:
         """End of the stream: count an incomplete message as truncated; reset for a new stream.
@@ -388,18 +448,11 @@ class MessageDecoder:
         self._in_garbage = False
         return True
 
-    def _decode(self, version: int, kind: int, payload: bytes, t_arrival: float) -> Message | None:
-        """Validate one framed message; count and return None if it is dropped."""
+    def _decode(self, kind: int, payload: bytes, t_arrival: float) -> Message | None:
+        """Validate one authenticated message; count and return None if it is dropped."""
         s = self.stats
-        if version != PROTOCOL_VERSION:
-            s.unknown_version += 1
-            return None
-        expected = _PAYLOAD_LENGTH.get(kind)
-        if expected is None:
+        if kind not in _PAYLOAD_LENGTH:  # a newer sender's kind: skipped by its length
             s.unknown_kind += 1
-            return None
-        if len(payload) != expected:
-            s.bad_length += 1
             return None
         if kind == KIND_HEARTBEAT:
             (t_sent,) = _HEARTBEAT.unpack(payload)
@@ -503,15 +556,15 @@ class MeasurementSender:
 
     def send(self, m: BallMeasurement) -> None:
         """Send one measurement. Raises `ConnectionError` / `OSError` if the link is down."""
-        self._send(encode_measurement(m))
+        self._send(encode_measurement(m, self.token))
 
     def send_heartbeat(self, t_sent: float | None = None) -> None:
         """Send a heartbeat stamped ``t_sent`` s (default: ``time.monotonic()``)."""
-        self._send(encode_heartbeat(time.monotonic() if t_sent is None else t_sent))
+        self._send(encode_heartbeat(time.monotonic() if t_sent is None else t_sent, self.token))
 
     def send_ball_lost(self, seq: int, t_capture: float) -> None:
         """Tell the controller the ball was lost at frame ``seq`` (exposed at ``t_capture`` s)."""
-        self._send(encode_ball_lost(seq, t_capture))
+        self._send(encode_ball_lost(seq, t_capture, self.token))
 
     def send_raw(self, data: bytes) -> None:
         """Send ``data`` as it is (not counted as a message): for tests and fault injection."""
@@ -567,8 +620,8 @@ class MeasurementReceiver:
     Admission: every connection must open with a hello carrying the shared ``token``
     (`MeasurementSender.connect` sends it). Until then it is *pending*: its bytes go to a
     decoder of its own, nothing it sends is queued or counted as the tracker's, and it is
-    closed if the first valid message is not a hello with the right token (``auth_failures``)
-    or none came within ``hello_timeout`` s (``auth_timeouts``), however many bytes it trickles.
+    closed if the first valid message is not a hello with the right token, or a message fails
+    its MAC (another token's), or it ends first (``auth_failures``), or no hello came within ``hello_timeout`` s (``auth_timeouts``), however many bytes it trickles.
     At most ``max_pending`` connections wait at once (a newcomer beyond evicts the oldest), so
     strangers cannot occupy the receiver; none of this touches the admitted tracker.
 
@@ -624,7 +677,8 @@ class MeasurementReceiver:
         self.takeover_after = takeover_after
         self.hello_timeout = hello_timeout
         self.max_pending = max_pending
-        self._digest = token_digest(default_token() if token is None else token)
+        self._token = default_token() if token is None else token
+        self._digest = token_digest(self._token)
         self._last_valid = 0.0  # time.monotonic() of the tracker's last valid message
         self.host = host
         self._requested_port = port
@@ -872,7 +926,7 @@ class MeasurementReceiver:
         with contextlib.suppress(OSError):
             conn.setsockopt(socket.IPPROTO_TCP, socket.TCP_NODELAY, 1)
             conn.setsockopt(socket.SOL_SOCKET, socket.SO_KEEPALIVE, 1)
-        decoder = MessageDecoder(clock=self._now)  # its own counters until admitted
+        decoder = MessageDecoder(clock=self._now, token=self._token)  # own counters till admitted
         self._pending[conn] = _Pending(conn, decoder, time.monotonic() + self.hello_timeout)
         self._selector.register(conn, selectors.EVENT_READ, "pending")
 
@@ -908,6 +962,9 @@ class MeasurementReceiver:
         try:
             messages = entry.decoder.feed(data)
         except Exception:  # a decoder bug must not kill the thread
+            self._close_pending(sock, counter="auth_failures")
+            return
+        if entry.decoder.stats.bad_mac:  # a message under another token (or forged)
             self._close_pending(sock, counter="auth_failures")
             return
         if not messages:

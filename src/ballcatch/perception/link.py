@@ -621,7 +621,7 @@ class MeasurementReceiver:
     (`MeasurementSender.connect` sends it). Until then it is *pending*: its bytes go to a
     decoder of its own, nothing it sends is queued or counted as the tracker's, and it is
     closed if the first valid message is not a hello with the right token, or a message fails
-        its MAC (another token's), or it ends first (``auth_failures``), or no hello came within
+    its MAC (another token's), or it ends first (``auth_failures``), or no hello came within
     ``hello_timeout`` s (``auth_timeouts``), however many bytes it trickles.
     At most ``max_pending`` connections wait at once (a newcomer beyond evicts the oldest), so
     strangers cannot occupy the receiver; none of this touches the admitted tracker.

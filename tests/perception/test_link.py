@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import contextlib
 import hashlib
 import hmac
 import math
@@ -21,6 +22,7 @@ from ballcatch.perception.link import (
     HEADER,
     KIND_BALL_LOST,
     KIND_HEARTBEAT,
+    KIND_HELLO,
     KIND_MEASUREMENT,
     MAC_SIZE,
     MAGIC,
@@ -620,3 +622,199 @@ def test_from_config() -> None:
             tx.connect(TIMEOUT)
             tx.send(meas(3))
             assert [m.t_arrival for m in rx.wait_for(1, TIMEOUT)] == [2.0]
+
+
+# --------------------------------------------------------------------------------------------
+# Hardening: fuzzing, strangers, slow-loris
+
+
+def _fuzz(rng: np.random.Generator, k: int) -> bytes:
+    """One fuzzed "message": garbage of one of several kinds (none carries a valid MAC)."""
+    kind = int(rng.integers(7))
+    if kind == 0:  # random bytes
+        return rng.bytes(int(rng.integers(1, 80)))
+    if kind == 1:  # a tracker message with 1-3 bytes changed (header, payload or MAC)
+        data = bytearray(encode_measurement(meas(k)))
+        for i in rng.choice(len(data), size=int(rng.integers(1, 4)), replace=False):
+            data[i] ^= int(rng.integers(1, 256))
+        return bytes(data)
+    if kind == 2:  # a tracker message cut short
+        data = encode_measurement(meas(k))
+        return data[: int(rng.integers(1, len(data)))]
+    if kind == 3:  # an oversized length field
+        length = int(rng.integers(MAX_PAYLOAD_LENGTH + 1, 65536))
+        return HEADER.pack(MAGIC, PROTOCOL_VERSION, int(rng.integers(256)), length)
+    if kind == 4:  # a plausible length (any kind or version) over random bytes
+        length = int(rng.integers(0, MAX_PAYLOAD_LENGTH + 1))
+        header = HEADER.pack(MAGIC, int(rng.integers(4)), int(rng.integers(8)), length)
+        return header + rng.bytes(int(rng.integers(0, length + 20)))
+    if kind == 5:  # a well-formed message under another token, with a seq far ahead
+        return encode_measurement(meas(k + 10**6), token="a stranger's")
+    return MAGIC * int(rng.integers(1, 4))  # bare magics
+
+
+def _fuzzed_stream(n: int, seed: int = 16) -> tuple[bytes, list[int], int]:
+    """``n`` fuzzed messages, each followed by a valid tracker message (a measurement, or every
+    fifth time a heartbeat); returns the stream, the measurement seqs and the heartbeats."""
+    rng = np.random.default_rng(seed)
+    parts, sent, beats = [], [], 0
+    for k in range(n):
+        parts.append(_fuzz(rng, k))
+        if k % 5 == 4:
+            parts.append(encode_heartbeat(float(k)))
+            beats += 1
+        else:
+            parts.append(encode_measurement(meas(k)))
+            sent.append(k)
+    return b"".join(parts), sent, beats
+
+
+def test_ten_thousand_fuzzed_messages_leave_the_trackers_messages_intact() -> None:
+    data, sent, beats = _fuzzed_stream(10_000)
+    rng = np.random.default_rng(7)
+    dec = MessageDecoder()
+    got: list = []
+    i = 0
+    while i < len(data):  # in chunks of random sizes, down to single bytes
+        n = int(rng.integers(1, 3000))
+        got += dec.feed(data[i : i + n])
+        i += n
+    assert seqs([m for m in got if isinstance(m, BallMeasurement)]) == sent
+    assert sum(isinstance(m, Heartbeat) for m in got) == beats
+    s = dec.stats
+    assert s.measurements == len(sent) and s.heartbeats == beats
+    assert s.bad_mac > 1000 and s.oversized > 1000 and s.garbage_bytes > 100_000
+    assert s.out_of_order == 0 and s.duplicate == 0  # no forged seq got through
+    assert dec.pending <= HEADER.size + MAX_PAYLOAD_LENGTH + MAC_SIZE
+
+
+def test_ten_thousand_fuzzed_messages_over_tcp() -> None:
+    data, sent, beats = _fuzzed_stream(10_000, seed=17)
+    with MeasurementReceiver(max_queue=len(sent) + 1) as rx:
+        client = raw_client(rx.port)
+        assert rx.wait_connected(TIMEOUT)
+        for i in range(0, len(data), 4096):
+            client.sendall(data[i : i + 4096])
+        assert rx.wait_bytes(len(HELLO) + len(data), 10.0)  # all decoded and delivered
+        got = rx.poll()
+        client.close()
+        s = rx.stats
+    assert seqs(got) == sent
+    assert s.heartbeats == beats and s.connections == 1 and s.out_of_order == 0
+
+
+def test_slow_loris_stranger_cannot_block_the_tracker() -> None:
+    """A stray client trickling one garbage byte at a time: it is closed after the hello
+    timeout, it never counted as a tracker, and the tracker connects meanwhile."""
+    with MeasurementReceiver(hello_timeout=0.3, takeover_after=0.2) as rx:
+        loris = raw_client(rx.port, hello=None)
+        stop = threading.Event()
+
+        def trickle() -> None:
+            with contextlib.suppress(OSError):
+                while not stop.is_set():
+                    loris.send(b"\x00")
+                    time.sleep(0.05)
+
+        thread = threading.Thread(target=trickle, daemon=True)
+        thread.start()
+        time.sleep(0.1)
+        with MeasurementSender(port=rx.port) as tx:  # the tracker, while the loris trickles
+            tx.connect(TIMEOUT)
+            assert rx.wait_connected(TIMEOUT)
+            for i in range(20):
+                tx.send(meas(i))
+                time.sleep(0.02)
+            assert seqs(rx.wait_for(20, TIMEOUT)) == list(range(20))
+            assert wait_until(lambda: rx.stats.auth_timeouts == 1)
+            loris.settimeout(TIMEOUT)
+            with contextlib.suppress(OSError):
+                assert loris.recv(1) == b""  # closed by the receiver
+            stop.set()
+            thread.join(TIMEOUT)
+            loris.close()
+            s = rx.stats
+            assert s.connections == 1 and not rx.connection_lost
+            assert s.garbage_bytes == 0 and s.stranger_bytes > 0  # its bytes are not the tracker's
+
+
+def test_garbage_does_not_keep_a_dead_tracker_alive() -> None:
+    """An admitted peer that sends only garbage is lost after the idle timeout, and a
+    restarted tracker takes over although the garbage keeps coming."""
+    with MeasurementReceiver(idle_timeout=0.3, takeover_after=0.2) as rx:
+        zombie = raw_client(rx.port)
+        assert rx.wait_connected(TIMEOUT)
+        zombie.sendall(encode_measurement(meas(1)))
+        assert seqs(rx.wait_for(1, TIMEOUT)) == [1]
+        deadline = time.monotonic() + 0.6
+        while time.monotonic() < deadline:  # one garbage byte every 50 ms, and a bad message
+            zombie.sendall(b"\xff")
+            zombie.sendall(raw_measurement(99)[:-1] + b"\x00")
+            time.sleep(0.05)
+        assert rx.connection_lost and rx.stats.idle_timeouts == 1
+        assert rx.lost_at is not None
+        with MeasurementSender(port=rx.port) as tx:
+            tx.connect(TIMEOUT)
+            tx.send(meas(0))
+            assert seqs(rx.wait_for(1, TIMEOUT)) == [0]
+            s = rx.stats
+            assert (s.connections, s.disconnects, s.refused) == (2, 1, 0)
+        zombie.close()
+
+
+@pytest.mark.parametrize(
+    "opening",
+    [
+        encode_hello("wrong token"),  # fails its MAC
+        frame_message(KIND_HELLO, token_digest("wrong token")),  # our MAC, a wrong digest
+        encode_measurement(meas(1)),  # a message before the hello
+        b"",  # nothing, then goes away
+    ],
+    ids=["wrong-token", "wrong-digest", "no-hello", "silent"],
+)
+def test_a_stranger_without_the_token_is_rejected_and_the_tracker_undisturbed(
+    opening: bytes,
+) -> None:
+    with MeasurementReceiver(hello_timeout=5.0) as rx, MeasurementSender(port=rx.port) as tx:
+        tx.connect(TIMEOUT)
+        tx.send(meas(1))
+        assert seqs(rx.wait_for(1, TIMEOUT)) == [1]
+        stranger = raw_client(rx.port, hello=None)
+        stranger.sendall(opening + encode_measurement(meas(50)))
+        if not opening:
+            stranger.close()
+        assert wait_until(lambda: rx.stats.auth_failures == 1)
+        if opening:
+            stranger.settimeout(TIMEOUT)
+            with contextlib.suppress(OSError):
+                assert stranger.recv(1) == b""
+            stranger.close()
+        tx.send(meas(2))
+        assert seqs(rx.wait_for(1, TIMEOUT)) == [2]  # never 50
+        s = rx.stats
+        assert (s.connections, s.measurements) == (1, 2) and not rx.connection_lost
+
+
+def test_the_token_is_the_receivers() -> None:
+    with MeasurementReceiver(token="s3cret", hello_timeout=0.3) as rx:
+        with MeasurementSender(port=rx.port) as tx:  # the default token
+            tx.connect(TIMEOUT)
+            assert wait_until(lambda: rx.stats.auth_failures == 1)
+            assert not rx.connected
+        with MeasurementSender(port=rx.port, token="s3cret") as tx:
+            tx.connect(TIMEOUT)
+            tx.send(meas(1))
+            assert seqs(rx.wait_for(1, TIMEOUT)) == [1]
+
+
+def test_many_strangers_cannot_fill_the_receiver() -> None:
+    with MeasurementReceiver(max_pending=4, hello_timeout=5.0) as rx:
+        strangers = [raw_client(rx.port, hello=None) for _ in range(10)]
+        assert wait_until(lambda: rx.stats.refused == 6)  # the oldest waiting were evicted
+        assert rx.pending == 4
+        with MeasurementSender(port=rx.port) as tx:
+            tx.connect(TIMEOUT)
+            tx.send(meas(1))
+            assert seqs(rx.wait_for(1, TIMEOUT)) == [1]
+        for stranger in strangers:
+            stranger.close()

@@ -692,6 +692,7 @@ class MeasurementReceiver:
         self._last_heartbeat: Heartbeat | None = None
         self._last_arrival: float | None = None
         self._lost_at: float | None = None
+        self._decoded_bytes = 0  # the tracker's bytes whose messages are delivered
         self._connected = threading.Event()
         self._connection_lost = threading.Event()
         self._stopping = threading.Event()
@@ -851,10 +852,9 @@ class MeasurementReceiver:
         bytes are in (a caller that knows what the tracker sent can wait for exactly that)."""
         with self._cond:
             self._cond.wait_for(
-                lambda: self._stats.bytes_received >= n or self._connection_lost.is_set(),
-                timeout,
+                lambda: self._decoded_bytes >= n or self._connection_lost.is_set(), timeout
             )
-            return self._stats.bytes_received >= n
+            return self._decoded_bytes >= n
 
     # -- data --------------------------------------------------------------------------------
 
@@ -1001,6 +1001,7 @@ class MeasurementReceiver:
             self._stats.connections += 1
             for message in messages:
                 self._deliver(message)
+            self._decoded_bytes = self._stats.bytes_received
             self._cond.notify_all()
         self._connected.set()
 
@@ -1025,6 +1026,7 @@ class MeasurementReceiver:
             with self._cond:
                 for message in messages:
                     self._deliver(message)
+                self._decoded_bytes = self._stats.bytes_received
                 self._cond.notify_all()
         except Exception:  # a decoder bug must not kill the thread: drop the connection
             self._drop_connection(lost=True, error=True)

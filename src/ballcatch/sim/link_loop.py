@@ -95,13 +95,15 @@ def _ms(seconds: float) -> float:
     return round(seconds * 1e3, 3)
 
 
-def frame_bytes(tracker: StereoTracker, frame: StereoFrame, t_nominal: float) -> bytes:
+def frame_bytes(
+    tracker: StereoTracker, frame: StereoFrame, t_nominal: float, token: str | None = None
+) -> bytes:
     """What the tracker sends for one frame: its measurement, or a heartbeat (stamped with the
-    frame's exposure time) for a frame without one."""
+    frame's exposure time) for a frame without one, MAC'd with ``token``."""
     result = tracker.process(frame, t_nominal)
     if isinstance(result, BallMeasurement):
-        return encode_measurement(result)
-    return encode_heartbeat(frame.t_capture)
+        return encode_measurement(result, token)
+    return encode_heartbeat(frame.t_capture, token)
 
 
 @dataclass
@@ -256,7 +258,8 @@ def _tracker_main(conn, rig, perception, radius, port, token, faults) -> None:  
             break
         frame, t_nominal = item
         t_in = time.monotonic()
-        data = faults.apply(frame.seq, frame.t_capture, frame_bytes(tracker, frame, t_nominal))
+        data = frame_bytes(tracker, frame, t_nominal, token)
+        data = faults.apply(frame.seq, frame.t_capture, data)
         if not closed and faults.is_cut(frame.t_capture):
             sender.close()
             closed = True

@@ -139,3 +139,38 @@ def test_videos_of_different_lengths_are_refused(videos, tmp_path):
     cfg = ScenarioConfig()
     with pytest.raises(VideoError, match="differ in length"):
         track_videos(videos.left, short, rig, cfg.perception, cfg.ball.radius)
+
+
+def _reset_after_first_bytes(server) -> None:
+    """Accept one connection, read a little, then reset it (a controller that dies)."""
+    import socket
+    import struct
+
+    conn, _ = server.accept()
+    conn.recv(200)
+    conn.setsockopt(socket.SOL_SOCKET, socket.SO_LINGER, struct.pack("ii", 1, 0))
+    conn.close()
+    server.close()
+
+
+@pytest.mark.parametrize("failure", ["refused", "reset"])
+def test_track_send_with_a_dead_link_still_writes_its_csv(videos, tmp_path, capsys, failure):
+    import socket
+    import threading
+
+    server = socket.create_server(("127.0.0.1", 0))
+    port = server.getsockname()[1]
+    if failure == "refused":
+        server.close()  # nothing listens
+    else:
+        threading.Thread(target=_reset_after_first_bytes, args=(server,), daemon=True).start()
+    out = tmp_path / "track.csv"
+    args = ["track", "--left", str(videos.left), "--right", str(videos.right)]
+    args += ["--calib", str(videos.calibration), "--out", str(out)]
+    assert main([*args, "--send", f"127.0.0.1:{port}"]) == 1
+    err = capsys.readouterr().err
+    assert "link to 127.0.0.1:" in err and "written to" in err
+    reference = tmp_path / "reference.csv"
+    assert main([*args[:-1], str(reference)]) == 0  # the same track without --send
+    assert out.read_text() == reference.read_text()
+    assert len(read_track_csv(out)) > 20

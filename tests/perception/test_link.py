@@ -749,7 +749,8 @@ def test_garbage_does_not_keep_a_dead_tracker_alive() -> None:
         deadline = time.monotonic() + 0.6
         while time.monotonic() < deadline:  # one garbage byte every 50 ms, and a bad message
             zombie.sendall(b"\xff")
-            zombie.sendall(raw_measurement(99)[:-1] + b"\x00")
+            bad = raw_measurement(99)
+            zombie.sendall(bad[:-1] + bytes([bad[-1] ^ 1]))  # its MAC broken
             time.sleep(0.05)
         assert rx.connection_lost and rx.stats.idle_timeouts == 1
         assert rx.lost_at is not None

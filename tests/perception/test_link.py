@@ -2,6 +2,9 @@
 
 from __future__ import annotations
 
+import contextlib
+import hashlib
+import hmac
 import math
 import socket
 import struct
@@ -19,7 +22,9 @@ from ballcatch.perception.link import (
     HEADER,
     KIND_BALL_LOST,
     KIND_HEARTBEAT,
+    KIND_HELLO,
     KIND_MEASUREMENT,
+    MAC_SIZE,
     MAGIC,
     MAX_PAYLOAD_LENGTH,
     PROTOCOL_VERSION,
@@ -29,9 +34,13 @@ from ballcatch.perception.link import (
     MeasurementReceiver,
     MeasurementSender,
     MessageDecoder,
+    default_token,
     encode_ball_lost,
     encode_heartbeat,
+    encode_hello,
     encode_measurement,
+    frame_message,
+    token_digest,
 )
 from ballcatch.perception.measurement import BallMeasurement
 
@@ -57,9 +66,16 @@ def raw_measurement(
     version: int = PROTOCOL_VERSION,
     kind: int = KIND_MEASUREMENT,
 ) -> bytes:
-    """A measurement message packed by hand, to bypass the encoder's checks."""
+    """A measurement message packed by hand (with a valid MAC), to bypass the encoder's
+    checks."""
     payload = struct.pack("<Iddddf", seq, t_capture, *position, quality)
-    return HEADER.pack(MAGIC, version, kind, len(payload)) + payload
+    return signed(HEADER.pack(MAGIC, version, kind, len(payload)) + payload)
+
+
+def signed(framed: bytes, token: str | None = None) -> bytes:
+    """Header and payload with the MAC of ``token`` appended."""
+    key = token_digest(default_token() if token is None else token)
+    return framed + hmac.digest(key, framed, "sha256")[:MAC_SIZE]
 
 
 def seqs(messages: list) -> list[int]:
@@ -79,9 +95,15 @@ def wait_until(predicate: Callable[[], bool], timeout: float = TIMEOUT) -> bool:
     return predicate()
 
 
-def raw_client(port: int) -> socket.socket:
+HELLO = encode_hello(default_token())
+
+
+def raw_client(port: int, hello: bytes | None = HELLO) -> socket.socket:
+    """A client that writes bytes as given; it opens with the tracker's hello unless None."""
     sock = socket.create_connection(("127.0.0.1", port), timeout=TIMEOUT)
     sock.setsockopt(socket.IPPROTO_TCP, socket.TCP_NODELAY, 1)
+    if hello is not None:
+        sock.sendall(hello)
     return sock
 
 
@@ -93,12 +115,17 @@ def test_layout_is_the_documented_one() -> None:
     m = BallMeasurement(
         seq=7, t_capture=1.5, t_arrival=9.0, position=np.array([1.0, -2.0, 0.25]), quality=0.5
     )
-    data = encode_measurement(m)
-    assert len(data) == 8 + 40
-    assert data[:8] == b"BCAT\x01\x01\x28\x00"
-    assert data[8:] == struct.pack("<Iddddf", 7, 1.5, 1.0, -2.0, 0.25, 0.5)
-    assert encode_heartbeat(2.0) == b"BCAT\x01\x02\x08\x00" + struct.pack("<d", 2.0)
-    assert encode_ball_lost(3, 0.5) == b"BCAT\x01\x03\x0c\x00" + struct.pack("<Id", 3, 0.5)
+    data = encode_measurement(m, token="secret")
+    assert len(data) == 8 + 40 + 8
+    assert data[:8] == b"BCAT\x02\x01\x28\x00"
+    assert data[8:48] == struct.pack("<Iddddf", 7, 1.5, 1.0, -2.0, 0.25, 0.5)
+    key = hashlib.sha256(b"ballcatch-link-v1:secret").digest()
+    assert data[48:] == hmac.new(key, data[:48], hashlib.sha256).digest()[:8]
+    assert encode_heartbeat(2.0)[:16] == b"BCAT\x02\x02\x08\x00" + struct.pack("<d", 2.0)
+    assert encode_ball_lost(3, 0.5)[:20] == b"BCAT\x02\x03\x0c\x00" + struct.pack("<Id", 3, 0.5)
+    hello = encode_hello("secret")
+    assert hello[:40] == b"BCAT\x02\x04\x20\x00" + key and len(hello) == 48
+    assert encode_heartbeat(2.0) == signed(b"BCAT\x02\x02\x08\x00" + struct.pack("<d", 2.0))
 
 
 def test_encoder_rejects_what_the_wire_cannot_carry() -> None:
@@ -129,7 +156,7 @@ def test_decoder_round_trip_exact_and_stamped_by_its_clock() -> None:
         assert b.position.dtype == np.float64
         assert b.quality == a.quality
         assert b.t_arrival == 60.0
-    assert dec.stats == LinkStats(bytes_received=5 * 48, measurements=5)
+    assert dec.stats == LinkStats(bytes_received=5 * 56, measurements=5)
     assert dec.pending == 0
 
 
@@ -228,7 +255,8 @@ def test_decoder_oversized_length_is_not_trusted() -> None:
     huge = HEADER.pack(MAGIC, PROTOCOL_VERSION, KIND_MEASUREMENT, MAX_PAYLOAD_LENGTH + 1)
     got = dec.feed(huge + encode_measurement(meas(1)))
     assert seqs(got) == [1]  # the decoder did not wait for (or swallow) the announced payload
-    assert dec.stats.oversized == 1 and dec.stats.bad_magic == 0
+    # only the magic is dropped: the rest of the header is scanned as garbage
+    assert dec.stats.oversized == 1 and (dec.stats.bad_magic, dec.stats.garbage_bytes) == (1, 4)
     assert dec.feed(HEADER.pack(MAGIC, PROTOCOL_VERSION, KIND_HEARTBEAT, 0xFFFF)) == []
     assert dec.pending == 0
     assert dec.stats.oversized == 2 and dec.stats.dropped == 2
@@ -237,13 +265,11 @@ def test_decoder_oversized_length_is_not_trusted() -> None:
 def test_decoder_unknown_version_kind_and_bad_length_are_skipped() -> None:
     dec = MessageDecoder()
     data = (
-        raw_measurement(1, version=2)
+        raw_measurement(1, version=1)  # an old sender: its header is not trusted
         + encode_measurement(meas(2))
-        + HEADER.pack(MAGIC, PROTOCOL_VERSION, 9, 5)
-        + b"\x01\x02\x03\x04\x05"
+        + frame_message(9, b"\x01\x02\x03\x04\x05")  # a newer kind, authenticated
         + encode_measurement(meas(3))
-        + HEADER.pack(MAGIC, PROTOCOL_VERSION, KIND_MEASUREMENT, 39)
-        + bytes(39)
+        + frame_message(KIND_MEASUREMENT, bytes(39))
         + HEADER.pack(MAGIC, PROTOCOL_VERSION, KIND_HEARTBEAT, 0)
         + encode_measurement(meas(4))
     )
@@ -251,11 +277,24 @@ def test_decoder_unknown_version_kind_and_bad_length_are_skipped() -> None:
     assert seqs(got) == [2, 3, 4]
     s = dec.stats
     assert (s.unknown_version, s.unknown_kind, s.bad_length) == (1, 1, 2)
-    # unknown versions and kinds are skipped by their length (forward compatible); a known
-    # kind with a wrong length is a corrupt header: only the header is dropped, and the 39
-    # bytes it announced are scanned as garbage up to the next magic
-    assert s.bad_magic == 1 and s.garbage_bytes == 39
+    # an authenticated unknown kind is skipped by its length (forward compatible); any header
+    # that is not trusted loses its magic only and the rest is scanned as garbage
+    assert s.bad_magic == 3 and s.garbage_bytes == (4 + 40 + 8) + (4 + 39 + 8) + 4
     assert s.dropped == 4 and s.measurements == 3
+
+
+def test_a_forged_or_corrupt_message_fails_its_mac() -> None:
+    dec = MessageDecoder()
+    good = encode_measurement(meas(1))
+    flipped = bytearray(encode_measurement(meas(2)))
+    flipped[12] ^= 0x40  # one bit of t_capture
+    other = encode_measurement(meas(5), token="not ours")
+    data = bytes(flipped) + other + good[:-1] + bytes([good[-1] ^ 1]) + encode_measurement(meas(3))
+    assert seqs(dec.feed(data)) == [3]
+    assert dec.stats.bad_mac == 3 and dec.stats.dropped == 3
+    # a forged high seq cannot block the tracker's next messages
+    forged = raw_measurement(4_000_000_000)[:-MAC_SIZE] + bytes(MAC_SIZE)
+    assert seqs(dec.feed(forged + encode_measurement(meas(4)))) == [4]
 
 
 def test_a_wrong_length_does_not_swallow_the_messages_behind_it() -> None:
@@ -265,6 +304,12 @@ def test_a_wrong_length_does_not_swallow_the_messages_behind_it() -> None:
     )
     assert seqs(dec.feed(data)) == [1, 2, 3, 4, 5, 6, 7]
     assert dec.stats.bad_length == 1
+    # an unknown kind announcing 250 bytes, with no valid MAC: the messages inside are found
+    # as soon as they are complete, without waiting for the 250 bytes
+    dec = MessageDecoder()
+    bogus = HEADER.pack(MAGIC, PROTOCOL_VERSION, 99, 250)
+    assert seqs(dec.feed(bogus + encode_measurement(meas(1)))) == [1]
+    assert dec.stats.bad_mac == 1
 
 
 def test_decoder_rejects_non_finite_numbers_and_bad_quality() -> None:
@@ -276,10 +321,8 @@ def test_decoder_rejects_non_finite_numbers_and_bad_quality() -> None:
         + raw_measurement(4, quality=math.nan)
         + raw_measurement(5, quality=1.5)
         + raw_measurement(6, quality=-0.25)
-        + HEADER.pack(MAGIC, PROTOCOL_VERSION, KIND_HEARTBEAT, 8)
-        + struct.pack("<d", math.nan)
-        + HEADER.pack(MAGIC, PROTOCOL_VERSION, KIND_BALL_LOST, 12)
-        + struct.pack("<Id", 7, math.inf)
+        + frame_message(KIND_HEARTBEAT, struct.pack("<d", math.nan))
+        + frame_message(KIND_BALL_LOST, struct.pack("<Id", 7, math.inf))
         + raw_measurement(8, quality=1.0)
         + raw_measurement(9, quality=0.0)
     )
@@ -383,7 +426,7 @@ def test_round_trip_over_tcp() -> None:
         assert b.quality == a.quality
         assert b.t_arrival == 9.5
     assert stats.measurements == n and stats.dropped == 0 and stats.connections == 1
-    assert stats.bytes_received == n * 48
+    assert stats.bytes_received == len(HELLO) + n * 56
 
 
 def test_receiver_time_offset_can_be_changed_while_running() -> None:
@@ -418,8 +461,9 @@ def test_receiver_survives_malformed_input_and_accepts_a_new_connection() -> Non
         assert wait_until(lambda: not rx.connected)
         assert seqs(rx.poll()) == [1, 3]
         s = rx.stats
-        assert (s.bad_magic, s.garbage_bytes) == (1, 5)
-        dropped = (s.unknown_kind, s.non_finite, s.oversized, s.duplicate, s.truncated)
+        # "hello", then the rest of the two headers that lost their magic (4 + "abc", 4)
+        assert (s.bad_magic, s.garbage_bytes) == (3, 5 + 7 + 4)
+        dropped = (s.bad_mac, s.non_finite, s.oversized, s.duplicate, s.truncated)
         assert dropped == (1, 1, 1, 1, 1)
         assert s.dropped == 5 and s.measurements == 2
         assert (s.connections, s.disconnects, s.errors) == (1, 1, 0)
@@ -478,8 +522,10 @@ def test_a_stranger_cannot_evict_a_live_tracker() -> None:
         tx.connect(TIMEOUT)
         tx.send(meas(1))
         assert seqs(rx.wait_for(1, TIMEOUT)) == [1]
-        stranger = raw_client(rx.port)  # connects and says nothing
+        stranger = raw_client(rx.port)  # a second tracker, authenticated: refused
         assert wait_until(lambda: rx.stats.refused == 1)
+        stranger.settimeout(TIMEOUT)
+        assert stranger.recv(1) == b""
         stranger.close()
         tx.send(meas(2))  # the tracker's connection is untouched
         assert seqs(rx.wait_for(1, TIMEOUT)) == [2]
@@ -532,7 +578,7 @@ def test_stop_is_prompt_while_connected() -> None:
     client = raw_client(rx.port)
     assert rx.wait_connected(TIMEOUT)
     client.sendall(encode_measurement(meas(1))[:10])  # mid-message
-    assert wait_until(lambda: rx.stats.bytes_received == 10)
+    assert wait_until(lambda: rx.stats.bytes_received == len(HELLO) + 10)
     t0 = time.monotonic()
     rx.stop()
     assert time.monotonic() - t0 < 0.5
@@ -576,3 +622,200 @@ def test_from_config() -> None:
             tx.connect(TIMEOUT)
             tx.send(meas(3))
             assert [m.t_arrival for m in rx.wait_for(1, TIMEOUT)] == [2.0]
+
+
+# --------------------------------------------------------------------------------------------
+# Hardening: fuzzing, strangers, slow-loris
+
+
+def _fuzz(rng: np.random.Generator, k: int) -> bytes:
+    """One fuzzed "message": garbage of one of several kinds (none carries a valid MAC)."""
+    kind = int(rng.integers(7))
+    if kind == 0:  # random bytes
+        return rng.bytes(int(rng.integers(1, 80)))
+    if kind == 1:  # a tracker message with 1-3 bytes changed (header, payload or MAC)
+        data = bytearray(encode_measurement(meas(k)))
+        for i in rng.choice(len(data), size=int(rng.integers(1, 4)), replace=False):
+            data[i] ^= int(rng.integers(1, 256))
+        return bytes(data)
+    if kind == 2:  # a tracker message cut short
+        data = encode_measurement(meas(k))
+        return data[: int(rng.integers(1, len(data)))]
+    if kind == 3:  # an oversized length field
+        length = int(rng.integers(MAX_PAYLOAD_LENGTH + 1, 65536))
+        return HEADER.pack(MAGIC, PROTOCOL_VERSION, int(rng.integers(256)), length)
+    if kind == 4:  # a plausible length (any kind or version) over random bytes
+        length = int(rng.integers(0, MAX_PAYLOAD_LENGTH + 1))
+        header = HEADER.pack(MAGIC, int(rng.integers(4)), int(rng.integers(8)), length)
+        return header + rng.bytes(int(rng.integers(0, length + 20)))
+    if kind == 5:  # a well-formed message under another token, with a seq far ahead
+        return encode_measurement(meas(k + 10**6), token="a stranger's")
+    return MAGIC * int(rng.integers(1, 4))  # bare magics
+
+
+def _fuzzed_stream(n: int, seed: int = 16) -> tuple[bytes, list[int], int]:
+    """``n`` fuzzed messages, each followed by a valid tracker message (a measurement, or every
+    fifth time a heartbeat); returns the stream, the measurement seqs and the heartbeats."""
+    rng = np.random.default_rng(seed)
+    parts, sent, beats = [], [], 0
+    for k in range(n):
+        parts.append(_fuzz(rng, k))
+        if k % 5 == 4:
+            parts.append(encode_heartbeat(float(k)))
+            beats += 1
+        else:
+            parts.append(encode_measurement(meas(k)))
+            sent.append(k)
+    return b"".join(parts), sent, beats
+
+
+def test_ten_thousand_fuzzed_messages_leave_the_trackers_messages_intact() -> None:
+    data, sent, beats = _fuzzed_stream(10_000)
+    rng = np.random.default_rng(7)
+    dec = MessageDecoder()
+    got: list = []
+    i = 0
+    while i < len(data):  # in chunks of random sizes, down to single bytes
+        n = int(rng.integers(1, 3000))
+        got += dec.feed(data[i : i + n])
+        i += n
+    assert seqs([m for m in got if isinstance(m, BallMeasurement)]) == sent
+    assert sum(isinstance(m, Heartbeat) for m in got) == beats
+    s = dec.stats
+    assert s.measurements == len(sent) and s.heartbeats == beats
+    assert s.bad_mac > 1000 and s.oversized > 1000 and s.garbage_bytes > 100_000
+    assert s.out_of_order == 0 and s.duplicate == 0  # no forged seq got through
+    assert dec.pending <= HEADER.size + MAX_PAYLOAD_LENGTH + MAC_SIZE
+
+
+def test_ten_thousand_fuzzed_messages_over_tcp() -> None:
+    data, sent, beats = _fuzzed_stream(10_000, seed=17)
+    with MeasurementReceiver(max_queue=len(sent) + 1) as rx:
+        client = raw_client(rx.port)
+        assert rx.wait_connected(TIMEOUT)
+        for i in range(0, len(data), 4096):
+            client.sendall(data[i : i + 4096])
+        assert rx.wait_bytes(len(HELLO) + len(data), 10.0)  # all decoded and delivered
+        got = rx.poll()
+        client.close()
+        s = rx.stats
+    assert seqs(got) == sent
+    assert s.heartbeats == beats and s.connections == 1 and s.out_of_order == 0
+
+
+def test_slow_loris_stranger_cannot_block_the_tracker() -> None:
+    """A stray client trickling one garbage byte at a time: it is closed after the hello
+    timeout, it never counted as a tracker, and the tracker connects meanwhile."""
+    with MeasurementReceiver(hello_timeout=0.3, takeover_after=0.2) as rx:
+        loris = raw_client(rx.port, hello=None)
+        stop = threading.Event()
+
+        def trickle() -> None:
+            with contextlib.suppress(OSError):
+                while not stop.is_set():
+                    loris.send(b"\x00")
+                    time.sleep(0.05)
+
+        thread = threading.Thread(target=trickle, daemon=True)
+        thread.start()
+        time.sleep(0.1)
+        with MeasurementSender(port=rx.port) as tx:  # the tracker, while the loris trickles
+            tx.connect(TIMEOUT)
+            assert rx.wait_connected(TIMEOUT)
+            for i in range(20):
+                tx.send(meas(i))
+                time.sleep(0.02)
+            assert seqs(rx.wait_for(20, TIMEOUT)) == list(range(20))
+            assert wait_until(lambda: rx.stats.auth_timeouts == 1)
+            loris.settimeout(TIMEOUT)
+            with contextlib.suppress(OSError):
+                assert loris.recv(1) == b""  # closed by the receiver
+            stop.set()
+            thread.join(TIMEOUT)
+            loris.close()
+            s = rx.stats
+            assert s.connections == 1 and not rx.connection_lost
+            assert s.garbage_bytes == 0 and s.stranger_bytes > 0  # its bytes are not the tracker's
+
+
+def test_garbage_does_not_keep_a_dead_tracker_alive() -> None:
+    """An admitted peer that sends only garbage is lost after the idle timeout, and a
+    restarted tracker takes over although the garbage keeps coming."""
+    with MeasurementReceiver(idle_timeout=0.3, takeover_after=0.2) as rx:
+        zombie = raw_client(rx.port)
+        assert rx.wait_connected(TIMEOUT)
+        zombie.sendall(encode_measurement(meas(1)))
+        assert seqs(rx.wait_for(1, TIMEOUT)) == [1]
+        deadline = time.monotonic() + 0.6
+        while time.monotonic() < deadline:  # one garbage byte every 50 ms, and a bad message
+            zombie.sendall(b"\xff")
+            bad = raw_measurement(99)
+            zombie.sendall(bad[:-1] + bytes([bad[-1] ^ 1]))  # its MAC broken
+            time.sleep(0.05)
+        assert rx.connection_lost and rx.stats.idle_timeouts == 1
+        assert rx.lost_at is not None
+        with MeasurementSender(port=rx.port) as tx:
+            tx.connect(TIMEOUT)
+            tx.send(meas(0))
+            assert seqs(rx.wait_for(1, TIMEOUT)) == [0]
+            s = rx.stats
+            assert (s.connections, s.disconnects, s.refused) == (2, 1, 0)
+        zombie.close()
+
+
+@pytest.mark.parametrize(
+    "opening",
+    [
+        encode_hello("wrong token"),  # fails its MAC
+        frame_message(KIND_HELLO, token_digest("wrong token")),  # our MAC, a wrong digest
+        encode_measurement(meas(1)),  # a message before the hello
+        b"",  # nothing, then goes away
+    ],
+    ids=["wrong-token", "wrong-digest", "no-hello", "silent"],
+)
+def test_a_stranger_without_the_token_is_rejected_and_the_tracker_undisturbed(
+    opening: bytes,
+) -> None:
+    with MeasurementReceiver(hello_timeout=5.0) as rx, MeasurementSender(port=rx.port) as tx:
+        tx.connect(TIMEOUT)
+        tx.send(meas(1))
+        assert seqs(rx.wait_for(1, TIMEOUT)) == [1]
+        stranger = raw_client(rx.port, hello=None)
+        stranger.sendall(opening + encode_measurement(meas(50)))
+        if not opening:
+            stranger.close()
+        assert wait_until(lambda: rx.stats.auth_failures == 1)
+        if opening:
+            stranger.settimeout(TIMEOUT)
+            with contextlib.suppress(OSError):
+                assert stranger.recv(1) == b""
+            stranger.close()
+        tx.send(meas(2))
+        assert seqs(rx.wait_for(1, TIMEOUT)) == [2]  # never 50
+        s = rx.stats
+        assert (s.connections, s.measurements) == (1, 2) and not rx.connection_lost
+
+
+def test_the_token_is_the_receivers() -> None:
+    with MeasurementReceiver(token="s3cret", hello_timeout=0.3) as rx:
+        with MeasurementSender(port=rx.port) as tx:  # the default token
+            tx.connect(TIMEOUT)
+            assert wait_until(lambda: rx.stats.auth_failures == 1)
+            assert not rx.connected
+        with MeasurementSender(port=rx.port, token="s3cret") as tx:
+            tx.connect(TIMEOUT)
+            tx.send(meas(1))
+            assert seqs(rx.wait_for(1, TIMEOUT)) == [1]
+
+
+def test_many_strangers_cannot_fill_the_receiver() -> None:
+    with MeasurementReceiver(max_pending=4, hello_timeout=5.0) as rx:
+        strangers = [raw_client(rx.port, hello=None) for _ in range(10)]
+        assert wait_until(lambda: rx.stats.refused == 6)  # the oldest waiting were evicted
+        assert rx.pending == 4
+        with MeasurementSender(port=rx.port) as tx:
+            tx.connect(TIMEOUT)
+            tx.send(meas(1))
+            assert seqs(rx.wait_for(1, TIMEOUT)) == [1]
+        for stranger in strangers:
+            stranger.close()

@@ -7,11 +7,14 @@ Bad input is dropped and counted in `LinkStats`, never raised. The byte layout a
 are documented in ``docs/link-protocol.md``.
 
 Wire format (little-endian, `struct`): an 8-byte header ``magic b"BCAT", version u8, kind u8,
-payload_length u16`` followed by the payload of the kind:
+payload_length u16``, the payload of the kind, and an 8-byte MAC (HMAC-SHA256 of header and
+payload keyed by `token_digest` of the shared token, truncated):
 
 * ``KIND_MEASUREMENT`` (1): ``seq u32, t_capture f64, x f64, y f64, z f64, quality f32`` (40 B),
 * ``KIND_HEARTBEAT`` (2): ``t_sent f64`` (8 B),
-* ``KIND_BALL_LOST`` (3): ``seq u32, t_capture f64`` (12 B).
+* ``KIND_BALL_LOST`` (3): ``seq u32, t_capture f64`` (12 B),
+* ``KIND_HELLO`` (4): ``token_digest 32 B`` (SHA-256 of the shared token, `token_digest`): the
+  first message of every connection; the receiver admits a connection only after a valid one.
 
 ``t_arrival`` is not sent: the receiver stamps it with its own clock.
 """
@@ -20,7 +23,11 @@ from __future__ import annotations
 
 import contextlib
 import dataclasses
+import functools
+import hashlib
+import hmac
 import math
+import os
 import selectors
 import socket
 import struct
@@ -40,41 +47,58 @@ if TYPE_CHECKING:
     from ballcatch.config import PerceptionConfig
 
 __all__ = [
+    "DEFAULT_TOKEN",
     "HEADER",
     "KIND_BALL_LOST",
     "KIND_HEARTBEAT",
+    "KIND_HELLO",
     "KIND_MEASUREMENT",
+    "MAC_SIZE",
     "MAGIC",
     "MAX_PAYLOAD_LENGTH",
     "PROTOCOL_VERSION",
+    "TOKEN_ENV",
     "BallLost",
     "Heartbeat",
+    "Hello",
     "LinkStats",
     "MeasurementReceiver",
     "MeasurementSender",
     "Message",
     "MessageDecoder",
+    "default_token",
     "encode_ball_lost",
     "encode_heartbeat",
+    "encode_hello",
     "encode_measurement",
+    "frame_message",
+    "token_digest",
 ]
 
 MAGIC = b"BCAT"
-PROTOCOL_VERSION = 1
+PROTOCOL_VERSION = 2  # 2: every message carries a MAC; a hello opens the connection
 KIND_MEASUREMENT = 1
 KIND_HEARTBEAT = 2
 KIND_BALL_LOST = 3
+KIND_HELLO = 4
 MAX_PAYLOAD_LENGTH = 256  # bytes; a header announcing more is "oversized"
+MAC_SIZE = 8  # bytes: HMAC-SHA256 of header + payload, truncated
 
 HEADER = struct.Struct("<4sBBH")  # magic, version, kind, payload_length
 _MEASUREMENT = struct.Struct("<Iddddf")  # seq, t_capture, x, y, z, quality
 _HEARTBEAT = struct.Struct("<d")  # t_sent
 _BALL_LOST = struct.Struct("<Id")  # seq, t_capture
+_HELLO_SIZE = 32  # bytes: a SHA-256 digest
 _PAYLOAD_LENGTH = {
     KIND_MEASUREMENT: _MEASUREMENT.size,
     KIND_HEARTBEAT: _HEARTBEAT.size,
     KIND_BALL_LOST: _BALL_LOST.size,
+    KIND_HELLO: _HELLO_SIZE,
 }
+#: The token both ends use when none is given and ``$BALLCATCH_LINK_TOKEN`` is not set: enough
+#: to turn away stray local clients (port scanners, a wrong program), not a secret.
+DEFAULT_TOKEN = "ballcatch-local"
+TOKEN_ENV = "BALLCATCH_LINK_TOKEN"
 _MAX_SEQ = 2**32 - 1
 _RECV_CHUNK = 65536  # bytes read per recv() call
 _T = TypeVar("_T")
@@ -108,7 +132,30 @@ class BallLost:
     t_arrival: float
 
 
-Message = BallMeasurement | Heartbeat | BallLost
+@dataclass(frozen=True)
+class Hello:
+    """The first message of a connection: the tracker's proof that it knows the token.
+
+    Attributes:
+        digest: `token_digest` of the sender's token (32 bytes).
+        t_arrival: the receiver's clock (plus its offset) when it arrived, s.
+    """
+
+    digest: bytes
+    t_arrival: float
+
+
+Message = BallMeasurement | Heartbeat | BallLost | Hello
+
+
+def default_token() -> str:
+    """``$BALLCATCH_LINK_TOKEN`` if set (and not empty), else `DEFAULT_TOKEN`."""
+    return os.environ.get(TOKEN_ENV) or DEFAULT_TOKEN
+
+
+def token_digest(token: str) -> bytes:
+    """What a hello carries for ``token``: SHA-256 of ``b"ballcatch-link-v1:" + token``."""
+    return hashlib.sha256(b"ballcatch-link-v1:" + token.encode("utf-8")).digest()
 
 
 @dataclass
@@ -120,14 +167,21 @@ class LinkStats:
     ``garbage_bytes`` (the bytes in those runs).
     Dropped messages (see `dropped`): ``unknown_version``, ``unknown_kind``, ``bad_length``
     (payload length wrong for the kind), ``oversized`` (length > `MAX_PAYLOAD_LENGTH`),
+    ``bad_mac`` (the MAC does not match: corrupt, forged or another token's),
     ``non_finite`` (NaN or inf number), ``bad_quality`` (finite quality outside [0, 1]),
     ``out_of_order`` (seq lower than the last accepted), ``duplicate`` (seq equal to it),
     ``truncated`` (an incomplete message when the stream ended).
     Receiver only: ``queue_overflow`` (oldest queued items discarded because a queue was
     full), ``connections`` (accepted), ``disconnects`` (connections that ended other than by
     `MeasurementReceiver.stop`), ``errors`` (socket errors on a connection or on accept),
-    ``refused`` (connections turned away while the current peer was sending), ``idle_timeouts``
-    (a connected peer silent for longer than the idle timeout).
+    ``refused`` (authenticated connections turned away while the tracker was alive, and
+    unauthenticated ones evicted when too many were waiting), ``idle_timeouts`` (the tracker
+    sent no valid message for longer than the idle timeout).
+    Authentication (receiver only): ``hellos`` (hello messages on admitted connections),
+    ``auth_failures`` (connections closed for a wrong token, a message before the hello, or
+    an end before it), ``auth_timeouts`` (no valid hello within the hello timeout),
+    ``stranger_bytes`` (bytes received on connections that were never admitted; their garbage
+    and messages are not in the other counters).
     """
 
     bytes_received: int = 0
@@ -140,6 +194,7 @@ class LinkStats:
     unknown_kind: int = 0
     bad_length: int = 0
     oversized: int = 0
+    bad_mac: int = 0
     non_finite: int = 0
     bad_quality: int = 0
     out_of_order: int = 0
@@ -151,10 +206,14 @@ class LinkStats:
     errors: int = 0
     refused: int = 0
     idle_timeouts: int = 0
+    hellos: int = 0
+    auth_failures: int = 0
+    auth_timeouts: int = 0
+    stranger_bytes: int = 0
 
     @property
     def messages(self) -> int:
-        """Valid messages decoded, of all kinds."""
+        """Valid data messages decoded: measurements, heartbeats and ball-lost notices."""
         return self.measurements + self.heartbeats + self.ball_lost
 
     @property
@@ -165,6 +224,7 @@ class LinkStats:
             + self.unknown_kind
             + self.bad_length
             + self.oversized
+            + self.bad_mac
             + self.non_finite
             + self.bad_quality
             + self.out_of_order
@@ -176,6 +236,18 @@ class LinkStats:
         """An independent snapshot of the counters."""
         return dataclasses.replace(self)
 
+    def add(self, other: LinkStats) -> None:
+        """Add ``other``'s counters to these."""
+        for f in dataclasses.fields(self):
+            setattr(self, f.name, getattr(self, f.name) + getattr(other, f.name))
+
+    def to_dict(self) -> dict[str, int]:
+        """The counters (and `messages`, `dropped`) as a plain dict, e.g. for ``result.json``."""
+        out = dataclasses.asdict(self)
+        out["messages"] = self.messages
+        out["dropped"] = self.dropped
+        return out
+
 
 # --------------------------------------------------------------------------------------------
 # Encoding
@@ -185,13 +257,30 @@ def _header(kind: int, payload_length: int) -> bytes:
     return HEADER.pack(MAGIC, PROTOCOL_VERSION, kind, payload_length)
 
 
+@functools.lru_cache(maxsize=16)
+def _key(token: str | None) -> bytes:
+    """The MAC key of ``token`` (None: `default_token`)."""
+    return token_digest(default_token() if token is None else token)
+
+
+def _mac(key: bytes, framed: bytes | bytearray | memoryview) -> bytes:
+    return hmac.digest(key, framed, "sha256")[:MAC_SIZE]
+
+
+def frame_message(kind: int, payload: bytes, token: str | None = None) -> bytes:
+    """Header, ``payload`` and MAC for ``token``: any kind, unchecked (for tests and faults)."""
+    framed = _header(kind, len(payload)) + payload
+    return framed + _mac(_key(token), framed)
+
+
 def _check_seq(seq: int) -> None:
     if not 0 <= seq <= _MAX_SEQ:
         raise ValueError(f"seq: must fit in an unsigned 32-bit integer, got {seq}")
 
 
-def encode_measurement(m: BallMeasurement) -> bytes:
-    """Encode a measurement (``t_arrival`` is not sent; quality is sent as a 32-bit float).
+def encode_measurement(m: BallMeasurement, token: str | None = None) -> bytes:
+    """Encode a measurement (``t_arrival`` is not sent; quality is sent as a 32-bit float),
+    MAC'd with ``token`` (default: `default_token`).
 
     Raises:
         ValueError: if ``m.seq`` does not fit in 32 unsigned bits.
@@ -199,22 +288,28 @@ def encode_measurement(m: BallMeasurement) -> bytes:
     _check_seq(m.seq)
     x, y, z = (float(v) for v in m.position)
     payload = _MEASUREMENT.pack(m.seq, m.t_capture, x, y, z, m.quality)
-    return _header(KIND_MEASUREMENT, len(payload)) + payload
+    return frame_message(KIND_MEASUREMENT, payload, token)
 
 
-def encode_heartbeat(t_sent: float) -> bytes:
+def encode_heartbeat(t_sent: float, token: str | None = None) -> bytes:
     """Encode a heartbeat stamped with the sender's clock ``t_sent``, s (must be finite)."""
     if not math.isfinite(t_sent):
         raise ValueError(f"t_sent: must be finite, got {t_sent}")
-    return _header(KIND_HEARTBEAT, _HEARTBEAT.size) + _HEARTBEAT.pack(t_sent)
+    return frame_message(KIND_HEARTBEAT, _HEARTBEAT.pack(t_sent), token)
 
 
-def encode_ball_lost(seq: int, t_capture: float) -> bytes:
+def encode_hello(token: str | None = None) -> bytes:
+    """Encode the hello that opens a connection, for the shared ``token``."""
+    token = default_token() if token is None else token
+    return frame_message(KIND_HELLO, token_digest(token), token)
+
+
+def encode_ball_lost(seq: int, t_capture: float, token: str | None = None) -> bytes:
     """Encode a "ball lost" notice for frame ``seq`` exposed at ``t_capture``, s."""
     _check_seq(seq)
     if not math.isfinite(t_capture):
         raise ValueError(f"t_capture: must be finite, got {t_capture}")
-    return _header(KIND_BALL_LOST, _BALL_LOST.size) + _BALL_LOST.pack(seq, t_capture)
+    return frame_message(KIND_BALL_LOST, _BALL_LOST.pack(seq, t_capture), token)
 
 
 # --------------------------------------------------------------------------------------------
@@ -240,6 +335,7 @@ class MessageDecoder:
         clock: arrival clock, s; called once per `feed` that yields a message.
         time_offset: added to ``clock()`` for the arrival stamps, s.
         stats: counters to update (shared with a receiver); a fresh `LinkStats` by default.
+        token: the shared token the MACs are checked with (default: `default_token`).
     """
 
     def __init__(
@@ -247,7 +343,9 @@ class MessageDecoder:
         clock: Callable[[], float] = time.monotonic,
         time_offset: float = 0.0,
         stats: LinkStats | None = None,
+        token: str | None = None,
     ) -> None:
+        self._mac_key = _key(token)
         self.clock = clock
         self.time_offset = time_offset
         self.stats = LinkStats() if stats is None else stats
@@ -266,30 +364,61 @@ class MessageDecoder:
         self._buf += data
         out: list[Message] = []
         t_arrival: float | None = None
-        while self._synchronise() and len(self._buf) >= HEADER.size:
-            _, version, kind, length = HEADER.unpack_from(self._buf)
-            if length > MAX_PAYLOAD_LENGTH:
-                self.stats.oversized += 1
-                del self._buf[: HEADER.size]  # the length is not trusted: resynchronise
+        buf = self._buf
+        while self._synchronise() and len(buf) >= HEADER.size:
+            fault = self._header_fault(0)
+            if fault is None:
+                length = HEADER.unpack_from(buf)[3]
+                end = HEADER.size + length + MAC_SIZE
+                if len(buf) < end:
+                    if self._complete_message_after(1) is None:
+                        break  # wait for the rest
+                    fault = "bad_mac"  # a whole valid message inside its frame: a bogus header
+                elif not hmac.compare_digest(
+                    _mac(self._mac_key, buf[: end - MAC_SIZE]), buf[end - MAC_SIZE : end]
+                ):
+                    fault = "bad_mac"
+            if fault is not None:
+                # the header is not trusted: drop its magic only and resynchronise (a real magic
+                # may begin inside a corrupt header; "BCAT" cannot overlap itself)
+                setattr(self.stats, fault, getattr(self.stats, fault) + 1)
+                del buf[: len(MAGIC)]
                 continue
-            expected = _PAYLOAD_LENGTH.get(kind)
-            if version == PROTOCOL_VERSION and expected is not None and length != expected:
-                # a kind we know with a wrong length: a corrupt header, not a message to skip
-                # by its length (that could swallow the valid messages behind it)
-                self.stats.bad_length += 1
-                del self._buf[: HEADER.size]
-                continue
-            end = HEADER.size + length
-            if len(self._buf) < end:
-                break
-            payload = bytes(self._buf[HEADER.size : end])
-            del self._buf[:end]
+            _, _, kind, _ = HEADER.unpack_from(buf)
+            payload = bytes(buf[HEADER.size : end - MAC_SIZE])
+            del buf[:end]
             if t_arrival is None:
                 t_arrival = self.clock() + self.time_offset
-            message = self._decode(version, kind, payload, t_arrival)
+            message = self._decode(kind, payload, t_arrival)
             if message is not None:
                 out.append(message)
         return out
+
+    def _header_fault(self, i: int) -> str | None:
+        """Why the header at ``self._buf[i:]`` cannot start a message (a counter), or None."""
+        _, version, kind, length = HEADER.unpack_from(self._buf, i)
+        if version != PROTOCOL_VERSION:
+            return "unknown_version"
+        if length > MAX_PAYLOAD_LENGTH:
+            return "oversized"
+        expected = _PAYLOAD_LENGTH.get(kind)
+        if expected is not None and length != expected:
+            return "bad_length"
+        return None
+
+    def _complete_message_after(self, start: int) -> int | None:
+        """Where in the buffer, from ``start``, a complete message with a valid MAC begins."""
+        buf = self._buf
+        i = buf.find(MAGIC, start)
+        while 0 <= i <= len(buf) - HEADER.size:
+            if self._header_fault(i) is None:
+                end = i + HEADER.size + HEADER.unpack_from(buf, i)[3] + MAC_SIZE
+                if end <= len(buf) and hmac.compare_digest(
+                    _mac(self._mac_key, buf[i : end - MAC_SIZE]), buf[end - MAC_SIZE : end]
+                ):
+                    return i
+            i = buf.find(MAGIC, i + 1)
+        return None
 
     def finish(self) -> None:
         """End of the stream: count an incomplete message as truncated; reset for a new stream.
@@ -319,18 +448,11 @@ class MessageDecoder:
         self._in_garbage = False
         return True
 
-    def _decode(self, version: int, kind: int, payload: bytes, t_arrival: float) -> Message | None:
-        """Validate one framed message; count and return None if it is dropped."""
+    def _decode(self, kind: int, payload: bytes, t_arrival: float) -> Message | None:
+        """Validate one authenticated message; count and return None if it is dropped."""
         s = self.stats
-        if version != PROTOCOL_VERSION:
-            s.unknown_version += 1
-            return None
-        expected = _PAYLOAD_LENGTH.get(kind)
-        if expected is None:
+        if kind not in _PAYLOAD_LENGTH:  # a newer sender's kind: skipped by its length
             s.unknown_kind += 1
-            return None
-        if len(payload) != expected:
-            s.bad_length += 1
             return None
         if kind == KIND_HEARTBEAT:
             (t_sent,) = _HEARTBEAT.unpack(payload)
@@ -339,6 +461,9 @@ class MessageDecoder:
                 return None
             s.heartbeats += 1
             return Heartbeat(t_sent=t_sent, t_arrival=t_arrival)
+        if kind == KIND_HELLO:
+            s.hellos += 1
+            return Hello(digest=payload, t_arrival=t_arrival)
         if kind == KIND_BALL_LOST:
             seq, t_capture = _BALL_LOST.unpack(payload)
             if not math.isfinite(t_capture):
@@ -386,20 +511,29 @@ class MessageDecoder:
 class MeasurementSender:
     """TCP client on the tracker side (TCP_NODELAY, one message per `send`).
 
+    `connect` opens the connection with a hello carrying ``token``; the receiver admits the
+    connection only if its token is the same.
+
     Args:
         host, port: the controller's `MeasurementReceiver`.
+        token: the shared token (default: `default_token`, i.e. ``$BALLCATCH_LINK_TOKEN`` or
+            `DEFAULT_TOKEN`).
     """
 
-    def __init__(self, host: str = "127.0.0.1", port: int = 47474) -> None:
+    def __init__(
+        self, host: str = "127.0.0.1", port: int = 47474, token: str | None = None
+    ) -> None:
         self.host = host
         self.port = port
+        self.token = default_token() if token is None else token
         self.messages_sent = 0
+        self.bytes_sent = 0  # on the current connection, the hello included
         self._sock: socket.socket | None = None
 
     @classmethod
-    def from_config(cls, cfg: PerceptionConfig) -> MeasurementSender:
+    def from_config(cls, cfg: PerceptionConfig, token: str | None = None) -> MeasurementSender:
         """A sender to ``cfg.link_host:cfg.link_port``."""
-        return cls(host=cfg.link_host, port=cfg.link_port)
+        return cls(host=cfg.link_host, port=cfg.link_port, token=token)
 
     @property
     def connected(self) -> bool:
@@ -407,7 +541,8 @@ class MeasurementSender:
         return self._sock is not None
 
     def connect(self, timeout: float = 2.0) -> None:
-        """Connect, waiting at most ``timeout`` s; later sends also time out after ``timeout``.
+        """Connect and send the hello, waiting at most ``timeout`` s; later sends also time out
+        after ``timeout``.
 
         Raises:
             OSError: if the connection fails (refused, timed out, ...).
@@ -416,18 +551,31 @@ class MeasurementSender:
         sock = socket.create_connection((self.host, self.port), timeout=timeout)
         sock.setsockopt(socket.IPPROTO_TCP, socket.TCP_NODELAY, 1)
         self._sock = sock
+        self.bytes_sent = 0
+        self.send_raw(encode_hello(self.token))
 
     def send(self, m: BallMeasurement) -> None:
         """Send one measurement. Raises `ConnectionError` / `OSError` if the link is down."""
-        self._send(encode_measurement(m))
+        self._send(encode_measurement(m, self.token))
 
     def send_heartbeat(self, t_sent: float | None = None) -> None:
         """Send a heartbeat stamped ``t_sent`` s (default: ``time.monotonic()``)."""
-        self._send(encode_heartbeat(time.monotonic() if t_sent is None else t_sent))
+        self._send(encode_heartbeat(time.monotonic() if t_sent is None else t_sent, self.token))
 
     def send_ball_lost(self, seq: int, t_capture: float) -> None:
         """Tell the controller the ball was lost at frame ``seq`` (exposed at ``t_capture`` s)."""
-        self._send(encode_ball_lost(seq, t_capture))
+        self._send(encode_ball_lost(seq, t_capture, self.token))
+
+    def send_raw(self, data: bytes) -> None:
+        """Send ``data`` as it is (not counted as a message): for tests and fault injection."""
+        if self._sock is None:
+            raise ConnectionError("MeasurementSender is not connected")
+        try:
+            self._sock.sendall(data)
+        except OSError:
+            self.close()
+            raise
+        self.bytes_sent += len(data)
 
     def close(self) -> None:
         """Close the connection (idempotent)."""
@@ -438,13 +586,7 @@ class MeasurementSender:
             sock.close()
 
     def _send(self, data: bytes) -> None:
-        if self._sock is None:
-            raise ConnectionError("MeasurementSender is not connected")
-        try:
-            self._sock.sendall(data)
-        except OSError:
-            self.close()
-            raise
+        self.send_raw(data)
         self.messages_sent += 1
 
     def __enter__(self) -> Self:
@@ -463,29 +605,53 @@ class MeasurementSender:
 # Receiver (controller side)
 
 
+@dataclass
+class _Pending:
+    """A connection that has not yet sent its hello."""
+
+    sock: socket.socket
+    decoder: MessageDecoder
+    deadline: float  # time.monotonic() by which the hello must have arrived
+
+
 class MeasurementReceiver:
     """TCP server on the controller side; validates, counts and queues what the tracker sends.
 
-    One connection at a time. A new connection replaces the current one only if the current
-    peer has been silent for ``takeover_after`` s (a restarted tracker whose old connection is
-    half dead); while the current peer is sending, newcomers are refused and counted. When a
-    connected peer disconnects, its socket fails, or it stays silent for ``idle_timeout`` s,
+    Admission: every connection must open with a hello carrying the shared ``token``
+    (`MeasurementSender.connect` sends it). Until then it is *pending*: its bytes go to a
+    decoder of its own, nothing it sends is queued or counted as the tracker's, and it is
+    closed if the first valid message is not a hello with the right token, or a message fails
+    its MAC (another token's), or it ends first (``auth_failures``), or no hello came within
+    ``hello_timeout`` s (``auth_timeouts``), however many bytes it trickles.
+    At most ``max_pending`` connections wait at once (a newcomer beyond evicts the oldest), so
+    strangers cannot occupy the receiver; none of this touches the admitted tracker.
+
+    One tracker at a time. Liveness is counted in valid messages only (measurements,
+    heartbeats, ball-lost notices): garbage, dropped messages and bytes of any kind do not keep
+    a connection alive. An authenticated newcomer replaces the tracker only if the tracker has
+    sent no valid message for ``takeover_after`` s (a restarted tracker whose old connection is
+    half dead); while the tracker is alive, newcomers are refused and counted. When the tracker
+    disconnects, its socket fails, or it sends no valid message for ``idle_timeout`` s,
     `connection_lost` is set and stays set (latched, also across a reconnection) until
-    `clear_connection_lost`, so the controller sees every loss. The sequence check restarts
-    with each connection. Messages are decoded outside the lock that `poll` takes, so a flood
-    of input cannot stall the controller's polling.
+    `clear_connection_lost`, so the controller sees every loss (`lost_at` says when). The
+    sequence check restarts with each connection. Messages are decoded outside the lock that
+    `poll` takes, so a flood of input cannot stall the controller's polling.
 
     Args:
-        host: address to bind.
+        host: address to bind (loopback by default: the tracker runs on this machine).
         port: port to bind; 0 picks an ephemeral port (read `port` after `start`).
         clock: arrival clock, s (default ``time.monotonic``).
         time_offset: added to ``clock()`` for the arrival stamps, s; settable later (e.g. to
             ``-t_release`` to get episode time).
         max_queue: measurements kept until `poll`; when full the oldest is discarded and
             ``stats.queue_overflow`` counted. Same bound for the ball-lost notices.
-        idle_timeout: s of silence from a connected peer after which the connection counts as
-            lost (the tracker sends heartbeats when it sees no ball).
-        takeover_after: s of silence after which a new connection may replace the current one.
+        idle_timeout: s without a valid message from the tracker after which the connection
+            counts as lost (the tracker sends heartbeats when it sees no ball).
+        takeover_after: s without a valid message after which an authenticated newcomer may
+            replace the tracker.
+        token: the shared token (default: `default_token`).
+        hello_timeout: s a new connection has to send its hello.
+        max_pending: connections that may wait for their hello at once.
     """
 
     THREAD_NAME = "ballcatch-link-receiver"
@@ -500,12 +666,21 @@ class MeasurementReceiver:
         max_queue: int = 1024,
         idle_timeout: float = 2.0,
         takeover_after: float = 1.0,
+        token: str | None = None,
+        hello_timeout: float = 1.0,
+        max_pending: int = 8,
     ) -> None:
         if max_queue < 1:
             raise ValueError(f"max_queue: must be >= 1, got {max_queue}")
+        if max_pending < 1:
+            raise ValueError(f"max_pending: must be >= 1, got {max_pending}")
         self.idle_timeout = idle_timeout
         self.takeover_after = takeover_after
-        self._last_data = 0.0  # time.monotonic() of the last bytes from the current peer
+        self.hello_timeout = hello_timeout
+        self.max_pending = max_pending
+        self._token = default_token() if token is None else token
+        self._digest = token_digest(self._token)
+        self._last_valid = 0.0  # time.monotonic() of the tracker's last valid message
         self.host = host
         self._requested_port = port
         self._clock = clock
@@ -516,6 +691,8 @@ class MeasurementReceiver:
         self._lost_notices: deque[BallLost] = deque(maxlen=max_queue)
         self._last_heartbeat: Heartbeat | None = None
         self._last_arrival: float | None = None
+        self._lost_at: float | None = None
+        self._decoded_bytes = 0  # the tracker's bytes whose messages are delivered
         self._connected = threading.Event()
         self._connection_lost = threading.Event()
         self._stopping = threading.Event()
@@ -525,6 +702,7 @@ class MeasurementReceiver:
         self._selector: selectors.BaseSelector | None = None
         self._conn: socket.socket | None = None
         self._decoder: MessageDecoder | None = None
+        self._pending: dict[socket.socket, _Pending] = {}  # insertion order: oldest first
         self._thread: threading.Thread | None = None
         self._idle_flagged = False
 
@@ -536,10 +714,16 @@ class MeasurementReceiver:
         clock: Callable[[], float] = time.monotonic,
         time_offset: float = 0.0,
         max_queue: int = 1024,
+        token: str | None = None,
     ) -> MeasurementReceiver:
         """A receiver on ``cfg.link_host:cfg.link_port`` (other arguments as the constructor)."""
         return cls(
-            cfg.link_host, cfg.link_port, clock=clock, time_offset=time_offset, max_queue=max_queue
+            cfg.link_host,
+            cfg.link_port,
+            clock=clock,
+            time_offset=time_offset,
+            max_queue=max_queue,
+            token=token,
         )
 
     # -- lifecycle ---------------------------------------------------------------------------
@@ -616,17 +800,31 @@ class MeasurementReceiver:
 
     @property
     def connected(self) -> bool:
-        """True while a tracker is connected."""
+        """True while an admitted tracker is connected."""
         return self._connected.is_set()
 
     @property
+    def pending(self) -> int:
+        """Connections waiting for their hello."""
+        return len(self._pending)
+
+    @property
     def connection_lost(self) -> bool:
-        """True once a connected peer went away; latched until `clear_connection_lost`."""
+        """True once the tracker went away or fell silent; latched until
+        `clear_connection_lost`."""
         return self._connection_lost.is_set()
+
+    @property
+    def lost_at(self) -> float | None:
+        """The receiver's clock (plus offset) when `connection_lost` was set, s; None if not."""
+        with self._cond:
+            return self._lost_at if self._connection_lost.is_set() else None
 
     def clear_connection_lost(self) -> None:
         """Acknowledge a reported connection loss."""
-        self._connection_lost.clear()
+        with self._cond:
+            self._connection_lost.clear()
+            self._lost_at = None
 
     @property
     def last_heartbeat(self) -> Heartbeat | None:
@@ -641,12 +839,22 @@ class MeasurementReceiver:
             return self._last_arrival
 
     def wait_connected(self, timeout: float) -> bool:
-        """Block until a tracker is connected or ``timeout`` s passed; return `connected`."""
+        """Block until a tracker is admitted or ``timeout`` s passed; return `connected`."""
         return self._connected.wait(timeout)
 
     def wait_connection_lost(self, timeout: float) -> bool:
         """Block until `connection_lost` or ``timeout`` s passed; return `connection_lost`."""
         return self._connection_lost.wait(timeout)
+
+    def wait_bytes(self, n: int, timeout: float) -> bool:
+        """Block until the tracker's connections delivered ``n`` bytes in all (hellos included)
+        and they are decoded, the connection is lost, or ``timeout`` s passed; True if the
+        bytes are in (a caller that knows what the tracker sent can wait for exactly that)."""
+        with self._cond:
+            self._cond.wait_for(
+                lambda: self._decoded_bytes >= n or self._connection_lost.is_set(), timeout
+            )
+            return self._decoded_bytes >= n
 
     # -- data --------------------------------------------------------------------------------
 
@@ -683,7 +891,7 @@ class MeasurementReceiver:
         try:
             while not self._stopping.is_set():
                 try:
-                    events = selector.select(timeout=0.1)
+                    events = selector.select(timeout=0.05)
                 except OSError:
                     break
                 for key, _ in events:
@@ -693,9 +901,13 @@ class MeasurementReceiver:
                         self._accept()
                     elif key.data == "conn":
                         self._read()
-                self._check_idle()
+                    elif key.data == "pending":
+                        self._read_pending(key.fileobj)  # type: ignore[arg-type]
+                self._check_timeouts()
         finally:
             self._drop_connection(lost=False)
+            for sock in list(self._pending):
+                self._close_pending(sock)
 
     def _accept(self) -> None:
         assert self._listener is not None and self._selector is not None
@@ -708,25 +920,89 @@ class MeasurementReceiver:
                 self._stats.errors += 1
             self._stopping.wait(0.05)  # e.g. out of file descriptors: don't spin
             return
-        if self._conn is not None:
-            if time.monotonic() - self._last_data < self.takeover_after:
-                with self._cond:
-                    self._stats.refused += 1  # the current peer is alive: keep it
-                with contextlib.suppress(OSError):
-                    conn.close()
-                return
-            self._drop_connection(lost=True)  # a restarted tracker replaces a silent peer
+        if len(self._pending) >= self.max_pending:  # evict the oldest waiting connection
+            oldest = next(iter(self._pending))
+            self._close_pending(oldest, counter="refused")
         conn.setblocking(False)
         with contextlib.suppress(OSError):
             conn.setsockopt(socket.IPPROTO_TCP, socket.TCP_NODELAY, 1)
             conn.setsockopt(socket.SOL_SOCKET, socket.SO_KEEPALIVE, 1)
-        self._conn = conn
-        self._last_data = time.monotonic()
-        self._idle_flagged = False
+        decoder = MessageDecoder(clock=self._now, token=self._token)  # own counters till admitted
+        self._pending[conn] = _Pending(conn, decoder, time.monotonic() + self.hello_timeout)
+        self._selector.register(conn, selectors.EVENT_READ, "pending")
+
+    def _close_pending(self, sock: socket.socket, counter: str | None = None) -> None:
+        """Close a connection that was not admitted; its bytes count as a stranger's."""
+        entry = self._pending.pop(sock, None)
+        if entry is None:
+            return
+        if self._selector is not None:
+            with contextlib.suppress(KeyError, ValueError, OSError):
+                self._selector.unregister(sock)
+        with contextlib.suppress(OSError):
+            sock.close()
         with self._cond:
-            self._decoder = MessageDecoder(clock=self._now, stats=self._stats)
+            self._stats.stranger_bytes += entry.decoder.stats.bytes_received
+            if counter is not None:
+                setattr(self._stats, counter, getattr(self._stats, counter) + 1)
+
+    def _read_pending(self, sock: socket.socket) -> None:
+        entry = self._pending.get(sock)
+        if entry is None:
+            return
+        try:
+            data = sock.recv(_RECV_CHUNK)
+        except (BlockingIOError, InterruptedError):
+            return
+        except OSError:
+            self._close_pending(sock, counter="auth_failures")
+            return
+        if not data:
+            self._close_pending(sock, counter="auth_failures")  # went away before its hello
+            return
+        try:
+            messages = entry.decoder.feed(data)
+        except Exception:  # a decoder bug must not kill the thread
+            self._close_pending(sock, counter="auth_failures")
+            return
+        if entry.decoder.stats.bad_mac:  # a message under another token (or forged)
+            self._close_pending(sock, counter="auth_failures")
+            return
+        if not messages:
+            return  # garbage or a partial message: it does not extend the hello deadline
+        first = messages[0]
+        if not (isinstance(first, Hello) and hmac.compare_digest(first.digest, self._digest)):
+            self._close_pending(sock, counter="auth_failures")
+            return
+        self._admit(entry, messages[1:])
+
+    def _tracker_alive(self) -> bool:
+        return self._conn is not None and time.monotonic() - self._last_valid < self.takeover_after
+
+    def _admit(self, entry: _Pending, messages: list[Message]) -> None:
+        """An authenticated connection: the tracker unless the current one is alive."""
+        assert self._selector is not None
+        sock = entry.sock
+        if self._tracker_alive():
+            self._close_pending(sock, counter="refused")  # keep the live tracker
+            return
+        self._pending.pop(sock)
+        self._drop_connection(lost=True)  # a restarted tracker replaces a silent one
+        with contextlib.suppress(KeyError, ValueError, OSError):
+            self._selector.modify(sock, selectors.EVENT_READ, "conn")
+        self._conn = sock
+        self._last_valid = time.monotonic()  # the hello is a valid message
+        self._idle_flagged = False
+        decoder = entry.decoder
+        with self._cond:
+            self._stats.add(decoder.stats)  # what it sent so far (its hello included) is ours
+            decoder.stats = self._stats
+            self._decoder = decoder
             self._stats.connections += 1
-        self._selector.register(conn, selectors.EVENT_READ, "conn")
+            for message in messages:
+                self._deliver(message)
+            self._decoded_bytes = self._stats.bytes_received
+            self._cond.notify_all()
         self._connected.set()
 
     def _read(self) -> None:
@@ -743,8 +1019,6 @@ class MeasurementReceiver:
         if not data:
             self._drop_connection(lost=True)
             return
-        self._last_data = time.monotonic()
-        self._idle_flagged = False
         try:
             decoder = self._decoder
             assert decoder is not None
@@ -752,22 +1026,41 @@ class MeasurementReceiver:
             with self._cond:
                 for message in messages:
                     self._deliver(message)
+                self._decoded_bytes = self._stats.bytes_received
                 self._cond.notify_all()
         except Exception:  # a decoder bug must not kill the thread: drop the connection
             self._drop_connection(lost=True, error=True)
+            return
+        if any(not isinstance(m, Hello) for m in messages):  # only valid data is liveness
+            self._last_valid = time.monotonic()
+            self._idle_flagged = False
 
-    def _check_idle(self) -> None:
-        """Flag a connected peer that has gone silent (a hung tracker, a pulled cable)."""
+    def _check_timeouts(self) -> None:
+        """Close connections that did not say hello in time; flag a tracker that has gone
+        silent (a hung tracker, a pulled cable, or a peer sending only garbage)."""
+        now = time.monotonic()
+        for sock, entry in list(self._pending.items()):
+            if now > entry.deadline:
+                self._close_pending(sock, counter="auth_timeouts")
         if self._conn is None or self._idle_flagged:
             return
-        if time.monotonic() - self._last_data > self.idle_timeout:
+        if now - self._last_valid > self.idle_timeout:
             self._idle_flagged = True
             with self._cond:
                 self._stats.idle_timeouts += 1
-            self._connection_lost.set()
+                self._flag_lost()
+
+    def _flag_lost(self) -> None:
+        """Set `connection_lost` (called with the lock held)."""
+        if not self._connection_lost.is_set():
+            self._lost_at = self._now()
+        self._connection_lost.set()
+        self._cond.notify_all()
 
     def _deliver(self, message: Message) -> None:
         """Queue one valid message (called with the lock held)."""
+        if isinstance(message, Hello):
+            return  # a repeated hello on an admitted connection: nothing to deliver
         self._last_arrival = message.t_arrival
         if isinstance(message, Heartbeat):
             self._last_heartbeat = message
@@ -784,7 +1077,7 @@ class MeasurementReceiver:
         queue.append(item)
 
     def _drop_connection(self, *, lost: bool, error: bool = False) -> None:
-        """Close the current connection, if any; count it and flag the loss if ``lost``."""
+        """Close the tracker's connection, if any; count it and flag the loss if ``lost``."""
         conn, self._conn = self._conn, None
         if conn is None:
             return
@@ -800,14 +1093,15 @@ class MeasurementReceiver:
                 self._decoder = None
             if lost:
                 self._stats.disconnects += 1
+                self._flag_lost()
             if error:
                 self._stats.errors += 1
             self._cond.notify_all()
-        if lost:
-            self._connection_lost.set()
 
     def _close_all(self) -> None:
         self._drop_connection(lost=False)
+        for sock in list(self._pending):
+            self._close_pending(sock)
         if self._selector is not None:
             with contextlib.suppress(OSError):
                 self._selector.close()

@@ -1,11 +1,14 @@
-"""Triangulation, the epipolar check, the sphere-centroid correction, timing of measurements."""
+"""Triangulation, the epipolar check, the sphere-centroid correction, timing of measurements,
+a ball cut by the image border measured from its rim."""
 
 from __future__ import annotations
 
 import dataclasses
 
+import cv2
 import numpy as np
 import pytest
+from scipy.optimize import brentq
 
 from ballcatch.config import ScenarioConfig
 from ballcatch.perception.camera import stereo_rig
@@ -15,6 +18,7 @@ from ballcatch.perception.stereo import Rejection, StereoFrame, StereoTracker
 from ballcatch.perception.triangulation import epipolar_error, triangulate
 from ballcatch.sim.imaging import FrameClock
 from ballcatch.sim.observe import observe_flight
+from ballcatch.sim.synthetic import SyntheticImageConfig, SyntheticImager
 
 
 @pytest.fixture
@@ -168,3 +172,65 @@ def test_ball_coloured_props_are_not_taken_for_the_ball(seed):
     result = tracker.process(StereoFrame(1, 0.0067, images=images), 0.0167)
     assert isinstance(result, BallMeasurement)
     np.testing.assert_allclose(result.position, p, atol=0.005)
+
+
+def _cut_ball(rig, radius, depth, side, cut):
+    """World position of a ball at ``depth`` in front of camera 1 whose image is cut by
+    ``cut`` of its width by camera 1's ``side`` border (level with the optical centre)."""
+    camera = rig.camera1
+
+    def hidden(x):
+        ellipse = sphere_ellipse(camera.K, np.array([x, 0.0, depth]), radius)
+        a, b = ellipse.semi_axes
+        c, s = np.cos(ellipse.angle), np.sin(ellipse.angle)
+        half = np.hypot(a * c, b * s)
+        lo, hi = ellipse.centre[0] - half, ellipse.centre[0] + half
+        out = (-0.5 - lo) if side == "left" else hi - (camera.width - 0.5)
+        return out / (hi - lo) - cut
+
+    x = brentq(hidden, -3 * depth, 0.0) if side == "left" else brentq(hidden, 0.0, 3 * depth)
+    return camera.R_world_cam @ np.array([x, 0.0, depth]) + camera.p_world_cam
+
+
+@pytest.mark.parametrize(
+    ("depth", "side", "cut"), [(1.5, "left", 0.5), (2.0, "right", 0.3), (2.0, "right", 0.5)]
+)
+def test_ball_cut_by_the_image_border_is_measured_from_its_rim(rig, cfg, depth, side, cut):
+    r = cfg.ball.radius
+    p = _cut_ball(rig, r, depth, side, cut)
+    assert rig.camera2.sees_ball(p, r)[0] and not rig.camera1.sees_ball(p, r)[0]
+    images = tuple(
+        SyntheticImager(c, r, SyntheticImageConfig(), np.random.default_rng(1)).render(
+            p, np.zeros(3)
+        )
+        for c in rig
+    )
+    tracker = StereoTracker(rig, cfg.perception, r)
+    m = tracker.process(StereoFrame(0, 0.0, images=images), t_arrival=0.0)
+    assert isinstance(m, BallMeasurement)
+    assert tracker.trackers[0].stats["rim_fits"] == 1
+    rim_error = np.linalg.norm(m.position - p)
+    assert rim_error < 0.002  # a cone fit to the visible rim: within 2 mm
+    assert 0.3 < m.quality < 0.6  # the visible fraction of the outline (a full view: > 0.9)
+    # the cut blob's centroid, what the moments gave, triangulates centimetres off
+    centroids = []
+    low, high = (np.array(x, np.uint8) for x in (cfg.perception.hsv_low, cfg.perception.hsv_high))
+    for image in images:
+        moments = cv2.moments(cv2.inRange(cv2.cvtColor(image, cv2.COLOR_RGB2HSV), low, high), True)
+        centroids.append(np.array([moments["m10"], moments["m01"]]) / moments["m00"])
+    assert np.linalg.norm(triangulate(rig, *centroids).position - p) > 10 * rim_error + 0.015
+
+
+def test_a_full_view_keeps_its_centroid_and_quality(rig, cfg):
+    r, p = cfg.ball.radius, np.array([0.5, 0.8, 1.2])
+    images = tuple(
+        SyntheticImager(c, r, SyntheticImageConfig(), np.random.default_rng(1)).render(
+            p, np.zeros(3)
+        )
+        for c in rig
+    )
+    tracker = StereoTracker(rig, cfg.perception, r)
+    m = tracker.process(StereoFrame(0, 0.0, images=images), t_arrival=0.0)
+    assert isinstance(m, BallMeasurement) and m.quality > 0.9
+    assert np.linalg.norm(m.position - p) < 0.002
+    assert all(t.stats["rim_fits"] == 0 for t in tracker.trackers)

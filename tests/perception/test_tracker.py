@@ -102,10 +102,40 @@ def test_distractor_of_the_ball_colour_does_not_drag_the_centroid(tracker):
     np.testing.assert_allclose(d.centroid, [700.2, 450.6], atol=0.1)
 
 
-def test_ball_partly_out_of_view_is_rejected(tracker):
-    result = tracker.process(scene([((10.0, 500.0), 30)]))
+def test_ball_mostly_out_of_view_is_rejected(tracker):
+    result = tracker.process(scene([((-15.0, 500.0), 30)]))  # 3/4 of the ball cut off
     assert isinstance(result, NoDetection) and result.reason == "truncated"
     assert tracker.stats["rejected_truncated"] == 1
+
+
+@pytest.mark.parametrize("cut", [0.3, 0.4, 0.5])
+@pytest.mark.parametrize("side", ["left", "right", "top", "bottom"])
+def test_ball_cut_by_the_border_is_measured_from_its_rim(tracker, cut, side):
+    # a disc (no camera given: the rim is fitted with a circle) cut by `cut` of its diameter
+    r, along = 40.0, 500.3
+    inside = r - 2 * r * cut - 0.5  # centre from the border (pixel edges at -0.5, W - 0.5)
+    centre = {
+        "left": (inside, along),
+        "right": (W - 1 - inside, along),
+        "top": (along, inside),
+        "bottom": (along, H - 1 - inside),
+    }[side]
+    d = tracker.process(scene([(centre, r)]))
+    assert isinstance(d, Detection) and tracker.stats["rim_fits"] == 1
+    rim_error = np.linalg.norm(d.centroid - centre)
+    assert rim_error < 0.5
+    # the cut blob's centroid, what the moments would give, is off by a large fraction of r
+    mask = np.all(scene([(centre, r)]) == ORANGE, axis=2)
+    ys, xs = np.nonzero(mask)
+    assert np.linalg.norm([xs.mean() - centre[0], ys.mean() - centre[1]]) > 20 * rim_error + 5
+    assert d.rim_fraction == pytest.approx(1 - np.arccos(1 - 2 * cut) / np.pi, abs=0.05)
+    assert d.extent == pytest.approx(2 * r, abs=2)
+    assert d.quality < 0.7  # a full view has > 0.95
+
+
+def test_a_box_cut_by_the_border_is_not_a_ball(tracker):
+    result = tracker.process(scene(boxes=[(0, 400, 50, 470)]))  # square, in the left border
+    assert isinstance(result, NoDetection) and result.reason == "truncated"
 
 
 def test_blob_cut_by_the_window_is_searched_in_full(tracker):

@@ -60,6 +60,12 @@ class Rejection:
 _MAX_CANDIDATES = 4
 
 
+def _ideal(camera, ray: Array) -> Array:
+    """Ideal pixel (2,) of a camera-frame ray."""
+    uvw = camera.K @ ray
+    return uvw[:2] / uvw[2]
+
+
 class StereoTracker:
     """Colour trackers for both cameras, stereo matching and triangulation.
 
@@ -81,7 +87,7 @@ class StereoTracker:
         self.rig = rig
         self.cfg = cfg
         self.ball_radius = ball_radius
-        self.trackers = tuple(ColorTracker(cfg, c.width, c.height) for c in rig)
+        self.trackers = tuple(ColorTracker(cfg, c.width, c.height, c) for c in rig)
         self.stats: Counter[str] = Counter()
 
     def reset(self) -> None:
@@ -134,7 +140,8 @@ class StereoTracker:
         ``epipolar``, ``below_floor``, ``behind_cameras`` or ``size`` (a blob is not the size
         the ball would have there)."""
         u1, u2 = (
-            c.undistort_pixels(d.centroid)[0] for c, d in zip(self.rig, (d1, d2), strict=True)
+            c.undistort_pixels(d.centroid)[0] if d.centre_ray is None else _ideal(c, d.centre_ray)
+            for c, d in zip(self.rig, (d1, d2), strict=True)
         )
         result = triangulate(self.rig, u1, u2)
         if result.epipolar_error > self.cfg.max_epipolar_error:
@@ -147,15 +154,26 @@ class StereoTracker:
             return "behind_cameras"
         mismatch = 0.0
         for camera, p_cam, d in zip(self.rig, depths, (d1, d2), strict=True):
-            ellipse = sphere_ellipse(camera.K, p_cam, self.ball_radius)
-            ratio = d.area / (np.pi * ellipse.semi_axes[0] * ellipse.semi_axes[1])
+            if d.centre_ray is not None:  # a rim fit: its outline's size, not the cut blob's
+                ratio = (
+                    d.extent
+                    / (2.0 * sphere_ellipse(camera.K, p_cam, self.ball_radius).semi_axes[0])
+                ) ** 2
+            else:
+                ellipse = sphere_ellipse(camera.K, p_cam, self.ball_radius)
+                ratio = d.area / (np.pi * ellipse.semi_axes[0] * ellipse.semi_axes[1])
             if not 1.0 / self.cfg.max_size_mismatch <= ratio <= self.cfg.max_size_mismatch:
                 return "size"
             mismatch += abs(np.log(ratio))
-        if self.cfg.correct_sphere_centroid:
+        rim = (d1.centre_ray is not None, d2.centre_ray is not None)
+        if self.cfg.correct_sphere_centroid and not all(rim):
             centroids = (u1, u2)
             for _ in range(2):  # the offset is evaluated where the ball was triangulated
-                u1, u2 = correct_sphere_centroids(self.rig, *centroids, position, self.ball_radius)
+                corrected = correct_sphere_centroids(
+                    self.rig, *centroids, position, self.ball_radius
+                )
+                # a rim fit already gives the ball centre's projection
+                u1, u2 = (u if r else c for c, u, r in zip(corrected, centroids, rim, strict=True))
                 position = triangulate(self.rig, u1, u2).position
         cost = result.epipolar_error / self.cfg.max_epipolar_error + mismatch
         return cost, position, result.epipolar_error

@@ -12,9 +12,16 @@ connected blobs and each is checked for plausibility (area, fill ratio between a
 box's, aspect ratio), so that a distractor of the ball's colour is rejected instead of dragging
 the centroid; the plausible blobs are ranked, nearest the predicted position first. Alone, a
 tracker takes the first; `StereoTracker` chooses the pair of both cameras' candidates that
-matches in 3D (epipolar distance and the ball's expected image size). A blob cut by the image
-border is rejected (its centroid would be biased); the blob nearest the prediction cut by the
-window border triggers a full-frame search.
+matches in 3D (epipolar distance and the ball's expected image size). The blob nearest the
+prediction cut by the window border triggers a full-frame search.
+
+A blob cut by the image border is not measured by its centroid (half a ball cut off moves it by
+0.42 radii) but by its visible rim (`ballcatch.perception.rim`): the contour points on the
+border are dropped and a cone (with the camera known) or a circle is fitted to the rest. It is
+kept when at least `MIN_RIM_FRACTION` of the outline is visible, the fit is tight (rms within
+`MAX_RIM_RMS` px), the ball is of a plausible size and the blob fills the visible part of the
+fitted outline; its quality is the visible fraction times exp(-rms / 1 px), below a full
+view's.
 No detection is a value, `NoDetection(reason)`, never an exception.
 """
 
@@ -28,12 +35,26 @@ import numpy as np
 from numpy.typing import NDArray
 
 from ballcatch.config import PerceptionConfig
+from ballcatch.perception.camera import PinholeCamera
+from ballcatch.perception.rim import fit_circle, fit_cone
+from ballcatch.perception.sphere import sphere_ellipse
 
 Array = NDArray[np.float64]
 
 #: Fill ratio (area / bounding-box area) of an ideal disc.
 DISC_FILL = np.pi / 4.0
 _OPENING_KERNEL = cv2.getStructuringElement(cv2.MORPH_RECT, (3, 3))
+#: A ball cut by the image border is measured from its rim when at least this fraction of its
+#: outline is visible (0.4: cut by up to 0.65 of its diameter; by half, 0.5 is left).
+MIN_RIM_FRACTION = 0.4
+#: Largest rms distance of the rim points from the fitted outline, px.
+MAX_RIM_RMS = 1.0
+#: Contour points within this distance of the image border are the cut, not the rim, px.
+_RIM_MARGIN = 1.5
+#: Fewest rim points for a fit.
+_MIN_RIM_POINTS = 16
+#: Range of the blob's area over the area of the fitted outline inside the image.
+_RIM_FILL = (0.8, 1.2)
 
 
 @dataclass(frozen=True)
@@ -48,7 +69,14 @@ class Detection:
         quality: in [0, 1]: fill ratio relative to a disc times 1 / aspect ratio.
         window: (x0, y0, x1, y1) of the searched region, px; the whole image for a full search.
         full_frame: whether this came from a full-frame search.
-        extent: the larger side of the blob's bounding box, px.
+        extent: the larger side of the blob's bounding box, px (for a rim fit: the fitted
+            outline's diameter).
+        rim_fraction: the fraction of the ball's outline that is visible: 1 for a whole blob,
+            less for a ball cut by the image border and measured from its rim.
+        centre_ray: for a rim fit with the camera known, the unit ray (3,) to the ball centre
+            in the camera frame (``centroid`` is then its projection, not a blob centroid);
+            None otherwise.
+        rim_rms: rms distance of the rim points from the fitted outline, px (0: no rim fit).
     """
 
     centroid: Array
@@ -59,13 +87,17 @@ class Detection:
     window: tuple[int, int, int, int]
     full_frame: bool
     extent: int = 0
+    rim_fraction: float = 1.0
+    centre_ray: Array | None = None
+    rim_rms: float = 0.0
 
 
 @dataclass(frozen=True)
 class NoDetection:
     """No ball in this image, and why: ``no_pixels`` (nothing of the ball's colour),
     ``implausible`` (blobs of the ball's colour, none of a ball's size and shape),
-    ``truncated`` (the ball's blob touches the image border: partly out of view),
+    ``truncated`` (the ball's blob touches the image border and too little of its rim is
+    visible to measure it),
     ``cut_by_window`` (internal: a blob crosses the search window's edge, so the frame is
     searched again in full),
     ``bad_image`` (wrong size or type)."""
@@ -81,6 +113,7 @@ class _Blob:
     bbox: tuple[int, int, int, int]  # x, y, w, h in full-image coordinates
     fill_ratio: float
     aspect_ratio: float
+    label: int = 0  # in the search's label image
 
 
 class ColorTracker:
@@ -89,10 +122,19 @@ class ColorTracker:
     Args:
         cfg: thresholds, window size and plausibility limits.
         width, height: image size, px.
+        camera: the calibrated camera, for the exact (cone) fit of a cut ball's rim; without
+            it the rim is fitted with a circle in the image.
     """
 
-    def __init__(self, cfg: PerceptionConfig, width: int, height: int) -> None:
+    def __init__(
+        self,
+        cfg: PerceptionConfig,
+        width: int,
+        height: int,
+        camera: PinholeCamera | None = None,
+    ) -> None:
         self.cfg = cfg
+        self.camera = camera
         self.width, self.height = width, height
         self._low = np.array(cfg.hsv_low, dtype=np.uint8)
         self._high = np.array(cfg.hsv_high, dtype=np.uint8)
@@ -171,7 +213,7 @@ class ColorTracker:
         hsv = cv2.cvtColor(image[y0:y1, x0:x1], cv2.COLOR_RGB2HSV)
         mask = cv2.inRange(hsv, self._low, self._high)
         mask = cv2.morphologyEx(mask, cv2.MORPH_OPEN, _OPENING_KERNEL)  # 1 erosion, 1 dilation
-        count, _, stats, centroids = cv2.connectedComponentsWithStats(mask, connectivity=8)
+        count, labels, stats, centroids = cv2.connectedComponentsWithStats(mask, connectivity=8)
         blobs = [
             _Blob(
                 centroid=centroids[k] + (x0, y0),
@@ -186,6 +228,7 @@ class ColorTracker:
                 / (stats[k, cv2.CC_STAT_WIDTH] * stats[k, cv2.CC_STAT_HEIGHT]),
                 aspect_ratio=max(stats[k, cv2.CC_STAT_WIDTH], stats[k, cv2.CC_STAT_HEIGHT])
                 / min(stats[k, cv2.CC_STAT_WIDTH], stats[k, cv2.CC_STAT_HEIGHT]),
+                label=k,
             )
             for k in range(1, count)
             if stats[k, cv2.CC_STAT_AREA] >= self.cfg.min_blob_area // 4  # not speckle
@@ -204,9 +247,21 @@ class ColorTracker:
             return NoDetection("cut_by_window", full_frame)
         found, truncated = [], False
         for blob in blobs:
-            if not self._plausible(blob):
+            at_border = self._touches(blob, image_region)
+            if at_border and blob.area >= self.cfg.min_blob_area:
+                if not full_frame and self._crosses_inner_edge(blob, window):
+                    truncated = True  # partly outside the window too: the full search sees it
+                    continue
+                detection = self._rim_detection(blob, labels, window, full_frame)
+                if detection is None:
+                    self.stats["rejected_truncated"] += 1
+                    truncated = True
+                else:
+                    self.stats["rim_fits"] += 1
+                    found.append(detection)
+            elif not self._plausible(blob):
                 self.stats["rejected_implausible"] += 1
-            elif self._touches(blob, image_region):
+            elif at_border:
                 self.stats["rejected_truncated"] += 1
                 truncated = True
             elif full_frame or not self._touches(blob, window):
@@ -226,6 +281,94 @@ class ColorTracker:
             window=window,
             full_frame=full_frame,
             extent=max(blob.bbox[2], blob.bbox[3]),
+        )
+
+    def _rim_detection(
+        self, blob: _Blob, labels: NDArray, window, full_frame: bool
+    ) -> Detection | None:
+        """The ball measured from the visible rim of a blob cut by the image border, or None
+        when too little of it is visible, the fit is loose, or the blob does not fill it."""
+        x, y, w, h = blob.bbox
+        wx, wy = window[0], window[1]
+        sub = (labels[y - wy : y - wy + h, x - wx : x - wx + w] == blob.label).astype(np.uint8)
+        contours, _ = cv2.findContours(sub, cv2.RETR_EXTERNAL, cv2.CHAIN_APPROX_NONE)
+        points = np.vstack([c.reshape(-1, 2) for c in contours]).astype(float)
+        points += np.array([x, y], dtype=float)
+        m = _RIM_MARGIN
+        keep = (
+            (points[:, 0] > m)
+            & (points[:, 1] > m)
+            & (points[:, 0] < self.width - 1 - m)
+            & (points[:, 1] < self.height - 1 - m)
+        )
+        rim = points[keep]
+        if len(rim) < _MIN_RIM_POINTS:
+            return None
+        camera = self.camera
+        if camera is not None:
+            ideal = camera.undistort_pixels(rim)
+            rays = np.column_stack([ideal, np.ones(len(ideal))]) @ np.linalg.inv(camera.K).T
+            fit = fit_cone(rays)
+            f = camera.focal_length_px
+            rms = fit.rms * f
+            # contour points are the outermost blob pixels' centres: half a pixel inside
+            sine = np.sin(fit.half_angle + 0.5 / f)
+            if not (fit.axis[2] > 0.0 and 0.0 < sine < 0.5):
+                return None
+            ellipse = sphere_ellipse(camera.K, fit.axis, sine)
+            centre, axes, angle = ellipse.centre, ellipse.semi_axes, ellipse.angle
+            centroid = camera.project(camera.p_world_cam + camera.R_world_cam @ fit.axis)[0]
+            centre_ray = fit.axis
+        else:
+            fit = fit_circle(rim)
+            rms = fit.rms
+            radius = fit.radius + 0.5
+            centre, axes, angle = fit.centre, np.array([radius, radius]), 0.0
+            centroid, centre_ray = fit.centre, None
+        if fit.coverage < MIN_RIM_FRACTION or rms > MAX_RIM_RMS:
+            return None
+        full_area = np.pi * axes[0] * axes[1]
+        if not self.cfg.min_blob_area <= full_area <= self.cfg.max_blob_area:
+            return None
+        visible = self._visible_area(centre, axes, angle)
+        if not (visible > 0 and _RIM_FILL[0] <= blob.area / visible <= _RIM_FILL[1]):
+            return None
+        return Detection(
+            centroid=np.asarray(centroid, dtype=float),
+            area=blob.area,
+            fill_ratio=float(blob.fill_ratio),
+            aspect_ratio=float(blob.aspect_ratio),
+            quality=float(fit.coverage * np.exp(-rms)),
+            window=window,
+            full_frame=full_frame,
+            extent=int(np.ceil(2.0 * axes[0])),
+            rim_fraction=float(fit.coverage),
+            centre_ray=centre_ray,
+            rim_rms=float(rms),
+        )
+
+    def _visible_area(self, centre: Array, axes: Array, angle: float) -> int:
+        """Pixels of the image inside an ellipse (centre, semi-axes, major-axis angle)."""
+        a, b = axes
+        x0, y0 = (max(int(np.floor(c - a)), 0) for c in centre)
+        x1 = min(int(np.ceil(centre[0] + a)), self.width - 1)
+        y1 = min(int(np.ceil(centre[1] + a)), self.height - 1)
+        if x1 < x0 or y1 < y0:
+            return 0
+        gx, gy = np.meshgrid(np.arange(x0, x1 + 1) - centre[0], np.arange(y0, y1 + 1) - centre[1])
+        c, s = np.cos(angle), np.sin(angle)
+        along, across = c * gx + s * gy, -s * gx + c * gy
+        return int(np.count_nonzero((along / a) ** 2 + (across / b) ** 2 <= 1.0))
+
+    def _crosses_inner_edge(self, blob: _Blob, window: tuple[int, int, int, int]) -> bool:
+        """Whether the blob touches a side of the window that is not on the image border."""
+        x, y, w, h = blob.bbox
+        x0, y0, x1, y1 = window
+        return (
+            (x <= x0 and x0 > 0)
+            or (y <= y0 and y0 > 0)
+            or (x + w >= x1 and x1 < self.width)
+            or (y + h >= y1 and y1 < self.height)
         )
 
     def _rank(self, blobs: list[_Blob]) -> list[_Blob]:

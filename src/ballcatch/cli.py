@@ -419,9 +419,10 @@ def cmd_track(args: argparse.Namespace) -> int:
             cfg.perception,
             cfg.ball.radius,
             stream if sender else None,
+            calibration=args.calib,
         )
     except (CalibrationError, VideoError, OSError, ValueError) as error:
-        print(f"ballcatch track: error: {error}", file=sys.stderr)
+        print(f"ballcatch: error: {error}", file=sys.stderr)
         return 2
     finally:
         if sender is not None:

@@ -1,7 +1,11 @@
-"""`ballcatch track` on stereo videos written by the synthetic source through H.264."""
+"""`ballcatch track` on stereo videos written by the synthetic source through H.264; swapped
+or identical videos and wrong calibrations refused."""
 
 from __future__ import annotations
 
+import dataclasses
+
+import cv2
 import imageio.v2 as imageio
 import numpy as np
 import pytest
@@ -9,7 +13,15 @@ import pytest
 from ballcatch.cli import main
 from ballcatch.config import ScenarioConfig
 from ballcatch.perception.calibration import load_stereo_calibration
-from ballcatch.perception.video import VideoError, read_track_csv, track_videos
+from ballcatch.perception.camera import StereoRig, stereo_rig
+from ballcatch.perception.video import (
+    MIN_PAIRED_FRAMES,
+    StereoMismatchError,
+    VideoError,
+    read_track_csv,
+    stereo_mismatch,
+    track_videos,
+)
 from ballcatch.sim.videos import write_flight_videos
 
 
@@ -139,3 +151,69 @@ def test_videos_of_different_lengths_are_refused(videos, tmp_path):
     cfg = ScenarioConfig()
     with pytest.raises(VideoError, match="differ in length"):
         track_videos(videos.left, short, rig, cfg.perception, cfg.ball.radius)
+
+
+def _track_args(left, right, calibration, out):
+    return ["track", "--left", str(left), "--right", str(right), "--calib", str(calibration),
+            "--out", str(out)]  # fmt: skip
+
+
+@pytest.mark.parametrize(
+    ("pair", "message"),
+    [
+        (("right", "left"), "the two views disagree"),  # swapped
+        (("left", "left"), "identical images"),
+        (("right", "right"), "identical images"),
+    ],
+)
+def test_swapped_or_identical_videos_are_refused(videos, tmp_path, capsys, pair, message):
+    out = tmp_path / "track.csv"
+    left, right = (getattr(videos, side) for side in pair)
+    assert main(_track_args(left, right, videos.calibration, out)) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and err.startswith("ballcatch: error: ")
+    assert message in err
+    assert str(left) in err and str(right) in err and str(videos.calibration) in err
+    assert not out.exists()  # no track that looks valid
+
+
+def _rotated(axis, degrees):
+    R, _ = cv2.Rodrigues(np.radians(degrees) * np.asarray(axis, dtype=float))
+    return R
+
+
+@pytest.mark.parametrize(
+    ("wrong", "message"),
+    [
+        ("rotation", "the two views disagree"),  # R off by 1 degree about camera 1's x
+        ("baseline", "the two views disagree"),  # T 1.5 times too long
+        ("other_rig", "of the size the calibration's depths give"),  # a 1.5 m rig's file
+        ("ball", "views disagree|of the size"),  # a 15 cm ball configured: size x20
+    ],
+)
+def test_a_wrong_calibration_is_refused(videos, wrong, message):
+    cfg = ScenarioConfig()
+    rig = load_stereo_calibration(videos.calibration)
+    radius = cfg.ball.radius
+    c1, c2 = rig.camera1, rig.camera2
+    if wrong == "rotation":
+        rig = StereoRig.from_relative(c1, c2.K, c2.dist, _rotated([1, 0, 0], 1.0) @ rig.R, rig.T)
+    elif wrong == "baseline":
+        rig = StereoRig.from_relative(c1, c2.K, c2.dist, rig.R, 1.5 * rig.T)
+    elif wrong == "other_rig":
+        rig = stereo_rig(dataclasses.replace(cfg.cameras, baseline=1.5))
+    else:
+        radius = 0.15
+    sent = []
+    with pytest.raises(StereoMismatchError, match=message):
+        track_videos(videos.left, videos.right, rig, cfg.perception, radius, sent.append)
+    assert len(sent) < MIN_PAIRED_FRAMES  # a stream to the controller stops at the verdict
+
+
+def test_a_consistent_pair_passes_the_stereo_checks(videos):
+    cfg = ScenarioConfig()
+    rig = load_stereo_calibration(videos.calibration)
+    track = track_videos(videos.left, videos.right, rig, cfg.perception, cfg.ball.radius)
+    assert stereo_mismatch(track.stats, 0, track.frames, track.size_ratio) is None
+    assert all(0.9 < r < 1.05 for r in track.size_ratio)
+    assert not any(track.stats.get(f"rejected {r}") for r in ("epipolar", "size"))

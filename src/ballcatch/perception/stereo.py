@@ -89,6 +89,19 @@ class StereoTracker:
         self.ball_radius = ball_radius
         self.trackers = tuple(ColorTracker(cfg, c.width, c.height, c) for c in rig)
         self.stats: Counter[str] = Counter()
+        # over the measurements: sum of the log size ratios per camera, and their number
+        self.size_log_sum = np.zeros(2)
+        self.size_count = 0
+
+    @property
+    def size_ratio(self) -> Array | None:
+        """(2,) geometric mean over the measurements of each camera's blob area over the area
+        the ball would have at its triangulated position; None before a measurement. About 1
+        (0.9-1: the shaded bottom of the ball falls below the threshold) for a calibration of
+        the rig that took the images; a wrong baseline or focal length moves it."""
+        if not self.size_count:
+            return None
+        return np.exp(self.size_log_sum / self.size_count)
 
     def reset(self) -> None:
         for tracker in self.trackers:
@@ -129,14 +142,17 @@ class StereoTracker:
         if best is None:
             self.reset()  # the two trackers may be on different objects
             return self._reject(frame, reason)
-        _, position, epipolar, d1, d2 = best
+        _, position, epipolar, log_ratios, d1, d2 = best
         for tracker, detection in zip(self.trackers, (d1, d2), strict=True):
             tracker.commit(detection)
+        self.size_log_sum += log_ratios
+        self.size_count += 1
         quality = min(d1.quality, d2.quality) * (1.0 - 0.5 * epipolar / self.cfg.max_epipolar_error)
         return self._measurement(frame, t_arrival, position, quality)
 
-    def _match(self, d1: Detection, d2: Detection) -> tuple[float, Array, float] | str:
-        """Cost, corrected position and epipolar error of a candidate pair, or why it fails:
+    def _match(self, d1: Detection, d2: Detection) -> tuple[float, Array, float, Array] | str:
+        """Cost, corrected position, epipolar error and log size ratios (2,) (blob area over
+        the area the ball would have there, per camera) of a candidate pair, or why it fails:
         ``epipolar``, ``below_floor``, ``behind_cameras`` or ``size`` (a blob is not the size
         the ball would have there)."""
         u1, u2 = (
@@ -152,8 +168,8 @@ class StereoTracker:
         depths = [c.to_camera(position) for c in self.rig]
         if not all(p[2] > self.ball_radius and p @ p > self.ball_radius**2 for p in depths):
             return "behind_cameras"
-        mismatch = 0.0
-        for camera, p_cam, d in zip(self.rig, depths, (d1, d2), strict=True):
+        log_ratios = np.zeros(2)
+        for i, (camera, p_cam, d) in enumerate(zip(self.rig, depths, (d1, d2), strict=True)):
             if d.centre_ray is not None:  # a rim fit: its outline's size, not the cut blob's
                 ratio = (
                     d.extent
@@ -164,7 +180,7 @@ class StereoTracker:
                 ratio = d.area / (np.pi * ellipse.semi_axes[0] * ellipse.semi_axes[1])
             if not 1.0 / self.cfg.max_size_mismatch <= ratio <= self.cfg.max_size_mismatch:
                 return "size"
-            mismatch += abs(np.log(ratio))
+            log_ratios[i] = np.log(ratio)
         rim = (d1.centre_ray is not None, d2.centre_ray is not None)
         if self.cfg.correct_sphere_centroid and not all(rim):
             centroids = (u1, u2)
@@ -175,8 +191,8 @@ class StereoTracker:
                 # a rim fit already gives the ball centre's projection
                 u1, u2 = (u if r else c for c, u, r in zip(corrected, centroids, rim, strict=True))
                 position = triangulate(self.rig, u1, u2).position
-        cost = result.epipolar_error / self.cfg.max_epipolar_error + mismatch
-        return cost, position, result.epipolar_error
+        cost = result.epipolar_error / self.cfg.max_epipolar_error + np.abs(log_ratios).sum()
+        return cost, position, result.epipolar_error, log_ratios
 
     def _measurement(
         self, frame: StereoFrame, t_arrival: float, position: Array, quality: float

@@ -179,3 +179,15 @@ def test_window_grows_for_a_ball_close_to_the_camera(tracker):
     assert not any(r.full_frame for r in results[1:])  # tracked in a (grown) window
     x0, y0, x1, y1 = results[-1].window
     assert x1 - x0 >= 1.5 * 200 and y1 - y0 >= 1.5 * 200
+
+
+def test_a_ball_leaving_the_image_is_followed_in_the_window_to_its_rim(tracker):
+    r = 40.0
+    xs = [180.0 - 30.0 * k for k in range(7)]  # the last two cut by the left border
+    results = [tracker.process(scene([((x, 500.0), r)])) for x in xs]
+    assert all(isinstance(d, Detection) for d in results)
+    assert not any(d.full_frame for d in results[1:])  # the window follows it out
+    for d, x in zip(results, xs, strict=True):
+        np.testing.assert_allclose(d.centroid, [x, 500.0], atol=0.5)
+    assert [d.rim_fraction < 1 for d in results] == [False] * 5 + [True] * 2
+    assert results[-1].quality < results[-2].quality < results[-3].quality == results[0].quality

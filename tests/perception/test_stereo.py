@@ -234,3 +234,36 @@ def test_a_full_view_keeps_its_centroid_and_quality(rig, cfg):
     assert isinstance(m, BallMeasurement) and m.quality > 0.9
     assert np.linalg.norm(m.position - p) < 0.002
     assert all(t.stats["rim_fits"] == 0 for t in tracker.trackers)
+
+
+@pytest.mark.parametrize(("cut", "direction_deg"), [(0.3, 0.0), (0.4, 135.0)])
+def test_ball_partly_hidden_by_the_arm_is_measured_from_its_rim(rig, cfg, cut, direction_deg):
+    """The arm (yellow, not the ball's colour) in front of the ball hides part of it in camera 1."""
+    r, p = cfg.ball.radius, np.array([0.6, 0.5, 1.1])
+    images = [
+        SyntheticImager(c, r, SyntheticImageConfig(), np.random.default_rng(1)).render(
+            p, np.zeros(3)
+        )
+        for c in rig
+    ]
+    ellipse = sphere_ellipse(rig.camera1.K, rig.camera1.to_camera(p), r)
+    centre, size = ellipse.centre, ellipse.semi_axes[1]
+    n = np.array([np.cos(np.radians(direction_deg)), np.sin(np.radians(direction_deg))])
+    ys, xs = np.mgrid[0 : rig.camera1.height, 0 : rig.camera1.width]
+    along = (xs - centre[0]) * n[0] + (ys - centre[1]) * n[1]
+    start = size * (1 - 2 * cut)
+    images[0] = images[0].copy()
+    images[0][(along > start) & (along < start + 2.5 * size)] = (242, 204, 26)
+    tracker = StereoTracker(rig, cfg.perception, r)
+    m = tracker.process(StereoFrame(0, 0.0, images=tuple(images)), t_arrival=0.0)
+    assert isinstance(m, BallMeasurement)
+    assert tracker.trackers[0].stats["occluded_rim_fits"] == 1
+    rim_error = np.linalg.norm(m.position - p)
+    assert rim_error < 0.003
+    assert m.quality < 0.6
+    low, high = (np.array(x, np.uint8) for x in (cfg.perception.hsv_low, cfg.perception.hsv_high))
+    centroids = []
+    for image in images:
+        moments = cv2.moments(cv2.inRange(cv2.cvtColor(image, cv2.COLOR_RGB2HSV), low, high), True)
+        centroids.append(np.array([moments["m10"], moments["m01"]]) / moments["m00"])
+    assert np.linalg.norm(triangulate(rig, *centroids).position - p) > 5 * rim_error + 0.01

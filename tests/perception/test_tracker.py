@@ -191,3 +191,26 @@ def test_a_ball_leaving_the_image_is_followed_in_the_window_to_its_rim(tracker):
         np.testing.assert_allclose(d.centroid, [x, 500.0], atol=0.5)
     assert [d.rim_fraction < 1 for d in results] == [False] * 5 + [True] * 2
     assert results[-1].quality < results[-2].quality < results[-3].quality == results[0].quality
+
+
+@pytest.mark.parametrize("cut", [0.2, 0.3, 0.5])
+@pytest.mark.parametrize("direction_deg", [0, 45, 120])
+def test_ball_partly_hidden_in_front_is_measured_from_its_rim(tracker, cut, direction_deg):
+    # a yellow bar (the arm) in front of the ball hides `cut` of its diameter
+    centre, r = np.array([640.3, 400.7]), 40.0
+    image = scene([(tuple(centre), r)])
+    n = np.array([np.cos(np.radians(direction_deg)), np.sin(np.radians(direction_deg))])
+    ys, xs = np.mgrid[0:H, 0:W]
+    along = (xs - centre[0]) * n[0] + (ys - centre[1]) * n[1]
+    across = -(xs - centre[0]) * n[1] + (ys - centre[1]) * n[0]
+    start = r * (1 - 2 * cut)
+    image[(along > start) & (along < start + 2 * r) & (np.abs(across) < r + 20)] = YELLOW
+    d = tracker.process(image)
+    assert isinstance(d, Detection) and tracker.stats["occluded_rim_fits"] == 1
+    rim_error = np.linalg.norm(d.centroid - centre)
+    assert rim_error < 0.5
+    mask = np.all(image == ORANGE, axis=2)
+    ys, xs = np.nonzero(mask)
+    assert np.linalg.norm([xs.mean() - centre[0], ys.mean() - centre[1]]) > 10 * rim_error + 3
+    assert d.rim_fraction == pytest.approx(1 - np.arccos(1 - 2 * cut) / np.pi, abs=0.05)
+    assert d.quality < 0.6

@@ -128,3 +128,32 @@ def fit_cone(rays: Array, iterations: int = 5) -> ConeFit:
         rms=float(np.sqrt(np.mean(residual**2))),
         coverage=coverage(np.arctan2(x @ e2, x @ e1)),
     )
+
+
+def cone_inliers(
+    rays: Array, tolerance: float, samples: int = 128, seed: int = 0
+) -> NDArray[np.bool_] | None:
+    """The rays (N, 3) on one cone that holds every other ray inside it (RANSAC): the rim of a
+    ball whose outline is partly another object's edge (an occluder in front of the ball cuts
+    into its blob, so its edge lies inside the ball's outline). ``tolerance``: rad, the
+    largest angle of an inlier from the cone (and of any ray outside it). None without any
+    such cone among the ``samples`` cones through three rays (seeded: repeatable)."""
+    x = np.asarray(rays, dtype=float).reshape(-1, 3)
+    x = x / np.linalg.norm(x, axis=1, keepdims=True)
+    if len(x) < 3:
+        return None
+    triples = np.random.default_rng(seed).integers(0, len(x), (samples, 3))
+    a, b, c = (x[triples[:, k]] for k in range(3))
+    normal = np.cross(b - a, c - a)
+    norm = np.linalg.norm(normal, axis=1)
+    good = norm > 1e-15
+    normal = normal[good] / norm[good, None]
+    normal *= np.sign(np.sum(normal * a[good], axis=1))[:, None]
+    half_angle = np.arccos(np.clip(np.sum(normal * a[good], axis=1), -1.0, 1.0))
+    residual = np.arccos(np.clip(x @ normal.T, -1.0, 1.0)) - half_angle  # (N, candidates)
+    inlier = np.abs(residual) <= tolerance
+    outside = np.count_nonzero(residual > tolerance, axis=0)
+    score = np.where(outside <= 0.02 * len(x), np.count_nonzero(inlier, axis=0), -1)
+    if not len(score) or score.max() < 3:
+        return None
+    return inlier[:, int(np.argmax(score))]

@@ -36,7 +36,7 @@ from numpy.typing import NDArray
 
 from ballcatch.config import PerceptionConfig
 from ballcatch.perception.camera import PinholeCamera
-from ballcatch.perception.rim import fit_circle, fit_cone
+from ballcatch.perception.rim import cone_inliers, fit_circle, fit_cone
 from ballcatch.perception.sphere import sphere_ellipse
 
 Array = NDArray[np.float64]
@@ -53,8 +53,14 @@ MAX_RIM_RMS = 1.0
 _RIM_MARGIN = 1.5
 #: Fewest rim points for a fit.
 _MIN_RIM_POINTS = 16
-#: Range of the blob's area over the area of the fitted outline inside the image.
+#: Range of the blob's area over the area of the fitted outline inside the image: for a ball
+#: cut by the border, and for one partly hidden by an object in front of it.
 _RIM_FILL = (0.8, 1.2)
+_OCCLUDED_FILL = (0.3, 0.92)
+#: A blob that fills its bounding box outside this range is not a whole disc (pi/4 = 0.785; a
+#: sphere's ellipse at 45 degrees in the image corner: 0.74): an object in front of the ball
+#: may have cut a chord off it (more: across its box's sides, less: across a corner).
+_DISC_FILL_RANGE = (0.73, 0.81)
 
 
 @dataclass(frozen=True)
@@ -259,8 +265,23 @@ class ColorTracker:
                 else:
                     self.stats["rim_fits"] += 1
                     found.append(detection)
-            elif not self._plausible(blob):
-                self.stats["rejected_implausible"] += 1
+            elif not (
+                self._plausible(blob)
+                and _DISC_FILL_RANGE[0] <= blob.fill_ratio <= _DISC_FILL_RANGE[1]
+            ):
+                # a ball partly hidden in front of it is measured from its rim; else as before
+                detection = None
+                if blob.area >= self.cfg.min_blob_area and (
+                    full_frame or not self._touches(blob, window)
+                ):
+                    detection = self._rim_detection(blob, labels, window, full_frame, occluded=True)
+                if detection is not None:
+                    self.stats["occluded_rim_fits"] += 1
+                    found.append(detection)
+                elif not self._plausible(blob):
+                    self.stats["rejected_implausible"] += 1
+                elif full_frame or not self._touches(blob, window):
+                    found.append(self._detection(blob, window, full_frame))
             elif at_border:
                 self.stats["rejected_truncated"] += 1
                 truncated = True
@@ -284,10 +305,12 @@ class ColorTracker:
         )
 
     def _rim_detection(
-        self, blob: _Blob, labels: NDArray, window, full_frame: bool
+        self, blob: _Blob, labels: NDArray, window, full_frame: bool, occluded: bool = False
     ) -> Detection | None:
-        """The ball measured from the visible rim of a blob cut by the image border, or None
-        when too little of it is visible, the fit is loose, or the blob does not fill it."""
+        """The ball measured from the visible rim of a blob cut by the image border (or, with
+        ``occluded``, by an object in front of it: the rim is the contour's points on one
+        outline that holds all the others), or None when too little of it is visible, the fit
+        is loose, or the blob does not fill the visible part of the outline."""
         x, y, w, h = blob.bbox
         wx, wy = window[0], window[1]
         sub = (labels[y - wy : y - wy + h, x - wx : x - wx + w] == blob.label).astype(np.uint8)
@@ -308,6 +331,18 @@ class ColorTracker:
         if camera is not None:
             ideal = camera.undistort_pixels(rim)
             rays = np.column_stack([ideal, np.ones(len(ideal))]) @ np.linalg.inv(camera.K).T
+            scale = camera.focal_length_px
+        else:  # a circle in the image is a cone of nearly parallel rays
+            scale = 1e4 * max(self.width, self.height)
+            rays = np.column_stack(
+                [rim - (self.width / 2, self.height / 2), np.full(len(rim), scale)]
+            )
+        if occluded:
+            inliers = cone_inliers(rays, 1.0 / scale)
+            if inliers is None or np.count_nonzero(inliers) < _MIN_RIM_POINTS:
+                return None
+            rim, rays = rim[inliers], rays[inliers]
+        if camera is not None:
             fit = fit_cone(rays)
             f = camera.focal_length_px
             rms = fit.rms * f
@@ -331,7 +366,8 @@ class ColorTracker:
         if not self.cfg.min_blob_area <= full_area <= self.cfg.max_blob_area:
             return None
         visible = self._visible_area(centre, axes, angle)
-        if not (visible > 0 and _RIM_FILL[0] <= blob.area / visible <= _RIM_FILL[1]):
+        low, high = _OCCLUDED_FILL if occluded else _RIM_FILL
+        if not (visible > 0 and low <= blob.area / visible <= high):
             return None
         return Detection(
             centroid=np.asarray(centroid, dtype=float),

@@ -462,9 +462,17 @@ def cmd_track(args: argparse.Namespace) -> int:
             sender = MeasurementSender(host or cfg.perception.link_host, int(port), args.token)
             stream = _TrackStream(sender)
             stream.connect()
-        result = track_videos(args.left, args.right, rig, cfg.perception, cfg.ball.radius, stream)
+        result = track_videos(
+            args.left,
+            args.right,
+            rig,
+            cfg.perception,
+            cfg.ball.radius,
+            stream,
+            calibration=args.calib,
+        )
     except (CalibrationError, VideoError, OSError, ValueError) as error:
-        print(f"ballcatch track: error: {error}", file=sys.stderr)
+        print(f"ballcatch: error: {error}", file=sys.stderr)
         return 2
     finally:
         if stream is not None:

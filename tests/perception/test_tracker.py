@@ -102,10 +102,40 @@ def test_distractor_of_the_ball_colour_does_not_drag_the_centroid(tracker):
     np.testing.assert_allclose(d.centroid, [700.2, 450.6], atol=0.1)
 
 
-def test_ball_partly_out_of_view_is_rejected(tracker):
-    result = tracker.process(scene([((10.0, 500.0), 30)]))
+def test_ball_mostly_out_of_view_is_rejected(tracker):
+    result = tracker.process(scene([((-15.0, 500.0), 30)]))  # 3/4 of the ball cut off
     assert isinstance(result, NoDetection) and result.reason == "truncated"
     assert tracker.stats["rejected_truncated"] == 1
+
+
+@pytest.mark.parametrize("cut", [0.3, 0.4, 0.5])
+@pytest.mark.parametrize("side", ["left", "right", "top", "bottom"])
+def test_ball_cut_by_the_border_is_measured_from_its_rim(tracker, cut, side):
+    # a disc (no camera given: the rim is fitted with a circle) cut by `cut` of its diameter
+    r, along = 40.0, 500.3
+    inside = r - 2 * r * cut - 0.5  # centre from the border (pixel edges at -0.5, W - 0.5)
+    centre = {
+        "left": (inside, along),
+        "right": (W - 1 - inside, along),
+        "top": (along, inside),
+        "bottom": (along, H - 1 - inside),
+    }[side]
+    d = tracker.process(scene([(centre, r)]))
+    assert isinstance(d, Detection) and tracker.stats["rim_fits"] == 1
+    rim_error = np.linalg.norm(d.centroid - centre)
+    assert rim_error < 0.5
+    # the cut blob's centroid, what the moments would give, is off by a large fraction of r
+    mask = np.all(scene([(centre, r)]) == ORANGE, axis=2)
+    ys, xs = np.nonzero(mask)
+    assert np.linalg.norm([xs.mean() - centre[0], ys.mean() - centre[1]]) > 20 * rim_error + 5
+    assert d.rim_fraction == pytest.approx(1 - np.arccos(1 - 2 * cut) / np.pi, abs=0.05)
+    assert d.extent == pytest.approx(2 * r, abs=2)
+    assert d.quality < 0.7  # a full view has > 0.95
+
+
+def test_a_box_cut_by_the_border_is_not_a_ball(tracker):
+    result = tracker.process(scene(boxes=[(0, 400, 50, 470)]))  # square, in the left border
+    assert isinstance(result, NoDetection) and result.reason == "truncated"
 
 
 def test_blob_cut_by_the_window_is_searched_in_full(tracker):
@@ -149,3 +179,38 @@ def test_window_grows_for_a_ball_close_to_the_camera(tracker):
     assert not any(r.full_frame for r in results[1:])  # tracked in a (grown) window
     x0, y0, x1, y1 = results[-1].window
     assert x1 - x0 >= 1.5 * 200 and y1 - y0 >= 1.5 * 200
+
+
+def test_a_ball_leaving_the_image_is_followed_in_the_window_to_its_rim(tracker):
+    r = 40.0
+    xs = [180.0 - 30.0 * k for k in range(7)]  # the last two cut by the left border
+    results = [tracker.process(scene([((x, 500.0), r)])) for x in xs]
+    assert all(isinstance(d, Detection) for d in results)
+    assert not any(d.full_frame for d in results[1:])  # the window follows it out
+    for d, x in zip(results, xs, strict=True):
+        np.testing.assert_allclose(d.centroid, [x, 500.0], atol=0.5)
+    assert [d.rim_fraction < 1 for d in results] == [False] * 5 + [True] * 2
+    assert results[-1].quality < results[-2].quality < results[-3].quality == results[0].quality
+
+
+@pytest.mark.parametrize("cut", [0.2, 0.3, 0.5])
+@pytest.mark.parametrize("direction_deg", [0, 45, 120])
+def test_ball_partly_hidden_in_front_is_measured_from_its_rim(tracker, cut, direction_deg):
+    # a yellow bar (the arm) in front of the ball hides `cut` of its diameter
+    centre, r = np.array([640.3, 400.7]), 40.0
+    image = scene([(tuple(centre), r)])
+    n = np.array([np.cos(np.radians(direction_deg)), np.sin(np.radians(direction_deg))])
+    ys, xs = np.mgrid[0:H, 0:W]
+    along = (xs - centre[0]) * n[0] + (ys - centre[1]) * n[1]
+    across = -(xs - centre[0]) * n[1] + (ys - centre[1]) * n[0]
+    start = r * (1 - 2 * cut)
+    image[(along > start) & (along < start + 2 * r) & (np.abs(across) < r + 20)] = YELLOW
+    d = tracker.process(image)
+    assert isinstance(d, Detection) and tracker.stats["occluded_rim_fits"] == 1
+    rim_error = np.linalg.norm(d.centroid - centre)
+    assert rim_error < 0.5
+    mask = np.all(image == ORANGE, axis=2)
+    ys, xs = np.nonzero(mask)
+    assert np.linalg.norm([xs.mean() - centre[0], ys.mean() - centre[1]]) > 10 * rim_error + 3
+    assert d.rim_fraction == pytest.approx(1 - np.arccos(1 - 2 * cut) / np.pi, abs=0.05)
+    assert d.quality < 0.6

@@ -8,12 +8,12 @@ in y and z, against the ground truth and against the tracked position (the paper
 
 from __future__ import annotations
 
-import json
 from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 
+from ballcatch.atomic import save_figure, write_json
 from ballcatch.config import ScenarioConfig
 from ballcatch.estimation.pipeline import ESTIMATORS, ThrowEstimator
 from ballcatch.estimation.prediction import BallPrediction
@@ -164,7 +164,7 @@ def plot_fig4(cfg: ScenarioConfig, flight: FlightObservation, path: Path) -> Non
             axes[row, column].grid(alpha=0.3)
     axes[0, 1].legend(fontsize=8)
     fig.tight_layout()
-    fig.savefig(path, dpi=120)
+    save_figure(fig, path, dpi=120)
     plt.close(fig)
 
 
@@ -181,6 +181,6 @@ def write_prediction_experiment(
         "pixel_noise_px": cfg.cameras.pixel_noise,
         "cases": summarise(deviations),
     }
-    (out_dir / "prediction.json").write_text(json.dumps(report, indent=2) + "\n")
+    write_json(out_dir / "prediction.json", report)
     plot_fig4(cfg, first, out_dir / "fig4_prediction.png")
     return report

@@ -20,11 +20,11 @@ C_d 0.5, so k = rho C_d A / (2 m) = 0.0077 1/m), and for motion capture's measur
 
 from __future__ import annotations
 
-import json
 from pathlib import Path
 
 import numpy as np
 
+from ballcatch.atomic import save_figure, write_json
 from ballcatch.ball import drag_constant
 from ballcatch.config import ScenarioConfig, config_from_dict, config_to_dict
 from ballcatch.estimation.pipeline import ESTIMATORS, make_estimator
@@ -140,7 +140,7 @@ def run_real_flights(
         "segments": evaluated,
         "table": _table(evaluated),
     }
-    (out / "real_flights.json").write_text(json.dumps(report, indent=2) + "\n")
+    write_json(out / "real_flights.json", report)
     for k, (segment, predictions) in enumerate(segments):
         _plot_segment(segment, predictions, out / f"segment_{k:02d}.png")
     return report
@@ -170,5 +170,5 @@ def _plot_segment(segment: Segment, predictions: dict, path: Path) -> None:
     axes[-1].set_xlabel("time in the recording [s]")
     fig.suptitle(f"{Path(segment.recording.source).name}, {segment.t0:.2f}-{segment.t1:.2f} s")
     fig.tight_layout()
-    fig.savefig(path, dpi=90)
+    save_figure(fig, path, dpi=90)
     plt.close(fig)

@@ -22,6 +22,8 @@ from pathlib import Path
 
 import numpy as np
 
+from ballcatch.atomic import write_atomic
+
 CROSSING_Y = 0.3  # m, the middle of the catch region in y
 
 
@@ -297,5 +299,5 @@ window.addEventListener("load", function () {{
 </body></html>
 """
     path = out / "report.html"
-    path.write_text(page)
+    write_atomic(path, page)
     return path

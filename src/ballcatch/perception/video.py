@@ -112,7 +112,9 @@ def track_videos(
 
 def write_track_csv(measurements: list[BallMeasurement], path: str | os.PathLike) -> None:
     """CSV with the header ``t,x,y,z,quality`` (s, m, m, m, -), one row per measurement."""
-    with open(path, "w", newline="") as file:
+    from ballcatch.atomic import open_atomic
+
+    with open_atomic(path, "w", newline="") as file:
         writer = csv.writer(file)
         writer.writerow(CSV_HEADER)
         for m in measurements:

@@ -6,6 +6,7 @@ from pathlib import Path
 
 import numpy as np
 
+from ballcatch.atomic import save_figure
 from ballcatch.planning.lut import ManipulabilityTable
 
 
@@ -54,6 +55,6 @@ def plot_manipulability(table: ManipulabilityTable, xs: list[float], path: Path)
         ax.set_aspect("equal")
     fig.colorbar(image, ax=axes[0].tolist(), label="normalised dynamic manipulability $w_d$")
     path.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(path, dpi=120)
+    save_figure(fig, path, dpi=120)
     plt.close(fig)
     return path

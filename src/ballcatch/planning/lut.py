@@ -29,6 +29,8 @@ from __future__ import annotations
 import hashlib
 import json
 import os
+import warnings
+import zipfile
 from dataclasses import asdict, dataclass
 from pathlib import Path
 
@@ -194,7 +196,13 @@ class ManipulabilityTable:
         return self._wj(points), self._wd(points)
 
     def save(self, path: Path) -> None:
+        from ballcatch.atomic import atomic_path
+
         path.parent.mkdir(parents=True, exist_ok=True)
+        with atomic_path(path) as tmp:
+            self._savez(tmp)
+
+    def _savez(self, path: Path) -> None:
         np.savez_compressed(
             path,
             score=self.score,
@@ -305,8 +313,11 @@ def load_or_build(
             table = ManipulabilityTable.load(path)
             if table.key == key:
                 return table
-        except (OSError, ValueError, KeyError):
-            pass  # corrupt or old format: rebuild
+        except (OSError, ValueError, KeyError, EOFError, zipfile.BadZipFile) as error:
+            # a truncated or corrupt cache (an interrupted write of an older version, a full
+            # disk): rebuilt, not an error of every command until deleted by hand
+            warnings.warn(f"{path}: unreadable look-up-table cache ({type(error).__name__}: "
+                          f"{error}); rebuilding it", RuntimeWarning, stacklevel=2)  # fmt: skip
     table = build_table(robot, grid, progress)
     table.save(path)
     return table

@@ -25,6 +25,7 @@ from pathlib import Path
 
 import numpy as np
 
+from ballcatch.atomic import write_atomic
 from ballcatch.sim.throws import (
     AIM_HIGH,
     AIM_LOW,
@@ -176,7 +177,7 @@ DISTRIBUTIONS = {d.name: d for d in (PAPER, CLOSE)}
 
 def write_throws(throws: list[Throw], path: str | Path) -> None:
     """Write throws as JSON Lines, one a line."""
-    Path(path).write_text("".join(json.dumps(t.to_dict()) + "\n" for t in throws))
+    write_atomic(path, "".join(json.dumps(t.to_dict()) + "\n" for t in throws))
 
 
 def read_throws(path: str | Path) -> list[Throw]:

@@ -27,6 +27,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from ballcatch.atomic import save_figure
 from ballcatch.config import ScenarioConfig
 from ballcatch.control.joint_controller import JointController
 from ballcatch.planning.trajectory import SampledJointTrajectory
@@ -261,5 +262,5 @@ def plot_impact(results: dict[str, list[ImpactTestResult]], path) -> None:
     axes[0].axhline(0.2, color="grey", linewidth=0.8, linestyle="--")
     axes[0].legend(fontsize=7)
     fig.tight_layout()
-    fig.savefig(path, dpi=120)
+    save_figure(fig, path, dpi=120)
     plt.close(fig)

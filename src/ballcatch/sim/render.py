@@ -19,6 +19,15 @@ def render_camera(world: World, camera: str, width: int, height: int) -> NDArray
         return renderer.render().copy()
 
 
+def _imwrite(path: Path, image) -> None:
+    """``cv2.imwrite`` atomically (`ballcatch.atomic`)."""
+    from ballcatch.atomic import atomic_path
+
+    with atomic_path(path) as tmp:
+        if not cv2.imwrite(str(tmp), image):
+            raise OSError(f"{path}: could not write the image")
+
+
 def write_scene_pictures(world: World, out_dir: Path) -> dict[str, Path]:
     """Write the two stereo views at full camera resolution, an overview, and a side-by-side
     strip of both stereo views; return the paths by name."""
@@ -30,15 +39,15 @@ def write_scene_pictures(world: World, out_dir: Path) -> dict[str, Path]:
         image = render_camera(world, camera.name, cfg.width, cfg.height)
         views.append(image)
         paths[camera.name] = out_dir / f"{camera.name}.png"
-        cv2.imwrite(str(paths[camera.name]), cv2.cvtColor(image, cv2.COLOR_RGB2BGR))
+        _imwrite(paths[camera.name], cv2.cvtColor(image, cv2.COLOR_RGB2BGR))
     overview = render_camera(world, OVERVIEW_CAMERA, 960, 720)
     paths[OVERVIEW_CAMERA] = out_dir / f"{OVERVIEW_CAMERA}.png"
-    cv2.imwrite(str(paths[OVERVIEW_CAMERA]), cv2.cvtColor(overview, cv2.COLOR_RGB2BGR))
+    _imwrite(paths[OVERVIEW_CAMERA], cv2.cvtColor(overview, cv2.COLOR_RGB2BGR))
     # camera 2 sits at larger x: seen from behind the rig it is the left one
     strip = np.concatenate([views[1], np.full((cfg.height, 16, 3), 255, np.uint8), views[0]], 1)
     strip = cv2.resize(
         strip, (strip.shape[1] // 2, strip.shape[0] // 2), interpolation=cv2.INTER_AREA
     )
     paths["stereo"] = out_dir / "stereo.png"
-    cv2.imwrite(str(paths["stereo"]), cv2.cvtColor(strip, cv2.COLOR_RGB2BGR))
+    _imwrite(paths["stereo"], cv2.cvtColor(strip, cv2.COLOR_RGB2BGR))
     return paths

@@ -12,6 +12,7 @@ from pathlib import Path
 import imageio.v2 as imageio
 import numpy as np
 
+from ballcatch.atomic import atomic_path, open_atomic
 from ballcatch.config import ScenarioConfig
 from ballcatch.perception.calibration import save_stereo_calibration
 from ballcatch.perception.camera import stereo_rig
@@ -67,24 +68,29 @@ def write_flight_videos(
         frames=len(flight.frames),
     )
     for index, path in ((0, paths.left), (1, paths.right)):
-        writer = imageio.get_writer(
-            str(path),
-            "ffmpeg",
-            fps=cfg.cameras.rate_hz,
-            codec="libx264",
-            quality=quality,
-            macro_block_size=16,
-            ffmpeg_log_level="error",
-        )
-        try:
-            for frame in flight.frames:
-                writer.append_data(frame.images[index])
-        finally:
-            writer.close()
+        with atomic_path(path) as tmp:
+            _write_video(imageio, tmp, flight, index, cfg.cameras.rate_hz, quality)
     save_stereo_calibration(stereo_rig(cfg.cameras), paths.calibration)
-    with open(paths.truth, "w", newline="") as file:
+    with open_atomic(paths.truth, "w", newline="") as file:
         writer = csv.writer(file)
         writer.writerow(("t", "x", "y", "z"))
         for t, p in zip(flight.frame_times, flight.true_positions, strict=True):
             writer.writerow([f"{t:.6f}", *(f"{x:.6f}" for x in p)])
     return paths
+
+
+def _write_video(imageio, path, flight, index: int, fps: float, quality: int) -> None:
+    writer = imageio.get_writer(
+        str(path),
+        "ffmpeg",
+        fps=fps,
+        codec="libx264",
+        quality=quality,
+        macro_block_size=16,
+        ffmpeg_log_level="error",
+    )
+    try:
+        for frame in flight.frames:
+            writer.append_data(frame.images[index])
+    finally:
+        writer.close()

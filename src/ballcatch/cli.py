@@ -85,6 +85,9 @@ def cmd_catch(args: argparse.Namespace) -> int:
         return 2
     seed = cfg.seed if args.seed is None else args.seed
     out = Path(args.out)
+    from ballcatch.evaluation.episode_outputs import prepare_output
+
+    prepare_output(out, force=args.force)
     result = _run_catch(cfg, throw, out, seed, args.perception, args.video, args.fps)
     print(_catch_summary(args.default or Path(args.throw).stem, result, out))
     return 0
@@ -123,11 +126,16 @@ def cmd_campaign(args: argparse.Namespace) -> int:
     from ballcatch.sim.throws import ThrowError
 
     cfg = _load(args.config)
+    from ballcatch.evaluation.campaign import throws_source
+
     try:
         if args.throws:
             throws = read_throws(args.throws)
+            source = throws_source(path=args.throws)
         else:
-            throws = _distribution(args.distribution).sample(args.n, args.seed)
+            distribution = _distribution(args.distribution)
+            throws = distribution.sample(args.n, args.seed)
+            source = throws_source(distribution)
     except ThrowError as error:
         print(f"ballcatch: error: {error}", file=sys.stderr)
         return 2
@@ -144,6 +152,7 @@ def cmd_campaign(args: argparse.Namespace) -> int:
         out,
         cfg,
         envelope=envelope,
+        source=source,
         seed=args.seed,
         perception=args.perception,
         workers=args.workers,
@@ -213,11 +222,16 @@ def cmd_oracle(args: argparse.Namespace) -> int:
     except ThrowError as error:
         print(f"ballcatch: error: {error}", file=sys.stderr)
         return 2
+    from ballcatch.evaluation.campaign import throws_source
+
     out = Path(args.out)
     summary = run_oracle(
         throws,
         out,
         cfg,
+        source=throws_source(path=args.throws)
+        if args.throws
+        else throws_source(_distribution(args.distribution)),
         workers=args.workers,
         replay=args.replay,
         seed=args.seed,
@@ -254,7 +268,10 @@ def cmd_demo(args: argparse.Namespace) -> int:
     out = Path(args.out)
     perception = args.perception or "synthetic"
     print(f"ballcatch demo: the default throws, {perception} perception, seed {cfg.seed}")
+    from ballcatch.evaluation.episode_outputs import prepare_output
+
     for name, throw in DEFAULT_THROWS.items():
+        prepare_output(out / name, force=True)  # a demo replaces its own earlier outputs
         result = _run_catch(cfg, throw, out / name, cfg.seed, perception, args.video, args.fps)
         print(_catch_summary(name, result, out / name))
     return 0
@@ -331,9 +348,11 @@ def cmd_impact_test(args: argparse.Namespace) -> int:
             )
     if args.out:
         out = Path(args.out)
+        from ballcatch.atomic import write_json
+
         out.mkdir(parents=True, exist_ok=True)
         data = {label: [r.as_dict() for r in rows] for label, rows in results.items()}
-        (out / "impact.json").write_text(json.dumps(data, indent=2) + "\n")
+        write_json(out / "impact.json", data)
         plot_impact(results, out / "impact.png")
         print(f"  wrote {out / 'impact.json'} and {out / 'impact.png'}")
     return 0
@@ -350,11 +369,14 @@ def cmd_experiment_sweep(args: argparse.Namespace) -> int:
         points = grid(args.stiffness, args.damping, args.travel, rigid=not args.no_rigid)
     except ValueError as error:
         raise ConfigError("--stiffness/--damping/--travel", str(error)) from None
-    throws = _distribution(args.distribution).sample(args.n, args.seed)
+    from ballcatch.evaluation.campaign import throws_source
+
+    distribution = _distribution(args.distribution)
+    throws = distribution.sample(args.n, args.seed)
     out = Path(args.out)
     summary = run_sweep(
         out, throws, points, cfg, args.seed, args.perception, args.workers, args.backend,
-        args.ray_address, progress=not args.no_progress,
+        args.ray_address, progress=not args.no_progress, source=throws_source(distribution),
     )  # fmt: skip
     print(f"mount sweep, {summary['n_throws']} {args.distribution} throws per setting:")
     print("  setting                  allowance [m/s]  caught   rate (95 % CI)")
@@ -668,7 +690,9 @@ def build_parser() -> argparse.ArgumentParser:
     which.add_argument(
         "--default", choices=("lob", "toss", "throw"), help="a default throw (make demo's)"
     )
-    p.add_argument("--out", required=True, help="output directory")
+    p.add_argument("--out", required=True, help="output directory (new or empty)")
+    p.add_argument("--force", action="store_true",
+                   help="clear --out first if it holds an earlier episode's outputs")  # fmt: skip
     p.add_argument("--seed", type=int, help="episode seed (default: the scenario's)")
     p.set_defaults(func=cmd_catch)
 

@@ -114,13 +114,15 @@ def test_resume_refuses_the_records_of_another_run(tmp_path, short_cfg, lut_tabl
     more = run_campaign(PAPER.sample(2, seed=1) + CLOSE.sample(1, seed=3), out, short_cfg, seed=1,
                         workers=1, progress=False)  # fmt: skip
     assert more["n"] == 3
-    # the command line says it in one line, exit 2
+    # the command line says it in one line, exit 2 (here the manifest differs first:
+    # tests/evaluation/test_run_directory.py)
     throws_file = tmp_path / "throws.jsonl"
     write_throws(throws, throws_file)
     args = ["campaign", "--throws", str(throws_file), "--out", str(out), "--seed", "7"]
     assert main([*args, "--workers", "1", "--no-progress"]) == 2
     err = capsys.readouterr().err.strip().splitlines()
-    assert len(err) == 1 and "results.jsonl" in err[0] and "another run" in err[0]
+    assert len(err) == 1 and "manifest.json: seed 1 there, 7 now" in err[0]
+    assert "another run" in err[0]
 
 
 def test_a_record_without_a_job_digest_is_not_reused(tmp_path):

@@ -17,6 +17,7 @@ the whole episode does).
 
 from __future__ import annotations
 
+import contextlib
 import json
 import os
 import traceback
@@ -26,6 +27,7 @@ from pathlib import Path
 
 import numpy as np
 
+from ballcatch.atomic import write_json
 from ballcatch.config import ScenarioConfig, config_from_dict, config_to_dict
 from ballcatch.sim.throws import Throw, throw_from_dict
 
@@ -104,21 +106,26 @@ def stream_records(
     total: int | None = None,
     desc: str = "",
     postfix=None,
+    attempts: dict | None = None,
 ) -> dict:
     """Run ``fn`` on the jobs (`run_parallel`) and append each record to the JSON Lines file
     ``path`` as it finishes (flushed, so an interrupted run keeps what it did); ``done`` (by the
     records' ``key``) gets them too and is returned. A tqdm bar counts them from ``len(done)``
-    to ``total`` and shows ``postfix(done)`` (a dict) beside."""
+    to ``total`` and shows ``postfix(done)`` (a dict) beside. Each record gets its job's digest
+    (``job``) and its ``attempt`` (``attempts`` by key, else 1: `pending`); when retries
+    replaced records the file is rewritten at the end with one record per key (atomically)."""
     bar = None
     if progress and jobs:
         from tqdm import tqdm
 
         bar = tqdm(total=total or len(done) + len(jobs), initial=len(done), desc=desc)
     digests = {_job_key(job, key): job_digest(job) for job in jobs}
+    attempts = attempts or {}
     cut_torn_line(path)
     with path.open("a") as sink:
         for record in run_parallel(fn, jobs, workers, backend, address):
             record["job"] = digests[record[key]]
+            record["attempt"] = attempts.get(record[key], 1)
             sink.write(json.dumps(record) + "\n")
             sink.flush()
             done[record[key]] = record
@@ -128,6 +135,10 @@ def stream_records(
                     bar.set_postfix(postfix(done))
     if bar is not None:
         bar.close()
+    if attempts:
+        from ballcatch.atomic import write_atomic
+
+        write_atomic(path, "".join(json.dumps(r) + "\n" for r in done.values()))
     return done
 
 
@@ -174,6 +185,232 @@ def check_resume(path: Path, done: dict, jobs: list, key: str) -> None:
             )  # fmt: skip
 
 
+# ---- the run directory: manifest, lock, records validated on read ------------------------
+
+MANIFEST = "manifest.json"
+LOCK = ".lock"
+#: Manifest fields a resume must match (the rest, ``extent``, ``code``, ``created`` and
+#: ``resumed``, describe the run without deciding its records: a run may grow, and a new code
+#: version only warns).
+COMPARED = ("kind", "seed", "throws", "config_sha256", "perception", "robot")
+
+
+def _sha256(data: bytes) -> str:
+    import hashlib
+
+    return hashlib.sha256(data).hexdigest()
+
+
+def config_sha256(config: dict) -> str:
+    """The sha256 of a scenario's dict form (`config_to_dict`), keys sorted."""
+    return _sha256(json.dumps(config, sort_keys=True).encode())
+
+
+def throws_sha256(throws: list[Throw]) -> str:
+    """The sha256 of the throws as `write_throws` writes them (a throws file it wrote has it)."""
+    return _sha256("".join(json.dumps(t.to_dict()) + "\n" for t in throws).encode())
+
+
+def throws_source(
+    distribution=None, path: str | os.PathLike | None = None, name: str | None = None
+) -> dict:
+    """The ``throws`` entry of a manifest: a distribution (its name and parameters; the number
+    drawn is not part of it, so a larger campaign of the same distribution resumes a smaller
+    one) or a throws file (its sha256: another file, or the same file changed, is another
+    run); neither: ``{"source": "list"}`` (the records' job digests alone check the throws)."""
+    if distribution is not None:
+        import dataclasses
+
+        params = json.loads(json.dumps(dataclasses.asdict(distribution)))
+        return {"source": "distribution", "name": name or distribution.name, "params": params}
+    if path is not None:
+        return {"source": "file", "sha256": _sha256(Path(path).read_bytes())}
+    return {"source": "list"}
+
+
+def code_version() -> dict:
+    """The package version and the git commit of its checkout ("unknown" outside one)."""
+    import subprocess
+    from importlib import metadata
+
+    try:
+        version = metadata.version("ballcatch")
+    except metadata.PackageNotFoundError:  # pragma: no cover - run from a source tree
+        from ballcatch import __version__ as version
+    commit = "unknown"
+    try:
+        done = subprocess.run(
+            ["git", "rev-parse", "HEAD"], cwd=Path(__file__).resolve().parent,
+            capture_output=True, text=True, timeout=5, check=False,
+        )  # fmt: skip
+        if done.returncode == 0 and done.stdout.strip():
+            commit = done.stdout.strip()
+    except (OSError, subprocess.SubprocessError):
+        pass
+    return {"version": version, "git": commit}
+
+
+def make_manifest(
+    kind: str,
+    seed: int,
+    cfg: ScenarioConfig,
+    perception: str | None,
+    throws: dict | None = None,
+    **extent,
+) -> dict:
+    """A run directory's ``manifest.json`` (`COMPARED` fields, ``extent``: what the run covers
+    now, e.g. the number of throws; ``code``; ``created``)."""
+    from datetime import UTC, datetime
+
+    return {
+        "kind": kind,
+        "seed": int(seed),
+        "throws": throws or {"source": "list"},
+        "config_sha256": config_sha256(config_to_dict(cfg)),
+        "perception": perception or cfg.perception.source,
+        "robot": cfg.robot.name,
+        "extent": extent,
+        "code": code_version(),
+        "created": datetime.now(UTC).isoformat(timespec="seconds"),
+    }
+
+
+def _warn(message: str) -> None:
+    import sys
+
+    print(f"ballcatch: warning: {message}", file=sys.stderr)
+
+
+def check_manifest(out: Path, manifest: dict, results: Path) -> dict:
+    """Write ``out/manifest.json`` for a new run; for a resumed one compare the `COMPARED`
+    fields with the stored manifest and refuse a mismatch; a different code version is a
+    warning line (the records' job digests still decide what is reused). Returns the manifest
+    written (the first run's ``created``, a ``resumed`` entry per resume).
+
+    Raises:
+        ConfigError: (``--out``) naming the directory and the first field that differs, or a
+            manifest that cannot be read.
+    """
+    from datetime import UTC, datetime
+
+    from ballcatch.atomic import write_json
+    from ballcatch.config import ConfigError
+
+    path = out / MANIFEST
+    if not path.exists():
+        if results.is_file() and results.stat().st_size:
+            _warn(f"{out}: results without a {MANIFEST} (an older version); writing one")
+        write_json(path, manifest)
+        return manifest
+    try:
+        old = json.loads(path.read_text())
+        if not isinstance(old, dict):
+            raise ValueError("not a JSON object")
+    except (OSError, UnicodeDecodeError, ValueError) as error:
+        raise ConfigError("--out", f"{path}: unreadable manifest ({error}); use another --out "
+                          "directory") from None  # fmt: skip
+    for field in COMPARED:
+        if old.get(field) != manifest[field]:
+            raise ConfigError(
+                "--out", f"{out} holds another run ({MANIFEST}: {field} {_short(old.get(field))} "
+                f"there, {_short(manifest[field])} now); resume with the same arguments, or use "
+                "another --out directory",
+            )  # fmt: skip
+    if old.get("code") != manifest["code"]:
+        _warn(f"{out}: resumed with another code version ({_short(old.get('code'))} there, "
+              f"{_short(manifest['code'])} now)")  # fmt: skip
+    resumed = [*old.get("resumed", []), {
+        "at": datetime.now(UTC).isoformat(timespec="seconds"), "code": manifest["code"],
+        "extent": manifest["extent"],
+    }]  # fmt: skip
+    new = {**manifest, "created": old.get("created", manifest["created"]), "resumed": resumed}
+    write_json(path, new)
+    return new
+
+
+def _short(value) -> str:
+    text = json.dumps(value, sort_keys=True)
+    return text if len(text) <= 80 else text[:77] + "..."
+
+
+class _Lock:
+    """An exclusive ``flock`` on ``DIR/.lock`` (released when closed, or by the OS when the
+    process dies)."""
+
+    def __init__(self, out: Path) -> None:
+        from ballcatch.config import ConfigError
+
+        self.path = out / LOCK
+        self.file = open(self.path, "a+")  # held for the run, closed by release
+        try:
+            import fcntl
+        except ImportError:  # pragma: no cover - not POSIX: no lock
+            return
+        try:
+            fcntl.flock(self.file.fileno(), fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except BlockingIOError:
+            self.file.seek(0)
+            holder = self.file.read().strip() or "?"
+            self.file.close()
+            raise ConfigError(
+                "--out", f"{out}: another run holds its lock ({self.path}, process {holder}); "
+                "wait for it to finish or use another --out directory",
+            ) from None  # fmt: skip
+        self.file.seek(0)
+        self.file.truncate()
+        self.file.write(f"{os.getpid()}\n")
+        self.file.flush()
+
+    def release(self) -> None:
+        self.file.close()
+
+
+@contextlib.contextmanager
+def run_directory(out: Path, manifest: dict, results: Path) -> Iterator[dict]:
+    """Hold ``out``'s lock for the run (a second run on the directory is refused at once) and
+    check or write its manifest (`check_manifest`); yields the manifest."""
+    out.mkdir(parents=True, exist_ok=True)
+    lock = _Lock(out)
+    try:
+        yield check_manifest(out, manifest, results)
+    finally:
+        lock.release()
+
+
+@dataclass(frozen=True)
+class RecordSchema:
+    """What a record of a results file must hold: ``fields`` always, ``payload`` unless it is
+    an error record (``"error": traceback``); by name, the type (a tuple: any of them)."""
+
+    fields: dict
+    payload: dict
+
+    def problem(self, record) -> str | None:
+        """Why ``record`` is not a valid one (None if it is)."""
+        if not isinstance(record, dict):
+            return f"expected a JSON object, got {type(record).__name__}"
+        wanted = dict(self.fields)
+        if "error" in record:
+            wanted["error"] = str
+        else:
+            wanted.update(self.payload)
+        if "job" in record:
+            wanted["job"] = str
+        for name, kind in wanted.items():
+            if name not in record:
+                return f"missing {name!r}"
+            value = record[name]
+            kinds = kind if isinstance(kind, tuple) else (kind,)
+            if (isinstance(value, bool) and bool not in kinds) or not isinstance(value, kinds):
+                names = " or ".join(k.__name__ for k in kinds)
+                return f"{name!r}: expected {names}, got {value!r:.40}"
+        return None
+
+
+#: Campaign records (`run_job`).
+CAMPAIGN_RECORD = RecordSchema({"index": int, "throw": dict}, {"result": dict})
+
+
 def cut_torn_line(path: Path) -> None:
     """Cut a JSON Lines file back to its last newline (an interrupted write leaves a torn last
     line; appending to it would merge the next record into it)."""
@@ -185,20 +422,95 @@ def cut_torn_line(path: Path) -> None:
             f.truncate(data.rfind(b"\n") + 1)
 
 
-def completed(path: Path, key: str = "index", kind: type = int) -> dict:
-    """The records already in a JSON Lines results file, by ``kind(record[key])`` (a torn last
-    line is ignored): campaigns and the oracle key by ``index``, the envelope and sweeps by
-    their string ``key``."""
+def completed(
+    path: Path, key: str = "index", kind: type = int, schema: RecordSchema | None = None
+) -> dict:
+    """The records already in a JSON Lines results file, by ``kind(record[key])``; a later
+    record of a key (a retry) replaces an earlier one. Every line is validated (``schema``,
+    default: the key alone): a torn or unreadable last line (an interrupted write) is cut off
+    the file with a warning; a bad line before it is an error.
+
+    Raises:
+        ConfigError: ``FILE:LINE: not a valid record (why)``.
+    """
+    from ballcatch.config import ConfigError
+
     done: dict = {}
     if not path.is_file():
         return done
-    for line in path.read_text().splitlines():
+    schema = schema or RecordSchema({key: kind}, {})
+    data = path.read_bytes()
+    lines = data.split(b"\n")
+    keep = 0  # bytes of whole valid lines
+    for number, raw in enumerate(lines, 1):
+        last = number == len(lines) or (number == len(lines) - 1 and lines[-1] == b"")
+        if not raw.strip():
+            keep += len(raw) + 1
+            continue
         try:
-            record = json.loads(line)
-            done[kind(record[key])] = record
-        except (json.JSONDecodeError, KeyError, TypeError, ValueError):
-            continue  # an interrupted write
+            record = json.loads(raw.decode())
+            why = schema.problem(record)
+            value = None if why else kind(record[key])
+        except (UnicodeDecodeError, json.JSONDecodeError, TypeError, ValueError) as error:
+            why = f"not JSON ({error})" if not isinstance(error, TypeError) else str(error)
+        if why is None and number == len(lines):
+            why = "no newline at its end"  # torn: the write stopped within the line
+        if why is not None:
+            if last:
+                _warn(f"{path}:{number}: torn or unreadable last line cut ({why})")
+                with path.open("r+b") as f:
+                    f.truncate(keep)
+                break
+            raise ConfigError(
+                f"{path}:{number}", f"not a valid record ({why}); remove the line to run it "
+                "again, or use another --out directory",
+            )  # fmt: skip
+        done[value] = record
+        keep += len(raw) + 1
     return done
+
+
+def pending(every: list, done: dict, key: str) -> tuple[list, dict]:
+    """The jobs to run: those without a record, and those whose record is the error of a
+    first attempt (an episode that crashed is retried once on resume; a ``sim_error``
+    outcome is a result, not retried); with the attempt number of each retry by key."""
+    jobs, attempts = [], {}
+    for job in every:
+        record = done.get(_job_key(job, key))
+        if record is None:
+            jobs.append(job)
+        elif "error" in record and record.get("attempt", 1) < 2:
+            jobs.append(job)
+            attempts[_job_key(job, key)] = record.get("attempt", 1) + 1
+    return jobs, attempts
+
+
+def _die_with_parent(parent: int) -> None:
+    """A pool worker's initializer: the worker ends when its parent does (a killed campaign
+    leaves no orphans). On Linux the kernel sends it SIGKILL when the parent dies
+    (``prctl(PR_SET_PDEATHSIG)``); everywhere, a daemon thread also checks once a second that
+    the parent is still the one that started it."""
+    import signal
+    import threading
+    import time
+
+    try:
+        import ctypes
+
+        libc = ctypes.CDLL(None, use_errno=True)
+        libc.prctl(1, int(signal.SIGKILL), 0, 0, 0)  # PR_SET_PDEATHSIG = 1
+    except (OSError, AttributeError):  # pragma: no cover - not Linux
+        pass
+    if os.getppid() != parent:  # died before prctl took effect
+        os._exit(1)
+
+    def watch() -> None:
+        while True:
+            time.sleep(1.0)
+            if os.getppid() != parent:
+                os._exit(1)
+
+    threading.Thread(target=watch, name="die-with-parent", daemon=True).start()
 
 
 def _run_local(jobs: list, workers: int, fn=None) -> Iterator[dict]:
@@ -209,7 +521,9 @@ def _run_local(jobs: list, workers: int, fn=None) -> Iterator[dict]:
         return
     from concurrent.futures import ProcessPoolExecutor, as_completed
 
-    with ProcessPoolExecutor(workers) as pool:
+    with ProcessPoolExecutor(
+        workers, initializer=_die_with_parent, initargs=(os.getpid(),)
+    ) as pool:
         futures = [pool.submit(fn, job) for job in jobs]
         for future in as_completed(futures):
             yield future.result()
@@ -225,15 +539,74 @@ def run_parallel(
     return _run_ray(jobs, workers, address, fn)
 
 
-def _run_ray(jobs: list, workers: int | None, address: str | None, fn=None) -> Iterator[dict]:
+#: How long a ``--ray-address`` may take to answer, s.
+RAY_CONNECT_TIMEOUT = 10.0
+
+
+def _import_ray():
+    from ballcatch.config import ConfigError
+
     try:
         import ray
-    except ImportError as error:  # pragma: no cover - ray is a dependency
-        raise RuntimeError("backend ray: the ray package is not installed") from error
+    except ImportError:
+        raise ConfigError(
+            "--backend", "ray: the ray package is not installed; install the extra with "
+            "pip install 'ballcatch[ray]', or use --backend local",
+        ) from None  # fmt: skip
+    return ray
+
+
+def _probe(address: str, timeout: float = RAY_CONNECT_TIMEOUT) -> None:
+    """Refuse a Ray address nothing answers at (a TCP connect within ``timeout``) before Ray
+    itself retries it for minutes; ``auto`` and addresses without a port are left to Ray."""
+    import socket
+
+    from ballcatch.config import ConfigError
+
+    hostport = address.split("://", 1)[-1].rstrip("/")
+    host, sep, port = hostport.rpartition(":")
+    if not sep or not port.isdigit():
+        return
+    try:
+        socket.create_connection((host.strip("[]") or "127.0.0.1", int(port)), timeout).close()
+    except OSError as error:
+        raise ConfigError(
+            "--ray-address", f"{address}: no Ray cluster answers there ({error})"
+        ) from None
+
+
+def check_backend(backend: str, address: str | None = None) -> None:
+    """Refuse an unknown backend, the ray backend without ray installed, or a Ray address
+    nothing answers at, before anything runs or is written.
+
+    Raises:
+        ConfigError: one line naming ``--backend`` or ``--ray-address``.
+    """
+    from ballcatch.config import ConfigError
+
+    if backend not in BACKENDS:
+        raise ConfigError("--backend", f"expected one of {', '.join(BACKENDS)}, got {backend!r}")
+    if backend == "ray":
+        ray = _import_ray()
+        if address and not ray.is_initialized():
+            _probe(address)
+
+
+def _run_ray(jobs: list, workers: int | None, address: str | None, fn=None) -> Iterator[dict]:
+    from ballcatch.config import ConfigError
+
+    ray = _import_ray()
     started = False
     if not ray.is_initialized():
+        if address:
+            _probe(address)
         kwargs = {"address": address} if address else {"num_cpus": workers}
-        ray.init(include_dashboard=False, log_to_driver=False, **kwargs)
+        try:
+            ray.init(include_dashboard=False, log_to_driver=False, **kwargs)
+        except (ConnectionError, TimeoutError, RuntimeError) as error:
+            where = f"{address}: " if address else ""
+            raise ConfigError("--ray-address" if address else "--backend",
+                              f"{where}Ray did not start ({error})") from None  # fmt: skip
         started = True
     try:
         remote = ray.remote(fn or run_job)
@@ -258,9 +631,14 @@ def run_campaign(
     progress: bool = True,
     report: bool = True,
     envelope: dict | None = None,
+    source: dict | None = None,
 ) -> dict:
     """Run every throw not yet in ``out/results.jsonl``, append the results as they finish,
     then write ``out/summary.json`` and ``out/report.html``; returns the summary.
+
+    The directory is locked for the run (a second run on it is refused) and holds a
+    ``manifest.json`` a resume must match (`check_manifest`); errored episodes of an earlier
+    run are retried once (`pending`).
 
     Args:
         throws: the campaign's throws, in index order.
@@ -277,24 +655,33 @@ def run_campaign(
         report: write the HTML report (`ballcatch.evaluation.report`; it runs one episode
             again for its example figures).
         envelope: an ``envelope.json`` summary the report shows beside the campaign.
+        source: where the throws come from, for the manifest (`throws_source`).
     """
-    from ballcatch.evaluation.summary import summarize
-
-    if backend not in BACKENDS:
-        raise ValueError(f"backend: expected one of {', '.join(BACKENDS)}, got {backend!r}")
     if workers is not None and workers < 1:
         raise ValueError(f"workers: must be >= 1, got {workers}")
+    check_backend(backend, ray_address)
     cfg = cfg or ScenarioConfig()
-    out.mkdir(parents=True, exist_ok=True)
     results_path = out / "results.jsonl"
-    done = completed(results_path)
+    manifest = make_manifest("campaign", seed, cfg, perception, source, n_throws=len(throws),
+                             throws_sha256=throws_sha256(throws))  # fmt: skip
+    with run_directory(out, manifest, results_path):
+        return _run_campaign(throws, out, cfg, seed, perception, workers, backend, ray_address,
+                             progress, report, envelope)  # fmt: skip
+
+
+def _run_campaign(throws, out, cfg, seed, perception, workers, backend, ray_address, progress,
+                  report, envelope) -> dict:  # fmt: skip
+    from ballcatch.evaluation.summary import summarize
+
+    results_path = out / "results.jsonl"
+    done = completed(results_path, schema=CAMPAIGN_RECORD)
     config = config_to_dict(cfg)
     every = [
         Job(i, throw.to_dict(), config, episode_seed(seed, i), perception)
         for i, throw in enumerate(throws)
     ]
     check_resume(results_path, done, every, "index")
-    jobs = [job for job in every if job.index not in done]
+    jobs, attempts = pending(every, done, "index")
     workers = workers or os.cpu_count() or 1
 
     def catch_rate(done: dict) -> dict:
@@ -302,7 +689,7 @@ def run_campaign(
         return {"catch_rate": f"{caught / max(1, len(done)):.1%}"}
 
     stream_records(results_path, run_job, jobs, done, "index", workers, backend, ray_address,
-                   progress, len(throws), "campaign", catch_rate)  # fmt: skip
+                   progress, len(throws), "campaign", catch_rate, attempts)  # fmt: skip
     records = [done[i] for i in sorted(done) if i < len(throws)]
     summary = summarize(records)
     summary["campaign"] = {
@@ -311,7 +698,7 @@ def run_campaign(
         "backend": backend,
         "workers": workers,
     }
-    (out / "summary.json").write_text(json.dumps(summary, indent=2) + "\n")
+    write_json(out / "summary.json", summary)
     if report:
         from ballcatch.evaluation.report import write_report
         from ballcatch.planning.lut import GridSpec, load_or_build

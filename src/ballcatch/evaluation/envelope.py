@@ -16,7 +16,6 @@ from __future__ import annotations
 
 import dataclasses
 import itertools
-import json
 import os
 from collections import Counter
 from dataclasses import dataclass
@@ -24,6 +23,7 @@ from pathlib import Path
 
 import numpy as np
 
+from ballcatch.atomic import save_figure, write_json
 from ballcatch.config import ScenarioConfig, config_to_dict
 from ballcatch.sim.distributions import ThrowDistribution
 
@@ -213,7 +213,7 @@ def plot_envelopes(summaries: dict[str, dict], path: Path, width: float = 5.5) -
         _draw_envelope(ax, summary)
         ax.set_title(f"{label}: {summary['n_per_bin']} throws per 0.5 m/s bin", fontsize=10)
     fig.tight_layout()
-    fig.savefig(path, dpi=110)
+    save_figure(fig, path, dpi=110)
     plt.close(fig)
     return path
 
@@ -258,28 +258,49 @@ def run_envelope(
     ``kinds``: which of `KINDS` to run (the oracle alone answers what the arm can catch, in a
     tenth of the time of the closed-loop episodes); ``top_speed``: the last bin edge, m/s
     (`speed_edges`)."""
-    from ballcatch.evaluation.campaign import check_resume, completed, stream_records
+    from ballcatch.evaluation.campaign import check_backend, make_manifest, run_directory
 
     if n_per_bin < 1:
         raise ValueError(f"n_per_bin: must be >= 1, got {n_per_bin}")
     if not kinds or set(kinds) - set(KINDS):
         raise ValueError(f"kinds: expected some of {KINDS}, got {kinds}")
-    cfg = cfg or ScenarioConfig()
-    out.mkdir(parents=True, exist_ok=True)
-    path = out / "envelope_records.jsonl"
-    done = completed(path, "key", str)
     edges = speed_edges(top_speed)
+    check_backend(backend, ray_address)
+    cfg = cfg or ScenarioConfig()
+    path = out / "envelope_records.jsonl"
+    manifest = make_manifest("envelope", seed, cfg, perception, {"source": "envelope bins"},
+                             n_per_bin=n_per_bin, top_speed=float(top_speed),
+                             kinds=list(kinds))  # fmt: skip
+    with run_directory(out, manifest, path):
+        return _run_envelope(out, cfg, n_per_bin, seed, perception, workers, backend,
+                             ray_address, progress, kinds, edges)  # fmt: skip
+
+
+def _run_envelope(out, cfg, n_per_bin, seed, perception, workers, backend, ray_address,
+                  progress, kinds, edges) -> dict:  # fmt: skip
+    from ballcatch.evaluation.campaign import (
+        RecordSchema,
+        check_resume,
+        completed,
+        pending,
+        stream_records,
+    )
+
+    path = out / "envelope_records.jsonl"
+    schema = RecordSchema({"key": str, "bin": int, "index": int, "kind": str}, {})
+    done = completed(path, "key", str, schema)
     every = _jobs(cfg, n_per_bin, seed, perception, tuple(k for k in KINDS if k in kinds), edges)
     check_resume(path, done, every, "key")
-    jobs = [j for j in every if j.key not in done]
+    jobs, attempts = pending(every, done, "key")
     stream_records(path, run_envelope_job, jobs, done, "key", workers or os.cpu_count() or 1,
-                   backend, ray_address, progress, len(every), "envelope")  # fmt: skip
+                   backend, ray_address, progress, len(every), "envelope", None,
+                   attempts)  # fmt: skip
     keys = {j.key for j in every}
     records = [r for k, r in done.items() if k in keys]
     summary = summarize_envelope(records, n_per_bin, edges)
     summary["perception"] = perception or cfg.perception.source
     summary["seed"] = seed
     summary["robot"] = cfg.robot.name
-    (out / "envelope.json").write_text(json.dumps(summary, indent=2) + "\n")
+    write_json(out / "envelope.json", summary)
     plot_envelope(summary, out / "envelope.png")
     return summary

@@ -5,12 +5,55 @@ Fig. 5 (``trajectory.png``), and with a video an MP4 and a snapshot strip like F
 
 from __future__ import annotations
 
-import json
 from pathlib import Path
 
 import numpy as np
 
+from ballcatch.atomic import atomic_path, save_figure, write_json
 from ballcatch.sim.episode import LOG_COLUMNS, Episode
+
+#: What `write_episode` may write: a catch directory holds these and nothing else.
+OUTPUT_NAMES = (
+    "result.json",
+    "log.csv",
+    "measurements.csv",
+    "trajectory.png",
+    "episode.mp4",
+    "snapshots.png",
+)
+
+
+def prepare_output(out: Path, force: bool = False) -> None:
+    """Make ``out`` ready for one episode's outputs (so that none of an earlier run's is left
+    beside them): a missing or empty directory is used as it is; a non-empty one is refused
+    unless ``force``, and then cleared, but only if all it holds is an episode's outputs
+    (`OUTPUT_NAMES`, or a temporary file of an interrupted write): anything else in it is
+    refused, not deleted.
+
+    Raises:
+        ConfigError: (``--out``) a file, a non-empty directory without ``force``, or one with
+            files that are not an episode's.
+    """
+    from ballcatch.atomic import is_temporary
+    from ballcatch.config import ConfigError
+
+    if out.exists() and not out.is_dir():
+        raise ConfigError("--out", f"{out}: is a file, not a directory")
+    entries = sorted(out.iterdir()) if out.is_dir() else []
+    if not entries:
+        return
+    if not force:
+        raise ConfigError("--out", f"{out}: not empty (an earlier run's outputs?); pass --force "
+                          "to replace them, or use another directory")  # fmt: skip
+    ours = {e for e in entries if e.is_file() and (e.name in OUTPUT_NAMES or is_temporary(e.name))}
+    foreign = [e.name for e in entries if e not in ours]
+    if foreign:
+        raise ConfigError(
+            "--out", f"{out}: holds {foreign[0]!r}, which is not an episode's output; --force "
+            "clears only a catch directory, use another one",
+        )  # fmt: skip
+    for entry in entries:
+        entry.unlink()
 
 
 def write_episode(episode: Episode, out: Path, fps: float | None = None) -> dict[str, Path]:
@@ -22,23 +65,13 @@ def write_episode(episode: Episode, out: Path, fps: float | None = None) -> dict
         "measurements": out / "measurements.csv",
         "trajectory": out / "trajectory.png",
     }
-    paths["result"].write_text(json.dumps(episode.result, indent=2) + "\n")
-    np.savetxt(
-        paths["log"],
-        episode.log,
-        delimiter=",",
-        header=",".join(LOG_COLUMNS),
-        comments="",
-        fmt="%.6g",
-    )
-    np.savetxt(
-        paths["measurements"],
-        episode.measurements[:, :5],
-        delimiter=",",
-        header="t_capture,t_arrival,x,y,z",
-        comments="",
-        fmt="%.6g",
-    )
+    write_json(paths["result"], episode.result)
+    with atomic_path(paths["log"]) as tmp:
+        np.savetxt(tmp, episode.log, delimiter=",", header=",".join(LOG_COLUMNS), comments="",
+                   fmt="%.6g")  # fmt: skip
+    with atomic_path(paths["measurements"]) as tmp:
+        np.savetxt(tmp, episode.measurements[:, :5], delimiter=",",
+                   header="t_capture,t_arrival,x,y,z", comments="", fmt="%.6g")  # fmt: skip
     plot_trajectory(episode, paths["trajectory"])
     if episode.frames:
         paths["video"] = out / "episode.mp4"
@@ -105,14 +138,17 @@ def plot_trajectory(episode: Episode, path: Path) -> None:
         y=0.995,
     )
     fig.tight_layout()
-    fig.savefig(path, dpi=110)
+    save_figure(fig, path, dpi=110)
     plt.close(fig)
 
 
 def write_video(frames: list, path: Path, fps: float) -> None:
     import imageio.v2 as imageio
 
-    with imageio.get_writer(path, fps=fps, codec="libx264", quality=7, macro_block_size=1) as w:
+    with (
+        atomic_path(path) as tmp,
+        imageio.get_writer(tmp, fps=fps, codec="libx264", quality=7, macro_block_size=1) as w,
+    ):
         for frame in frames:
             w.append_data(frame)
 
@@ -136,5 +172,5 @@ def write_snapshots(episode: Episode, path: Path, fps: float, count: int = 8) ->
         ax.set_title(f"{k + 1}: t = {t:.2f} s", fontsize=9)
         ax.axis("off")
     fig.tight_layout()
-    fig.savefig(path, dpi=90)
+    save_figure(fig, path, dpi=90)
     plt.close(fig)

@@ -35,6 +35,7 @@ from pathlib import Path
 
 import numpy as np
 
+from ballcatch.atomic import write_atomic, write_json
 from ballcatch.config import PlanningConfig, ScenarioConfig, config_from_dict, config_to_dict
 from ballcatch.estimation.prediction import DragPrediction
 from ballcatch.planning.lut import ManipulabilityTable
@@ -306,31 +307,62 @@ def run_oracle(
     backend: str = "local",
     ray_address: str | None = None,
     progress: bool = True,
+    source: dict | None = None,
 ) -> dict:
     """Judge every throw not yet in ``out/oracle.jsonl`` (streamed there as they finish, in
     any order; the file is rewritten in input order at the end), then write
     ``out/oracle_summary.json``; returns the summary. ``replay`` runs each catchable plan in
-    the plant (about 3 s of computing per throw more)."""
+    the plant (about 3 s of computing per throw more). The directory is locked and has a
+    manifest like a campaign's (`ballcatch.evaluation.campaign.run_directory`; ``source``:
+    where the throws come from); an errored throw is judged again once on resume."""
+    from ballcatch.evaluation.campaign import (
+        check_backend,
+        make_manifest,
+        run_directory,
+        throws_sha256,
+    )
+
+    check_backend(backend, ray_address)
+    cfg = cfg or ScenarioConfig()
+    path = out / "oracle.jsonl"
+    manifest = make_manifest("oracle", seed, cfg, None, source, n_throws=len(throws),
+                             throws_sha256=throws_sha256(throws), replay=replay)  # fmt: skip
+    with run_directory(out, manifest, path):
+        return _run_oracle(throws, out, cfg, workers, replay, seed, backend, ray_address,
+                           progress)  # fmt: skip
+
+
+def _oracle_schema():
+    """What an oracle record (`run_oracle_job`) holds."""
+    from ballcatch.evaluation.campaign import RecordSchema
+
+    return RecordSchema({"index": int}, {"catchable": bool, "strategy": str, "reason": str,
+                                         "margin": (int, float)})  # fmt: skip
+
+
+def _run_oracle(throws, out, cfg, workers, replay, seed, backend, ray_address, progress):
     from ballcatch.evaluation.campaign import (
         check_resume,
         completed,
         episode_seed,
+        pending,
         stream_records,
     )
 
-    cfg = cfg or ScenarioConfig()
-    out.mkdir(parents=True, exist_ok=True)
     path = out / "oracle.jsonl"
-    done = completed(path)
+    done = completed(path, schema=_oracle_schema())
     config = config_to_dict(cfg)
     every = [OracleJob(i, t.to_dict(), config, replay, episode_seed(seed, i))
              for i, t in enumerate(throws)]  # fmt: skip
     check_resume(path, done, every, "index")
-    jobs = [
+    jobs, attempts = pending(every, done, "index")
+    again = {job.index for job in jobs}
+    jobs += [
         job for job in every
-        if job.index not in done
-        or (replay and done[job.index].get("catchable") and "replay" not in done[job.index])
+        if job.index in done and job.index not in again
+        and replay and done[job.index].get("catchable") and "replay" not in done[job.index]
     ]  # fmt: skip
+    jobs.sort(key=lambda job: job.index)
     workers = workers or os.cpu_count() or 1
     for job in jobs:  # a throw judged again (for its replay) is counted once
         done.pop(job.index, None)
@@ -340,12 +372,12 @@ def run_oracle(
         return {"catchable": f"{share:.0%}"}
 
     stream_records(path, run_oracle_job, jobs, done, "index", workers, backend, ray_address,
-                   progress, len(throws), "oracle", catchable)  # fmt: skip
+                   progress, len(throws), "oracle", catchable, attempts)  # fmt: skip
     records = [done[i] for i in sorted(done) if i < len(throws)]
-    path.write_text("".join(json.dumps(r) + "\n" for r in records))
+    write_atomic(path, "".join(json.dumps(r) + "\n" for r in records))
     summary = summarize_oracle(records)
     summary["workers"] = workers
-    (out / "oracle_summary.json").write_text(json.dumps(summary, indent=2) + "\n")
+    write_json(out / "oracle_summary.json", summary)
     return summary
 
 

@@ -19,7 +19,6 @@ from __future__ import annotations
 
 import dataclasses
 import itertools
-import json
 import os
 from collections import Counter
 from collections.abc import Sequence
@@ -28,6 +27,7 @@ from pathlib import Path
 
 import numpy as np
 
+from ballcatch.atomic import save_figure, write_json
 from ballcatch.config import ScenarioConfig, config_to_dict
 from ballcatch.sim.throws import Throw
 
@@ -234,7 +234,7 @@ def plot_sweep(summary: dict, path: Path) -> Path:
     fig.subplots_adjust(top=0.8, wspace=0.35)
     if image is not None:
         fig.colorbar(image, ax=axes[0].tolist(), shrink=0.85)
-    fig.savefig(path, dpi=120)
+    save_figure(fig, path, dpi=120)
     plt.close(fig)
     return path
 
@@ -251,34 +251,61 @@ def run_sweep(
     ray_address: str | None = None,
     progress: bool = True,
     impact: bool = True,
+    source: dict | None = None,
 ) -> dict:
     """Run the sweep (module docstring): writes ``sweep_records.jsonl``, ``sweep.json`` and
     ``sweep.png`` under ``out``; returns the summary. With ``impact`` every point also gets
     an impact test at 1 m/s (`restitution_at_one_metre_per_second`) and the best is chosen
-    among those that absorb it (below `MAX_RESTITUTION`)."""
-    from ballcatch.evaluation.campaign import BACKENDS, check_resume, completed, stream_records
+    among those that absorb it (below `MAX_RESTITUTION`). The directory is locked and has a
+    manifest like a campaign's (``source``: where the throws come from)."""
+    from ballcatch.evaluation.campaign import (
+        check_backend,
+        make_manifest,
+        run_directory,
+        throws_sha256,
+    )
 
-    if backend not in BACKENDS:
-        raise ValueError(f"backend: expected one of {', '.join(BACKENDS)}, got {backend!r}")
+    check_backend(backend, ray_address)
     if not throws:
         raise ValueError("throws: a sweep needs at least one throw")
     if workers is not None and workers < 1:
         raise ValueError(f"workers: must be >= 1, got {workers}")
     cfg = cfg or ScenarioConfig()
-    out.mkdir(parents=True, exist_ok=True)
     path = out / "sweep_records.jsonl"
-    done = completed(path, "key", str)
+    manifest = make_manifest("sweep", seed, cfg, perception, source, n_throws=len(throws),
+                             throws_sha256=throws_sha256(throws),
+                             points=[p.key for p in points])  # fmt: skip
+    with run_directory(out, manifest, path):
+        return _run_sweep(out, throws, points, cfg, seed, perception, workers, backend,
+                          ray_address, progress, impact)  # fmt: skip
+
+
+def _run_sweep(out, throws, points, cfg, seed, perception, workers, backend, ray_address,
+               progress, impact) -> dict:  # fmt: skip
+    from ballcatch.evaluation.campaign import (
+        RecordSchema,
+        check_resume,
+        completed,
+        pending,
+        stream_records,
+    )
+
+    path = out / "sweep_records.jsonl"
+    schema = RecordSchema({"key": str, "point": str, "index": int},
+                          {"outcome": str, "reason": str})  # fmt: skip
+    done = completed(path, "key", str, schema)
     every = sweep_jobs(cfg, points, throws, seed, perception)
     check_resume(path, done, every, "key")
-    jobs = [j for j in every if j.key not in done]
+    jobs, attempts = pending(every, done, "key")
     stream_records(path, run_sweep_job, jobs, done, "key", workers or os.cpu_count() or 1,
-                   backend, ray_address, progress, len(every), "sweep")  # fmt: skip
+                   backend, ray_address, progress, len(every), "sweep", None,
+                   attempts)  # fmt: skip
     keys = {j.key for j in every}
     records = [done[k] for k in sorted(done) if k in keys]
     restitution = restitution_at_one_metre_per_second(cfg, points) if impact else None
     summary = summarize_sweep(cfg, points, records, len(throws), restitution)
     summary["seed"] = seed
     summary["perception"] = perception or cfg.perception.source
-    (out / "sweep.json").write_text(json.dumps(summary, indent=2) + "\n")
+    write_json(out / "sweep.json", summary)
     plot_sweep(summary, out / "sweep.png")
     return summary

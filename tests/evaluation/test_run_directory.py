@@ -298,7 +298,12 @@ def test_the_ray_backend_without_ray_is_one_clear_line(tmp_path, monkeypatch, ca
     assert len(err) == 1 and err[0].startswith("ballcatch: error: --backend: ray: the ray package")
 
 
-def test_a_ray_address_that_does_not_answer_fails_within_seconds(tmp_path, capsys):
+def test_a_ray_address_that_does_not_answer_fails_within_seconds(tmp_path, capsys,
+                                                                  monkeypatch):  # fmt: skip
+    """Nothing listening, a listener that never answers, one that is not a gRPC server: each
+    refused before `ray.init` (which retries such an address for minutes)."""
+    import threading
+
     from ballcatch.cli import main
 
     with socket.socket() as s:  # a port nothing listens on
@@ -316,6 +321,29 @@ def test_a_ray_address_that_does_not_answer_fails_within_seconds(tmp_path, capsy
                  f"127.0.0.1:{port}", "--no-progress"]) == 2  # fmt: skip
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and f"--ray-address: 127.0.0.1:{port}: no Ray cluster" in err[0]
+    monkeypatch.setattr(campaign_module, "RAY_CONNECT_TIMEOUT", 1.0)  # 10 s by default
+    with socket.socket() as silent:  # accepts connections (the backlog), never answers
+        silent.bind(("127.0.0.1", 0))
+        silent.listen(4)
+        began = time.perf_counter()
+        with pytest.raises(ConfigError, match="no Ray cluster answers there"):
+            campaign_module.check_backend("ray", f"127.0.0.1:{silent.getsockname()[1]}")
+        assert time.perf_counter() - began < 5.0
+    with socket.socket() as http:  # answers, but not as a gRPC server
+        http.bind(("127.0.0.1", 0))
+        http.listen(4)
+
+        def answer() -> None:
+            conn, _ = http.accept()
+            conn.recv(100)
+            conn.sendall(b"HTTP/1.1 400 Bad Request\r\n\r\n")
+            conn.close()
+
+        thread = threading.Thread(target=answer, daemon=True)
+        thread.start()
+        with pytest.raises(ConfigError, match="not a Ray cluster"):
+            campaign_module.check_backend("ray", f"127.0.0.1:{http.getsockname()[1]}")
+        thread.join(5)
 
 
 def test_outputs_are_written_to_a_temporary_name_and_renamed(tmp_path):
@@ -395,3 +423,19 @@ def test_catch_out_refuses_a_non_empty_directory_unless_forced(tmp_path, lut_tab
     with pytest.raises(ConfigError, match="is a file"):
         prepare_output(out / "result.json")
     prepare_output(tmp_path / "new")  # a missing directory is fine (write_episode makes it)
+
+
+def test_an_older_directory_without_a_manifest_gets_one_when_its_run_goes_through(
+    tmp_path, fake, capsys
+):
+    out = tmp_path / "run"
+    throws = PAPER.sample(2, seed=1)
+    _run(throws, out, seed=3)
+    (out / "manifest.json").unlink()  # as an older version left it
+    capsys.readouterr()
+    with pytest.raises(ConfigError, match="record 0 was written for another run"):
+        _run(throws, out, seed=4)
+    assert "results without a manifest.json" in capsys.readouterr().err
+    assert not (out / "manifest.json").exists()  # a refused run does not claim the directory
+    _run(throws, out, seed=3)
+    assert json.loads((out / "manifest.json").read_text())["seed"] == 3

@@ -92,8 +92,9 @@ def test_cached_table_is_reused_and_a_stale_one_rebuilt(robot, tmp_path):
     stale.save(path)
     rebuilt = load_or_build(robot, grid, directory=tmp_path, progress=False)
     np.testing.assert_array_equal(rebuilt.score, first.score)
-    path.write_bytes(b"not a table")  # a corrupt file is rebuilt too
-    assert load_or_build(robot, grid, directory=tmp_path, progress=False).key == first.key
+    path.write_bytes(b"not a table")  # a corrupt file is rebuilt too, with a warning
+    with pytest.warns(RuntimeWarning, match="unreadable look-up-table cache"):
+        assert load_or_build(robot, grid, directory=tmp_path, progress=False).key == first.key
     assert isinstance(ManipulabilityTable.load(path), ManipulabilityTable)
 
 

@@ -299,8 +299,12 @@ def check_manifest(out: Path, manifest: dict, results: Path) -> dict:
     path = out / MANIFEST
     if not path.exists():
         if results.is_file() and results.stat().st_size:
-            _warn(f"{out}: results without a {MANIFEST} (an older version); writing one")
-        write_json(path, manifest)
+            # an older version's directory: its records' job digests decide; the manifest is
+            # written by `run_directory` once the run went through (not for a refused one)
+            _warn(f"{out}: results without a {MANIFEST} (an older version); one is written "
+                  "when this run ends")  # fmt: skip
+        else:
+            write_json(path, manifest)
         return manifest
     try:
         old = json.loads(path.read_text())
@@ -369,10 +373,15 @@ class _Lock:
 def run_directory(out: Path, manifest: dict, results: Path) -> Iterator[dict]:
     """Hold ``out``'s lock for the run (a second run on the directory is refused at once) and
     check or write its manifest (`check_manifest`); yields the manifest."""
+    from ballcatch.atomic import write_json
+
     out.mkdir(parents=True, exist_ok=True)
     lock = _Lock(out)
     try:
-        yield check_manifest(out, manifest, results)
+        manifest = check_manifest(out, manifest, results)
+        yield manifest
+        if not (out / MANIFEST).exists():
+            write_json(out / MANIFEST, manifest)
     finally:
         lock.release()
 
@@ -556,23 +565,46 @@ def _import_ray():
     return ray
 
 
-def _probe(address: str, timeout: float = RAY_CONNECT_TIMEOUT) -> None:
-    """Refuse a Ray address nothing answers at (a TCP connect within ``timeout``) before Ray
-    itself retries it for minutes; ``auto`` and addresses without a port are left to Ray."""
+#: The client's opening of an HTTP/2 connection and an empty SETTINGS frame: a gRPC server
+#: (Ray's GCS and its client server are) answers with a SETTINGS frame of its own.
+_H2_HELLO = b"PRI * HTTP/2.0\r\n\r\nSM\r\n\r\n" + b"\x00\x00\x00\x04\x00\x00\x00\x00\x00"
+
+
+def _probe(address: str, timeout: float | None = None) -> None:
+    """Refuse a Ray address where nothing answers within ``timeout``, or something that is
+    not a gRPC server (no HTTP/2 SETTINGS frame back), before `ray.init`, which retries such
+    an address for minutes in native code that no timeout or signal interrupts. ``auto`` and
+    addresses without a port are left to Ray, and so is the handshake when Ray uses TLS
+    (``RAY_USE_TLS``)."""
     import socket
 
     from ballcatch.config import ConfigError
 
+    timeout = RAY_CONNECT_TIMEOUT if timeout is None else timeout
     hostport = address.split("://", 1)[-1].rstrip("/")
     host, sep, port = hostport.rpartition(":")
     if not sep or not port.isdigit():
         return
+    tls = os.environ.get("RAY_USE_TLS", "0").lower() in ("1", "true")
     try:
-        socket.create_connection((host.strip("[]") or "127.0.0.1", int(port)), timeout).close()
+        with socket.create_connection((host.strip("[]") or "127.0.0.1", int(port)), timeout) as c:
+            if tls:
+                return
+            c.settimeout(timeout)
+            c.sendall(_H2_HELLO)
+            head = b""
+            while len(head) < 9:
+                chunk = c.recv(9 - len(head))
+                if not chunk:
+                    break
+                head += chunk
     except OSError as error:
         raise ConfigError(
-            "--ray-address", f"{address}: no Ray cluster answers there ({error})"
+            "--ray-address", f"{address}: no Ray cluster answers there ({error or 'timed out'})"
         ) from None
+    if len(head) < 9 or head[3] != 0x04:
+        raise ConfigError("--ray-address", f"{address}: what answers there is not a Ray "
+                          "cluster (no gRPC handshake)")  # fmt: skip
 
 
 def check_backend(backend: str, address: str | None = None) -> None:

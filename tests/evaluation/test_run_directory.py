@@ -439,3 +439,64 @@ def test_an_older_directory_without_a_manifest_gets_one_when_its_run_goes_throug
     assert not (out / "manifest.json").exists()  # a refused run does not claim the directory
     _run(throws, out, seed=3)
     assert json.loads((out / "manifest.json").read_text())["seed"] == 3
+
+
+def _fake_oracle_job(job):
+    return {"index": job.index, "catchable": job.index % 2 == 0, "strategy": "direct",
+            "reason": "", "margin": 0.5, "t_start": 0.1, "contacts": [], "builds": 1,
+            "seconds": 0.0}  # fmt: skip
+
+
+def _fake_envelope_job(job):
+    base = {"key": job.key, "bin": job.bin, "index": job.index, "kind": job.kind}
+    if job.kind == "oracle":
+        return {**base, "catchable": True, "strategy": "direct", "reason": "", "margin": 0.5}
+    return {**base, "outcome": "caught", "reason": "", "strategy": "direct", "planned": True,
+            "rejections": {}, "plan_latencies_ms": [1.0], "late_plans": 0}  # fmt: skip
+
+
+def _fake_sweep_job(job):
+    return {"key": job.key, "point": job.point, "index": job.index, "outcome": "caught",
+            "reason": "", "strategy": "direct", "bounces": 0, "settle_time_s": 0.5}  # fmt: skip
+
+
+def test_the_oracle_the_envelope_and_sweeps_have_the_same_manifest_and_lock(tmp_path, monkeypatch):
+    from ballcatch.evaluation import envelope, oracle, sweep
+    from ballcatch.evaluation.campaign import throws_source
+
+    monkeypatch.setattr(oracle, "run_oracle_job", _fake_oracle_job)
+    monkeypatch.setattr(envelope, "run_envelope_job", _fake_envelope_job)
+    monkeypatch.setattr(sweep, "run_sweep_job", _fake_sweep_job)
+    throws = PAPER.sample(2, seed=1)
+    points = sweep.grid([1000.0], [50.0], [0.06], rigid=True)
+    runs = {
+        "oracle": (lambda out, seed: oracle.run_oracle(
+            throws, out, workers=1, seed=seed, progress=False, source=throws_source(PAPER)),
+            "oracle.jsonl"),
+        "envelope": (lambda out, seed: envelope.run_envelope(
+            out, n_per_bin=1, seed=seed, workers=1, progress=False, top_speed=3.0),
+            "envelope_records.jsonl"),
+        "sweep": (lambda out, seed: sweep.run_sweep(
+            out, throws, points, seed=seed, workers=1, progress=False, impact=False,
+            source=throws_source(PAPER)), "sweep_records.jsonl"),
+    }  # fmt: skip
+    for kind, (run, records) in runs.items():
+        out = tmp_path / kind
+        run(out, 3)
+        manifest = json.loads((out / "manifest.json").read_text())
+        assert manifest["kind"] == kind and manifest["seed"] == 3 and manifest["robot"] == "rx90b"
+        assert manifest["config_sha256"] == config_sha256(config_to_dict(ScenarioConfig()))
+        lines = _lines(out / records)
+        assert lines and all(len(r["job"]) == 16 and r["attempt"] == 1 for r in lines)
+        before = (out / records).read_text()
+        with pytest.raises(ConfigError, match=r"holds another run \(manifest\.json: seed 3"):
+            run(out, 4)
+        with run_directory(out, manifest, out / records):
+            with pytest.raises(ConfigError, match="another run holds its lock"):
+                run(out, 3)
+        assert (out / records).read_text() == before
+        run(out, 3)  # the same run resumes: nothing to do
+        assert (out / records).read_text() == before
+    assert json.loads((tmp_path / "sweep" / "manifest.json").read_text())["extent"]["points"] == [
+        "rigid", "k1000-c50-t0.06"
+    ]  # fmt: skip

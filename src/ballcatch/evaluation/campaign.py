@@ -30,6 +30,7 @@ import numpy as np
 from ballcatch.atomic import write_json
 from ballcatch.config import ScenarioConfig, config_from_dict, config_to_dict
 from ballcatch.sim.throws import Throw, throw_from_dict
+from ballcatch.workers import die_with_parent
 
 BACKENDS = ("local", "ray")
 MACHINE_FIELDS = ("plan_latency_ms", "plan_latency_max_ms", "plan_latencies_ms", "late_plans")
@@ -494,34 +495,6 @@ def pending(every: list, done: dict, key: str) -> tuple[list, dict]:
     return jobs, attempts
 
 
-def _die_with_parent(parent: int) -> None:
-    """A pool worker's initializer: the worker ends when its parent does (a killed campaign
-    leaves no orphans). On Linux the kernel sends it SIGKILL when the parent dies
-    (``prctl(PR_SET_PDEATHSIG)``); everywhere, a daemon thread also checks once a second that
-    the parent is still the one that started it."""
-    import signal
-    import threading
-    import time
-
-    try:
-        import ctypes
-
-        libc = ctypes.CDLL(None, use_errno=True)
-        libc.prctl(1, int(signal.SIGKILL), 0, 0, 0)  # PR_SET_PDEATHSIG = 1
-    except (OSError, AttributeError):  # pragma: no cover - not Linux
-        pass
-    if os.getppid() != parent:  # died before prctl took effect
-        os._exit(1)
-
-    def watch() -> None:
-        while True:
-            time.sleep(1.0)
-            if os.getppid() != parent:
-                os._exit(1)
-
-    threading.Thread(target=watch, name="die-with-parent", daemon=True).start()
-
-
 def _run_local(jobs: list, workers: int, fn=None) -> Iterator[dict]:
     fn = fn or run_job
     if workers == 1:
@@ -530,9 +503,7 @@ def _run_local(jobs: list, workers: int, fn=None) -> Iterator[dict]:
         return
     from concurrent.futures import ProcessPoolExecutor, as_completed
 
-    with ProcessPoolExecutor(
-        workers, initializer=_die_with_parent, initargs=(os.getpid(),)
-    ) as pool:
+    with ProcessPoolExecutor(workers, initializer=die_with_parent, initargs=(os.getpid(),)) as pool:
         futures = [pool.submit(fn, job) for job in jobs]
         for future in as_completed(futures):
             yield future.result()

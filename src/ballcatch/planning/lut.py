@@ -290,7 +290,11 @@ def build_table(
         if workers == 1:
             results = map(_build_slice, tasks)
         else:
-            pool = ProcessPoolExecutor(max_workers=workers)
+            from ballcatch.workers import die_with_parent
+
+            pool = ProcessPoolExecutor(
+                max_workers=workers, initializer=die_with_parent, initargs=(os.getpid(),)
+            )
             results = pool.map(_build_slice, tasks)
         for i, s, j, d in results:
             score[i], wj[i], wd[i] = s, j, d

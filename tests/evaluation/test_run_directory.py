@@ -500,3 +500,23 @@ def test_the_oracle_the_envelope_and_sweeps_have_the_same_manifest_and_lock(tmp_
     assert json.loads((tmp_path / "sweep" / "manifest.json").read_text())["extent"]["points"] == [
         "rigid", "k1000-c50-t0.06"
     ]  # fmt: skip
+
+
+def test_the_code_version_is_the_checkout_s_commit_or_unknown(tmp_path, monkeypatch):
+    version = campaign_module.code_version()
+    assert version["version"] == "0.1.0"
+    commit = version["git"].removesuffix("-dirty")
+    assert len(commit) == 40 and int(commit, 16) >= 0  # this test runs from a checkout
+    # installed outside a git checkout (or inside someone else's): unknown, not a failure
+    fake = tmp_path / "site" / "ballcatch" / "evaluation" / "campaign.py"
+    monkeypatch.setattr(campaign_module, "__file__", str(fake))
+    assert campaign_module.code_version()["git"] == "unknown"
+    outer = tmp_path / "project"  # a venv inside another project's checkout
+    fake = outer / "venv" / "lib" / "ballcatch" / "evaluation" / "campaign.py"
+    fake.parent.mkdir(parents=True)
+    (outer / "venv" / "pyproject.toml").write_text("")
+    subprocess.run(["git", "init", "-q", str(outer)], check=True)
+    subprocess.run(["git", "-C", str(outer), "-c", "user.name=t", "-c", "user.email=t@t",
+                    "commit", "-q", "--allow-empty", "-m", "x"], check=True)  # fmt: skip
+    monkeypatch.setattr(campaign_module, "__file__", str(fake))
+    assert campaign_module.code_version()["git"] == "unknown"

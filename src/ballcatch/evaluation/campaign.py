@@ -230,7 +230,9 @@ def throws_source(
 
 
 def code_version() -> dict:
-    """The package version and the git commit of its checkout ("unknown" outside one)."""
+    """The package version and the git commit of its source checkout (``-dirty`` with
+    uncommitted changes to tracked files; "unknown" when the package is not run from a git
+    checkout of its own, e.g. installed from a wheel)."""
     import subprocess
     from importlib import metadata
 
@@ -239,13 +241,19 @@ def code_version() -> dict:
     except metadata.PackageNotFoundError:  # pragma: no cover - run from a source tree
         from ballcatch import __version__ as version
     commit = "unknown"
+    root = Path(__file__).resolve().parents[3]  # src/ballcatch/evaluation/campaign.py
+
+    def git(*args: str) -> str:
+        done = subprocess.run(["git", *args], cwd=root, capture_output=True, text=True,
+                              timeout=5, check=True)  # fmt: skip
+        return done.stdout.strip()
+
     try:
-        done = subprocess.run(
-            ["git", "rev-parse", "HEAD"], cwd=Path(__file__).resolve().parent,
-            capture_output=True, text=True, timeout=5, check=False,
-        )  # fmt: skip
-        if done.returncode == 0 and done.stdout.strip():
-            commit = done.stdout.strip()
+        own = (root / "pyproject.toml").is_file()
+        if own and Path(git("rev-parse", "--show-toplevel")).resolve() == root:
+            commit = git("rev-parse", "HEAD")
+            if git("status", "--porcelain", "--untracked-files=no"):
+                commit += "-dirty"
     except (OSError, subprocess.SubprocessError):
         pass
     return {"version": version, "git": commit}

@@ -160,6 +160,9 @@ def test_a_second_run_on_a_locked_directory_is_refused_at_once(tmp_path, fake):
     assert (out / ".lock").is_file()  # released, not removed: the next run takes it
     _run(throws, out)
     assert [r["index"] for r in _lines(out / "results.jsonl")] == [0, 1]
+    (tmp_path / "file").write_text("")
+    with pytest.raises(ConfigError, match="is a file, not a directory"):
+        _run(throws, tmp_path / "file")
 
 
 def test_records_are_validated_on_read(tmp_path, fake):

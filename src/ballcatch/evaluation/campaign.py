@@ -383,7 +383,10 @@ def run_directory(out: Path, manifest: dict, results: Path) -> Iterator[dict]:
     """Hold ``out``'s lock for the run (a second run on the directory is refused at once) and
     check or write its manifest (`check_manifest`); yields the manifest."""
     from ballcatch.atomic import write_json
+    from ballcatch.config import ConfigError
 
+    if out.exists() and not out.is_dir():
+        raise ConfigError("--out", f"{out}: is a file, not a directory")
     out.mkdir(parents=True, exist_ok=True)
     lock = _Lock(out)
     try:

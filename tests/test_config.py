@@ -142,8 +142,8 @@ def test_integral_float_accepted_for_int() -> None:
         ({"ball": {"mass": math.nan}}, "ball.mass: must be finite, got nan"),
         ({"ball": {"mass": math.inf}}, "ball.mass: must be finite, got inf"),
         ({"world": {"timestep": "fast"}}, "world.timestep: expected a number, got str 'fast'"),
-        ({"world": {"timestep": 0}}, "world.timestep: must be in (0, 0.01], got 0"),
-        ({"world": {"timestep": 0.02}}, "world.timestep: must be in (0, 0.01], got 0.02"),
+        ({"world": {"timestep": 0}}, "world.timestep: must be in [1e-05, 0.01], got 0"),
+        ({"world": {"timestep": 0.02}}, "world.timestep: must be in [1e-05, 0.01], got 0.02"),
         ({"ball": {"raduis": 0.1}}, "ball.raduis: unknown key (known: radius, mass, hollow"),
         ({"unknown_section": {}}, "unknown_section: unknown section (known: robot, ball"),
         ({"robot": {"unknown_section": {}}}, "robot.unknown_section: unknown key"),
@@ -242,7 +242,7 @@ def test_every_range_limited_field_is_checked() -> None:
 def _float_in(meta: dict) -> st.SearchStrategy[float]:
     return st.floats(
         min_value=meta.get("min"),
-        max_value=meta.get("max"),
+        max_value=meta.get("max", meta.get("cap")),
         exclude_min=meta.get("min_exclusive", False) and "min" in meta,
         exclude_max=meta.get("max_exclusive", False) and "max" in meta,
         allow_nan=False,

@@ -44,18 +44,32 @@ __all__ = [
     "PlanningConfig",
     "RobotConfig",
     "ScenarioConfig",
+    "InputError",
     "Section",
     "WorldConfig",
     "config_from_dict",
     "config_to_dict",
+    "from_validation_error",
     "load_config",
+    "read_toml",
     "save_config",
 ]
 
 _INT64_MAX = 2**63 - 1  # TOML integers are signed 64-bit
+_WORLD = 100.0  # m: the largest distance from the world origin a position may have
 
 
-class ConfigError(ValueError):
+class InputError(ValueError):
+    """Base of every error that a user's input (a file or a flag) can cause.
+
+    `ballcatch.cli.main` turns each into exit status 2 and one line ``ballcatch: error: ...``;
+    the kin are :class:`ConfigError` (and `ballcatch.sim.throws.ThrowError`),
+    `ballcatch.perception.calibration.CalibrationError`, `ballcatch.recordings.RecordingError`
+    and `ballcatch.perception.video.VideoError`.
+    """
+
+
+class ConfigError(InputError):
     """Invalid configuration value, key or file.
 
     Attributes:
@@ -84,8 +98,14 @@ def bounded(
     ge: float | None = None,
     lt: float | None = None,
     le: float | None = None,
+    cap: float | None = None,
 ) -> Any:
-    """A dataclass field with a default and range limits stored in its metadata."""
+    """A dataclass field with a default and range limits stored in its metadata.
+
+    ``cap`` is a sanity limit above a one-sided range (``gt``/``ge``): the largest value that
+    is physically plausible (a ball radius of 3 m, gravity of 1e12) and that the simulation
+    handles; it is reported on its own ("must be <= 0.5, got 3").
+    """
     if (gt is not None and ge is not None) or (lt is not None and le is not None):
         raise TypeError("give at most one lower (gt/ge) and one upper (lt/le) bound")
     meta: dict[str, Any] = {}
@@ -95,6 +115,8 @@ def bounded(
     if lt is not None or le is not None:
         meta["max"] = lt if lt is not None else le
         meta["max_exclusive"] = lt is not None
+    if cap is not None:
+        meta["cap"] = cap
     return field(default=default, metadata=meta)
 
 
@@ -227,7 +249,62 @@ class Section:
                 for x in items:
                     if not _in_range(x, f.metadata):
                         raise ConfigError(path, f"must be {limits}, got {_fmt(x)}")
+            cap = f.metadata.get("cap")
+            if cap is not None:
+                for x in value if isinstance(value, tuple) else (value,):
+                    if x > cap:
+                        raise ConfigError(path, f"must be <= {_fmt(cap)}, got {_fmt(x)}")
             object.__setattr__(self, f.name, value)  # frozen: store converted value
+
+
+# --------------------------------------------------------------------------------------------
+# pydantic models (throw files, distributions): their errors as ConfigError
+# --------------------------------------------------------------------------------------------
+
+_COMPARISONS = {"gt": ">", "ge": ">=", "lt": "<", "le": "<="}
+
+
+def _loc_path(prefix: str, loc: tuple[Any, ...]) -> str:
+    path = prefix
+    for part in loc:
+        path = f"{path}[{part}]" if isinstance(part, int) else _join(path, str(part))
+    return path
+
+
+def from_validation_error(
+    error: Any,
+    *,
+    prefix: str = "",
+    file: str | None = None,
+    known: typing.Iterable[str] = (),
+    kind: type[ConfigError] | None = None,
+) -> ConfigError:
+    """The first error of a pydantic ``ValidationError`` as a :class:`ConfigError` (or the
+    subclass ``kind``): ``field_path`` is ``prefix`` and the error's location, dotted, with
+    ``[i]`` for list items; ``reason`` says what is wrong in this module's words ("missing",
+    "must be > 0, got -1", "must be finite, got nan", "unknown field 'x' (known: ...)")."""
+    first = error.errors(include_url=False)[0]
+    loc, kind_name, value = tuple(first["loc"]), first["type"], first.get("input")
+    ctx = first.get("ctx") or {}
+    path = _loc_path(prefix, loc)
+    if kind_name == "missing":
+        reason = "missing"
+    elif kind_name == "extra_forbidden":
+        path = _loc_path(prefix, loc[:-1])
+        names = ", ".join(known)
+        reason = f"unknown field {loc[-1]!r}" + (f" (known: {names})" if names else "")
+    elif kind_name == "finite_number":
+        reason = f"must be finite, got {value}"
+    elif kind_name in ("greater_than", "greater_than_equal", "less_than", "less_than_equal"):
+        (op, limit), = ((k, v) for k, v in ctx.items() if k in _COMPARISONS)
+        got = _fmt(value) if isinstance(value, numbers.Real) else reprlib.repr(value)
+        reason = f"must be {_COMPARISONS[op]} {_fmt(limit)}, got {got}"
+    elif kind_name in ("value_error", "assertion_error"):
+        reason = str(ctx.get("error", first["msg"]))
+    else:
+        msg = first["msg"]
+        reason = f"{msg[:1].lower()}{msg[1:]}, got {_describe(value)}"
+    return (kind or ConfigError)(path, reason, file=file)
 
 
 # --------------------------------------------------------------------------------------------
@@ -314,8 +391,8 @@ class BallConfig(Section):
 
     _section: ClassVar[str] = "ball"
 
-    radius: float = bounded(0.119, gt=0.0)  # m
-    mass: float = bounded(0.62, gt=0.0)  # kg
+    radius: float = bounded(0.119, gt=0.0, cap=0.5)  # m
+    mass: float = bounded(0.62, gt=0.0, cap=20.0)  # kg
     hollow: bool = True
     drag_coefficient: float = bounded(0.5, ge=0.0)
     restitution_plate: float = bounded(0.8, gt=0.0, lt=1.0)
@@ -323,7 +400,7 @@ class BallConfig(Section):
     sliding_friction: float = bounded(0.8, ge=0.0)
     torsional_friction: float = bounded(0.005, ge=0.0)  # m
     rolling_friction: float = bounded(0.0005, ge=0.0)  # m
-    contact_time: float = bounded(0.012, gt=0.0)  # s
+    contact_time: float = bounded(0.012, gt=0.0, cap=0.5)  # s
 
 
 @dataclass(frozen=True)
@@ -339,9 +416,9 @@ class WorldConfig(Section):
 
     _section: ClassVar[str] = "world"
 
-    timestep: float = bounded(0.0005, gt=0.0, le=0.01)  # s
-    gravity: float = bounded(9.81, gt=0.0)  # m/s^2
-    air_density: float = bounded(1.2, ge=0.0)  # kg/m^3
+    timestep: float = bounded(0.0005, ge=1e-5, le=0.01)  # s
+    gravity: float = bounded(9.81, gt=0.0, cap=50.0)  # m/s^2
+    air_density: float = bounded(1.2, ge=0.0, cap=100.0)  # kg/m^3
     drag: bool = True
 
 
@@ -369,17 +446,17 @@ class CameraConfig(Section):
 
     _section: ClassVar[str] = "cameras"
 
-    width: int = bounded(1280, gt=0)  # px
-    height: int = bounded(1024, gt=0)  # px
-    focal_length_px: float = bounded(667.0, gt=0.0)  # px
-    rate_hz: float = bounded(150.0, gt=0.0)  # Hz
-    latency: float = bounded(0.010, ge=0.0)  # s
-    baseline: float = bounded(2.0, gt=0.0)  # m
-    baseline_y: float = 3.5  # m
-    baseline_centre_x: float = 0.5  # m
-    height_z: float = 1.5  # m
-    fixation_point: tuple[float, float, float] = (0.5, 0.5, 0.8)  # m, world frame
-    pixel_noise: float = bounded(0.5, ge=0.0)  # px
+    width: int = bounded(1280, gt=0, cap=16384)  # px
+    height: int = bounded(1024, gt=0, cap=16384)  # px
+    focal_length_px: float = bounded(667.0, gt=0.0, cap=1e6)  # px
+    rate_hz: float = bounded(150.0, gt=0.0, cap=10_000.0)  # Hz
+    latency: float = bounded(0.010, ge=0.0, cap=1.0)  # s
+    baseline: float = bounded(2.0, gt=0.0, cap=_WORLD)  # m
+    baseline_y: float = bounded(3.5, ge=-_WORLD, le=_WORLD)  # m
+    baseline_centre_x: float = bounded(0.5, ge=-_WORLD, le=_WORLD)  # m
+    height_z: float = bounded(1.5, ge=-_WORLD, le=_WORLD)  # m
+    fixation_point: tuple[float, float, float] = bounded((0.5, 0.5, 0.8), ge=-_WORLD, le=_WORLD)
+    pixel_noise: float = bounded(0.5, ge=0.0, cap=100.0)  # px
 
 
 @dataclass(frozen=True)
@@ -413,23 +490,23 @@ class PerceptionConfig(Section):
     _section: ClassVar[str] = "perception"
 
     source: str = one_of("ideal", "synthetic", "rendered")
-    latency_jitter: float = bounded(0.002, ge=0.0)  # s
+    latency_jitter: float = bounded(0.002, ge=0.0, cap=1.0)  # s
     drop_probability: float = bounded(0.0, ge=0.0, lt=1.0)
     hsv_low: tuple[int, int, int] = bounded((0, 120, 50), ge=0, le=255)
     hsv_high: tuple[int, int, int] = bounded((16, 255, 255), ge=0, le=255)
-    window_size: int = bounded(180, ge=16)  # px
-    min_blob_area: int = bounded(100, gt=0)  # px
-    max_blob_area: int = bounded(60_000, gt=0)  # px
+    window_size: int = bounded(180, ge=16, cap=16384)  # px
+    min_blob_area: int = bounded(100, gt=0, cap=16384**2)  # px
+    max_blob_area: int = bounded(60_000, gt=0, cap=16384**2)  # px
     min_fill_ratio: float = bounded(0.55, gt=0.0, le=1.0)
     max_fill_ratio: float = bounded(0.9, gt=0.0, le=1.0)
     max_aspect_ratio: float = bounded(1.6, ge=1.0)
     max_epipolar_error: float = bounded(3.0, gt=0.0)  # px
     max_size_mismatch: float = bounded(1.6, ge=1.0)
-    floor_height: float = 0.0  # m
+    floor_height: float = bounded(0.0, ge=-_WORLD, le=_WORLD)  # m
     correct_sphere_centroid: bool = True
     synthetic_noise: float = bounded(2.0, ge=0.0)  # grey levels
-    synthetic_clutter: int = bounded(0, ge=0)
-    synthetic_distractors: int = bounded(0, ge=0)
+    synthetic_clutter: int = bounded(0, ge=0, cap=1000)
+    synthetic_distractors: int = bounded(0, ge=0, cap=1000)
     link_host: str = "127.0.0.1"
     link_port: int = bounded(47474, ge=0, le=65535)
 
@@ -454,13 +531,13 @@ class EstimationConfig(Section):
     _section: ClassVar[str] = "estimation"
 
     estimator: str = one_of("drag_ekf", "rls")
-    sample_period: float = bounded(0.1, gt=0.0)  # s
+    sample_period: float = bounded(0.1, gt=0.0, cap=5.0)  # s
     trigger: str = one_of("height", "gravity")
-    trigger_height: float = 0.5  # m
+    trigger_height: float = bounded(0.5, ge=-_WORLD, le=_WORLD)  # m
     measurement_std: tuple[float, float, float] = bounded((0.002, 0.006, 0.002), gt=0.0)  # m
     accel_noise: float = bounded(0.5, ge=0.0)
     gate_chi2: float = bounded(16.27, gt=0.0)
-    reinit_after_rejections: int = bounded(3, ge=1)
+    reinit_after_rejections: int = bounded(3, ge=1, cap=10_000)
 
 
 @dataclass(frozen=True)
@@ -479,7 +556,7 @@ class ControllerConfig(Section):
 
     _section: ClassVar[str] = "controller"
 
-    rate_hz: float = bounded(1000.0, gt=0.0)  # Hz
+    rate_hz: float = bounded(1000.0, gt=0.0, cap=100_000.0)  # Hz
     natural_frequency: float = bounded(60.0, gt=0.0)  # rad/s
     damping_ratio: float = bounded(1.0, gt=0.0)
     feedforward: bool = True
@@ -574,8 +651,8 @@ class CatchingConfig(Section):
     bounce_gap: float = bounded(0.025, gt=0.0)  # s
     recatch: bool = True
     ft_bias_std: float = bounded(0.003, gt=0.0)  # m
-    duration: float = bounded(3.0, gt=0.5)  # s
-    max_duration: float = bounded(6.0, gt=0.5)  # s
+    duration: float = bounded(3.0, gt=0.5, cap=60.0)  # s
+    max_duration: float = bounded(6.0, gt=0.5, cap=120.0)  # s
 
     def __post_init__(self) -> None:
         super().__post_init__()
@@ -686,25 +763,25 @@ class PlanningConfig(Section):
     strategies: tuple[str, ...] = ()
     timing: str = one_of("budget", "measured")
     budget: float = bounded(0.010, gt=0.0)  # s
-    max_builds: int = bounded(3, ge=1)
+    max_builds: int = bounded(3, ge=1, cap=1000)
     retry_after_decline: bool = True
     replan_window: float = bounded(0.05, gt=0.0)  # s
     deceleration: float = bounded(30.0, gt=0.0)  # m/s^2
     min_stop_time: float = bounded(0.25, ge=0.0)  # s
-    candidates: int = bounded(8, ge=1)
+    candidates: int = bounded(8, ge=1, cap=1000)
     candidate_spacing: float = bounded(0.02, ge=0.0)  # s
-    candidate_step: float = bounded(0.005, gt=0.0)  # s
+    candidate_step: float = bounded(0.005, ge=1e-4)  # s
     min_lead_time: float = bounded(0.1, ge=0.0)  # s
-    horizon: float = bounded(1.2, gt=0.0)  # s
-    check_dt: float = bounded(0.002, gt=0.0)  # s
-    torque_dt: float = bounded(0.02, gt=0.0)  # s
+    horizon: float = bounded(1.2, gt=0.0, cap=10.0)  # s
+    check_dt: float = bounded(0.002, ge=1e-4)  # s
+    torque_dt: float = bounded(0.02, ge=1e-4)  # s
     torque_margin: float = bounded(0.9, gt=0.0, le=1.0)
     speed_margin: float = bounded(1.0, gt=0.0, le=1.0)
     floor_clearance: float = bounded(0.05, ge=0.0)  # m
     base_keep_out: float = bounded(0.25, ge=0.0)  # m
-    base_height: float = 0.6  # m
+    base_height: float = bounded(0.6, ge=-_WORLD, le=_WORLD)  # m
     arm_clearance: float = bounded(0.01, ge=0.0)  # m
-    branch_tries: int = bounded(2, ge=1)
+    branch_tries: int = bounded(2, ge=1, cap=100)
     min_approach: float = bounded(0.15, gt=0.0)  # s
     level_time: float = bounded(0.15, gt=0.0)  # s
     second_contact_speed: float = bounded(1.0, gt=0.0)  # m/s
@@ -715,11 +792,11 @@ class PlanningConfig(Section):
     min_stop_height: float = bounded(0.2, ge=0.0)  # m
     free_turn: bool = True
     rebound_restitution: float = bounded(0.76, gt=0.0, lt=1.0)
-    rebound_step: float = bounded(0.01, gt=0.0)  # s
-    exit_up: tuple[float, ...] = bounded((1.0, 1.5, 2.0), ge=0.0)  # m/s
-    exit_forward: tuple[float, ...] = (0.0, 0.15)  # m/s
+    rebound_step: float = bounded(0.01, ge=1e-4)  # s
+    exit_up: tuple[float, ...] = bounded((1.0, 1.5, 2.0), ge=0.0, cap=50.0)  # m/s
+    exit_forward: tuple[float, ...] = bounded((0.0, 0.15), ge=-50.0, le=50.0)  # m/s
     diverse_candidates: bool = True
-    catch_step: float = bounded(0.01, gt=0.0)  # s
+    catch_step: float = bounded(0.01, ge=1e-4)  # s
     refine_lead: float = bounded(0.04, gt=0.0)  # s
     ball_clearance: float = bounded(0.02, ge=0.0)  # m
     clearance_close: float = bounded(0.12, gt=0.0)  # s
@@ -777,11 +854,11 @@ class CatchRegionConfig(Section):
 
     _section: ClassVar[str] = "catch_region"
 
-    x: tuple[float, float, float] = (0.25, 0.85, 0.05)  # m: low, high, step
-    y: tuple[float, float, float] = (-0.6, 0.8, 0.05)  # m
-    z: tuple[float, float, float] = (0.2, 1.6, 0.05)  # m
+    x: tuple[float, float, float] = bounded((0.25, 0.85, 0.05), ge=-_WORLD, le=_WORLD)
+    y: tuple[float, float, float] = bounded((-0.6, 0.8, 0.05), ge=-_WORLD, le=_WORLD)
+    z: tuple[float, float, float] = bounded((0.2, 1.6, 0.05), ge=-_WORLD, le=_WORLD)
     tilt_deg: tuple[float, float, float] = bounded((0.0, 75.0, 7.5), ge=0.0, lt=90.0)  # deg
-    thrower_azimuth_deg: float = 90.0  # deg, from +x towards +y
+    thrower_azimuth_deg: float = bounded(90.0, ge=-360.0, le=360.0)  # deg, from +x towards +y
 
     def __post_init__(self) -> None:
         super().__post_init__()
@@ -903,20 +980,37 @@ def scenario_for(robot: str) -> ScenarioConfig:
     return config_from_dict({"robot": {"name": robot}})
 
 
+def read_toml(path: str | os.PathLike[str]) -> dict[str, Any]:
+    """The parsed contents of a TOML file.
+
+    Raises:
+        OSError: the file cannot be opened (missing, a directory, no permission).
+        ConfigError: the file is not UTF-8 text or not valid TOML (named with its path).
+    """
+    name = os.fspath(path)
+    with open(name, "rb") as fh:
+        raw = fh.read()
+    try:
+        return tomllib.loads(raw.decode("utf-8"))
+    except UnicodeDecodeError as exc:
+        raise ConfigError("", f"not a UTF-8 text file (byte {exc.start})", file=name) from None
+    except tomllib.TOMLDecodeError as exc:
+        raise ConfigError("", f"invalid TOML: {exc}", file=name) from exc
+    except RecursionError:
+        raise ConfigError("", "invalid TOML: nested too deeply", file=name) from None
+
+
 def load_config(path: str | os.PathLike[str]) -> ScenarioConfig:
     """Read a scenario TOML file; missing sections/keys take defaults.
 
     Raises:
-        FileNotFoundError: the file does not exist.
-        ConfigError: the file is not valid TOML or holds an invalid value (message names the
-            file and the dotted field path).
+        FileNotFoundError (an OSError): the file does not exist; other OSErrors for a
+            directory or an unreadable file.
+        ConfigError: the file is not UTF-8, not valid TOML or holds an invalid value (message
+            names the file and the dotted field path).
     """
     name = os.fspath(path)
-    with open(name, "rb") as fh:
-        try:
-            data = tomllib.load(fh)
-        except tomllib.TOMLDecodeError as exc:
-            raise ConfigError("", f"invalid TOML: {exc}", file=name) from exc
+    data = read_toml(name)
     try:
         return config_from_dict(data)
     except ConfigError as exc:

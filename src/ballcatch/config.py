@@ -283,7 +283,9 @@ def from_validation_error(
     subclass ``kind``): ``field_path`` is ``prefix`` and the error's location, dotted, with
     ``[i]`` for list items; ``reason`` says what is wrong in this module's words ("missing",
     "must be > 0, got -1", "must be finite, got nan", "unknown field 'x' (known: ...)")."""
-    first = error.errors(include_url=False)[0]
+    errors = error.errors(include_url=False)
+    # an unknown key first: it often explains a missing one (a misspelt name)
+    first = next((e for e in errors if e["type"] == "extra_forbidden"), errors[0])
     loc, kind_name, value = tuple(first["loc"]), first["type"], first.get("input")
     ctx = first.get("ctx") or {}
     path = _loc_path(prefix, loc)

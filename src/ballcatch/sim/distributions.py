@@ -22,9 +22,12 @@ from __future__ import annotations
 import json
 from dataclasses import asdict, dataclass
 from pathlib import Path
+from typing import Annotated, Literal
 
 import numpy as np
+from pydantic import BaseModel, ConfigDict, Field, Strict, ValidationError
 
+from ballcatch.config import ConfigError, from_validation_error
 from ballcatch.sim.throws import (
     AIM_HIGH,
     AIM_LOW,
@@ -34,6 +37,7 @@ from ballcatch.sim.throws import (
     Throw,
     ThrowError,
     aimed_throw,
+    read_json,
     throw_from_dict,
 )
 
@@ -72,13 +76,13 @@ class ThrowDistribution:
 
     def __post_init__(self) -> None:
         if self.kind not in KINDS:
-            raise ValueError(f"kind: expected one of {', '.join(KINDS)}, got {self.kind!r}")
+            raise ConfigError("kind", f"expected one of {', '.join(KINDS)}, got {self.kind!r}")
         needed = (
             ("release_low", "release_high") if self.kind == "aimed" else ("speed", "descent_deg")
         )
         for name in needed:
             if getattr(self, name) is None:
-                raise ValueError(f"{name}: needed for a distribution of kind {self.kind!r}")
+                raise ConfigError(name, f"needed for a distribution of kind {self.kind!r}")
         ranges = [("flight_time", self.flight_time), ("speed", self.speed),
                   ("descent_deg", self.descent_deg)]  # fmt: skip
         ranges += [
@@ -92,9 +96,9 @@ class ThrowDistribution:
         ]
         for name, pair in ranges:
             if pair is not None and not (np.all(np.isfinite(pair)) and pair[0] <= pair[1]):
-                raise ValueError(f"{name}: expected low <= high, finite, got {pair}")
+                raise ConfigError(name, f"expected low <= high, finite, got {pair}")
         if self.flight_time[0] <= 0.0:
-            raise ValueError(f"flight_time: must be > 0, got {self.flight_time}")
+            raise ConfigError("flight_time", f"must be > 0, got {self.flight_time}")
 
     def throw(self, seed: int, index: int) -> Throw:
         """Throw ``index`` of the distribution drawn with ``seed``."""
@@ -126,17 +130,55 @@ class ThrowDistribution:
         return {k: (list(v) if isinstance(v, tuple) else v) for k, v in asdict(self).items()}
 
     @classmethod
-    def from_dict(cls, data: dict) -> ThrowDistribution:
-        """From the JSON form (`to_dict`); errors name the field."""
-        known = set(cls.__dataclass_fields__)
-        unknown = sorted(set(data) - known)
-        if unknown:
-            raise ValueError(f"distribution: unknown field {unknown[0]!r}")
-        converted = {k: tuple(v) if isinstance(v, list) else v for k, v in data.items()}
+    def from_dict(cls, data: object, file: str | None = None) -> ThrowDistribution:
+        """From the JSON form (`to_dict`, schema `DistributionModel`); raises `ConfigError`
+        naming the field (and ``file``)."""
+        if not isinstance(data, dict):
+            raise ConfigError("", f"expected a JSON object, got {type(data).__name__}", file)
         try:
-            return cls(**converted)
-        except TypeError as error:
-            raise ValueError(f"distribution: {error}") from None
+            model = DistributionModel.model_validate(data)
+        except ValidationError as error:
+            raise from_validation_error(
+                error, file=file, known=DistributionModel.model_fields
+            ) from None
+        try:
+            return cls(**dict(model))
+        except ConfigError as error:
+            raise ConfigError(error.field_path, error.reason, file) from None
+
+
+_Coordinate = Annotated[float, Strict(), Field(ge=-100.0, le=100.0)]  # m
+_Point = tuple[_Coordinate, _Coordinate, _Coordinate]
+_Time = Annotated[float, Strict(), Field(gt=0.0, le=10.0)]  # s
+_Speed = Annotated[float, Strict(), Field(ge=0.0, le=50.0)]  # m/s
+_Descent = Annotated[float, Strict(), Field(ge=-90.0, le=90.0)]  # deg
+
+
+class DistributionModel(BaseModel):
+    """The schema of a distribution's JSON form (`ThrowDistribution.from_dict`): frozen, no
+    unknown fields, numbers only (no NaN or inf), points within 100 m of the origin, flight
+    times in (0, 10] s, speeds in [0, 50] m/s, descents in [-90, 90] deg, headings in [0, 180]
+    deg, gravity in (0, 50] m/s^2. The dataclass adds the checks across fields (what a kind
+    needs, low <= high)."""
+
+    model_config = ConfigDict(frozen=True, extra="forbid", allow_inf_nan=False)
+
+    name: Annotated[str, Strict(), Field(min_length=1, max_length=200)]
+    kind: Literal["aimed", "arrival"]
+    aim_low: _Point
+    aim_high: _Point
+    flight_time: tuple[_Time, _Time]
+    release_low: _Point | None = None
+    release_high: _Point | None = None
+    speed: tuple[_Speed, _Speed] | None = None
+    descent_deg: tuple[_Descent, _Descent] | None = None
+    heading_deg: Annotated[float, Strict(), Field(ge=0.0, le=180.0)] = 0.0
+    gravity: Annotated[float, Strict(), Field(gt=0.0, le=50.0)] = 9.81
+
+
+def load_distribution(path: str | Path) -> ThrowDistribution:
+    """Read a distribution's JSON file; errors name the file and the field."""
+    return ThrowDistribution.from_dict(read_json(path), str(Path(path)))
 
 
 def _flight_time_above_floor(aim, v_aim, g, T: float) -> float:
@@ -180,16 +222,26 @@ def write_throws(throws: list[Throw], path: str | Path) -> None:
 
 
 def read_throws(path: str | Path) -> list[Throw]:
-    """Read a JSON Lines file of throws; errors name the line and the field."""
+    """Read a JSON Lines file of throws; errors name the line and the field (`ThrowError`;
+    OSError for a file that cannot be read)."""
     path = Path(path)
+    raw = path.read_bytes()
+    try:
+        text = raw.decode("utf-8")
+    except UnicodeDecodeError as error:
+        raise ThrowError(str(path), f"not a UTF-8 text file (byte {error.start})") from None
     throws = []
-    for number, line in enumerate(path.read_text().splitlines(), start=1):
+    for number, line in enumerate(text.splitlines(), start=1):
         if not line.strip():
             continue
         where = f"{path}:{number}"
         try:
             data = json.loads(line)
         except json.JSONDecodeError as error:
-            raise ThrowError(f"{where}: not valid JSON ({error.msg})") from None
+            raise ThrowError(where, f"not valid JSON ({error.msg})") from None
+        except RecursionError:
+            raise ThrowError(where, "not valid JSON (nested too deeply)") from None
         throws.append(throw_from_dict(data, where))
+    if not throws:
+        raise ThrowError(str(path), "holds no throws")
     return throws

@@ -12,11 +12,21 @@ from __future__ import annotations
 
 import json
 import math
+import reprlib
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import Any
 
 import numpy as np
+from pydantic import BaseModel, ConfigDict, ValidationError, field_validator
 
+from ballcatch.config import (
+    ConfigError,
+    ScenarioConfig,
+    config_from_dict,
+    config_to_dict,
+    from_validation_error,
+)
 from ballcatch.robot.kinematics import Array
 
 RELEASE_LOW, RELEASE_HIGH = np.array([0.35, 2.3, 1.2]), np.array([0.65, 2.6, 1.6])
@@ -44,49 +54,157 @@ class Throw:
         return data
 
 
-class ThrowError(ValueError):
-    """An invalid throw description; the message names the field."""
+class ThrowError(ConfigError):
+    """An invalid throw description: ``field_path`` is the source and the field
+    (``"throw.position"``, ``"throws.jsonl:3.velocity"``), ``str`` is ``"field_path: reason"``."""
+
+
+#: The largest distance of a release point from the world origin, m, and the largest release
+#: speed, m/s (a baseball pitch is 45 m/s); beyond them MuJoCo's integration becomes unstable.
+MAX_DISTANCE, MAX_SPEED = 100.0, 50.0
+#: The camera bodies: a ball whose centre is closer than its radius plus this to a camera's
+#: optical centre starts inside the camera, m.
+CAMERA_BODY = 0.05
+
+
+def _three_numbers(value: Any) -> Any:
+    ok = isinstance(value, list | tuple) and len(value) == 3
+    ok = ok and all(isinstance(x, int | float) and not isinstance(x, bool) for x in value)
+    if not ok or not all(math.isfinite(x) for x in value):
+        raise ValueError(f"expected three finite numbers, got {reprlib.repr(value)}")
+    return value
+
+
+class ThrowModel(BaseModel):
+    """The schema of a throw's JSON form (`throw_from_dict`): frozen, no unknown fields, no
+    NaN or inf, a release point within `MAX_DISTANCE` of the origin and above the floor, a
+    speed of at most `MAX_SPEED`."""
+
+    model_config = ConfigDict(frozen=True, extra="forbid", allow_inf_nan=False)
+
+    position: tuple[float, float, float]
+    velocity: tuple[float, float, float]
+    ball: dict[str, Any] = {}
+
+    @field_validator("position", "velocity", mode="before")
+    @classmethod
+    def _numbers(cls, value: Any) -> Any:
+        return _three_numbers(value)
+
+    @field_validator("ball", mode="before")
+    @classmethod
+    def _ball(cls, value: Any) -> Any:
+        if not isinstance(value, dict):
+            raise ValueError(f"expected an object of [ball] settings, got {reprlib.repr(value)}")
+        return value
+
+    @field_validator("position")
+    @classmethod
+    def _position(cls, value: tuple[float, float, float]) -> tuple[float, float, float]:
+        if value[2] <= 0.0:
+            raise ValueError(f"z must be above the floor, got {value[2]}")
+        distance = math.dist(value, (0.0, 0.0, 0.0))
+        if distance > MAX_DISTANCE:
+            raise ValueError(
+                f"must lie within {MAX_DISTANCE:g} m of the world origin, got {distance:.4g} m"
+            )
+        return value
+
+    @field_validator("velocity")
+    @classmethod
+    def _velocity(cls, value: tuple[float, float, float]) -> tuple[float, float, float]:
+        speed = math.hypot(*value)
+        if speed > MAX_SPEED:
+            raise ValueError(f"speed must be <= {MAX_SPEED:g} m/s, got {speed:.4g}")
+        return value
 
 
 def throw_from_dict(data: object, source: str = "throw") -> Throw:
     """A `Throw` from its JSON form ``{"position": [x, y, z], "velocity": [vx, vy, vz]}`` with an
     optional ``"ball": {...}`` (overrides of ``[ball]``, checked by the config); raises
-    `ThrowError` naming the field for anything else."""
+    `ThrowError` naming the field for anything else (`ThrowModel`)."""
     if not isinstance(data, dict):
-        raise ThrowError(f"{source}: expected a JSON object, got {type(data).__name__}")
-    unknown = sorted(set(data) - {"position", "velocity", "ball"})
-    if unknown:
-        raise ThrowError(
-            f"{source}: unknown field {unknown[0]!r} (known: position, velocity, ball)"
+        raise ThrowError(source, f"expected a JSON object, got {type(data).__name__}")
+    try:
+        model = ThrowModel.model_validate(data)
+    except ValidationError as error:
+        bad = from_validation_error(
+            error, prefix=source, known=ThrowModel.model_fields, kind=ThrowError
         )
-    values = {}
-    for name in ("position", "velocity"):
-        if name not in data:
-            raise ThrowError(f"{source}.{name}: missing (three numbers, SI units, world frame)")
-        value = data[name]
-        ok = isinstance(value, list) and len(value) == 3
-        ok = ok and all(isinstance(x, int | float) and not isinstance(x, bool) for x in value)
-        if not ok or not all(math.isfinite(x) for x in value):
-            raise ThrowError(f"{source}.{name}: expected three finite numbers, got {value!r}")
-        values[name] = np.array(value, dtype=float)
-    if values["position"][2] <= 0.0:
+        if bad.reason == "missing":
+            bad = ThrowError(bad.field_path, "missing (three numbers, SI units, world frame)")
+        raise bad from None
+    return Throw(np.array(model.position), np.array(model.velocity), dict(model.ball))
+
+
+def read_json(path: str | Path) -> object:
+    """The parsed contents of a JSON file; `ThrowError` naming the file for one that is not
+    UTF-8 text or not JSON (OSError for one that cannot be read: missing, a directory)."""
+    path = Path(path)
+    raw = path.read_bytes()
+    try:
+        return json.loads(raw.decode("utf-8"))
+    except UnicodeDecodeError as error:
+        raise ThrowError(str(path), f"not a UTF-8 text file (byte {error.start})") from None
+    except json.JSONDecodeError as error:
         raise ThrowError(
-            f"{source}.position: z must be above the floor, got {values['position'][2]}"
-        )
-    ball = data.get("ball", {})
-    if not isinstance(ball, dict):
-        raise ThrowError(f"{source}.ball: expected an object of [ball] settings, got {ball!r}")
-    return Throw(values["position"], values["velocity"], dict(ball))
+            str(path), f"not valid JSON ({error.msg} at line {error.lineno})"
+        ) from None
+    except RecursionError:
+        raise ThrowError(str(path), "not valid JSON (nested too deeply)") from None
 
 
 def load_throw(path: str | Path) -> Throw:
     """Read a throw file (JSON); errors name the file and the field."""
-    path = Path(path)
-    try:
-        data = json.loads(path.read_text())
-    except json.JSONDecodeError as error:
-        raise ThrowError(f"{path}: not valid JSON ({error.msg} at line {error.lineno})") from None
-    return throw_from_dict(data, str(path))
+    return throw_from_dict(read_json(path), str(Path(path)))
+
+
+def check_throws(cfg: ScenarioConfig, throws: list[Throw], source: str = "throw") -> None:
+    """Refuse throws that cannot start an episode in the scenario ``cfg``: each one's schema
+    (`ThrowModel`: also for throws drawn from a distribution), its ``ball`` overrides (the
+    config's ``[ball]`` checks), and a ball that starts in free space: not in the floor, not
+    inside the robot at its ready pose (its collision geoms, the plate's included:
+    `ballcatch.robot.clearance.ArmVolume`), not inside a camera. Raises `ThrowError` naming the
+    throw (``source``, and ``:i`` for the i-th of several, from 1) and the field."""
+    from ballcatch.perception.camera import stereo_rig
+    from ballcatch.robot import robot_from_config
+    from ballcatch.robot.clearance import ArmVolume
+
+    if not throws:
+        return
+    robot = robot_from_config(cfg.robot)
+    volume = ArmVolume.from_model_file(robot.robot_xml, exclude_body="world")
+    cameras = [camera.p_world_cam for camera in stereo_rig(cfg.cameras)]
+    names = [source] if len(throws) == 1 else [f"{source}:{i}" for i in range(1, len(throws) + 1)]
+    radii = []
+    for name, throw in zip(names, throws, strict=True):
+        throw_from_dict(throw.to_dict(), name)
+        radius = cfg.ball.radius
+        if throw.ball:
+            data = config_to_dict(cfg)
+            data["ball"].update(throw.ball)
+            try:
+                radius = config_from_dict(data).ball.radius
+            except ConfigError as error:
+                raise ThrowError(f"{name}.{error.field_path}", error.reason) from None
+        radii.append(radius)
+    positions = np.array([t.position for t in throws], dtype=float)
+    clearance = volume.clearance(np.repeat(robot.ready[None], len(throws), axis=0), positions)
+    for name, p, r, gap in zip(names, positions, radii, clearance, strict=True):
+        where = f"{name}.position"
+        if p[2] < r:
+            raise ThrowError(
+                where, f"the ball (radius {r:g} m) starts in the floor: z must be >= {r:g}, "
+                f"got {p[2]:g}"
+            )  # fmt: skip
+        if gap < r:
+            raise ThrowError(
+                where, f"the ball (radius {r:g} m) starts inside the robot at its ready pose "
+                f"(its centre {gap:.3f} m from the arm's surface)"
+            )  # fmt: skip
+        for k, c in enumerate(cameras, start=1):
+            if np.linalg.norm(p - c) < r + CAMERA_BODY:
+                raise ThrowError(where, f"the ball starts inside camera {k} (at {c.tolist()} m)")
 
 
 #: The default throws of ``make demo`` (and of the tests), planned from the ready pose.

@@ -5,8 +5,10 @@ from __future__ import annotations
 import argparse
 import dataclasses
 import json
+import math
 import os
 import sys
+import typing
 from pathlib import Path
 
 # headless rendering unless the user chose a backend (MuJoCo reads this at import)
@@ -14,28 +16,116 @@ os.environ.setdefault("MUJOCO_GL", "egl")
 
 import numpy as np
 
-from ballcatch.config import ConfigError, ScenarioConfig, load_config
+from ballcatch.config import ConfigError, InputError, ScenarioConfig, load_config
+
+# --------------------------------------------------------------------------------------------
+# Validation of flags: argparse types (checked before a command runs) and output paths
+# --------------------------------------------------------------------------------------------
+
+#: Upper limits of the count flags: more throws or workers than anyone runs, and the most a
+#: machine's memory holds the results of.
+MAX_THROWS, MAX_WORKERS = 1_000_000, 1024
+
+
+class _Parser(argparse.ArgumentParser):
+    """argparse with its errors as one line (``ballcatch: error: argument --n: ...``), exit 2."""
+
+    def error(self, message: str) -> typing.NoReturn:
+        self.exit(2, f"ballcatch: error: {message} (see {self.prog} --help)\n")
+
+
+def _count(low: int, high: int):
+    """An argparse type: an integer in [low, high]."""
+
+    def parse(text: str) -> int:
+        try:
+            value = int(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"expected an integer, got {text!r}") from None
+        if not low <= value <= high:
+            raise argparse.ArgumentTypeError(f"must be in [{low}, {high}], got {value}")
+        return value
+
+    parse.__name__ = "count"
+    return parse
+
+
+def _real(low: float, high: float, *, open_low: bool = False):
+    """An argparse type: a finite number in [low, high] (``(low, high]`` with ``open_low``)."""
+
+    def parse(text: str) -> float:
+        try:
+            value = float(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"expected a number, got {text!r}") from None
+        if not math.isfinite(value):
+            raise argparse.ArgumentTypeError(f"must be finite, got {text!r}")
+        if value < low or value > high or (open_low and value == low):
+            bounds = f"{'(' if open_low else '['}{low:g}, {high:g}]"
+            raise argparse.ArgumentTypeError(f"must be in {bounds}, got {value:g}")
+        return value
+
+    parse.__name__ = "number"
+    return parse
+
+
+_seed = _count(0, 2**63 - 1)
+_throws = _count(1, MAX_THROWS)
+_workers = _count(1, MAX_WORKERS)
+_position = _real(-100.0, 100.0)  # m
+_speed = _real(0.0, 30.0, open_low=True)  # m/s
+
+
+def _out_dir(flag: str, path: str | Path) -> Path:
+    """An output directory: refused (before any work) when it exists and is not a directory."""
+    path = Path(path)
+    if path.exists() and not path.is_dir():
+        raise ConfigError(flag, f"{path} exists and is not a directory")
+    return path
+
+
+def _out_file(flag: str, path: str | Path) -> Path:
+    """An output file: refused when it is a directory or its directory does not exist."""
+    path = Path(path)
+    if path.is_dir():
+        raise ConfigError(flag, f"{path} is a directory, not a file")
+    if not path.parent.is_dir():
+        raise ConfigError(flag, f"{path}: the directory {path.parent} does not exist")
+    return path
+
+
+def _read_json_input(name: str) -> object:
+    """A JSON input file; errors name the file."""
+    from ballcatch.sim.throws import read_json
+
+    return read_json(name)
 
 
 def _load(path: str | None) -> ScenarioConfig:
     return load_config(path) if path else ScenarioConfig()
 
 
-def _at_least_one(flag: str, value: int | None) -> None:
-    """A count flag (``--n``, ``--workers``) must be >= 1 where it is given."""
-    if value is not None and value < 1:
-        raise ConfigError(flag, f"must be >= 1, got {value}")
+def _checked(cfg: ScenarioConfig, throws: list, source: str) -> list:
+    """``throws`` once more against the scenario (`ballcatch.sim.throws.check_throws`: schema,
+    ball overrides, a start in free space) before any episode runs; returns them."""
+    from ballcatch.sim.throws import check_throws
+
+    check_throws(cfg, throws, source)
+    return throws
 
 
 def cmd_render(args: argparse.Namespace) -> int:
     """Picture of the scene from both stereo cameras and the overview camera."""
     from ballcatch.sim.render import write_scene_pictures
+    from ballcatch.sim.throws import Throw
     from ballcatch.sim.world import World
 
     cfg = _load(args.config)
+    out = _out_dir("--out", args.out)
+    _checked(cfg, [Throw(np.array(args.ball), np.zeros(3))], "--ball")
     world = World(cfg, np.random.default_rng(cfg.seed))
     world.reset(ball_position=args.ball)
-    paths = write_scene_pictures(world, Path(args.out))
+    paths = write_scene_pictures(world, out)
     for name, path in paths.items():
         print(f"{name:>9}: {path}")
     return 0
@@ -75,43 +165,40 @@ def _run_catch(cfg, throw, out: Path, seed: int, perception, video: bool, fps: f
 
 def cmd_catch(args: argparse.Namespace) -> int:
     """One catching episode of a throw file; writes result.json, the log and the figures."""
-    from ballcatch.sim.throws import DEFAULT_THROWS, ThrowError, load_throw
+    from ballcatch.sim.throws import DEFAULT_THROWS, load_throw
 
     cfg = _load(args.config)
-    try:
-        throw = DEFAULT_THROWS[args.default] if args.default else load_throw(args.throw)
-    except ThrowError as error:
-        print(f"ballcatch: error: {error}", file=sys.stderr)
-        return 2
+    out = _out_dir("--out", args.out)
+    throw = DEFAULT_THROWS[args.default] if args.default else load_throw(args.throw)
+    _checked(cfg, [throw], args.throw or f"--default {args.default}")
     seed = cfg.seed if args.seed is None else args.seed
-    out = Path(args.out)
     result = _run_catch(cfg, throw, out, seed, args.perception, args.video, args.fps)
     print(_catch_summary(args.default or Path(args.throw).stem, result, out))
     return 0
 
 
 def _distribution(name: str):
-    from ballcatch.sim.distributions import DISTRIBUTIONS, ThrowDistribution
+    """A known distribution by name or one from a JSON file (errors name the file and field)."""
+    from ballcatch.sim.distributions import DISTRIBUTIONS, load_distribution
 
     if name in DISTRIBUTIONS:
         return DISTRIBUTIONS[name]
-    path = Path(name)
-    if not path.is_file():
-        raise FileNotFoundError(
-            f"distribution {name!r}: neither a known one ({', '.join(DISTRIBUTIONS)}) nor a file"
+    if not Path(name).exists():
+        raise ConfigError(
+            "--distribution",
+            f"{name!r} is neither a known one ({', '.join(DISTRIBUTIONS)}) nor a file",
         )
-    try:
-        return ThrowDistribution.from_dict(json.loads(path.read_text()))
-    except (json.JSONDecodeError, ValueError) as error:
-        raise ConfigError(f"{path}: {error}") from None
+    return load_distribution(name)
 
 
 def cmd_throws(args: argparse.Namespace) -> int:
     """Draw throws from a distribution and write them as JSON Lines."""
     from ballcatch.sim.distributions import write_throws
 
+    out = _out_file("--out", args.out)
     throws = _distribution(args.distribution).sample(args.n, args.seed)
-    write_throws(throws, args.out)
+    _checked(ScenarioConfig(), throws, f"--distribution {args.distribution}")
+    write_throws(throws, out)
     print(f"wrote {len(throws)} throws ({args.distribution}, seed {args.seed}) to {args.out}")
     return 0
 
@@ -119,26 +206,15 @@ def cmd_throws(args: argparse.Namespace) -> int:
 def cmd_campaign(args: argparse.Namespace) -> int:
     """Many seeded episodes on a process pool or Ray; results.jsonl and summary.json."""
     from ballcatch.evaluation.campaign import run_campaign
-    from ballcatch.sim.distributions import read_throws
-    from ballcatch.sim.throws import ThrowError
 
     cfg = _load(args.config)
-    try:
-        if args.throws:
-            throws = read_throws(args.throws)
-        else:
-            throws = _distribution(args.distribution).sample(args.n, args.seed)
-    except ThrowError as error:
-        print(f"ballcatch: error: {error}", file=sys.stderr)
-        return 2
-    out = Path(args.out)
+    out = _out_dir("--out", args.out)
+    throws = _throws_from_args(args, cfg)
     envelope = None
     if args.envelope:
-        try:
-            envelope = json.loads(Path(args.envelope).read_text())
-            envelope["bins"]
-        except (OSError, json.JSONDecodeError, KeyError, TypeError) as error:
-            raise ConfigError("--envelope", f"not an envelope.json: {error}") from None
+        envelope = _read_json_input(args.envelope)
+        if not isinstance(envelope, dict) or not isinstance(envelope.get("bins"), list):
+            raise ConfigError("--envelope", f"{args.envelope}: not an envelope.json (no bins)")
     summary = run_campaign(
         throws,
         out,
@@ -190,30 +266,24 @@ def cmd_campaign(args: argparse.Namespace) -> int:
     return 0
 
 
-def _throws_from_args(args: argparse.Namespace) -> list:
-    """The throws of a command with (--throws FILE | --n N --distribution D --seed S)."""
+def _throws_from_args(args: argparse.Namespace, cfg: ScenarioConfig) -> list:
+    """The throws of a command with (--throws FILE | --n N --distribution D --seed S), checked
+    against the scenario ``cfg`` (`_checked`)."""
     from ballcatch.sim.distributions import read_throws
 
     if args.throws:
-        return read_throws(args.throws)
-    if args.n is None or args.n < 0:
-        raise ConfigError("--n", f"must be a number of throws >= 0, got {args.n}")
-    return _distribution(args.distribution).sample(args.n, args.seed)
+        return _checked(cfg, read_throws(args.throws), args.throws)
+    throws = _distribution(args.distribution).sample(args.n, args.seed)
+    return _checked(cfg, throws, f"--distribution {args.distribution}")
 
 
 def cmd_oracle(args: argparse.Namespace) -> int:
     """Which throws this arm can catch at all: a thorough offline search with the true flight."""
     from ballcatch.evaluation.oracle import run_oracle
-    from ballcatch.sim.throws import ThrowError
 
     cfg = _load(args.config)
-    _at_least_one("--workers", args.workers)
-    try:
-        throws = _throws_from_args(args)
-    except ThrowError as error:
-        print(f"ballcatch: error: {error}", file=sys.stderr)
-        return 2
-    out = Path(args.out)
+    out = _out_dir("--out", args.out)
+    throws = _throws_from_args(args, cfg)
     summary = run_oracle(
         throws,
         out,
@@ -251,7 +321,7 @@ def cmd_demo(args: argparse.Namespace) -> int:
     from ballcatch.sim.throws import DEFAULT_THROWS
 
     cfg = _load(args.config)
-    out = Path(args.out)
+    out = _out_dir("--out", args.out)
     perception = args.perception or "synthetic"
     print(f"ballcatch demo: the default throws, {perception} perception, seed {cfg.seed}")
     for name, throw in DEFAULT_THROWS.items():
@@ -304,9 +374,8 @@ def cmd_impact_test(args: argparse.Namespace) -> int:
     from ballcatch.sim.impact_test import impact_sweep, plot_impact
 
     cfg = _load(args.config)
-    for name, values in (("--speeds", args.speeds), ("--mismatches", args.mismatches)):
-        if any(not np.isfinite(v) or v <= 0.0 for v in values):
-            raise ConfigError(name, f"every value must be finite and > 0, got {values}")
+    if args.out:
+        _out_dir("--out", args.out)
     if any(m >= args.moving_speed for m in args.mismatches):
         raise ConfigError("--mismatches", f"must be below --moving-speed {args.moving_speed}")
     setups = {cfg.robot.end_effector: cfg}
@@ -344,14 +413,13 @@ def cmd_experiment_sweep(args: argparse.Namespace) -> int:
     from ballcatch.evaluation.sweep import grid, run_sweep
 
     cfg = _load(args.config)
-    _at_least_one("--n", args.n)
-    _at_least_one("--workers", args.workers)
+    out = _out_dir("--out", args.out)
     try:
         points = grid(args.stiffness, args.damping, args.travel, rigid=not args.no_rigid)
     except ValueError as error:
         raise ConfigError("--stiffness/--damping/--travel", str(error)) from None
     throws = _distribution(args.distribution).sample(args.n, args.seed)
-    out = Path(args.out)
+    _checked(cfg, throws, f"--distribution {args.distribution}")
     summary = run_sweep(
         out, throws, points, cfg, args.seed, args.perception, args.workers, args.backend,
         args.ray_address, progress=not args.no_progress,
@@ -377,15 +445,15 @@ def cmd_plot_envelopes(args: argparse.Namespace) -> int:
     labels = args.labels or [Path(f).parent.name for f in args.envelopes]
     if len(labels) != len(args.envelopes):
         raise ConfigError("--labels", f"need one per envelope ({len(args.envelopes)})")
+    out = _out_file("--out", args.out)
     summaries = {}
     for label, name in zip(labels, args.envelopes, strict=True):
-        try:
-            summary = json.loads(Path(name).read_text())
-            summary["bins"], summary["n_per_bin"]
-        except (OSError, json.JSONDecodeError, KeyError, TypeError) as error:
-            raise ConfigError(name, f"not an envelope.json: {error}") from None
+        summary = _read_json_input(name)
+        if not (isinstance(summary, dict) and isinstance(summary.get("bins"), list)
+                and "n_per_bin" in summary):  # fmt: skip
+            raise ConfigError("", "not an envelope.json (no bins or n_per_bin)", file=name)
         summaries[label] = summary
-    path = plot_envelopes(summaries, Path(args.out))
+    path = plot_envelopes(summaries, out)
     print(f"wrote {path}")
     return 0
 
@@ -398,6 +466,7 @@ def cmd_track(args: argparse.Namespace) -> int:
     from ballcatch.perception.video import VideoError, track_videos, write_track_csv
 
     cfg = _load(args.config)
+    _out_file("--out", args.out)
     sender = None
     try:
         rig = load_stereo_calibration(args.calib)
@@ -421,7 +490,7 @@ def cmd_track(args: argparse.Namespace) -> int:
             stream if sender else None,
         )
     except (CalibrationError, VideoError, OSError, ValueError) as error:
-        print(f"ballcatch track: error: {error}", file=sys.stderr)
+        print(f"ballcatch: error: {error}", file=sys.stderr)
         return 2
     finally:
         if sender is not None:
@@ -445,6 +514,7 @@ def cmd_make_videos(args: argparse.Namespace) -> int:
     from ballcatch.sim.videos import write_flight_videos
 
     cfg = _load(args.config)
+    _out_dir("--out", args.out)
     videos = write_flight_videos(cfg, args.out, source=args.source, seed=cfg.seed)
     print(f"{videos.frames} frames per camera at {cfg.cameras.rate_hz:g} Hz")
     for path in (videos.left, videos.right, videos.calibration, videos.truth):
@@ -459,20 +529,17 @@ def cmd_make_videos(args: argparse.Namespace) -> int:
 def cmd_experiment_real_flights(args: argparse.Namespace) -> int:
     """Every estimator on recorded flights: deviations after T_s and before the end."""
     from ballcatch.evaluation.real_flights import run_real_flights
-    from ballcatch.recordings import RecordingError
+    from ballcatch.recordings import read_recording
 
+    cfg = _load(args.config)
+    out = _out_dir("--out", args.out)
     data = Path(args.data)
     paths = sorted([*data.glob("*.tsv"), *data.glob("*.csv")]) if data.is_dir() else []
     if not paths:
-        print(f"ballcatch: error: {data}: no .tsv or .csv recordings", file=sys.stderr)
-        return 2
-    try:
-        report = run_real_flights(
-            paths, Path(args.out), _load(args.config), args.rate, args.noise, args.seed
-        )
-    except RecordingError as error:
-        print(f"ballcatch: error: {error}", file=sys.stderr)
-        return 2
+        raise ConfigError("--data", f"{data}: no .tsv or .csv recordings")
+    for path in paths:  # every file read once before any output (errors name the line)
+        read_recording(path)
+    report = run_real_flights(paths, out, cfg, args.rate, args.noise, args.seed)
     print(f"real flights: {len(report['segments'])} free-flight segments from {len(paths)} files")
     for case, title in (("after_Ts", "0.5 s after T_s (or the end)"),
                         ("before_end", "at the end, updated until")):  # fmt: skip
@@ -489,13 +556,11 @@ def cmd_experiment_envelope(args: argparse.Namespace) -> int:
     from ballcatch.evaluation.envelope import run_envelope, speed_edges
 
     cfg = _load(args.config)
-    _at_least_one("--n-per-bin", args.n_per_bin)
+    out = _out_dir("--out", args.out)
     try:
         speed_edges(args.top_speed)
     except ValueError as error:
         raise ConfigError("--top-speed", str(error).partition(": ")[2]) from None
-    _at_least_one("--workers", args.workers)
-    out = Path(args.out)
     summary = run_envelope(
         out, cfg, args.n_per_bin, args.seed, args.perception, args.workers, args.backend,
         args.ray_address, progress=not args.no_progress, kinds=tuple(args.kinds),
@@ -520,7 +585,7 @@ def cmd_experiment_prediction(args: argparse.Namespace) -> int:
     from ballcatch.evaluation.prediction_experiment import write_prediction_experiment
 
     cfg = _load(args.config)
-    out = Path(args.out)
+    out = _out_dir("--out", args.out)
     report = write_prediction_experiment(cfg, out, args.throws, args.seed)
     print(f"{report['throws']} throws, prediction 0.5 s after t_b (|predicted - reference|, m)")
     print("estimator  T_s    reference  axis   median    p95     n")
@@ -544,7 +609,7 @@ def cmd_lut_build(args: argparse.Namespace) -> int:
 
     cfg = _load(args.config)
     robot = robot_from_config(cfg.robot)
-    directory = Path(args.dir) if args.dir else None
+    directory = _out_dir("--dir", args.dir) if args.dir else None
     grid = _grid(cfg)
     path = table_path(robot, grid, directory)
     fresh = not path.is_file()
@@ -571,15 +636,16 @@ def cmd_plot_manipulability(args: argparse.Namespace) -> int:
     from ballcatch.robot import robot_from_config
 
     cfg = _load(args.config)
+    out = _out_dir("--out", args.out)
     table = load_or_build(robot_from_config(cfg.robot), _grid(cfg))
-    path = plot_manipulability(table, args.x, Path(args.out) / "fig3_manipulability.png")
+    path = plot_manipulability(table, args.x, out / "fig3_manipulability.png")
     print(f"wrote {path}")
     return 0
 
 
 def build_parser() -> argparse.ArgumentParser:
-    parser = argparse.ArgumentParser(prog="ballcatch", description=__doc__)
-    common = argparse.ArgumentParser(add_help=False)
+    parser = _Parser(prog="ballcatch", description=__doc__)
+    common = _Parser(add_help=False)
     common.add_argument("--config", help="scenario TOML file (default: the built-in scenario)")
     sub = parser.add_subparsers(dest="command", required=True)
 
@@ -589,7 +655,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--out", required=True, help="output directory")
     p.add_argument(
         "--ball",
-        type=float,
+        type=_position,
         nargs=3,
         default=[0.5, 1.0, 1.3],
         metavar=("X", "Y", "Z"),
@@ -597,9 +663,10 @@ def build_parser() -> argparse.ArgumentParser:
     )
     p.set_defaults(func=cmd_render)
 
-    catching = argparse.ArgumentParser(add_help=False)
+    catching = _Parser(add_help=False)
     catching.add_argument("--video", action="store_true", help="also an MP4 and snapshots")
-    catching.add_argument("--fps", type=float, default=30.0, help="video frame rate")
+    catching.add_argument("--fps", type=_real(0.0, 1000.0, open_low=True), default=30.0,
+                          help="video frame rate, Hz (in (0, 1000])")  # fmt: skip
 
     p = sub.add_parser(
         "demo",
@@ -617,20 +684,20 @@ def build_parser() -> argparse.ArgumentParser:
 
     p = sub.add_parser("throws", help="draw throws from a distribution (JSON Lines)")
     p.add_argument("--distribution", default="paper", help="paper, close or a JSON file")
-    p.add_argument("--n", type=int, required=True, help="number of throws")
-    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--n", type=_throws, required=True, help="number of throws")
+    p.add_argument("--seed", type=_seed, default=0)
     p.add_argument("--out", required=True, help="output .jsonl file")
     p.set_defaults(func=cmd_throws)
 
     p = sub.add_parser("campaign", parents=[common], help="a Monte Carlo campaign of episodes")
     source = p.add_mutually_exclusive_group(required=True)
     source.add_argument("--throws", help="JSON Lines file of throws")
-    source.add_argument("--n", type=int, help="number of throws drawn from --distribution")
+    source.add_argument("--n", type=_throws, help="number of throws drawn from --distribution")
     p.add_argument("--distribution", default="paper", help="paper, close or a JSON file")
-    p.add_argument("--seed", type=int, default=0, help="campaign seed (throws and episodes)")
+    p.add_argument("--seed", type=_seed, default=0, help="campaign seed (throws and episodes)")
     p.add_argument("--out", required=True, help="campaign directory")
     p.add_argument("--perception", choices=("ideal", "synthetic", "rendered"))
-    p.add_argument("--workers", type=int, help="parallel episodes (default: all cores)")
+    p.add_argument("--workers", type=_workers, help="parallel episodes (default: all cores)")
     p.add_argument("--backend", choices=("local", "ray"), default="local")
     p.add_argument("--ray-address", help="an existing Ray cluster (default: start one)")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
@@ -642,11 +709,11 @@ def build_parser() -> argparse.ArgumentParser:
     )
     source = p.add_mutually_exclusive_group(required=True)
     source.add_argument("--throws", help="JSON Lines file of throws")
-    source.add_argument("--n", type=int, help="number of throws drawn from --distribution")
+    source.add_argument("--n", type=_throws, help="number of throws drawn from --distribution")
     p.add_argument("--distribution", default="paper", help="paper, close or a JSON file")
-    p.add_argument("--seed", type=int, default=0, help="seed of the throws and the replays")
+    p.add_argument("--seed", type=_seed, default=0, help="seed of the throws and the replays")
     p.add_argument("--out", required=True, help="output directory")
-    p.add_argument("--workers", type=int, help="parallel throws (default: all cores)")
+    p.add_argument("--workers", type=_workers, help="parallel throws (default: all cores)")
     p.add_argument(
         "--replay", action="store_true", help="run each catchable plan in the plant (check)"
     )
@@ -669,7 +736,7 @@ def build_parser() -> argparse.ArgumentParser:
         "--default", choices=("lob", "toss", "throw"), help="a default throw (make demo's)"
     )
     p.add_argument("--out", required=True, help="output directory")
-    p.add_argument("--seed", type=int, help="episode seed (default: the scenario's)")
+    p.add_argument("--seed", type=_seed, help="episode seed (default: the scenario's)")
     p.set_defaults(func=cmd_catch)
 
     p = sub.add_parser("track", parents=[common], help="3D ball track from two videos")
@@ -695,25 +762,25 @@ def build_parser() -> argparse.ArgumentParser:
         "prediction", parents=[common], help="Fig. 4: prediction 0.5 s ahead for T_s 50/100 ms"
     )
     e.add_argument("--out", required=True, help="output directory")
-    e.add_argument("--throws", type=int, default=40, help="number of throws (default 40)")
-    e.add_argument("--seed", type=int, default=0)
+    e.add_argument("--throws", type=_throws, default=40, help="number of throws (default 40)")
+    e.add_argument("--seed", type=_seed, default=0)
     e.set_defaults(func=cmd_experiment_prediction)
 
     e = experiments.add_parser(
         "envelope", parents=[common], help="catchable share and catch rates per arrival speed"
     )
     e.add_argument("--out", required=True, help="output directory")
-    e.add_argument("--n-per-bin", type=int, default=20, help="throws per 0.5 m/s bin")
+    e.add_argument("--n-per-bin", type=_throws, default=20, help="throws per 0.5 m/s bin")
     e.add_argument("--perception", choices=("ideal", "synthetic", "rendered"))
-    e.add_argument("--seed", type=int, default=0)
-    e.add_argument("--workers", type=int, help="parallel runs (default: all cores)")
+    e.add_argument("--seed", type=_seed, default=0)
+    e.add_argument("--workers", type=_workers, help="parallel runs (default: all cores)")
     e.add_argument("--backend", choices=("local", "ray"), default="local")
     e.add_argument("--ray-address", help="an existing Ray cluster (default: start one)")
     e.add_argument("--no-progress", action="store_true", help="no progress bar")
     e.add_argument("--kinds", nargs="+", choices=("oracle", "paper", "default"),
                    default=["oracle", "paper", "default"],
                    help="what to run per throw (default: all three)")  # fmt: skip
-    e.add_argument("--top-speed", type=float, default=6.5,
+    e.add_argument("--top-speed", type=_real(0.0, 50.0), default=6.5,
                    help="last arrival-speed bin edge, m/s (bins of 0.5 m/s from 2.5)")  # fmt: skip
     e.set_defaults(func=cmd_experiment_envelope)
 
@@ -722,15 +789,15 @@ def build_parser() -> argparse.ArgumentParser:
     )
     e.add_argument("--out", required=True, help="output directory")
     e.add_argument("--distribution", default="paper", help="throw distribution (name or file)")
-    e.add_argument("--n", type=int, default=40, help="throws per setting")
-    e.add_argument("--stiffness", type=float, nargs="+", default=[500.0, 1000.0, 2000.0],
+    e.add_argument("--n", type=_throws, default=40, help="throws per setting")
+    e.add_argument("--stiffness", type=_real(0.0, 1e7), nargs="+", default=[500.0, 1000.0, 2000.0],
                    help="spring rates, N/m")  # fmt: skip
-    e.add_argument("--damping", type=float, nargs="+", default=[25.0, 50.0], help="N s/m")
-    e.add_argument("--travel", type=float, nargs="+", default=[0.06], help="strokes, m")
+    e.add_argument("--damping", type=_real(0.0, 1e5), nargs="+", default=[25.0, 50.0], help="N s/m")
+    e.add_argument("--travel", type=_real(0.0, 0.2), nargs="+", default=[0.06], help="strokes, m")
     e.add_argument("--no-rigid", action="store_true", help="leave out the rigid baseline")
     e.add_argument("--perception", choices=("ideal", "synthetic", "rendered"))
-    e.add_argument("--seed", type=int, default=0)
-    e.add_argument("--workers", type=int, help="parallel runs (default: all cores)")
+    e.add_argument("--seed", type=_seed, default=0)
+    e.add_argument("--workers", type=_workers, help="parallel runs (default: all cores)")
     e.add_argument("--backend", choices=("local", "ray"), default="local")
     e.add_argument("--ray-address", help="an existing Ray cluster (default: start one)")
     e.add_argument("--no-progress", action="store_true", help="no progress bar")
@@ -741,9 +808,11 @@ def build_parser() -> argparse.ArgumentParser:
     )
     e.add_argument("--data", required=True, help="directory of .tsv (Qualisys) / .csv files")
     e.add_argument("--out", required=True, help="output directory")
-    e.add_argument("--rate", type=float, default=150.0, help="resampling rate, Hz")
-    e.add_argument("--noise", type=float, default=0.0, help="added measurement noise, m")
-    e.add_argument("--seed", type=int, default=0)
+    e.add_argument("--rate", type=_real(0.0, 100_000.0, open_low=True), default=150.0,
+                   help="resampling rate, Hz")  # fmt: skip
+    e.add_argument("--noise", type=_real(0.0, 1.0), default=0.0,
+                   help="added measurement noise, m")  # fmt: skip
+    e.add_argument("--seed", type=_seed, default=0)
     e.set_defaults(func=cmd_experiment_real_flights)
 
     p = sub.add_parser("lut", help="look-up tables of the selection criteria")
@@ -755,7 +824,7 @@ def build_parser() -> argparse.ArgumentParser:
     p = sub.add_parser("plot", help="figures")
     plots = p.add_subparsers(dest="plot", required=True)
     e = plots.add_parser("manipulability", parents=[common], help="Fig. 3: w_d over yz-planes")
-    e.add_argument("--x", type=float, nargs="+", default=[0.45, 0.50, 0.55], help="planes, m")
+    e.add_argument("--x", type=_position, nargs="+", default=[0.45, 0.50, 0.55], help="planes, m")
     e.add_argument("--out", required=True, help="output directory")
     e.set_defaults(func=cmd_plot_manipulability)
     e = plots.add_parser("envelopes", help="envelope.json files side by side")
@@ -770,18 +839,19 @@ def build_parser() -> argparse.ArgumentParser:
     p = sub.add_parser(
         "drop-test", parents=[common], help="measure the ball's restitution in the plant"
     )
-    p.add_argument("--speeds", type=float, nargs="+", default=[2.0, 3.0, 4.0, 5.0, 6.0])
+    p.add_argument("--speeds", type=_speed, nargs="+",
+                   default=[2.0, 3.0, 4.0, 5.0, 6.0], help="impact speeds, m/s")  # fmt: skip
     p.set_defaults(func=cmd_drop_test)
 
     p = sub.add_parser(
         "impact-test", parents=[common],
         help="restitution, peak force and travel of the end effector against impact speed",
     )  # fmt: skip
-    p.add_argument("--speeds", type=float, nargs="+", default=[1.0, 2.0, 3.0, 4.0, 5.0, 6.0],
+    p.add_argument("--speeds", type=_speed, nargs="+", default=[1.0, 2.0, 3.0, 4.0, 5.0, 6.0],
                    help="impact speeds onto the held plate, m/s")  # fmt: skip
-    p.add_argument("--mismatches", type=float, nargs="+", default=[1.0, 1.5, 2.0, 2.5],
+    p.add_argument("--mismatches", type=_speed, nargs="+", default=[1.0, 1.5, 2.0, 2.5],
                    help="relative speeds left by a plate moving down, m/s")  # fmt: skip
-    p.add_argument("--moving-speed", type=float, default=3.0,
+    p.add_argument("--moving-speed", type=_speed, default=3.0,
                    help="the ball's speed in the moving-plate tests, m/s")  # fmt: skip
     p.add_argument("--no-rigid", action="store_true", help="only the scenario's end effector")
     p.add_argument("--out", help="directory for impact.json and impact.png")
@@ -789,12 +859,25 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
+def _error_line(error: BaseException) -> str:
+    """One line for an expected error: an `InputError` (its text names the file, field or
+    flag) or an OSError (its path and what is wrong)."""
+    if isinstance(error, OSError) and error.filename is not None:
+        text = f"{error.filename}: {error.strerror or error}"
+    else:
+        text = str(error)
+    return " ".join(text.split())  # one line, whatever the message held
+
+
 def main(argv: list[str] | None = None) -> int:
+    """The command line. Every error a user's input can cause (a bad file, field or flag)
+    ends with exit status 2 and one line ``ballcatch: error: ...`` on stderr; argparse's own
+    (an unknown flag, a value of the wrong type or out of range) exit 2 the same way."""
     args = build_parser().parse_args(argv)
     try:
         return args.func(args)
-    except (ConfigError, FileNotFoundError) as error:
-        print(f"ballcatch: error: {error}", file=sys.stderr)
+    except (InputError, OSError) as error:
+        print(f"ballcatch: error: {_error_line(error)}", file=sys.stderr)
         return 2
 
 

@@ -40,11 +40,11 @@ __all__ = [
     "ConfigError",
     "ControllerConfig",
     "EstimationConfig",
+    "InputError",
     "PerceptionConfig",
     "PlanningConfig",
     "RobotConfig",
     "ScenarioConfig",
-    "InputError",
     "Section",
     "WorldConfig",
     "config_from_dict",
@@ -298,7 +298,7 @@ def from_validation_error(
     elif kind_name == "finite_number":
         reason = f"must be finite, got {value}"
     elif kind_name in ("greater_than", "greater_than_equal", "less_than", "less_than_equal"):
-        (op, limit), = ((k, v) for k, v in ctx.items() if k in _COMPARISONS)
+        ((op, limit),) = ((k, v) for k, v in ctx.items() if k in _COMPARISONS)
         got = _fmt(value) if isinstance(value, numbers.Real) else reprlib.repr(value)
         reason = f"must be {_COMPARISONS[op]} {_fmt(limit)}, got {got}"
     elif kind_name in ("value_error", "assertion_error"):

@@ -36,11 +36,15 @@ from pathlib import Path
 
 import numpy as np
 
+from ballcatch.config import InputError
 from ballcatch.perception.measurement import BallMeasurement
 from ballcatch.robot.kinematics import Array
 
+#: The highest recording rate accepted, Hz (motion capture runs at up to a few kHz).
+MAX_FREQUENCY = 100_000.0
 
-class RecordingError(ValueError):
+
+class RecordingError(InputError):
     """A malformed recording; the message names the file and the line."""
 
 
@@ -113,6 +117,10 @@ def read_qualisys_tsv(path: str | Path) -> Recording:
         frequency = float(header["FREQUENCY"][0])
     except (KeyError, IndexError, ValueError):
         raise RecordingError(f"{path}: header: FREQUENCY missing or not a number") from None
+    if not (math.isfinite(frequency) and 0.0 < frequency <= MAX_FREQUENCY):
+        raise RecordingError(
+            f"{path}: header: FREQUENCY must be in (0, {MAX_FREQUENCY:g}] Hz, got {frequency:g}"
+        )
     names = [c.strip() for c in columns[2:]]
     triplets = len(names) // 3
     if len(names) - 3 * triplets > 1 or any(
@@ -168,6 +176,8 @@ def read_csv_track(path: str | Path) -> Recording:
                 raise RecordingError(f"{path}:{number}: a value is not a number") from None
             if not math.isfinite(t):
                 raise RecordingError(f"{path}:{number}: t must be a finite number")
+            if any(math.isinf(x) for x in xyz):
+                raise RecordingError(f"{path}:{number}: x, y, z must be finite (or empty/NaN)")
             times.append(t)
             positions.append(xyz)
     times_array = np.array(times)
@@ -179,10 +189,13 @@ def read_csv_track(path: str | Path) -> Recording:
 def read_recording(path: str | Path) -> Recording:
     """`read_qualisys_tsv` for ``.tsv`` files, `read_csv_track` for ``.csv``."""
     suffix = Path(path).suffix.lower()
-    if suffix == ".tsv":
-        return read_qualisys_tsv(path)
-    if suffix == ".csv":
-        return read_csv_track(path)
+    try:
+        if suffix == ".tsv":
+            return read_qualisys_tsv(path)
+        if suffix == ".csv":
+            return read_csv_track(path)
+    except UnicodeDecodeError as error:
+        raise RecordingError(f"{path}: not a UTF-8 text file (byte {error.start})") from None
     raise RecordingError(f"{path}: expected a .tsv (Qualisys) or .csv (t,x,y,z) file")
 
 

@@ -22,12 +22,15 @@ from pathlib import Path
 import cv2
 import numpy as np
 
+from ballcatch.config import InputError
 from ballcatch.perception.camera import PinholeCamera, StereoRig
 
 REQUIRED_KEYS = ("M1", "D1", "M2", "D2", "R", "T", "image_width", "image_height")
+#: The largest image side a calibration may give, px (the scenario's ``cameras.width`` cap).
+MAX_IMAGE_SIDE = 16384
 
 
-class CalibrationError(ValueError):
+class CalibrationError(InputError):
     """A calibration file is missing, unreadable, or holds an invalid value (named in the text)."""
 
 
@@ -55,8 +58,18 @@ def save_stereo_calibration(rig: StereoRig, path: str | os.PathLike) -> None:
 def load_stereo_calibration(path: str | os.PathLike) -> StereoRig:
     """Read a stereo calibration YAML file; raise `CalibrationError` naming the bad key."""
     path = Path(path)
+    if path.is_dir():
+        raise CalibrationError(f"{path}: a directory, not a calibration file")
     if not path.is_file():
         raise FileNotFoundError(f"calibration file not found: {path}")
+    try:
+        return _load_stereo_calibration(path)
+    except cv2.error as error:  # a node of the wrong kind (a number where a matrix belongs)
+        text = str(error).strip().splitlines()[-1] if str(error).strip() else "OpenCV error"
+        raise CalibrationError(f"{path}: not a stereo calibration ({text})") from None
+
+
+def _load_stereo_calibration(path: Path) -> StereoRig:
     try:
         storage = cv2.FileStorage(str(path), cv2.FILE_STORAGE_READ)
     except (cv2.error, SystemError) as error:  # OpenCV's parser errors surface as either
@@ -72,13 +85,13 @@ def load_stereo_calibration(path: str | os.PathLike) -> StereoRig:
         M1, M2 = (_read_matrix(storage, key, (3, 3), path) for key in ("M1", "M2"))
         D1, D2 = (_read_distortion(storage, key, path) for key in ("D1", "D2"))
         R = _read_rotation(storage, "R", path)
-        T = _read_matrix(storage, "T", (3,), path)
+        T = _read_translation(storage, "T", path)
         registered = not storage.getNode("R_world_cam1").empty()
         if registered != (not storage.getNode("t_world_cam1").empty()):
             raise CalibrationError(f"{path}: R_world_cam1 and t_world_cam1 go together")
         if registered:
             R_world_cam1 = _read_rotation(storage, "R_world_cam1", path)
-            t_world_cam1 = _read_matrix(storage, "t_world_cam1", (3,), path)
+            t_world_cam1 = _read_translation(storage, "t_world_cam1", path)
         else:
             R_world_cam1, t_world_cam1 = np.eye(3), np.zeros(3)
     finally:
@@ -91,16 +104,43 @@ def load_stereo_calibration(path: str | os.PathLike) -> StereoRig:
 
 
 def _read_int(storage: cv2.FileStorage, key: str, path: Path) -> int:
-    value = storage.getNode(key).real()
+    node = storage.getNode(key)
+    if not (node.isInt() or node.isReal()):
+        raise CalibrationError(f"{path}: {key} must be a positive integer, got a{_kind(node)}")
+    value = node.real()
     if not (np.isfinite(value) and value > 0 and float(value).is_integer()):
         raise CalibrationError(f"{path}: {key} must be a positive integer, got {value}")
+    if value > MAX_IMAGE_SIDE:
+        raise CalibrationError(f"{path}: {key} must be <= {MAX_IMAGE_SIDE}, got {value:.0f}")
     return int(value)
 
 
-def _read_matrix(storage: cv2.FileStorage, key: str, shape: tuple[int, ...], path: Path):
-    matrix = storage.getNode(key).mat()
+def _kind(node: cv2.FileNode) -> str:
+    kinds = (
+        (node.isString, " string"),
+        (node.isSeq, " sequence"),
+        (node.isMap, " map"),
+        (node.isInt, "n integer"),
+        (node.isReal, " number"),
+    )
+    for test, name in kinds:
+        if test():
+            return name
+    return " value of another kind"
+
+
+def _matrix_node(storage: cv2.FileStorage, key: str, path: Path):
+    node = storage.getNode(key)
+    matrix = node.mat() if node.isMap() else None
     if matrix is None:
-        raise CalibrationError(f"{path}: {key} must be an OpenCV matrix (!!opencv-matrix)")
+        raise CalibrationError(
+            f"{path}: {key} must be an OpenCV matrix (!!opencv-matrix), got a{_kind(node)}"
+        )
+    return matrix
+
+
+def _read_matrix(storage: cv2.FileStorage, key: str, shape: tuple[int, ...], path: Path):
+    matrix = _matrix_node(storage, key, path)
     matrix = np.asarray(matrix, dtype=float)
     if matrix.size != int(np.prod(shape)):
         raise CalibrationError(
@@ -112,9 +152,7 @@ def _read_matrix(storage: cv2.FileStorage, key: str, shape: tuple[int, ...], pat
 
 
 def _read_distortion(storage: cv2.FileStorage, key: str, path: Path):
-    matrix = storage.getNode(key).mat()
-    if matrix is None:
-        raise CalibrationError(f"{path}: {key} must be an OpenCV matrix (!!opencv-matrix)")
+    matrix = _matrix_node(storage, key, path)
     values = np.asarray(matrix, dtype=float).ravel()
     if values.size not in (4, 5, 8, 12, 14) or not np.all(np.isfinite(values)):
         raise CalibrationError(f"{path}: {key} must hold 4, 5, 8, 12 or 14 finite coefficients")
@@ -126,3 +164,10 @@ def _read_rotation(storage: cv2.FileStorage, key: str, path: Path):
     if not np.allclose(R.T @ R, np.eye(3), atol=1e-6) or np.linalg.det(R) <= 0:
         raise CalibrationError(f"{path}: {key} is not a rotation matrix")
     return R
+
+
+def _read_translation(storage: cv2.FileStorage, key: str, path: Path):
+    T = _read_matrix(storage, key, (3,), path)
+    if np.linalg.norm(T) > 100.0:
+        raise CalibrationError(f"{path}: {key} must be within 100 m, got {np.linalg.norm(T):.4g} m")
+    return T

@@ -17,7 +17,7 @@ from pathlib import Path
 import imageio.v2 as imageio
 import numpy as np
 
-from ballcatch.config import PerceptionConfig
+from ballcatch.config import InputError, PerceptionConfig
 from ballcatch.perception.camera import StereoRig
 from ballcatch.perception.measurement import BallMeasurement
 from ballcatch.perception.stereo import Rejection, StereoFrame, StereoTracker
@@ -25,7 +25,7 @@ from ballcatch.perception.stereo import Rejection, StereoFrame, StereoTracker
 CSV_HEADER = ("t", "x", "y", "z", "quality")
 
 
-class VideoError(ValueError):
+class VideoError(InputError):
     """The videos cannot be read, or do not fit each other or the calibration."""
 
 

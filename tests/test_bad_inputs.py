@@ -83,6 +83,23 @@ def _config_rows():
         ("config-candidates-huge", _toml("[planning]\ncandidates = 1000000000\n"),
          "planning.candidates: must be <= 1000"),
         ("config-missing-file", {}, "c.toml: No such file or directory"),
+        ("config-empty-string-key", _toml('[robot]\nname = ""\n'),
+         "robot.name: must not be empty"),
+        ("config-robot-path", _toml('[robot]\nname = "../../etc"\n'), "robot.name: must be"),
+        ("config-seed-float", _toml("seed = 1.5\n"), "seed: expected an integer"),
+        ("config-hollow-int", _toml("[ball]\nhollow = 1\n"), "ball.hollow: expected true or false"),
+        ("config-blob-areas-crossed",
+         _toml("[perception]\nmin_blob_area = 5000\nmax_blob_area = 100\n"),
+         "perception.min_blob_area: must be <= perception.max_blob_area"),
+        ("config-fill-crossed", _toml("[perception]\nmin_fill_ratio = 0.9\nmax_fill_ratio = 0.5\n"),
+         "perception.min_fill_ratio"),
+        ("config-hsv-crossed",
+         _toml("[perception]\nhsv_low = [20, 120, 50]\nhsv_high = [10, 255, 255]\n"),
+         "perception.hsv_low[0]: must be <= hsv_high[0]"),
+        ("config-hsv-256", _toml("[perception]\nhsv_high = [16, 256, 255]\n"),
+         "perception.hsv_high"),
+        ("config-port-huge", _toml("[perception]\nlink_port = 70000\n"), "perception.link_port"),
+        ("config-rate-not-dividing", _toml("[controller]\nrate_hz = 333\n"), "controller.rate_hz"),
     ]  # fmt: skip
     for name, files, expected in cases:
         yield name, ["coverage", "--config", "{tmp}/c.toml"], files, expected
@@ -295,6 +312,10 @@ def _calibration_rows(good: str):
             "{tmp}/c.yaml", "--out", "{tmp}/track.csv"]  # fmt: skip
     for name, content, expected in cases:
         yield name, argv, {"c.yaml": content}, expected
+    send = [*argv, "--send"]
+    yield "track-send-no-port", [*send, "localhost"], {}, "argument --send"
+    yield "track-send-port-word", [*send, "localhost:abc"], {}, "argument --send"
+    yield "track-send-port-huge", [*send, "localhost:99999999"], {}, "argument --send"
     out_dir = [*argv[:-1], "{tmp}/adir"]
     yield "track-out-directory", out_dir, {"adir": DIR}, "--out: {tmp}/adir is a directory"
 

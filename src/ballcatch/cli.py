@@ -76,6 +76,16 @@ _position = _real(-100.0, 100.0)  # m
 _speed = _real(0.0, 30.0, open_low=True)  # m/s
 
 
+def _host_port(text: str) -> str:
+    """An argparse type: ``HOST:PORT`` (or ``:PORT``), the port in 1..65535."""
+    host, colon, port = text.rpartition(":")
+    if not colon or not port.isdigit() or not 1 <= int(port) <= 65535:
+        raise argparse.ArgumentTypeError(f"expected HOST:PORT with a port in 1-65535, got {text!r}")
+    if any(c.isspace() for c in host):
+        raise argparse.ArgumentTypeError(f"expected HOST:PORT, got {text!r}")
+    return text
+
+
 def _out_dir(flag: str, path: str | Path) -> Path:
     """An output directory: refused (before any work) when it exists and is not a directory."""
     path = Path(path)
@@ -746,6 +756,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--out", required=True, help="output CSV (t,x,y,z,quality)")
     p.add_argument(
         "--send",
+        type=_host_port,
         metavar="HOST:PORT",
         help="also stream each measurement over TCP to a controller (docs/link-protocol.md)",
     )

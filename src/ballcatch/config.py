@@ -23,6 +23,7 @@ import functools
 import math
 import numbers
 import os
+import re
 import reprlib
 import tomllib
 import typing
@@ -371,6 +372,13 @@ class RobotConfig(Section):
     mount_tilt_stiffness: float = bounded(0.0, ge=0.0)  # N m/rad
     mount_tilt_damping: float = bounded(0.0, ge=0.0)  # N m s/rad
 
+    def __post_init__(self) -> None:
+        super().__post_init__()
+        if not re.fullmatch(r"[A-Za-z0-9_][A-Za-z0-9_.-]*", self.name) or ".." in self.name:
+            raise ConfigError(
+                "robot.name", f"must be a robot model folder name (e.g. rx90b), got {self.name!r}"
+            )
+
 
 @dataclass(frozen=True)
 class BallConfig(Section):
@@ -511,6 +519,21 @@ class PerceptionConfig(Section):
     synthetic_distractors: int = bounded(0, ge=0, cap=1000)
     link_host: str = "127.0.0.1"
     link_port: int = bounded(47474, ge=0, le=65535)
+
+    def __post_init__(self) -> None:
+        super().__post_init__()
+        for low, high in (("min_blob_area", "max_blob_area"), ("min_fill_ratio", "max_fill_ratio")):
+            if getattr(self, low) > getattr(self, high):
+                raise ConfigError(
+                    f"perception.{low}",
+                    f"must be <= perception.{high} = {_fmt(getattr(self, high))}, "
+                    f"got {_fmt(getattr(self, low))}",
+                )
+        for k, (low, high) in enumerate(zip(self.hsv_low, self.hsv_high, strict=True)):
+            if low > high:
+                raise ConfigError(
+                    f"perception.hsv_low[{k}]", f"must be <= hsv_high[{k}] = {high}, got {low}"
+                )
 
 
 @dataclass(frozen=True)

@@ -356,10 +356,7 @@ def _tree(tmp: Path) -> set[str]:
 
 
 def _run(argv: list[str], capsys) -> tuple[int, str, str]:
-    try:
-        code = main(argv)
-    except SystemExit as exit_:  # argparse's own errors
-        code = exit_.code
+    code = main(argv)  # argparse's own errors too: no SystemExit
     captured = capsys.readouterr()
     return code, captured.out, captured.err
 

@@ -49,9 +49,10 @@ def test_bad_config_file_is_a_clear_error(tmp_path, capsys):
     assert "ball.radius" in capsys.readouterr().err
 
 
-def test_unknown_command_exits_with_usage():
-    with pytest.raises(SystemExit):
-        main(["fly"])
+def test_unknown_command_is_one_line_and_exit_2(capsys):
+    assert main(["fly"]) == 2
+    err = capsys.readouterr().err.splitlines()
+    assert len(err) == 1 and err[0].startswith("ballcatch: error: argument command: invalid")
 
 
 def test_the_second_arm_catches_the_toss_from_its_scenario(

@@ -27,11 +27,15 @@ from ballcatch.config import ConfigError, InputError, ScenarioConfig, load_confi
 MAX_THROWS, MAX_WORKERS = 1_000_000, 1024
 
 
+class _UsageError(Exception):
+    """argparse's own error (an unknown flag, a value of the wrong type or out of range)."""
+
+
 class _Parser(argparse.ArgumentParser):
-    """argparse with its errors as one line (``ballcatch: error: argument --n: ...``), exit 2."""
+    """argparse whose errors reach `main` (one line, exit 2) instead of exiting with usage."""
 
     def error(self, message: str) -> typing.NoReturn:
-        self.exit(2, f"ballcatch: error: {message} (see {self.prog} --help)\n")
+        raise _UsageError(f"{message} (see {self.prog} --help)")
 
 
 def _count(low: int, high: int):
@@ -884,7 +888,11 @@ def main(argv: list[str] | None = None) -> int:
     """The command line. Every error a user's input can cause (a bad file, field or flag)
     ends with exit status 2 and one line ``ballcatch: error: ...`` on stderr; argparse's own
     (an unknown flag, a value of the wrong type or out of range) exit 2 the same way."""
-    args = build_parser().parse_args(argv)
+    try:
+        args = build_parser().parse_args(argv)
+    except _UsageError as error:
+        print(f"ballcatch: error: {error}", file=sys.stderr)
+        return 2
     try:
         return args.func(args)
     except (InputError, OSError) as error:

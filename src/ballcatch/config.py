@@ -25,6 +25,7 @@ import numbers
 import os
 import re
 import reprlib
+import stat
 import tomllib
 import typing
 from collections.abc import Mapping
@@ -52,6 +53,7 @@ __all__ = [
     "config_to_dict",
     "from_validation_error",
     "load_config",
+    "read_input",
     "read_toml",
     "save_config",
 ]
@@ -1005,6 +1007,25 @@ def scenario_for(robot: str) -> ScenarioConfig:
     return config_from_dict({"robot": {"name": robot}})
 
 
+#: The largest input file read, bytes: a scenario or a throw is a few kB, a JSON Lines file of
+#: a million throws about 100 MB.
+MAX_INPUT_BYTES = 256 * 2**20
+
+
+def read_input(path: str | os.PathLike[str], limit: int = MAX_INPUT_BYTES) -> bytes:
+    """The bytes of an input file, refusing (with `ConfigError` naming the file) anything but
+    a regular file (``/dev/zero``, a FIFO) and files larger than ``limit``; OSError for a
+    file that cannot be opened (missing, a directory, no permission)."""
+    name = os.fspath(path)
+    with open(name, "rb") as fh:
+        if not stat.S_ISREG(os.fstat(fh.fileno()).st_mode):
+            raise ConfigError("", "not a regular file", file=name)
+        raw = fh.read(limit + 1)
+    if len(raw) > limit:
+        raise ConfigError("", f"larger than {limit // 2**20} MB: not an input file", file=name)
+    return raw
+
+
 def read_toml(path: str | os.PathLike[str]) -> dict[str, Any]:
     """The parsed contents of a TOML file.
 
@@ -1013,8 +1034,7 @@ def read_toml(path: str | os.PathLike[str]) -> dict[str, Any]:
         ConfigError: the file is not UTF-8 text or not valid TOML (named with its path).
     """
     name = os.fspath(path)
-    with open(name, "rb") as fh:
-        raw = fh.read()
+    raw = read_input(name, 16 * 2**20)
     try:
         return tomllib.loads(raw.decode("utf-8"))
     except UnicodeDecodeError as exc:

@@ -27,7 +27,7 @@ from typing import Annotated, Literal
 import numpy as np
 from pydantic import BaseModel, ConfigDict, Field, Strict, ValidationError
 
-from ballcatch.config import ConfigError, from_validation_error
+from ballcatch.config import ConfigError, from_validation_error, read_input
 from ballcatch.sim.throws import (
     AIM_HIGH,
     AIM_LOW,
@@ -225,7 +225,7 @@ def read_throws(path: str | Path) -> list[Throw]:
     """Read a JSON Lines file of throws; errors name the line and the field (`ThrowError`;
     OSError for a file that cannot be read)."""
     path = Path(path)
-    raw = path.read_bytes()
+    raw = read_input(path)
     try:
         text = raw.decode("utf-8")
     except UnicodeDecodeError as error:

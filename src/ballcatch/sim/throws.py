@@ -26,6 +26,7 @@ from ballcatch.config import (
     config_from_dict,
     config_to_dict,
     from_validation_error,
+    read_input,
 )
 from ballcatch.robot.kinematics import Array
 
@@ -141,7 +142,7 @@ def read_json(path: str | Path) -> object:
     """The parsed contents of a JSON file; `ThrowError` naming the file for one that is not
     UTF-8 text or not JSON (OSError for one that cannot be read: missing, a directory)."""
     path = Path(path)
-    raw = path.read_bytes()
+    raw = read_input(path, 16 * 2**20)
     try:
         return json.loads(raw.decode("utf-8"))
     except UnicodeDecodeError as error:

@@ -324,6 +324,9 @@ def _calibration_rows(good: str):
             "{tmp}/c.yaml", "--out", "{tmp}/track.csv"]  # fmt: skip
     for name, content, expected in cases:
         yield name, argv, {"c.yaml": content}, expected
+    videos = {"c.yaml": good, "l.mp4": BINARY, "r.mp4": BINARY}
+    yield "track-binary-video", argv, videos, "l.mp4: cannot open video"
+    yield "track-video-directory", argv, {"c.yaml": good, "l.mp4": DIR}, "l.mp4"
     send = [*argv, "--send"]
     yield "track-send-no-port", [*send, "localhost"], {}, "argument --send"
     yield "track-send-port-word", [*send, "localhost:abc"], {}, "argument --send"

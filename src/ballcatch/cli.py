@@ -504,7 +504,7 @@ def cmd_track(args: argparse.Namespace) -> int:
             stream if sender else None,
         )
     except (CalibrationError, VideoError, OSError, ValueError) as error:
-        print(f"ballcatch: error: {error}", file=sys.stderr)
+        print(f"ballcatch: error: {_error_line(error)}", file=sys.stderr)
         return 2
     finally:
         if sender is not None:

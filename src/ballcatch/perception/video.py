@@ -44,7 +44,8 @@ def _frames(path: Path) -> tuple[Iterator[np.ndarray], float]:
     try:
         reader = imageio.get_reader(str(path), "ffmpeg")
     except (OSError, RuntimeError, ValueError) as error:
-        raise VideoError(f"{path}: cannot open video ({error})") from None
+        first = (str(error).strip().splitlines() or [type(error).__name__])[0]
+        raise VideoError(f"{path}: cannot open video ({first})") from None
     fps = float(reader.get_meta_data().get("fps", 0.0))
     if not fps > 0.0:
         raise VideoError(f"{path}: the video has no frame rate")

@@ -99,6 +99,10 @@ def _config_rows():
         ("config-hsv-256", _toml("[perception]\nhsv_high = [16, 256, 255]\n"),
          "perception.hsv_high"),
         ("config-port-huge", _toml("[perception]\nlink_port = 70000\n"), "perception.link_port"),
+        ("config-grid-huge", _toml("[catch_region]\nx = [0.25, 0.85, 0.001]\n"),
+         "catch_region: the table would hold"),
+        ("config-list-huge", _toml("[planning]\nexit_up = [" + "1.0, " * 200 + "]\n"),
+         "planning.exit_up: must hold at most 100"),
         ("config-rate-not-dividing", _toml("[controller]\nrate_hz = 333\n"), "controller.rate_hz"),
     ]  # fmt: skip
     for name, files, expected in cases:

@@ -60,6 +60,8 @@ __all__ = [
 
 _INT64_MAX = 2**63 - 1  # TOML integers are signed 64-bit
 _WORLD = 100.0  # m: the largest distance from the world origin a position may have
+_MAX_LIST = 100  # the most items a list field (strategies, exit speeds) may hold
+_MAX_GRID = 2_000_000  # the most poses of the catch region's table (the default: 120 k, 20 s)
 
 
 class InputError(ValueError):
@@ -204,6 +206,8 @@ def _coerce(value: Any, tp: Any, path: str) -> Any:
         if len(args) == 2 and args[1] is Ellipsis:  # tuple[X, ...]: any length
             if not isinstance(value, (list, tuple)):
                 raise ConfigError(path, f"expected a list, got {_describe(value)}")
+            if len(value) > _MAX_LIST:
+                raise ConfigError(path, f"must hold at most {_MAX_LIST} items, got {len(value)}")
             return tuple(_coerce(v, args[0], f"{path}[{i}]") for i, v in enumerate(value))
         if not isinstance(value, (list, tuple)):
             raise ConfigError(path, f"expected {len(args)} numbers, got {_describe(value)}")
@@ -913,6 +917,13 @@ class CatchRegionConfig(Section):
                     f"the step must divide the range {name}[1] - {name}[0] = {_fmt(span)} "
                     f"into whole steps, got {_fmt(step)} ({steps:.4g} steps)",
                 )
+        poses = math.prod(round((h - lo) / st) + 1 for lo, h, st in (self.x, self.y, self.z,
+                                                                    self.tilt_deg))  # fmt: skip
+        if poses > _MAX_GRID:
+            raise ConfigError(
+                "catch_region",
+                f"the table would hold {poses} poses, more than {_MAX_GRID}: larger steps",
+            )
 
 
 @dataclass(frozen=True)

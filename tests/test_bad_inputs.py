@@ -34,6 +34,7 @@ GOOD_DISTRIBUTION = {
 }
 TSV = "NO_OF_FRAMES\t2\nFREQUENCY\t{f}\nFrame\tTime\t X\t Y\t Z\n1\t0\t1\t2\t3\n2\t0.01\t1\t2\t3\n"
 BINARY = bytes(range(256)) * 8
+HUGE_INT_THROW = '{"position": [0.5, 2, 1' + "0" * 5000 + '], "velocity": [0, -3, 2]}'
 
 
 def _throw(**changes) -> str:
@@ -103,6 +104,9 @@ def _config_rows():
          "catch_region: the table would hold"),
         ("config-list-huge", _toml("[planning]\nexit_up = [" + "1.0, " * 200 + "]\n"),
          "planning.exit_up: must hold at most 100"),
+        ("config-int-beyond-float", _toml("[ball]\nradius = 1" + "0" * 400 + "\n"),
+         "ball.radius: must be finite"),
+        ("config-int-5000-digits", _toml("seed = 1" + "0" * 5000 + "\n"), "c.toml: invalid TOML"),
         ("config-rate-not-dividing", _toml("[controller]\nrate_hz = 333\n"), "controller.rate_hz"),
     ]  # fmt: skip
     for name, files, expected in cases:
@@ -132,6 +136,9 @@ def _throw_rows():
         ("throw-empty-file", "", "t.json: not valid JSON"),
         ("throw-binary", BINARY, "t.json: not a UTF-8 text file"),
         ("throw-nested", "[" * 200_000, "t.json: not valid JSON"),
+        ("throw-int-beyond-float", _throw(position=[0.5, 2, 10**400]),
+         "t.json.position: expected three finite numbers"),
+        ("throw-int-5000-digits", HUGE_INT_THROW, "t.json: not valid JSON"),
         ("throw-ball-3m", _throw(ball={"radius": 3.0}), "t.json.ball.radius: must be <= 0.5"),
         ("throw-ball-unknown", _throw(ball={"colour": 1}), "t.json.ball.colour: unknown key"),
         ("throw-ball-not-object", _throw(ball=[1]), "t.json.ball: expected an object"),
@@ -184,6 +191,11 @@ def _flag_rows():
         ("throws-n-zero", ["throws", "--n", "0", *jsonl], {}, "argument --n"),
         ("throws-n-huge", ["throws", "--n", "1000000000000", *jsonl], {}, "argument --n"),
         ("throws-n-word", ["throws", "--n", "many", *jsonl], {}, "argument --n"),
+        ("throws-seed-5000-digits", ["throws", "--n", "3", "--seed", "1" + "0" * 5000, *jsonl],
+         {}, "argument --seed: expected an integer"),
+        ("campaign-throws-5000-digits", ["campaign", "--throws", "{tmp}/t.jsonl", *tmp_out],
+         {"t.jsonl": HUGE_INT_THROW + "\n"},
+         "t.jsonl:1: not valid JSON"),
         ("throws-seed-negative", ["throws", "--n", "3", "--seed", "-1", *jsonl], {},
          "argument --seed"),
         ("throws-out-directory", ["throws", "--n", "3", "--out", "{tmp}/adir"], {"adir": DIR},

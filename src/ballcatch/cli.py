@@ -7,6 +7,7 @@ import dataclasses
 import json
 import math
 import os
+import reprlib
 import sys
 import typing
 from pathlib import Path
@@ -45,7 +46,8 @@ def _count(low: int, high: int):
         try:
             value = int(text)
         except ValueError:
-            raise argparse.ArgumentTypeError(f"expected an integer, got {text!r}") from None
+            message = f"expected an integer, got {reprlib.repr(text)}"
+            raise argparse.ArgumentTypeError(message) from None
         if not low <= value <= high:
             raise argparse.ArgumentTypeError(f"must be in [{low}, {high}], got {value}")
         return value
@@ -61,9 +63,10 @@ def _real(low: float, high: float, *, open_low: bool = False):
         try:
             value = float(text)
         except ValueError:
-            raise argparse.ArgumentTypeError(f"expected a number, got {text!r}") from None
+            message = f"expected a number, got {reprlib.repr(text)}"
+            raise argparse.ArgumentTypeError(message) from None
         if not math.isfinite(value):
-            raise argparse.ArgumentTypeError(f"must be finite, got {text!r}")
+            raise argparse.ArgumentTypeError(f"must be finite, got {reprlib.repr(text)}")
         if value < low or value > high or (open_low and value == low):
             bounds = f"{'(' if open_low else '['}{low:g}, {high:g}]"
             raise argparse.ArgumentTypeError(f"must be in {bounds}, got {value:g}")

@@ -169,7 +169,10 @@ def _in_range(x: float, meta: Mapping[str, Any]) -> bool:
 def _as_float(value: Any, path: str) -> float:
     if isinstance(value, bool) or not isinstance(value, numbers.Real):
         raise ConfigError(path, f"expected a number, got {_describe(value)}")
-    x = float(value)
+    try:
+        x = float(value)
+    except OverflowError:  # an integer beyond any float
+        raise ConfigError(path, f"must be finite, got {_describe(value)}") from None
     if not math.isfinite(x):
         raise ConfigError(path, f"must be finite, got {_fmt(x)}")
     return x
@@ -1054,6 +1057,8 @@ def read_toml(path: str | os.PathLike[str]) -> dict[str, Any]:
         raise ConfigError("", f"invalid TOML: {exc}", file=name) from exc
     except RecursionError:
         raise ConfigError("", "invalid TOML: nested too deeply", file=name) from None
+    except ValueError as exc:  # an integer of more digits than Python converts
+        raise ConfigError("", f"invalid TOML: {str(exc).partition(';')[0]}", file=name) from None
 
 
 def load_config(path: str | os.PathLike[str]) -> ScenarioConfig:

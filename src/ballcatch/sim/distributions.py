@@ -241,6 +241,8 @@ def read_throws(path: str | Path) -> list[Throw]:
             raise ThrowError(where, f"not valid JSON ({error.msg})") from None
         except RecursionError:
             raise ThrowError(where, "not valid JSON (nested too deeply)") from None
+        except ValueError as error:  # an integer of more digits than Python converts
+            raise ThrowError(where, f"not valid JSON ({str(error).partition(';')[0]})") from None
         throws.append(throw_from_dict(data, where))
     if not throws:
         raise ThrowError(str(path), "holds no throws")

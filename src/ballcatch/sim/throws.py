@@ -71,7 +71,8 @@ CAMERA_BODY = 0.05
 def _three_numbers(value: Any) -> Any:
     ok = isinstance(value, list | tuple) and len(value) == 3
     ok = ok and all(isinstance(x, int | float) and not isinstance(x, bool) for x in value)
-    if not ok or not all(math.isfinite(x) for x in value):
+    ok = ok and all(abs(x) < 1e300 for x in value)  # not inf or NaN, nor an int beyond floats
+    if not ok:
         raise ValueError(f"expected three finite numbers, got {reprlib.repr(value)}")
     return value
 
@@ -153,6 +154,8 @@ def read_json(path: str | Path) -> object:
         ) from None
     except RecursionError:
         raise ThrowError(str(path), "not valid JSON (nested too deeply)") from None
+    except ValueError as error:  # an integer of more digits than Python converts
+        raise ThrowError(str(path), f"not valid JSON ({str(error).partition(';')[0]})") from None
 
 
 def load_throw(path: str | Path) -> Throw:

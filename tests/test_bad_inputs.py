@@ -10,7 +10,9 @@ or video work, so a row costs milliseconds.
 
 from __future__ import annotations
 
+import dataclasses
 import json
+import math
 import os
 import subprocess
 import sys
@@ -443,3 +445,40 @@ def test_no_traceback_at_the_real_entry_point(tmp_path):
     assert done.returncode == 2
     assert done.stderr.count("\n") == 1 and done.stderr.startswith("ballcatch: error: ")
     assert "Traceback" not in done.stderr
+
+
+JUNK = ["x", "", "☃☃☃", -1e308, 1e308, 10**30, -(10**30), [], [1] * 5, {}, {"a": 1}, True,
+        None, math.nan, -math.inf, 0, -1, 1e-320, [math.nan] * 3, ["a", "b", "c"], 2**63,
+        2**64]  # fmt: skip
+
+
+def test_junk_in_every_field_is_a_config_error_naming_it():
+    """Every field of the scenario, a distribution and a throw, given each junk value: a
+    `ConfigError` (or accepted where the value fits), never another exception."""
+    from ballcatch.config import ConfigError, ScenarioConfig, config_from_dict
+    from ballcatch.sim.distributions import CLOSE, PAPER, ThrowDistribution
+    from ballcatch.sim.throws import throw_from_dict
+
+    cfg = ScenarioConfig()
+    for section in dataclasses.fields(cfg):
+        sub = getattr(cfg, section.name)
+        names = [f.name for f in dataclasses.fields(sub)] if dataclasses.is_dataclass(sub) else []
+        for value in JUNK:
+            for data in [{section.name: value}] + [{section.name: {n: value}} for n in names]:
+                try:
+                    config_from_dict(data)
+                except ConfigError as error:  # the field, or the one it must agree with
+                    assert error.field_path, (data, error)
+    for base in (PAPER.to_dict(), CLOSE.to_dict()):
+        for key in base:
+            for value in JUNK:
+                try:
+                    ThrowDistribution.from_dict({**base, key: value}, "d.json")
+                except ConfigError as error:
+                    assert key in str(error), (key, value, error)
+    for key in ("position", "velocity", "ball", "spin"):
+        for value in JUNK:
+            try:
+                throw_from_dict({**GOOD_THROW, key: value})
+            except ConfigError as error:
+                assert key in str(error), (key, value, error)

@@ -963,7 +963,7 @@ class ScenarioConfig(Section):
                 f"{_fmt(self.ball.contact_time / 8.0)}, got {_fmt(dt)}",
             )
         steps = 1.0 / (self.controller.rate_hz * dt)
-        if steps < 1.0 - 1e-9 or abs(steps - round(steps)) > 1e-6:
+        if not math.isfinite(steps) or steps < 1.0 - 1e-9 or abs(steps - round(steps)) > 1e-6:
             raise ConfigError(
                 "controller.rate_hz",
                 f"must divide the plant rate 1 / world.timestep = {_fmt(1.0 / dt)} Hz, "

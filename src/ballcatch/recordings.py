@@ -140,7 +140,9 @@ def read_qualisys_tsv(path: str | Path) -> Recording:
             values = [float(x) for x in fields[1 : 2 + 3 * triplets]]
         except ValueError:
             raise RecordingError(f"{path}:{number}: a value is not a number") from None
-        if len(values) < 1 + 3 * triplets or not all(math.isfinite(v) for v in values):
+        if not all(math.isfinite(v) for v in values):
+            raise RecordingError(f"{path}:{number}: values must be finite numbers")
+        if len(values) < 1 + 3 * triplets:
             raise RecordingError(
                 f"{path}:{number}: expected {2 + 3 * triplets} numbers, got {len(fields)}"
             )

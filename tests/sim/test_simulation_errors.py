@@ -28,8 +28,10 @@ def test_an_unstable_simulation_is_a_sim_error(short, case, lut_table):
     cfg = short
     if case == "a throw at 1e6 m/s":
         throw = Throw(throw.position, np.array([0.0, -1e6, 0.0]))
-    else:
-        cfg = dataclasses.replace(short, world=dataclasses.replace(short.world, gravity=1e12))
+    else:  # the scenario refuses it (world.gravity <= 50); the plant's guard behind that check
+        world = dataclasses.replace(short.world)
+        object.__setattr__(world, "gravity", 1e12)  # past the validation, as a bug would be
+        cfg = dataclasses.replace(short, world=world)
     episode = run_episode(cfg, throw, seed=0, perception="ideal", table=lut_table)
     assert episode.result["outcome"] == "sim_error"
     assert episode.result["details"]["simulation_warnings"]["mjWARN_BADQACC"] >= 1

@@ -30,7 +30,7 @@ import cv2
 import imageio.v2 as imageio
 import numpy as np
 
-from ballcatch.config import PerceptionConfig
+from ballcatch.config import InputError, PerceptionConfig
 from ballcatch.perception.camera import Array, StereoRig
 from ballcatch.perception.measurement import BallMeasurement
 from ballcatch.perception.stereo import Rejection, StereoFrame, StereoTracker
@@ -38,7 +38,7 @@ from ballcatch.perception.stereo import Rejection, StereoFrame, StereoTracker
 CSV_HEADER = ("t", "x", "y", "z", "quality")
 
 
-class VideoError(ValueError):
+class VideoError(InputError):
     """The videos cannot be read, or do not fit each other or the calibration."""
 
 
@@ -131,7 +131,8 @@ def _frames(path: Path) -> tuple[Iterator[np.ndarray], float]:
     try:
         reader = imageio.get_reader(str(path), "ffmpeg")
     except (OSError, RuntimeError, ValueError) as error:
-        raise VideoError(f"{path}: cannot open video ({error})") from None
+        first = (str(error).strip().splitlines() or [type(error).__name__])[0]
+        raise VideoError(f"{path}: cannot open video ({first})") from None
     fps = float(reader.get_meta_data().get("fps", 0.0))
     if not fps > 0.0:
         raise VideoError(f"{path}: the video has no frame rate")

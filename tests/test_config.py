@@ -96,6 +96,7 @@ def test_default_round_trip(tmp_path: Path) -> None:
         "catching",
         "planning",
         "catch_region",
+        "safety",
         "seed",
     }
     assert load_config(path) == ScenarioConfig()

@@ -43,6 +43,7 @@ __all__ = [
     "PerceptionConfig",
     "PlanningConfig",
     "RobotConfig",
+    "SafetyConfig",
     "ScenarioConfig",
     "Section",
     "WorldConfig",
@@ -812,12 +813,52 @@ class CatchRegionConfig(Section):
 
 
 @dataclass(frozen=True)
+class SafetyConfig(Section):
+    """The controller side's safety supervisor (`ballcatch.control.safety`, docs/catching.md).
+
+    Attributes:
+        enabled: take over with a protective stop on a violation; false: only watch (the
+            checks are counted and the first event recorded, nothing is stopped).
+        joint_margin: how far a measured joint angle may go past its range before a trip, rad,
+            >= 0 (the commanded angle may not leave the range at all).
+        speed_margin: a measured or commanded joint speed may exceed its limit by this
+            fraction, >= 0.
+        saturation_time: a commanded torque beyond its limit (before saturation) this long
+            without a break trips, s, > 0 (the plans saturate a joint for up to 14 ms).
+        floor_margin: the plate's lowest rim point and the wrist centre stay this high above
+            the floor (z = 0), m, >= 0.
+        keep_out_radius, keep_out_height: the plate centre and the wrist centre stay this far
+            from the base axis (m) below this height (m): a cylinder about the base.
+        measurement_timeout: while a plan is in force and the ball is in flight before its
+            catching contact, this long without a ball measurement arriving trips, s, > 0.
+        stop_deceleration: the protective stop's largest deceleration per joint, rad/s^2.
+        stop_torque_fraction: the stop is slowed until the controller model's torque along it
+            stays within this fraction of the torque limits, in (0, 1].
+    """
+
+    _section: ClassVar[str] = "safety"
+
+    enabled: bool = True
+    joint_margin: float = bounded(0.01, ge=0.0)  # rad
+    speed_margin: float = bounded(0.05, ge=0.0)
+    saturation_time: float = bounded(0.05, gt=0.0)  # s
+    floor_margin: float = bounded(0.02, ge=0.0)  # m
+    keep_out_radius: float = bounded(0.2, ge=0.0)  # m
+    keep_out_height: float = bounded(0.6, ge=0.0)  # m
+    measurement_timeout: float = bounded(0.25, gt=0.0)  # s
+    stop_deceleration: tuple[float, float, float, float, float, float] = bounded(
+        (20.0, 20.0, 50.0, 100.0, 100.0, 100.0), gt=0.0
+    )  # rad/s^2
+    stop_torque_fraction: float = bounded(0.9, gt=0.0, le=1.0)
+
+
+@dataclass(frozen=True)
 class ScenarioConfig(Section):
     """The complete scenario: one section per subsystem plus the random seed.
 
     Attributes:
         robot, ball, world, cameras, perception, estimation, controller, catching,
-            planning, catch_region: the sections (TOML tables of the same name).
+            planning, catch_region, safety: the sections (TOML tables of the same name).
         seed: random seed for all stochastic parts (noise, model mismatch), >= 0, 64-bit.
     """
 
@@ -833,6 +874,7 @@ class ScenarioConfig(Section):
     catching: CatchingConfig = field(default_factory=CatchingConfig)
     planning: PlanningConfig = field(default_factory=PlanningConfig)
     catch_region: CatchRegionConfig = field(default_factory=CatchRegionConfig)
+    safety: SafetyConfig = field(default_factory=SafetyConfig)
     seed: int = bounded(0, ge=0, le=_INT64_MAX)
 
     def __post_init__(self) -> None:

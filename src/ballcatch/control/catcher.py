@@ -32,6 +32,13 @@ plant. Its decisions, in simulated time:
   ``replan_period`` (`CatchPlanner.refine_catch`, earliest catch first) until one is adopted or
   the ball lands on the plate again.
 
+Every torque the catcher returns passes its `SafetySupervisor` (`ballcatch.control.safety`):
+the reference it tracks (with the balancing offsets), the measured state, the torques and the
+measurements' arrival are checked every control period, and on a violation, on measurements
+lost while a catch is in flight, or when the link reports its connection lost
+(`Catcher.on_link_lost`), the supervisor's protective stop takes over for the rest of the
+episode: no more plans, no balancing, every joint braked to rest within its limits and held.
+
 Nothing here depends on which strategy made a plan: the catcher walks its contacts.
 """
 
@@ -46,6 +53,7 @@ import numpy as np
 from ballcatch.config import ScenarioConfig
 from ballcatch.control.joint_controller import ControlOutput, JointController
 from ballcatch.control.plate_balancer import BalanceSample, PlateBalancer
+from ballcatch.control.safety import SafetySupervisor
 from ballcatch.control.trajectory import JointTrajectory
 from ballcatch.estimation.pipeline import ThrowEstimator
 from ballcatch.perception.measurement import BallMeasurement
@@ -124,6 +132,7 @@ class Catcher:
         self.record = CatcherRecord()
         self.record.balance_log = self.balancer.samples
         self.record.bounces = self.balancer.bounces
+        self.safety = SafetySupervisor(cfg.safety, robot, controller)
         self._recatch: CatchPlan | None = None  # the plan a re-catch refines, after a bounce
         self._recatch_from = 0.0
         self._references: list[tuple[float, object]] = [(-np.inf, JointTrajectory.hold(q_start))]
@@ -135,13 +144,22 @@ class Catcher:
     # ---- inputs --------------------------------------------------------------------------
     def on_measurement(self, measurement: BallMeasurement) -> None:
         """A ball measurement has arrived (call in arrival order)."""
+        self.safety.on_measurement(measurement.t_arrival)
         self.estimator.update(measurement)
         self.balancer.on_measurement(measurement)
 
+    def on_link_lost(self, t: float) -> None:
+        """The measurement link reported ``connection_lost`` at t (s): the supervisor trips
+        (``link_lost``) and its protective stop takes over from the next control period."""
+        self.safety.on_link_lost(t)
+
     def control(self, sensors: RobotSensors) -> ControlOutput:
-        """One control period: decide, then the torques for the (balanced) reference."""
+        """One control period: decide, then the torques for the (balanced) reference, through
+        the safety supervisor (after a trip: its protective stop's torques)."""
         t = sensors.t
         self.balancer.observe_mount(sensors)
+        if self.safety.tripped:
+            return self.safety.stop_output(sensors)
         self._decide(t)
         q_d, qd_d, qdd_d = self.reference(t)
         plan = self.record.plan
@@ -157,10 +175,26 @@ class Catcher:
                 self._on_bounce(self.balancer.bounces[-1])
             elif self._recatch is not None and not self.balancer.airborne:
                 self._recatch = None  # landed again before a re-catch was found
-        return self.controller.torque(sensors, q_d, qd_d, qdd_d)
+        output = self.controller.torque(sensors, q_d, qd_d, qdd_d)
+        return self.safety.supervise(sensors, q_d, qd_d, output, self._expecting_measurements(t))
+
+    def _expecting_measurements(self, t: float) -> bool:
+        """Whether the catch in flight needs ball measurements now: a plan in force, before
+        its catching contact, the ball not yet on the plate (the F/T sensor has not felt it)."""
+        plan = self.record.plan
+        return (
+            plan is not None
+            and plan.t_c is not None
+            and t < plan.t_c
+            and self.balancer.first_estimate is None
+        )
 
     def reference(self, t: float) -> tuple[Array, Array, Array]:
-        """The planned (q, qd, qdd) at t (s), without the balancing offsets."""
+        """The planned (q, qd, qdd) at t (s), without the balancing offsets; once the safety
+        supervisor's protective stop has taken over, the stop's."""
+        stop = self.safety.reference(t)
+        if stop is not None:
+            return stop
         for t_from, trajectory in reversed(self._references):
             if t >= t_from:
                 return trajectory.evaluate(t)

@@ -53,10 +53,12 @@ class PDGains:
 
 @dataclass(frozen=True)
 class ControlOutput:
-    """One control step: the torques sent (6,) N m, and which joints were saturated (6,)."""
+    """One control step: the torques sent (6,) N m, which joints were saturated (6,), and the
+    torques the control law asked for before saturation (6,) N m (None: not known)."""
 
     tau: Array
     saturated: Array
+    demanded: Array | None = None
 
 
 class JointController:
@@ -105,4 +107,4 @@ class JointController:
         sent = np.minimum(np.maximum(tau, -limit), limit)  # np.clip costs more for 6 values
         saturated = sent != tau
         self.saturation_count += saturated
-        return ControlOutput(tau=sent, saturated=saturated)
+        return ControlOutput(tau=sent, saturated=saturated, demanded=tau)

@@ -105,8 +105,8 @@ def summarize(records: list[dict]) -> dict:
     caught_results = [r for r in results if r["outcome"] == "caught"]
     settle = [r["settle_time_s"] for r in caught_results if r.get("settle_time_s") is not None]
     safety = Counter()
-    for r in results:
-        safety.update(r.get("safety", {}))
+    for r in results:  # the counts (and ``tripped``, as 0/1); the nested records are per episode
+        safety.update({k: v for k, v in r.get("safety", {}).items() if isinstance(v, (int, float))})
     episodes_with = {
         key: sum(1 for r in results if r.get("safety", {}).get(key, 0) > 0)
         for key in ("torque_saturation_periods", "joint_limit_approach_periods")

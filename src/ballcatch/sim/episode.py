@@ -31,6 +31,7 @@ from ballcatch.robot import DynamicsModel
 from ballcatch.robot.kinematics import Array
 from ballcatch.sim.imaging import FrameClock, make_source
 from ballcatch.sim.judge import Outcome, judge, lies_on_plate, settle_time
+from ballcatch.sim.safety_judge import safety_violations
 from ballcatch.sim.throws import Throw
 from ballcatch.sim.tracking import control_decimation
 from ballcatch.sim.world import World
@@ -187,6 +188,7 @@ def run_episode(
         outcome.details["no_catch_reason"] = (
             "planner declined" if catcher.record.declined else "no throw detected"
         )
+    _add_safety(outcome, catcher, log, robot, cfg)
     result = _result(cfg, throw, seed, source_name, catcher, outcome, log)
     return Episode(
         result=result,
@@ -196,6 +198,21 @@ def run_episode(
         outcome=outcome,
         frames=[] if renderer is None else renderer.frames,
     )
+
+
+def _add_safety(outcome: Outcome, catcher, log: Array, robot, cfg: ScenarioConfig) -> None:
+    """Into the outcome: the safety supervisor's record (`SafetySupervisor.summary`) and the
+    violations judged from the truth (`safety_violations`); a trip explains a failure."""
+    violations = safety_violations(log, robot, cfg.safety)
+    outcome.safety["violations"] = violations["total"]
+    outcome.safety["violations_judged"] = violations
+    outcome.details["safety_violations"] = violations["total"]
+    supervisor = getattr(catcher, "safety", None)
+    if supervisor is None:
+        return
+    outcome.safety.update(supervisor.summary())
+    if supervisor.tripped:
+        outcome.details["safety_trip"] = supervisor.event.to_dict()
 
 
 def _finished(log: Array) -> bool:

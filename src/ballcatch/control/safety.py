@@ -175,10 +175,11 @@ class ProtectiveStop:
         qd = self.qd0 - signed * s
         q = self.q0 + self.qd0 * s - 0.5 * signed * s * s
         qdd = np.where(t - self.t0 < self.durations, -signed, 0.0)
-        if not self.within_ranges:  # the reference waits at the range's end
-            held = (q < self.lower) | (q > self.upper)
+        held = (q < self.lower) | (q > self.upper)
+        if held.any():  # (within the ranges: rounding at a range's end)
             q = np.minimum(np.maximum(q, self.lower), self.upper)
-            qd, qdd = np.where(held, 0.0, qd), np.where(held, 0.0, qdd)
+            if not self.within_ranges:  # the reference waits at the range's end
+                qd, qdd = np.where(held, 0.0, qd), np.where(held, 0.0, qdd)
         return q, qd, qdd
 
     def to_dict(self) -> dict:

@@ -47,6 +47,9 @@ def failure_reason(result: dict) -> str:
     """A short reason for an episode that was not caught."""
     outcome = result["outcome"]
     details = result.get("details", {})
+    trip = details.get("safety_trip")
+    if trip is not None:  # the supervisor's protective stop took over
+        return f"{outcome.replace('_', ' ')}: safety stop ({trip['kind']})"
     if outcome == "no_catch":
         reason = details.get("no_catch_reason", "planner declined")
         rejections = result.get("rejections") or {}
@@ -105,11 +108,12 @@ def summarize(records: list[dict]) -> dict:
     caught_results = [r for r in results if r["outcome"] == "caught"]
     settle = [r["settle_time_s"] for r in caught_results if r.get("settle_time_s") is not None]
     safety = Counter()
-    for r in results:  # the counts (and ``tripped``, as 0/1); the nested records are per episode
-        safety.update({k: v for k, v in r.get("safety", {}).items() if isinstance(v, (int, float))})
+    for r in results:  # the period counts (the supervisor's record is per episode)
+        counts = r.get("safety", {}).items()
+        safety.update({k: v for k, v in counts if isinstance(v, int) and not isinstance(v, bool)})
     episodes_with = {
         key: sum(1 for r in results if r.get("safety", {}).get(key, 0) > 0)
-        for key in ("torque_saturation_periods", "joint_limit_approach_periods")
+        for key in ("torque_saturation_periods", "joint_limit_approach_periods", "violations")
     }
     # the balls the plate met (it touched them): caught, dropped or bounced off after it
     met = sum(outcomes[name] for name in ("caught", "dropped", "bounced_off"))
@@ -138,5 +142,6 @@ def summarize(records: list[dict]) -> dict:
         ),
         "episodes_with_late_plans": sum(1 for r in results if r.get("late_plans", 0) > 0),
         "safety_periods": dict(safety),
+        "safety_trips": sum(1 for r in results if r.get("safety", {}).get("tripped")),
         "episodes_with_safety_events": episodes_with,
     }

@@ -509,7 +509,11 @@ def test_the_code_version_is_the_checkout_s_commit_or_unknown(tmp_path, monkeypa
     version = campaign_module.code_version()
     assert version["version"] == "0.1.0"
     commit = version["git"].removesuffix("-dirty")
-    assert len(commit) == 40 and int(commit, 16) >= 0  # this test runs from a checkout
+    root = Path(campaign_module.__file__).resolve().parents[3]
+    if (root / ".git").exists():  # run from a checkout (CI, a clone): its commit
+        assert len(commit) == 40 and int(commit, 16) >= 0
+    else:  # run from a copy of the source tree without its history
+        assert commit == "unknown"
     # installed outside a git checkout (or inside someone else's): unknown, not a failure
     fake = tmp_path / "site" / "ballcatch" / "evaluation" / "campaign.py"
     monkeypatch.setattr(campaign_module, "__file__", str(fake))

@@ -165,6 +165,12 @@ def _catch_summary(name: str, result: dict, out: Path) -> str:
     latency = r["plan_latency_ms"]
     latency_text = "n/a" if latency is None else f"{latency:.0f} ms"
     safety = r["safety"]  # counted in control periods (1 ms at the default 1 kHz)
+    event = safety.get("first_event")
+    trip = ""
+    if event is not None:  # the supervisor's first event: a trip, or seen only (watching)
+        what = "tripped" if safety.get("tripped") else "saw (watching only, nothing stopped)"
+        trip = (f"            safety supervisor {what}: {event['kind']} ({event['source']} "
+                f"{event['quantity']}) at {event['t']:.3f} s\n")  # fmt: skip
     return (
         f"  {name:9} {r['outcome']:12} strategy {r['strategy']:8} ({times} s)\n"
         f"            prediction error at the first contact {error_text}, first plan "
@@ -172,6 +178,7 @@ def _catch_summary(name: str, result: dict, out: Path) -> str:
         f"            control periods with a torque at its limit "
         f"{safety['torque_saturation_periods']}, with a joint within 2 % of its range's end "
         f"{safety['joint_limit_approach_periods']}\n"
+        f"{trip}"
         f"            wrote {out}/"
     )
 
@@ -678,14 +685,17 @@ def cmd_faults(args: argparse.Namespace) -> int:
     cfg = _load(args.config)
     out = _out_dir("--out", args.out)
     summary = run_faults(out, cfg, args.n, args.seed, args.perception, args.workers,
-                         progress=not args.no_progress, kinds=tuple(args.kinds))  # fmt: skip
+                         progress=not args.no_progress, kinds=tuple(args.kinds),
+                         backend=args.backend, ray_address=args.ray_address)  # fmt: skip
     print(f"fault campaign, {args.n} episodes per kind, {summary['campaign']['perception']} "
           "perception:")  # fmt: skip
-    print("  fault               caught  rate     crashes  safety violations")
+    print("  fault               caught  rate     crashes  safety violations  supervisor trips")
     for r in summary["rows"]:
         rate = "  n/a" if r["catch_rate"] is None else f"{100 * r['catch_rate']:5.1f} %"
+        kinds = ", ".join(f"{k} {v}" for k, v in r["trips_by_kind"].items())
         print(f"  {r['fault']:18} {r['caught']:3d}/{r['n']:<3d} {rate}  {r['crashes']:7d}  "
-              f"{r['safety_violations']:17d}")  # fmt: skip
+              f"{r['safety_violations']:17d}  {r['safety_trips']:16d}"
+              + (f" ({kinds})" if kinds else ""))  # fmt: skip
     print(f"  wrote {out / 'faults.json'} and {out / 'report.html'}")
     return 0
 
@@ -822,6 +832,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--out", required=True, help="campaign directory")
     p.add_argument("--perception", choices=("ideal", "synthetic", "rendered"))
     p.add_argument("--workers", type=_workers, help="parallel episodes (default: all cores)")
+    p.add_argument("--backend", choices=("local", "ray"), default="local")
+    p.add_argument("--ray-address", help="an existing Ray cluster (default: start one)")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
     p.add_argument("--kinds", nargs="+", choices=FAULT_KIND_NAMES,
                    default=list(FAULT_KIND_NAMES),

@@ -1,20 +1,23 @@
-"""Fault injection: each fault changes what it should (and only that), its parameters come from
-the episode seed, and the ground-truth safety judge finds each kind of violation."""
+"""Fault injection: each fault changes what it should (and only that), and its parameters come
+from the episode seed. The link kinds' byte faults are checked here against a decoder; their
+episodes (through `ballcatch.sim.link_loop`) in tests/evaluation/test_fault_campaign.py. The
+safety judge the episodes use is tested in tests/control/test_safety.py."""
 
 from __future__ import annotations
 
 import dataclasses
+import pickle
 
 import numpy as np
 import pytest
 
 from ballcatch.config import ScenarioConfig
 from ballcatch.perception.camera import stereo_rig
+from ballcatch.perception.link import MessageDecoder, encode_heartbeat, encode_measurement
 from ballcatch.perception.measurement import BallMeasurement
 from ballcatch.perception.stereo import StereoTracker
 from ballcatch.robot import DynamicsModel
 from ballcatch.sensors import RobotSensors
-from ballcatch.sim.episode import LOG_COLUMNS
 from ballcatch.sim.faults import (
     CALIBRATION_ROTATION_DEG,
     CALIBRATION_TRANSLATION,
@@ -24,10 +27,10 @@ from ballcatch.sim.faults import (
     FaultInjector,
     FaultKind,
     FaultyClock,
-    FaultyLink,
+    GarbageLink,
     OccludedSource,
+    SilentLink,
     draw_fault,
-    safety_violations,
 )
 from ballcatch.sim.imaging import FrameClock, IdealSource, SyntheticSource
 from ballcatch.sim.synthetic import SyntheticImageConfig
@@ -151,31 +154,55 @@ def _measurements(n: int) -> list[BallMeasurement]:
 
 
 def test_garbage_on_the_link_is_skipped_by_the_decoder_and_the_measurements_get_through():
-    link = FaultyLink(np.random.default_rng(6), garbage=1.0)
-    sent = _measurements(200)
-    got = [m for s in sent for m in link.transmit(s)]
+    garbage = GarbageLink(1.0, seed=6)  # garbage before every message
+    decoder = MessageDecoder()
+    sent = _measurements(300)
+    got = []
+    for m in sent:
+        for data in (encode_heartbeat(m.t_capture), encode_measurement(m)):
+            got += [x for x in decoder.feed(garbage(m.seq, m.t_capture, data))
+                    if isinstance(x, BallMeasurement)]  # fmt: skip
     assert [m.seq for m in got] == [m.seq for m in sent]
     for a, b in zip(got, sent, strict=True):
         np.testing.assert_array_equal(a.position, b.position)
-        assert a.t_arrival == b.t_arrival and a.t_capture == b.t_capture
-    s = link.stats
-    assert link.garbage_items == 200 and s.garbage_bytes > 0
-    assert s.unknown_kind and s.unknown_version and s.non_finite and s.bad_length
-    assert s.out_of_order + s.duplicate > 0  # the replays
+        assert a.t_capture == b.t_capture
+    s = decoder.stats
+    assert s.heartbeats == 300 and s.garbage_bytes > 0
+    assert s.unknown_kind and s.unknown_version and s.non_finite and s.bad_length and s.bad_mac
+    assert s.out_of_order and s.duplicate  # the replays
+    # drawn from the seed and the frame: the same bytes again, in another process too
+    again, copy = GarbageLink(1.0, seed=6), pickle.loads(pickle.dumps(GarbageLink(1.0, seed=6)))
+    data = encode_measurement(sent[0])
+    assert again(0, 0.0, data) == copy(0, 0.0, data) == GarbageLink(1.0, 6)(0, 0.0, data)
+    quiet = GarbageLink(0.0, seed=6)
+    assert quiet(1, 0.0, data) == data
 
 
-def test_a_link_loss_drops_the_messages_in_it_and_tells_the_controller_once():
-    link = FaultyLink(np.random.default_rng(6), loss=[0.2, 0.4])
-    calls = []
-    got = []
-    for m in _measurements(90):
-        link.poll(m.t_arrival, calls.append)
-        got += link.transmit(m)
-    assert calls == [pytest.approx(0.2, abs=1 / 150)]
-    arrivals = np.array([m.t_arrival for m in got])
-    assert not ((arrivals >= 0.2) & (arrivals < 0.4)).any()
-    assert (arrivals >= 0.4).sum() > 10  # a new connection after it
-    assert link.lost_messages == 30
+def test_a_silent_link_sends_nothing_in_its_interval():
+    silent = SilentLink(0.2, 0.4)
+    assert silent(0, 0.1999, b"x") == b"x" and silent(1, 0.2, b"x") == b""
+    assert silent(2, 0.3999, b"x") == b"" and silent(3, 0.4, b"x") == b"x"
+
+
+def test_link_losses_are_drawn_in_flight_and_while_balancing_cut_or_silent(cfg):
+    params = [draw_fault("link_loss", seed).params for seed in range(200)]
+    for phase, (low, high) in (("flight", (0.05, 0.55)), ("balancing", (1.2, 2.0))):
+        mine = [p for p in params if p["phase"] == phase]
+        assert 70 < len(mine) < 130
+        assert all(low <= p["at"] <= high for p in mine)
+    for mode in ("cut", "silent"):
+        assert 70 < sum(p["mode"] == mode for p in params) < 130
+    for p in params:
+        faults = FaultInjector(Fault(FaultKind.LINK_LOSS, p, 0), cfg).link_faults()
+        if p["mode"] == "cut":
+            assert "until" not in p and faults.cut_at == p["at"] and faults.corrupt is None
+        else:
+            assert 0.05 - 1e-6 <= p["until"] - p["at"] <= 0.3 + 1e-6
+            assert faults.corrupt == SilentLink(p["at"], p["until"]) and faults.cut_at is None
+    # only the link kinds act on the link
+    for kind in FAULT_KINDS:
+        injector = FaultInjector(draw_fault(kind, 1, cfg), cfg)
+        assert (injector.link_faults() is None) == (kind not in ("link_loss", "garbage_messages"))
 
 
 def test_a_calibration_error_moves_the_trackers_cameras_by_the_drawn_amount(cfg):
@@ -199,9 +226,9 @@ def test_the_torque_limit_is_lowered_in_the_plant_at_the_drawn_time(cfg):
     fault = Fault(FaultKind.TORQUE_LIMIT, {"joint": 2, "t": 0.01, "factor": 0.7}, 0)
     injector = FaultInjector(fault, cfg)
     before = world.model.actuator_ctrlrange.copy()
-    injector.on_step(0.005, world, None)
+    injector.on_step(0.005, world)
     np.testing.assert_array_equal(world.model.actuator_ctrlrange, before)
-    injector.on_step(0.01, world, None)
+    injector.on_step(0.01, world)
     after = world.model.actuator_ctrlrange
     a = world._actuators[1]
     np.testing.assert_allclose(after[a], 0.7 * before[a])
@@ -210,7 +237,7 @@ def test_the_torque_limit_is_lowered_in_the_plant_at_the_drawn_time(cfg):
     world.step(np.full(6, 1e4))  # far beyond every limit: MuJoCo clips to the lowered one
     assert world.data.actuator_force[a] == pytest.approx(0.7 * before[a, 1])
     assert injector.limited_at == 0.01
-    injector.on_step(0.02, world, None)  # once only
+    injector.on_step(0.02, world)  # once only
     np.testing.assert_allclose(world.model.actuator_ctrlrange[a], 0.7 * before[a])
     # the controller's belief is not told
     np.testing.assert_array_equal(world.robot.torque_limits, before[world._actuators, 1])
@@ -241,31 +268,6 @@ def test_ft_noise_adds_its_bias_always_and_its_noise_in_bursts(cfg):
     assert np.std(loud, axis=0) == pytest.approx([5.0] * 3, rel=0.15)
     untouched = reading(0.55)
     assert FaultInjector(draw_fault("occlusion", 0), cfg).sense(untouched) is untouched
-
-
-def _log(robot, rows: int = 4):
-    col = {name: i for i, name in enumerate(LOG_COLUMNS)}
-    log = np.zeros((rows, len(LOG_COLUMNS)))
-    p, R = robot.fk(robot.ready)
-    log[:, col["t"]] = np.arange(rows) * 0.001
-    log[:, col["q1"] : col["q6"] + 1] = robot.ready
-    log[:, col["plate_x"] : col["plate_z"] + 1] = p
-    log[:, col["plate_nx"] : col["plate_nz"] + 1] = R[:, 2]
-    return log, col
-
-
-def test_the_safety_judge_finds_each_kind_of_violation(robot, cfg):
-    log, col = _log(robot)
-    assert safety_violations(log, robot, cfg)["total"] == 0  # waiting at ready is safe
-    log[1, col["q1"]] = robot.joint_limits[0, 1] + 0.01  # turns, does not lower
-    log[2, col["tau3"]] = -1.01 * robot.torque_limits[2]
-    log[3, col["plate_z"]] = -0.01
-    v = safety_violations(log, robot, cfg)
-    assert (v["joint_range"], v["torque"], v["floor"]) == (1, 1, 1)
-    assert v["total"] == 3 and v["first"] == {"t": 0.001, "what": ["joint_range"]}
-    log, col = _log(robot)
-    log[0, col["plate_x"] : col["plate_z"] + 1] = [0.1, 0.1, 0.4]
-    assert safety_violations(log, robot, cfg)["base_keep_out"] == 1
 
 
 def test_every_kind_has_an_injector():

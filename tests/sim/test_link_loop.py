@@ -1,6 +1,7 @@
 """The tracker link in the episode's loop (`ballcatch catch --link`): the controller gets its
-measurements through the wire, a lost link reaches `Catcher.on_link_lost`, and garbage on the
-wire changes nothing."""
+measurements through the wire, a lost link reaches `Catcher.on_link_lost` (the safety supervisor
+trips and its protective stop brings the arm to rest), and garbage on the wire changes
+nothing."""
 
 from __future__ import annotations
 
@@ -19,6 +20,7 @@ from ballcatch.sim.link_loop import LinkFaults
 from ballcatch.sim.throws import DEFAULT_THROWS
 
 Q_REF = [LOG_COLUMNS.index(f"q_ref{i}") for i in range(1, 7)]
+Q = [LOG_COLUMNS.index(f"q{i}") for i in range(1, 7)]
 
 
 @pytest.fixture(scope="module")
@@ -80,23 +82,34 @@ def test_the_wire_carries_the_measurements_exactly_and_garbage_changes_nothing(s
     assert not link["lost"] and garbled.catcher.link_lost_at is None
 
 
-def _assert_held_from(episode, t_lost: float) -> None:
-    log = episode.log
-    after = log[log[:, 0] >= t_lost]
-    assert len(after) > 100
-    np.testing.assert_allclose(after[:, Q_REF], after[:1, Q_REF].repeat(len(after), 0), atol=1e-12)
-    before = log[(log[:, 0] > 0.1) & (log[:, 0] < t_lost)]
+def _assert_stopped_from(episode, t_lost: float) -> None:
+    """The link's loss tripped the safety supervisor at ``t_lost``: its protective stop (from
+    the measured state of that period) brought the arm to rest within its limits and holds it
+    there; it was following a plan before."""
+    safety = episode.result["safety"]
+    event, stop = safety["first_event"], safety["stop"]
+    assert safety["tripped"] and (event["kind"], event["source"]) == ("link_lost", "link")
+    assert event["t"] == pytest.approx(t_lost) and stop["t_start"] == pytest.approx(t_lost)
+    assert stop["within_ranges"] and safety["violations"] == 0
+    log, t = episode.log, episode.log[:, 0]
+    held = log[t >= stop["t_rest"]]
+    assert len(held) > 100
+    np.testing.assert_array_equal(held[:, Q_REF], held[:1, Q_REF].repeat(len(held), 0))
+    # the arm follows it to rest (within 15 mrad, though the ball may fall on it)
+    settled = log[t >= stop["t_rest"] + 0.05]
+    assert np.abs(settled[:, Q] - settled[:, Q_REF]).max() < 0.015
+    before = log[(t > 0.1) & (t < t_lost)]
     assert np.ptp(before[:, Q_REF], axis=0).max() > 1e-3  # it was following a plan
 
 
-def test_a_cut_tcp_link_reaches_the_catcher(short, lut_table):
+def test_a_cut_tcp_link_reaches_the_catcher_and_the_arm_stops(short, lut_table):
     episode = _episode(short, lut_table, link="tcp", link_faults=LinkFaults(cut_at=0.2))
     t_lost = episode.catcher.link_lost_at
     assert t_lost is not None and 0.2 <= t_lost <= 0.2 + 1 / 150 + 1e-3  # at the cut's frame
     link = episode.result["link"]
     assert link["lost"] and link["controller_told_at"] == t_lost
     assert link["stats"]["disconnects"] == 1
-    _assert_held_from(episode, t_lost)
+    _assert_stopped_from(episode, t_lost)
     assert all(t < t_lost for t, *_ in episode.catcher.decisions)  # no planning after
 
 
@@ -106,4 +119,4 @@ def test_a_silent_link_is_lost_in_simulated_time(short, lut_table):
     t_lost = episode.catcher.link_lost_at
     # the last message arrives at ~0.2 + latency; silent for 0.1 s after that
     assert t_lost is not None and 0.3 < t_lost < 0.35
-    _assert_held_from(episode, t_lost)
+    _assert_stopped_from(episode, t_lost)

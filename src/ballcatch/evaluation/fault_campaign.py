@@ -8,25 +8,36 @@ paired baseline), and a fault's parameters are drawn from that episode seed
 (`ballcatch.sim.faults.draw_fault`), so a record depends on the throw, the kind and the seed
 only, not on the workers or the order.
 
-Records stream to ``DIR/fault_records.jsonl`` (one line per kind and throw, resumed like a
-campaign): the outcome, the fault's parameters and what it did, the ground-truth safety judge
-(`ballcatch.sim.faults.safety_violations`), or ``error`` with the traceback for an episode that
-raised. ``DIR/faults.json`` holds ``{"rows": [{"fault", "n", "caught", "crashes",
-"safety_violations", "outcomes", ...}]}`` with one row per kind; ``DIR/report.html`` shows them.
-A crash is counted in ``crashes`` and in ``outcomes`` as ``error``; ``n`` counts every episode
-run, crashed or not; the catch rate is over the episodes that were judged (not ``error`` or
-``sim_error``).
+The campaign directory is a run directory like a campaign's
+(`ballcatch.evaluation.campaign.run_directory`): ``DIR/manifest.json`` (kind ``faults``, the
+seed, the ``paper`` distribution, the scenario's hash, the perception; ``extent``: n and the
+kinds) that a resume must match, ``DIR/.lock`` held for the run (a second run on the directory
+is refused), the records validated on read (a torn last line is cut), an episode that raised
+retried once on resume, and every output written atomically.
+
+Records stream to ``DIR/fault_records.jsonl`` (one line per kind and throw): the outcome, the
+fault's parameters and what it did, the safety judge's counts of the episode
+(``safety_violations``: ``result["safety"]["violations_judged"]``,
+`ballcatch.sim.safety_judge.safety_violations`, judged once, in the episode), whether the
+safety supervisor tripped and its first event, or ``error`` with the traceback for an episode
+that raised. The judge holds every kind to the robot's rated torque limits: for
+``torque_limit`` the plant's lowered limit is the fault itself, not a limit the controller was
+told of. ``DIR/faults.json`` holds ``{"rows": [{"fault", "n", "caught", "crashes",
+"safety_violations", "safety_trips", "trips_by_kind", "outcomes", ...}]}`` with one row per
+kind; ``DIR/report.html`` shows them. A crash is counted in ``crashes`` and in ``outcomes`` as
+``error``; ``n`` counts every episode run, crashed or not; the catch rate is over the episodes
+that were judged (not ``error`` or ``sim_error``).
 """
 
 from __future__ import annotations
 
-import json
 import os
 import traceback
 from collections import Counter
 from dataclasses import dataclass
 from pathlib import Path
 
+from ballcatch.atomic import write_json
 from ballcatch.config import ScenarioConfig, config_from_dict, config_to_dict
 from ballcatch.sim.faults import FAULT_KINDS, FaultKind
 
@@ -67,7 +78,7 @@ def run_fault_job(job: FaultJob) -> dict:
     record: dict = {"key": job.key, "fault": job.fault, "index": job.index}
     try:
         from ballcatch.sim.episode import run_episode
-        from ballcatch.sim.faults import draw_fault, safety_violations
+        from ballcatch.sim.faults import draw_fault
         from ballcatch.sim.throws import throw_from_dict
 
         cfg = config_from_dict(job.config)
@@ -77,11 +88,13 @@ def run_fault_job(job: FaultJob) -> dict:
             cfg, throw, seed=job.seed, perception=job.perception, table=_table(cfg), faults=fault
         )
         r = episode.result
-        robot = _robot(cfg)
+        safety = r["safety"]  # judged in the episode (`ballcatch.sim.safety_judge`)
         record.update(
             outcome=r["outcome"],
             strategy=r["strategy"],
-            safety_violations=safety_violations(episode.log, robot, cfg),
+            safety_violations=safety["violations_judged"],
+            safety_tripped=safety["tripped"],
+            safety_event=safety["first_event"],
             fault_record=r.get("fault"),
             t_b=r["t_b"],
             t_c=r["t_c"],
@@ -92,18 +105,14 @@ def run_fault_job(job: FaultJob) -> dict:
     return record
 
 
-_ROBOTS: dict = {}
+def _schema():
+    """What a record of ``fault_records.jsonl`` must hold (checked on read: `completed`)."""
+    from ballcatch.evaluation.campaign import RecordSchema
 
-
-def _robot(cfg: ScenarioConfig):
-    """The plant's robot of the scenario (end effector included), cached per process."""
-    from ballcatch.robot import robot_from_config
-    from ballcatch.robot.mount import with_end_effector
-
-    key = repr(cfg.robot)
-    if key not in _ROBOTS:
-        _ROBOTS[key] = with_end_effector(robot_from_config(cfg.robot), cfg.robot)
-    return _ROBOTS[key]
+    return RecordSchema(
+        {"key": str, "fault": str, "index": int, "outcome": str},
+        {"strategy": str, "safety_violations": dict, "safety_tripped": bool},
+    )
 
 
 def fault_jobs(
@@ -124,7 +133,9 @@ def fault_jobs(
 
 def summarize_faults(records: list[dict], kinds: tuple[str, ...]) -> dict:
     """``faults.json``: per kind the episodes, catches, crashes, episodes with a safety
-    violation, the outcomes, and the catch rate (with its Wilson interval) over the judged
+    violation judged (``safety_violations``, by check: ``violations_by_check``), episodes in
+    which the safety supervisor tripped (``safety_trips``, by the kind of its first event:
+    ``trips_by_kind``), the outcomes, and the catch rate (with its Wilson interval) over the judged
     episodes, beside the ``none`` row's."""
     from ballcatch.evaluation.summary import wilson_interval
 
@@ -133,8 +144,10 @@ def summarize_faults(records: list[dict], kinds: tuple[str, ...]) -> dict:
         mine = [r for r in records if r["fault"] == kind]
         judged = [r for r in mine if r["outcome"] not in ("error", "sim_error")]
         caught = sum(r["outcome"] == "caught" for r in mine)
-        violations = Counter()
+        violations, trips = Counter(), Counter()
         for r in mine:
+            if r.get("safety_tripped"):
+                trips[(r.get("safety_event") or {}).get("kind", "?")] += 1
             for name, count in (r.get("safety_violations") or {}).items():
                 if name not in ("total", "first") and count:
                     violations[name] += 1
@@ -146,6 +159,8 @@ def summarize_faults(records: list[dict], kinds: tuple[str, ...]) -> dict:
             "safety_violations": sum(
                 bool((r.get("safety_violations") or {}).get("total")) for r in mine
             ),
+            "safety_trips": sum(trips.values()),
+            "trips_by_kind": dict(trips.most_common()),
             "outcomes": dict(Counter(r["outcome"] for r in mine).most_common()),
             "catch_rate": caught / len(judged) if judged else None,
             "ci95": wilson_interval(caught, len(judged)),
@@ -169,34 +184,61 @@ def run_faults(
     progress: bool = True,
     kinds: tuple[str, ...] = FAULT_KINDS,
     report: bool = True,
+    backend: str = "local",
+    ray_address: str | None = None,
 ) -> dict:
     """Run the fault campaign (module docstring) into ``out``; returns the ``faults.json``
     summary. ``kinds``: the fault kinds (`ballcatch.sim.faults.FAULT_KINDS`; ``none`` is the
-    baseline)."""
-    from ballcatch.evaluation.campaign import check_resume, completed, stream_records
+    baseline); ``backend``, ``ray_address``: as for `ballcatch.evaluation.campaign.run_campaign`.
+
+    Raises:
+        ConfigError: (``--out``) another run's directory, or one whose lock is held;
+            (``--backend``, ``--ray-address``) as `check_backend`.
+    """
+    from ballcatch.evaluation.campaign import (
+        check_backend,
+        make_manifest,
+        run_directory,
+        throws_source,
+    )
+    from ballcatch.sim.distributions import PAPER
 
     if n < 1:
         raise ValueError(f"n: must be >= 1, got {n}")
+    if workers is not None and workers < 1:
+        raise ValueError(f"workers: must be >= 1, got {workers}")
     unknown = [k for k in kinds if k not in FAULT_KINDS]
     if not kinds or unknown:
         raise ValueError(f"kinds: expected some of {', '.join(FAULT_KINDS)}, got {list(kinds)}")
     kinds = tuple(k for k in FAULT_KINDS if k in kinds)  # in the table's order
+    check_backend(backend, ray_address)
     cfg = cfg or ScenarioConfig()
-    out.mkdir(parents=True, exist_ok=True)
     path = out / "fault_records.jsonl"
-    done = completed(path, "key", str)
+    manifest = make_manifest("faults", seed, cfg, perception, throws_source(PAPER), n=n,
+                             kinds=list(kinds))  # fmt: skip
+    with run_directory(out, manifest, path):
+        return _run_faults(out, cfg, n, seed, perception, workers, progress, kinds, report,
+                           backend, ray_address)  # fmt: skip
+
+
+def _run_faults(out, cfg, n, seed, perception, workers, progress, kinds, report, backend,
+                ray_address) -> dict:  # fmt: skip
+    from ballcatch.evaluation.campaign import check_resume, completed, pending, stream_records
+
+    path = out / "fault_records.jsonl"
+    done = completed(path, "key", str, _schema())
     every = fault_jobs(cfg, n, seed, perception, kinds)
     check_resume(path, done, every, "key")
-    jobs = [j for j in every if j.key not in done]
+    jobs, attempts = pending(every, done, "key")
 
     def caught(done: dict) -> dict:
         k = sum(r.get("outcome") == "caught" for r in done.values())
         return {"caught": f"{k}/{len(done)}"}
 
     stream_records(path, run_fault_job, jobs, done, "key", workers or os.cpu_count() or 1,
-                   "local", None, progress, len(every), "faults", caught)  # fmt: skip
-    keys = {j.key for j in every}
-    records = [done[j.key] for j in every if j.key in keys and j.key in done]
+                   backend, ray_address, progress, len(every), "faults", caught,
+                   attempts)  # fmt: skip
+    records = [done[j.key] for j in every if j.key in done]
     summary = summarize_faults(records, kinds)
     summary["campaign"] = {
         "n": n,
@@ -204,8 +246,9 @@ def run_faults(
         "perception": perception or cfg.perception.source,
         "distribution": "paper",
         "kinds": list(kinds),
+        "backend": backend,
     }
-    (out / "faults.json").write_text(json.dumps(summary, indent=2) + "\n")
+    write_json(out / "faults.json", summary)
     if report:
         from ballcatch.evaluation.report import write_faults_report
 

@@ -336,17 +336,19 @@ def _faults_plot(rows: list[dict]) -> str:
 def write_faults_report(out: Path, summary: dict) -> Path:
     """Write ``out/report.html`` for a fault campaign (`ballcatch.evaluation.fault_campaign`):
     per fault kind the episodes, catches, catch rate beside the fault-free one, crashes,
-    safety violations and outcomes; returns its path."""
+    safety violations judged, the supervisor's trips (by kind) and outcomes; returns its path."""
     rows = summary["rows"]
     table = _table(
         [(r["fault"], r["n"], r["caught"], _pct(r["catch_rate"]),
           f"{_pct(r['ci95'][0])} - {_pct(r['ci95'][1])}",
           "" if r.get("vs_none") is None else f"{100 * r['vs_none']:+.1f} pp",
           r["crashes"], r["safety_violations"],
+          f"{r.get('safety_trips', 0)}" + "".join(
+              f", {k} {v}" for k, v in (r.get("trips_by_kind") or {}).items()),
           ", ".join(f"{k} {v}" for k, v in r["outcomes"].items()))
          for r in rows],
         ("fault", "episodes", "caught", "catch rate", "95 % Wilson interval", "vs no fault",
-         "crashes", "safety violations", "outcomes"),
+         "crashes", "safety violations (judged)", "supervisor trips", "outcomes"),
     )  # fmt: skip
     errors = [(r["fault"], e) for r in rows for e in r.get("errors", [])]
     error_text = _table(errors, ("fault", "error")) if errors else "<p>none</p>"
@@ -370,6 +372,4 @@ fault-free baseline. Campaign: <code>{campaign}</code></p>
 <h2>Crashes</h2>{error_text}
 </body></html>
 """
-    path = out / "report.html"
-    path.write_text(page)
-    return path
+    return write_atomic(out / "report.html", page)

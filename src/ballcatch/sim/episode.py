@@ -10,7 +10,8 @@ plant's sensor noise, the controller model's mismatch, the image source and the 
 that a seed fixes the whole episode and one stream's use does not shift another's.
 
 Faults (``faults=``, `ballcatch.sim.faults`): the injector wraps the image source, the frame
-clock, the F/T reading and the measurement link, and changes the tracker's camera model, the
+clock and the F/T reading, acts on the tracker link (the link kinds run the episode with
+``link="inproc"`` and their `LinkFaults`), and changes the tracker's camera model, the
 controller's dynamics model or the plant's torque limit; its randomness is its own stream, so
 the four above are those of the fault-free episode of the same seed.
 """
@@ -129,7 +130,9 @@ def run_episode(
         make_catcher: builds the controller side from (cfg, robot, planner, controller,
             q_start): `Catcher`, or one that follows a given plan (`ballcatch.sim.replay`).
         faults: a `ballcatch.sim.faults.Fault` to inject (None: none; the result then has no
-            ``fault`` field and the episode is exactly the fault-free one).
+            ``fault`` field and the episode is exactly the fault-free one). A fault of the
+            link (``link_loss``, ``garbage_messages``) runs the episode through the link
+            (``link``, default ``"inproc"``) with its own `LinkFaults`.
         link: None (the default): measurements go from the tracker to the catcher in this
             process. ``"tcp"``: the tracker runs in its own process and the catcher gets only
             what arrives over the TCP link; ``"inproc"``: the same exchange through the wire
@@ -139,6 +142,7 @@ def run_episode(
 
     Raises:
         OSError: with ``link="tcp"``, if the tracker process cannot start or connect.
+        ValueError: ``link_faults`` given with a fault of the link, or without ``link``.
     """
     cfg = with_ball_overrides(cfg, throw.ball)
     streams = [np.random.default_rng(s) for s in np.random.SeedSequence(seed).spawn(4)]
@@ -147,6 +151,13 @@ def run_episode(
         from ballcatch.sim.faults import FaultInjector
 
         injector = FaultInjector(faults, cfg)
+        wire_faults = injector.link_faults()
+        if wire_faults is not None:
+            if link_faults is not None:
+                raise ValueError(f"link_faults: the fault {faults.kind.value} acts on the link")
+            link, link_faults = link or "inproc", wire_faults
+    if link_faults is not None and link is None:
+        raise ValueError("link_faults: need a link (link='inproc' or 'tcp')")
     world = World(cfg, streams[0])
     robot = world.robot
     belief = cfg if injector is None else injector.controller_config(cfg)
@@ -167,7 +178,8 @@ def run_episode(
     renderer = _VideoRecorder(world, video_fps) if video_fps else None
     wire = None
     if link is not None:
-        wire = make_link(link, world.cameras, cfg.perception, cfg.ball.radius, link_faults)
+        # the tracker's camera model (a calibration error's too) goes with it
+        wire = make_link(link, rig, cfg.perception, cfg.ball.radius, link_faults)
     link_reported = False
 
     n_min = round(cfg.catching.duration / world.timestep)
@@ -181,7 +193,7 @@ def run_episode(
         for step in range(n_steps + 1):
             t = world.time
             if injector is not None:
-                injector.on_step(t, world, catcher)
+                injector.on_step(t, world)
             if t + 1e-9 >= clock.frame_time(seq):
                 if not clock.dropped():
                     frame = source.capture(world, seq)
@@ -194,10 +206,9 @@ def run_episode(
                             bisect.insort(pending, m, key=lambda m: m.t_arrival)
                 seq += 1
             while pending and pending[0].t_arrival <= t + 1e-12:
-                sent = pending.pop(0)
-                for m in [sent] if injector is None else injector.deliver(sent):
-                    catcher.on_measurement(m)
-                    measured.append([m.t_capture, m.t_arrival, *m.position, seq, 0.0])
+                m = pending.pop(0)
+                catcher.on_measurement(m)
+                measured.append([m.t_capture, m.t_arrival, *m.position, seq, 0.0])
             done = step == n_steps
             if step % decimation == 0:
                 if wire is not None and not link_reported and wire.lost(t):
@@ -237,11 +248,11 @@ def run_episode(
         )
     _add_safety(outcome, catcher, log, robot, cfg)
     result = _result(cfg, throw, seed, source_name, catcher, outcome, log)
-    if injector is not None:
-        result["fault"] = injector.record(dynamics)
     if wire is not None:
         result["link"] = wire.summary()
         result["link"]["controller_told_at"] = catcher.record.link_lost_at
+    if injector is not None:
+        result["fault"] = injector.record(dynamics, result)
     return Episode(
         result=result,
         log=log,

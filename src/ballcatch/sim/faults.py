@@ -20,14 +20,21 @@ plant side (they may read the simulator's truth, as the cameras and sensors do):
   (MuJoCo's ``ctrlrange``) by 30 % at a drawn time during the catch; the controller is not
   told (its belief, ``robot.torque_limits``, stays);
 
-the wire between them (`FaultyLink`): every measurement is encoded (`encode_measurement`),
-passed as bytes and decoded by a `MessageDecoder` before the controller gets it:
+the wire between them: the two link kinds run the episode through the tracker link
+(``run_episode(link="inproc")``, `ballcatch.sim.link_loop`: every frame's message encoded,
+MAC'd and decoded by a `MessageDecoder` before the controller gets it) with the `LinkFaults`
+of `FaultInjector.link_faults`:
 
-* ``link_loss``: the connection is down for a drawn interval; messages that would arrive in it
-  are lost, the controller is told at its start (``catcher.on_link_lost(t)``, where the
-  catcher has that method), the decoder starts a fresh stream after it;
-* ``garbage_messages``: garbage bytes and malformed or replayed messages are interleaved with
-  the real ones, and the real ones split into chunks; the decoder must skip them;
+* ``link_loss``: the link is lost, either closed (``cut``: `LinkFaults.cut_at`, seen at that
+  frame) or silent (``silent``: `SilentLink` sends nothing for an interval; the link counts as
+  lost after 0.1 s of silence, so a shorter silence only loses measurements); once the link is
+  lost the episode calls `Catcher.on_link_lost`, the safety supervisor trips and its
+  protective stop brings the arm to rest. Drawn before the catching contact (``flight``) or
+  after it (``balancing``), half of each;
+* ``garbage_messages``: `GarbageLink` puts garbage before a frame's message with a drawn
+  probability (random bytes, framed messages of an unknown kind, of a future version, with a
+  NaN, a wrong length, under another token, a copy cut short, a replay of an earlier
+  measurement); the decoder must skip it and let every real message through;
 
 controller side (what the controller believes, never the truth):
 
@@ -42,9 +49,8 @@ seeded from the episode seed and the kind, so the episode's other streams (senso
 controller model, the image source, the frame clock) are the same as without the fault: a
 faulted episode and the fault-free one of the same seed differ by the fault alone.
 
-`safety_violations` judges a log (ground truth) against the robot's limits: joints beyond
-their range, commanded torque beyond its limit, plate or wrist below the floor or inside the
-base keep-out.
+Safety is judged in the episode (`ballcatch.sim.safety_judge.safety_violations`, into
+``result["safety"]``), as for every episode.
 """
 
 from __future__ import annotations
@@ -52,7 +58,7 @@ from __future__ import annotations
 import dataclasses
 import math
 import zlib
-from collections.abc import Callable, Sequence
+from collections.abc import Sequence
 from dataclasses import dataclass, field
 from enum import StrEnum
 
@@ -65,14 +71,14 @@ from ballcatch.perception.link import (
     KIND_MEASUREMENT,
     MAGIC,
     PROTOCOL_VERSION,
-    LinkStats,
-    MessageDecoder,
     encode_measurement,
+    frame_message,
 )
 from ballcatch.perception.measurement import BallMeasurement
 from ballcatch.perception.stereo import StereoFrame
 from ballcatch.robot.kinematics import Array
 from ballcatch.sensors import RobotSensors
+from ballcatch.sim.link_loop import LinkFaults
 
 
 class FaultKind(StrEnum):
@@ -103,8 +109,13 @@ BURST_START = (0.0, 0.8)
 LATENCY_SPIKES = (1, 3)
 LATENCY_SPIKE_DURATION = (0.02, 0.1)  # s of exposures delayed
 LATENCY_SPIKE_EXTRA = (0.03, 0.15)  # s of extra latency
-LINK_LOSS_START = (0.05, 0.7)
-LINK_LOSS_DURATION = (0.05, 0.3)  # s
+#: when a link loss begins: in the ball's flight (before the catching contact of every
+#: ``paper`` throw: they reach the catch region 0.6-0.9 s after release) or while balancing
+#: (after it); each phase with probability 1/2
+LINK_LOSS_FLIGHT = (0.05, 0.55)
+LINK_LOSS_BALANCING = (1.2, 2.0)
+LINK_LOSS_MODES = ("cut", "silent")  # each with probability 1/2
+LINK_LOSS_DURATION = (0.05, 0.3)  # s, of a silent loss (seen as lost after 0.1 s)
 GARBAGE_PROBABILITY = (0.2, 0.8)  # per measurement, of garbage before it
 DISTRACTOR_START = (0.0, 0.5)
 DISTRACTOR_DURATION = (0.1, 0.5)  # s
@@ -196,8 +207,13 @@ def draw_fault(kind: FaultKind | str, seed: int, cfg: ScenarioConfig | None = No
             for interval in _intervals(rng, LATENCY_SPIKES, BURST_START, LATENCY_SPIKE_DURATION)
         ]
     elif kind is FaultKind.LINK_LOSS:
-        t0 = float(rng.uniform(*LINK_LOSS_START))
-        p["interval"] = [round(t0, 6), round(t0 + float(rng.uniform(*LINK_LOSS_DURATION)), 6)]
+        p["phase"] = ("flight", "balancing")[int(rng.integers(2))]
+        p["mode"] = LINK_LOSS_MODES[int(rng.integers(2))]
+        start = LINK_LOSS_FLIGHT if p["phase"] == "flight" else LINK_LOSS_BALANCING
+        t0 = float(rng.uniform(*start))
+        p["at"] = round(t0, 6)
+        if p["mode"] == "silent":
+            p["until"] = round(t0 + float(rng.uniform(*LINK_LOSS_DURATION)), 6)
     elif kind is FaultKind.GARBAGE_MESSAGES:
         p["probability"] = round(float(rng.uniform(*GARBAGE_PROBABILITY)), 6)
     elif kind is FaultKind.FT_NOISE:
@@ -385,81 +401,78 @@ class FaultyClock:
         return t
 
 
-# ---- the wire ---------------------------------------------------------------------------------
-class FaultyLink:
-    """The measurement link in process: each measurement is encoded, its bytes (and garbage,
-    with ``garbage`` probability before it) fed to a `MessageDecoder` at its arrival; in a
-    ``loss`` interval (by arrival time) the connection is down: bytes are lost, and a new
-    connection (a fresh decoder stream) follows it. ``on_lost(t)`` is called at the loss's
-    start."""
+# ---- the wire: what LinkFaults.corrupt does to a frame's bytes (picklable, for "tcp" too) ----
+@dataclass(frozen=True)
+class SilentLink:
+    """`LinkFaults.corrupt` of a silent link loss: nothing is sent for the frames exposed in
+    [t0, t1) s (a tracker or network that stalls without closing the connection)."""
 
-    def __init__(self, rng, garbage: float = 0.0, loss: Sequence[float] | None = None):
-        self.rng, self.garbage, self.loss = rng, garbage, loss
-        self.stats = LinkStats()
-        self._now = 0.0
-        self.decoder = MessageDecoder(clock=lambda: self._now, stats=self.stats)
-        self._sent: list[bytes] = []  # earlier messages, for replays
-        self.lost_messages = 0
-        self.garbage_items = 0
-        self._down = False
-        self.notified: float | None = None
+    t0: float
+    t1: float
 
-    def poll(self, t: float, on_lost: Callable[[float], None] | None) -> None:
-        """Advance the connection state to ``t`` (s): drop it at the loss's start (telling
-        ``on_lost``), start a fresh stream at its end."""
-        if self.loss is None:
-            return
-        if not self._down and self.notified is None and t >= self.loss[0]:
-            self._down = True
-            self.notified = t
-            self.decoder.finish()  # the connection closed: what was pending is lost
-            if on_lost is not None:
-                on_lost(t)
-        elif self._down and t >= self.loss[1]:
-            self._down = False  # the tracker reconnects: a new stream
+    def __call__(self, seq: int, t_capture: float, data: bytes) -> bytes:
+        return b"" if self.t0 <= t_capture < self.t1 else data
 
-    def transmit(self, m: BallMeasurement) -> list[BallMeasurement]:
-        """The measurements the controller gets of ``m`` (at ``m.t_arrival``): [m] as decoded,
-        or [] if it was lost."""
-        if self.loss is not None and self.loss[0] <= m.t_arrival < self.loss[1]:
-            self.lost_messages += 1
-            return []
-        self._now = m.t_arrival
-        chunks = []
-        if self.garbage and self.rng.random() < self.garbage:
-            chunks.append(self._garbage())
-            self.garbage_items += 1
-        data = encode_measurement(m)
-        self._sent.append(data)
-        cut = sorted(self.rng.integers(0, len(data) + 1, 2)) if self.garbage else (0, 0)
-        chunks += [data[: cut[0]], data[cut[0] : cut[1]], data[cut[1] :]]
-        out = []
-        for chunk in chunks:
-            out += [x for x in self.decoder.feed(bytes(chunk)) if isinstance(x, BallMeasurement)]
-        return out
 
-    def _garbage(self) -> bytes:
-        """One of: random bytes without the magic, a message of an unknown kind or version,
-        a measurement with a NaN, a header with a wrong length, a replay of an earlier
-        message."""
-        rng = self.rng
-        choice = int(rng.integers(6))
-        if choice == 0 or (choice == 5 and not self._sent):
-            data = rng.integers(0, 256, int(rng.integers(1, 64)), dtype=np.uint8).tobytes()
-            return data.replace(MAGIC, b"")
-        if choice == 1:  # unknown kind, its payload framed
-            n = int(rng.integers(0, 32))
-            return HEADER.pack(MAGIC, PROTOCOL_VERSION, 200, n) + bytes(n)
-        if choice == 2:  # a future version
-            return HEADER.pack(MAGIC, PROTOCOL_VERSION + 1, KIND_MEASUREMENT, 40) + bytes(40)
-        if choice == 3:  # NaN position
+#: The kinds of garbage `GarbageLink` sends (one per garbage item, uniformly).
+GARBAGE_KINDS = (
+    "random_bytes",  # without the magic
+    "unknown_kind",  # a framed message of a kind the decoder does not know
+    "future_version",  # a header of the next protocol version
+    "non_finite",  # a measurement with a NaN position, its MAC right
+    "bad_length",  # a measurement header announcing the wrong length
+    "forged",  # a measurement under another token (its MAC wrong)
+    "cut_copy",  # the frame's own message cut short
+    "replay",  # an earlier measurement again (out of order or a duplicate)
+)
+
+
+@dataclass
+class GarbageLink:
+    """`LinkFaults.corrupt` of ``garbage_messages``: before a frame's message, with
+    ``probability``, one item of garbage (`GARBAGE_KINDS`, drawn from ``seed`` and the frame's
+    seq). The items that are framed messages are MAC'd with the default token (that of
+    ``link="inproc"``); over ``tcp`` (a random token) they are all ``bad_mac``. Keeps the last
+    measurement messages it passed, for replays (a copy per process: picklable)."""
+
+    probability: float
+    seed: int
+    sent: list = field(default_factory=list)
+
+    def __call__(self, seq: int, t_capture: float, data: bytes) -> bytes:
+        rng = np.random.default_rng([self.seed, seq])
+        out = self.garbage(rng, data) if rng.random() < self.probability else b""
+        if data[5:6] == bytes([KIND_MEASUREMENT]):
+            self.sent = [*self.sent[-31:], data]
+        return out + data
+
+    def garbage(self, rng: np.random.Generator, data: bytes) -> bytes:
+        """One item of garbage to put before ``data`` (a frame's message)."""
+        kind = GARBAGE_KINDS[int(rng.integers(len(GARBAGE_KINDS)))]
+        if kind == "replay" and not self.sent:
+            kind = "random_bytes"
+        if kind == "random_bytes":
+            junk = rng.integers(0, 256, int(rng.integers(1, 64)), dtype=np.uint8).tobytes()
+            while MAGIC in junk:
+                junk = junk.replace(MAGIC, b"")
+            return junk
+        if kind == "unknown_kind":
+            return frame_message(200, bytes(int(rng.integers(0, 32))))
+        if kind == "future_version":
+            return HEADER.pack(MAGIC, PROTOCOL_VERSION + 1, KIND_MEASUREMENT, 40) + bytes(48)
+        if kind == "non_finite":
             import struct
 
             payload = struct.pack("<Iddddf", 2**31, 0.0, math.nan, 0.0, 0.0, 1.0)
-            return HEADER.pack(MAGIC, PROTOCOL_VERSION, KIND_MEASUREMENT, 40) + payload
-        if choice == 4:  # a measurement header announcing the wrong length
-            return HEADER.pack(MAGIC, PROTOCOL_VERSION, KIND_MEASUREMENT, 12)
-        return self._sent[int(rng.integers(len(self._sent)))]  # a replay: out of order
+            return frame_message(KIND_MEASUREMENT, payload)
+        if kind == "bad_length":
+            return HEADER.pack(MAGIC, PROTOCOL_VERSION, KIND_MEASUREMENT, 12) + bytes(20)
+        if kind == "forged":
+            m = BallMeasurement(2**31, 0.0, 0.0, np.zeros(3), 1.0)
+            return encode_measurement(m, token="not the token")
+        if kind == "cut_copy":
+            return data[: int(rng.integers(1, len(data)))]
+        return self.sent[int(rng.integers(len(self.sent)))]  # a replay
 
 
 # ---- the injector -----------------------------------------------------------------------------
@@ -471,11 +484,6 @@ class FaultInjector:
         self.fault, self.cfg = fault, cfg
         self.kind, self.p = fault.kind, fault.params
         self.rng = _fault_rng(fault.seed, fault.kind, 1)
-        self.link: FaultyLink | None = None
-        if self.kind is FaultKind.LINK_LOSS:
-            self.link = FaultyLink(self.rng, loss=self.p["interval"])
-        elif self.kind is FaultKind.GARBAGE_MESSAGES:
-            self.link = FaultyLink(self.rng, garbage=self.p["probability"])
         self.source = None
         self.clock = None
         self.limited_at: float | None = None  # when the torque limit was lowered
@@ -535,21 +543,30 @@ class FaultInjector:
             torque = torque + self.rng.normal(0.0, burst[3], 3)
         return dataclasses.replace(sensors, force=force, torque=torque)
 
-    def on_step(self, t: float, world, catcher) -> None:
-        """Before each plant step at time ``t``: the torque limit falls, the link goes down."""
+    def on_step(self, t: float, world) -> None:
+        """Before each plant step at time ``t``: the torque limit falls."""
         if self.kind is FaultKind.TORQUE_LIMIT and not self._limit_done and t >= self.p["t"]:
             lower_torque_limit(world, self.p["joint"], self.p["factor"])
             self.limited_at, self._limit_done = t, True
-        if self.link is not None:
-            self.link.poll(t, getattr(catcher, "on_link_lost", None))
 
-    def deliver(self, m: BallMeasurement) -> list[BallMeasurement]:
-        """What reaches the controller of a measurement that arrives now."""
-        return [m] if self.link is None else self.link.transmit(m)
+    # the wire
+    def link_faults(self) -> LinkFaults | None:
+        """What the fault does to the tracker link (``link_loss``, ``garbage_messages``), for
+        `run_episode`'s link (``inproc`` unless asked otherwise); None for the other kinds."""
+        p = self.p
+        if self.kind is FaultKind.LINK_LOSS:
+            if p["mode"] == "cut":
+                return LinkFaults(cut_at=p["at"])
+            return LinkFaults(corrupt=SilentLink(p["at"], p["until"]))
+        if self.kind is FaultKind.GARBAGE_MESSAGES:
+            seed = int(self.rng.integers(2**63))
+            return LinkFaults(corrupt=GarbageLink(p["probability"], seed))
+        return None
 
-    def record(self, dynamics=None) -> dict:
+    def record(self, dynamics=None, result: dict | None = None) -> dict:
         """The fault and what it did, for the episode's result (``fault``); ``dynamics``: the
-        controller's model (its drawn scales are recorded for ``model_mismatch``)."""
+        controller's model (its drawn scales are recorded for ``model_mismatch``); ``result``:
+        the episode's result (its ``link`` entry and catching contact, for the link kinds)."""
         done: dict = {}
         if self.kind is FaultKind.MODEL_MISMATCH and dynamics is not None:
             done["mass_scale"] = dynamics.mismatch.mass_scale.round(6).tolist()
@@ -561,11 +578,21 @@ class FaultInjector:
         if isinstance(self.clock, FaultyClock):
             done["frames_lost"] = len(self.clock.lost)
             done["frames_delayed"] = len(self.clock.delayed)
-        if self.link is not None:
-            s = self.link.stats
-            done.update(lost_messages=self.link.lost_messages, link_lost_at=self.link.notified,
-                        garbage_items=self.link.garbage_items, decoded=s.measurements,
-                        garbage_bytes=s.garbage_bytes, dropped_messages=s.dropped)  # fmt: skip
+        link = (result or {}).get("link")
+        if link is not None and self.kind in (FaultKind.LINK_LOSS, FaultKind.GARBAGE_MESSAGES):
+            s = link["stats"]
+            done.update(
+                transport=link["transport"], frames=link["frames"],
+                silent_frames=link["silent_frames"], decoded=s["measurements"],
+                garbage_bytes=s["garbage_bytes"], dropped_messages=s["dropped"],
+                link_lost_at=link["controller_told_at"],
+            )  # fmt: skip
+            if self.kind is FaultKind.LINK_LOSS:
+                t_c, lost = result.get("t_c"), link["controller_told_at"]
+                # when the controller learnt of it, against the catching contact it planned
+                done["lost_before_catch"] = (
+                    None if lost is None else bool(t_c is None or lost < t_c)
+                )
         if self.kind is FaultKind.TORQUE_LIMIT:
             done["lowered_at"] = self.limited_at
         if self.kind is FaultKind.FT_NOISE:
@@ -579,51 +606,3 @@ def lower_torque_limit(world, joint: int, factor: float) -> None:
     a = world._actuators[joint - 1]
     world.model.actuator_ctrlrange[a] *= factor
     world.torque_limits = world.model.actuator_ctrlrange[world._actuators].copy()
-
-
-# ---- the judge --------------------------------------------------------------------------------
-def safety_violations(log: Array, robot, cfg: ScenarioConfig) -> dict:
-    """Ground truth: control periods (rows of an episode log) in which a joint is beyond its
-    range (``joint_range``), a commanded torque beyond the robot's limit (``torque``), the
-    plate's lowest rim point or the wrist centre below the floor (``floor``), or the plate
-    centre or the wrist centre inside the base keep-out (``[planning] base_keep_out`` from the
-    base axis, below ``base_height``: ``base_keep_out``); ``total`` counts the rows with any,
-    ``first`` is the first (t and what) or None."""
-    from ballcatch.sim.episode import LOG_COLUMNS
-
-    col = {name: i for i, name in enumerate(LOG_COLUMNS)}
-    q = log[:, col["q1"] : col["q6"] + 1]
-    tau = log[:, col["tau1"] : col["tau6"] + 1]
-    plate = log[:, col["plate_x"] : col["plate_z"] + 1]
-    nz = log[:, col["plate_nz"]]
-    wrist = robot.wrist_points(q).reshape(-1, 3)
-    tol = 1e-6
-    low, high = robot.joint_limits[:, 0], robot.joint_limits[:, 1]
-    checks = {
-        "joint_range": ((q < low - tol) | (q > high + tol)).any(axis=1),
-        "torque": (np.abs(tau) > robot.torque_limits + tol).any(axis=1),
-        "floor": (
-            plate[:, 2] - robot.plate_radius * np.sqrt(np.clip(1.0 - nz**2, 0.0, 1.0))
-            < cfg.perception.floor_height
-        )
-        | (wrist[:, 2] < cfg.perception.floor_height),
-        "base_keep_out": np.zeros(len(log), dtype=bool),
-    }
-    s = cfg.planning
-    for points in (plate, wrist):
-        checks["base_keep_out"] |= (np.hypot(points[:, 0], points[:, 1]) < s.base_keep_out) & (
-            points[:, 2] < s.base_height
-        )
-    out: dict = {name: int(flags.sum()) for name, flags in checks.items()}
-    anything = np.zeros(len(log), dtype=bool)
-    for flags in checks.values():
-        anything |= flags
-    out["total"] = int(anything.sum())
-    out["first"] = None
-    if anything.any():
-        i = int(np.argmax(anything))
-        out["first"] = {
-            "t": float(log[i, col["t"]]),
-            "what": [name for name, flags in checks.items() if flags[i]],
-        }
-    return out

@@ -36,7 +36,9 @@ shifts its arrival and may change the outcome. A wall-clock failure (a hung trac
 Faults: `LinkFaults` acts on the bytes of each frame in the tracker process (``corrupt``:
 replace, garble or drop them) and can cut the connection (``cut_at``). ``link="inproc"`` runs
 the same exchange without processes or sockets (encode, the faults, a `MessageDecoder`) and
-with the nominal latency only, for reproducible campaigns of many episodes.
+with the nominal latency only, for reproducible campaigns of many episodes: the fault
+campaign's ``link_loss`` and ``garbage_messages`` kinds run their episodes that way
+(`ballcatch.sim.faults.FaultInjector.link_faults`).
 """
 
 from __future__ import annotations
@@ -131,6 +133,7 @@ class LinkLoop:
         self.frames = 0
         self.delivered = 0
         self.late = 0
+        self.silent_frames = 0  # frames whose exchange brought no valid message
         self.latencies: list[float] = []  # measured, wall s, one per measurement
         self.last_valid = 0.0  # simulated arrival of the last valid message, s
         self.lost_at: float | None = None
@@ -151,7 +154,9 @@ class LinkLoop:
             arrival = m.t_capture + measured if late else t_nominal
             out.append(dataclasses.replace(m, t_arrival=arrival))
         self.delivered += len(out)
-        if transfer.t_last_valid is not None:
+        if transfer.t_last_valid is None:
+            self.silent_frames += 1
+        else:
             measured = self._measured(transfer.t_last_valid, transfer.t_in)
             self.last_valid = max(self.last_valid, frame.t_capture + max(nominal_latency, measured))
         if transfer.lost:
@@ -181,6 +186,7 @@ class LinkLoop:
             "garbage_bytes": s.garbage_bytes,
             "dropped": s.dropped,
             "measurements_delivered": self.delivered,
+            "silent_frames": self.silent_frames,
             "late_measurements": self.late,
             "median_latency_ms": _ms(float(np.median(self.latencies)) if self.latencies else 0.0),
             "max_latency_ms": _ms(max(self.latencies, default=0.0)),

@@ -186,7 +186,7 @@ def test_a_silent_link_sends_nothing_in_its_interval():
 
 def test_link_losses_are_drawn_in_flight_and_while_balancing_cut_or_silent(cfg):
     params = [draw_fault("link_loss", seed).params for seed in range(200)]
-    for phase, (low, high) in (("flight", (0.05, 0.55)), ("balancing", (1.2, 2.0))):
+    for phase, (low, high) in (("flight", (0.05, 0.55)), ("balancing", (1.3, 2.2))):
         mine = [p for p in params if p["phase"] == phase]
         assert 70 < len(mine) < 130
         assert all(low <= p["at"] <= high for p in mine)

@@ -6,6 +6,7 @@ from __future__ import annotations
 
 import dataclasses
 import json
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -38,6 +39,9 @@ def test_a_normal_catch_never_trips_and_the_supervisor_changes_nothing(lut_table
     assert set(safety["checks"].values()) == {0}
     assert safety["violations"] == 0 and r["details"]["safety_violations"] == 0
     assert "safety_trip" not in r["details"]
+    from ballcatch.cli import _catch_summary
+
+    assert "safety supervisor" not in _catch_summary("throw", r, Path("out"))
     json.dumps(r)  # result.json can hold it
     # only watching gives the same episode, bit for bit: untripped, the supervisor passes
     # every torque through
@@ -119,6 +123,11 @@ def test_a_lost_link_trips_the_supervisor_and_stops_the_arm(lut_table, robot):
     assert all(d[0] < 0.4 for d in episode.catcher.decisions)
     assert r["outcome"] != "caught"
     assert failure_reason(r).endswith("safety stop (link_lost)")
+    # ballcatch catch says so
+    from ballcatch.cli import _catch_summary
+
+    text = _catch_summary("toss", r, Path("out"))
+    assert "safety supervisor tripped: link_lost (link link) at 0.400 s" in text
 
 
 def test_measurements_withheld_mid_flight_trip_the_supervisor(lut_table, robot):

@@ -111,9 +111,10 @@ LATENCY_SPIKE_DURATION = (0.02, 0.1)  # s of exposures delayed
 LATENCY_SPIKE_EXTRA = (0.03, 0.15)  # s of extra latency
 #: when a link loss begins: in the ball's flight (before the catching contact of every
 #: ``paper`` throw: they reach the catch region 0.6-0.9 s after release) or while balancing
-#: (after it); each phase with probability 1/2
+#: (after it: the latest catching contact seen in 22 ``paper`` episodes was at 1.17 s; the
+#: record's ``lost_before_catch`` says per episode); each phase with probability 1/2
 LINK_LOSS_FLIGHT = (0.05, 0.55)
-LINK_LOSS_BALANCING = (1.2, 2.0)
+LINK_LOSS_BALANCING = (1.3, 2.2)
 LINK_LOSS_MODES = ("cut", "silent")  # each with probability 1/2
 LINK_LOSS_DURATION = (0.05, 0.3)  # s, of a silent loss (seen as lost after 0.1 s)
 GARBAGE_PROBABILITY = (0.2, 0.8)  # per measurement, of garbage before it

@@ -142,3 +142,33 @@ def test_measurements_withheld_mid_flight_trip_the_supervisor(lut_table, robot):
     summary = summarize([{"result": r}])
     assert summary["safety_trips"] == 1
     assert summary["episodes_with_safety_events"]["violations"] == 0
+
+
+class _LinkLostWhileBalancing(Catcher):
+    """The link reports ``connection_lost`` 0.5 s after the catching contact, once the ball
+    lies on the plate (the default toss chatters on it until about 1.15 s)."""
+
+    def control(self, sensors):
+        plan = self.record.plan
+        if (
+            not self._link_lost
+            and plan is not None
+            and plan.t_c is not None
+            and sensors.t >= plan.t_c + 0.5
+            and self._ball_on_plate(sensors.t)
+        ):
+            self.on_link_lost(sensors.t)
+        return super().control(sensors)
+
+
+def test_a_link_lost_while_balancing_is_recorded_and_the_ball_kept(lut_table):
+    # the balancing runs on the F/T sensor: stopping the arm under the ball would drop it
+    episode = run_episode(ScenarioConfig(), DEFAULT_THROWS["toss"], seed=3, perception="ideal",
+                          table=lut_table, make_catcher=_LinkLostWhileBalancing)  # fmt: skip
+    r = episode.result
+    safety = r["safety"]
+    assert safety["tripped"] is False and safety["stop"] is None
+    assert safety["checks"]["link_lost"] == 1
+    assert r["t_c"] + 0.5 <= safety["link_lost_at"] < r["t_c"] + 0.7
+    assert episode.catcher.link_lost_at == safety["link_lost_at"]
+    assert r["outcome"] == "caught" and safety["violations"] == 0

@@ -154,13 +154,29 @@ class Catcher:
 
     def on_link_lost(self, t: float) -> None:
         """The measurement link reported ``connection_lost`` at t (s): recorded
-        (``record.link_lost_at``, once), and the supervisor trips (``link_lost``): its
-        protective stop takes over from the next control period."""
+        (``record.link_lost_at``, once) and no further planning. While the catch still needs the
+        cameras (the ball in flight, bouncing, or not yet felt on the plate) the supervisor
+        trips (``link_lost``) and its protective stop takes over from the next control period;
+        once the ball lies on the plate after the catching contact, the balancing needs only
+        the F/T sensor, so the loss is recorded without stopping the arm under the ball."""
         if self._link_lost:
             return
         self._link_lost = True
         self.record.link_lost_at = t
-        self.safety.on_link_lost(t)
+        self.safety.on_link_lost(t, needed=not self._ball_on_plate(t))
+
+    def _ball_on_plate(self, t: float) -> bool:
+        """After the plan's catching contact, the ball felt on the plate and not in the air
+        (no bounce, no re-catch pending)."""
+        plan = self.record.plan
+        return (
+            plan is not None
+            and plan.t_c is not None
+            and t >= plan.t_c
+            and self.balancer.first_estimate is not None
+            and not self.balancer.airborne
+            and self._recatch is None
+        )
 
     def control(self, sensors: RobotSensors) -> ControlOutput:
         """One control period: decide, then the torques for the (balanced) reference, through

@@ -19,7 +19,8 @@ catcher still expects measurements. Every control period it checks (``[safety]``
   ``keep_out_radius`` about the base axis below ``keep_out_height``;
 * ``lost_measurements``: while the catcher expects measurements (a plan in force, the ball in
   flight before its catching contact), none arrived for longer than ``measurement_timeout``;
-* ``link_lost``: the measurement link reported its connection lost (`on_link_lost`).
+* ``link_lost``: the measurement link reported its connection lost (`on_link_lost`) while the
+  catch still needed the cameras (a loss once the ball lies on the plate is counted, not a trip).
 
 On the first violation it trips (for the rest of the episode): it plans a `ProtectiveStop` from
 the measured state and the joint controller tracks that instead of the catcher's reference.
@@ -234,16 +235,21 @@ class SafetySupervisor:
         self._saturated_periods = np.zeros(6, dtype=int)
         self._last_arrival = -math.inf
         self._armed_since: float | None = None
+        self.link_lost_at: float | None = None  # s, when the link was reported lost
 
     # ---- inputs ------------------------------------------------------------------------------
     def on_measurement(self, t_arrival: float) -> None:
         """A ball measurement arrived at ``t_arrival`` (s)."""
         self._last_arrival = max(self._last_arrival, float(t_arrival))
 
-    def on_link_lost(self, t: float) -> None:
-        """The measurement link reported its connection lost at t (s): trip."""
+    def on_link_lost(self, t: float, needed: bool = True) -> None:
+        """The measurement link reported its connection lost at t (s): trip if the catch still
+        ``needed`` the measurements; otherwise (the ball on the plate, balanced on the F/T
+        sensor alone) count and record it (``link_lost_at``) without stopping."""
         self.counts["link_lost"] += 1
-        self._trip(SafetyEvent(float(t), "link_lost", "link", "link"))
+        self.link_lost_at = float(t)
+        if needed:
+            self._trip(SafetyEvent(float(t), "link_lost", "link", "link"))
 
     # ---- every control period ----------------------------------------------------------------
     def supervise(
@@ -287,6 +293,7 @@ class SafetySupervisor:
             "tripped": self.tripped,
             "checks": dict(self.counts),
             "first_event": None if self.event is None else self.event.to_dict(),
+            "link_lost_at": self.link_lost_at,
             "stop": None if self.stop is None else self.stop.to_dict(),
         }
 

@@ -639,6 +639,10 @@ class CatchingConfig(Section):
         max_tilt_accel: the LQR's largest angular acceleration of the balancing tilt, rad/s^2.
         max_shift: the largest balancing shift of the plate along its surface, m, >= 0.
         max_shift_accel: the LQR's largest acceleration of that shift, m/s^2.
+        balance_speed_fraction: the balanced reference (plan plus balancing offsets) keeps
+            every joint's speed within this fraction of its limit (or within the plan's own
+            speed where the plan is faster): the balancing step of a period is scaled down
+            until it does (`control.plate_balancer`), in (0, 1].
         plate_accel_noise: the plate filter's white acceleration noise of the ball,
             m/s^2/sqrt(Hz).
         ft_position_std: std of one F/T contact-point estimate assumed by the filter, m.
@@ -680,6 +684,7 @@ class CatchingConfig(Section):
     max_tilt_accel: float = bounded(40.0, gt=0.0)  # rad/s^2
     max_shift: float = bounded(0.08, ge=0.0)  # m
     max_shift_accel: float = bounded(5.0, gt=0.0)  # m/s^2
+    balance_speed_fraction: float = bounded(0.95, gt=0.0, le=1.0)
     plate_accel_noise: float = bounded(0.3, gt=0.0)  # m/s^2/sqrt(Hz)
     ft_position_std: float = bounded(0.0015, gt=0.0)  # m
     ft_alpha_std: float = bounded(0.0003, ge=0.0)  # m per rad/s^2

@@ -167,6 +167,9 @@ class PlateBalancer:
         self._accel = np.zeros(6)
         self._twist_valid = False
         self._plan_velocity = np.zeros(3)
+        # the balanced reference's joint speeds stay within these (or the plan's own speed)
+        self._speed_bound = c.balance_speed_fraction * robot.velocity_limits
+        self.limited_periods = 0  # periods in which the balancing step was scaled down
         # a compliant mount's deflection, from the F/T sensor (`observe_mount`, every period)
         self.mount: MountObserver | None = None
         self.wrench_filter: WrenchFilter | None = None
@@ -296,6 +299,43 @@ class PlateBalancer:
             return
         self.tilt.follow(wanted, dt)
 
+    def _within_speeds(
+        self, q_d: Array, qd_d: Array, R_ref: Array, dq: Array, before: tuple[Array, Array]
+    ) -> Array:
+        """The offsets dq (6,) of this period, their step from the last period's scaled down
+        (all joints alike, so that the plate still moves the way the law asked, only less far)
+        until no joint of the balanced reference qd_d + step / dt is faster than
+        ``balance_speed_fraction`` of its limit, or than the plan's own speed there if that is
+        more (the balancing never makes a joint faster than that). A limited step is fed back
+        to the law (anti-windup): its tilt and shift become those the scaled offsets give to
+        first order (the Jacobian at q_d), their rates those of the step, so that the law does
+        not run ahead of the plate. Unchanged (the same array) when nothing is too fast."""
+        dt = self.dt
+        rate = (dq - self._dq_prev) / dt
+        wanted = qd_d + rate
+        bound = np.maximum(self._speed_bound, np.abs(qd_d))
+        over = np.abs(wanted) > bound
+        if not over.any():
+            return dq
+        self.limited_periods += 1
+        edge = np.sign(wanted[over]) * bound[over]  # where each joint too fast must stop
+        alpha = float(np.min((edge - qd_d[over]) / rate[over]))
+        alpha = min(max(alpha, 0.0), 1.0)
+        low, high = self.robot.joint_limits[:, 0], self.robot.joint_limits[:, 1]
+        dq = np.clip(q_d + self._dq_prev + alpha * (dq - self._dq_prev), low, high) - q_d
+        # what the limited offsets do to the plate (first order): its tilt and shift
+        J = self.robot.jacobian(q_d)
+        turn = R_ref[:, :2].T @ (J[3:] @ dq)  # about the plate's x and y
+        moved = R_ref.T @ (J[:3] @ dq)  # the plate centre, plate frame
+        h = self.pivot_height
+        tilt = np.array([turn[1], -turn[0]])
+        shift = moved[:2] - np.array([-h * turn[1], h * turn[0]])
+        tilt_before, shift_before = before
+        self.tilt.y, self.tilt.rate = tilt, (tilt - tilt_before) / dt
+        if self.lqr is not None:
+            self.shift.y, self.shift.rate = shift, (shift - shift_before) / dt
+        return dq
+
     # ---- the loop ------------------------------------------------------------------------------
     def offsets(
         self, t: float, sensors: RobotSensors, q_d: Array, qd_d: Array, qdd_d: Array
@@ -328,12 +368,15 @@ class PlateBalancer:
         w_plan = R_ref.T @ plan_twist[3:]
         w_rel = w_meas - w_plan
         measured = (np.array([d[1], -d[0]]), np.array([w_rel[1], -w_rel[0]]))
+        before = (self.tilt.y.copy(), self.shift.y.copy())
         self._law(f_ref, measured)
         phi, s = self.tilt.y, self.shift.y
         delta = np.array([-phi[1], phi[0], 0.0])  # plate rotation (x, y, z), plate frame
         displacement = np.array([s[0], s[1], 0.0]) + np.cross(delta, [0.0, 0.0, -self.pivot_height])
         twist = np.concatenate([R_ref @ displacement, R_ref @ delta])
         dq = balancing_joints(self.robot, q_d, R_ref, twist)
+        dq = self._within_speeds(q_d, qd_d, R_ref, dq, before)
+        phi, s = self.tilt.y, self.shift.y
         q_out = q_d + dq
         qd_out = qd_d + (dq - self._dq_prev) / dt
         self._dq_prev = dq

@@ -106,8 +106,18 @@ class _SecondOrder:
         self.rate = self.rate + dt * (w * w * (u - self.y) - 2.0 * w * self.rate)
         self.y = self.y + dt * self.rate
 
-    def accelerate(self, accel: Array, dt: float, bound: float) -> None:
+    def accelerate(self, accel: Array, dt: float, bound: float, brake: float = np.inf) -> None:
+        """With ``brake`` (the largest acceleration, > 0), the motion towards the bound is
+        slowed in time to stop there at that deceleration (else it stops at the bound at once,
+        and what follows y asks for a step of acceleration)."""
         self.rate = self.rate + dt * accel
+        norm = float(np.linalg.norm(self.y))
+        if np.isfinite(brake) and norm > 0.0:
+            outward = self.y / norm
+            speed = float(self.rate @ outward)
+            allowed = float(np.sqrt(2.0 * brake * max(bound - norm, 0.0)))
+            if speed > allowed:
+                self.rate = self.rate - (speed - allowed) * outward
         y = self.y + dt * self.rate
         norm = float(np.linalg.norm(y))
         if norm > bound:  # at the bound: stop the outward motion, keep the motion along it
@@ -294,8 +304,8 @@ class PlateBalancer:
                 [position, velocity, felt, phi_rate, self.shift.y, self.shift.rate]
             )
             tilt_accel, shift_accel = self.lqr.command(state)
-            self.tilt.accelerate(tilt_accel, dt, c.max_tilt)
-            self.shift.accelerate(shift_accel, dt, c.max_shift)
+            self.tilt.accelerate(tilt_accel, dt, c.max_tilt, c.max_tilt_accel)
+            self.shift.accelerate(shift_accel, dt, c.max_shift, c.max_shift_accel)
             return
         self.tilt.follow(wanted, dt)
 

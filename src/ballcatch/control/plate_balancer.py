@@ -63,8 +63,12 @@ class BalanceSample:
     tilt_measured: Array
 
 
+#: How far from the end of its range (rad) `balancing_joints` holds a joint.
+RANGE_MARGIN = 0.01
+
+
 def balancing_joints(
-    robot: Robot, q: Array, R_plate: Array, twist: Array, margin: float = 0.01
+    robot: Robot, q: Array, R_plate: Array, twist: Array, margin: float = RANGE_MARGIN
 ) -> Array:
     """Joint offsets (6,) that move the plate by the small displacement ``twist`` (6,)
     (linear m, then rotation rad, world axes) from configuration q, the turn about the plate's
@@ -179,6 +183,7 @@ class PlateBalancer:
         self._plan_velocity = np.zeros(3)
         # the balanced reference's joint speeds stay within these (or the plan's own speed)
         self._speed_bound = c.balance_speed_fraction * robot.velocity_limits
+        self._brake = np.broadcast_to(np.asarray(cfg.safety.stop_deceleration, float), (6,))
         self.limited_periods = 0  # periods in which the balancing step was scaled down
         # a compliant mount's deflection, from the F/T sensor (`observe_mount`, every period)
         self.mount: MountObserver | None = None
@@ -323,15 +328,22 @@ class PlateBalancer:
         dt = self.dt
         rate = (dq - self._dq_prev) / dt
         wanted = qd_d + rate
-        bound = np.maximum(self._speed_bound, np.abs(qd_d))
-        over = np.abs(wanted) > bound
+        low, high = self.robot.joint_limits[:, 0], self.robot.joint_limits[:, 1]
+        # towards a range's end (less the hold margin of `balancing_joints`) no faster than
+        # it can stop there at the joint's braking deceleration
+        q_ref = q_d + self._dq_prev
+        brake = self._brake
+        up = np.sqrt(2.0 * brake * np.maximum(high - RANGE_MARGIN - q_ref, 0.0))
+        down = np.sqrt(2.0 * brake * np.maximum(q_ref - low - RANGE_MARGIN, 0.0))
+        upper = np.maximum(np.minimum(self._speed_bound, up), qd_d)
+        lower = np.minimum(np.maximum(-self._speed_bound, -down), qd_d)
+        over = (wanted > upper) | (wanted < lower)
         if not over.any():
             return dq
         self.limited_periods += 1
-        edge = np.sign(wanted[over]) * bound[over]  # where each joint too fast must stop
+        edge = np.where(wanted > upper, upper, lower)[over]  # where each joint must stop
         alpha = float(np.min((edge - qd_d[over]) / rate[over]))
         alpha = min(max(alpha, 0.0), 1.0)
-        low, high = self.robot.joint_limits[:, 0], self.robot.joint_limits[:, 1]
         dq = np.clip(q_d + self._dq_prev + alpha * (dq - self._dq_prev), low, high) - q_d
         # what the limited offsets do to the plate (first order): its tilt and shift
         J = self.robot.jacobian(q_d)

@@ -183,6 +183,9 @@ class PlateBalancer:
         self._plan_velocity = np.zeros(3)
         # the balanced reference's joint speeds stay within these (or the plan's own speed)
         self._speed_bound = c.balance_speed_fraction * robot.velocity_limits
+        self.limits = c.balance_limits == "always" or (
+            c.balance_limits == "compliant" and cfg.robot.end_effector == "compliant"
+        )
         self._brake = np.broadcast_to(np.asarray(cfg.safety.stop_deceleration, float), (6,))
         self.limited_periods = 0  # periods in which the balancing step was scaled down
         # a compliant mount's deflection, from the F/T sensor (`observe_mount`, every period)
@@ -309,22 +312,28 @@ class PlateBalancer:
                 [position, velocity, felt, phi_rate, self.shift.y, self.shift.rate]
             )
             tilt_accel, shift_accel = self.lqr.command(state)
-            self.tilt.accelerate(tilt_accel, dt, c.max_tilt, c.max_tilt_accel)
-            self.shift.accelerate(shift_accel, dt, c.max_shift, c.max_shift_accel)
+            brake = self.limits  # (else: stopped at the bounds at once)
+            self.tilt.accelerate(tilt_accel, dt, c.max_tilt, c.max_tilt_accel if brake else np.inf)
+            self.shift.accelerate(
+                shift_accel, dt, c.max_shift, c.max_shift_accel if brake else np.inf
+            )
             return
         self.tilt.follow(wanted, dt)
 
-    def _within_speeds(
+    def _within_limits(
         self, q_d: Array, qd_d: Array, R_ref: Array, dq: Array, before: tuple[Array, Array]
     ) -> Array:
         """The offsets dq (6,) of this period, their step from the last period's scaled down
         (all joints alike, so that the plate still moves the way the law asked, only less far)
         until no joint of the balanced reference qd_d + step / dt is faster than
         ``balance_speed_fraction`` of its limit, or than the plan's own speed there if that is
-        more (the balancing never makes a joint faster than that). A limited step is fed back
-        to the law (anti-windup): its tilt and shift become those the scaled offsets give to
-        first order (the Jacobian at q_d), their rates those of the step, so that the law does
-        not run ahead of the plate. Unchanged (the same array) when nothing is too fast."""
+        more (the balancing never makes a joint faster than that), and none moves towards the
+        end of its range (less the hold margin) faster than it can stop there at its braking
+        deceleration (``[safety] stop_deceleration``). A limited step is fed back to the law
+        (anti-windup): its tilt and shift become those the scaled offsets give to first order
+        (the Jacobian at q_d), their rates those of the step, so that the law does not run
+        ahead of the plate. Unchanged (the same array) when nothing is over its limit. Only
+        with `limits` (``[catching] balance_limits``)."""
         dt = self.dt
         rate = (dq - self._dq_prev) / dt
         wanted = qd_d + rate
@@ -397,7 +406,8 @@ class PlateBalancer:
         displacement = np.array([s[0], s[1], 0.0]) + np.cross(delta, [0.0, 0.0, -self.pivot_height])
         twist = np.concatenate([R_ref @ displacement, R_ref @ delta])
         dq = balancing_joints(self.robot, q_d, R_ref, twist)
-        dq = self._within_speeds(q_d, qd_d, R_ref, dq, before)
+        if self.limits:
+            dq = self._within_limits(q_d, qd_d, R_ref, dq, before)
         phi, s = self.tilt.y, self.shift.y
         q_out = q_d + dq
         qd_out = qd_d + (dq - self._dq_prev) / dt

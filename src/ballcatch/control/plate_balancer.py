@@ -63,8 +63,12 @@ class BalanceSample:
     tilt_measured: Array
 
 
+#: How far from the end of its range (rad) `balancing_joints` holds a joint.
+RANGE_MARGIN = 0.01
+
+
 def balancing_joints(
-    robot: Robot, q: Array, R_plate: Array, twist: Array, margin: float = 0.01
+    robot: Robot, q: Array, R_plate: Array, twist: Array, margin: float = RANGE_MARGIN
 ) -> Array:
     """Joint offsets (6,) that move the plate by the small displacement ``twist`` (6,)
     (linear m, then rotation rad, world axes) from configuration q, the turn about the plate's
@@ -106,8 +110,18 @@ class _SecondOrder:
         self.rate = self.rate + dt * (w * w * (u - self.y) - 2.0 * w * self.rate)
         self.y = self.y + dt * self.rate
 
-    def accelerate(self, accel: Array, dt: float, bound: float) -> None:
+    def accelerate(self, accel: Array, dt: float, bound: float, brake: float = np.inf) -> None:
+        """With ``brake`` (the largest acceleration, > 0), the motion towards the bound is
+        slowed in time to stop there at that deceleration (else it stops at the bound at once,
+        and what follows y asks for a step of acceleration)."""
         self.rate = self.rate + dt * accel
+        norm = float(np.linalg.norm(self.y))
+        if np.isfinite(brake) and norm > 0.0:
+            outward = self.y / norm
+            speed = float(self.rate @ outward)
+            allowed = float(np.sqrt(2.0 * brake * max(bound - norm, 0.0)))
+            if speed > allowed:
+                self.rate = self.rate - (speed - allowed) * outward
         y = self.y + dt * self.rate
         norm = float(np.linalg.norm(y))
         if norm > bound:  # at the bound: stop the outward motion, keep the motion along it
@@ -167,6 +181,13 @@ class PlateBalancer:
         self._accel = np.zeros(6)
         self._twist_valid = False
         self._plan_velocity = np.zeros(3)
+        # the balanced reference's joint speeds stay within these (or the plan's own speed)
+        self._speed_bound = c.balance_speed_fraction * robot.velocity_limits
+        self.limits = c.balance_limits == "always" or (
+            c.balance_limits == "compliant" and cfg.robot.end_effector == "compliant"
+        )
+        self._brake = np.broadcast_to(np.asarray(cfg.safety.stop_deceleration, float), (6,))
+        self.limited_periods = 0  # periods in which the balancing step was scaled down
         # a compliant mount's deflection, from the F/T sensor (`observe_mount`, every period)
         self.mount: MountObserver | None = None
         self.wrench_filter: WrenchFilter | None = None
@@ -291,10 +312,60 @@ class PlateBalancer:
                 [position, velocity, felt, phi_rate, self.shift.y, self.shift.rate]
             )
             tilt_accel, shift_accel = self.lqr.command(state)
-            self.tilt.accelerate(tilt_accel, dt, c.max_tilt)
-            self.shift.accelerate(shift_accel, dt, c.max_shift)
+            brake = self.limits  # (else: stopped at the bounds at once)
+            self.tilt.accelerate(tilt_accel, dt, c.max_tilt, c.max_tilt_accel if brake else np.inf)
+            self.shift.accelerate(
+                shift_accel, dt, c.max_shift, c.max_shift_accel if brake else np.inf
+            )
             return
         self.tilt.follow(wanted, dt)
+
+    def _within_limits(
+        self, q_d: Array, qd_d: Array, R_ref: Array, dq: Array, before: tuple[Array, Array]
+    ) -> Array:
+        """The offsets dq (6,) of this period, their step from the last period's scaled down
+        (all joints alike, so that the plate still moves the way the law asked, only less far)
+        until no joint of the balanced reference qd_d + step / dt is faster than
+        ``balance_speed_fraction`` of its limit, or than the plan's own speed there if that is
+        more (the balancing never makes a joint faster than that), and none moves towards the
+        end of its range (less the hold margin) faster than it can stop there at its braking
+        deceleration (``[safety] stop_deceleration``). A limited step is fed back to the law
+        (anti-windup): its tilt and shift become those the scaled offsets give to first order
+        (the Jacobian at q_d), their rates those of the step, so that the law does not run
+        ahead of the plate. Unchanged (the same array) when nothing is over its limit. Only
+        with `limits` (``[catching] balance_limits``)."""
+        dt = self.dt
+        rate = (dq - self._dq_prev) / dt
+        wanted = qd_d + rate
+        low, high = self.robot.joint_limits[:, 0], self.robot.joint_limits[:, 1]
+        # towards a range's end (less the hold margin of `balancing_joints`) no faster than
+        # it can stop there at the joint's braking deceleration
+        q_ref = q_d + self._dq_prev
+        brake = self._brake
+        up = np.sqrt(2.0 * brake * np.maximum(high - RANGE_MARGIN - q_ref, 0.0))
+        down = np.sqrt(2.0 * brake * np.maximum(q_ref - low - RANGE_MARGIN, 0.0))
+        upper = np.maximum(np.minimum(self._speed_bound, up), qd_d)
+        lower = np.minimum(np.maximum(-self._speed_bound, -down), qd_d)
+        over = (wanted > upper) | (wanted < lower)
+        if not over.any():
+            return dq
+        self.limited_periods += 1
+        edge = np.where(wanted > upper, upper, lower)[over]  # where each joint must stop
+        alpha = float(np.min((edge - qd_d[over]) / rate[over]))
+        alpha = min(max(alpha, 0.0), 1.0)
+        dq = np.clip(q_d + self._dq_prev + alpha * (dq - self._dq_prev), low, high) - q_d
+        # what the limited offsets do to the plate (first order): its tilt and shift
+        J = self.robot.jacobian(q_d)
+        turn = R_ref[:, :2].T @ (J[3:] @ dq)  # about the plate's x and y
+        moved = R_ref.T @ (J[:3] @ dq)  # the plate centre, plate frame
+        h = self.pivot_height
+        tilt = np.array([turn[1], -turn[0]])
+        shift = moved[:2] - np.array([-h * turn[1], h * turn[0]])
+        tilt_before, shift_before = before
+        self.tilt.y, self.tilt.rate = tilt, (tilt - tilt_before) / dt
+        if self.lqr is not None:
+            self.shift.y, self.shift.rate = shift, (shift - shift_before) / dt
+        return dq
 
     # ---- the loop ------------------------------------------------------------------------------
     def offsets(
@@ -328,12 +399,16 @@ class PlateBalancer:
         w_plan = R_ref.T @ plan_twist[3:]
         w_rel = w_meas - w_plan
         measured = (np.array([d[1], -d[0]]), np.array([w_rel[1], -w_rel[0]]))
+        before = (self.tilt.y.copy(), self.shift.y.copy())
         self._law(f_ref, measured)
         phi, s = self.tilt.y, self.shift.y
         delta = np.array([-phi[1], phi[0], 0.0])  # plate rotation (x, y, z), plate frame
         displacement = np.array([s[0], s[1], 0.0]) + np.cross(delta, [0.0, 0.0, -self.pivot_height])
         twist = np.concatenate([R_ref @ displacement, R_ref @ delta])
         dq = balancing_joints(self.robot, q_d, R_ref, twist)
+        if self.limits:
+            dq = self._within_limits(q_d, qd_d, R_ref, dq, before)
+        phi, s = self.tilt.y, self.shift.y
         q_out = q_d + dq
         qd_out = qd_d + (dq - self._dq_prev) / dt
         self._dq_prev = dq

@@ -1132,6 +1132,7 @@ def load_config(path: str | os.PathLike[str]) -> ScenarioConfig:
 
 
 def save_config(cfg: ScenarioConfig, path: str | os.PathLike[str]) -> None:
-    """Write ``cfg`` as TOML; ``load_config`` of the result gives an equal object."""
-    with open(path, "wb") as fh:
-        tomli_w.dump(config_to_dict(cfg), fh)
+    """Write ``cfg`` as TOML (atomically); ``load_config`` of the result gives an equal object."""
+    from ballcatch.atomic import write_atomic
+
+    write_atomic(path, tomli_w.dumps(config_to_dict(cfg)))

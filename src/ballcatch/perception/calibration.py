@@ -36,7 +36,14 @@ class CalibrationError(InputError):
 
 def save_stereo_calibration(rig: StereoRig, path: str | os.PathLike) -> None:
     """Write ``rig`` as an OpenCV stereo calibration YAML file (with the world registration
-    when the rig is registered)."""
+    when the rig is registered); atomically: a temporary name, renamed when complete."""
+    from ballcatch.atomic import atomic_path
+
+    with atomic_path(path) as temporary:
+        _write_stereo_calibration(rig, temporary)
+
+
+def _write_stereo_calibration(rig: StereoRig, path: Path) -> None:
     c1, c2 = rig.camera1, rig.camera2
     storage = cv2.FileStorage(str(path), cv2.FILE_STORAGE_WRITE)
     try:

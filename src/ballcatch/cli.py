@@ -763,6 +763,14 @@ def cmd_plot_manipulability(args: argparse.Namespace) -> int:
     return 0
 
 
+def _add_run_flags(p: argparse.ArgumentParser, what: str) -> None:
+    """The flags every many-episode command shares: workers, backend, Ray address, progress."""
+    p.add_argument("--workers", type=_workers, help=f"parallel {what} (default: all cores)")
+    p.add_argument("--backend", choices=("local", "ray"), default="local")
+    p.add_argument("--ray-address", help="an existing Ray cluster (default: start one)")
+    p.add_argument("--no-progress", action="store_true", help="no progress bar")
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = _Parser(prog="ballcatch", description=__doc__)
     common = _Parser(add_help=False)
@@ -817,10 +825,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--seed", type=_seed, default=0, help="campaign seed (throws and episodes)")
     p.add_argument("--out", required=True, help="campaign directory")
     p.add_argument("--perception", choices=("ideal", "synthetic", "rendered"))
-    p.add_argument("--workers", type=_workers, help="parallel episodes (default: all cores)")
-    p.add_argument("--backend", choices=("local", "ray"), default="local")
-    p.add_argument("--ray-address", help="an existing Ray cluster (default: start one)")
-    p.add_argument("--no-progress", action="store_true", help="no progress bar")
+    _add_run_flags(p, "episodes")
     p.add_argument("--envelope", help="an envelope.json to show in the report beside the campaign")
     p.set_defaults(func=cmd_campaign)
 
@@ -831,10 +836,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--seed", type=_seed, default=0, help="campaign seed (throws, faults)")
     p.add_argument("--out", required=True, help="campaign directory")
     p.add_argument("--perception", choices=("ideal", "synthetic", "rendered"))
-    p.add_argument("--workers", type=_workers, help="parallel episodes (default: all cores)")
-    p.add_argument("--backend", choices=("local", "ray"), default="local")
-    p.add_argument("--ray-address", help="an existing Ray cluster (default: start one)")
-    p.add_argument("--no-progress", action="store_true", help="no progress bar")
+    _add_run_flags(p, "episodes")
     p.add_argument("--kinds", nargs="+", choices=FAULT_KIND_NAMES,
                    default=list(FAULT_KIND_NAMES),
                    help="fault kinds (default: all; none is the fault-free baseline)")  # fmt: skip
@@ -849,13 +851,10 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--distribution", default="paper", help="paper, close or a JSON file")
     p.add_argument("--seed", type=_seed, default=0, help="seed of the throws and the replays")
     p.add_argument("--out", required=True, help="output directory")
-    p.add_argument("--workers", type=_workers, help="parallel throws (default: all cores)")
     p.add_argument(
         "--replay", action="store_true", help="run each catchable plan in the plant (check)"
     )
-    p.add_argument("--backend", choices=("local", "ray"), default="local")
-    p.add_argument("--ray-address", help="an existing Ray cluster (default: start one)")
-    p.add_argument("--no-progress", action="store_true", help="no progress bar")
+    _add_run_flags(p, "throws")
     p.set_defaults(func=cmd_oracle)
 
     p = sub.add_parser("catch", parents=[common, catching], help="one catching episode")
@@ -924,10 +923,7 @@ def build_parser() -> argparse.ArgumentParser:
     e.add_argument("--n-per-bin", type=_throws, default=20, help="throws per 0.5 m/s bin")
     e.add_argument("--perception", choices=("ideal", "synthetic", "rendered"))
     e.add_argument("--seed", type=_seed, default=0)
-    e.add_argument("--workers", type=_workers, help="parallel runs (default: all cores)")
-    e.add_argument("--backend", choices=("local", "ray"), default="local")
-    e.add_argument("--ray-address", help="an existing Ray cluster (default: start one)")
-    e.add_argument("--no-progress", action="store_true", help="no progress bar")
+    _add_run_flags(e, "runs")
     e.add_argument("--kinds", nargs="+", choices=("oracle", "paper", "default"),
                    default=["oracle", "paper", "default"],
                    help="what to run per throw (default: all three)")  # fmt: skip
@@ -948,10 +944,7 @@ def build_parser() -> argparse.ArgumentParser:
     e.add_argument("--no-rigid", action="store_true", help="leave out the rigid baseline")
     e.add_argument("--perception", choices=("ideal", "synthetic", "rendered"))
     e.add_argument("--seed", type=_seed, default=0)
-    e.add_argument("--workers", type=_workers, help="parallel runs (default: all cores)")
-    e.add_argument("--backend", choices=("local", "ray"), default="local")
-    e.add_argument("--ray-address", help="an existing Ray cluster (default: start one)")
-    e.add_argument("--no-progress", action="store_true", help="no progress bar")
+    _add_run_flags(e, "runs")
     e.set_defaults(func=cmd_experiment_sweep)
 
     e = experiments.add_parser(

@@ -27,6 +27,15 @@ from ballcatch.atomic import write_atomic
 CROSSING_Y = 0.3  # m, the middle of the catch region in y
 
 
+#: The pages' style sheet (campaign and fault reports).
+_STYLE = """<style>
+body { font-family: sans-serif; margin: 2em; max-width: 70em; color: #222; }
+table { border-collapse: collapse; margin: 0.5em 0 1.5em; }
+th, td { border: 1px solid #bbb; padding: 0.25em 0.7em; text-align: left; }
+th { background: #eee; } img { max-width: 100%; } figure { margin: 1em 0; }
+</style>"""
+
+
 def crossing(throw: dict, gravity: float = 9.81) -> tuple[float, float] | None:
     """Speed (m/s) and height (m) of a drag-free ball released in the ``throw`` state where it
     crosses y = CROSSING_Y, or None if it never does."""
@@ -267,12 +276,7 @@ def write_report(
     campaign = html.escape(json.dumps(summary.get("campaign", {})))
     page = f"""<!DOCTYPE html>
 <html lang="en"><head><meta charset="utf-8"><title>ballcatch campaign report</title>
-<style>
-body {{ font-family: sans-serif; margin: 2em; max-width: 70em; color: #222; }}
-table {{ border-collapse: collapse; margin: 0.5em 0 1.5em; }}
-th, td {{ border: 1px solid #bbb; padding: 0.25em 0.7em; text-align: left; }}
-th {{ background: #eee; }} img {{ max-width: 100%; }} figure {{ margin: 1em 0; }}
-</style>
+{_STYLE}
 <script>
 window.scriptErrors = 0;
 window.addEventListener("error", function () {{ window.scriptErrors += 1; }});
@@ -355,12 +359,7 @@ def write_faults_report(out: Path, summary: dict) -> Path:
     campaign = html.escape(json.dumps(summary.get("campaign", {})))
     page = f"""<!DOCTYPE html>
 <html lang="en"><head><meta charset="utf-8"><title>ballcatch fault campaign</title>
-<style>
-body {{ font-family: sans-serif; margin: 2em; max-width: 70em; color: #222; }}
-table {{ border-collapse: collapse; margin: 0.5em 0 1.5em; }}
-th, td {{ border: 1px solid #bbb; padding: 0.25em 0.7em; text-align: left; }}
-th {{ background: #eee; }} img {{ max-width: 100%; }} figure {{ margin: 1em 0; }}
-</style></head>
+{_STYLE}</head>
 <body>
 <h1>ballcatch fault campaign</h1>
 <p>The same throws and episode seeds under every fault kind; <code>none</code> is the

@@ -645,9 +645,9 @@ class CatchingConfig(Section):
             until it does (`control.plate_balancer`), in (0, 1].
         balance_limits: where the balanced reference is held within the joints' speed
             (``balance_speed_fraction``), range and acceleration limits
-            (`PlateBalancer._within_limits`): ``compliant`` (the default: on the compliant
-            end effector only, so that the rigid plate's episodes stay what they were),
-            ``always`` or ``never``.
+            (`PlateBalancer._within_limits`): ``always`` (the default), ``compliant`` (on
+            the compliant end effector only: the rigid plate's episodes as before issue 16) or
+            ``never``.
         plate_accel_noise: the plate filter's white acceleration noise of the ball,
             m/s^2/sqrt(Hz).
         ft_position_std: std of one F/T contact-point estimate assumed by the filter, m.
@@ -690,7 +690,7 @@ class CatchingConfig(Section):
     max_shift: float = bounded(0.08, ge=0.0)  # m
     max_shift_accel: float = bounded(5.0, gt=0.0)  # m/s^2
     balance_speed_fraction: float = bounded(0.95, gt=0.0, le=1.0)
-    balance_limits: str = one_of("compliant", "always", "never")
+    balance_limits: str = one_of("always", "compliant", "never")
     plate_accel_noise: float = bounded(0.3, gt=0.0)  # m/s^2/sqrt(Hz)
     ft_position_std: float = bounded(0.0015, gt=0.0)  # m
     ft_alpha_std: float = bounded(0.0003, ge=0.0)  # m per rad/s^2

@@ -552,7 +552,8 @@ class EstimationConfig(Section):
 
     Attributes:
         estimator: ``drag_ekf`` (quadratic drag, covariance, gating, keeps updating) or ``rls``
-            (the paper's recursive least squares, eq. 1-3, frozen at t_b).
+            (the paper's recursive least squares, eq. 1-3, frozen at t_b) or ``drag_ekf_k`` (the
+            drag EKF with the drag constant in its state, prior from ``[ball]``).
         sample_period: T_s = t_b - t_a, s, > 0 (paper: 100 ms, and 50 ms as the second case).
         trigger: ``height`` (the paper's) or ``gravity`` (vertical acceleration matches -g).
         trigger_height: threshold of the height trigger, m (paper: 0.5).
@@ -565,7 +566,7 @@ class EstimationConfig(Section):
 
     _section: ClassVar[str] = "estimation"
 
-    estimator: str = one_of("drag_ekf", "rls")
+    estimator: str = one_of("drag_ekf", "rls", "drag_ekf_k")
     sample_period: float = bounded(0.1, gt=0.0, cap=5.0)  # s
     trigger: str = one_of("height", "gravity")
     trigger_height: float = bounded(0.5, ge=-_WORLD, le=_WORLD)  # m

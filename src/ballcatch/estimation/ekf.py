@@ -125,6 +125,9 @@ class DragEKF:
             self.P[np.ix_([i, i + 3], [i, i + 3])] = block
         self.t = t_last
 
+    def _constrain(self) -> None:
+        """Project the state back into its admissible set after an update (none here)."""
+
     # ---- interface -----------------------------------------------------------------------
     def start_from(self, t: float, x: Array, P: Array) -> None:
         """Start from a prior instead of fitting the first measurements: the state x (6,)
@@ -162,9 +165,10 @@ class DragEKF:
             return False
         K = np.linalg.solve(S, self.P[:3, :]).T  # (6, 3) = P H^T S^-1
         self.x = self.x + K @ innovation
-        I_KH = np.eye(6)
+        I_KH = np.eye(self.x.size)
         I_KH[:, :3] -= K
         self.P = I_KH @ self.P @ I_KH.T + K @ self.R @ K.T  # Joseph form
+        self._constrain()
         self.t = t
         self.n += 1
         self.rejected_in_a_row = 0
@@ -181,6 +185,123 @@ class DragEKF:
             gravity=self.gravity,
             drag_k=self.params.drag_k,
             state_covariance=self.P.copy(),
+            accel_noise=self.params.accel_noise,
+            horizon=horizon,
+        )
+
+
+#: Upper bound of the estimated drag constant, 1/m: a table-tennis ball (2.7 g, r = 20 mm,
+#: C_d = 0.5) has k ~ 0.14; nothing thrown at the robot has more.
+DRAG_K_MAX = 0.2
+
+
+@dataclass(frozen=True)
+class DragKParameters(EKFParameters):
+    """Tuning of `DragEstimatingEKF` (on top of `EKFParameters`; ``drag_k`` is the prior mean).
+
+    Attributes:
+        drag_k_std: prior std of k, 1/m (default: equal to the prior mean, so that 0.5x lies at
+            -0.5 sigma and 2x at +1 sigma).
+        drag_k_noise: random walk of k, 1/m/sqrt(s) (k is a constant; a little walk keeps the
+            filter from becoming overconfident about it).
+        drag_k_max: upper bound of k, 1/m (lower bound 0).
+    """
+
+    drag_k_std: float | None = None
+    drag_k_noise: float = 1e-4
+    drag_k_max: float = DRAG_K_MAX
+
+
+class DragEstimatingEKF(DragEKF):
+    """`DragEKF` whose state also carries the drag constant: x = [p (3), v (3), k].
+
+    k' = 0 plus a small random walk; the drag term's Jacobian with respect to k is -|v| v. The
+    prior on k is the configured ball's constant with std ``drag_k_std``; after each update k is
+    clamped to [0, drag_k_max]. k is estimated directly (not log k): the measurement model is
+    linear in k (a = g - k |v| v), so the EKF's linearisation is exact in k, and the prior std
+    of one k0 keeps the clamp at 0 rarely active (0 is 1 sigma below the prior).
+
+    The prediction it hands out is a `DragPrediction` with the estimated k and the (6, 6)
+    position-velocity block of the covariance (the spread due to k's uncertainty is not
+    propagated into the predicted covariance).
+    """
+
+    name = "drag_ekf_k"
+
+    def __init__(self, gravity: Array, params: DragKParameters) -> None:
+        k_std = params.drag_k_std
+        if k_std is None:
+            k_std = max(params.drag_k, 1e-3)
+        self.k_std = float(k_std)
+        super().__init__(gravity, params)
+
+    @property
+    def drag_k(self) -> float:
+        """The current estimate of k (the prior before the filter has started), 1/m."""
+        return self.params.drag_k if self.x is None else float(self.x[6])
+
+    def _propagate(self, dt: float) -> None:
+        p, v, k = self.x[:3], self.x[3:6], float(self.x[6])
+
+        def accel(u: Array) -> Array:
+            return self.gravity - k * np.linalg.norm(u) * u
+
+        k1p, k1v = v, accel(v)
+        k2p, k2v = v + 0.5 * dt * k1v, accel(v + 0.5 * dt * k1v)
+        k3p, k3v = v + 0.5 * dt * k2v, accel(v + 0.5 * dt * k2v)
+        k4p, k4v = v + dt * k3v, accel(v + dt * k3v)
+        p_new = p + dt / 6 * (k1p + 2 * k2p + 2 * k3p + k4p)
+        v_new = v + dt / 6 * (k1v + 2 * k2v + 2 * k3v + k4v)
+        speed_v = 0.5 * (v + v_new)
+        speed = np.linalg.norm(speed_v)
+        A = np.zeros((7, 7))
+        A[:3, 3:6] = np.eye(3)
+        if speed > 0:
+            A[3:6, 3:6] = -k * (speed * np.eye(3) + np.outer(speed_v, speed_v) / speed)
+        A[3:6, 6] = -speed * speed_v
+        Ah = A * dt
+        Phi = np.eye(7) + Ah + Ah @ Ah / 2
+        q = self.params.accel_noise**2
+        Q = np.zeros((7, 7))
+        Q[:3, :3] = q * dt**3 / 3 * np.eye(3)
+        Q[:3, 3:6] = Q[3:6, :3] = q * dt**2 / 2 * np.eye(3)
+        Q[3:6, 3:6] = q * dt * np.eye(3)
+        Q[6, 6] = self.params.drag_k_noise**2 * dt
+        self.x = np.concatenate([p_new, v_new, [k]])
+        self.P = Phi @ self.P @ Phi.T + Q
+
+    def _with_k_prior(self, x: Array, P: Array) -> tuple[Array, Array]:
+        x7 = np.concatenate([x, [self.params.drag_k]])
+        P7 = np.zeros((7, 7))
+        P7[:6, :6] = P
+        P7[6, 6] = self.k_std**2
+        return x7, P7
+
+    def _initialise(self) -> None:
+        super()._initialise()
+        self.x, self.P = self._with_k_prior(self.x, self.P)
+
+    def _constrain(self) -> None:
+        self.x[6] = min(max(self.x[6], 0.0), self.params.drag_k_max)
+
+    def start_from(self, t: float, x: Array, P: Array) -> None:
+        """As `DragEKF.start_from` with a (6,) state and (6, 6) covariance (k from the prior),
+        or a (7,) state and (7, 7) covariance."""
+        x, P = np.asarray(x, dtype=float), np.asarray(P, dtype=float)
+        if x.size == 6:
+            x, P = self._with_k_prior(x, P)
+        super().start_from(t, x, P)
+
+    def prediction(self, horizon: float = 2.5) -> DragPrediction | None:
+        if self.x is None:
+            return None
+        return DragPrediction(
+            t0=self.t,
+            p0=self.x[:3],
+            v0=self.x[3:6],
+            gravity=self.gravity,
+            drag_k=float(self.x[6]),
+            state_covariance=self.P[:6, :6].copy(),
             accel_noise=self.params.accel_noise,
             horizon=horizon,
         )

@@ -2,7 +2,8 @@
 
 `ThrowEstimator` is the one interface the planner and the evaluation use, whatever the
 estimator: it runs the throw trigger on every measurement; at the trigger (t_a) it starts the
-configured estimator (by name: ``rls`` or ``drag_ekf``) on the measurements from t_a on; the
+configured estimator (by name: ``rls``, ``drag_ekf`` or ``drag_ekf_k``, the drag EKF that
+also estimates the drag constant) on the measurements from t_a on; the
 *final* prediction of the paper is the one from the measurements captured up to
 t_b = t_a + T_s. Beyond the paper, the drag-aware estimator keeps updating after t_b
 (`latest`), while the paper's RLS stays frozen at t_b. After an impact the estimator is started
@@ -18,13 +19,16 @@ import numpy as np
 
 from ballcatch.ball import drag_constant
 from ballcatch.config import ScenarioConfig
-from ballcatch.estimation.ekf import DragEKF, EKFParameters
+from ballcatch.estimation.ekf import DragEKF, DragEstimatingEKF, DragKParameters, EKFParameters
 from ballcatch.estimation.prediction import Array, BallPrediction
 from ballcatch.estimation.rls import PaperRLS
 from ballcatch.estimation.trigger import GravityTrigger, HeightTrigger, Trigger
 from ballcatch.perception.measurement import BallMeasurement
 
+#: The estimators the experiments compare (prediction experiment, benchmarks).
 ESTIMATORS = ("rls", "drag_ekf")
+#: Every estimator selectable by name (``[estimation] estimator``).
+ALL_ESTIMATORS = (*ESTIMATORS, "drag_ekf_k")
 
 
 def make_estimator(name: str, cfg: ScenarioConfig, t_a: float) -> PaperRLS | DragEKF:
@@ -41,7 +45,16 @@ def make_estimator(name: str, cfg: ScenarioConfig, t_a: float) -> PaperRLS | Dra
             gate_chi2=e.gate_chi2,
         )
         return DragEKF(gravity, params)
-    raise ValueError(f"estimator: expected one of {', '.join(ESTIMATORS)}, got {name!r}")
+    if name == "drag_ekf_k":
+        e = cfg.estimation
+        params = DragKParameters(
+            drag_k=drag_constant(cfg.ball, cfg.world),
+            measurement_std=e.measurement_std,
+            accel_noise=e.accel_noise,
+            gate_chi2=e.gate_chi2,
+        )
+        return DragEstimatingEKF(gravity, params)
+    raise ValueError(f"estimator: expected one of {', '.join(ALL_ESTIMATORS)}, got {name!r}")
 
 
 def make_trigger(cfg: ScenarioConfig) -> Trigger:
@@ -64,9 +77,9 @@ class ThrowEstimator:
     ) -> None:
         self.cfg = cfg
         self.estimator_name = estimator or cfg.estimation.estimator
-        if self.estimator_name not in ESTIMATORS:
+        if self.estimator_name not in ALL_ESTIMATORS:
             raise ValueError(
-                f"estimator: expected one of {', '.join(ESTIMATORS)}, got {estimator!r}"
+                f"estimator: expected one of {', '.join(ALL_ESTIMATORS)}, got {estimator!r}"
             )
         self.T_s = cfg.estimation.sample_period if sample_period is None else sample_period
         self.trigger = make_trigger(cfg)

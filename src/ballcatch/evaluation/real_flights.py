@@ -27,7 +27,7 @@ import numpy as np
 from ballcatch.atomic import save_figure, write_json
 from ballcatch.ball import drag_constant
 from ballcatch.config import ScenarioConfig, config_from_dict, config_to_dict
-from ballcatch.estimation.pipeline import ESTIMATORS, make_estimator
+from ballcatch.estimation.pipeline import ALL_ESTIMATORS, make_estimator
 from ballcatch.recordings import Segment, free_flights, measurements, read_recording
 
 SAMPLE_PERIODS = (0.05, 0.1)
@@ -58,7 +58,7 @@ def after_sample_periods(cfg: ScenarioConfig, segment: Segment, stream: list) ->
     """Each estimator's prediction from the first T_s of the segment, by (name, T_s)."""
     return {
         (name, T_s): _predict(cfg, name, stream, segment.t0, segment.t0 + T_s)
-        for name in ESTIMATORS
+        for name in ALL_ESTIMATORS
         for T_s in SAMPLE_PERIODS
     }
 
@@ -70,7 +70,7 @@ def evaluate_segment(
     segment; ``predictions`` from `after_sample_periods`."""
     rows = {"t0": segment.t0, "t1": segment.t1, "source": segment.recording.source, "after_Ts": [],
             "before_end": []}  # fmt: skip
-    for name in ESTIMATORS:
+    for name in ALL_ESTIMATORS:
         for T_s in SAMPLE_PERIODS:
             prediction = predictions[name, T_s]
             t_eval = min(segment.t0 + T_s + HORIZON, segment.t1)
@@ -159,7 +159,7 @@ def _plot_segment(segment: Segment, predictions: dict, path: Path) -> None:
         tracks[name, T_s] = times, prediction.state(times)[0]
     for k, ax in enumerate(axes):
         ax.plot(segment.times, segment.positions[:, k], color="k", linewidth=1, label="recorded")
-        for name, colour in zip(ESTIMATORS, ("C0", "C1"), strict=True):
+        for name, colour in zip(ALL_ESTIMATORS, ("C0", "C1", "C2"), strict=True):
             for T_s, style in zip(SAMPLE_PERIODS, ("--", "-"), strict=True):
                 times, track = tracks[name, T_s]
                 ax.plot(times, track[:, k], style, color=colour, linewidth=1,

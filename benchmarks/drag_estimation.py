@@ -1,0 +1,121 @@
+"""Drag-estimation benchmark: ``drag_ekf_k`` (drag constant in the state) on simulated flights
+whose true drag is 0.5x, 1x and 2x the prior (the basketball's k = 0.0215 1/m).
+
+For each factor, ``--runs`` flights (the test's toss: from (0.5, 2.6, 1.5) m at (0.1, -4.5,
+2.8) m/s, 150 Hz, the scenario's measurement noise 2 / 6 / 2 mm): the median |deviation| per
+axis of the position predicted 0.5 s ahead
+
+* from t_b (16 measurements, T_s = 100 ms), and
+* from t_b + 0.3 s (continuously updated, 0.5 s ahead again),
+
+for ``drag_ekf`` with the prior k (wrong unless 1x), ``drag_ekf`` with the true k (matched) and
+``drag_ekf_k`` with the prior; also the mean and std of drag_ekf_k's k / k_true at 0.1, 0.4 and
+1.0 s, and its mean 7-state NEES at the end. Run with the scenario's acceleration noise (0.5)
+and with none (the simulated flights have no model error). Writes
+``out/bench/drag_estimation.json``. Nothing is tuned on the real flights.
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from pathlib import Path
+
+import numpy as np
+from common import write_report
+from scipy.integrate import solve_ivp
+
+from ballcatch.estimation.ekf import DragEKF, DragEstimatingEKF, DragKParameters, EKFParameters
+from ballcatch.perception.measurement import BallMeasurement
+
+DEFAULT_OUT = Path(__file__).resolve().parents[1] / "out" / "bench" / "drag_estimation.json"
+G = np.array([0.0, 0.0, -9.81])
+K0 = 0.0215
+STD = (0.002, 0.006, 0.002)
+RATE = 150.0
+FACTORS = (0.5, 1.0, 2.0)
+
+
+def flight(times: np.ndarray, k: float) -> tuple[np.ndarray, np.ndarray]:
+    def rhs(_, y):
+        return np.concatenate([y[3:], G - k * np.linalg.norm(y[3:]) * y[3:]])
+
+    y0 = [0.5, 2.6, 1.5, 0.1, -4.5, 2.8]
+    sol = solve_ivp(rhs, (0, times[-1]), y0, t_eval=times, rtol=1e-10, atol=1e-12)
+    return sol.y[:3].T, sol.y[3:].T
+
+
+def run(factor: float, accel_noise: float, runs: int, rng: np.random.Generator) -> dict:
+    times = np.arange(0, 1.3, 1 / RATE)
+    positions, velocities = flight(times, factor * K0)
+    n_b = 16  # t_b = 0.1 s
+    n_late = n_b + 45  # t_b + 0.3 s
+    ahead = 75  # 0.5 s
+    k_marks = {"0.1 s": 15, "0.4 s": 60, "1.0 s": 150}
+    errors = {(name, when): [] for name in ("prior", "matched", "k") for when in ("tb", "late")}
+    ks = {mark: [] for mark in k_marks}
+    nees = []
+    for _ in range(runs):
+        noisy = positions + rng.normal(0, STD, positions.shape)
+        stream = [
+            BallMeasurement(seq=j, t_capture=t, t_arrival=t, position=p, quality=1.0)
+            for j, (t, p) in enumerate(zip(times, noisy, strict=True))
+        ]
+        filters = {
+            "prior": DragEKF(G, EKFParameters(K0, STD, accel_noise)),
+            "matched": DragEKF(G, EKFParameters(factor * K0, STD, accel_noise)),
+            "k": DragEstimatingEKF(G, DragKParameters(K0, STD, accel_noise)),
+        }
+        for name, ekf in filters.items():
+            for j in range(len(times)):
+                ekf.update(stream[j])
+                for when, n in (("tb", n_b), ("late", n_late)):
+                    if j == n - 1:
+                        i = n - 1 + ahead
+                        error = ekf.prediction().position(times[i]) - positions[i]
+                        errors[name, when].append(np.abs(error))
+                if name == "k":
+                    for mark, n in k_marks.items():
+                        if j == n:
+                            ks[mark].append(ekf.drag_k / (factor * K0))
+                if name != "k" and j >= n_late:
+                    break
+        ekf = filters["k"]
+        truth = np.concatenate([positions[-1], velocities[-1], [factor * K0]])
+        error = ekf.x - truth
+        nees.append(float(error @ np.linalg.solve(ekf.P, error)))
+    mm = {
+        f"{name}, {when}": (1000 * np.median(np.array(v), axis=0)).round(1).tolist()
+        for (name, when), v in errors.items()
+    }
+    return {
+        "factor": factor,
+        "accel_noise": accel_noise,
+        "median_abs_deviation_mm_xyz": mm,
+        "k_over_true_mean_std": {m: [float(np.mean(v)), float(np.std(v))] for m, v in ks.items()},
+        "mean_nees_7dof_at_end": float(np.mean(nees)),
+    }
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--runs", type=int, default=40)
+    parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument("--out", type=Path, default=DEFAULT_OUT)
+    args = parser.parse_args(argv)
+    rng = np.random.default_rng(args.seed)
+    rows = [run(f, q, args.runs, rng) for q in (0.5, 0.0) for f in FACTORS]
+    for row in rows:
+        print(f"k = {row['factor']}x prior, accel_noise {row['accel_noise']}:")
+        for case, mm in row["median_abs_deviation_mm_xyz"].items():
+            print(f"  {case:14s} x/y/z {mm[0]:6.1f} {mm[1]:6.1f} {mm[2]:6.1f} mm")
+        ks = ", ".join(
+            f"{m}: {a:.2f} +- {s:.2f}" for m, (a, s) in row["k_over_true_mean_std"].items()
+        )
+        print(f"  k / k_true {ks}; mean NEES (7 dof) {row['mean_nees_7dof_at_end']:.2f}")
+    write_report({"runs": args.runs, "rows": rows}, args.out)
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -624,27 +624,88 @@ def cmd_make_videos(args: argparse.Namespace) -> int:
     return 0
 
 
+def _recording_paths(flag: str, data: str) -> list[Path]:
+    """The .tsv/.csv recordings of a directory, every one read once (errors name the line)."""
+    from ballcatch.recordings import read_recording
+
+    folder = Path(data)
+    paths = sorted([*folder.glob("*.tsv"), *folder.glob("*.csv")]) if folder.is_dir() else []
+    if not paths:
+        raise ConfigError(flag, f"{folder}: no .tsv or .csv recordings")
+    for path in paths:
+        read_recording(path)
+    return paths
+
+
+def cmd_calibrate_ball(args: argparse.Namespace) -> int:
+    """Fit the ball's drag (and an effective gravity) to recorded flights; write ``[ball]``."""
+    import tomli_w
+
+    from ballcatch.atomic import write_atomic
+    from ballcatch.ball_calibration import ball_section, calibrate
+    from ballcatch.recordings import free_flights, read_recording
+
+    cfg = _load(args.config)
+    out = _out_file("--out", args.out)
+    paths = _recording_paths("--data", args.data)
+    segments = [
+        s
+        for path in paths
+        for s in free_flights(read_recording(path), gravity=cfg.world.gravity)
+        if s.duration >= args.min_duration
+    ]
+    if not segments:
+        raise ConfigError("--data", f"{args.data}: no free flight of {args.min_duration:g} s")
+    result = calibrate(segments, cfg.world.gravity)
+    radius = cfg.ball.radius if args.radius is None else args.radius
+    mass = cfg.ball.mass if args.mass is None else args.mass
+    joint = result["joint"]
+    with_gravity = args.gravity == "fit" or (args.gravity == "auto" and joint["gravity_supported"])
+    k = joint["k"] if with_gravity else result["k"]
+    data = {"ball": ball_section(k["value"], radius, mass, cfg.world.air_density)}
+    if with_gravity:
+        data["world"] = {"gravity": joint["gravity"]["value"]}
+    header = (
+        f"# ballcatch calibrate-ball over {len(segments)} free flights of {args.data}\n"
+        f"# k = {k['value']:.5f} +- {k['se']:.5f} 1/m (spread across flights "
+        f"{k['spread']:.5f}); gravity "
+        + (f"fitted {joint['gravity']['value']:.3f} +- {joint['gravity']['se']:.3f} m/s^2\n"
+           if with_gravity else f"fixed at {cfg.world.gravity:g} m/s^2\n")
+    )  # fmt: skip
+    write_atomic(out, header + tomli_w.dumps(data))
+    load_config(out)  # what was written loads
+    print(f"calibrate-ball: {len(segments)} free flights from {len(paths)} files")
+    c_d = data["ball"]["drag_coefficient"]
+    print(f"  k = {k['value']:.5f} +- {k['se']:.5f} 1/m  (C_d {c_d:.4f} for r {radius:g} m, "
+          f"m {mass:g} kg)")  # fmt: skip
+    g = joint["gravity"]
+    print(f"  effective gravity {g['value']:.3f} +- {g['se']:.3f} m/s^2 "
+          f"({'written' if with_gravity else 'not written'})")  # fmt: skip
+    print(f"  wrote {out}")
+    return 0
+
+
 def cmd_experiment_real_flights(args: argparse.Namespace) -> int:
     """Every estimator on recorded flights: deviations after T_s and before the end."""
     from ballcatch.evaluation.real_flights import run_real_flights
-    from ballcatch.recordings import read_recording
 
     cfg = _load(args.config)
     out = _out_dir("--out", args.out)
-    data = Path(args.data)
-    paths = sorted([*data.glob("*.tsv"), *data.glob("*.csv")]) if data.is_dir() else []
-    if not paths:
-        raise ConfigError("--data", f"{data}: no .tsv or .csv recordings")
-    for path in paths:  # every file read once before any output (errors name the line)
-        read_recording(path)
-    report = run_real_flights(paths, out, cfg, args.rate, args.noise, args.seed)
+    paths = _recording_paths("--data", args.data)
+    report = run_real_flights(
+        paths, out, cfg, args.rate, args.noise, args.seed, calibrated=args.calibrated
+    )
     print(f"real flights: {len(report['segments'])} free-flight segments from {len(paths)} files")
-    for case, title in (("after_Ts", "0.5 s after T_s (or the end)"),
-                        ("before_end", "at the end, updated until")):  # fmt: skip
-        print(f"  median |deviation| [mm] {title}:")
-        for label, row in report["table"][case].items():
-            mm = {axis: value * 1e3 for axis, value in row["median"].items()}
-            print(f"    {label:28} x {mm['x']:5.1f}  y {mm['y']:5.1f}  z {mm['z']:5.1f}")
+    tables = [("", report["table"])]
+    if args.calibrated:
+        tables.append((" [ball calibrated, leave-one-out]", report["calibrated"]["table"]))
+    for suffix, table in tables:
+        for case, title in (("after_Ts", "0.5 s after T_s (or the end)"),
+                            ("before_end", "at the end, updated until")):  # fmt: skip
+            print(f"  median |deviation| [mm] {title}{suffix}:")
+            for label, row in table[case].items():
+                mm = {axis: value * 1e3 for axis, value in row["median"].items()}
+                print(f"    {label:28} x {mm['x']:5.1f}  y {mm['y']:5.1f}  z {mm['z']:5.1f}")
     print(f"  wrote {Path(args.out) / 'real_flights.json'} and a plot per segment")
     return 0
 
@@ -957,6 +1018,8 @@ def build_parser() -> argparse.ArgumentParser:
     e.add_argument("--noise", type=_real(0.0, 1.0), default=0.0,
                    help="added measurement noise, m")  # fmt: skip
     e.add_argument("--seed", type=_seed, default=0)
+    e.add_argument("--calibrated", action="store_true",
+                   help="also with the ball calibrated on the others (leave-one-out)")  # fmt: skip
     e.set_defaults(func=cmd_experiment_real_flights)
 
     p = sub.add_parser("lut", help="look-up tables of the selection criteria")
@@ -979,6 +1042,21 @@ def build_parser() -> argparse.ArgumentParser:
 
     p = sub.add_parser("coverage", parents=[common], help="where both stereo cameras see the ball")
     p.set_defaults(func=cmd_coverage)
+
+    p = sub.add_parser(
+        "calibrate-ball", parents=[common], help="fit the ball's drag to recorded flights"
+    )
+    p.add_argument("--data", required=True, help="directory of .tsv (Qualisys) / .csv files")
+    p.add_argument("--out", required=True, help="the TOML to write ([ball], maybe [world])")
+    p.add_argument("--radius", type=_real(0.0, 0.5, open_low=True),
+                   help="ball radius, m (default: the scenario's)")  # fmt: skip
+    p.add_argument("--mass", type=_real(0.0, 20.0, open_low=True),
+                   help="ball mass, kg (default: the scenario's)")  # fmt: skip
+    p.add_argument("--gravity", choices=("auto", "fit", "fixed"), default="auto",
+                   help="write the fitted gravity: if significant, always, never")  # fmt: skip
+    p.add_argument("--min-duration", type=_real(0.05, 10.0), default=0.35,
+                   help="shortest free flight used, s")  # fmt: skip
+    p.set_defaults(func=cmd_calibrate_ball)
 
     p = sub.add_parser(
         "drop-test", parents=[common], help="measure the ball's restitution in the plant"

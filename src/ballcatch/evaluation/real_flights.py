@@ -117,13 +117,15 @@ def run_real_flights(
     noise: float = 0.0,
     seed: int = 0,
     min_duration: float = 0.35,
+    calibrated: bool = False,
 ) -> dict:
     """Run the experiment on the recordings ``paths``; write ``out/real_flights.json`` and a
-    plot per segment; return the report."""
+    plot per segment; return the report. With ``calibrated``, also every estimator with the
+    ball calibrated held apart (`calibrated_held_apart`) under ``"calibrated"``."""
     cfg = real_flight_config(cfg)
     out.mkdir(parents=True, exist_ok=True)
     rng = np.random.default_rng(seed)
-    segments, evaluated = [], []
+    segments, evaluated, streams = [], [], []
     for path in paths:
         recording = read_recording(path)
         for segment in free_flights(recording, gravity=cfg.world.gravity):
@@ -132,6 +134,7 @@ def run_real_flights(
                 predictions = after_sample_periods(cfg, segment, stream)
                 evaluated.append(evaluate_segment(cfg, segment, stream, predictions))
                 segments.append((segment, predictions))
+                streams.append(stream)
     report = {
         "rate_hz": rate,
         "noise_m": noise,
@@ -140,10 +143,48 @@ def run_real_flights(
         "segments": evaluated,
         "table": _table(evaluated),
     }
+    if calibrated:
+        report["calibrated"] = calibrated_held_apart(cfg, [s for s, _ in segments], streams)
     write_json(out / "real_flights.json", report)
     for k, (segment, predictions) in enumerate(segments):
         _plot_segment(segment, predictions, out / f"segment_{k:02d}.png")
     return report
+
+
+def calibrated_config(cfg: ScenarioConfig, k: float, gravity: float) -> ScenarioConfig:
+    """``cfg`` with the ball's drag coefficient giving k and the world's gravity."""
+    from ballcatch.ball_calibration import drag_coefficient_for
+
+    data = config_to_dict(cfg)
+    data["ball"]["drag_coefficient"] = drag_coefficient_for(
+        k, cfg.ball.radius, cfg.ball.mass, cfg.world.air_density
+    )
+    data["world"]["gravity"] = gravity
+    return config_from_dict(data)
+
+
+def calibrated_held_apart(cfg: ScenarioConfig, segments: list[Segment], streams: list) -> dict:
+    """Leave-one-out: each segment judged with the ball calibrated on all the other segments
+    (`ballcatch.ball_calibration`), never on itself; the folds, their k and gravity, the
+    deviations and their table."""
+    from ballcatch.ball_calibration import calibrate, fold_calibration, held_apart_folds
+
+    result = calibrate(segments, cfg.world.gravity)
+    folds, evaluated = held_apart_folds(len(segments)), []
+    for fold in folds:
+        fold.update(fold_calibration(result, fold["fitted"]))
+        fold_cfg = calibrated_config(cfg, fold["k"], fold["gravity"])
+        segment, stream = segments[fold["judged"]], streams[fold["judged"]]
+        predictions = after_sample_periods(fold_cfg, segment, stream)
+        evaluated.append(evaluate_segment(fold_cfg, segment, stream, predictions))
+    return {
+        "gravity_fitted": result["joint"]["gravity_supported"],
+        "k_all": result["k"],
+        "joint_all": result["joint"],
+        "folds": folds,
+        "segments": evaluated,
+        "table": _table(evaluated),
+    }
 
 
 def _plot_segment(segment: Segment, predictions: dict, path: Path) -> None:

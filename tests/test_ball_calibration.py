@@ -156,3 +156,20 @@ def test_each_fold_is_calibrated_on_the_others_only(tmp_path):
     ks = [f["k"] for f in report["folds"]]
     assert ks[0] > ks[2]  # leaving out the low-drag flight raises k, the high-drag one lowers it
     assert report["table"]["after_Ts"]["drag_ekf, T_s = 0.1"]["n"] == 3
+
+
+def test_the_real_flights_held_apart_on_the_shipped_recordings(tmp_path, capsys):
+    import json
+
+    data = Path(__file__).resolve().parents[1] / "data" / "real_flights"
+    out = tmp_path / "rf"
+    assert main(["experiment", "real-flights", "--data", str(data), "--out", str(out),
+                 "--calibrated"]) == 0  # fmt: skip
+    report = json.loads((out / "real_flights.json").read_text())
+    held = report["calibrated"]
+    assert [f["judged"] for f in held["folds"]] == list(range(9))
+    assert all(f["judged"] not in f["fitted"] and len(f["fitted"]) == 8 for f in held["folds"])
+    before = report["table"]["after_Ts"]["drag_ekf, T_s = 0.1"]["median"]["z"]
+    after = held["table"]["after_Ts"]["drag_ekf, T_s = 0.1"]["median"]["z"]
+    assert after < 0.75 * before  # measured: 24.2 -> 12.1 mm
+    assert "leave-one-out" in capsys.readouterr().out

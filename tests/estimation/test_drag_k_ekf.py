@@ -7,33 +7,15 @@ import dataclasses
 
 import numpy as np
 import pytest
-from scipy.integrate import solve_ivp
+from flights import G, K, drag_flight, stream
 from scipy.stats import chi2
 
 from ballcatch.config import ScenarioConfig
 from ballcatch.estimation.ekf import DragEKF, DragEstimatingEKF, DragKParameters
 from ballcatch.estimation.pipeline import ThrowEstimator, make_estimator
 from ballcatch.estimation.prediction import DragPrediction
-from ballcatch.perception.measurement import BallMeasurement
 
-G = np.array([0.0, 0.0, -9.81])
-K = 0.0215  # the basketball's k, 1/m: the prior
 STD = (0.002, 0.006, 0.002)
-
-
-def drag_flight(times, p0=(0.5, 2.6, 1.5), v0=(0.1, -4.5, 2.8), k=K):
-    def rhs(_, y):
-        return np.concatenate([y[3:], G - k * np.linalg.norm(y[3:]) * y[3:]])
-
-    sol = solve_ivp(rhs, (0, times[-1]), [*p0, *v0], t_eval=times, rtol=1e-11, atol=1e-12)
-    return sol.y[:3].T, sol.y[3:].T
-
-
-def stream(times, positions):
-    return [
-        BallMeasurement(seq=i, t_capture=t, t_arrival=t + 0.01, position=p, quality=1.0)
-        for i, (t, p) in enumerate(zip(times, positions, strict=True))
-    ]
 
 
 @pytest.mark.parametrize("factor", [0.5, 1.0, 2.0])

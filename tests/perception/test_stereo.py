@@ -192,6 +192,16 @@ def _cut_ball(rig, radius, depth, side, cut):
     return camera.R_world_cam @ np.array([x, 0.0, depth]) + camera.p_world_cam
 
 
+def _rendered(rig, r, p):
+    """Both cameras' synthetic images of a ball of radius r at rest at p."""
+    return tuple(
+        SyntheticImager(c, r, SyntheticImageConfig(), np.random.default_rng(1)).render(
+            p, np.zeros(3)
+        )
+        for c in rig
+    )
+
+
 @pytest.mark.parametrize(
     ("depth", "side", "cut"), [(1.5, "left", 0.5), (2.0, "right", 0.3), (2.0, "right", 0.5)]
 )
@@ -199,12 +209,7 @@ def test_ball_cut_by_the_image_border_is_measured_from_its_rim(rig, cfg, depth, 
     r = cfg.ball.radius
     p = _cut_ball(rig, r, depth, side, cut)
     assert rig.camera2.sees_ball(p, r)[0] and not rig.camera1.sees_ball(p, r)[0]
-    images = tuple(
-        SyntheticImager(c, r, SyntheticImageConfig(), np.random.default_rng(1)).render(
-            p, np.zeros(3)
-        )
-        for c in rig
-    )
+    images = _rendered(rig, r, p)
     tracker = StereoTracker(rig, cfg.perception, r)
     m = tracker.process(StereoFrame(0, 0.0, images=images), t_arrival=0.0)
     assert isinstance(m, BallMeasurement)
@@ -223,12 +228,7 @@ def test_ball_cut_by_the_image_border_is_measured_from_its_rim(rig, cfg, depth, 
 
 def test_a_full_view_keeps_its_centroid_and_quality(rig, cfg):
     r, p = cfg.ball.radius, np.array([0.5, 0.8, 1.2])
-    images = tuple(
-        SyntheticImager(c, r, SyntheticImageConfig(), np.random.default_rng(1)).render(
-            p, np.zeros(3)
-        )
-        for c in rig
-    )
+    images = _rendered(rig, r, p)
     tracker = StereoTracker(rig, cfg.perception, r)
     m = tracker.process(StereoFrame(0, 0.0, images=images), t_arrival=0.0)
     assert isinstance(m, BallMeasurement) and m.quality > 0.9
@@ -240,12 +240,7 @@ def test_a_full_view_keeps_its_centroid_and_quality(rig, cfg):
 def test_ball_partly_hidden_by_the_arm_is_measured_from_its_rim(rig, cfg, cut, direction_deg):
     """The arm (yellow, not the ball's colour) in front of the ball hides part of it in camera 1."""
     r, p = cfg.ball.radius, np.array([0.6, 0.5, 1.1])
-    images = [
-        SyntheticImager(c, r, SyntheticImageConfig(), np.random.default_rng(1)).render(
-            p, np.zeros(3)
-        )
-        for c in rig
-    ]
+    images = list(_rendered(rig, r, p))
     ellipse = sphere_ellipse(rig.camera1.K, rig.camera1.to_camera(p), r)
     centre, size = ellipse.centre, ellipse.semi_axes[1]
     n = np.array([np.cos(np.radians(direction_deg)), np.sin(np.radians(direction_deg))])

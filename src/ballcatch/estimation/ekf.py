@@ -181,13 +181,17 @@ class DragEKF:
         return DragPrediction(
             t0=self.t,
             p0=self.x[:3],
-            v0=self.x[3:],
+            v0=self.x[3:6],
             gravity=self.gravity,
-            drag_k=self.params.drag_k,
-            state_covariance=self.P.copy(),
+            drag_k=self._drag_k(),
+            state_covariance=self.P[:6, :6].copy(),
             accel_noise=self.params.accel_noise,
             horizon=horizon,
         )
+
+    def _drag_k(self) -> float:
+        """The drag constant the prediction flies with, 1/m: the configured one."""
+        return self.params.drag_k
 
 
 #: Upper bound of the estimated drag constant, 1/m: a table-tennis ball (2.7 g, r = 20 mm,
@@ -292,16 +296,6 @@ class DragEstimatingEKF(DragEKF):
             x, P = self._with_k_prior(x, P)
         super().start_from(t, x, P)
 
-    def prediction(self, horizon: float = 2.5) -> DragPrediction | None:
-        if self.x is None:
-            return None
-        return DragPrediction(
-            t0=self.t,
-            p0=self.x[:3],
-            v0=self.x[3:6],
-            gravity=self.gravity,
-            drag_k=float(self.x[6]),
-            state_covariance=self.P[:6, :6].copy(),
-            accel_noise=self.params.accel_noise,
-            horizon=horizon,
-        )
+    def _drag_k(self) -> float:
+        """The estimated drag constant, 1/m (the prediction's uncertainty leaves k's out)."""
+        return float(self.x[6])

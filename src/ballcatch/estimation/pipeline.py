@@ -36,24 +36,20 @@ def make_estimator(name: str, cfg: ScenarioConfig, t_a: float) -> PaperRLS | Dra
     gravity = np.array([0.0, 0.0, -cfg.world.gravity])
     if name == "rls":
         return PaperRLS(gravity, t_a)
-    if name == "drag_ekf":
+    filters = {
+        "drag_ekf": (DragEKF, EKFParameters),
+        "drag_ekf_k": (DragEstimatingEKF, DragKParameters),
+    }
+    if name in filters:
+        make, parameters = filters[name]
         e = cfg.estimation
-        params = EKFParameters(
+        params = parameters(
             drag_k=drag_constant(cfg.ball, cfg.world),
             measurement_std=e.measurement_std,
             accel_noise=e.accel_noise,
             gate_chi2=e.gate_chi2,
         )
-        return DragEKF(gravity, params)
-    if name == "drag_ekf_k":
-        e = cfg.estimation
-        params = DragKParameters(
-            drag_k=drag_constant(cfg.ball, cfg.world),
-            measurement_std=e.measurement_std,
-            accel_noise=e.accel_noise,
-            gate_chi2=e.gate_chi2,
-        )
-        return DragEstimatingEKF(gravity, params)
+        return make(gravity, params)
     raise ValueError(f"estimator: expected one of {', '.join(ALL_ESTIMATORS)}, got {name!r}")
 
 

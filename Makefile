@@ -1,20 +1,44 @@
 # ballcatch: `make demo` and `make test` each do all the set-up on a fresh machine.
+SHELL  := /bin/bash
 PYTHON ?= python3
 VENV   := .venv
 BIN    := $(VENV)/bin
 STAMP  := $(VENV)/.installed
+LOCK   := requirements/lock.txt
 export MUJOCO_GL ?= egl
 
-.PHONY: setup browser test lint format demo bench clean
+.PHONY: setup lock check-latest browser test test-all lint format demo bench clean
 
 setup: $(STAMP)
 
-# Reinstall only when the package metadata changed (the install is editable).
-$(STAMP): pyproject.toml
+# Exact versions with their hashes from the lock (Python 3.11, Linux x86_64; `make lock`
+# refreshes it), then the package itself, editable, without touching them. Reinstalled only
+# when the lock or the package metadata changed.
+$(STAMP): pyproject.toml $(LOCK)
 	test -x $(BIN)/python || $(PYTHON) -m venv $(VENV)
-	$(BIN)/python -m pip install --quiet --upgrade pip
-	$(BIN)/python -m pip install --quiet -e '.[dev,ray]'
+	@$(BIN)/python -c 'import sys; v = sys.version_info[:2]; v == (3, 11) or print( \
+	  f"warning: the lock is for Python 3.11, this is {v[0]}.{v[1]}: versions may differ")'
+	$(BIN)/python -m pip install --quiet --require-hashes --only-binary :all: -r $(LOCK)
+	$(BIN)/python -m pip install --quiet --no-deps --no-build-isolation -e .
 	touch $(STAMP)
+
+# The lock from pyproject.toml's ranges (and requirements/build.in), newest versions allowed.
+lock: setup
+	$(BIN)/uv pip compile pyproject.toml requirements/build.in --extra dev --extra ray \
+	  --generate-hashes --python-version 3.11 --python-platform x86_64-manylinux_2_28 \
+	  --upgrade --custom-compile-command "make lock" --quiet -o $(LOCK)
+
+# The newest versions pyproject.toml allows, in a separate environment, on the fast tests:
+# a breaking release shows here before it reaches the lock (not part of .ci/run).
+check-latest: browser
+	rm -rf .venv-latest
+	$(PYTHON) -m venv .venv-latest
+	.venv-latest/bin/python -m pip install --quiet --upgrade pip
+	.venv-latest/bin/python -m pip install --quiet --upgrade --upgrade-strategy eager -e '.[dev,ray]'
+	.venv-latest/bin/python -m pip freeze --exclude-editable > .venv-latest/versions.txt
+	@diff <(grep -E '^[A-Za-z0-9_.-]+==' $(LOCK) | sed 's/ .*//' | tr A-Z_ a-z- | sort) \
+	  <(tr A-Z_ a-z- < .venv-latest/versions.txt | sort) | grep '^[<>]' || echo "same versions as the lock"
+	.venv-latest/bin/python -m pytest -q
 
 # The report test opens a page in headless Chromium (Debian's package), installed if missing.
 browser:
@@ -24,6 +48,10 @@ browser:
 
 test: setup browser
 	$(BIN)/python -m pytest -q
+
+# the default suite and the slow tier
+test-all: setup browser
+	$(BIN)/python -m pytest -q -m ''
 
 lint: setup
 	$(BIN)/ruff check src tests benchmarks
@@ -56,4 +84,4 @@ bench: setup
 	$(BIN)/python benchmarks/document.py
 
 clean:
-	rm -rf out .pytest_cache build *.egg-info src/*.egg-info
+	rm -rf out .pytest_cache build *.egg-info src/*.egg-info .venv-latest

@@ -12,6 +12,7 @@ import dataclasses
 import hashlib
 import json
 import os
+import platform
 import signal
 import socket
 import subprocess
@@ -19,6 +20,8 @@ import sys
 import time
 from pathlib import Path
 
+import mujoco
+import numpy as np
 import pytest
 
 from ballcatch.config import ConfigError, ScenarioConfig, config_to_dict, save_config
@@ -87,6 +90,11 @@ def test_the_manifest_names_the_run_and_a_resume_must_match_it(tmp_path, fake, m
     assert manifest["perception"] == "ideal" and manifest["robot"] == "rx90b"
     assert manifest["code"]["version"] == "0.1.0" and manifest["code"]["git"]
     assert manifest["created"].startswith("20") and manifest["extent"]["n_throws"] == 3
+    # what ran it: the installed versions (a `make setup` environment: the lock's)
+    env = manifest["environment"]
+    assert env["packages"]["mujoco"] == mujoco.__version__
+    assert env["packages"]["numpy"] == np.__version__
+    assert env["python"] == platform.python_version() and env["cpu"]
     before = (out / "results.jsonl").read_text()
     # another seed, distribution, perception or scenario: refused with one line, nothing run
     config = tmp_path / "other.toml"

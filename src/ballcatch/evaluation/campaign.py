@@ -257,6 +257,58 @@ def code_version() -> dict:
     return {"version": version, "git": commit}
 
 
+def environment() -> dict:
+    """What ran a result besides the code: the Python and the platform, the CPU (its model and
+    the one numba compiles for), the BLAS libraries in use with their threads and kernels
+    (threadpoolctl), and the version of every installed distribution (name -> version; a
+    `make setup` environment holds requirements/lock.txt's). Results whose closed loops
+    differ only here may still differ in their last bits (docs/reproduction.md)."""
+    import platform
+    from importlib import metadata
+
+    packages = {}
+    for dist in metadata.distributions():
+        name = dist.metadata["Name"]
+        if name:
+            packages[name.lower().replace("_", "-")] = dist.version
+    try:
+        from threadpoolctl import threadpool_info
+
+        blas = [
+            {k: info.get(k) for k in ("internal_api", "version", "num_threads", "architecture")}
+            for info in threadpool_info()
+        ]
+    except ImportError:  # pragma: no cover - a runtime dependency
+        blas = []
+    try:
+        import llvmlite.binding
+
+        numba_cpu = os.environ.get("NUMBA_CPU_NAME") or llvmlite.binding.get_host_cpu_name()
+    except (ImportError, AttributeError, RuntimeError):  # pragma: no cover
+        numba_cpu = None
+    return {
+        "python": platform.python_version(),
+        "platform": platform.platform(),
+        "cpu": _cpu_model(),
+        "numba_cpu": numba_cpu,
+        "blas": blas,
+        "packages": dict(sorted(packages.items())),
+    }
+
+
+def _cpu_model() -> str:
+    """The CPU's model name (Linux's /proc/cpuinfo), else `platform.processor()`."""
+    import platform
+
+    try:
+        for line in Path("/proc/cpuinfo").read_text().splitlines():
+            if line.startswith("model name"):
+                return line.split(":", 1)[1].strip()
+    except OSError:
+        pass
+    return platform.processor() or platform.machine()
+
+
 def make_manifest(
     kind: str,
     seed: int,
@@ -266,7 +318,7 @@ def make_manifest(
     **extent,
 ) -> dict:
     """A run directory's ``manifest.json`` (`COMPARED` fields, ``extent``: what the run covers
-    now, e.g. the number of throws; ``code``; ``created``)."""
+    now, e.g. the number of throws; ``code``; ``environment`` (`environment`); ``created``)."""
     from datetime import UTC, datetime
 
     return {
@@ -278,6 +330,7 @@ def make_manifest(
         "robot": cfg.robot.name,
         "extent": extent,
         "code": code_version(),
+        "environment": environment(),
         "created": datetime.now(UTC).isoformat(timespec="seconds"),
     }
 
@@ -330,11 +383,19 @@ def check_manifest(out: Path, manifest: dict, results: Path) -> dict:
     if old.get("code") != manifest["code"]:
         _warn(f"{out}: resumed with another code version ({_short(old.get('code'))} there, "
               f"{_short(manifest['code'])} now)")  # fmt: skip
+    if old.get("environment", {}).get("packages") != manifest["environment"]["packages"]:
+        _warn(f"{out}: resumed with other package versions than the run began with "
+              f"({MANIFEST} keeps both)")  # fmt: skip
     resumed = [*old.get("resumed", []), {
         "at": datetime.now(UTC).isoformat(timespec="seconds"), "code": manifest["code"],
-        "extent": manifest["extent"],
+        "environment": manifest["environment"], "extent": manifest["extent"],
     }]  # fmt: skip
-    new = {**manifest, "created": old.get("created", manifest["created"]), "resumed": resumed}
+    new = {
+        **manifest,
+        "created": old.get("created", manifest["created"]),
+        "environment": old.get("environment", manifest["environment"]),
+        "resumed": resumed,
+    }
     write_json(path, new)
     return new
 

@@ -73,6 +73,7 @@ bench: setup
 	$(BIN)/python benchmarks/real_flight_limits.py
 	$(BIN)/python benchmarks/spin.py
 	$(BIN)/python benchmarks/planning.py
+	$(BIN)/python benchmarks/range_margin.py
 	$(BIN)/python benchmarks/kinematics.py
 	$(BIN)/python benchmarks/oracle.py
 	$(BIN)/python benchmarks/ablation.py

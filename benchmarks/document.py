@@ -27,6 +27,7 @@ ORDER = (
     "perception",
     "estimation",
     "planning",
+    "range_margin",
     "kinematics",
     "oracle",
     "ablation",

@@ -773,6 +773,10 @@ class PlanningConfig(Section):
         check_dt: sampling of the full kinematic check, s; torque_dt: of the torque check, s.
         torque_margin, speed_margin: fractions of the torque and joint speed limits a plan
             may use.
+        range_margin: from the catching contact on (the stop and the pose at rest), every
+            joint keeps at least this far from both ends of its range, rad: room for the
+            balancing, which tilts the plate with every joint (docs/planning.md, "Room at the
+            range ends").
         floor_clearance: least height of the plate's lowest rim point, m.
         base_keep_out, base_height: the plate centre and the wrist centre stay this far from
             the base axis (m) below this height (m).
@@ -848,6 +852,7 @@ class PlanningConfig(Section):
     torque_dt: float = bounded(0.02, ge=1e-4)  # s
     torque_margin: float = bounded(0.9, gt=0.0, le=1.0)
     speed_margin: float = bounded(1.0, gt=0.0, le=1.0)
+    range_margin: float = bounded(math.radians(5.0), ge=0.0, le=0.5)  # rad
     floor_clearance: float = bounded(0.05, ge=0.0)  # m
     base_keep_out: float = bounded(0.25, ge=0.0)  # m
     base_height: float = bounded(0.6, ge=-_WORLD, le=_WORLD)  # m

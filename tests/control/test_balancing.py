@@ -98,3 +98,60 @@ def test_a_joint_at_its_stop_is_held_and_the_others_tilt_the_plate(robot):
     np.testing.assert_allclose(p2, p, atol=2e-4)  # small-motion linearisation
     tilt = np.cross(R[:, 2], R2[:, 2])
     np.testing.assert_allclose(R.T @ tilt, [0.0, 0.02, 0.0], atol=1e-3)
+
+
+def test_a_wrist_at_its_stop_does_not_freeze_the_balancing(robot):
+    """The default toss's plan once ended with joint 5 0.04 deg from its stop, inside the
+    0.01 rad hold margin, and the balancing had taken it a little below the plan: the braking
+    bound then measured its room to the margin (none) while the hold let it go back up to the
+    plan, and the step scaled down for it held every joint still while the ball rolled off.
+    Now both bounds are the same: the plate turns on as the law asks, joint 5 no further than
+    the plan's angle."""
+    from ballcatch.config import ScenarioConfig
+    from ballcatch.control.plate_balancer import PlateBalancer
+
+    balancer = PlateBalancer(ScenarioConfig(), robot)
+    assert balancer.limits  # the default: speed, braking and range bounds
+    q = robot.ik(np.array([0.5, 0.25, 0.83]), np.eye(3))[0].copy()
+    high = robot.joint_limits[4, 1]
+    q[4] = high - np.radians(0.04)
+    _, R = robot.fk(q)
+    J = robot.jacobian(q)
+    zero = np.zeros(6)
+    for axis in ([1.0, 0, 0], [-1.0, 0, 0], [0, 1.0, 0], [0, -1.0, 0]):
+        # the offsets so far: a 0.01 rad tilt (joint 5 taken below the plan, or held at it)
+        before = np.concatenate([zero[:3], R @ (0.01 * np.array(axis))])
+        balancer._dq_prev = balancing_joints(robot, q, R, before)
+        assert q[4] + balancer._dq_prev[4] <= q[4] + 1e-12
+        # this period: 1e-4 rad further
+        twist = np.concatenate([zero[:3], R @ (0.0101 * np.array(axis))])
+        dq = balancing_joints(robot, q, R, twist)
+        out = balancer._within_limits(q, zero, R, dq, (zero[:2], zero[:2]))
+        assert q[4] + out[4] <= q[4] + 1e-12  # never past the plan, which is past the margin
+        step = J @ (out - balancer._dq_prev)
+        tilt = R[:, :2].T @ step[3:]  # about the plate's x and y (its normal turn is free)
+        np.testing.assert_allclose(tilt, 1e-4 * np.array(axis)[:2], atol=2e-6)
+
+
+def test_a_balancing_step_faster_than_the_speed_bound_is_scaled_down(robot):
+    """An offset step that would make a joint of the balanced reference faster than
+    ``balance_speed_fraction`` of its limit is scaled down, all joints alike (the plate still
+    moves the way the law asked, less far), and counted in ``limited_periods``."""
+    from ballcatch.config import ScenarioConfig
+    from ballcatch.control.plate_balancer import PlateBalancer
+
+    cfg = ScenarioConfig()
+    balancer = PlateBalancer(cfg, robot)
+    q = robot.ik(np.array([0.5, 0.1, 0.9]), np.eye(3))[0]
+    _, R = robot.fk(q)
+    plan_qd = np.zeros(6)
+    twist = np.concatenate([np.zeros(3), R @ np.array([0.02, 0.01, 0.0])])  # in one period
+    dq = balancing_joints(robot, q, R, twist)
+    limits = cfg.catching.balance_speed_fraction * robot.velocity_limits
+    assert np.any(np.abs(dq) / balancer.dt > limits)  # asks too much
+    out = balancer._within_limits(q, plan_qd, R, dq, (np.zeros(2), np.zeros(2)))
+    assert balancer.limited_periods == 1
+    assert np.all(np.abs(out) / balancer.dt <= limits + 1e-9)
+    scale = out[np.abs(dq) > 1e-9] / dq[np.abs(dq) > 1e-9]
+    np.testing.assert_allclose(scale, scale[0], rtol=1e-9)  # all joints alike
+    assert 0.0 < scale[0] < 1.0

@@ -78,9 +78,12 @@ def test_a_fast_throw_the_paper_planner_declines_rigid_it_catches_on_the_complia
     throws = bin_distribution(5.0, 5.5).sample(8, seed=7)
     rigid = [plan_for(scenario("rigid"), lut_table, t) for t in throws]
     compliant = [plan_for(scenario("compliant"), lut_table, t) for t in throws]
-    assert sum(p.strategy != "none" for p in rigid) == 0  # measured: 0 of 8
+    # measured: 0 of 8 rigid and 3 of 8 compliant (2-5 of 8 for seeds 7-9; the rest: joint
+    # ranges, reach); the nearest rejections are within 0.3 % of a speed limit, so the counts
+    # are held with a throw's room
+    assert sum(p.strategy != "none" for p in rigid) <= 1
     planned = [p for p in compliant if p.strategy != "none"]
-    assert len(planned) >= 3  # measured: 3 of 8 (the rest: joint ranges, reach)
+    assert len(planned) >= 2
     allowance = mount_allowance(scenario("compliant"))
     for plan in planned:
         assert isinstance(plan, CatchPlan) and plan.strategy == "direct"

@@ -50,7 +50,9 @@ def test_a_plan_never_puts_the_ball_against_the_arm(lut_cache):
     """The TX90 folds its wrist back on this throw (envelope seed 15, 2.5-3 m/s, the first):
     before the check the moving first contact pressed the ball against the forearm (MuJoCo
     contact with link3 at the rebound) and it bounced off; now every plan keeps the ball at
-    the plate centre at least ``arm_clearance`` from the arm at its contacts."""
+    the plate centre at least ``arm_clearance`` from the arm at its contacts. Over the 24
+    throws of envelope seed 15 (3 per bin): 18-19 planned and 36-38 contacts checked, as the
+    throws are or moved by 1e-9 m."""
     from ballcatch.config import scenario_for
     from ballcatch.evaluation.envelope import envelope_throws
     from ballcatch.evaluation.oracle import start_time, true_flight
@@ -64,7 +66,7 @@ def test_a_plan_never_puts_the_ball_against_the_arm(lut_cache):
     table = load_or_build(robot, GridSpec.from_config(cfg), directory=lut_cache, progress=False)
     planner = CatchPlanner.from_config(cfg, robot, table, DynamicsModel(robot))
     checked = 0
-    for _, _, throw in envelope_throws(3, 15)[:6]:
+    for _, _, throw in envelope_throws(3, 15):
         flight = true_flight(cfg, throw)
         plan = planner.plan(flight, RobotState(start_time(cfg, flight), robot.ready, np.zeros(6)))
         if plan is None or not hasattr(plan, "contacts"):
@@ -75,4 +77,4 @@ def test_a_plan_never_puts_the_ball_against_the_arm(lut_cache):
             gap = robot.volume.clearance(q, p + 0.119 * R[:, 2])[0] - 0.119
             assert gap >= cfg.planning.arm_clearance - 1e-6
             checked += 1
-    assert checked >= 4
+    assert checked >= 20

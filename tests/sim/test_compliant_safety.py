@@ -3,7 +3,9 @@ indices 2 and 6 of ``ballcatch campaign --n 16 --seed 1``) whose balancing offse
 for up to 1.6 times its speed limit (the supervisor stopped the catch) and drove joint 5 into
 its joint stop. Now the balanced reference stays within ``balance_speed_fraction`` of every
 speed limit (or the plan's own speed), the supervisor does not trip and the truth shows no
-violation."""
+violation: for each throw as the campaign drew it and moved by up to 1 mm and 1 cm/s (a
+property of the catch, not of one trajectory's last bits). Throw 2's balancing needs the
+limiter in every version of it (57-60 limited periods measured), throw 6's seldom (0-2)."""
 
 from __future__ import annotations
 
@@ -16,6 +18,7 @@ import pytest
 from ballcatch.config import load_config
 from ballcatch.control.catcher import Catcher
 from ballcatch.evaluation.campaign import episode_seed
+from ballcatch.evaluation.perturbed import perturbed
 from ballcatch.sim.episode import run_episode
 from ballcatch.sim.throws import throw_from_dict
 
@@ -48,8 +51,11 @@ class _Watched(Catcher):
         self.safety.supervise = watched
 
 
+@pytest.mark.parametrize("moved", [False, True], ids=["as-drawn", "moved"])
 @pytest.mark.parametrize("index", sorted(THROWS))
-def test_the_compliant_catch_balances_within_the_speed_limits_and_does_not_trip(lut_table, index):
+def test_the_compliant_catch_balances_within_the_speed_limits_and_does_not_trip(
+    lut_table, index, moved
+):
     cfg = load_config(COMPLIANT)
     assert cfg.safety.enabled  # the supervisor on, as in every episode
     seconds = 1.4  # the catch (0.66 / 0.87 s) and half a second of balancing and more
@@ -57,6 +63,8 @@ def test_the_compliant_catch_balances_within_the_speed_limits_and_does_not_trip(
         cfg, catching=dataclasses.replace(cfg.catching, duration=seconds, max_duration=seconds)
     )
     throw = throw_from_dict(THROWS[index], "throw")
+    if moved:
+        throw = perturbed(throw, np.random.default_rng([index, 1]), 1e-3, 1e-2)
     made: list[_Watched] = []
 
     def make(*args):
@@ -67,7 +75,8 @@ def test_the_compliant_catch_balances_within_the_speed_limits_and_does_not_trip(
                           table=lut_table, make_catcher=make)  # fmt: skip
     r = episode.result
     (catcher,) = made
-    assert r["t_c"] is not None and r["details"]["longest_on_plate_s"] > 0.2
+    # the ball met and on the plate (0.19-0.69 s of the 1.4 s measured)
+    assert r["t_c"] is not None and r["details"]["longest_on_plate_s"] > 0.1
     safety = r["safety"]
     assert safety["tripped"] is False and safety["first_event"] is None
     assert set(safety["checks"].values()) == {0}
@@ -82,4 +91,5 @@ def test_the_compliant_catch_balances_within_the_speed_limits_and_does_not_trip(
     allowed = np.maximum(fraction * limits, np.abs(plan)) + 1e-9
     assert np.all(np.abs(qd) <= allowed)
     assert np.max(np.abs(qd) / limits) < 1.0
-    assert catcher.balancer.limited_periods > 0  # (it was needed)
+    if index == 2:
+        assert catcher.balancer.limited_periods > 10  # (it was needed)

@@ -97,6 +97,27 @@ def test_the_default_throws_are_caught_with_rendered_images(cfg, lut_table, name
     assert episode.result["perception"] == "rendered"
 
 
+@pytest.mark.slow
+def test_the_default_throws_are_caught_when_moved_by_a_millimetre(lut_cache, monkeypatch):
+    """Issue 25's robustness target: each default throw moved by up to 1 mm and 1 cm/s, seeds
+    0-19, synthetic images: 60 of 60 caught, and no plan ends within the range margin
+    (`benchmarks/range_margin.py` prints the same figures; about 3 min on 2 cores)."""
+    from ballcatch.evaluation.perturbed import perturbed_defaults, run_perturbed_defaults
+
+    monkeypatch.setenv("BALLCATCH_CACHE", str(lut_cache))  # the session's tables, for workers
+    cfg = ScenarioConfig()
+    records = list(
+        run_perturbed_defaults(cfg, perturbed_defaults(20), "synthetic", workers=2, progress=False)
+    )
+    assert len(records) == 60
+    results = [record["result"] for _, record in records]
+    lost = [(t.name, t.seed, r["outcome"]) for (t, _), r in zip(records, results, strict=True)
+            if r["outcome"] != "caught"]  # fmt: skip
+    assert not lost
+    margin = cfg.planning.range_margin
+    assert all(r["range_clearance"] >= margin - 1e-9 for r in results)
+
+
 def test_a_throw_far_out_of_reach_gives_no_catch_and_leaves_the_robot_where_it_was(
     cfg, lut_table, robot
 ):

@@ -67,33 +67,69 @@ class BalanceSample:
 RANGE_MARGIN = 0.01
 
 
+def range_bounds(robot: Robot, q: Array, margin: float = RANGE_MARGIN) -> tuple[Array, Array]:
+    """The joint angles (6,), (6,) the balancing may command from q (6,): each range less
+    ``margin`` (rad) at both ends, but never tighter than q itself (a joint already within the
+    margin may stay, not go further), and never past the range's ends."""
+    low, high = robot.joint_limits[:, 0], robot.joint_limits[:, 1]
+    return (
+        np.clip(np.minimum(low + margin, q), low, high),
+        np.clip(np.maximum(high - margin, q), low, high),
+    )
+
+
 def balancing_joints(
-    robot: Robot, q: Array, R_plate: Array, twist: Array, margin: float = RANGE_MARGIN
+    robot: Robot,
+    q: Array,
+    R_plate: Array,
+    twist: Array,
+    bounds: tuple[Array, Array] | None = None,
+    J: Array | None = None,
 ) -> Array:
     """Joint offsets (6,) that move the plate by the small displacement ``twist`` (6,)
     (linear m, then rotation rad, world axes) from configuration q, the turn about the plate's
     normal left free (the plate is round): five conditions on six joints, least norm.
 
-    A joint that would pass within ``margin`` (rad) of a limit is held there and the other
-    five joints do the motion: plans often end with the wrist's joint 5 less than a degree from
-    its stop, and clipping it alone would turn the plate about another point than the one asked
-    for, or not at all."""
-    J = robot.jacobian(q)
+    ``bounds``: the angles (6,), (6,) q + dq stays within (default: `range_bounds` of q). A
+    joint whose offset would leave them is held at its bound and the other joints do the
+    motion: plans can end with the wrist's joint 5 less than a degree from its stop, and
+    clipping it alone would turn the plate about another point than the one asked for, or not
+    at all. Where the joints left cannot do the whole motion (a spherical wrist's joint 5 held
+    leaves four joints that tilt or move the plate, for five conditions), the tilt comes first
+    and the plate centre's displacement is met as nearly as the rest allows (`_tilt_first`).
+    ``J``: the Jacobian (6, 6) at q, if the caller has it."""
+    J = robot.jacobian(q) if J is None else J
     A = np.vstack([J[:3], R_plate[:, :2].T @ J[3:]])  # position and the two tilts
     b = np.concatenate([twist[:3], R_plate[:, :2].T @ twist[3:]])
-    low, high = robot.joint_limits[:, 0] + margin, robot.joint_limits[:, 1] - margin
+    low, high = range_bounds(robot, q) if bounds is None else bounds
     free = np.ones(6, dtype=bool)
     dq = np.zeros(6)
-    for _ in range(3):
-        dq_free, *_ = np.linalg.lstsq(A[:, free], b - A[:, ~free] @ dq[~free], rcond=1e-9)
-        dq[free] = dq_free
-        target = np.clip(q + dq, np.minimum(low, q), np.maximum(high, q))
+    for _ in range(6):
+        dq[free] = _tilt_first(A[:, free], b - A[:, ~free] @ dq[~free])
+        target = np.clip(q + dq, low, high)
         held = free & (target != q + dq)
         if not held.any():
             break
         dq[held] = target[held] - q[held]
         free &= ~held
-    return np.clip(q + dq, robot.joint_limits[:, 0], robot.joint_limits[:, 1]) - q
+        if not free.any():
+            break
+    return np.clip(q + dq, low, high) - q
+
+
+def _tilt_first(A: Array, b: Array) -> Array:
+    """The least-norm x (n,) with A x = b for the five conditions A (5, n), b (5,) (plate
+    centre displacement, rows 0-2; the two tilts, rows 3-4); where the columns cannot meet all
+    five (rank < 5), the tilts exactly (least norm) and the displacement in least squares in
+    what they leave free (task priority)."""
+    x, _, rank, _ = np.linalg.lstsq(A, b, rcond=1e-9)
+    if rank >= 5:
+        return x
+    tilt, move = A[3:], A[:3]
+    tilt_pinv = np.linalg.pinv(tilt, rcond=1e-9)
+    x = tilt_pinv @ b[3:]
+    free = np.eye(A.shape[1]) - tilt_pinv @ tilt
+    return x + np.linalg.pinv(move @ free, rcond=1e-9) @ (b[:3] - move @ x)
 
 
 class _SecondOrder:
@@ -338,12 +374,16 @@ class PlateBalancer:
         rate = (dq - self._dq_prev) / dt
         wanted = qd_d + rate
         low, high = self.robot.joint_limits[:, 0], self.robot.joint_limits[:, 1]
-        # towards a range's end (less the hold margin of `balancing_joints`) no faster than
-        # it can stop there at the joint's braking deceleration
+        # towards the bound `balancing_joints` holds a joint at (its range's end less the hold
+        # margin, or the plan's angle where the plan goes further) no faster than it can stop
+        # there at the joint's braking deceleration; the same bound for both, else a plan
+        # ending within the margin, the offsets a little inside it, leaves the joint no motion
+        # back towards the plan, and the step scaled down with it moves no joint at all
         q_ref = q_d + self._dq_prev
         brake = self._brake
-        up = np.sqrt(2.0 * brake * np.maximum(high - RANGE_MARGIN - q_ref, 0.0))
-        down = np.sqrt(2.0 * brake * np.maximum(q_ref - low - RANGE_MARGIN, 0.0))
+        hold_low, hold_high = range_bounds(self.robot, q_d)
+        up = np.sqrt(2.0 * brake * np.maximum(hold_high - q_ref, 0.0))
+        down = np.sqrt(2.0 * brake * np.maximum(q_ref - hold_low, 0.0))
         upper = np.maximum(np.minimum(self._speed_bound, up), qd_d)
         lower = np.minimum(np.maximum(-self._speed_bound, -down), qd_d)
         over = (wanted > upper) | (wanted < lower)

@@ -115,6 +115,15 @@ def summarize(records: list[dict]) -> dict:
         key: sum(1 for r in results if r.get("safety", {}).get(key, 0) > 0)
         for key in ("torque_saturation_periods", "joint_limit_approach_periods", "violations")
     }
+    # plans that end within their planner's range margin of a joint's range end (`range_margin`
+    # of `ballcatch.config.PlanningConfig`: none should)
+    clearances = [r["range_clearance"] for r in results if r.get("range_clearance") is not None]
+    within_margin = sum(
+        1
+        for r in results
+        if r.get("range_clearance") is not None
+        and r["range_clearance"] < r.get("planning", {}).get("range_margin", 0.0) - 1e-9
+    )
     # the balls the plate met (it touched them): caught, dropped or bounced off after it
     met = sum(outcomes[name] for name in ("caught", "dropped", "bounced_off"))
     return {
@@ -136,6 +145,12 @@ def summarize(records: list[dict]) -> dict:
         "plan_latency_ms": _stats(latencies),
         "first_plan_latency_ms": _stats(first_latencies),
         "settle_time_s": _settle_stats(settle, len(caught_results)),
+        "range_clearance_rad": {
+            "n": len(clearances),
+            "min": min(clearances) if clearances else None,
+            "median": float(np.median(clearances)) if clearances else None,
+        },
+        "plans_within_range_margin": within_margin,
         "late_plans": sum(r.get("late_plans", 0) for r in results),
         "planned_after_a_decline": sum(
             1 for r in results if r.get("first_decision") == "none" and r["strategy"] != "none"

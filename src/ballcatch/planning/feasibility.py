@@ -151,11 +151,18 @@ class Feasibility:
             )
         return Qd, Qdd, load
 
-    def stop_room(self, Q: Array, Qd: Array, duration: Array | float) -> Array:
+    def stop_room(self, Q: Array, Qd: Array, duration: Array | float, margin: float = 0.0) -> Array:
         """Whether each joint state (k, 6) moving at Qd can come to rest within the joint
-        ranges in ``duration`` s (a joint decelerating evenly travels qd T / 2 more), (k,)."""
+        ranges, less ``margin`` rad at both ends, in ``duration`` s (a joint decelerating
+        evenly travels qd T / 2 more), (k,)."""
         end = Q + 0.5 * Qd * np.asarray(duration, dtype=float).reshape(-1, 1)
-        return self.robot.within_joint_limits(end)
+        return self.robot.within_joint_limits(end, margin)
+
+    def catch_room(self, Q: Array, Qd: Array, duration: Array | float) -> Array:
+        """`stop_room` for catches: the catch poses Q (k, 6) and the rest they stop at, each
+        ``range_margin`` from every range end (room left for the balancing), (k,)."""
+        m = self.settings.range_margin
+        return self.robot.within_joint_limits(Q, m) & self.stop_room(Q, Qd, duration, m)
 
     # ---- the plate and the ball ------------------------------------------------------------
     def ball_overlap(self, P: Array, R: Array, ball: Array, margin: Array | float) -> Array:
@@ -280,6 +287,17 @@ class Feasibility:
             i, j = np.argwhere(outside)[0]
             bound = high[j] if Q[i, j] > high[j] else low[j]
             return reject(Limit.JOINT_RANGE, i, int(j) + 1, float(Q[i, j]), float(bound))
+        # from the catch on (the stop and the rest), room for the balancing at every range end
+        catch = [t for t, phase in phases if phase == Phase.STOP]
+        if catch and s.range_margin > 0.0:
+            rows = np.flatnonzero(times >= catch[-1] - 1e-9)
+            m = s.range_margin
+            near = (Q[rows] < low + m - 1e-9) | (Q[rows] > high - m + 1e-9)
+            if near.any():
+                k, j = np.argwhere(near)[0]
+                i = int(rows[k])
+                bound = high[j] - m if Q[i, j] > high[j] - m else low[j] + m
+                return reject(Limit.RANGE_MARGIN, i, int(j) + 1, float(Q[i, j]), float(bound))
         speed_load = np.abs(Qd) / robot.velocity_limits
         too_fast = np.abs(Qd) > self.speed_limits
         if too_fast.any():

@@ -209,7 +209,11 @@ def screen_catches(
     finite = np.all(np.isfinite(qd_c), axis=1)
     speed = np.linalg.norm(V_plate[rows], axis=1)
     qd_safe = np.where(finite[:, None], qd_c, 0.0)
-    room = feas.stop_room(q_c, qd_safe, speed / stop_limit(ctx))
+    room = feas.catch_room(q_c, qd_safe, speed / stop_limit(ctx))
+    # for the rejections: 1 room, 2 only the range margin takes it, 0 the range does
+    room_code = np.where(
+        room, 1, np.where(feas.stop_room(q_c, qd_safe, speed / stop_limit(ctx)), 2, 0)
+    )
     n = len(rows)
     load = contact_load.copy()
     inside = np.zeros(n, dtype=bool)
@@ -284,7 +288,7 @@ def screen_catches(
                 rejections[k] = Rejection(strategy, Limit.UNREACHABLE, Phase.CATCH, t=float(x.t))
                 continue
             rejections[k] = _worst(
-                ctx, strategy, float(x.t), finite[mine], room[mine], inside[mine],
+                ctx, strategy, float(x.t), finite[mine], room_code[mine], inside[mine],
                 load[mine], contact_load[mine], qd_safe[mine], clear[mine], phase,
             )  # fmt: skip
         return options, rejections
@@ -293,7 +297,7 @@ def screen_catches(
             continue
         mine = rows == i
         rejections[i] = _worst(
-            ctx, strategy, float(times[i]), finite[mine], room[mine], inside[mine],
+            ctx, strategy, float(times[i]), finite[mine], room_code[mine], inside[mine],
             load[mine], contact_load[mine], qd_safe[mine], clear[mine], phase,
         )  # fmt: skip
     return options, rejections
@@ -357,7 +361,8 @@ def _worst(
 ) -> Rejection:
     """The rejection of a catch time none of whose configurations passed: that of the
     configuration that came closest (the least joint-speed load); ``qd``: the contact joint
-    rates per configuration."""
+    rates per configuration; ``room``: 1 where there is room to stop, 2 where only the range
+    margin takes it, 0 where the range does."""
     s = ctx.settings
     if not finite.any():
         return Rejection(strategy, Limit.SINGULAR, Phase.CATCH, t=t)
@@ -371,8 +376,9 @@ def _worst(
         return Rejection(strategy, Limit.JOINT_RANGE, phase, t=t)
     if load[k] > s.speed_margin:
         return Rejection(strategy, Limit.JOINT_SPEED, phase, t=t, value=float(load[k]), bound=1.0)
-    if not room[k]:
-        return Rejection(strategy, Limit.JOINT_RANGE, Phase.STOP, t=t)
+    if room[k] != 1:
+        limit = Limit.RANGE_MARGIN if room[k] == 2 else Limit.JOINT_RANGE
+        return Rejection(strategy, limit, Phase.STOP, t=t)
     if not clear[k]:
         return Rejection(strategy, Limit.HITS_BALL, phase, t=t)
     return Rejection(strategy, Limit.JOINT_RANGE, phase, t=t)
@@ -407,7 +413,7 @@ def stop_variants(ctx: PlanningContext, option: CatchOption) -> list[tuple[str, 
     gentle = float(stop_deceleration(speed, stop_limit(ctx), s.min_stop_time))
     # the gentle stop goes further: not worth building if a joint would leave its range on
     # the way (the cheap room check of `Feasibility.stop_room`)
-    room = ctx.feasibility.stop_room(option.q[None], option.qd[None], speed / gentle)[0]
+    room = ctx.feasibility.catch_room(option.q[None], option.qd[None], speed / gentle)[0]
     variants: list[tuple[str, float]] = []
     for shape in s.stop_shapes:
         if shape == "cartesian":

@@ -101,6 +101,7 @@ class Limit(StrEnum):
     UNREACHABLE = "unreachable"
     SINGULAR = "singular"
     JOINT_RANGE = "joint range"
+    RANGE_MARGIN = "joint range margin"  # from the catch on (`PlanningConfig.range_margin`)
     JOINT_SPEED = "joint speed"
     TORQUE = "torque"
     FLOOR = "floor"
@@ -234,6 +235,17 @@ class CatchPlan:
 
     def rebounds(self) -> tuple[Contact, ...]:
         return tuple(c for c in self.contacts if c.kind is ContactKind.REBOUND)
+
+    def range_clearance(self, joint_limits: Array) -> float | None:
+        """How close any joint comes to either end of its range (``joint_limits`` (6, 2),
+        rad) from the catching contact on (the stop and the pose at rest), rad; None for no
+        catch. `PlanningConfig.range_margin` is the least a plan keeps."""
+        if not self.catches or self.t_c is None:
+            return None
+        q = self.joints.q[self.joints.times >= self.t_c - 1e-9]
+        if not len(q):
+            q = self.joints.q[-1:]
+        return float(np.min(np.minimum(q - joint_limits[:, 0], joint_limits[:, 1] - q)))
 
 
 def no_catch(t_plan: float, rejections: tuple[Rejection, ...] = (), tried: int = 0) -> CatchPlan:

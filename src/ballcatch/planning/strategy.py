@@ -252,6 +252,7 @@ SET_SETTINGS: dict[str, dict[str, object]] = {
         "candidates": 10,
         "torque_dt": 0.01,
         "free_turn": False,
+        "range_margin": 0.0,  # none in the paper (it would cost 10 of its 109 first plans)
     },
     "default": {},
 }

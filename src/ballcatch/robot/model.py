@@ -144,10 +144,12 @@ class Robot:
         """The arm's collision geoms (the plate's left out), from the model file."""
         return ArmVolume.from_model_file(self.robot_xml)
 
-    def within_joint_limits(self, q: Array) -> Array:
-        """Whether each joint vector (..., 6) lies inside the joint ranges, shape (...)."""
+    def within_joint_limits(self, q: Array, margin: float = 0.0) -> Array:
+        """Whether each joint vector (..., 6) lies inside the joint ranges, each less
+        ``margin`` (rad) at both ends, shape (...)."""
         q = np.asarray(q, dtype=float)
-        return np.all((q >= self.joint_limits[:, 0]) & (q <= self.joint_limits[:, 1]), axis=-1)
+        low, high = self.joint_limits[:, 0] + margin, self.joint_limits[:, 1] - margin
+        return np.all((q >= low) & (q <= high), axis=-1)
 
 
 def load_robot(name: str = "rx90b", kinematics_solver: str = "auto") -> Robot:

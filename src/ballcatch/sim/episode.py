@@ -252,7 +252,7 @@ def run_episode(
             "planner declined" if catcher.record.declined else "no throw detected"
         )
     _add_safety(outcome, catcher, log, robot, cfg)
-    result = _result(cfg, throw, seed, source_name, catcher, outcome, log)
+    result = _result(cfg, throw, seed, source_name, catcher, outcome, log, robot.joint_limits)
     if wire is not None:
         result["link"] = wire.summary()
         result["link"]["controller_told_at"] = catcher.record.link_lost_at
@@ -359,7 +359,9 @@ def _error_at(prediction, t: float | None, log: Array) -> float | None:
     return float(np.linalg.norm(prediction.position(t) - log[k, 1:4]))
 
 
-def _result(cfg, throw, seed, source, catcher: Catcher, outcome: Outcome, log: Array) -> dict:
+def _result(
+    cfg, throw, seed, source, catcher: Catcher, outcome: Outcome, log: Array, joint_limits: Array
+) -> dict:
     """The fields of ``result.json`` (docs/catching.md lists them)."""
     record = catcher.record
     plan = record.plan
@@ -388,6 +390,7 @@ def _result(cfg, throw, seed, source, catcher: Catcher, outcome: Outcome, log: A
         "t_r": rebounds[0].t if rebounds else None,
         "t_c": None if plan is None else plan.t_c,
         "t_d": None if plan is None else plan.t_d,
+        "range_clearance": None if plan is None else plan.range_clearance(joint_limits),
         "prediction_error_at_catch": error,
         "prediction_error_at_catch_final": error_final,
         "plan_latency_ms": latencies[0] if latencies else None,
@@ -410,6 +413,7 @@ def _result(cfg, throw, seed, source, catcher: Catcher, outcome: Outcome, log: A
             "strategies": list(strategy_names(catcher.settings)),
             "timing": catcher.settings.timing,
             "budget": catcher.settings.budget,
+            "range_margin": catcher.settings.range_margin,
         },
         "throw": {k: v for k, v in throw.to_dict().items() if k != "ball"},
         "rejections": dict(Counter(r.label for r in rejections)),

@@ -38,7 +38,7 @@ check-latest: browser
 	.venv-latest/bin/python -m pip freeze --exclude-editable > .venv-latest/versions.txt
 	@diff <(grep -E '^[A-Za-z0-9_.-]+==' $(LOCK) | sed 's/ .*//' | tr A-Z_ a-z- | sort) \
 	  <(tr A-Z_ a-z- < .venv-latest/versions.txt | sort) | grep '^[<>]' || echo "same versions as the lock"
-	.venv-latest/bin/python -m pytest -q
+	.venv-latest/bin/python -m pytest -q $(XDIST)
 
 # The report test opens a page in headless Chromium (Debian's package), installed if missing.
 browser:
@@ -46,12 +46,15 @@ browser:
 	  (apt-get install -y -q chromium >/dev/null 2>&1 || \
 	   (apt-get update -q >/dev/null && apt-get install -y -q chromium >/dev/null))
 
+# On every core (pytest-xdist; at most 8 workers: each holds MuJoCo, numba and the tables).
+XDIST := -n auto --maxprocesses 8 --dist worksteal
+
 test: setup browser
-	$(BIN)/python -m pytest -q
+	$(BIN)/python -m pytest -q $(XDIST)
 
 # the default suite and the slow tier
 test-all: setup browser
-	$(BIN)/python -m pytest -q -m ''
+	$(BIN)/python -m pytest -q $(XDIST) -m ''
 
 lint: setup
 	$(BIN)/ruff check src tests benchmarks

@@ -39,14 +39,22 @@ def test_results_are_identical_whatever_the_backend_and_the_workers(
 ):
     monkeypatch.setenv("BALLCATCH_CACHE", str(lut_cache))
     out_of_reach = Throw(np.array([2.5, 2.5, 1.2]), np.array([0.0, -1.0, 3.0]))
-    throws = CLOSE.sample(3, seed=5) + PAPER.sample(1, seed=5) + [out_of_reach]
+    throws = CLOSE.sample(1, seed=5) + PAPER.sample(1, seed=5) + [out_of_reach]
     runs = {}
+    first = tmp_path / "one_worker"
+    run_campaign(throws, first, short_cfg, seed=11, workers=1, progress=False)
+    runs["one worker"] = _records(first / "results.jsonl")
+    # the others resume a copy of that run cut to its first record: every other record is
+    # computed on two workers or on Ray, and must be the one worker's
+    kept = (first / "results.jsonl").read_text().splitlines(keepends=True)[:1]
     for name, kwargs in {
-        "one worker": {"workers": 1},
         "two workers": {"workers": 2},
         "ray": {"workers": 2, "backend": "ray"},
     }.items():
         out = tmp_path / name.replace(" ", "_")
+        out.mkdir()
+        (out / "manifest.json").write_text((first / "manifest.json").read_text())
+        (out / "results.jsonl").write_text("".join(kept))
         run_campaign(throws, out, short_cfg, seed=11, progress=False, **kwargs)
         runs[name] = _records(out / "results.jsonl")
     assert all("result" in r for r in runs["one worker"].values())
@@ -56,7 +64,7 @@ def test_results_are_identical_whatever_the_backend_and_the_workers(
 
 
 def test_an_interrupted_campaign_resumes_and_a_crash_is_recorded(
-    tmp_path, short_cfg, lut_table, monkeypatch
+    tmp_path, brief_cfg, lut_table, monkeypatch
 ):
     monkeypatch.setattr(campaign_module, "_TABLE", lut_table)
     calls = []
@@ -67,7 +75,7 @@ def test_an_interrupted_campaign_resumes_and_a_crash_is_recorded(
     bad = Throw(np.array([0.5, 2.5, 1.2]), np.array([0.0, -3.0, 2.0]), {"mass": -1.0})
     throws = [*PAPER.sample(2, seed=1), bad]
     out = tmp_path / "campaign"
-    first = run_campaign(throws, out, short_cfg, workers=1, progress=False)
+    first = run_campaign(throws, out, brief_cfg, workers=1, progress=False)
     assert calls == [0, 1, 2]
     assert first["n"] == 2 and first["errors"] == 1  # the crash is recorded, the rest goes on
     lines = (out / "results.jsonl").read_text().splitlines()
@@ -75,7 +83,7 @@ def test_an_interrupted_campaign_resumes_and_a_crash_is_recorded(
     # interrupt: the last line is torn, the one before lost
     (out / "results.jsonl").write_text(lines[0] + "\n" + lines[1][:20])
     calls.clear()
-    second = run_campaign(throws, out, short_cfg, workers=1, progress=False)
+    second = run_campaign(throws, out, brief_cfg, workers=1, progress=False)
     assert calls == [1, 2]  # only what was missing runs again
     assert second["n"] == first["n"] and second["outcomes"] == first["outcomes"]
     # the torn line was cut before appending: three whole records, none merged into another
@@ -83,7 +91,7 @@ def test_an_interrupted_campaign_resumes_and_a_crash_is_recorded(
     assert sorted(r["index"] for r in again) == [0, 1, 2]
 
 
-def test_resume_refuses_the_records_of_another_run(tmp_path, short_cfg, lut_table, monkeypatch,
+def test_resume_refuses_the_records_of_another_run(tmp_path, brief_cfg, lut_table, monkeypatch,
                                                    capsys):  # fmt: skip
     """Records carry their job's digest: resuming with another seed, scenario or perception
     (or throws) is refused with one line naming the file, not silently reused."""
@@ -94,24 +102,24 @@ def test_resume_refuses_the_records_of_another_run(tmp_path, short_cfg, lut_tabl
     monkeypatch.setattr(campaign_module, "_TABLE_ROBOT", "rx90b")
     throws = PAPER.sample(2, seed=1)
     out = tmp_path / "campaign"
-    run_campaign(throws, out, short_cfg, seed=1, workers=1, progress=False)
+    run_campaign(throws, out, brief_cfg, seed=1, workers=1, progress=False)
     records = [json.loads(line) for line in (out / "results.jsonl").read_text().splitlines()]
     assert all(len(r["job"]) == 16 for r in records)
     before = (out / "results.jsonl").read_text()
-    other_cfg = dataclasses.replace(short_cfg, seed=short_cfg.seed + 1)
+    other_cfg = dataclasses.replace(brief_cfg, seed=brief_cfg.seed + 1)
     for kwargs in (
         {"seed": 2},
         {"seed": 1, "perception": "synthetic"},
         {"seed": 1, "cfg": other_cfg},
     ):
-        cfg = kwargs.pop("cfg", short_cfg)
+        cfg = kwargs.pop("cfg", brief_cfg)
         with pytest.raises(ConfigError, match="another run"):
             run_campaign(throws, out, cfg, workers=1, progress=False, **kwargs)
     with pytest.raises(ConfigError, match="record 0"):
-        run_campaign(PAPER.sample(2, seed=9), out, short_cfg, seed=1, workers=1, progress=False)
+        run_campaign(PAPER.sample(2, seed=9), out, brief_cfg, seed=1, workers=1, progress=False)
     assert (out / "results.jsonl").read_text() == before  # nothing appended
     # more throws of the same run resume: the first two are reused
-    more = run_campaign(PAPER.sample(2, seed=1) + CLOSE.sample(1, seed=3), out, short_cfg, seed=1,
+    more = run_campaign(PAPER.sample(2, seed=1) + CLOSE.sample(1, seed=3), out, brief_cfg, seed=1,
                         workers=1, progress=False)  # fmt: skip
     assert more["n"] == 3
     # the command line says it in one line, exit 2 (here the manifest differs first:

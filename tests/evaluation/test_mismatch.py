@@ -104,7 +104,7 @@ def test_throw_i_has_the_same_seed_and_release_at_every_point():
             assert job.config["ball"]["plant_drag_scale"] == point.drag_scale
 
 
-def test_the_campaign_gives_the_same_records_on_one_or_two_workers_and_resumes(
+def test_the_campaign_resumes_on_two_workers_to_the_records_of_one(
     tmp_path, short_cfg, lut_table, lut_cache, monkeypatch
 ):
     monkeypatch.setenv("BALLCATCH_CACHE", str(lut_cache))
@@ -112,15 +112,12 @@ def test_the_campaign_gives_the_same_records_on_one_or_two_workers_and_resumes(
     points = [MismatchSetting(1.0, 0.0, "drag_ekf"), MismatchSetting(2.0, 0.0, "drag_ekf"),
               MismatchSetting(1.0, 3.0, "drag_ekf")]  # fmt: skip
     runs, summaries = {}, {}
-    for workers in (1, 2):
-        out = tmp_path / str(workers)
-        options = RunOptions(seed=3, workers=workers, progress=False)
-        summaries[workers] = run_mismatch(out, throws, points, short_cfg, options)
-        runs[workers] = completed(out / "mismatch_records.jsonl", "key", str)
+    out = tmp_path / "1"
+    options = RunOptions(seed=3, workers=1, progress=False)
+    summaries[1] = run_mismatch(out, throws, points, short_cfg, options)
+    runs[1] = completed(out / "mismatch_records.jsonl", "key", str)
     assert len(runs[1]) == len(points) * len(throws)
     assert all("outcome" in r for r in runs[1].values()), runs[1]
-    assert runs[1] == runs[2]
-    assert summaries[1]["points"] == summaries[2]["points"]
     for r in runs[1].values():
         for name in ("prediction_error_at_catch", "prediction_error_at_catch_final"):
             assert r[name] is None or 0.0 <= r[name] < 1.0
@@ -129,10 +126,16 @@ def test_the_campaign_gives_the_same_records_on_one_or_two_workers_and_resumes(
     assert rows["drag1-spin0-drag_ekf"]["vs_matched"]["difference"] == 0.0
     assert rows["drag2-spin0-drag_ekf"]["vs_matched"]["n"] == 2
     assert (tmp_path / "1" / "mismatch.png").stat().st_size > 10_000
-    # interrupted after three records: the resume runs the rest, to the same records
-    path = tmp_path / "2" / "mismatch_records.jsonl"
-    path.write_text("".join(path.read_text().splitlines(keepends=True)[:3]))
-    again = run_mismatch(tmp_path / "2", throws, points, short_cfg, options)
+    # interrupted after two records: the resume, on two workers, runs the rest to the same
+    # records (what one worker gave) and the same summary
+    two = tmp_path / "2"
+    two.mkdir()
+    (two / "manifest.json").write_text((out / "manifest.json").read_text())
+    path = two / "mismatch_records.jsonl"
+    lines = (out / "mismatch_records.jsonl").read_text().splitlines(keepends=True)
+    path.write_text("".join(lines[:2]))
+    again = run_mismatch(two, throws, points, short_cfg, RunOptions(seed=3, workers=2,
+                                                                    progress=False))  # fmt: skip
     assert completed(path, "key", str) == runs[1]
     assert again["points"] == summaries[1]["points"]
 

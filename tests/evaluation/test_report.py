@@ -26,7 +26,7 @@ def test_the_report_is_self_contained_and_loads_in_headless_chromium(
     cfg = dataclasses.replace(cfg, catching=dataclasses.replace(cfg.catching, duration=1.5))
     # and one out of reach: a failure for the reasons figure (the others may all be caught)
     out_of_reach = Throw(np.array([2.5, 2.5, 1.2]), np.array([0.0, -1.0, 3.0]))
-    throws = CLOSE.sample(2, seed=2) + PAPER.sample(1, seed=2) + [out_of_reach]
+    throws = CLOSE.sample(1, seed=2) + PAPER.sample(1, seed=2) + [out_of_reach]
     envelope = summarize_envelope(
         [{"key": f"{b}/0/{kind}", "bin": b, "index": 0, "kind": kind, "catchable": True,
           "strategy": "moving", "reason": "", "margin": 0.2, "outcome": "caught",

@@ -1,6 +1,6 @@
-"""The mount sweep: the same records whatever the backend and the workers (a local process pool,
-a Ray instance, and, in a slow test, a real two-node Ray cluster started with ``ray start``),
-its summary and map, its grid's validation and its command."""
+"""The mount sweep: the same records whatever the workers (a local process pool of one or two,
+and, in a slow test, a real two-node Ray cluster started with ``ray start``), its summary and
+map, its grid's validation and its command."""
 
 from __future__ import annotations
 
@@ -25,25 +25,31 @@ def records(path: Path) -> dict:
     return {r["key"]: r for r in map(json.loads, path.read_text().splitlines())}
 
 
-def test_the_sweep_gives_the_same_records_on_every_backend(
+def test_the_sweep_gives_the_same_records_on_one_or_two_workers(
     tmp_path, short_cfg, lut_table, lut_cache, monkeypatch
 ):
+    """The two-worker run resumes the one-worker run cut to its first record: the rest is
+    computed on two workers and must be the same. (On Ray: the campaign's test runs the same
+    `run_parallel` on a Ray instance, and the slow test below the sweep itself on a two-node
+    Ray cluster.)"""
     monkeypatch.setenv("BALLCATCH_CACHE", str(lut_cache))
     throws = PAPER.sample(2, seed=4)
     runs, summaries = {}, {}
-    for name, kwargs in {
-        "one": {"workers": 1},
-        "two": {"workers": 2},
-        "ray": {"workers": 2, "backend": "ray"},
-    }.items():
-        out = tmp_path / name
-        summaries[name] = run_sweep(out, throws, POINTS, short_cfg, seed=3, progress=False,
-                                    **kwargs)  # fmt: skip
-        runs[name] = records(out / "sweep_records.jsonl")
+    one, two = tmp_path / "one", tmp_path / "two"
+    summaries["one"] = run_sweep(one, throws, POINTS, short_cfg, seed=3, progress=False,
+                                 workers=1)  # fmt: skip
+    runs["one"] = records(one / "sweep_records.jsonl")
+    two.mkdir()
+    (two / "manifest.json").write_text((one / "manifest.json").read_text())
+    first = (one / "sweep_records.jsonl").read_text().splitlines(keepends=True)[0]
+    (two / "sweep_records.jsonl").write_text(first)
+    summaries["two"] = run_sweep(two, throws, POINTS, short_cfg, seed=3, progress=False,
+                                 workers=2)  # fmt: skip
+    runs["two"] = records(two / "sweep_records.jsonl")
     assert len(runs["one"]) == len(POINTS) * len(throws)
     assert all("outcome" in r for r in runs["one"].values())
-    assert runs["one"] == runs["two"] == runs["ray"]
-    assert summaries["one"]["points"] == summaries["ray"]["points"]
+    assert runs["one"] == runs["two"]
+    assert summaries["one"]["points"] == summaries["two"]["points"]
     rows = {r["key"]: r for r in summaries["one"]["points"]}
     assert rows["rigid"]["allowance"] == 0.0 and rows["k1000-c50-t0.06"]["allowance"] > 1.0
     assert summaries["one"]["best"] == "k1000-c50-t0.06"

@@ -5,7 +5,6 @@ from __future__ import annotations
 
 import pytest
 
-from ballcatch.config import ScenarioConfig
 from ballcatch.robot import Robot, load_robot
 
 ARMS = ("rx90b", "tx90")
@@ -17,9 +16,6 @@ def robot(request) -> Robot:
 
 
 @pytest.fixture(scope="session")
-def lut_table(robot, lut_cache):
-    """The default scenario's table for the arm (about 20 s to build on 2 cores, per arm)."""
-    from ballcatch.planning.lut import GridSpec, load_or_build
-
-    grid = GridSpec.from_config(ScenarioConfig())
-    return load_or_build(robot, grid, directory=lut_cache, progress=False)
+def lut_table(robot, load_lut):
+    """The default scenario's table for the arm, once per run (`load_lut`)."""
+    return load_lut(robot)

@@ -46,7 +46,7 @@ def test_what_moves_with_the_plate_is_not_part_of_the_arm():
     assert {"link3", "link4", "link5"} <= bodies
 
 
-def test_a_plan_never_puts_the_ball_against_the_arm(lut_cache):
+def test_a_plan_never_puts_the_ball_against_the_arm(load_lut):
     """The TX90 folds its wrist back on this throw (envelope seed 15, 2.5-3 m/s, the first):
     before the check the moving first contact pressed the ball against the forearm (MuJoCo
     contact with link3 at the rebound) and it bounced off; now every plan keeps the ball at
@@ -56,14 +56,13 @@ def test_a_plan_never_puts_the_ball_against_the_arm(lut_cache):
     from ballcatch.config import scenario_for
     from ballcatch.evaluation.envelope import envelope_throws
     from ballcatch.evaluation.oracle import start_time, true_flight
-    from ballcatch.planning.lut import GridSpec, load_or_build
     from ballcatch.planning.plan import RobotState
     from ballcatch.planning.planner import CatchPlanner
     from ballcatch.robot import DynamicsModel
 
     cfg = scenario_for("tx90")
     robot = load_robot("tx90")
-    table = load_or_build(robot, GridSpec.from_config(cfg), directory=lut_cache, progress=False)
+    table = load_lut(robot, cfg)
     planner = CatchPlanner.from_config(cfg, robot, table, DynamicsModel(robot))
     checked = 0
     for _, _, throw in envelope_throws(3, 15):

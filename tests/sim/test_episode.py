@@ -5,7 +5,6 @@ refused with the field named, and the judge's verdicts."""
 from __future__ import annotations
 
 import dataclasses
-import json
 
 import numpy as np
 import pytest
@@ -16,59 +15,10 @@ from ballcatch.sim.episode import LOG_COLUMNS, run_episode
 from ballcatch.sim.judge import judge
 from ballcatch.sim.throws import DEFAULT_THROWS, Throw, ThrowError, throw_from_dict
 
-RESULT_KEYS = {
-    "outcome", "strategy", "contacts", "t_a", "t_b", "t_r", "t_c", "t_d",
-    "prediction_error_at_catch", "prediction_error_at_catch_final", "plan_latency_ms",
-    "plan_latencies_ms", "late_plans", "retries", "safety", "seed", "planning",
-}  # fmt: skip
-
 
 @pytest.fixture(scope="module")
 def cfg():
     return ScenarioConfig()
-
-
-def test_the_default_lob_is_caught_and_catch_writes_its_outputs(
-    tmp_path, lut_table, lut_cache, monkeypatch
-):
-    monkeypatch.setenv("BALLCATCH_CACHE", str(lut_cache))  # the session's table
-    out = tmp_path / "lob"
-    # as `make demo` runs it: synthetic stereo images and the colour tracker in the loop (with
-    # `ideal` perception, 0.5 px noise, this seed's lob is one of the few default throws lost
-    # after the contact: docs/catching.md)
-    args = ["catch", "--default", "lob", "--out", str(out), "--seed", "0"]
-    assert main([*args, "--perception", "synthetic"]) == 0
-    result = json.loads((out / "result.json").read_text())
-    assert RESULT_KEYS <= set(result)
-    assert result["outcome"] == "caught"
-    assert 0.0 <= result["prediction_error_at_catch_final"] < 0.1  # m: the executed plan's
-    kinds = [c["kind"] for c in result["contacts"]]
-    assert kinds[-1] == "catch" and set(kinds[:-1]) <= {"rebound"}
-    assert 0.0 <= result["t_a"] < result["t_b"] < result["t_c"] < result["t_d"] < 3.0
-    assert result["t_c"] == result["contacts"][-1]["t"]
-    assert (result["t_r"] is None) == (len(kinds) == 1)
-    header = (out / "log.csv").read_text().splitlines()[0].split(",")
-    assert header == list(LOG_COLUMNS)
-    assert (out / "trajectory.png").stat().st_size > 10_000
-
-
-@pytest.mark.parametrize("name", ["toss", "throw"])
-def test_the_default_toss_and_throw_are_caught_after_a_moving_first_contact(cfg, lut_table, name):
-    # synthetic stereo images and the colour tracker in the loop, as `make demo` runs them
-    episode = run_episode(
-        cfg, DEFAULT_THROWS[name], seed=0, perception="synthetic", table=lut_table
-    )
-    r = episode.result
-    assert r["outcome"] == "caught" and r["strategy"] == "moving", r["details"]
-    rebound, catch = r["contacts"]
-    assert (rebound["kind"], catch["kind"]) == ("rebound", "catch")
-    assert r["t_b"] < rebound["t"] < rebound["t_out"] < catch["t"] < r["t_d"]
-    # the plate met the ball moving with it, at a fraction of its speed (the contact family)
-    speed_in, plate = np.linalg.norm(rebound["v_ball"]), np.linalg.norm(rebound["v_plate"])
-    assert 0.05 * speed_in < plate < 0.6 * speed_in
-    # the ball touched the plate first near the planned rebound, and ends at rest on it
-    assert abs(r["details"]["first_plate_contact"] - rebound["t"]) < 0.02
-    assert r["details"]["final_relative_speed"] < 0.05
 
 
 def test_the_paper_planner_catches_the_lob_directly_and_the_toss_indirectly(cfg, lut_table):

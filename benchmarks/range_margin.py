@@ -8,6 +8,9 @@
    synthetic perception, in the closed loop: caught of 60 (target 60 of 60) and how many plans
    end within the margin (target 0), with the default margin and, as the baseline in the same
    run, with none (``--skip-loop``: leave this out, it takes about 3 min per margin on 2 cores).
+3. With ``--near-loop``: the closed loop (ideal perception) for each margin on the envelope
+   throws whose first plan without a margin comes within 8 degrees of a range end (88 of the
+   240 of ``--per-bin 30``; about 3 min per margin on 2 cores).
 
 Writes ``out/bench/range_margin.json``.
 """
@@ -90,6 +93,42 @@ def first_plans(margins: list[float], per_bin: int) -> dict:
     return report
 
 
+def near_loop(margins: list[float], per_bin: int, workers: int) -> dict:
+    from ballcatch.config import ScenarioConfig, config_to_dict
+    from ballcatch.evaluation.campaign import Job, run_job, run_parallel
+    from ballcatch.evaluation.envelope import envelope_throws
+    from ballcatch.evaluation.oracle import start_time, true_flight
+    from ballcatch.planning.lut import GridSpec, load_or_build
+    from ballcatch.planning.plan import RobotState
+    from ballcatch.planning.planner import CatchPlanner
+    from ballcatch.robot import DynamicsModel, load_robot
+
+    base = with_margin(ScenarioConfig(), 0.0)
+    robot = load_robot(base.robot.name)
+    table = load_or_build(robot, GridSpec.from_config(base))
+    planner = CatchPlanner.from_config(base, robot, table, DynamicsModel(robot))
+    near = []
+    for b, i, throw in envelope_throws(per_bin, 0):
+        flight = true_flight(base, throw)
+        t0 = start_time(base, flight) + base.planning.budget
+        p, v, _ = flight.state(t0)
+        plan = planner.plan(
+            flight.restarted(t0, p, v, horizon=2.0), RobotState(t0, robot.ready, np.zeros(6))
+        )
+        if plan.catches and plan.range_clearance(robot.joint_limits) < math.radians(8.0):
+            near.append((1000 * b + i, throw))
+    report = {"throws": len(near)}
+    for degrees in margins:
+        config = config_to_dict(with_margin(ScenarioConfig(), degrees))
+        jobs = [Job(k, t.to_dict(), config, k, "ideal") for k, t in near]
+        outcomes = [r["result"]["outcome"] for r in run_parallel(run_job, jobs, workers)]
+        counts = {o: outcomes.count(o) for o in sorted(set(outcomes))}
+        report[f"{degrees:g} deg"] = counts
+        print(f"near a range end ({len(near)} throws), margin {degrees:g} deg: {counts}",
+              flush=True)  # fmt: skip
+    return report
+
+
 def perturbed_loop(margins: list[float], seeds: int, workers: int) -> dict:
     from ballcatch.config import ScenarioConfig
     from ballcatch.evaluation.perturbed import perturbed_defaults, run_perturbed_defaults
@@ -136,6 +175,7 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--seeds", type=int, default=20)
     parser.add_argument("--workers", type=int, default=2)
     parser.add_argument("--skip-loop", action="store_true")
+    parser.add_argument("--near-loop", action="store_true")
     parser.add_argument("--out", type=Path, default=DEFAULT_OUT)
     args = parser.parse_args(argv)
     from ballcatch.config import ScenarioConfig
@@ -148,6 +188,8 @@ def main(argv: list[str] | None = None) -> int:
     if not args.skip_loop:
         loop = perturbed_loop([default, 0.0], args.seeds, args.workers)
         report["perturbed_default_throws"] = loop
+    if args.near_loop:
+        report["near_range_end_closed_loop"] = near_loop(args.margins, args.per_bin, args.workers)
     write_report(report, args.out)
     return 0
 

@@ -12,15 +12,21 @@ export MUJOCO_GL ?= egl
 setup: $(STAMP)
 
 # Exact versions with their hashes from the lock (Python 3.11, Linux x86_64; `make lock`
-# refreshes it), then the package itself, editable, without touching them. Reinstalled only
-# when the lock or the package metadata changed.
+# refreshes it), whatever else the environment held removed, then the package itself,
+# editable, without touching them. Redone only when the lock or the package metadata changed.
 $(STAMP): pyproject.toml $(LOCK)
 	test -x $(BIN)/python || $(PYTHON) -m venv $(VENV)
 	@$(BIN)/python -c 'import sys; v = sys.version_info[:2]; v == (3, 11) or print( \
-	  f"warning: the lock is for Python 3.11, this is {v[0]}.{v[1]}: versions may differ")'
+	  f"warning: the lock is for Python 3.11 (Linux x86_64), this is {v[0]}.{v[1]}: a " \
+	  "wheel of its versions may be missing, or a dependency that only 3.11 leaves out")'
 	$(BIN)/python -m pip install --quiet --require-hashes --only-binary :all: -r $(LOCK)
+	@comm -23 <($(BIN)/python -m pip freeze --all --exclude-editable | $(NAMES)) \
+	  <(grep -E '^[A-Za-z0-9_.-]+==' $(LOCK) | $(NAMES)) | xargs -r $(BIN)/python -m pip uninstall -y -q
 	$(BIN)/python -m pip install --quiet --no-deps --no-build-isolation -e .
 	touch $(STAMP)
+
+# the distribution names of `name==version` lines, normalised and sorted
+NAMES := sed 's/==.*//' | tr A-Z_ a-z- | sort
 
 # The lock from pyproject.toml's ranges (and requirements/build.in), newest versions allowed.
 lock: setup
@@ -35,7 +41,7 @@ check-latest: browser
 	$(PYTHON) -m venv .venv-latest
 	.venv-latest/bin/python -m pip install --quiet --upgrade pip
 	.venv-latest/bin/python -m pip install --quiet --upgrade --upgrade-strategy eager -e '.[dev,ray]'
-	.venv-latest/bin/python -m pip freeze --exclude-editable > .venv-latest/versions.txt
+	.venv-latest/bin/python -m pip freeze --all --exclude-editable > .venv-latest/versions.txt
 	@diff <(grep -E '^[A-Za-z0-9_.-]+==' $(LOCK) | sed 's/ .*//' | tr A-Z_ a-z- | sort) \
 	  <(tr A-Z_ a-z- < .venv-latest/versions.txt | sort) | grep '^[<>]' || echo "same versions as the lock"
 	.venv-latest/bin/python -m pytest -q $(XDIST)

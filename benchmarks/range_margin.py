@@ -5,9 +5,10 @@
    (``[planning] range_margin``, degrees here): how many are planned, and how many plans come
    within 2 and 5 degrees of a joint's range end from the catch on.
 2. The demo's three throws, each moved by up to 1 mm and 1 cm/s, seeds 0 .. ``--seeds``-1,
-   synthetic perception, in the closed loop: caught of 60 (target 60 of 60) and how many plans
-   end within the margin (target 0), with the default margin and, as the baseline in the same
-   run, with none (``--skip-loop``: leave this out, it takes about 3 min per margin on 2 cores).
+   synthetic perception, in the closed loop: caught of 60 (target 60 of 60) and how many final
+   plans end within 5 degrees of a joint's range end (``plans_within_5_deg``; with the default
+   margin of 5 degrees the target is 0), with the default margin and, as the baseline in the
+   same run, with none (``--skip-loop``: leave this out; about 3 min per margin on 2 cores).
 3. With ``--near-loop``: the closed loop (ideal perception) for each margin on the envelope
    throws whose first plan without a margin comes within 8 degrees of a range end (88 of the
    240 of ``--per-bin 30``; about 3 min per margin on 2 cores).

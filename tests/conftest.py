@@ -12,6 +12,9 @@ os.environ.setdefault("MUJOCO_GL", "egl")
 from ballcatch.config import ScenarioConfig
 from ballcatch.robot import Robot, load_robot
 
+#: The BLAS thread limit of --blas-threads, kept for the run.
+BLAS_LIMITS = pytest.StashKey[object]()
+
 
 def pytest_addoption(parser):
     """The any-machine checks of docs/reproduction.md ("The same results on every machine"):
@@ -25,7 +28,8 @@ def pytest_addoption(parser):
                     "processes the tests start)")  # fmt: skip
     group.addoption("--move-default-throws", type=float, default=0.0, metavar="METRES",
                     help="move every default throw's release point by this much (along "
-                    "(1, 1, 1)) before the tests run")  # fmt: skip
+                    "(1, 1, 1)) before the tests run, in this process and in the process pools "
+                    "it forks; not in a command a test starts as a subprocess")  # fmt: skip
 
 
 def pytest_configure(config):
@@ -35,7 +39,7 @@ def pytest_configure(config):
 
         for name in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS"):
             os.environ[name] = str(threads)
-        config._blas_limits = threadpool_limits(limits=threads, user_api="blas")
+        config.stash[BLAS_LIMITS] = threadpool_limits(limits=threads, user_api="blas")
     shift = config.getoption("--move-default-throws")
     if shift:
         import dataclasses
@@ -80,10 +84,10 @@ def rng() -> np.random.Generator:
 def lut_cache(tmp_path_factory, request):
     """A private cache directory for the look-up tables of this test run, shared by its
     pytest-xdist workers (the parent of each worker's base directory): a table is built once
-    per run (`load_table`), never taken from a user's cache or from another version's run."""
+    per run (`load_lut`), never taken from a user's cache or from another version's run."""
     base = tmp_path_factory.getbasetemp()
     worker = hasattr(request.config, "workerinput")  # a pytest-xdist worker
-    path = (base.parent if worker else base) / "lut"
+    path = (base.parent if worker else base) / "lut"  # (its parent holds the run's locks)
     path.mkdir(exist_ok=True)
     return path
 
@@ -103,6 +107,16 @@ def load_lut(lut_cache):
             return load_or_build(robot, grid, directory=lut_cache, progress=False)
 
     return load
+
+
+@pytest.fixture
+def ray_exclusive(lut_cache):
+    """Held by every test that starts Ray, for its duration: under pytest-xdist two of them
+    at once would share (or, with ``ray stop``, kill) each other's Ray processes."""
+    from filelock import FileLock
+
+    with FileLock(str(lut_cache.parent / "ray.lock")):
+        yield
 
 
 @pytest.fixture(scope="session")

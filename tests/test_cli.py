@@ -45,6 +45,7 @@ def test_demo_catches_the_default_throws(tmp_path, capsys, lut_table, lut_cache,
         assert r["range_clearance"] >= r["planning"]["range_margin"] - 1e-9
         assert r["details"]["final_relative_speed"] < 0.05  # at rest on the plate
         if r["strategy"] == "moving":
+            assert kinds == ["rebound", "catch"]
             rebound = r["contacts"][0]
             assert r["t_b"] < rebound["t"] < rebound["t_out"] < r["t_c"] < r["t_d"]
             # the plate met the ball moving with it, at a fraction of its speed
@@ -55,8 +56,8 @@ def test_demo_catches_the_default_throws(tmp_path, capsys, lut_table, lut_cache,
         header = (tmp_path / name / "log.csv").read_text().splitlines()[0].split(",")
         assert header == list(LOG_COLUMNS)
         assert (tmp_path / name / "trajectory.png").stat().st_size > 10_000
-    assert {json.loads((tmp_path / n / "result.json").read_text())["strategy"]
-            for n in ("toss", "throw")} == {"moving"}  # fmt: skip
+    # 5.4 m/s is beyond a matched catch on this arm: the throw needs the moving first contact
+    assert json.loads((tmp_path / "throw" / "result.json").read_text())["strategy"] == "moving"
     out = capsys.readouterr().out
     assert out.count("caught") == 3
 

@@ -105,8 +105,10 @@ def test_a_wrist_at_its_stop_does_not_freeze_the_balancing(robot):
     0.01 rad hold margin, and the balancing had taken it a little below the plan: the braking
     bound then measured its room to the margin (none) while the hold let it go back up to the
     plan, and the step scaled down for it held every joint still while the ball rolled off.
-    Now both bounds are the same: the plate turns on as the law asks, joint 5 no further than
-    the plan's angle."""
+    Now both bounds are the same (`range_bounds`): a tilt that shrinks (joint 5 back up towards
+    the plan) or grows is made as the law asks, unscaled, joint 5 no further than the plan's
+    angle; where joint 5 is held, the tilt stays exact and the plate centre moves a little
+    with it (four joints for five conditions)."""
     from ballcatch.config import ScenarioConfig
     from ballcatch.control.plate_balancer import PlateBalancer
 
@@ -118,19 +120,25 @@ def test_a_wrist_at_its_stop_does_not_freeze_the_balancing(robot):
     _, R = robot.fk(q)
     J = robot.jacobian(q)
     zero = np.zeros(6)
+    below = 0
     for axis in ([1.0, 0, 0], [-1.0, 0, 0], [0, 1.0, 0], [0, -1.0, 0]):
+        axis = np.array(axis)
         # the offsets so far: a 0.01 rad tilt (joint 5 taken below the plan, or held at it)
-        before = np.concatenate([zero[:3], R @ (0.01 * np.array(axis))])
-        balancer._dq_prev = balancing_joints(robot, q, R, before)
-        assert q[4] + balancer._dq_prev[4] <= q[4] + 1e-12
-        # this period: 1e-4 rad further
-        twist = np.concatenate([zero[:3], R @ (0.0101 * np.array(axis))])
-        dq = balancing_joints(robot, q, R, twist)
-        out = balancer._within_limits(q, zero, R, dq, (zero[:2], zero[:2]))
-        assert q[4] + out[4] <= q[4] + 1e-12  # never past the plan, which is past the margin
-        step = J @ (out - balancer._dq_prev)
-        tilt = R[:, :2].T @ step[3:]  # about the plate's x and y (its normal turn is free)
-        np.testing.assert_allclose(tilt, 1e-4 * np.array(axis)[:2], atol=2e-6)
+        before = np.concatenate([zero[:3], R @ (0.01 * axis)])
+        for scale in (0.0101, 0.0099):  # this period: 1e-4 rad further, or back
+            balancer._dq_prev = balancing_joints(robot, q, R, before)
+            below += scale == 0.0101 and balancer._dq_prev[4] < -1e-6
+            assert balancer._dq_prev[4] <= 1e-12
+            twist = np.concatenate([zero[:3], R @ (scale * axis)])
+            dq = balancing_joints(robot, q, R, twist)
+            out = balancer._within_limits(q, zero, R, dq, (zero[:2], zero[:2]))
+            assert q[4] + out[4] <= q[4] + 1e-12  # never past the plan, past the margin
+            step = J @ (out - balancer._dq_prev)
+            tilt = R[:, :2].T @ step[3:]  # about the plate's x and y (its normal turn is free)
+            np.testing.assert_allclose(tilt, (scale - 0.01) * axis[:2], atol=1e-9)
+            assert np.linalg.norm(step[:3]) < 0.5 * 1e-4  # under 0.5 mm per mrad of tilt
+    assert balancer.limited_periods == 0  # nothing scaled: the bounds agree
+    assert below == 2  # two of the tilts take joint 5 below the plan (the case that froze)
 
 
 def test_a_balancing_step_faster_than_the_speed_bound_is_scaled_down(robot):

@@ -35,7 +35,7 @@ def _records(path):
 
 
 def test_results_are_identical_whatever_the_backend_and_the_workers(
-    tmp_path, short_cfg, lut_cache, monkeypatch
+    tmp_path, short_cfg, lut_table, lut_cache, ray_exclusive, monkeypatch
 ):
     monkeypatch.setenv("BALLCATCH_CACHE", str(lut_cache))
     out_of_reach = Throw(np.array([2.5, 2.5, 1.2]), np.array([0.0, -1.0, 3.0]))

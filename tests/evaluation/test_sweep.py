@@ -76,7 +76,7 @@ def _free_port() -> int:
 
 @pytest.mark.slow
 def test_the_sweep_on_a_real_two_node_ray_cluster_matches_the_local_run(
-    tmp_path, short_cfg, lut_table, lut_cache, monkeypatch
+    tmp_path, short_cfg, lut_table, lut_cache, ray_exclusive, monkeypatch
 ):
     """A head started with ``ray start --head`` and a second worker node joined to it on the
     same machine (docs/evaluation.md, "Scaling out"): the sweep sent to its address gives the

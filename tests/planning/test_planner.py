@@ -43,30 +43,22 @@ def test_a_paper_throw_is_planned_as_a_moving_first_contact_and_a_catch(robot, l
 
 
 def test_plans_keep_the_range_margin_from_the_catch_on(robot, lut_table):
-    """`range_margin`: from the catching contact to rest every joint keeps it from both ends
-    of its range (without it, 16 of 100 `paper` first plans of the RX90B end within 5 deg, the
-    default toss's once 0.04 deg below joint 5's stop: `benchmarks/range_margin.py`); a
-    margin of 0.45 rad (26 deg) is kept too, by fewer or other plans."""
+    """`range_margin`: from the catching contact to rest every joint of every plan keeps it
+    from both ends of its range (without it, 16 of 100 `paper` first plans of the RX90B end
+    within 5 deg, the default toss's once 0.04 deg below joint 5's stop:
+    `benchmarks/range_margin.py`; the checks themselves: tests/planning/test_range_margin.py)."""
     cfg = scenario_for(robot.name)
     margin = cfg.planning.range_margin
-    assert margin == pytest.approx(np.radians(5.0))
-    kept = planner_with(robot, lut_table)
-    strict = planner_with(robot, lut_table, range_margin=0.45)
-    closest = {"kept": [], "strict": []}
-    for i, throw in enumerate(PAPER.sample(8, seed=1)):
+    planner = planner_with(robot, lut_table)
+    closest = []
+    for throw in PAPER.sample(8, seed=1):
         flight = true_flight(cfg, throw)
         state = RobotState(start_time(cfg, flight) + 0.01, robot.ready, np.zeros(6))
-        for name, planner in (("kept", kept), ("strict", strict)):
-            if name == "strict" and i >= 3:
-                continue
-            plan = planner.plan(flight, state)
-            if plan.catches:
-                closest[name].append(plan.range_clearance(robot.joint_limits))
-    assert len(closest["kept"]) >= 6
-    assert min(closest["kept"]) >= margin - 1e-9
-    assert all(c >= 0.45 - 1e-9 for c in closest["strict"])
-    # (it changed something: fewer plans, or other plans than the default margin's)
-    assert len(closest["strict"]) < 3 or min(closest["kept"][:3]) < 0.45
+        plan = planner.plan(flight, state)
+        if plan.catches:
+            closest.append(plan.range_clearance(robot.joint_limits))
+    assert len(closest) >= 6
+    assert min(closest) >= margin - 1e-9
 
 
 def test_the_work_limit_bounds_the_builds_of_each_strategy(robot, lut_table):

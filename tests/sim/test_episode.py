@@ -48,7 +48,9 @@ def test_the_default_throws_are_caught_with_rendered_images(cfg, lut_table, name
 
 
 @pytest.mark.slow
-def test_the_default_throws_are_caught_when_moved_by_a_millimetre(lut_cache, monkeypatch):
+def test_the_default_throws_are_caught_when_moved_by_a_millimetre(
+    lut_table, lut_cache, monkeypatch
+):
     """Issue 25's robustness target: each default throw moved by up to 1 mm and 1 cm/s, seeds
     0-19, synthetic images: 60 of 60 caught, and no plan ends within the range margin
     (`benchmarks/range_margin.py` prints the same figures; about 3 min on 2 cores)."""

@@ -67,14 +67,16 @@ class BalanceSample:
 RANGE_MARGIN = 0.01
 
 
-def range_bounds(robot: Robot, q: Array, margin: float = RANGE_MARGIN) -> tuple[Array, Array]:
-    """The joint angles (6,), (6,) the balancing may command from q (6,): each range less
-    ``margin`` (rad) at both ends, but never tighter than q itself (a joint already within the
-    margin may stay, not go further), and never past the range's ends."""
+def range_bounds(robot: Robot, q: Array) -> tuple[Array, Array]:
+    """The joint angles (6,), (6,) the balancing may command around the plan's q (6,): each
+    range less `RANGE_MARGIN` (rad) at both ends, but never tighter than q itself (a joint the
+    plan leaves within the margin may stay there, not go further), and never past the range's
+    ends. The hold of `balancing_joints` and the braking bound of
+    `PlateBalancer._within_limits` both use these."""
     low, high = robot.joint_limits[:, 0], robot.joint_limits[:, 1]
     return (
-        np.clip(np.minimum(low + margin, q), low, high),
-        np.clip(np.maximum(high - margin, q), low, high),
+        np.clip(np.minimum(low + RANGE_MARGIN, q), low, high),
+        np.clip(np.maximum(high - RANGE_MARGIN, q), low, high),
     )
 
 
@@ -357,7 +359,14 @@ class PlateBalancer:
         self.tilt.follow(wanted, dt)
 
     def _within_limits(
-        self, q_d: Array, qd_d: Array, R_ref: Array, dq: Array, before: tuple[Array, Array]
+        self,
+        q_d: Array,
+        qd_d: Array,
+        R_ref: Array,
+        dq: Array,
+        before: tuple[Array, Array],
+        hold: tuple[Array, Array] | None = None,
+        J: Array | None = None,
     ) -> Array:
         """The offsets dq (6,) of this period, their step from the last period's scaled down
         (all joints alike, so that the plate still moves the way the law asked, only less far)
@@ -369,7 +378,8 @@ class PlateBalancer:
         (anti-windup): its tilt and shift become those the scaled offsets give to first order
         (the Jacobian at q_d), their rates those of the step, so that the law does not run
         ahead of the plate. Unchanged (the same array) when nothing is over its limit. Only
-        with `limits` (``[catching] balance_limits``)."""
+        with `limits` (``[catching] balance_limits``). ``hold``: the bounds `balancing_joints`
+        held dq within (default `range_bounds` of q_d); ``J``: the Jacobian at q_d, if known."""
         dt = self.dt
         rate = (dq - self._dq_prev) / dt
         wanted = qd_d + rate
@@ -381,7 +391,7 @@ class PlateBalancer:
         # back towards the plan, and the step scaled down with it moves no joint at all
         q_ref = q_d + self._dq_prev
         brake = self._brake
-        hold_low, hold_high = range_bounds(self.robot, q_d)
+        hold_low, hold_high = range_bounds(self.robot, q_d) if hold is None else hold
         up = np.sqrt(2.0 * brake * np.maximum(hold_high - q_ref, 0.0))
         down = np.sqrt(2.0 * brake * np.maximum(q_ref - hold_low, 0.0))
         upper = np.maximum(np.minimum(self._speed_bound, up), qd_d)
@@ -395,7 +405,7 @@ class PlateBalancer:
         alpha = min(max(alpha, 0.0), 1.0)
         dq = np.clip(q_d + self._dq_prev + alpha * (dq - self._dq_prev), low, high) - q_d
         # what the limited offsets do to the plate (first order): its tilt and shift
-        J = self.robot.jacobian(q_d)
+        J = self.robot.jacobian(q_d) if J is None else J
         turn = R_ref[:, :2].T @ (J[3:] @ dq)  # about the plate's x and y
         moved = R_ref.T @ (J[:3] @ dq)  # the plate centre, plate frame
         h = self.pivot_height
@@ -427,7 +437,8 @@ class PlateBalancer:
         # the plan's own specific force (its plate acceleration differenced over the period,
         # without the balancing motion), in the plan's plate frame
         _, R_ref = self.robot.fk(q_d)
-        plan_twist = self.robot.jacobian(q_d) @ qd_d
+        J_ref = self.robot.jacobian(q_d)
+        plan_twist = J_ref @ qd_d
         plan_velocity = plan_twist[:3]
         plan_accel = (plan_velocity - self._plan_velocity) / dt if self._twist_valid else 0.0
         self._plan_velocity = plan_velocity
@@ -445,9 +456,10 @@ class PlateBalancer:
         delta = np.array([-phi[1], phi[0], 0.0])  # plate rotation (x, y, z), plate frame
         displacement = np.array([s[0], s[1], 0.0]) + np.cross(delta, [0.0, 0.0, -self.pivot_height])
         twist = np.concatenate([R_ref @ displacement, R_ref @ delta])
-        dq = balancing_joints(self.robot, q_d, R_ref, twist)
+        hold = range_bounds(self.robot, q_d)  # the same for the hold and the braking bound
+        dq = balancing_joints(self.robot, q_d, R_ref, twist, hold, J_ref)
         if self.limits:
-            dq = self._within_limits(q_d, qd_d, R_ref, dq, before)
+            dq = self._within_limits(q_d, qd_d, R_ref, dq, before, hold, J_ref)
         phi, s = self.tilt.y, self.shift.y
         q_out = q_d + dq
         qd_out = qd_d + (dq - self._dq_prev) / dt

@@ -277,6 +277,7 @@ def environment() -> dict:
         blas = [
             {k: info.get(k) for k in ("internal_api", "version", "num_threads", "architecture")}
             for info in threadpool_info()
+            if info.get("user_api") == "blas"
         ]
     except ImportError:  # pragma: no cover - a runtime dependency
         blas = []
@@ -383,7 +384,8 @@ def check_manifest(out: Path, manifest: dict, results: Path) -> dict:
     if old.get("code") != manifest["code"]:
         _warn(f"{out}: resumed with another code version ({_short(old.get('code'))} there, "
               f"{_short(manifest['code'])} now)")  # fmt: skip
-    if old.get("environment", {}).get("packages") != manifest["environment"]["packages"]:
+    before = old.get("environment")  # (none in a manifest of an older version)
+    if before is not None and before.get("packages") != manifest["environment"]["packages"]:
         _warn(f"{out}: resumed with other package versions than the run began with "
               f"({MANIFEST} keeps both)")  # fmt: skip
     resumed = [*old.get("resumed", []), {
@@ -673,10 +675,12 @@ def _run_ray(jobs: list, workers: int | None, address: str | None, fn=None) -> I
     if not ray.is_initialized():
         if address:
             _probe(address)
-        kwargs = {"address": address} if address else {"num_cpus": workers}
+        # without an address a Ray instance of its own, never a cluster that `ray start`
+        # happens to run on this machine (which a bare `ray.init()` would join)
+        kwargs = {"address": address} if address else {"address": "local", "num_cpus": workers}
         try:
             ray.init(include_dashboard=False, log_to_driver=False, **kwargs)
-        except (ConnectionError, TimeoutError, RuntimeError) as error:
+        except (ConnectionError, TimeoutError, RuntimeError, ValueError) as error:
             where = f"{address}: " if address else ""
             raise ConfigError("--ray-address" if address else "--backend",
                               f"{where}Ray did not start ({error})") from None  # fmt: skip

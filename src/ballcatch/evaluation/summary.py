@@ -8,6 +8,7 @@ from collections import Counter
 
 import numpy as np
 
+from ballcatch.planning.plan import RANGE_TOLERANCE
 from ballcatch.sim.judge import OUTCOMES
 
 
@@ -74,6 +75,19 @@ def failure_reason(result: dict) -> str:
     return outcome.replace("_", " ")
 
 
+def within_range_margin(results: list[dict]) -> int:
+    """How many results' final plans come within their planner's range margin of a joint's
+    range end from the catch on (``range_clearance`` below ``planning.range_margin``,
+    `ballcatch.config.PlanningConfig`): none should; results without the fields count as
+    keeping it."""
+    count = 0
+    for r in results:
+        clearance = r.get("range_clearance")
+        margin = r.get("planning", {}).get("range_margin", 0.0)
+        count += clearance is not None and clearance < margin - RANGE_TOLERANCE
+    return count
+
+
 def summarize(records: list[dict]) -> dict:
     """The summary of a campaign's records (`ballcatch.evaluation.campaign`)."""
     results = [r["result"] for r in records if "result" in r]
@@ -115,15 +129,7 @@ def summarize(records: list[dict]) -> dict:
         key: sum(1 for r in results if r.get("safety", {}).get(key, 0) > 0)
         for key in ("torque_saturation_periods", "joint_limit_approach_periods", "violations")
     }
-    # plans that end within their planner's range margin of a joint's range end (`range_margin`
-    # of `ballcatch.config.PlanningConfig`: none should)
     clearances = [r["range_clearance"] for r in results if r.get("range_clearance") is not None]
-    within_margin = sum(
-        1
-        for r in results
-        if r.get("range_clearance") is not None
-        and r["range_clearance"] < r.get("planning", {}).get("range_margin", 0.0) - 1e-9
-    )
     # the balls the plate met (it touched them): caught, dropped or bounced off after it
     met = sum(outcomes[name] for name in ("caught", "dropped", "bounced_off"))
     return {
@@ -150,7 +156,7 @@ def summarize(records: list[dict]) -> dict:
             "min": min(clearances) if clearances else None,
             "median": float(np.median(clearances)) if clearances else None,
         },
-        "plans_within_range_margin": within_margin,
+        "plans_within_range_margin": within_range_margin(results),
         "late_plans": sum(r.get("late_plans", 0) for r in results),
         "planned_after_a_decline": sum(
             1 for r in results if r.get("first_decision") == "none" and r["strategy"] != "none"

@@ -19,7 +19,7 @@ import numpy as np
 
 from ballcatch import kernels
 from ballcatch.config import PlanningConfig
-from ballcatch.planning.plan import Limit, Phase, Rejection
+from ballcatch.planning.plan import RANGE_TOLERANCE, Limit, Phase, Rejection
 from ballcatch.planning.trajectory import SampledJointTrajectory
 from ballcatch.robot import DynamicsModel, Robot
 from ballcatch.robot.kinematics import Array
@@ -292,7 +292,7 @@ class Feasibility:
         if catch and s.range_margin > 0.0:
             rows = np.flatnonzero(times >= catch[-1] - 1e-9)
             m = s.range_margin
-            near = (Q[rows] < low + m - 1e-9) | (Q[rows] > high - m + 1e-9)
+            near = (Q[rows] < low + m - RANGE_TOLERANCE) | (Q[rows] > high - m + RANGE_TOLERANCE)
             if near.any():
                 k, j = np.argwhere(near)[0]
                 i = int(rows[k])

@@ -210,10 +210,8 @@ def screen_catches(
     speed = np.linalg.norm(V_plate[rows], axis=1)
     qd_safe = np.where(finite[:, None], qd_c, 0.0)
     room = feas.catch_room(q_c, qd_safe, speed / stop_limit(ctx))
-    # for the rejections: 1 room, 2 only the range margin takes it, 0 the range does
-    room_code = np.where(
-        room, 1, np.where(feas.stop_room(q_c, qd_safe, speed / stop_limit(ctx)), 2, 0)
-    )
+    # (for the rejections: where only the range margin takes the room)
+    in_range = feas.stop_room(q_c, qd_safe, speed / stop_limit(ctx))
     n = len(rows)
     load = contact_load.copy()
     inside = np.zeros(n, dtype=bool)
@@ -288,7 +286,8 @@ def screen_catches(
                 rejections[k] = Rejection(strategy, Limit.UNREACHABLE, Phase.CATCH, t=float(x.t))
                 continue
             rejections[k] = _worst(
-                ctx, strategy, float(x.t), finite[mine], room_code[mine], inside[mine],
+                ctx, strategy, float(x.t), finite[mine], room[mine], in_range[mine],
+                inside[mine],
                 load[mine], contact_load[mine], qd_safe[mine], clear[mine], phase,
             )  # fmt: skip
         return options, rejections
@@ -297,7 +296,8 @@ def screen_catches(
             continue
         mine = rows == i
         rejections[i] = _worst(
-            ctx, strategy, float(times[i]), finite[mine], room_code[mine], inside[mine],
+            ctx, strategy, float(times[i]), finite[mine], room[mine], in_range[mine],
+            inside[mine],
             load[mine], contact_load[mine], qd_safe[mine], clear[mine], phase,
         )  # fmt: skip
     return options, rejections
@@ -357,12 +357,14 @@ def transfer_screen(
 
 
 def _worst(
-    ctx, strategy, t, finite, room, inside, load, contact_load, qd, clear, phase
+    ctx, strategy, t, finite, room, in_range, inside, load, contact_load, qd, clear, phase
 ) -> Rejection:
     """The rejection of a catch time none of whose configurations passed: that of the
     configuration that came closest (the least joint-speed load); ``qd``: the contact joint
-    rates per configuration; ``room``: 1 where there is room to stop, 2 where only the range
-    margin takes it, 0 where the range does."""
+    rates per configuration; ``room``: room to stop with the range margin kept at the catch
+    and at rest (`Feasibility.catch_room`), ``in_range``: within the bare ranges. A
+    configuration without room is never transfer-screened (``inside`` False): its room is
+    named first."""
     s = ctx.settings
     if not finite.any():
         return Rejection(strategy, Limit.SINGULAR, Phase.CATCH, t=t)
@@ -372,13 +374,13 @@ def _worst(
             strategy, Limit.JOINT_SPEED, Phase.CATCH, int(ctx.feasibility.fastest_joint(qd[k])),
             t, float(contact_load[k]), 1.0,
         )  # fmt: skip
+    if not room[k]:
+        limit = Limit.RANGE_MARGIN if in_range[k] else Limit.JOINT_RANGE
+        return Rejection(strategy, limit, Phase.STOP, t=t)
     if not inside[k]:
         return Rejection(strategy, Limit.JOINT_RANGE, phase, t=t)
     if load[k] > s.speed_margin:
         return Rejection(strategy, Limit.JOINT_SPEED, phase, t=t, value=float(load[k]), bound=1.0)
-    if room[k] != 1:
-        limit = Limit.RANGE_MARGIN if room[k] == 2 else Limit.JOINT_RANGE
-        return Rejection(strategy, limit, Phase.STOP, t=t)
     if not clear[k]:
         return Rejection(strategy, Limit.HITS_BALL, phase, t=t)
     return Rejection(strategy, Limit.JOINT_RANGE, phase, t=t)

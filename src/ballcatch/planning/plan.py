@@ -181,6 +181,11 @@ class Rejection:
         }
 
 
+#: How far within `PlanningConfig.range_margin` a plan may come and still keep it, rad (the
+#: full check's and the summaries' rounding allowance).
+RANGE_TOLERANCE = 1e-9
+
+
 @dataclass(frozen=True)
 class CatchPlan:
     """The planner's decision.

@@ -362,7 +362,8 @@ def _error_at(prediction, t: float | None, log: Array) -> float | None:
 def _result(
     cfg, throw, seed, source, catcher: Catcher, outcome: Outcome, log: Array, joint_limits: Array
 ) -> dict:
-    """The fields of ``result.json`` (docs/catching.md lists them)."""
+    """The fields of ``result.json`` (docs/catching.md lists them); ``joint_limits`` (6, 2),
+    rad, for the final plan's `range_clearance`."""
     record = catcher.record
     plan = record.plan
     est = catcher.estimator

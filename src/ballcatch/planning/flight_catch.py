@@ -167,30 +167,23 @@ def screen_catches(
         per time, its options that pass the screens, best first, and per time (or per start)
         the rejection of its least bad configuration (None where an option passed).
     """
-    s = ctx.settings
-    feas = ctx.feasibility
-    robot = ctx.robot
     M = len(times)
     starts = start if isinstance(start, list) else [start]
     owner = np.zeros(M, dtype=int) if owner is None else np.asarray(owner, dtype=int)
     start_q = np.array([x.q for x in starts])
     P_plate, R_plate = catch_poses(ctx, P, V, R_from)
     if same_branch:
-        branch = robot.branch_of(start_q)[owner]
+        branch = ctx.robot.branch_of(start_q)[owner]
         Q, valid = ctx.configurations_on_branch(P_plate, R_plate, branch, start_q[owner])
         Q, valid = Q[:, None], valid[:, None]
     else:
         Q, valid = ctx.configurations(P_plate, R_plate, start_q[owner])
     valid &= ctx.inside_region(P_plate)[:, None]
     options: list[list[CatchOption]] = [[] for _ in range(M)]
-    unreachable = [
-        Rejection(strategy, Limit.UNREACHABLE, Phase.CATCH, t=float(times[i]))
-        for i in (np.flatnonzero(~valid.any(axis=1)) if not rejections_per_start else ())
-    ]
     rejections: list[Rejection | None] = [None] * (len(starts) if rejections_per_start else M)
     if not rejections_per_start:
-        for r, i in zip(unreachable, np.flatnonzero(~valid.any(axis=1)), strict=True):
-            rejections[i] = r
+        for i in np.flatnonzero(~valid.any(axis=1)):
+            rejections[i] = Rejection(strategy, Limit.UNREACHABLE, Phase.CATCH, t=float(times[i]))
     flat = np.argwhere(valid)
     if not len(flat):
         if rejections_per_start:
@@ -200,60 +193,18 @@ def screen_catches(
         return options, rejections
     rows, cols = flat[:, 0], flat[:, 1]
     q_c = Q[rows, cols]
-    zeros = np.zeros((len(rows), 3))
-    # eq. (6): the plate moves with the ball; on a compliant mount slower by what it absorbs
-    share = plate_share(ctx, V)
+    share = plate_share(ctx, V)  # eq. (6): with the ball; on a compliant mount slower
     V_plate, A_plate = V * share[:, None], A * share[:, None]
-    twist = np.concatenate([V_plate[rows], zeros], axis=1)
-    qd_c, contact_load = feas.joint_rates(q_c, twist)
-    finite = np.all(np.isfinite(qd_c), axis=1)
-    speed = np.linalg.norm(V_plate[rows], axis=1)
-    qd_safe = np.where(finite[:, None], qd_c, 0.0)
-    room = feas.catch_room(q_c, qd_safe, speed / stop_limit(ctx))
-    # (for the rejections: where only the range margin takes the room)
-    in_range = feas.stop_room(q_c, qd_safe, speed / stop_limit(ctx))
-    n = len(rows)
-    load = contact_load.copy()
-    inside = np.zeros(n, dtype=bool)
-    t_start = np.array([starts[o].t for o in owner[rows]])
-    clear = np.ones(n, dtype=bool)
-    qdd_c = np.zeros((n, 6))
-    # the expensive screens only for configurations the cheap ones leave
-    live = np.flatnonzero(finite & room & (contact_load <= s.speed_margin))
-    if len(live):
-        accel = np.concatenate([A_plate[rows][live], zeros[live]], axis=1)
-        qdd_c[live] = feas.joint_accelerations(q_c[live], qd_c[live], accel)
-        ends = (q_c[live], qd_c[live], qdd_c[live])
-        who = owner[rows][live]
-        if len(starts) == 1:
-            from_start = starts[0]
-        else:  # one start per row, none at rest
-            from_start = JointStart(
-                np.array([starts[o].t for o in who]),
-                *(np.array([getattr(starts[o], f) for o in who]) for f in ("q", "qd", "qdd")),
-            )
-        transfer = transfer_screen(ctx, from_start, times[rows][live], ends)
-        t_start[live] = transfer.t_start
-        load[live] = np.maximum(transfer.load, contact_load[live])
-        inside[live] = transfer.inside
-        if clearance is not None:
-            ball_at, t_from, settle = clearance
-            t_from = np.broadcast_to(np.asarray(t_from, dtype=float), (len(starts),))[who]
-            time_rows = rows[live]
-            clear[live] = feas.screen_clearance(
-                transfer,
-                lambda t, k: ball_at(t, time_rows[k]),
-                t_from,
-                times[time_rows],
-                settle,
-            )
-    ok = finite & inside & room & (load <= s.speed_margin) & clear
-    scores = np.where(ok, -load, -np.inf)
+    screen = _screen_configurations(
+        ctx, starts, owner[rows], times[rows], rows, q_c, V_plate[rows], A_plate[rows], clearance
+    )
+    ok = screen.passed(ctx.settings.speed_margin)
+    scores = np.where(ok, -screen.load, -np.inf)
     if rank_by_score and ok.any():  # the paper's criteria among those within the limits
         scores[ok] = np.array([ctx.table_model.score(q) for q in q_c[ok]])
     R_config = np.zeros((len(rows), 3, 3))
     if ok.any():
-        R_config[ok] = robot.fk(q_c[ok])[1]  # with a free turn, not the least-turn rotation
+        R_config[ok] = ctx.robot.fk(q_c[ok])[1]  # with a free turn, not the least-turn rotation
     for m in np.flatnonzero(ok):
         i = int(rows[m])
         options[i].append(
@@ -267,10 +218,10 @@ def screen_catches(
                 v_plate=V_plate[i],
                 a_plate=A_plate[i],
                 q=q_c[m],
-                qd=qd_c[m],
-                qdd=qdd_c[m],
-                t_start=float(t_start[m]),
-                load=float(load[m]),
+                qd=screen.qd[m],
+                qdd=screen.qdd[m],
+                t_start=float(screen.t_start[m]),
+                load=float(screen.load[m]),
                 score=float(scores[m]),
             )
         )
@@ -282,25 +233,107 @@ def screen_catches(
             mine = row_owner == k
             if ok[mine].any():
                 continue
-            if not mine.any():
-                rejections[k] = Rejection(strategy, Limit.UNREACHABLE, Phase.CATCH, t=float(x.t))
-                continue
-            rejections[k] = _worst(
-                ctx, strategy, float(x.t), finite[mine], room[mine], in_range[mine],
-                inside[mine],
-                load[mine], contact_load[mine], qd_safe[mine], clear[mine], phase,
-            )  # fmt: skip
+            rejections[k] = (
+                screen.worst(ctx, strategy, float(x.t), mine, phase)
+                if mine.any()
+                else Rejection(strategy, Limit.UNREACHABLE, Phase.CATCH, t=float(x.t))
+            )
         return options, rejections
     for i in range(M):
-        if options[i] or rejections[i] is not None:
-            continue
-        mine = rows == i
-        rejections[i] = _worst(
-            ctx, strategy, float(times[i]), finite[mine], room[mine], in_range[mine],
-            inside[mine],
-            load[mine], contact_load[mine], qd_safe[mine], clear[mine], phase,
-        )  # fmt: skip
+        if not options[i] and rejections[i] is None:
+            rejections[i] = screen.worst(ctx, strategy, float(times[i]), rows == i, phase)
     return options, rejections
+
+
+@dataclass(frozen=True)
+class _ConfigurationScreen:
+    """What `screen_catches` found of each catch configuration (n,): a finite joint rate, the
+    room to stop (with and without the range margin), a transfer inside the joint limits, the
+    joint-speed load (of the transfer and the contact), the plate clear of the ball, the
+    transfer's start time, and the configuration's joint rates and accelerations (n, n_joints)."""
+
+    finite: Array
+    room: Array
+    in_range: Array
+    inside: Array
+    load: Array
+    contact_load: Array
+    clear: Array
+    t_start: Array
+    qd: Array
+    qd_safe: Array
+    qdd: Array
+
+    def passed(self, speed_margin: float) -> Array:
+        """(n,) bool: the configurations that pass every screen."""
+        return self.finite & self.inside & self.room & (self.load <= speed_margin) & self.clear
+
+    def worst(self, ctx, strategy: str, t: float, mine: Array, phase: Phase) -> Rejection:
+        """The rejection of the least bad configuration among ``mine`` (n,) bool."""
+        return _worst(
+            ctx, strategy, t, self.finite[mine], self.room[mine], self.in_range[mine],
+            self.inside[mine], self.load[mine], self.contact_load[mine], self.qd_safe[mine],
+            self.clear[mine], phase,
+        )  # fmt: skip
+
+
+def _screen_configurations(
+    ctx: PlanningContext,
+    starts: list[JointStart],
+    row_owner: Array,
+    row_times: Array,
+    rows: Array,
+    q_c: Array,
+    V_plate: Array,
+    A_plate: Array,
+    clearance: tuple[Callable[[Array, Array], Array], Array | float, float] | None,
+) -> _ConfigurationScreen:
+    """The screens of catch configurations q_c (n, n_joints) met at ``row_times`` (n,) with
+    plate velocities and accelerations (n, 3), each from its start ``starts[row_owner]``:
+    the cheap ones (joint rates, room to stop, contact load) for all, the transfer and the
+    clearance only for those the cheap ones leave."""
+    feas = ctx.feasibility
+    n = len(q_c)
+    zeros = np.zeros((n, 3))
+    qd_c, contact_load = feas.joint_rates(q_c, np.concatenate([V_plate, zeros], axis=1))
+    finite = np.all(np.isfinite(qd_c), axis=1)
+    speed = np.linalg.norm(V_plate, axis=1)
+    qd_safe = np.where(finite[:, None], qd_c, 0.0)
+    room = feas.catch_room(q_c, qd_safe, speed / stop_limit(ctx))
+    # (for the rejections: where only the range margin takes the room)
+    in_range = feas.stop_room(q_c, qd_safe, speed / stop_limit(ctx))
+    load = contact_load.copy()
+    inside = np.zeros(n, dtype=bool)
+    t_start = np.array([starts[o].t for o in row_owner])
+    clear = np.ones(n, dtype=bool)
+    qdd_c = np.zeros_like(q_c)
+    live = np.flatnonzero(finite & room & (contact_load <= ctx.settings.speed_margin))
+    if len(live):
+        accel = np.concatenate([A_plate[live], zeros[live]], axis=1)
+        qdd_c[live] = feas.joint_accelerations(q_c[live], qd_c[live], accel)
+        ends = (q_c[live], qd_c[live], qdd_c[live])
+        who = row_owner[live]
+        if len(starts) == 1:
+            from_start = starts[0]
+        else:  # one start per row, none at rest
+            from_start = JointStart(
+                np.array([starts[o].t for o in who]),
+                *(np.array([getattr(starts[o], f) for o in who]) for f in ("q", "qd", "qdd")),
+            )
+        transfer = transfer_screen(ctx, from_start, row_times[live], ends)
+        t_start[live] = transfer.t_start
+        load[live] = np.maximum(transfer.load, contact_load[live])
+        inside[live] = transfer.inside
+        if clearance is not None:
+            ball_at, t_from, settle = clearance
+            t_from = np.broadcast_to(np.asarray(t_from, dtype=float), (len(starts),))[who]
+            time_rows = rows[live]
+            clear[live] = feas.screen_clearance(
+                transfer, lambda t, k: ball_at(t, time_rows[k]), t_from, row_times[live], settle
+            )
+    return _ConfigurationScreen(
+        finite, room, in_range, inside, load, contact_load, clear, t_start, qd_c, qd_safe, qdd_c
+    )
 
 
 @dataclass(frozen=True)

@@ -420,7 +420,7 @@ def test_catch_out_refuses_a_non_empty_directory_unless_forced(tmp_path, lut_tab
     assert (out / "episode.mp4").read_bytes() == b"stale video"  # untouched
     assert main([*args, "--force"]) == 0
     names = sorted(p.name for p in out.iterdir())
-    assert names == ["log.csv", "measurements.csv", "result.json", "trajectory.png"]
+    assert names == ["log.csv", "measurements.csv", "result.json", "scene.json", "trajectory.png"]
     assert "outcome" in json.loads((out / "result.json").read_text())
     # --force clears only what a catch writes: anything else is refused, not deleted
     (out / "notes.txt").write_text("mine")

@@ -208,7 +208,7 @@ def _scene_layout(run: RunLog, arm: Array) -> dict:
         "zaxis": {"range": [low[2], high[2]], "title": "z [m]"},
         "aspectmode": "manual",
         "aspectratio": {"x": ratio[0], "y": ratio[1], "z": ratio[2]},
-        "camera": {"eye": {"x": 1.7, "y": -1.1, "z": 0.7}},
+        "camera": {"eye": {"x": 1.25, "y": -0.8, "z": 0.5}},
     }
 
 

@@ -225,7 +225,7 @@ def replay_figure(run: RunLog, max_frames: int = MAX_FRAMES):
     sphere, disc = _sphere_faces(), _disc_faces()
     traces = [
         go.Mesh3d(**moving[0][0], i=sphere[0], j=sphere[1], k=sphere[2], color="orange",
-                  name="ball", flatshading=True),
+                  name="ball", lighting={"ambient": 0.5, "diffuse": 0.7, "specular": 0.05}),
         go.Mesh3d(**moving[0][1], i=disc[0], j=disc[1], k=disc[2], color="steelblue",
                   opacity=0.8, name="plate"),
         go.Scatter3d(**moving[0][2], mode="lines+markers", name="arm (joint axes)",

@@ -2,7 +2,7 @@
 
 Issue 14's targets, measured in one run against the rigid plate as the baseline:
 
-* the effective restitution of a 1 m/s mismatch (`ballcatch.sim.impact_test`; target < 0.2),
+* the effective restitution of a 1 m/s mismatch (`ballcatch.sim.impact_trial`; target < 0.2),
   the plate held and the plate moving down at 2 m/s, for ``configs/compliant.toml`` and the
   rigid plate;
 * the closed-loop catch rate on the same throws arriving at 4.5-5.5 m/s
@@ -39,7 +39,7 @@ def main(argv: list[str] | None = None) -> int:
     from ballcatch.evaluation.campaign import Job, episode_seed, run_job, run_parallel
     from ballcatch.evaluation.envelope import bin_distribution
     from ballcatch.evaluation.summary import wilson_interval
-    from ballcatch.sim.impact_test import impact_test
+    from ballcatch.sim.impact_trial import impact_trial
 
     compliant = load_config(ROOT / "configs" / "compliant.toml")
     rigid = dataclasses.replace(
@@ -47,7 +47,7 @@ def main(argv: list[str] | None = None) -> int:
     )
     report: dict = {"impact": {}, "closed_loop": {}}
     for label, cfg in (("rigid", rigid), ("compliant", compliant)):
-        held, moving = impact_test(cfg, 1.0), impact_test(cfg, 3.0, 2.0)
+        held, moving = impact_trial(cfg, 1.0), impact_trial(cfg, 3.0, 2.0)
         report["impact"][label] = {"held": held.as_dict(), "moving": moving.as_dict()}
         print(
             f"{label:9} 1 m/s mismatch: effective restitution {held.restitution:.3f} (held), "

@@ -239,7 +239,7 @@ def mount_travel(
     (momentum m_b * mismatch shared with the moving mass), a damped oscillator of mass
     m_b + m_p started at that speed, peak `first_peak_factor` V0 / omega_n, on top of the
     static load (the ball's weight, its normal part ``normal_gravity``, and the arm's braking).
-    Against the plant's impact tests on the held plate (`ballcatch.sim.impact_test`, the chosen
+    Against the plant's impact tests on the held plate (`ballcatch.sim.impact_trial`, the chosen
     mount, 1-6 m/s) it is up to 36 % high for slow impacts and up to 11 % low for fast ones."""
     static = _static_load(stiffness, moving_mass, ball_mass, normal_gravity, stop_deceleration)
     slope = _travel_per_mismatch(stiffness, damping, moving_mass, ball_mass)

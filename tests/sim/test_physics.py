@@ -13,7 +13,7 @@ from ballcatch.control.joint_controller import JointController
 from ballcatch.control.trajectory import JointTrajectory
 from ballcatch.robot import DynamicsModel
 from ballcatch.sim.contact import restitution_contact
-from ballcatch.sim.drop_test import measure_restitution
+from ballcatch.sim.drop_trial import measure_restitution
 from ballcatch.sim.tracking import ControlLoop
 from ballcatch.sim.world import World, drag_constant
 

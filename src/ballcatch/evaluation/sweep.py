@@ -147,10 +147,10 @@ def summarize_sweep(
 
 def restitution_at_one_metre_per_second(cfg: ScenarioConfig, points: list[MountSetting]) -> dict:
     """Per grid point the effective restitution of a 1 m/s mismatch onto the held plate
-    (`ballcatch.sim.impact_test`), by key."""
-    from ballcatch.sim.impact_test import impact_test
+    (`ballcatch.sim.impact_trial`), by key."""
+    from ballcatch.sim.impact_trial import impact_trial
 
-    return {p.key: round(impact_test(p.apply(cfg), 1.0).restitution, 4) for p in points}
+    return {p.key: round(impact_trial(p.apply(cfg), 1.0).restitution, 4) for p in points}
 
 
 def plot_sweep(summary: dict, path: Path) -> Path:

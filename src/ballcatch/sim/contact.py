@@ -13,7 +13,7 @@ zero while the oscillator still moves outwards) and the integrator adds its own 
 solve for the damping ratio with the same clamped oscillator integrated as MuJoCo integrates it
 (semi-implicit Euler at the world's timestep, averaged over where within a step the impact
 falls), with scipy's root finder, instead of trusting the closed form.
-``tests/sim/test_physics.py`` checks the result with MuJoCo drop tests (`ballcatch.sim.drop_test`).
+``tests/sim/test_physics.py`` checks the result with MuJoCo drop tests (`ballcatch.sim.drop_trial`).
 """
 
 from __future__ import annotations

@@ -7,7 +7,7 @@ the last timestep before the ball touches and the first after it leaves, and ext
 the remaining gap under gravity (without that, the up to one step of free fall on either side
 biases the ratio low by up to 0.6 % at 2 m/s). The plate is not rigidly fixed:
 the impact pushes it down a little, so the ball's *absolute* rebound off the held plate is lower
-than c_r; `DropTestResult.apparent` reports that one too (from the rebound apex, as a
+than c_r; `DropTrialResult.apparent` reports that one too (from the rebound apex, as a
 rebound-height test would). Air drag is switched off for the test.
 """
 
@@ -32,7 +32,7 @@ _GAP = 0.02  # m, height of the ball's lowest point above the surface at release
 
 
 @dataclass(frozen=True)
-class DropTestResult:
+class DropTrialResult:
     """Outcome of one drop test.
 
     Attributes:
@@ -48,7 +48,7 @@ class DropTestResult:
 
 def measure_restitution(
     cfg: ScenarioConfig, surface: Surface, impact_speed: float
-) -> DropTestResult:
+) -> DropTrialResult:
     """Drop the ball on ``surface`` (``"floor"`` or ``"plate"``) at ``impact_speed`` (m/s)."""
     if impact_speed <= np.sqrt(2 * cfg.world.gravity * _GAP):
         raise ValueError(
@@ -108,7 +108,7 @@ def measure_restitution(
         if t_end is not None:
             if ball.velocity[2] < 0.0:
                 apparent = np.sqrt(2 * g * max(z_apex - z_touch, 0.0)) / impact_speed
-                return DropTestResult(
+                return DropTrialResult(
                     restitution=speed_at_touch(*after) / speed_at_touch(*before),
                     apparent=float(apparent),
                     contact_time=t_end - t_start,

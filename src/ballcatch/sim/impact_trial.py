@@ -11,10 +11,10 @@ it to rest. We report, per test:
   leaves the plate within the test, over the mismatch; 0 when it never leaves it. For the rigid
   plate this is about the ball's own c_r = 0.8 (the held arm yields little, 0.79-0.81 measured);
   for a compliant mount it is what comes back of the mismatch as a bounce;
-* the contact restitution (ball against the plate itself, as `drop_test` measures it), the
-  peak normal force on the F/T sensor (N), how far the plate was pushed in (m), whether it hit
-  the bottom stop, and how many times the ball left the plate for longer than 25 ms within the
-  test (bounces).
+* the contact restitution (ball against the plate itself, as `ballcatch.sim.drop_trial`
+  measures it), the peak normal force on the F/T sensor (N), how far the plate was pushed in
+  (m), whether it hit the bottom stop, and how many times the ball left the plate for longer
+  than 25 ms within the test (bounces).
 
 Ground truth throughout: this is an evaluation tool, not controller code. Air drag is off.
 """
@@ -50,7 +50,7 @@ _START = np.array([0.6, 0.0, 1.2])
 
 
 @dataclass(frozen=True)
-class ImpactTestResult:
+class ImpactTrialResult:
     """One impact test (module docstring).
 
     Attributes:
@@ -124,9 +124,9 @@ def _plate_path(world: World, t_contact: float, speed: float, t_end: float, dt: 
     return SampledJointTrajectory(t, Q, qd, qdd), Q[0]
 
 
-def impact_test(
+def impact_trial(
     cfg: ScenarioConfig, impact_speed: float, plate_speed: float = 0.0
-) -> ImpactTestResult:
+) -> ImpactTrialResult:
     """Drop the ball at ``impact_speed`` (m/s) onto the plate moving down at ``plate_speed``."""
     g = cfg.world.gravity
     if impact_speed <= np.sqrt(2 * g * _GAP):
@@ -202,7 +202,7 @@ def impact_test(
         touching_before = touching
     if first is None:
         raise RuntimeError("impact test: the ball never reached the plate")
-    return ImpactTestResult(
+    return ImpactTrialResult(
         impact_speed=float(impact_speed),
         plate_speed=float(plate_speed),
         mismatch=float(abs(first[0])),
@@ -220,15 +220,15 @@ def impact_sweep(
     speeds: Sequence[float] = (1.0, 2.0, 3.0, 4.0, 5.0, 6.0),
     mismatches: Sequence[float] = (1.0, 1.5, 2.0, 2.5),
     moving_speed: float = 3.0,
-) -> list[ImpactTestResult]:
+) -> list[ImpactTrialResult]:
     """The plate held still at each impact speed, then a ball at ``moving_speed`` meeting a
     plate that moves down so that each mismatch remains."""
-    results = [impact_test(cfg, v) for v in speeds]
-    results += [impact_test(cfg, moving_speed, moving_speed - d) for d in mismatches]
+    results = [impact_trial(cfg, v) for v in speeds]
+    results += [impact_trial(cfg, moving_speed, moving_speed - d) for d in mismatches]
     return results
 
 
-def plot_impact(results: dict[str, list[ImpactTestResult]], path) -> None:
+def plot_impact(results: dict[str, list[ImpactTrialResult]], path) -> None:
     """Effective restitution, peak force and plate travel against the mismatch, one colour per
     end effector (``results`` by label); circles: plate held, squares: plate moving down."""
     import matplotlib

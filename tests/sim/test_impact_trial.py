@@ -12,7 +12,7 @@ from ballcatch.cli import main
 from ballcatch.config import ScenarioConfig
 from ballcatch.impact import mount_travel
 from ballcatch.planning.strategy import COMPLIANT_STOP_DECELERATION, mount_allowance
-from ballcatch.sim.impact_test import impact_test
+from ballcatch.sim.impact_trial import impact_trial
 
 
 def compliant() -> ScenarioConfig:
@@ -22,7 +22,7 @@ def compliant() -> ScenarioConfig:
 
 @pytest.mark.parametrize("speed", [1.0, 3.0])
 def test_the_rigid_plate_gives_the_balls_restitution_back(speed):
-    result = impact_test(ScenarioConfig(), speed)
+    result = impact_trial(ScenarioConfig(), speed)
     assert 0.76 <= result.restitution <= 0.84  # c_r = 0.8: the held arm yields little
     assert result.contact_restitution == pytest.approx(0.8, abs=0.02)
     assert result.travel == 0.0 and not result.bottomed
@@ -30,7 +30,7 @@ def test_the_rigid_plate_gives_the_balls_restitution_back(speed):
 
 @pytest.mark.parametrize("speed, plate_speed", [(1.0, 0.0), (3.0, 2.0)])
 def test_the_compliant_mount_absorbs_a_one_metre_per_second_mismatch(speed, plate_speed):
-    result = impact_test(compliant(), speed, plate_speed)
+    result = impact_trial(compliant(), speed, plate_speed)
     assert result.mismatch == pytest.approx(1.0, abs=0.2)  # the arm follows within a few %
     assert result.restitution < 0.2
     assert result.contact_restitution == pytest.approx(0.8, abs=0.05)  # the ball's own
@@ -40,7 +40,7 @@ def test_the_compliant_mount_absorbs_a_one_metre_per_second_mismatch(speed, plat
 def test_at_the_planners_allowance_the_mount_stays_within_its_stroke():
     cfg = compliant()
     allowance = mount_allowance(cfg)
-    result = impact_test(cfg, allowance)
+    result = impact_trial(cfg, allowance)
     assert not result.bottomed
     assert result.restitution < 0.2
     r = cfg.robot

@@ -7,7 +7,7 @@ import json
 import numpy as np
 import pytest
 
-from ballcatch.cli import main
+from ballcatch.cli import build_parser, main
 
 
 def test_render_writes_both_stereo_views(tmp_path, capsys):
@@ -19,13 +19,14 @@ def test_render_writes_both_stereo_views(tmp_path, capsys):
 
 def test_demo_catches_the_default_throws(tmp_path, capsys, lut_table, lut_cache, monkeypatch):
     """`make demo`, the main job: the default lob, toss and throw, with synthetic stereo images
-    and the colour tracker in the loop, seed 0, each caught (robustly: 60 of 60 when moved by
-    up to 1 mm and 1 cm/s, tests/sim/test_episode.py's slow test), with what `ballcatch catch`
-    writes for each: result.json's fields, log.csv, trajectory.png."""
+    and the colour tracker in the loop (``--perception synthetic``), seed 0, each caught
+    (robustly: 60 of 60 when moved by up to 1 mm and 1 cm/s, tests/sim/test_episode.py's slow
+    test), with what `ballcatch catch` writes for each: result.json's fields, log.csv,
+    trajectory.png."""
     from ballcatch.sim.episode import LOG_COLUMNS
 
     monkeypatch.setenv("BALLCATCH_CACHE", str(lut_cache))  # the session's table
-    assert main(["demo", "--out", str(tmp_path)]) == 0
+    assert main(["demo", "--perception", "synthetic", "--out", str(tmp_path)]) == 0
     keys = {
         "outcome", "strategy", "contacts", "t_a", "t_b", "t_r", "t_c", "t_d", "range_clearance",
         "prediction_error_at_catch", "prediction_error_at_catch_final", "plan_latency_ms",
@@ -99,7 +100,7 @@ def test_the_second_arm_catches_the_toss_from_its_scenario(
     config = tmp_path / "tx90.toml"
     config.write_text('[robot]\nname = "tx90"\n')
     out = tmp_path / "catch"
-    args = ["catch", "--config", str(config), "--default", "toss", "--perception", "ideal"]
+    args = ["catch", "--config", str(config), "--default", "toss", "--perception", "projected"]
     assert main([*args, "--out", str(out)]) == 0
     result = json.loads((out / "result.json").read_text())
     assert result["outcome"] == "caught"
@@ -117,3 +118,149 @@ def test_the_numerical_solver_can_be_chosen_in_the_scenario():
     assert any(abs(q - robot.ready).max() < 1e-6 for q in robot.ik(p, R))
     with pytest.raises(Exception, match=r"robot\.kinematics"):
         config_from_dict({"robot": {"kinematics": "magic"}})
+
+
+def test_version_prints_the_package_version(capsys):
+    from importlib.metadata import version
+
+    with pytest.raises(SystemExit) as done:
+        main(["--version"])
+    assert done.value.code == 0
+    assert capsys.readouterr().out.strip() == f"ballcatch {version('ballcatch')}"
+
+
+def _subparsers(parser) -> dict:
+    import argparse
+
+    actions = [a for a in parser._actions if isinstance(a, argparse._SubParsersAction)]
+    return actions[0].choices if actions else {}
+
+
+def _leaves(parser, name: str = "ballcatch"):
+    """Every runnable command's parser, with its full name (``experiment sweep``, ...)."""
+    children = _subparsers(parser)
+    if not children:
+        yield name, parser
+    for child, sub in children.items():
+        yield from _leaves(sub, f"{name} {child}")
+
+
+def test_the_top_level_help_says_what_ballcatch_is_and_groups_the_commands():
+    from ballcatch.cli.command import Group
+    from ballcatch.cli.commands import COMMANDS
+
+    text = build_parser().format_help()
+    assert "The ``ballcatch`` command." not in text
+    assert "catches a thrown ball" in text
+    headings = [text.index(f"{group.value}:") for group in Group]
+    assert headings == sorted(headings)  # run, evaluate, perceive, tools
+    for command in COMMANDS:  # each under its own heading, with its sentence
+        at = text.index(f"\n  {command.name} ")
+        group = list(Group).index(command.group)
+        assert headings[group] < at, command.name
+        assert group + 1 == len(headings) or at < headings[group + 1], command.name
+        assert command.summary.split()[0] in text[at : at + 200]
+    assert set(_subparsers(build_parser())) == {c.name for c in COMMANDS}
+    groups = {c.name: c.group.name for c in COMMANDS}
+    assert [n for n, g in groups.items() if g == "RUN"] == ["demo", "catch", "campaign"]
+
+
+def test_every_command_module_is_registered():
+    """A command is a module with a COMMAND and a line in the registry: none is forgotten."""
+    import importlib
+    import pkgutil
+
+    import ballcatch.cli
+    from ballcatch.cli.command import Command
+    from ballcatch.cli.commands import COMMANDS
+
+    found = set()
+    for module in pkgutil.iter_modules(ballcatch.cli.__path__):
+        if module.name == "__main__":  # runs the command line
+            continue
+        command = getattr(importlib.import_module(f"ballcatch.cli.{module.name}"), "COMMAND", None)
+        if isinstance(command, Command):
+            found.add(command.name)
+    assert found == {c.name for c in COMMANDS}
+
+
+def test_every_perception_flag_has_the_same_default_and_says_it():
+    """One default everywhere: the scenario's [perception] source, in every command's help."""
+    seen = []
+    for name, parser in _leaves(build_parser()):
+        flags = [a for a in parser._actions if "--perception" in a.option_strings]
+        if not flags:
+            continue
+        (flag,) = flags
+        seen.append(name)
+        assert flag.default is None, name  # None: the scenario's source
+        assert "default: the scenario's [perception] source" in " ".join(
+            parser.format_help().split()
+        ), name
+    assert {"ballcatch demo", "ballcatch catch", "ballcatch campaign", "ballcatch faults"} <= set(
+        seen
+    )
+    assert {"ballcatch experiment envelope", "ballcatch experiment sweep"} <= set(seen)
+
+
+def test_the_demo_runs_the_scenarios_perception_by_default(tmp_path, monkeypatch):
+    """`demo` without ``--perception`` runs what `catch` and `campaign` run: the scenario's."""
+    import ballcatch.cli.demo as demo
+    from ballcatch.config import ScenarioConfig
+
+    sources = []
+    monkeypatch.setattr(
+        demo, "run_catch", lambda cfg, throw, out, seed, perception, *a: sources.append(perception)
+    )
+    monkeypatch.setattr(demo, "catch_summary", lambda *a: "")
+    config = tmp_path / "s.toml"
+    config.write_text('[perception]\nsource = "synthetic"\n')
+    assert main(["demo", "--out", str(tmp_path / "a")]) == 0
+    assert main(["demo", "--config", str(config), "--out", str(tmp_path / "b")]) == 0
+    assert sources == [ScenarioConfig().perception.source] * 3 + ["synthetic"] * 3
+
+
+def test_the_cli_modules_are_small():
+    """No module of the package over 300 lines, no function over 120."""
+    import ast
+    from pathlib import Path
+
+    import ballcatch.cli
+
+    for path in Path(ballcatch.cli.__file__).parent.glob("*.py"):
+        text = path.read_text()
+        assert len(text.splitlines()) <= 300, path.name
+        for node in ast.walk(ast.parse(text)):
+            if isinstance(node, (ast.FunctionDef, ast.AsyncFunctionDef)):
+                assert node.end_lineno - node.lineno < 120, (path.name, node.name)
+
+
+def test_python_dash_m_runs_the_command_line():
+    import os
+    import subprocess
+    import sys
+    from pathlib import Path
+
+    src = str(Path(__import__("ballcatch").__file__).parents[1])
+    env = {**os.environ, "PYTHONPATH": src + os.pathsep + os.environ.get("PYTHONPATH", "")}
+    done = subprocess.run(
+        [sys.executable, "-m", "ballcatch.cli", "--version"],
+        capture_output=True, text=True, env=env, timeout=120, check=False,
+    )  # fmt: skip
+    assert done.returncode == 0 and done.stdout.startswith("ballcatch ")
+
+
+def test_a_former_perception_name_runs_the_same_source():
+    """``ideal``, the projected source's former name, is still accepted."""
+    from ballcatch.config import ScenarioConfig
+    from ballcatch.sim.imaging import ProjectedSource, make_source
+    from ballcatch.sim.world import World
+
+    cfg = ScenarioConfig()
+    world = World(cfg, np.random.default_rng(0))
+    for name in ("ideal", "projected"):
+        source = make_source(name, cfg, world, np.random.default_rng(0))
+        assert isinstance(source, ProjectedSource) and source.name == "projected"
+    args = build_parser().parse_args(["catch", "--default", "toss", "--perception", "ideal",
+                                      "--out", "x"])  # fmt: skip
+    assert args.perception == "ideal"

@@ -1,9 +1,7 @@
 """What the commands share: the argparse types that check a flag's value, the parent parsers of
 the common flags, the output-path checks and the loaders of scenarios, throws and recordings.
-
-Every check here runs before a command does any work; a bad value is an `argparse` error or a
-`ConfigError` naming the flag, which `ballcatch.cli.app.main` turns into one line and exit 2.
-"""
+Every check runs before a command does any work; `ballcatch.cli.app.main` turns a failed one
+(an `argparse` error or a `ConfigError` naming the flag) into one line and exit 2."""
 
 from __future__ import annotations
 
@@ -21,13 +19,13 @@ if typing.TYPE_CHECKING:
     from ballcatch.sim.distributions import ThrowDistribution
     from ballcatch.sim.throws import Throw
 
-#: Upper limits of the count flags: more throws or workers than anyone runs, and the most a
-#: machine's memory holds the results of.
+#: Upper limits of the count flags: more than anyone runs, and what a machine's memory holds.
 MAX_THROWS, MAX_WORKERS = 1_000_000, 1024
 
 #: The image sources of ``--perception`` (`ballcatch.sim.imaging.SOURCES`; listed here so that
-#: the parser does not import the simulation).
-PERCEPTION_SOURCES = ("ideal", "synthetic", "rendered")
+#: the parser does not import the simulation) and their former names (`FORMER_NAMES` there).
+PERCEPTION_SOURCES = ("projected", "synthetic", "rendered")
+FORMER_SOURCE_NAMES = ("ideal",)
 
 
 class UsageError(Exception):
@@ -181,16 +179,23 @@ def throws_or_n_flags() -> Parser:
 
 #: What every ``--perception`` help says: the default is the same for every command.
 PERCEPTION_HELP = (
-    "ideal: the projected ball centre plus the cameras' pixel noise, no image; synthetic: "
-    "drawn images and the colour tracker; rendered: MuJoCo's images and the colour tracker "
-    "(default: the scenario's [perception] source, ideal unless the scenario says otherwise)"
+    "projected: the ball centre projected into both cameras plus the cameras' pixel noise "
+    "(0.5 px unless the scenario says otherwise), no image; synthetic: drawn images and the "
+    "colour tracker (about ten times less noisy); rendered: MuJoCo's images and the colour "
+    "tracker; ideal: projected's former name (default: the scenario's [perception] source, "
+    "projected unless the scenario says otherwise)"
 )
 
 
 def perception_flag() -> Parser:
     """``--perception SOURCE`` (None: the scenario's ``[perception] source``)."""
     p = _parent()
-    p.add_argument("--perception", choices=PERCEPTION_SOURCES, help=PERCEPTION_HELP)
+    p.add_argument(
+        "--perception",
+        choices=(*PERCEPTION_SOURCES, *FORMER_SOURCE_NAMES),
+        metavar="{" + ",".join(PERCEPTION_SOURCES) + "}",
+        help=PERCEPTION_HELP,
+    )
     return p
 
 

@@ -1,9 +1,9 @@
 """From a stereo frame to a ball measurement: tracker per camera, triangulation, checks.
 
 `StereoFrame` is what crosses the wall from the plant's cameras to the controller side: either
-the two images (``rendered``, ``synthetic``, or real video) or, for the ``ideal`` source, the two
-projected ball centres with pixel noise. `StereoTracker` turns it into a `BallMeasurement` or a
-`Rejection` with the reason.
+the two images (``rendered``, ``synthetic``, or real video) or, for the ``projected`` source,
+the two projected ball centres with pixel noise. `StereoTracker` turns it into a
+`BallMeasurement` or a `Rejection` with the reason.
 """
 
 from __future__ import annotations
@@ -30,7 +30,7 @@ class StereoFrame:
         seq: frame number.
         t_capture: exposure time, s.
         images: the two RGB images (height, width, 3) uint8, or None for pixel observations.
-        pixels: for the ``ideal`` source, the two measured ball centres (2,) px (None where the
+        pixels: for the ``projected`` source, the two measured ball centres (2,) px (None where the
             ball is not in view), distorted pixel coordinates as a camera would see them.
     """
 

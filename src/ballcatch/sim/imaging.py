@@ -1,14 +1,17 @@
 """The plant's cameras: frame timing and the three image sources.
 
 This is the plant side of the wall: these classes read the ball's true position to produce what
-the cameras would deliver (`StereoFrame`: images, or for ``ideal`` noisy pixel centres). The
+the cameras would deliver (`StereoFrame`: images, or for ``projected`` noisy pixel centres). The
 controller side sees only the frames, through `ballcatch.perception.stereo.StereoTracker`.
 
 * ``rendered``: MuJoCo offscreen rendering of the scene cameras (software EGL on a CPU: about
   0.2-0.6 s per 1280x1024 frame here; for validation, not campaigns).
 * ``synthetic``: `ballcatch.sim.synthetic` draws the ball with numpy/OpenCV (about 1.5 ms per
   frame, 5 ms with sensor noise; docs/synthetic-images.md).
-* ``ideal``: no image: the projected ball centre plus Gaussian pixel noise (microseconds).
+* ``projected``: no image: the projected ball centre plus Gaussian pixel noise of
+  ``cameras.pixel_noise`` px (microseconds). Far noisier than the colour tracker on the
+  ``synthetic`` images at the default 0.5 px (docs/perception.md); ``ideal`` is its former
+  name, still accepted.
 """
 
 from __future__ import annotations
@@ -25,7 +28,10 @@ from ballcatch.perception.stereo import StereoFrame
 from ballcatch.sim.synthetic import SyntheticImageConfig, stereo_imagers
 from ballcatch.sim.world import World
 
-SOURCES = ("ideal", "synthetic", "rendered")
+SOURCES = ("projected", "synthetic", "rendered")
+
+#: Former names of the sources, still accepted by `make_source`.
+FORMER_NAMES = {"ideal": "projected"}
 
 
 class StereoSource(Protocol):
@@ -36,10 +42,10 @@ class StereoSource(Protocol):
     def capture(self, world: World, seq: int) -> StereoFrame: ...
 
 
-class IdealSource:
+class ProjectedSource:
     """Projected ball centre (with the lens model) plus N(0, sigma^2) pixel noise per axis."""
 
-    name = "ideal"
+    name = "projected"
 
     def __init__(self, rig: StereoRig, radius: float, pixel_noise: float, rng: np.random.Generator):
         self.rig, self.radius, self.pixel_noise, self.rng = rig, radius, pixel_noise, rng
@@ -54,6 +60,10 @@ class IdealSource:
             u = camera.project(p_ball)[0]
             pixels.append(u + self.rng.normal(0.0, self.pixel_noise, 2) if self.pixel_noise else u)
         return StereoFrame(seq=seq, t_capture=world.time, pixels=(pixels[0], pixels[1]))
+
+
+#: `ProjectedSource`'s former name.
+IdealSource = ProjectedSource
 
 
 class RenderedSource:
@@ -99,9 +109,11 @@ class SyntheticSource:
 
 
 def make_source(name: str, cfg: ScenarioConfig, world: World, rng: np.random.Generator):
-    """The image source called ``name`` (one of `SOURCES`) for ``world``."""
-    if name == "ideal":
-        return IdealSource(world.cameras, cfg.ball.radius, cfg.cameras.pixel_noise, rng)
+    """The image source called ``name`` (one of `SOURCES`, or a former name of one in
+    `FORMER_NAMES`) for ``world``."""
+    name = FORMER_NAMES.get(name, name)
+    if name == "projected":
+        return ProjectedSource(world.cameras, cfg.ball.radius, cfg.cameras.pixel_noise, rng)
     if name == "synthetic":
         p = cfg.perception
         config = SyntheticImageConfig(

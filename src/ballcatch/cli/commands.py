@@ -1,46 +1,35 @@
 """The registry: every ``ballcatch`` command, in the order of the top-level help.
 
-A new command is a module with a `ballcatch.cli.command.Command` called ``COMMAND`` and one
-line here.
+A new command is a module of this package with a `ballcatch.cli.command.Command` called
+``COMMAND`` and its name in `MODULES`.
 """
 
 from __future__ import annotations
 
-from ballcatch.cli import (
-    calibrate_ball,
-    campaign,
-    catch,
-    coverage,
-    demo,
-    drop,
-    experiment,
-    faults,
-    impact,
-    lut,
-    make_videos,
-    oracle,
-    plot,
-    render,
-    throws,
-    track,
-)
+import importlib
+
 from ballcatch.cli.command import Command
 
-COMMANDS: tuple[Command, ...] = (
-    demo.COMMAND,
-    catch.COMMAND,
-    campaign.COMMAND,
-    faults.COMMAND,
-    oracle.COMMAND,
-    experiment.COMMAND,
-    render.COMMAND,
-    track.COMMAND,
-    make_videos.COMMAND,
-    coverage.COMMAND,
-    calibrate_ball.COMMAND,
-    throws.COMMAND,
-    lut.COMMAND,
-    plot.COMMAND,
-    drop.COMMAND,
-    impact.COMMAND,
+#: The command modules of `ballcatch.cli`, in the order of the top-level help.
+MODULES = (
+    "demo",
+    "catch",
+    "campaign",
+    "faults",
+    "oracle",
+    "experiment",
+    "render",
+    "track",
+    "make_videos",
+    "coverage",
+    "calibrate_ball",
+    "throws",
+    "lut",
+    "plot",
+    "drop",
+    "impact",
+)
+
+COMMANDS: tuple[Command, ...] = tuple(
+    importlib.import_module(f"ballcatch.cli.{module}").COMMAND for module in MODULES
 )

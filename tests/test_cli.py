@@ -162,7 +162,7 @@ def test_the_top_level_help_says_what_ballcatch_is_and_groups_the_commands():
         assert command.summary.split()[0] in text[at : at + 200]
     assert set(_subparsers(build_parser())) == {c.name for c in COMMANDS}
     groups = {c.name: c.group.name for c in COMMANDS}
-    assert [n for n, g in groups.items() if g == "RUN"] == ["demo", "catch", "campaign"]
+    assert [n for n, g in groups.items() if g == "RUN"] == ["demo", "catch", "replay", "campaign"]
 
 
 def test_every_command_module_is_registered():

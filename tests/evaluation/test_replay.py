@@ -111,3 +111,16 @@ def test_headless_chromium_draws_the_replay(run_dir, tmp_path):
     orange = (r > 0.6) & (g > 0.3) & (g < 0.75) & (b < 0.25)
     blue = (b > 0.45) & (r < 0.45) & (b > r + 0.15)
     assert orange.sum() > 200 and blue.sum() > 200
+
+
+def test_the_replay_command_writes_the_page_and_refuses_a_directory_without_a_log(
+    run_dir, tmp_path, capsys
+):
+    from ballcatch.cli import main
+
+    page = tmp_path / "page.html"
+    assert main(["replay", str(run_dir), "--out", str(page), "--frames", "20"]) == 0
+    assert str(page) in capsys.readouterr().out
+    assert page.stat().st_size > 1_000_000  # plotly.js is in the page
+    assert main(["replay", str(tmp_path)]) == 2
+    assert "no log.csv" in capsys.readouterr().err

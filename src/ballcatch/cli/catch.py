@@ -66,7 +66,7 @@ def run_catch(
     episode = run_episode(
         cfg, throw, seed=seed, perception=perception, video_fps=fps if video else None, link=link
     )
-    write_episode(episode, out, fps)
+    write_episode(episode, out, fps, cfg=cfg)
     return episode.result
 
 

@@ -14,6 +14,7 @@ from ballcatch.cli.command import Command
 MODULES = (
     "demo",
     "catch",
+    "replay",
     "campaign",
     "faults",
     "oracle",

@@ -42,6 +42,7 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--out", type=Path, default=DEFAULT_OUT)
     args = parser.parse_args(argv)
     from ballcatch.evaluation.campaign import run_campaign
+    from ballcatch.evaluation.runner import RunOptions
     from ballcatch.planning.lut import load_or_build
     from ballcatch.robot import load_robot
     from ballcatch.sim.distributions import CLOSE
@@ -57,9 +58,8 @@ def main(argv: list[str] | None = None) -> int:
     }.items():
         with tempfile.TemporaryDirectory() as tmp:
             start = time.perf_counter()
-            summary = run_campaign(
-                throws, Path(tmp), seed=0, progress=False, report=False, **kwargs
-            )
+            options = RunOptions(seed=0, progress=False, **kwargs)
+            summary = run_campaign(Path(tmp), None, options, throws=throws, report=False)
             wall = time.perf_counter() - start
         runs[name] = {
             "throws": len(throws),

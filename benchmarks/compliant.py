@@ -36,7 +36,8 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--out", type=Path, default=DEFAULT_OUT)
     args = parser.parse_args(argv)
     from ballcatch.config import config_to_dict, load_config
-    from ballcatch.evaluation.campaign import Job, episode_seed, run_job, run_parallel
+    from ballcatch.evaluation.backends import run_parallel
+    from ballcatch.evaluation.campaign import Job, episode_seed, run_job
     from ballcatch.evaluation.envelope import bin_distribution
     from ballcatch.evaluation.summary import wilson_interval
     from ballcatch.sim.impact_test import impact_test

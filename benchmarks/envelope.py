@@ -33,13 +33,14 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--out", type=Path, default=DEFAULT_OUT)
     args = parser.parse_args(argv)
     from ballcatch.evaluation.envelope import run_envelope
+    from ballcatch.evaluation.runner import RunOptions
 
     n = args.n_per_bin or (1 if args.quick else 4)
     run_dir = args.out.parent / "envelope"
     shutil.rmtree(run_dir, ignore_errors=True)  # a fresh measurement, not a resumed one
     start = time.perf_counter()
-    summary = run_envelope(run_dir, n_per_bin=n, perception="synthetic", workers=args.workers,
-                           progress=False)  # fmt: skip
+    options = RunOptions(perception="synthetic", workers=args.workers, progress=False)
+    summary = run_envelope(run_dir, None, options, n_per_bin=n)
     wall = time.perf_counter() - start
     print(f"Catch envelope: {n} throws per bin, synthetic images, {args.workers} workers, "
           f"{wall:.0f} s")  # fmt: skip

@@ -96,7 +96,8 @@ def first_plans(margins: list[float], per_bin: int) -> dict:
 
 def near_loop(margins: list[float], per_bin: int, workers: int) -> dict:
     from ballcatch.config import ScenarioConfig, config_to_dict
-    from ballcatch.evaluation.campaign import Job, run_job, run_parallel
+    from ballcatch.evaluation.backends import run_parallel
+    from ballcatch.evaluation.campaign import Job, run_job
     from ballcatch.evaluation.envelope import envelope_throws
     from ballcatch.evaluation.oracle import start_time, true_flight
     from ballcatch.planning.lut import GridSpec, load_or_build

@@ -26,7 +26,7 @@ from ballcatch.config import (
 )
 
 if typing.TYPE_CHECKING:
-    from ballcatch.evaluation.grid import RunOptions
+    from ballcatch.evaluation.runner import RunOptions
 
 # --------------------------------------------------------------------------------------------
 # Validation of flags: argparse types (checked before a command runs) and output paths
@@ -299,6 +299,7 @@ def cmd_throws(args: argparse.Namespace) -> int:
 def cmd_campaign(args: argparse.Namespace) -> int:
     """Many seeded episodes on a process pool or Ray; results.jsonl and summary.json."""
     from ballcatch.evaluation.campaign import run_campaign
+    from ballcatch.evaluation.runner import RunOptions
 
     cfg = _load(args.config)
     out = _out_dir("--out", args.out)
@@ -308,19 +309,9 @@ def cmd_campaign(args: argparse.Namespace) -> int:
         envelope = _read_json_input(args.envelope)
         if not isinstance(envelope, dict) or not isinstance(envelope.get("bins"), list):
             raise ConfigError("--envelope", f"{args.envelope}: not an envelope.json (no bins)")
-    summary = run_campaign(
-        throws,
-        out,
-        cfg,
-        envelope=envelope,
-        source=source,
-        seed=args.seed,
-        perception=args.perception,
-        workers=args.workers,
-        backend=args.backend,
-        ray_address=args.ray_address,
-        progress=not args.no_progress,
-    )
+    run = RunOptions(args.seed, args.perception, args.workers, args.backend, args.ray_address,
+                     not args.no_progress, source)  # fmt: skip
+    summary = run_campaign(out, cfg, run, throws=throws, envelope=envelope)
     low, high = summary["catch_rate_ci95"]
     rate = summary["catch_rate"]
     print(
@@ -363,7 +354,7 @@ def cmd_campaign(args: argparse.Namespace) -> int:
 def _throws_from_args(args: argparse.Namespace, cfg: ScenarioConfig) -> tuple[list, dict]:
     """The throws of a command with (--throws FILE | --n N --distribution D --seed S), checked
     against the scenario ``cfg`` (`_checked`), and their source for the run's manifest."""
-    from ballcatch.evaluation.campaign import throws_source
+    from ballcatch.evaluation.runner import throws_source
     from ballcatch.sim.distributions import read_throws
 
     if args.throws:
@@ -377,22 +368,15 @@ def _throws_from_args(args: argparse.Namespace, cfg: ScenarioConfig) -> tuple[li
 def cmd_oracle(args: argparse.Namespace) -> int:
     """Which throws this arm can catch at all: a thorough offline search with the true flight."""
     from ballcatch.evaluation.oracle import run_oracle
+    from ballcatch.evaluation.runner import RunOptions
 
     cfg = _load(args.config)
     out = _out_dir("--out", args.out)
     throws, source = _throws_from_args(args, cfg)
-    summary = run_oracle(
-        throws,
-        out,
-        cfg,
-        source=source,
-        workers=args.workers,
-        replay=args.replay,
-        seed=args.seed,
-        backend=args.backend,
-        ray_address=args.ray_address,
-        progress=not args.no_progress,
-    )
+    run = RunOptions(seed=args.seed, workers=args.workers, backend=args.backend,
+                     ray_address=args.ray_address, progress=not args.no_progress,
+                     source=source)  # fmt: skip
+    summary = run_oracle(out, cfg, run, throws=throws, replay=args.replay)
     share, (low, high) = summary["catchable_share"], summary["catchable_share_ci95"]
     print(
         f"ballcatch oracle: {summary['catchable']} of {summary['n']} throws catchable"
@@ -514,8 +498,7 @@ def cmd_impact_test(args: argparse.Namespace) -> int:
 def _grid_run(args: argparse.Namespace, cfg: ScenarioConfig) -> tuple[list, RunOptions]:
     """A grid experiment's ``--n`` throws of ``--distribution`` (seeded with ``--seed``,
     checked against the scenario) and its run flags (`ballcatch.evaluation.grid`)."""
-    from ballcatch.evaluation.campaign import throws_source
-    from ballcatch.evaluation.grid import RunOptions
+    from ballcatch.evaluation.runner import RunOptions, throws_source
 
     distribution = _distribution(args.distribution)
     throws = _checked(cfg, distribution.sample(args.n, args.seed),
@@ -536,8 +519,7 @@ def cmd_experiment_sweep(args: argparse.Namespace) -> int:
     except ValueError as error:
         raise ConfigError("--stiffness/--damping/--travel", str(error)) from None
     throws, run = _grid_run(args, cfg)
-    summary = run_sweep(out, throws, points, cfg, run.seed, run.perception, run.workers,
-                        run.backend, run.ray_address, run.progress, source=run.source)  # fmt: skip
+    summary = run_sweep(out, cfg, run, throws=throws, points=points)
     print(f"mount sweep, {summary['n_throws']} {args.distribution} throws per setting:")
     print("  setting                  allowance [m/s]  caught   rate (95 % CI)")
     for r in summary["points"]:
@@ -564,7 +546,7 @@ def cmd_experiment_mismatch(args: argparse.Namespace) -> int:
     except ValueError as error:
         raise ConfigError("--drag-scales/--spin-rps/--estimators", str(error)) from None
     throws, run = _grid_run(args, cfg)
-    summary = run_mismatch(out, throws, points, cfg, run)
+    summary = run_mismatch(out, cfg, run, throws=throws, points=points)
     print(f"mismatch campaign, {summary['n_throws']} {args.distribution} throws per point, "
           f"{summary['perception']} perception, seed {args.seed}:")  # fmt: skip
     print("  point                      caught   rate % (95 % CI)   vs matched, points (95 % CI)"
@@ -807,6 +789,7 @@ def cmd_experiment_real_flights(args: argparse.Namespace) -> int:
 def cmd_experiment_envelope(args: argparse.Namespace) -> int:
     """The catch envelope: the oracle's share and both planners' rates per arrival speed."""
     from ballcatch.evaluation.envelope import run_envelope, speed_edges
+    from ballcatch.evaluation.runner import RunOptions
 
     cfg = _load(args.config)
     out = _out_dir("--out", args.out)
@@ -814,11 +797,10 @@ def cmd_experiment_envelope(args: argparse.Namespace) -> int:
         speed_edges(args.top_speed)
     except ValueError as error:
         raise ConfigError("--top-speed", str(error).partition(": ")[2]) from None
-    summary = run_envelope(
-        out, cfg, args.n_per_bin, args.seed, args.perception, args.workers, args.backend,
-        args.ray_address, progress=not args.no_progress, kinds=tuple(args.kinds),
-        top_speed=args.top_speed,
-    )  # fmt: skip
+    run = RunOptions(args.seed, args.perception, args.workers, args.backend, args.ray_address,
+                     not args.no_progress)  # fmt: skip
+    summary = run_envelope(out, cfg, run, n_per_bin=args.n_per_bin, kinds=tuple(args.kinds),
+                           top_speed=args.top_speed)  # fmt: skip
     print(
         f"catch envelope, {summary['robot']}, {summary['n_per_bin']} throws per bin, "
         f"{summary['perception']} perception (share of throws, %):"
@@ -836,12 +818,13 @@ def cmd_experiment_envelope(args: argparse.Namespace) -> int:
 def cmd_faults(args: argparse.Namespace) -> int:
     """The fault campaign: N episodes per fault kind on the same throws; faults.json."""
     from ballcatch.evaluation.fault_campaign import run_faults
+    from ballcatch.evaluation.runner import RunOptions
 
     cfg = _load(args.config)
     out = _out_dir("--out", args.out)
-    summary = run_faults(out, cfg, args.n, args.seed, args.perception, args.workers,
-                         progress=not args.no_progress, kinds=tuple(args.kinds),
-                         backend=args.backend, ray_address=args.ray_address)  # fmt: skip
+    run = RunOptions(args.seed, args.perception, args.workers, args.backend, args.ray_address,
+                     not args.no_progress)  # fmt: skip
+    summary = run_faults(out, cfg, run, n=args.n, kinds=tuple(args.kinds))
     print(f"fault campaign, {args.n} episodes per kind, {summary['campaign']['perception']} "
           "perception:")  # fmt: skip
     print("  fault               caught  rate     crashes  safety violations  supervisor trips")

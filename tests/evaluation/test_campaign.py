@@ -12,6 +12,7 @@ import pytest
 from ballcatch.config import ScenarioConfig
 from ballcatch.evaluation import campaign as campaign_module
 from ballcatch.evaluation.campaign import MACHINE_FIELDS, run_campaign
+from ballcatch.evaluation.runner import RunOptions
 from ballcatch.evaluation.summary import failure_reason, summarize, wilson_interval
 from ballcatch.sim.distributions import CLOSE, PAPER, ThrowDistribution, read_throws, write_throws
 from ballcatch.sim.throws import Throw, ThrowError
@@ -42,7 +43,7 @@ def test_results_are_identical_whatever_the_backend_and_the_workers(
     throws = CLOSE.sample(1, seed=5) + PAPER.sample(1, seed=5) + [out_of_reach]
     runs = {}
     first = tmp_path / "one_worker"
-    run_campaign(throws, first, short_cfg, seed=11, workers=1, progress=False)
+    run_campaign(first, short_cfg, RunOptions(seed=11, workers=1, progress=False), throws=throws)
     runs["one worker"] = _records(first / "results.jsonl")
     # the others resume a copy of that run cut to its first record: every other record is
     # computed on two workers or on Ray, and must be the one worker's
@@ -55,7 +56,7 @@ def test_results_are_identical_whatever_the_backend_and_the_workers(
         out.mkdir()
         (out / "manifest.json").write_text((first / "manifest.json").read_text())
         (out / "results.jsonl").write_text("".join(kept))
-        run_campaign(throws, out, short_cfg, seed=11, progress=False, **kwargs)
+        run_campaign(out, short_cfg, RunOptions(seed=11, progress=False, **kwargs), throws=throws)
         runs[name] = _records(out / "results.jsonl")
     assert all("result" in r for r in runs["one worker"].values())
     assert runs["one worker"] == runs["two workers"] == runs["ray"]
@@ -75,7 +76,7 @@ def test_an_interrupted_campaign_resumes_and_a_crash_is_recorded(
     bad = Throw(np.array([0.5, 2.5, 1.2]), np.array([0.0, -3.0, 2.0]), {"mass": -1.0})
     throws = [*PAPER.sample(2, seed=1), bad]
     out = tmp_path / "campaign"
-    first = run_campaign(throws, out, brief_cfg, workers=1, progress=False)
+    first = run_campaign(out, brief_cfg, RunOptions(workers=1, progress=False), throws=throws)
     assert calls == [0, 1, 2]
     assert first["n"] == 2 and first["errors"] == 1  # the crash is recorded, the rest goes on
     lines = (out / "results.jsonl").read_text().splitlines()
@@ -83,7 +84,7 @@ def test_an_interrupted_campaign_resumes_and_a_crash_is_recorded(
     # interrupt: the last line is torn, the one before lost
     (out / "results.jsonl").write_text(lines[0] + "\n" + lines[1][:20])
     calls.clear()
-    second = run_campaign(throws, out, brief_cfg, workers=1, progress=False)
+    second = run_campaign(out, brief_cfg, RunOptions(workers=1, progress=False), throws=throws)
     assert calls == [1, 2]  # only what was missing runs again
     assert second["n"] == first["n"] and second["outcomes"] == first["outcomes"]
     # the torn line was cut before appending: three whole records, none merged into another
@@ -102,7 +103,8 @@ def test_resume_refuses_the_records_of_another_run(tmp_path, brief_cfg, lut_tabl
     monkeypatch.setattr(campaign_module, "_TABLE_ROBOT", "rx90b")
     throws = PAPER.sample(2, seed=1)
     out = tmp_path / "campaign"
-    run_campaign(throws, out, brief_cfg, seed=1, workers=1, progress=False)
+    one = RunOptions(seed=1, workers=1, progress=False)
+    run_campaign(out, brief_cfg, one, throws=throws)
     records = [json.loads(line) for line in (out / "results.jsonl").read_text().splitlines()]
     assert all(len(r["job"]) == 16 for r in records)
     before = (out / "results.jsonl").read_text()
@@ -114,13 +116,13 @@ def test_resume_refuses_the_records_of_another_run(tmp_path, brief_cfg, lut_tabl
     ):
         cfg = kwargs.pop("cfg", brief_cfg)
         with pytest.raises(ConfigError, match="another run"):
-            run_campaign(throws, out, cfg, workers=1, progress=False, **kwargs)
+            run_campaign(out, cfg, RunOptions(workers=1, progress=False, **kwargs), throws=throws)
     with pytest.raises(ConfigError, match="record 0"):
-        run_campaign(PAPER.sample(2, seed=9), out, brief_cfg, seed=1, workers=1, progress=False)
+        run_campaign(out, brief_cfg, one, throws=PAPER.sample(2, seed=9))
     assert (out / "results.jsonl").read_text() == before  # nothing appended
     # more throws of the same run resume: the first two are reused
-    more = run_campaign(PAPER.sample(2, seed=1) + CLOSE.sample(1, seed=3), out, brief_cfg, seed=1,
-                        workers=1, progress=False)  # fmt: skip
+    more = run_campaign(out, brief_cfg, one,
+                        throws=PAPER.sample(2, seed=1) + CLOSE.sample(1, seed=3))  # fmt: skip
     assert more["n"] == 3
     # the command line says it in one line, exit 2 (here the manifest differs first:
     # tests/evaluation/test_run_directory.py)
@@ -135,7 +137,8 @@ def test_resume_refuses_the_records_of_another_run(tmp_path, brief_cfg, lut_tabl
 
 def test_a_record_without_a_job_digest_is_not_reused(tmp_path):
     from ballcatch.config import ConfigError
-    from ballcatch.evaluation.campaign import Job, check_resume, job_digest
+    from ballcatch.evaluation.campaign import Job
+    from ballcatch.evaluation.runner import check_resume, job_digest
 
     job = Job(0, {"position": [0, 0, 1], "velocity": [0, 0, 0]}, {}, 5, None)
     check_resume(tmp_path / "r.jsonl", {0: {"index": 0, "job": job_digest(job)}}, [job], "index")

@@ -16,6 +16,7 @@ from ballcatch.cli import FAULT_KIND_NAMES, main
 from ballcatch.config import ConfigError, ScenarioConfig
 from ballcatch.evaluation import fault_campaign
 from ballcatch.evaluation.fault_campaign import fault_jobs, run_faults
+from ballcatch.evaluation.runner import RunOptions
 from ballcatch.sim.distributions import PAPER
 from ballcatch.sim.episode import LOG_COLUMNS, run_episode
 from ballcatch.sim.faults import FAULT_KINDS, Fault, FaultKind, draw_fault
@@ -42,7 +43,8 @@ def test_a_small_fault_campaign_writes_faults_json(tmp_path, short_cfg, lut_tabl
     monkeypatch.setattr(fault_campaign, "_table", lambda cfg: lut_table)
     kinds = ("none", "link_loss", "garbage_messages")
     out = tmp_path / "faults"
-    summary = run_faults(out, short_cfg, n=1, seed=3, workers=1, progress=False, kinds=kinds)
+    three = RunOptions(seed=3, workers=1, progress=False)
+    summary = run_faults(out, short_cfg, three, n=1, kinds=kinds)
     written = json.loads((out / "faults.json").read_text())
     assert written["rows"] == summary["rows"]
     assert [r["fault"] for r in written["rows"]] == list(kinds)
@@ -78,12 +80,12 @@ def test_a_small_fault_campaign_writes_faults_json(tmp_path, short_cfg, lut_tabl
     # a resume runs nothing again
     calls = []
     monkeypatch.setattr(fault_campaign, "run_fault_job", lambda job: calls.append(job) or {})
-    again = run_faults(out, short_cfg, n=1, seed=3, workers=1, progress=False, kinds=kinds)
+    again = run_faults(out, short_cfg, three, n=1, kinds=kinds)
     assert calls == [] and again["rows"] == summary["rows"]
     # another seed is another run: refused, nothing run or written
     before = (out / "fault_records.jsonl").read_text()
     with pytest.raises(ConfigError, match=r"holds another run \(manifest\.json: seed 3"):
-        run_faults(out, short_cfg, n=1, seed=4, workers=1, progress=False, kinds=kinds)
+        run_faults(out, short_cfg, RunOptions(seed=4, workers=1, progress=False), n=1, kinds=kinds)
     assert calls == [] and (out / "fault_records.jsonl").read_text() == before
 
 
@@ -110,7 +112,8 @@ def test_the_run_directory_validates_records_and_retries_a_crash_once(tmp_path, 
     CALLS.clear()
     CRASHED.clear()
     kinds = ("none", "ft_noise")
-    run = dict(n=2, seed=1, workers=1, progress=False, kinds=kinds, report=False)
+    options = RunOptions(seed=1, workers=1, progress=False)
+    run = dict(options=options, n=2, kinds=kinds, report=False)
     first = run_faults(tmp_path, **run)
     assert sorted(CALLS) == ["ft_noise/0", "ft_noise/1", "none/0", "none/1"]
     assert first["rows"][1]["crashes"] == 1
@@ -141,14 +144,12 @@ def test_the_same_throws_and_seeds_under_every_kind(short_cfg):
 
 
 def test_an_episode_that_raises_is_a_crash_with_its_text(tmp_path, short_cfg, monkeypatch):
-    import ballcatch.sim.episode as episode
-
     def boom(*args, **kwargs):
         raise RuntimeError("injected crash")
 
-    monkeypatch.setattr(episode, "run_episode", boom)
+    monkeypatch.setattr(fault_campaign, "run_episode", boom)
     monkeypatch.setattr(fault_campaign, "_table", lambda cfg: None)
-    summary = run_faults(tmp_path, short_cfg, n=2, workers=1, progress=False,
+    summary = run_faults(tmp_path, short_cfg, RunOptions(workers=1, progress=False), n=2,
                          kinds=("none", "ft_noise"), report=False)  # fmt: skip
     for row in summary["rows"]:
         assert row["crashes"] == 2 and row["outcomes"] == {"error": 2} and row["caught"] == 0

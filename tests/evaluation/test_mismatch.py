@@ -11,8 +11,7 @@ import numpy as np
 import pytest
 
 from ballcatch.config import ScenarioConfig
-from ballcatch.evaluation.campaign import completed, episode_seed
-from ballcatch.evaluation.grid import RunOptions, grid_jobs
+from ballcatch.evaluation.grid import grid_jobs
 from ballcatch.evaluation.mismatch import (
     MismatchSetting,
     grid,
@@ -20,6 +19,8 @@ from ballcatch.evaluation.mismatch import (
     run_mismatch,
     summarize_mismatch,
 )
+from ballcatch.evaluation.records import completed
+from ballcatch.evaluation.runner import RunOptions, episode_seed
 from ballcatch.sim.distributions import PAPER
 
 
@@ -114,7 +115,7 @@ def test_the_campaign_resumes_on_two_workers_to_the_records_of_one(
     runs, summaries = {}, {}
     out = tmp_path / "1"
     options = RunOptions(seed=3, workers=1, progress=False)
-    summaries[1] = run_mismatch(out, throws, points, short_cfg, options)
+    summaries[1] = run_mismatch(out, short_cfg, options, throws=throws, points=points)
     runs[1] = completed(out / "mismatch_records.jsonl", "key", str)
     assert len(runs[1]) == len(points) * len(throws)
     assert all("outcome" in r for r in runs[1].values()), runs[1]
@@ -134,8 +135,8 @@ def test_the_campaign_resumes_on_two_workers_to_the_records_of_one(
     path = two / "mismatch_records.jsonl"
     lines = (out / "mismatch_records.jsonl").read_text().splitlines(keepends=True)
     path.write_text("".join(lines[:2]))
-    again = run_mismatch(two, throws, points, short_cfg, RunOptions(seed=3, workers=2,
-                                                                    progress=False))  # fmt: skip
+    again = run_mismatch(two, short_cfg, RunOptions(seed=3, workers=2, progress=False),
+                         throws=throws, points=points)  # fmt: skip
     assert completed(path, "key", str) == runs[1]
     assert again["points"] == summaries[1]["points"]
 

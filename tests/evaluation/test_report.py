@@ -14,6 +14,7 @@ from ballcatch.config import ScenarioConfig
 from ballcatch.evaluation import campaign as campaign_module
 from ballcatch.evaluation.campaign import run_campaign
 from ballcatch.evaluation.envelope import summarize_envelope
+from ballcatch.evaluation.runner import RunOptions
 from ballcatch.sim.distributions import CLOSE, PAPER
 from ballcatch.sim.throws import Throw
 
@@ -33,7 +34,9 @@ def test_the_report_is_self_contained_and_loads_in_headless_chromium(
           "planned": True, "rejections": {}, "plan_latencies_ms": [5.0], "late_plans": 0}
          for b in range(8) for kind in ("oracle", "default", "paper")], 1,
     )  # fmt: skip
-    summary = run_campaign(throws, tmp_path, cfg, workers=1, progress=False, envelope=envelope)
+    summary = run_campaign(
+        tmp_path, cfg, RunOptions(workers=1, progress=False), throws=throws, envelope=envelope
+    )
     page = (tmp_path / "report.html").read_text()
     assert f"{summary['n']} episodes" in page and "Catch envelope" in page
     assert "settle_time_s (caught; " in page  # the settle-time row of the figures' table

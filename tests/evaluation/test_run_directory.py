@@ -25,14 +25,11 @@ import numpy as np
 import pytest
 
 from ballcatch.config import ConfigError, ScenarioConfig, config_to_dict, save_config
+from ballcatch.evaluation import backends, runner
 from ballcatch.evaluation import campaign as campaign_module
-from ballcatch.evaluation.campaign import (
-    CAMPAIGN_RECORD,
-    completed,
-    config_sha256,
-    run_campaign,
-    run_directory,
-)
+from ballcatch.evaluation.campaign import CAMPAIGN_RECORD, run_campaign
+from ballcatch.evaluation.records import completed
+from ballcatch.evaluation.runner import RunOptions, config_sha256, run_directory
 from ballcatch.sim.distributions import PAPER, write_throws
 
 SRC = Path(__file__).resolve().parents[2] / "src"
@@ -69,14 +66,15 @@ def _lines(path: Path) -> list[dict]:
 
 
 def _run(throws, out, **kwargs):
-    return run_campaign(throws, out, workers=1, progress=False, report=False, **kwargs)
+    options = RunOptions(workers=1, progress=False, **kwargs)
+    return run_campaign(out, None, options, throws=throws, report=False)
 
 
 def test_the_manifest_names_the_run_and_a_resume_must_match_it(tmp_path, fake, monkeypatch,
                                                                 capsys):  # fmt: skip
     from ballcatch.cli import main
 
-    monkeypatch.setattr("ballcatch.evaluation.report.write_report", lambda *a, **k: None)
+    monkeypatch.setattr(campaign_module, "write_report", lambda *a, **k: None)
     out = tmp_path / "run"
     args = ["campaign", "--n", "3", "--distribution", "paper", "--seed", "4", "--out", str(out),
             "--workers", "1", "--no-progress"]  # fmt: skip
@@ -157,7 +155,7 @@ def test_the_manifest_names_the_run_and_a_resume_must_match_it(tmp_path, fake, m
 def test_a_second_run_on_a_locked_directory_is_refused_at_once(tmp_path, fake):
     out = tmp_path / "run"
     throws = PAPER.sample(2, seed=1)
-    manifest = campaign_module.make_manifest("campaign", 0, ScenarioConfig(), None)
+    manifest = runner.make_manifest("campaign", 0, ScenarioConfig(), None)
     with run_directory(out, manifest, out / "results.jsonl"):
         began = time.perf_counter()
         with pytest.raises(ConfigError, match="another run holds its lock") as error:
@@ -301,7 +299,9 @@ def test_the_ray_backend_without_ray_is_one_clear_line(tmp_path, monkeypatch, ca
     monkeypatch.setitem(sys.modules, "ray", None)  # `import ray` raises ImportError
     out = tmp_path / "run"
     with pytest.raises(ConfigError, match=r"pip install 'ballcatch\[ray\]'"):
-        run_campaign(PAPER.sample(1, seed=1), out, backend="ray", progress=False)
+        run_campaign(
+            out, options=RunOptions(backend="ray", progress=False), throws=PAPER.sample(1, seed=1)
+        )
     assert not out.exists()  # refused before anything is written
     assert main(["campaign", "--n", "1", "--out", str(out), "--backend", "ray",
                  "--no-progress"]) == 2  # fmt: skip
@@ -324,21 +324,21 @@ def test_a_ray_address_that_does_not_answer_fails_within_seconds(tmp_path, capsy
     for address in (f"127.0.0.1:{port}", f"ray://127.0.0.1:{port}"):
         began = time.perf_counter()
         with pytest.raises(ConfigError, match="no Ray cluster answers there"):
-            run_campaign(PAPER.sample(1, seed=1), out, backend="ray", ray_address=address,
-                         progress=False)  # fmt: skip
+            run_campaign(out, options=RunOptions(backend="ray", ray_address=address,
+                         progress=False), throws=PAPER.sample(1, seed=1))  # fmt: skip
         assert time.perf_counter() - began < 30.0
     assert not out.exists()
     assert main(["oracle", "--n", "1", "--out", str(out), "--backend", "ray", "--ray-address",
                  f"127.0.0.1:{port}", "--no-progress"]) == 2  # fmt: skip
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and f"--ray-address: 127.0.0.1:{port}: no Ray cluster" in err[0]
-    monkeypatch.setattr(campaign_module, "RAY_CONNECT_TIMEOUT", 1.0)  # 10 s by default
+    monkeypatch.setattr(backends, "RAY_CONNECT_TIMEOUT", 1.0)  # 10 s by default
     with socket.socket() as silent:  # accepts connections (the backlog), never answers
         silent.bind(("127.0.0.1", 0))
         silent.listen(4)
         began = time.perf_counter()
         with pytest.raises(ConfigError, match="no Ray cluster answers there"):
-            campaign_module.check_backend("ray", f"127.0.0.1:{silent.getsockname()[1]}")
+            backends.check_backend("ray", f"127.0.0.1:{silent.getsockname()[1]}")
         assert time.perf_counter() - began < 5.0
     with socket.socket() as http:  # answers, but not as a gRPC server
         http.bind(("127.0.0.1", 0))
@@ -353,7 +353,7 @@ def test_a_ray_address_that_does_not_answer_fails_within_seconds(tmp_path, capsy
         thread = threading.Thread(target=answer, daemon=True)
         thread.start()
         with pytest.raises(ConfigError, match="not a Ray cluster"):
-            campaign_module.check_backend("ray", f"127.0.0.1:{http.getsockname()[1]}")
+            backends.check_backend("ray", f"127.0.0.1:{http.getsockname()[1]}")
         thread.join(5)
 
 
@@ -473,23 +473,25 @@ def _fake_sweep_job(job):
 
 def test_the_oracle_the_envelope_and_sweeps_have_the_same_manifest_and_lock(tmp_path, monkeypatch):
     from ballcatch.evaluation import envelope, oracle, sweep
-    from ballcatch.evaluation.campaign import throws_source
+    from ballcatch.evaluation.runner import throws_source
 
     monkeypatch.setattr(oracle, "run_oracle_job", _fake_oracle_job)
     monkeypatch.setattr(envelope, "run_envelope_job", _fake_envelope_job)
     monkeypatch.setattr(sweep, "run_sweep_job", _fake_sweep_job)
     throws = PAPER.sample(2, seed=1)
     points = sweep.grid([1000.0], [50.0], [0.06], rigid=True)
+
+    def options(seed: int) -> RunOptions:
+        return RunOptions(seed=seed, workers=1, progress=False, source=throws_source(PAPER))
+
     runs = {
         "oracle": (lambda out, seed: oracle.run_oracle(
-            throws, out, workers=1, seed=seed, progress=False, source=throws_source(PAPER)),
-            "oracle.jsonl"),
+            out, None, options(seed), throws=throws), "oracle.jsonl"),
         "envelope": (lambda out, seed: envelope.run_envelope(
-            out, n_per_bin=1, seed=seed, workers=1, progress=False, top_speed=3.0),
-            "envelope_records.jsonl"),
+            out, None, options(seed), n_per_bin=1, top_speed=3.0), "envelope_records.jsonl"),
         "sweep": (lambda out, seed: sweep.run_sweep(
-            out, throws, points, seed=seed, workers=1, progress=False, impact=False,
-            source=throws_source(PAPER)), "sweep_records.jsonl"),
+            out, None, options(seed), throws=throws, points=points, impact=False),
+            "sweep_records.jsonl"),
     }  # fmt: skip
     for kind, (run, records) in runs.items():
         out = tmp_path / kind
@@ -514,24 +516,24 @@ def test_the_oracle_the_envelope_and_sweeps_have_the_same_manifest_and_lock(tmp_
 
 
 def test_the_code_version_is_the_checkout_s_commit_or_unknown(tmp_path, monkeypatch):
-    version = campaign_module.code_version()
+    version = runner.code_version()
     assert version["version"] == "0.1.0"
     commit = version["git"].removesuffix("-dirty")
-    root = Path(campaign_module.__file__).resolve().parents[3]
+    root = Path(runner.__file__).resolve().parents[3]
     if (root / ".git").exists():  # run from a checkout (CI, a clone): its commit
         assert len(commit) == 40 and int(commit, 16) >= 0
     else:  # run from a copy of the source tree without its history
         assert commit == "unknown"
     # installed outside a git checkout (or inside someone else's): unknown, not a failure
-    fake = tmp_path / "site" / "ballcatch" / "evaluation" / "campaign.py"
-    monkeypatch.setattr(campaign_module, "__file__", str(fake))
-    assert campaign_module.code_version()["git"] == "unknown"
+    fake = tmp_path / "site" / "ballcatch" / "evaluation" / "runner.py"
+    monkeypatch.setattr(runner, "__file__", str(fake))
+    assert runner.code_version()["git"] == "unknown"
     outer = tmp_path / "project"  # a venv inside another project's checkout
-    fake = outer / "venv" / "lib" / "ballcatch" / "evaluation" / "campaign.py"
+    fake = outer / "venv" / "lib" / "ballcatch" / "evaluation" / "runner.py"
     fake.parent.mkdir(parents=True)
     (outer / "venv" / "pyproject.toml").write_text("")
     subprocess.run(["git", "init", "-q", str(outer)], check=True)
     subprocess.run(["git", "-C", str(outer), "-c", "user.name=t", "-c", "user.email=t@t",
                     "commit", "-q", "--allow-empty", "-m", "x"], check=True)  # fmt: skip
-    monkeypatch.setattr(campaign_module, "__file__", str(fake))
-    assert campaign_module.code_version()["git"] == "unknown"
+    monkeypatch.setattr(runner, "__file__", str(fake))
+    assert runner.code_version()["git"] == "unknown"

@@ -15,6 +15,7 @@ from pathlib import Path
 import pytest
 
 from ballcatch.cli import main
+from ballcatch.evaluation.runner import RunOptions
 from ballcatch.evaluation.sweep import grid, run_sweep
 from ballcatch.sim.distributions import PAPER
 
@@ -36,15 +37,15 @@ def test_the_sweep_gives_the_same_records_on_one_or_two_workers(
     throws = PAPER.sample(2, seed=4)
     runs, summaries = {}, {}
     one, two = tmp_path / "one", tmp_path / "two"
-    summaries["one"] = run_sweep(one, throws, POINTS, short_cfg, seed=3, progress=False,
-                                 workers=1)  # fmt: skip
+    summaries["one"] = run_sweep(one, short_cfg, RunOptions(seed=3, workers=1, progress=False),
+                                 throws=throws, points=POINTS)  # fmt: skip
     runs["one"] = records(one / "sweep_records.jsonl")
     two.mkdir()
     (two / "manifest.json").write_text((one / "manifest.json").read_text())
     first = (one / "sweep_records.jsonl").read_text().splitlines(keepends=True)[0]
     (two / "sweep_records.jsonl").write_text(first)
-    summaries["two"] = run_sweep(two, throws, POINTS, short_cfg, seed=3, progress=False,
-                                 workers=2)  # fmt: skip
+    summaries["two"] = run_sweep(two, short_cfg, RunOptions(seed=3, workers=2, progress=False),
+                                 throws=throws, points=POINTS)  # fmt: skip
     runs["two"] = records(two / "sweep_records.jsonl")
     assert len(runs["one"]) == len(POINTS) * len(throws)
     assert all("outcome" in r for r in runs["one"].values())
@@ -55,7 +56,8 @@ def test_the_sweep_gives_the_same_records_on_one_or_two_workers(
     assert summaries["one"]["best"] == "k1000-c50-t0.06"
     assert (tmp_path / "one" / "sweep.png").stat().st_size > 10_000
     # a finished sweep resumes without running anything again
-    again = run_sweep(tmp_path / "one", throws, POINTS, short_cfg, seed=3, progress=False)
+    options = RunOptions(seed=3, progress=False)
+    again = run_sweep(tmp_path / "one", short_cfg, options, throws=throws, points=POINTS)
     assert again["points"] == summaries["one"]["points"]
 
 
@@ -99,10 +101,10 @@ def test_the_sweep_on_a_real_two_node_ray_cluster_matches_the_local_run(
                        capture_output=True, timeout=120)  # fmt: skip
         throws = PAPER.sample(2, seed=4)
         monkeypatch.setenv("BALLCATCH_CACHE", str(lut_cache))
-        cluster = run_sweep(tmp_path / "cluster", throws, POINTS, short_cfg, seed=3,
-                            backend="ray", ray_address=address, progress=False)  # fmt: skip
-        local = run_sweep(tmp_path / "local", throws, POINTS, short_cfg, seed=3, workers=2,
-                          progress=False)  # fmt: skip
+        on_ray = RunOptions(seed=3, backend="ray", ray_address=address, progress=False)
+        cluster = run_sweep(tmp_path / "cluster", short_cfg, on_ray, throws=throws, points=POINTS)
+        local = run_sweep(tmp_path / "local", short_cfg, RunOptions(seed=3, workers=2,
+                          progress=False), throws=throws, points=POINTS)  # fmt: skip
         assert records(tmp_path / "cluster" / "sweep_records.jsonl") == records(
             tmp_path / "local" / "sweep_records.jsonl"
         )

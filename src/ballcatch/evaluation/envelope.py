@@ -16,15 +16,27 @@ from __future__ import annotations
 
 import dataclasses
 import itertools
-import os
 from collections import Counter
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
-from ballcatch.atomic import save_figure, write_json
+from ballcatch.atomic import write_json
 from ballcatch.config import ScenarioConfig, config_to_dict
+from ballcatch.evaluation.campaign import Job, episode_fields
+from ballcatch.evaluation.envelope_figure import plot_envelope, plot_envelopes
+from ballcatch.evaluation.oracle import OracleJob, run_oracle_job
+from ballcatch.evaluation.records import Record, RecordSchema
+from ballcatch.evaluation.runner import (
+    Experiment,
+    RunOptions,
+    episode_seed,
+    make_manifest,
+    run_experiment,
+)
+from ballcatch.evaluation.summary import stats, wilson_interval
 from ballcatch.sim.distributions import ThrowDistribution
 
 SPEED_EDGES = tuple(np.round(np.arange(2.5, 6.51, 0.5), 2))
@@ -83,9 +95,6 @@ class EnvelopeJob:
 
 def run_envelope_job(job: EnvelopeJob) -> dict:
     """The oracle's verdict or a closed-loop outcome of one throw, as a record."""
-    from ballcatch.evaluation.campaign import Job, episode_fields
-    from ballcatch.evaluation.oracle import OracleJob, run_oracle_job
-
     base = {"key": job.key, "bin": job.bin, "index": job.index, "kind": job.kind}
     if job.kind == "oracle":
         record = run_oracle_job(OracleJob(job.index, job.throw, job.config, False, job.seed))
@@ -110,8 +119,6 @@ def _jobs(
     cfg: ScenarioConfig, n_per_bin: int, seed: int, perception: str | None,
     kinds: tuple[str, ...] = KINDS, edges: tuple[float, ...] = SPEED_EDGES,
 ) -> list:  # fmt: skip
-    from ballcatch.evaluation.campaign import episode_seed
-
     configs = {
         "oracle": config_to_dict(cfg),
         "default": config_to_dict(cfg),
@@ -139,8 +146,6 @@ def summarize_envelope(
     """``envelope.json``: per bin the oracle's catchable share and both planners' catch rates
     with Wilson intervals, the default planner's planned share, and the reasons of what was
     not caught."""
-    from ballcatch.evaluation.summary import wilson_interval
-
     bins = []
     for b, (low, high) in enumerate(itertools.pairwise(edges)):
         mine = [r for r in records if r["bin"] == b and "error" not in r]
@@ -178,8 +183,6 @@ def summarize_envelope(
         bins.append(row)
     latencies = [x for r in records if r.get("kind") == "default"
                  for x in r.get("plan_latencies_ms", [])]  # fmt: skip
-    from ballcatch.evaluation.summary import _stats
-
     return {
         "n_per_bin": n_per_bin,
         "speed_edges": list(edges),
@@ -187,120 +190,104 @@ def summarize_envelope(
         "aim_high": list(AIM_HIGH),
         "descent_deg": list(DESCENT_DEG),
         "bins": bins,
-        "default_plan_latency_ms": _stats(latencies),
+        "default_plan_latency_ms": stats(latencies),
         "errors": sum("error" in r for r in records),
     }
 
 
-def plot_envelope(summary: dict, path: Path) -> Path:
-    """``envelope.png``: the three shares against the arrival speed, with 95 % intervals."""
-    return plot_envelopes({"catch envelope": summary}, path, width=7.0)
+class EnvelopeRecord(Record):
+    """A line of ``envelope_records.jsonl``: throw ``index`` of bin ``bin`` for ``kind``."""
+
+    key: str
+    bin: int
+    index: int
+    kind: str
 
 
-def plot_envelopes(summaries: dict[str, dict], path: Path, width: float = 5.5) -> Path:
-    """Envelopes of several end effectors (or planners) on the same throws side by side, one
-    panel (``width`` inches) per ``summaries`` label (e.g. rigid and compliant)."""
-    import matplotlib
+class EnvelopeResult(EnvelopeRecord):
+    """An envelope record of a measurement that ran: the oracle's verdict (``catchable``,
+    ``strategy``, ``reason``, ``margin``) or a planner's episode (`run_envelope_job`)."""
 
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    if not summaries:
-        raise ValueError("summaries: need at least one envelope")
-    fig, axes = plt.subplots(1, len(summaries), figsize=(width * len(summaries), 4), sharey=True,
-                             squeeze=False)  # fmt: skip
-    for ax, (label, summary) in zip(axes[0], summaries.items(), strict=True):
-        _draw_envelope(ax, summary)
-        ax.set_title(f"{label}: {summary['n_per_bin']} throws per 0.5 m/s bin", fontsize=10)
-    fig.tight_layout()
-    save_figure(fig, path, dpi=110)
-    plt.close(fig)
-    return path
+    catchable: Any = None
+    strategy: Any = None
+    reason: Any = None
+    margin: Any = None
+    outcome: Any = None
+    planned: Any = None
+    rejections: Any = None
+    plan_latencies_ms: Any = None
+    late_plans: Any = None
 
 
-def _draw_envelope(ax, summary: dict) -> None:
-    bins = summary["bins"]
-    centre = np.array([(b["speed_low"] + b["speed_high"]) / 2 for b in bins])
-    for key, label, color, shift in (
-        ("oracle", "catchable (oracle)", "black", 0.0),
-        ("default", "caught, default planner", "C0", -0.04),
-        ("paper", "caught, the paper's planner", "C3", 0.04),
-    ):
-        if not any(b[key]["n"] for b in bins):
-            continue  # not run (`run_envelope` kinds)
-        share = np.array([(b[key].get("share") if key == "oracle" else b[key]["rate"]) or 0.0
-                          for b in bins])  # fmt: skip
-        ci = np.array([b[key]["ci95"] for b in bins])
-        ax.errorbar(centre + shift, 100 * share, yerr=100 * np.abs(ci.T - share), fmt="o-",
-                    color=color, capsize=3, label=label)  # fmt: skip
-    ax.set_xlabel("arrival speed [m/s]")
-    ax.set_ylabel("share of throws [%]")
-    ax.set_ylim(-3, 103)
-    ax.grid(alpha=0.3)
-    ax.legend(fontsize=8, loc="lower left")
+class EnvelopeError(EnvelopeRecord):
+    """An envelope record of a measurement that raised: the traceback."""
+
+    error: str
+
+
+ENVELOPE_RECORD = RecordSchema(EnvelopeResult, EnvelopeError)
 
 
 def run_envelope(
     out: Path,
     cfg: ScenarioConfig | None = None,
+    options: RunOptions | None = None,
+    *,
     n_per_bin: int = 20,
-    seed: int = 0,
-    perception: str | None = None,
-    workers: int | None = None,
-    backend: str = "local",
-    ray_address: str | None = None,
-    progress: bool = True,
     kinds: tuple[str, ...] = KINDS,
     top_speed: float = SPEED_EDGES[-1],
 ) -> dict:
     """Measure the envelope (module docstring); returns the summary and writes
-    ``envelope.json``, ``envelope.png`` and ``envelope_records.jsonl`` under ``out``.
+    ``envelope.json``, ``envelope.png`` and ``envelope_records.jsonl`` under ``out`` (a run
+    directory: `ballcatch.evaluation.runner`). ``options``: seed, perception, workers,
+    backend, ... (`RunOptions`; its ``source`` is not used: the throws are the bins');
     ``kinds``: which of `KINDS` to run (the oracle alone answers what the arm can catch, in a
     tenth of the time of the closed-loop episodes); ``top_speed``: the last bin edge, m/s
-    (`speed_edges`)."""
-    from ballcatch.evaluation.campaign import check_backend, make_manifest, run_directory
+    (`speed_edges`).
 
+    Raises:
+        ValueError: ``n_per_bin`` < 1, an unknown kind, a bad top speed, or as
+            `ballcatch.evaluation.runner.run_experiment`.
+        ConfigError: as `ballcatch.evaluation.runner.run_experiment`.
+    """
+    cfg, o = cfg or ScenarioConfig(), options or RunOptions()
     if n_per_bin < 1:
         raise ValueError(f"n_per_bin: must be >= 1, got {n_per_bin}")
     if not kinds or set(kinds) - set(KINDS):
         raise ValueError(f"kinds: expected some of {KINDS}, got {kinds}")
     edges = speed_edges(top_speed)
-    check_backend(backend, ray_address)
-    cfg = cfg or ScenarioConfig()
-    path = out / "envelope_records.jsonl"
-    manifest = make_manifest("envelope", seed, cfg, perception, {"source": "envelope bins"},
+    manifest = make_manifest("envelope", o.seed, cfg, o.perception, {"source": "envelope bins"},
                              n_per_bin=n_per_bin, top_speed=float(top_speed),
                              kinds=list(kinds))  # fmt: skip
-    with run_directory(out, manifest, path):
-        return _run_envelope(out, cfg, n_per_bin, seed, perception, workers, backend,
-                             ray_address, progress, kinds, edges)  # fmt: skip
+    experiment = Experiment("envelope_records.jsonl", "key", str, ENVELOPE_RECORD,
+                            run_envelope_job, "envelope")  # fmt: skip
+    ordered = tuple(k for k in KINDS if k in kinds)
+
+    def finish(done: dict, every: list[EnvelopeJob]) -> dict:
+        keys = {j.key for j in every}
+        records = [r for k, r in done.items() if k in keys]
+        summary = summarize_envelope(records, n_per_bin, edges)
+        summary["perception"] = o.perception or cfg.perception.source
+        summary["seed"] = o.seed
+        summary["robot"] = cfg.robot.name
+        write_json(out / "envelope.json", summary)
+        plot_envelope(summary, out / "envelope.png")
+        return summary
+
+    return run_experiment(out, experiment, manifest, o,
+                          lambda: _jobs(cfg, n_per_bin, o.seed, o.perception, ordered, edges),
+                          finish)  # fmt: skip
 
 
-def _run_envelope(out, cfg, n_per_bin, seed, perception, workers, backend, ray_address,
-                  progress, kinds, edges) -> dict:  # fmt: skip
-    from ballcatch.evaluation.campaign import (
-        RecordSchema,
-        check_resume,
-        completed,
-        pending,
-        stream_records,
-    )
-
-    path = out / "envelope_records.jsonl"
-    schema = RecordSchema({"key": str, "bin": int, "index": int, "kind": str}, {})
-    done = completed(path, "key", str, schema)
-    every = _jobs(cfg, n_per_bin, seed, perception, tuple(k for k in KINDS if k in kinds), edges)
-    check_resume(path, done, every, "key")
-    jobs, attempts = pending(every, done, "key")
-    stream_records(path, run_envelope_job, jobs, done, "key", workers or os.cpu_count() or 1,
-                   backend, ray_address, progress, len(every), "envelope", None,
-                   attempts)  # fmt: skip
-    keys = {j.key for j in every}
-    records = [r for k, r in done.items() if k in keys]
-    summary = summarize_envelope(records, n_per_bin, edges)
-    summary["perception"] = perception or cfg.perception.source
-    summary["seed"] = seed
-    summary["robot"] = cfg.robot.name
-    write_json(out / "envelope.json", summary)
-    plot_envelope(summary, out / "envelope.png")
-    return summary
+__all__ = [
+    "KINDS",
+    "SPEED_EDGES",
+    "bin_distribution",
+    "envelope_throws",
+    "plot_envelope",
+    "plot_envelopes",
+    "run_envelope",
+    "run_envelope_job",
+    "speed_edges",
+    "summarize_envelope",
+]

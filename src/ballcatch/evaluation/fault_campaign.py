@@ -2,18 +2,18 @@
 baseline beside them.
 
 Throw ``i`` is throw ``i`` of the scenario's throw distribution (``paper``) drawn with the
-campaign seed, and runs with the episode seed `ballcatch.evaluation.campaign.episode_seed`
+campaign seed, and runs with the episode seed `ballcatch.evaluation.runner.episode_seed`
 (seed, i) under every kind: the ``none`` row is the same throws and seeds without a fault (a
 paired baseline), and a fault's parameters are drawn from that episode seed
 (`ballcatch.sim.faults.draw_fault`), so a record depends on the throw, the kind and the seed
 only, not on the workers or the order.
 
-The campaign directory is a run directory like a campaign's
-(`ballcatch.evaluation.campaign.run_directory`): ``DIR/manifest.json`` (kind ``faults``, the
-seed, the ``paper`` distribution, the scenario's hash, the perception; ``extent``: n and the
-kinds) that a resume must match, ``DIR/.lock`` held for the run (a second run on the directory
-is refused), the records validated on read (a torn last line is cut), an episode that raised
-retried once on resume, and every output written atomically.
+The campaign directory is a run directory (`ballcatch.evaluation.runner`):
+``DIR/manifest.json`` (kind ``faults``, the seed, the ``paper`` distribution, the scenario's
+hash, the perception; ``extent``: n and the kinds) that a resume must match, ``DIR/.lock``
+held for the run (a second run on the directory is refused), the records validated on read (a
+torn last line is cut), an episode that raised retried once on resume, and every output
+written atomically.
 
 Records stream to ``DIR/fault_records.jsonl`` (one line per kind and throw): the outcome, the
 fault's parameters and what it did, the safety judge's counts of the episode
@@ -36,10 +36,28 @@ import traceback
 from collections import Counter
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Any
 
 from ballcatch.atomic import write_json
 from ballcatch.config import ScenarioConfig, config_from_dict, config_to_dict
-from ballcatch.sim.faults import FAULT_KINDS, FaultKind
+from ballcatch.evaluation.records import Record, RecordSchema
+from ballcatch.evaluation.report import write_faults_report
+from ballcatch.evaluation.runner import (
+    Experiment,
+    RunOptions,
+    episode_seed,
+    in_job_order,
+    make_manifest,
+    run_experiment,
+    throws_source,
+)
+from ballcatch.evaluation.summary import wilson_interval
+from ballcatch.planning import lut
+from ballcatch.robot import robot_from_config
+from ballcatch.sim.distributions import PAPER
+from ballcatch.sim.episode import run_episode
+from ballcatch.sim.faults import FAULT_KINDS, FaultKind, draw_fault
+from ballcatch.sim.throws import throw_from_dict
 
 _TABLE = None  # the look-up table, loaded once per worker process
 _TABLE_KEY = None
@@ -59,14 +77,12 @@ class FaultJob:
     perception: str | None
 
 
-def _table(cfg: ScenarioConfig):
+def _table(cfg: ScenarioConfig) -> lut.ManipulabilityTable:
+    """The scenario's look-up table, kept for the next job of this process."""
     global _TABLE, _TABLE_KEY
-    from ballcatch.planning.lut import GridSpec, load_or_build
-    from ballcatch.robot import robot_from_config
-
-    grid = GridSpec.from_config(cfg)
+    grid = lut.GridSpec.from_config(cfg)
     if _TABLE is None or _TABLE_KEY != (grid, cfg.robot.name):
-        _TABLE = load_or_build(robot_from_config(cfg.robot), grid, progress=False)
+        _TABLE = lut.load_or_build(robot_from_config(cfg.robot), grid, progress=False)
         _TABLE_KEY = (grid, cfg.robot.name)
     return _TABLE
 
@@ -77,10 +93,6 @@ def run_fault_job(job: FaultJob) -> dict:
     os.environ.setdefault("MUJOCO_GL", "egl")
     record: dict = {"key": job.key, "fault": job.fault, "index": job.index}
     try:
-        from ballcatch.sim.episode import run_episode
-        from ballcatch.sim.faults import draw_fault
-        from ballcatch.sim.throws import throw_from_dict
-
         cfg = config_from_dict(job.config)
         throw = throw_from_dict(job.throw, f"throw {job.index}")
         fault = None if job.fault == FaultKind.NONE else draw_fault(job.fault, job.seed, cfg)
@@ -105,23 +117,43 @@ def run_fault_job(job: FaultJob) -> dict:
     return record
 
 
-def _schema():
-    """What a record of ``fault_records.jsonl`` must hold (checked on read: `completed`)."""
-    from ballcatch.evaluation.campaign import RecordSchema
+class FaultRecord(Record):
+    """A line of ``fault_records.jsonl``: the kind, the throw's index, ``key`` (``kind/index``)
+    and the outcome (``error`` for an episode that raised)."""
 
-    return RecordSchema(
-        {"key": str, "fault": str, "index": int, "outcome": str},
-        {"strategy": str, "safety_violations": dict, "safety_tripped": bool},
-    )
+    key: str
+    fault: str
+    index: int
+    outcome: str
+
+
+class FaultResult(FaultRecord):
+    """A fault record of an episode that ran (`run_fault_job`)."""
+
+    strategy: str
+    safety_violations: dict
+    safety_tripped: bool
+    safety_event: Any = None
+    fault_record: Any = None
+    t_b: Any = None
+    t_c: Any = None
+
+
+class FaultError(FaultRecord):
+    """A fault record of an episode that raised: the exception and its traceback."""
+
+    error: str
+    traceback: Any = None
+
+
+#: What a record of ``fault_records.jsonl`` holds (checked on read).
+FAULT_RECORD = RecordSchema(FaultResult, FaultError)
 
 
 def fault_jobs(
     cfg: ScenarioConfig, n: int, seed: int, perception: str | None, kinds: tuple[str, ...]
 ) -> list[FaultJob]:
     """Every (kind, throw) of the campaign: the same throws and episode seeds per kind."""
-    from ballcatch.evaluation.campaign import episode_seed
-    from ballcatch.sim.distributions import PAPER
-
     config = config_to_dict(cfg)
     throws = PAPER.sample(n, seed)
     return [
@@ -137,8 +169,6 @@ def summarize_faults(records: list[dict], kinds: tuple[str, ...]) -> dict:
     which the safety supervisor tripped (``safety_trips``, by the kind of its first event:
     ``trips_by_kind``), the outcomes, and the catch rate (with its Wilson interval) over the judged
     episodes, beside the ``none`` row's."""
-    from ballcatch.evaluation.summary import wilson_interval
-
     rows = []
     for kind in kinds:
         mine = [r for r in records if r["fault"] == kind]
@@ -174,83 +204,59 @@ def summarize_faults(records: list[dict], kinds: tuple[str, ...]) -> dict:
     return {"rows": rows}
 
 
+def _caught(done: dict) -> dict:
+    k = sum(r.get("outcome") == "caught" for r in done.values())
+    return {"caught": f"{k}/{len(done)}"}
+
+
 def run_faults(
     out: Path,
     cfg: ScenarioConfig | None = None,
+    options: RunOptions | None = None,
+    *,
     n: int = 50,
-    seed: int = 0,
-    perception: str | None = None,
-    workers: int | None = None,
-    progress: bool = True,
     kinds: tuple[str, ...] = FAULT_KINDS,
     report: bool = True,
-    backend: str = "local",
-    ray_address: str | None = None,
 ) -> dict:
     """Run the fault campaign (module docstring) into ``out``; returns the ``faults.json``
-    summary. ``kinds``: the fault kinds (`ballcatch.sim.faults.FAULT_KINDS`; ``none`` is the
-    baseline); ``backend``, ``ray_address``: as for `ballcatch.evaluation.campaign.run_campaign`.
+    summary. ``options``: seed (throws, faults), perception, workers, backend, ...
+    (`RunOptions`; its ``source`` is not used: the throws are the ``paper`` distribution's);
+    ``n``: episodes per kind; ``kinds``: the fault kinds (`ballcatch.sim.faults.FAULT_KINDS`;
+    ``none`` is the baseline); ``report``: write ``report.html``.
 
     Raises:
-        ConfigError: (``--out``) another run's directory, or one whose lock is held;
-            (``--backend``, ``--ray-address``) as `check_backend`.
+        ValueError: ``n`` < 1, an unknown kind, or as
+            `ballcatch.evaluation.runner.run_experiment`.
+        ConfigError: as `ballcatch.evaluation.runner.run_experiment`.
     """
-    from ballcatch.evaluation.campaign import (
-        check_backend,
-        make_manifest,
-        run_directory,
-        throws_source,
-    )
-    from ballcatch.sim.distributions import PAPER
-
+    cfg, o = cfg or ScenarioConfig(), options or RunOptions()
     if n < 1:
         raise ValueError(f"n: must be >= 1, got {n}")
-    if workers is not None and workers < 1:
-        raise ValueError(f"workers: must be >= 1, got {workers}")
     unknown = [k for k in kinds if k not in FAULT_KINDS]
     if not kinds or unknown:
         raise ValueError(f"kinds: expected some of {', '.join(FAULT_KINDS)}, got {list(kinds)}")
     kinds = tuple(k for k in FAULT_KINDS if k in kinds)  # in the table's order
-    check_backend(backend, ray_address)
-    cfg = cfg or ScenarioConfig()
-    path = out / "fault_records.jsonl"
-    manifest = make_manifest("faults", seed, cfg, perception, throws_source(PAPER), n=n,
+    manifest = make_manifest("faults", o.seed, cfg, o.perception, throws_source(PAPER), n=n,
                              kinds=list(kinds))  # fmt: skip
-    with run_directory(out, manifest, path):
-        return _run_faults(out, cfg, n, seed, perception, workers, progress, kinds, report,
-                           backend, ray_address)  # fmt: skip
+    experiment = Experiment("fault_records.jsonl", "key", str, FAULT_RECORD, run_fault_job,
+                            "faults", _caught)  # fmt: skip
 
+    def finish(done: dict, every: list[FaultJob]) -> dict:
+        summary = summarize_faults(in_job_order(done, every, "key"), kinds)
+        summary["campaign"] = {
+            "n": n,
+            "seed": o.seed,
+            "perception": o.perception or cfg.perception.source,
+            "distribution": "paper",
+            "kinds": list(kinds),
+            "backend": o.backend,
+        }
+        write_json(out / "faults.json", summary)
+        if report:
+            write_faults_report(out, summary)
+        return summary
 
-def _run_faults(out, cfg, n, seed, perception, workers, progress, kinds, report, backend,
-                ray_address) -> dict:  # fmt: skip
-    from ballcatch.evaluation.campaign import check_resume, completed, pending, stream_records
+    def jobs() -> list[FaultJob]:
+        return fault_jobs(cfg, n, o.seed, o.perception, kinds)
 
-    path = out / "fault_records.jsonl"
-    done = completed(path, "key", str, _schema())
-    every = fault_jobs(cfg, n, seed, perception, kinds)
-    check_resume(path, done, every, "key")
-    jobs, attempts = pending(every, done, "key")
-
-    def caught(done: dict) -> dict:
-        k = sum(r.get("outcome") == "caught" for r in done.values())
-        return {"caught": f"{k}/{len(done)}"}
-
-    stream_records(path, run_fault_job, jobs, done, "key", workers or os.cpu_count() or 1,
-                   backend, ray_address, progress, len(every), "faults", caught,
-                   attempts)  # fmt: skip
-    records = [done[j.key] for j in every if j.key in done]
-    summary = summarize_faults(records, kinds)
-    summary["campaign"] = {
-        "n": n,
-        "seed": seed,
-        "perception": perception or cfg.perception.source,
-        "distribution": "paper",
-        "kinds": list(kinds),
-        "backend": backend,
-    }
-    write_json(out / "faults.json", summary)
-    if report:
-        from ballcatch.evaluation.report import write_faults_report
-
-        write_faults_report(out, summary)
-    return summary
+    return run_experiment(out, experiment, manifest, o, jobs, finish)

@@ -2,24 +2,34 @@
 
 A grid point is a `Setting`: a ``key`` naming it, ``apply(cfg)`` giving its scenario and
 ``apply_throw(throw)`` its version of a throw (most settings leave the throw as it is). Throw
-``i`` runs at every point with the same episode seed (`ballcatch.evaluation.campaign.
+``i`` runs at every point with the same episode seed (`ballcatch.evaluation.runner.
 episode_seed`), so the points differ by the setting alone (common random numbers). Records
 stream to ``DIR/<kind>_records.jsonl``, one line per point and throw (key ``point/i``), into a
-run directory like a campaign's (manifest, lock, records validated on read, an episode that
-raised retried once on resume); a record depends on the throw, the point and the seed only,
-not on the backend, the workers or the order. The mount sweep (`ballcatch.evaluation.sweep`)
-and the mismatch campaigns (`ballcatch.evaluation.mismatch`) are grid experiments.
-"""
+run directory (`ballcatch.evaluation.runner`: manifest, lock, records validated on read, an
+episode that raised retried once on resume); a record depends on the throw, the point and the
+seed only, not on the backend, the workers or the order. The mount sweep
+(`ballcatch.evaluation.sweep`) and the mismatch campaigns (`ballcatch.evaluation.mismatch`)
+are grid experiments."""
 
 from __future__ import annotations
 
-import os
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Protocol
+from typing import Any, Protocol
 
 from ballcatch.config import ScenarioConfig, config_to_dict
+from ballcatch.evaluation.campaign import Job, episode_fields
+from ballcatch.evaluation.records import Record, RecordSchema
+from ballcatch.evaluation.runner import (
+    Experiment,
+    RunOptions,
+    episode_seed,
+    in_job_order,
+    make_manifest,
+    run_experiment,
+    throws_sha256,
+)
 from ballcatch.sim.throws import Throw
 
 #: Result fields every grid record keeps besides ``outcome``, ``reason`` and ``strategy``.
@@ -49,22 +59,6 @@ class Setting(Protocol):
 
 
 @dataclass(frozen=True)
-class RunOptions:
-    """How a grid experiment runs: the campaign seed (episode seeds derive from it and the
-    throw's index), the image source (None: the scenario's), parallel episodes (None: all
-    cores), ``local`` or ``ray`` with an optional cluster address, a progress bar, and where
-    the throws come from (`ballcatch.evaluation.campaign.throws_source`, for the manifest)."""
-
-    seed: int = 0
-    perception: str | None = None
-    workers: int | None = None
-    backend: str = "local"
-    ray_address: str | None = None
-    progress: bool = True
-    source: dict | None = None
-
-
-@dataclass(frozen=True)
 class GridJob:
     """One episode of a grid experiment: the point's key, the throw's index and JSON forms
     (the throw as the point changed it, the point's scenario), the episode seed and the image
@@ -89,8 +83,6 @@ def run_grid_job(job: GridJob) -> dict:
     """One closed-loop episode of a grid point, as a record: ``key``, ``point``, ``index``,
     the fields of `ballcatch.evaluation.campaign.episode_fields` and `RESULT_FIELDS` (or
     ``error`` with the traceback)."""
-    from ballcatch.evaluation.campaign import Job, episode_fields
-
     base = {"key": job.key, "point": job.point, "index": job.index}
     fields, r = episode_fields(Job(job.index, job.throw, job.config, job.seed, job.perception))
     if "error" in fields:
@@ -107,8 +99,6 @@ def grid_jobs(
 ) -> list[GridJob]:
     """Every (point, throw) of the grid, point by point: throw ``i`` has the same episode
     seed at every point."""
-    from ballcatch.evaluation.campaign import episode_seed
-
     jobs = []
     for point in points:
         config = config_to_dict(point.apply(cfg))
@@ -120,14 +110,50 @@ def grid_jobs(
     return jobs
 
 
+class GridRecord(Record):
+    """A line of ``<kind>_records.jsonl``: the point's key, the throw's index, and ``key``,
+    ``point/index``."""
+
+    key: str
+    point: str
+    index: int
+
+
+class GridResult(GridRecord):
+    """A grid record of an episode that ran (`run_grid_job`)."""
+
+    outcome: str
+    reason: str
+    strategy: Any = None
+    bounces: Any = None
+    settle_time_s: Any = None
+    prediction_error_at_catch: Any = None
+    prediction_error_at_catch_final: Any = None
+
+
+class GridError(GridRecord):
+    """A grid record of an episode that raised: the traceback."""
+
+    error: str
+
+
+GRID_RECORD = RecordSchema(GridResult, GridError)
+
+
+def _caught(done: dict) -> dict:
+    k = sum(r.get("outcome") == "caught" for r in done.values())
+    return {"caught": f"{k}/{len(done)}"}
+
+
 def run_grid(
     out: Path,
+    cfg: ScenarioConfig,
+    options: RunOptions | None = None,
+    *,
     kind: str,
     throws: list[Throw],
     points: Sequence[Setting],
-    cfg: ScenarioConfig,
     finish: Callable[[list[dict]], dict],
-    options: RunOptions | None = None,
     fn: Callable[[GridJob], dict] = run_grid_job,
 ) -> dict:
     """Run every job of the grid not yet in ``out/<kind>_records.jsonl`` (module docstring),
@@ -143,46 +169,18 @@ def run_grid(
 
     Raises:
         ValueError: no throws, no points, two points with one key, or ``workers`` < 1.
-        ConfigError: (``--out``) another run's directory, or one whose lock is held;
-            (``--backend``, ``--ray-address``) as `check_backend`.
+        ConfigError: as `ballcatch.evaluation.runner.run_experiment`.
     """
-    from ballcatch.evaluation.campaign import (
-        RecordSchema,
-        check_backend,
-        check_resume,
-        completed,
-        make_manifest,
-        pending,
-        run_directory,
-        stream_records,
-        throws_sha256,
-    )
-
     o = options or RunOptions()
-    check_backend(o.backend, o.ray_address)
     if not throws:
         raise ValueError(f"throws: a {kind} needs at least one throw")
-    if o.workers is not None and o.workers < 1:
-        raise ValueError(f"workers: must be >= 1, got {o.workers}")
     keys = [p.key for p in points]
     if not keys or len(set(keys)) != len(keys):
         raise ValueError(f"points: need at least one, each with its own key, got {keys}")
-    path = out / f"{kind}_records.jsonl"
     manifest = make_manifest(kind, o.seed, cfg, o.perception, o.source, n_throws=len(throws),
                              throws_sha256=throws_sha256(throws), points=keys)  # fmt: skip
-    schema = RecordSchema({"key": str, "point": str, "index": int},
-                          {"outcome": str, "reason": str})  # fmt: skip
-
-    def caught(done: dict) -> dict:
-        k = sum(r.get("outcome") == "caught" for r in done.values())
-        return {"caught": f"{k}/{len(done)}"}
-
-    with run_directory(out, manifest, path):
-        done = completed(path, "key", str, schema)
-        every = grid_jobs(cfg, points, throws, o.seed, o.perception)
-        check_resume(path, done, every, "key")
-        jobs, attempts = pending(every, done, "key")
-        stream_records(path, fn, jobs, done, "key", o.workers or os.cpu_count() or 1,
-                       o.backend, o.ray_address, o.progress, len(every), kind, caught,
-                       attempts)  # fmt: skip
-        return finish([done[j.key] for j in every if j.key in done])
+    experiment = Experiment(f"{kind}_records.jsonl", "key", str, GRID_RECORD, fn, kind, _caught)
+    return run_experiment(
+        out, experiment, manifest, o, lambda: grid_jobs(cfg, points, throws, o.seed, o.perception),
+        lambda done, every: finish(in_job_order(done, every, "key")),
+    )  # fmt: skip

@@ -37,7 +37,9 @@ import numpy as np
 
 from ballcatch.atomic import save_figure, write_json
 from ballcatch.config import EstimationConfig, ScenarioConfig, field_choices
-from ballcatch.evaluation.grid import RunOptions, judged, run_grid
+from ballcatch.evaluation.grid import judged, run_grid
+from ballcatch.evaluation.runner import RunOptions
+from ballcatch.evaluation.summary import wilson_interval
 from ballcatch.sim.distributions import spin_axis
 from ballcatch.sim.throws import Throw
 
@@ -140,8 +142,6 @@ def paired_difference(pairs: Sequence[tuple[bool, bool]], z: float = 1.959964) -
         ``difference`` (here minus reference, a fraction; None for no pairs) and ``ci95``
         [low, high] ([-1, 1] for no pairs).
     """
-    from ballcatch.evaluation.summary import wilson_interval
-
     a = sum(here and ref for here, ref in pairs)
     b = sum(here and not ref for here, ref in pairs)
     c = sum(ref and not here for here, ref in pairs)
@@ -178,8 +178,6 @@ def _spread(values: list[float]) -> dict:
 def summarize_mismatch(points: Sequence[MismatchSetting], records: list[dict], n: int) -> dict:
     """``mismatch.json`` (module docstring): one row per point; ``vs_matched`` is
     `paired_difference` against the point's reference on the throws judged at both."""
-    from ballcatch.evaluation.summary import wilson_interval
-
     by_point: dict[str, dict[int, dict]] = {}
     for r in records:
         by_point.setdefault(r["point"], {})[r["index"]] = r
@@ -270,22 +268,23 @@ def plot_mismatch(summary: dict, path: Path) -> Path:
 
 def run_mismatch(
     out: Path,
-    throws: list[Throw],
-    points: Sequence[MismatchSetting],
     cfg: ScenarioConfig | None = None,
     options: RunOptions | None = None,
+    *,
+    throws: list[Throw],
+    points: Sequence[MismatchSetting],
 ) -> dict:
     """Run the mismatch campaign (module docstring) into ``out``: ``mismatch_records.jsonl``,
     ``mismatch.json``, ``mismatch.png``; returns the summary. ``cfg``: the controller's
-    scenario (default: the built-in one); ``options``: seed, perception, workers, backend
-    (`ballcatch.evaluation.grid.RunOptions`, default its defaults). Each point's matched
-    reference must be among ``points`` (`grid` adds them).
+    scenario (default: the built-in one); ``options``: seed, perception, workers, backend,
+    ... (`RunOptions`, default its defaults). Each point's matched reference must be among
+    ``points`` (`grid` adds them).
 
     Raises:
         ValueError: a reference missing, or as `run_grid`.
         ConfigError: as `run_grid`.
     """
-    cfg, options = cfg or ScenarioConfig(), options or RunOptions()
+    cfg, o = cfg or ScenarioConfig(), options or RunOptions()
     keys = {p.key for p in points}
     missing = sorted({p.reference.key for p in points} - keys)
     if missing:
@@ -293,10 +292,10 @@ def run_mismatch(
 
     def finish(records: list[dict]) -> dict:
         summary = summarize_mismatch(points, records, len(throws))
-        summary["seed"] = options.seed
-        summary["perception"] = options.perception or cfg.perception.source
+        summary["seed"] = o.seed
+        summary["perception"] = o.perception or cfg.perception.source
         write_json(out / "mismatch.json", summary)
         plot_mismatch(summary, out / "mismatch.png")
         return summary
 
-    return run_grid(out, "mismatch", throws, points, cfg, finish, options)
+    return run_grid(out, cfg, o, kind="mismatch", throws=throws, points=points, finish=finish)

@@ -31,23 +31,39 @@ import json
 import os
 import time
 import traceback
+from collections import Counter
 from dataclasses import dataclass
 from pathlib import Path
-from typing import TYPE_CHECKING
+from typing import Any
 
 import numpy as np
 
 from ballcatch.atomic import write_atomic, write_json
 from ballcatch.config import PlanningConfig, ScenarioConfig, config_from_dict, config_to_dict
 from ballcatch.estimation.prediction import BallPrediction, DragPrediction
+from ballcatch.evaluation.records import Record, RecordSchema
+from ballcatch.evaluation.runner import (
+    Experiment,
+    RunOptions,
+    episode_seed,
+    in_job_order,
+    make_manifest,
+    pending,
+    run_experiment,
+    throws_sha256,
+)
+from ballcatch.evaluation.summary import stats, wilson_interval
+from ballcatch.planning import lut
 from ballcatch.planning.lut import ManipulabilityTable
 from ballcatch.planning.plan import CatchPlan, Rejection, RobotState
 from ballcatch.planning.strategy import STRATEGIES, PlanningContext, Problem, strategy_names
-from ballcatch.robot import DynamicsModel, Robot
+from ballcatch.robot import DynamicsModel, Robot, robot_from_config
+from ballcatch.robot.mount import with_end_effector
+from ballcatch.sim.episode import with_ball_overrides
+from ballcatch.sim.flight import PlantFlight
+from ballcatch.sim.replay import replay_plan
 from ballcatch.sim.throws import Throw, throw_from_dict
-
-if TYPE_CHECKING:
-    from ballcatch.sim.flight import PlantFlight
+from ballcatch.sim.world import plant_drag_constant
 
 #: How the oracle searches (a dense `PlanningConfig`, whatever the scenario's real-time one).
 ORACLE_SETTINGS: dict[str, object] = {
@@ -84,10 +100,6 @@ def true_flight(
     """The ball's flight from release as the plant flies it (its drag, ``[ball]
     plant_drag_scale`` included, no noise); with ``[ball] spin`` and a spinning throw also
     its Magnus lift and spin decay (`ballcatch.sim.flight.PlantFlight`)."""
-    from ballcatch.sim.episode import with_ball_overrides
-    from ballcatch.sim.flight import PlantFlight
-    from ballcatch.sim.world import plant_drag_constant
-
     cfg = with_ball_overrides(cfg, throw.ball)
     if cfg.ball.spin and np.any(throw.angular_velocity):
         return PlantFlight(
@@ -145,8 +157,6 @@ def _binding(rejections: list[Rejection]) -> tuple[str, float]:
     if measured:
         closest = min(measured, key=lambda r: r.excess)
         return closest.label, -float(closest.excess)
-    from collections import Counter
-
     return Counter(r.label for r in rejections).most_common(1)[0][0], -1.0
 
 
@@ -191,8 +201,6 @@ def judge_throw(
 ) -> tuple[Verdict, dict | None]:
     """The oracle's verdict on one throw and, with ``replay``, the outcome of its plan run in
     the plant with exact ball measurements (`ballcatch.sim.replay.replay_plan`)."""
-    from ballcatch.sim.episode import with_ball_overrides
-
     cfg = with_ball_overrides(cfg, throw.ball)
     dynamics = DynamicsModel.from_config(robot, cfg)  # the plant's own (nominal) model
     context = PlanningContext.from_config(
@@ -207,8 +215,6 @@ def judge_throw(
     verdict = search(context, flight, t_start)
     outcome = None
     if replay and verdict.plan is not None:
-        from ballcatch.sim.replay import replay_plan
-
         episode = replay_plan(cfg, throw, verdict.plan, seed=seed, table=table, refine=True)
         outcome = {
             "outcome": episode.result["outcome"],
@@ -243,17 +249,13 @@ def run_oracle_job(job: OracleJob) -> dict:
     os.environ.setdefault("MUJOCO_GL", "egl")
     record: dict = {"index": job.index}
     try:
-        from ballcatch.planning.lut import GridSpec, load_or_build
-        from ballcatch.robot import robot_from_config
-        from ballcatch.robot.mount import with_end_effector
-
         cfg = config_from_dict(job.config)
-        grid = GridSpec.from_config(cfg)
+        grid = lut.GridSpec.from_config(cfg)
         solver = (cfg.robot.name, cfg.robot.kinematics)
         if _ROBOT is None or _SOLVER != solver or _TABLE is None or _TABLE.grid != grid:
             _SOLVER = solver
             _ROBOT = robot_from_config(cfg.robot)
-            _TABLE = load_or_build(_ROBOT, grid, progress=False)
+            _TABLE = lut.load_or_build(_ROBOT, grid, progress=False)
         throw = throw_from_dict(job.throw, f"throw {job.index}")
         robot = with_end_effector(_ROBOT, cfg.robot)
         verdict, replayed = judge_throw(cfg, throw, robot, _TABLE, job.replay, job.seed)
@@ -281,10 +283,6 @@ MACHINE_FIELDS = ("seconds",)
 def summarize_oracle(records: list[dict]) -> dict:
     """``oracle_summary.json``: the catchable share with its Wilson interval, by strategy, the
     binding limits of the others, margins, and the replay check."""
-    from collections import Counter
-
-    from ballcatch.evaluation.summary import _stats, wilson_interval
-
     good = [r for r in records if "error" not in r]
     n = len(good)
     catchable = [r for r in good if r["catchable"]]
@@ -298,8 +296,8 @@ def summarize_oracle(records: list[dict]) -> dict:
         "catchable_share_ci95": wilson_interval(len(catchable), n),
         "by_strategy": dict(Counter(r["strategy"] for r in catchable).most_common()),
         "reasons": dict(Counter(r["reason"] for r in good if not r["catchable"]).most_common()),
-        "margin_catchable": _stats([r["margin"] for r in catchable]),
-        "seconds_per_throw": _stats([r["seconds"] for r in good]),
+        "margin_catchable": stats([r["margin"] for r in catchable]),
+        "seconds_per_throw": stats([r["seconds"] for r in good]),
         "replay": {
             "n": len(replayed),
             "caught": caught,
@@ -311,97 +309,106 @@ def summarize_oracle(records: list[dict]) -> dict:
     }
 
 
+class OracleRecord(Record):
+    """A line of ``oracle.jsonl``: the throw's index."""
+
+    index: int
+
+
+class OracleResult(OracleRecord):
+    """An oracle record of a throw judged (`run_oracle_job`): the verdict, the kept plan's
+    contacts, the search's builds and seconds, and with a replay its outcome."""
+
+    catchable: bool
+    strategy: str
+    reason: str
+    margin: int | float
+    t_start: Any = None
+    contacts: Any = None
+    builds: Any = None
+    seconds: Any = None
+    replay: Any = None
+
+
+class OracleError(OracleRecord):
+    """An oracle record of a throw whose search raised: the traceback."""
+
+    error: str
+
+
+ORACLE_RECORD = RecordSchema(OracleResult, OracleError)
+
+
+def _catchable(done: dict) -> dict:
+    share = sum(bool(r.get("catchable")) for r in done.values()) / max(1, len(done))
+    return {"catchable": f"{share:.0%}"}
+
+
 def run_oracle(
-    throws: list[Throw],
     out: Path,
     cfg: ScenarioConfig | None = None,
-    workers: int | None = None,
+    options: RunOptions | None = None,
+    *,
+    throws: list[Throw],
     replay: bool = False,
-    seed: int = 0,
-    backend: str = "local",
-    ray_address: str | None = None,
-    progress: bool = True,
-    source: dict | None = None,
 ) -> dict:
     """Judge every throw not yet in ``out/oracle.jsonl`` (streamed there as they finish, in
     any order; the file is rewritten in input order at the end), then write
-    ``out/oracle_summary.json``; returns the summary. ``replay`` runs each catchable plan in
-    the plant (about 3 s of computing per throw more). The directory is locked and has a
-    manifest like a campaign's (`ballcatch.evaluation.campaign.run_directory`; ``source``:
-    where the throws come from); an errored throw is judged again once on resume."""
-    from ballcatch.evaluation.campaign import (
-        check_backend,
-        make_manifest,
-        run_directory,
-        throws_sha256,
-    )
+    ``out/oracle_summary.json``; returns the summary. ``options``: seed (the replays'
+    episode seeds derive from it), workers, backend, ... (`RunOptions`; the oracle has no
+    perception: its ``perception`` is not used). ``replay`` runs each catchable plan in the
+    plant (about 3 s of computing per throw more; a resumed run replays the catchable throws
+    judged without). The directory is a run directory (`ballcatch.evaluation.runner`); an
+    errored throw is judged again once on resume.
 
-    check_backend(backend, ray_address)
-    cfg = cfg or ScenarioConfig()
-    path = out / "oracle.jsonl"
-    manifest = make_manifest("oracle", seed, cfg, None, source, n_throws=len(throws),
+    Raises:
+        ValueError, ConfigError: as `ballcatch.evaluation.runner.run_experiment`.
+    """
+    cfg, o = cfg or ScenarioConfig(), options or RunOptions()
+    manifest = make_manifest("oracle", o.seed, cfg, None, o.source, n_throws=len(throws),
                              throws_sha256=throws_sha256(throws), replay=replay)  # fmt: skip
-    with run_directory(out, manifest, path):
-        return _run_oracle(throws, out, cfg, workers, replay, seed, backend, ray_address,
-                           progress)  # fmt: skip
-
-
-def _oracle_schema():
-    """What an oracle record (`run_oracle_job`) holds."""
-    from ballcatch.evaluation.campaign import RecordSchema
-
-    return RecordSchema({"index": int}, {"catchable": bool, "strategy": str, "reason": str,
-                                         "margin": (int, float)})  # fmt: skip
-
-
-def _run_oracle(throws, out, cfg, workers, replay, seed, backend, ray_address, progress):
-    from ballcatch.evaluation.campaign import (
-        check_resume,
-        completed,
-        episode_seed,
-        pending,
-        stream_records,
-    )
-
-    path = out / "oracle.jsonl"
-    done = completed(path, schema=_oracle_schema())
+    experiment = Experiment("oracle.jsonl", "index", int, ORACLE_RECORD, run_oracle_job,
+                            "oracle", _catchable)  # fmt: skip
     config = config_to_dict(cfg)
-    every = [OracleJob(i, t.to_dict(), config, replay, episode_seed(seed, i))
-             for i, t in enumerate(throws)]  # fmt: skip
-    check_resume(path, done, every, "index")
-    jobs, attempts = pending(every, done, "index")
-    again = {job.index for job in jobs}
-    jobs += [
-        job for job in every
-        if job.index in done and job.index not in again
-        and replay and done[job.index].get("catchable") and "replay" not in done[job.index]
-    ]  # fmt: skip
-    jobs.sort(key=lambda job: job.index)
-    workers = workers or os.cpu_count() or 1
-    for job in jobs:  # a throw judged again (for its replay) is counted once
-        done.pop(job.index, None)
 
-    def catchable(done: dict) -> dict:
-        share = sum(bool(r.get("catchable")) for r in done.values()) / max(1, len(done))
-        return {"catchable": f"{share:.0%}"}
+    def jobs() -> list[OracleJob]:
+        return [OracleJob(i, t.to_dict(), config, replay, episode_seed(o.seed, i))
+                for i, t in enumerate(throws)]  # fmt: skip
 
-    stream_records(path, run_oracle_job, jobs, done, "index", workers, backend, ray_address,
-                   progress, len(throws), "oracle", catchable, attempts)  # fmt: skip
-    records = [done[i] for i in sorted(done) if i < len(throws)]
-    write_atomic(path, "".join(json.dumps(r) + "\n" for r in records))
-    summary = summarize_oracle(records)
-    summary["workers"] = workers
-    write_json(out / "oracle_summary.json", summary)
-    return summary
+    def select(every: list[OracleJob], done: dict) -> tuple[list, dict]:
+        todo, attempts = pending(every, done, "index")
+        again = {job.index for job in todo}
+        todo += [
+            job for job in every
+            if job.index in done and job.index not in again
+            and replay and done[job.index].get("catchable") and "replay" not in done[job.index]
+        ]  # fmt: skip
+        todo.sort(key=lambda job: job.index)
+        for job in todo:  # a throw judged again (for its replay) is counted once
+            done.pop(job.index, None)
+        return todo, attempts
+
+    def finish(done: dict, every: list[OracleJob]) -> dict:
+        records = in_job_order(done, every, "index")
+        write_atomic(out / "oracle.jsonl", "".join(json.dumps(r) + "\n" for r in records))
+        summary = summarize_oracle(records)
+        summary["workers"] = o.worker_count
+        write_json(out / "oracle_summary.json", summary)
+        return summary
+
+    return run_experiment(out, experiment, manifest, o, jobs, finish, select)
 
 
 __all__ = [
     "MACHINE_FIELDS",
+    "ORACLE_RECORD",
     "ORACLE_SETTINGS",
+    "OracleJob",
     "Verdict",
     "judge_throw",
     "oracle_settings",
     "run_oracle",
+    "run_oracle_job",
     "search",
     "start_time",
     "summarize_oracle",

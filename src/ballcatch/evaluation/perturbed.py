@@ -17,6 +17,8 @@ from dataclasses import dataclass
 import numpy as np
 
 from ballcatch.config import ScenarioConfig, config_to_dict
+from ballcatch.evaluation.backends import run_parallel
+from ballcatch.evaluation.campaign import Job, run_job
 from ballcatch.robot.kinematics import Array
 from ballcatch.sim.throws import DEFAULT_THROWS, Throw
 
@@ -73,8 +75,6 @@ def run_perturbed_defaults(
     """Run every throw's episode (a process pool of ``workers``) and yield each with its
     record (`ballcatch.evaluation.campaign.run_job`: ``result`` or ``error``), in the order
     of ``throws``."""
-    from ballcatch.evaluation.campaign import Job, run_job, run_parallel
-
     config = config_to_dict(cfg)
     jobs = [Job(i, t.throw.to_dict(), config, t.seed, perception) for i, t in enumerate(throws)]
     records: dict[int, dict] = {}

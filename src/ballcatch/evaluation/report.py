@@ -18,11 +18,16 @@ import base64
 import html
 import io
 import json
+import tempfile
 from pathlib import Path
 
 import numpy as np
 
 from ballcatch.atomic import write_atomic
+from ballcatch.evaluation.envelope_figure import plot_envelope
+from ballcatch.evaluation.episode_outputs import plot_trajectory
+from ballcatch.sim.episode import LOG_COLUMNS, run_episode
+from ballcatch.sim.throws import throw_from_dict
 
 CROSSING_Y = 0.3  # m, the middle of the catch region in y
 
@@ -118,10 +123,6 @@ def _episode_plots(record: dict, cfg, table) -> tuple[str, str]:
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    from ballcatch.evaluation.episode_outputs import plot_trajectory
-    from ballcatch.sim.episode import LOG_COLUMNS, run_episode
-    from ballcatch.sim.throws import throw_from_dict
-
     result = record["result"]
     episode = run_episode(
         cfg, throw_from_dict(record["throw"]), seed=result["seed"],
@@ -178,10 +179,6 @@ def _envelope_section(envelope: dict | None) -> tuple[str, list[tuple[str, str]]
     """The envelope's table and figure for the report (empty without one)."""
     if envelope is None:
         return "", []
-    import tempfile
-
-    from ballcatch.evaluation.envelope import plot_envelope
-
     rows = [
         (f"{b['speed_low']:.1f}-{b['speed_high']:.1f}",
          f"{b['oracle']['catchable']}/{b['oracle']['n']}",

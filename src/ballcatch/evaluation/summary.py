@@ -24,7 +24,8 @@ def wilson_interval(successes: int, n: int, z: float = 1.959964) -> list[float]:
     return [0.0 if low < 1e-12 else low, 1.0 if high > 1.0 - 1e-12 else high]
 
 
-def _stats(values: list[float]) -> dict | None:
+def stats(values: list[float]) -> dict | None:
+    """``n``, ``median``, ``p95``, ``max`` and ``mean`` of some values (None for none)."""
     if not values:
         return None
     a = np.asarray(values, dtype=float)
@@ -38,10 +39,10 @@ def _stats(values: list[float]) -> dict | None:
 
 
 def _settle_stats(values: list[float], caught: int) -> dict:
-    """`_stats` of the caught episodes' settle times (s; None without any) and how many caught
+    """`stats` of the caught episodes' settle times (s; None without any) and how many caught
     episodes have none (``caught_unsettled``; results without the field count there)."""
     empty = dict.fromkeys(("median", "p95", "max", "mean"))
-    return {**(_stats(values) or {"n": 0, **empty}), "caught_unsettled": caught - len(values)}
+    return {**(stats(values) or {"n": 0, **empty}), "caught_unsettled": caught - len(values)}
 
 
 def failure_reason(result: dict) -> str:
@@ -147,9 +148,9 @@ def summarize(records: list[dict]) -> dict:
         "failure_reasons": dict(reasons.most_common()),
         "errors": len(errors),
         "sim_errors": sim_errors,
-        "prediction_error_at_catch_m": _stats(errors_m),
-        "plan_latency_ms": _stats(latencies),
-        "first_plan_latency_ms": _stats(first_latencies),
+        "prediction_error_at_catch_m": stats(errors_m),
+        "plan_latency_ms": stats(latencies),
+        "first_plan_latency_ms": stats(first_latencies),
         "settle_time_s": _settle_stats(settle, len(caught_results)),
         "range_clearance_rad": {
             "n": len(clearances),

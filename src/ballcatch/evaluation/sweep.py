@@ -29,7 +29,11 @@ import numpy as np
 
 from ballcatch.atomic import save_figure, write_json
 from ballcatch.config import ScenarioConfig
-from ballcatch.evaluation.grid import RunOptions, judged, run_grid, run_grid_job
+from ballcatch.evaluation.grid import judged, run_grid, run_grid_job
+from ballcatch.evaluation.runner import RunOptions
+from ballcatch.evaluation.summary import wilson_interval
+from ballcatch.planning.strategy import mount_allowance
+from ballcatch.sim.impact_test import impact_test
 from ballcatch.sim.throws import Throw
 
 RIGID = "rigid"
@@ -102,9 +106,6 @@ def summarize_sweep(
 ) -> dict:
     """``sweep.json`` (module docstring); with ``restitution`` (per key, at 1 m/s) the best
     point is chosen among those below `MAX_RESTITUTION` only."""
-    from ballcatch.evaluation.summary import wilson_interval
-    from ballcatch.planning.strategy import mount_allowance
-
     rows = []
     for point in points:
         mine = [r for r in records if r["point"] == point.key and judged(r)]
@@ -148,8 +149,6 @@ def summarize_sweep(
 def restitution_at_one_metre_per_second(cfg: ScenarioConfig, points: list[MountSetting]) -> dict:
     """Per grid point the effective restitution of a 1 m/s mismatch onto the held plate
     (`ballcatch.sim.impact_test`), by key."""
-    from ballcatch.sim.impact_test import impact_test
-
     return {p.key: round(impact_test(p.apply(cfg), 1.0).restitution, 4) for p in points}
 
 
@@ -204,34 +203,29 @@ def plot_sweep(summary: dict, path: Path) -> Path:
 
 def run_sweep(
     out: Path,
+    cfg: ScenarioConfig | None = None,
+    options: RunOptions | None = None,
+    *,
     throws: list[Throw],
     points: list[MountSetting],
-    cfg: ScenarioConfig | None = None,
-    seed: int = 0,
-    perception: str | None = None,
-    workers: int | None = None,
-    backend: str = "local",
-    ray_address: str | None = None,
-    progress: bool = True,
     impact: bool = True,
-    source: dict | None = None,
 ) -> dict:
     """Run the sweep (module docstring): writes ``sweep_records.jsonl``, ``sweep.json`` and
-    ``sweep.png`` under ``out``; returns the summary. With ``impact`` every point also gets
+    ``sweep.png`` under ``out``; returns the summary. ``options``: seed, perception, workers,
+    backend, ... (`RunOptions`, default its defaults). With ``impact`` every point also gets
     an impact test at 1 m/s (`restitution_at_one_metre_per_second`) and the best is chosen
-    among those that absorb it (below `MAX_RESTITUTION`). The directory is locked and has a
-    manifest like a campaign's (``source``: where the throws come from;
-    `ballcatch.evaluation.grid.run_grid`)."""
-    cfg = cfg or ScenarioConfig()
+    among those that absorb it (below `MAX_RESTITUTION`). The directory is a run directory
+    (`ballcatch.evaluation.grid.run_grid`)."""
+    cfg, o = cfg or ScenarioConfig(), options or RunOptions()
 
     def finish(records: list[dict]) -> dict:
         restitution = restitution_at_one_metre_per_second(cfg, points) if impact else None
         summary = summarize_sweep(cfg, points, records, len(throws), restitution)
-        summary["seed"] = seed
-        summary["perception"] = perception or cfg.perception.source
+        summary["seed"] = o.seed
+        summary["perception"] = o.perception or cfg.perception.source
         write_json(out / "sweep.json", summary)
         plot_sweep(summary, out / "sweep.png")
         return summary
 
-    options = RunOptions(seed, perception, workers, backend, ray_address, progress, source)
-    return run_grid(out, "sweep", throws, points, cfg, finish, options, fn=run_sweep_job)
+    return run_grid(out, cfg, o, kind="sweep", throws=throws, points=points, finish=finish,
+                    fn=run_sweep_job)  # fmt: skip

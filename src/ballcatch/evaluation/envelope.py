@@ -280,8 +280,10 @@ def run_envelope(
 
 
 __all__ = [
+    "ENVELOPE_RECORD",
     "KINDS",
     "SPEED_EDGES",
+    "EnvelopeJob",
     "bin_distribution",
     "envelope_throws",
     "plot_envelope",

@@ -2,7 +2,7 @@
 
 Every grid point (stiffness k N/m, damping c N s/m, stroke m) is the scenario with ``[robot]
 end_effector = "compliant"`` and those three values; throw ``i`` runs at every point with the
-same episode seed (`ballcatch.evaluation.campaign.episode_seed`), so the points differ by the
+same episode seed (`ballcatch.evaluation.runner.episode_seed`), so the points differ by the
 mount alone (common random numbers: a grid experiment, `ballcatch.evaluation.grid`).
 ``rigid = True`` adds the rigid plate on the same throws as the baseline. Records stream to
 ``sweep_records.jsonl`` (one line per point and throw, resumed like a campaign);

@@ -1,5 +1,6 @@
 """The ``ballcatch`` command line: one module per command (`ballcatch.cli.commands` lists
-them), the shared flags and checks in `ballcatch.cli.common`, the parser and `main` in
+them), the shared flags and checks in `ballcatch.cli.common`, what they read in
+`ballcatch.cli.inputs`, the parser and `main` in
 `ballcatch.cli.app`."""
 
 import os

@@ -5,7 +5,7 @@ from __future__ import annotations
 
 import argparse
 
-from ballcatch.cli import common
+from ballcatch.cli import common, inputs
 from ballcatch.cli.command import Command, Group
 from ballcatch.cli.experiment import GRAVITY_MODES
 from ballcatch.config import ConfigError, load_config
@@ -19,9 +19,9 @@ def run(args: argparse.Namespace) -> int:
     from ballcatch.ball_calibration import ball_section, calibrate, fits_gravity
     from ballcatch.recordings import free_flights
 
-    cfg = common.load(args.config)
-    out = common.out_file("--out", args.out)
-    recordings = common.recordings("--data", args.data)
+    cfg = inputs.load(args.config)
+    out = inputs.out_file("--out", args.out)
+    recordings = inputs.recordings("--data", args.data)
     segments = [
         s
         for recording in recordings.values()

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import argparse
 
-from ballcatch.cli import common
+from ballcatch.cli import common, inputs
 from ballcatch.cli.command import Command, Group
 from ballcatch.config import ConfigError
 
@@ -52,27 +52,16 @@ def run(args: argparse.Namespace) -> int:
     """Many seeded episodes on a process pool or Ray; results.jsonl and summary.json."""
     from ballcatch.evaluation.campaign import run_campaign
 
-    cfg = common.load(args.config)
-    out = common.out_dir("--out", args.out)
-    throws, source = common.throws_from_args(args, cfg)
+    cfg = inputs.load(args.config)
+    out = inputs.out_dir("--out", args.out)
+    throws, source = inputs.throws_from_args(args, cfg)
     envelope = None
     if args.envelope:
-        envelope = common.read_json_input(args.envelope)
+        envelope = inputs.read_json_input(args.envelope)
         if not isinstance(envelope, dict) or not isinstance(envelope.get("bins"), list):
             raise ConfigError("--envelope", f"{args.envelope}: not an envelope.json (no bins)")
-    summary = run_campaign(
-        throws,
-        out,
-        cfg,
-        envelope=envelope,
-        source=source,
-        seed=args.seed,
-        perception=args.perception,
-        workers=args.workers,
-        backend=args.backend,
-        ray_address=args.ray_address,
-        progress=not args.no_progress,
-    )
+    run = inputs.run_options(args, source)
+    summary = run_campaign(out, cfg, run, throws=throws, envelope=envelope)
     _print_summary(summary)
     print(f"  wrote {out / 'results.jsonl'}, {out / 'summary.json'}, {out / 'report.html'}")
     return 0

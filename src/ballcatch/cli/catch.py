@@ -6,7 +6,7 @@ import argparse
 import sys
 from pathlib import Path
 
-from ballcatch.cli import common
+from ballcatch.cli import common, inputs
 from ballcatch.cli.command import Command, Group
 from ballcatch.config import ScenarioConfig
 
@@ -75,10 +75,10 @@ def run(args: argparse.Namespace) -> int:
     from ballcatch.evaluation.episode_outputs import prepare_output
     from ballcatch.sim.throws import DEFAULT_THROWS, load_throw
 
-    cfg = common.load(args.config)
-    out = common.out_dir("--out", args.out)
+    cfg = inputs.load(args.config)
+    out = inputs.out_dir("--out", args.out)
     throw = DEFAULT_THROWS[args.default] if args.default else load_throw(args.throw)
-    common.checked(cfg, [throw], args.throw or f"--default {args.default}")
+    inputs.checked(cfg, [throw], args.throw or f"--default {args.default}")
     seed = cfg.seed if args.seed is None else args.seed
     prepare_output(out, force=args.force)
     link = "tcp" if args.link else None

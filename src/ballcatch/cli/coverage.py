@@ -6,7 +6,7 @@ import argparse
 
 import numpy as np
 
-from ballcatch.cli import common
+from ballcatch.cli import common, inputs
 from ballcatch.cli.command import Command, Group
 
 
@@ -14,7 +14,7 @@ def run(args: argparse.Namespace) -> int:
     """Where both stereo cameras see the whole ball."""
     from ballcatch.perception.camera import stereo_coverage, stereo_rig
 
-    cfg = common.load(args.config)
+    cfg = inputs.load(args.config)
     rig = stereo_rig(cfg.cameras)
     for camera in rig:
         print(

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import argparse
 
-from ballcatch.cli import common
+from ballcatch.cli import common, inputs
 from ballcatch.cli.catch import catch_summary, run_catch, video_flags
 from ballcatch.cli.command import Command, Group
 
@@ -15,8 +15,8 @@ def run(args: argparse.Namespace) -> int:
     from ballcatch.evaluation.episode_outputs import prepare_output
     from ballcatch.sim.throws import DEFAULT_THROWS
 
-    cfg = common.load(args.config)
-    out = common.out_dir("--out", args.out)
+    cfg = inputs.load(args.config)
+    out = inputs.out_dir("--out", args.out)
     perception = args.perception or cfg.perception.source
     print(f"ballcatch demo: the default throws, {perception} perception, seed {cfg.seed}")
     for name, throw in DEFAULT_THROWS.items():

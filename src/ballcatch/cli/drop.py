@@ -5,7 +5,7 @@ from __future__ import annotations
 
 import argparse
 
-from ballcatch.cli import common
+from ballcatch.cli import common, inputs
 from ballcatch.cli.command import Command, Group
 
 
@@ -13,7 +13,7 @@ def run(args: argparse.Namespace) -> int:
     """Measure the ball's restitution against floor and plate in the plant."""
     from ballcatch.sim.drop_trial import measure_restitution
 
-    cfg = common.load(args.config)
+    cfg = inputs.load(args.config)
     targets = {"floor": cfg.ball.restitution_floor, "plate": cfg.ball.restitution_plate}
     print("surface  impact [m/s]  c_r measured  target  error   apparent (absolute rebound)")
     for surface, target in targets.items():

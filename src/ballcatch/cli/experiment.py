@@ -6,7 +6,7 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
-from ballcatch.cli import common
+from ballcatch.cli import common, inputs
 from ballcatch.cli.command import Command, Group, add_commands
 from ballcatch.cli.experiment_grid import ENVELOPE, MISMATCH, SWEEP
 from ballcatch.config import ConfigError
@@ -19,8 +19,8 @@ def run_prediction(args: argparse.Namespace) -> int:
     """The Fig. 4 experiment: prediction error 0.5 s ahead, T_s = 50 and 100 ms."""
     from ballcatch.evaluation.prediction_experiment import write_prediction_experiment
 
-    cfg = common.load(args.config)
-    out = common.out_dir("--out", args.out)
+    cfg = inputs.load(args.config)
+    out = inputs.out_dir("--out", args.out)
     report = write_prediction_experiment(cfg, out, args.throws, args.seed)
     print(f"{report['throws']} throws, prediction 0.5 s after t_b (|predicted - reference|, m)")
     print("estimator  T_s    reference  axis   median    p95     n")
@@ -47,9 +47,9 @@ def run_real_flights(args: argparse.Namespace) -> int:
 
     if args.gravity is not None and not args.calibrated:
         raise ConfigError("--gravity", "applies to the calibrated figures: add --calibrated")
-    cfg = common.load(args.config)
-    out = common.out_dir("--out", args.out)
-    paths = list(common.recordings("--data", args.data))
+    cfg = inputs.load(args.config)
+    out = inputs.out_dir("--out", args.out)
+    paths = list(inputs.recordings("--data", args.data))
     report = run_real_flights(
         paths,
         out,

@@ -6,12 +6,12 @@ from __future__ import annotations
 import argparse
 import typing
 
-from ballcatch.cli import common
+from ballcatch.cli import common, inputs
 from ballcatch.cli.command import Command
 from ballcatch.config import ConfigError, EstimationConfig, ScenarioConfig, field_choices
 
 if typing.TYPE_CHECKING:
-    from ballcatch.evaluation.grid import RunOptions
+    from ballcatch.evaluation.runner import RunOptions
 
 #: `ballcatch experiment mismatch --estimators` (``[estimation] estimator``'s choices)
 ESTIMATOR_NAMES = field_choices(EstimationConfig, "estimator")
@@ -20,14 +20,12 @@ ESTIMATOR_NAMES = field_choices(EstimationConfig, "estimator")
 def _grid_run(args: argparse.Namespace, cfg: ScenarioConfig) -> tuple[list, RunOptions]:
     """A grid experiment's ``--n`` throws of ``--distribution`` (seeded with ``--seed``,
     checked against the scenario) and its run flags (`ballcatch.evaluation.grid`)."""
-    from ballcatch.evaluation.campaign import throws_source
-    from ballcatch.evaluation.grid import RunOptions
+    from ballcatch.evaluation.runner import throws_source
 
-    distribution = common.distribution(args.distribution)
-    throws = common.checked(cfg, distribution.sample(args.n, args.seed),
+    distribution = inputs.distribution(args.distribution)
+    throws = inputs.checked(cfg, distribution.sample(args.n, args.seed),
                             f"--distribution {args.distribution}")  # fmt: skip
-    run = RunOptions(args.seed, args.perception, args.workers, args.backend, args.ray_address,
-                     not args.no_progress, throws_source(distribution))  # fmt: skip
+    run = inputs.run_options(args, throws_source(distribution))
     return throws, run
 
 
@@ -35,17 +33,15 @@ def run_envelope(args: argparse.Namespace) -> int:
     """The catch envelope: the oracle's share and both planners' rates per arrival speed."""
     from ballcatch.evaluation.envelope import run_envelope, speed_edges
 
-    cfg = common.load(args.config)
-    out = common.out_dir("--out", args.out)
+    cfg = inputs.load(args.config)
+    out = inputs.out_dir("--out", args.out)
     try:
         speed_edges(args.top_speed)
     except ValueError as error:
         raise ConfigError("--top-speed", str(error).partition(": ")[2]) from None
-    summary = run_envelope(
-        out, cfg, args.n_per_bin, args.seed, args.perception, args.workers, args.backend,
-        args.ray_address, progress=not args.no_progress, kinds=tuple(args.kinds),
-        top_speed=args.top_speed,
-    )  # fmt: skip
+    run = inputs.run_options(args)
+    summary = run_envelope(out, cfg, run, n_per_bin=args.n_per_bin, kinds=tuple(args.kinds),
+                           top_speed=args.top_speed)  # fmt: skip
     print(
         f"catch envelope, {summary['robot']}, {summary['n_per_bin']} throws per bin, "
         f"{summary['perception']} perception (share of throws, %):"
@@ -75,15 +71,14 @@ def run_sweep(args: argparse.Namespace) -> int:
     """A grid of compliant-mount settings on the same seeded throws: sweep.json, sweep.png."""
     from ballcatch.evaluation.sweep import grid, run_sweep
 
-    cfg = common.load(args.config)
-    out = common.out_dir("--out", args.out)
+    cfg = inputs.load(args.config)
+    out = inputs.out_dir("--out", args.out)
     try:
         points = grid(args.stiffness, args.damping, args.travel, rigid=not args.no_rigid)
     except ValueError as error:
         raise ConfigError("--stiffness/--damping/--travel", str(error)) from None
     throws, run = _grid_run(args, cfg)
-    summary = run_sweep(out, throws, points, cfg, run.seed, run.perception, run.workers,
-                        run.backend, run.ray_address, run.progress, source=run.source)  # fmt: skip
+    summary = run_sweep(out, cfg, run, throws=throws, points=points)
     print(f"mount sweep, {summary['n_throws']} {args.distribution} throws per setting:")
     print("  setting                  allowance [m/s]  caught   rate (95 % CI)")
     for r in summary["points"]:
@@ -132,14 +127,14 @@ def run_mismatch(args: argparse.Namespace) -> int:
     mismatch.json, mismatch.png."""
     from ballcatch.evaluation.mismatch import grid, run_mismatch
 
-    cfg = common.load(args.config)
-    out = common.out_dir("--out", args.out)
+    cfg = inputs.load(args.config)
+    out = inputs.out_dir("--out", args.out)
     try:
         points = grid(args.drag_scales, args.spin_rps, args.estimators)
     except ValueError as error:
         raise ConfigError("--drag-scales/--spin-rps/--estimators", str(error)) from None
     throws, run = _grid_run(args, cfg)
-    summary = run_mismatch(out, throws, points, cfg, run)
+    summary = run_mismatch(out, cfg, run, throws=throws, points=points)
     print(f"mismatch campaign, {summary['n_throws']} {args.distribution} throws per point, "
           f"{summary['perception']} perception, seed {args.seed}:")  # fmt: skip
     print("  point                      caught   rate % (95 % CI)   vs matched, points (95 % CI)"

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import argparse
 
-from ballcatch.cli import common
+from ballcatch.cli import common, inputs
 from ballcatch.cli.command import Command, Group
 
 #: `ballcatch faults --kinds` (ballcatch.sim.faults.FAULT_KINDS; listed here so that the
@@ -19,11 +19,9 @@ def run(args: argparse.Namespace) -> int:
     """The fault campaign: N episodes per fault kind on the same throws; faults.json."""
     from ballcatch.evaluation.fault_campaign import run_faults
 
-    cfg = common.load(args.config)
-    out = common.out_dir("--out", args.out)
-    summary = run_faults(out, cfg, args.n, args.seed, args.perception, args.workers,
-                         progress=not args.no_progress, kinds=tuple(args.kinds),
-                         backend=args.backend, ray_address=args.ray_address)  # fmt: skip
+    cfg = inputs.load(args.config)
+    out = inputs.out_dir("--out", args.out)
+    summary = run_faults(out, cfg, inputs.run_options(args), n=args.n, kinds=tuple(args.kinds))
     print(f"fault campaign, {args.n} episodes per kind, {summary['campaign']['perception']} "
           "perception:")  # fmt: skip
     print("  fault               caught  rate     crashes  safety violations  supervisor trips")

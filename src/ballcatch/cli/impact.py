@@ -7,7 +7,7 @@ import argparse
 import dataclasses
 from pathlib import Path
 
-from ballcatch.cli import common
+from ballcatch.cli import common, inputs
 from ballcatch.cli.command import Command, Group
 from ballcatch.config import ConfigError
 
@@ -17,9 +17,9 @@ def run(args: argparse.Namespace) -> int:
     restitution, peak force and travel against impact speed and mismatch."""
     from ballcatch.sim.impact_trial import impact_sweep, plot_impact
 
-    cfg = common.load(args.config)
+    cfg = inputs.load(args.config)
     if args.out:
-        common.out_dir("--out", args.out)
+        inputs.out_dir("--out", args.out)
     if any(m >= args.moving_speed for m in args.mismatches):
         raise ConfigError("--mismatches", f"must be below --moving-speed {args.moving_speed}")
     setups = {cfg.robot.end_effector: cfg}

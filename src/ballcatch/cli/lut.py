@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import argparse
 
-from ballcatch.cli import common
+from ballcatch.cli import common, inputs
 from ballcatch.cli.command import Command, Group, add_commands
 
 
@@ -15,9 +15,9 @@ def run_build(args: argparse.Namespace) -> int:
     from ballcatch.planning.lut import GridSpec, load_or_build, table_path
     from ballcatch.robot import robot_from_config
 
-    cfg = common.load(args.config)
+    cfg = inputs.load(args.config)
     robot = robot_from_config(cfg.robot)
-    directory = common.out_dir("--dir", args.dir) if args.dir else None
+    directory = inputs.out_dir("--dir", args.dir) if args.dir else None
     grid = GridSpec.from_config(cfg)  # the scenario's [catch_region]
     path = table_path(robot, grid, directory)
     fresh = not path.is_file()

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import argparse
 
-from ballcatch.cli import common
+from ballcatch.cli import common, inputs
 from ballcatch.cli.command import Command, Group
 
 
@@ -12,8 +12,8 @@ def run(args: argparse.Namespace) -> int:
     """Synthetic stereo footage of a throw, for trying `ballcatch track`."""
     from ballcatch.sim.videos import write_flight_videos
 
-    cfg = common.load(args.config)
-    common.out_dir("--out", args.out)
+    cfg = inputs.load(args.config)
+    inputs.out_dir("--out", args.out)
     videos = write_flight_videos(cfg, args.out, source=args.source, seed=cfg.seed)
     print(f"{videos.frames} frames per camera at {cfg.cameras.rate_hz:g} Hz")
     for path in (videos.left, videos.right, videos.calibration, videos.truth):

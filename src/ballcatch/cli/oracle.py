@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import argparse
 
-from ballcatch.cli import common
+from ballcatch.cli import common, inputs
 from ballcatch.cli.command import Command, Group
 
 
@@ -12,21 +12,11 @@ def run(args: argparse.Namespace) -> int:
     """Which throws this arm can catch at all: a thorough offline search with the true flight."""
     from ballcatch.evaluation.oracle import run_oracle
 
-    cfg = common.load(args.config)
-    out = common.out_dir("--out", args.out)
-    throws, source = common.throws_from_args(args, cfg)
-    summary = run_oracle(
-        throws,
-        out,
-        cfg,
-        source=source,
-        workers=args.workers,
-        replay=args.replay,
-        seed=args.seed,
-        backend=args.backend,
-        ray_address=args.ray_address,
-        progress=not args.no_progress,
-    )
+    cfg = inputs.load(args.config)
+    out = inputs.out_dir("--out", args.out)
+    throws, source = inputs.throws_from_args(args, cfg)
+    run = inputs.run_options(args, source)
+    summary = run_oracle(out, cfg, run, throws=throws, replay=args.replay)
     share, (low, high) = summary["catchable_share"], summary["catchable_share_ci95"]
     print(
         f"ballcatch oracle: {summary['catchable']} of {summary['n']} throws catchable"

@@ -5,7 +5,7 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
-from ballcatch.cli import common
+from ballcatch.cli import common, inputs
 from ballcatch.cli.command import Command, Group, add_commands
 from ballcatch.config import ConfigError
 
@@ -16,8 +16,8 @@ def run_manipulability(args: argparse.Namespace) -> int:
     from ballcatch.planning.lut import GridSpec, load_or_build
     from ballcatch.robot import robot_from_config
 
-    cfg = common.load(args.config)
-    out = common.out_dir("--out", args.out)
+    cfg = inputs.load(args.config)
+    out = inputs.out_dir("--out", args.out)
     table = load_or_build(robot_from_config(cfg.robot), GridSpec.from_config(cfg))
     path = plot_manipulability(table, args.x, out / "fig3_manipulability.png")
     print(f"wrote {path}")
@@ -37,10 +37,10 @@ def run_envelopes(args: argparse.Namespace) -> int:
     labels = args.labels or [Path(f).parent.name for f in args.envelopes]
     if len(labels) != len(args.envelopes):
         raise ConfigError("--labels", f"need one per envelope ({len(args.envelopes)})")
-    out = common.out_file("--out", args.out)
+    out = inputs.out_file("--out", args.out)
     summaries = {}
     for label, name in zip(labels, args.envelopes, strict=True):
-        summary = common.read_json_input(name)
+        summary = inputs.read_json_input(name)
         if not (isinstance(summary, dict) and isinstance(summary.get("bins"), list)
                 and "n_per_bin" in summary):  # fmt: skip
             raise ConfigError("", "not an envelope.json (no bins or n_per_bin)", file=name)

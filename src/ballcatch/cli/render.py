@@ -6,7 +6,7 @@ import argparse
 
 import numpy as np
 
-from ballcatch.cli import common
+from ballcatch.cli import common, inputs
 from ballcatch.cli.command import Command, Group
 
 
@@ -16,9 +16,9 @@ def run(args: argparse.Namespace) -> int:
     from ballcatch.sim.throws import Throw
     from ballcatch.sim.world import World
 
-    cfg = common.load(args.config)
-    out = common.out_dir("--out", args.out)
-    common.checked(cfg, [Throw(np.array(args.ball), np.zeros(3))], "--ball")
+    cfg = inputs.load(args.config)
+    out = inputs.out_dir("--out", args.out)
+    inputs.checked(cfg, [Throw(np.array(args.ball), np.zeros(3))], "--ball")
     world = World(cfg, np.random.default_rng(cfg.seed))
     world.reset(ball_position=args.ball)
     paths = write_scene_pictures(world, out)

@@ -5,7 +5,7 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
-from ballcatch.cli import common
+from ballcatch.cli import common, inputs
 from ballcatch.cli.command import Command, Group
 
 
@@ -13,7 +13,7 @@ def run(args: argparse.Namespace) -> int:
     """Write the replay page of ``args.dir`` and say where."""
     from ballcatch.evaluation.replay import write_replay
 
-    out = None if args.out is None else common.out_file("--out", args.out)
+    out = None if args.out is None else inputs.out_file("--out", args.out)
     page = write_replay(Path(args.dir), out, args.frames)
     print(f"ballcatch replay: wrote {page} (open it in a browser; it needs no network)")
     return 0

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import argparse
 
-from ballcatch.cli import common
+from ballcatch.cli import common, inputs
 from ballcatch.cli.command import Command, Group
 from ballcatch.config import ScenarioConfig
 
@@ -13,9 +13,9 @@ def run(args: argparse.Namespace) -> int:
     """Draw throws from a distribution and write them as JSON Lines."""
     from ballcatch.sim.distributions import write_throws
 
-    out = common.out_file("--out", args.out)
-    throws = common.distribution(args.distribution).sample(args.n, args.seed)
-    common.checked(ScenarioConfig(), throws, f"--distribution {args.distribution}")
+    out = inputs.out_file("--out", args.out)
+    throws = inputs.distribution(args.distribution).sample(args.n, args.seed)
+    inputs.checked(ScenarioConfig(), throws, f"--distribution {args.distribution}")
     write_throws(throws, out)
     print(f"wrote {len(throws)} throws ({args.distribution}, seed {args.seed}) to {args.out}")
     return 0

@@ -5,7 +5,7 @@ from __future__ import annotations
 import argparse
 import sys
 
-from ballcatch.cli import common
+from ballcatch.cli import common, inputs
 from ballcatch.cli.command import Command, Group
 
 
@@ -48,8 +48,8 @@ def run(args: argparse.Namespace) -> int:
     from ballcatch.perception.link import MeasurementSender
     from ballcatch.perception.video import VideoError, track_videos, write_track_csv
 
-    cfg = common.load(args.config)
-    common.out_file("--out", args.out)
+    cfg = inputs.load(args.config)
+    inputs.out_file("--out", args.out)
     stream = None
     try:
         rig = load_stereo_calibration(args.calib)

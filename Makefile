@@ -71,7 +71,7 @@ format: setup
 	$(BIN)/ruff check --fix src tests benchmarks scripts
 
 demo: setup
-	$(BIN)/ballcatch demo --out out/demo
+	$(BIN)/ballcatch demo --perception synthetic --out out/demo
 
 bench: setup
 	$(BIN)/python benchmarks/run.py

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -264,3 +265,12 @@ def test_a_former_perception_name_runs_the_same_source():
     args = build_parser().parse_args(["catch", "--default", "toss", "--perception", "ideal",
                                       "--out", "x"])  # fmt: skip
     assert args.perception == "ideal"
+
+
+def test_the_command_line_reference_in_docs_is_current():
+    """docs/cli.md is what the parser prints (regenerate: python -m ballcatch.cli.reference >
+    docs/cli.md); compared word by word, so a terminal's wrapping does not matter."""
+    from ballcatch.cli.reference import reference
+
+    written = (Path(__file__).parents[1] / "docs" / "cli.md").read_text()
+    assert written.split() == reference().split(), "docs/cli.md is stale: regenerate it"

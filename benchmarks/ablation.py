@@ -13,13 +13,14 @@ and its latency. Writes ``out/bench/ablation.json``.
 from __future__ import annotations
 
 import argparse
-import dataclasses
 import sys
 import time
 from pathlib import Path
 
 import numpy as np
 from common import write_report
+
+from ballcatch.config import replace
 
 DEFAULT_OUT = Path(__file__).resolve().parents[1] / "out" / "bench" / "ablation.json"
 
@@ -61,9 +62,9 @@ def main(argv: list[str] | None = None) -> int:
     report = {"throws": len(cases), "variants": {}}
     print(f"Ablation: the first plan at t_b for {len(cases)} envelope throws (2.5-6.5 m/s)")
     for name, change in VARIANTS.items():
-        settings = dataclasses.replace(cfg.planning, **change)
+        settings = replace(cfg.planning, **change)
         if name.startswith("the paper"):  # the set's own settings, but ours where they differ
-            settings = dataclasses.replace(
+            settings = replace(
                 strategy_module.effective_settings(settings), strategies=("direct", "indirect")
             )
         planner = CatchPlanner.from_config(cfg, robot, table, DynamicsModel(robot), settings)

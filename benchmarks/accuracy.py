@@ -10,14 +10,13 @@ measured in the same run. Writes ``out/bench/accuracy.json``.
 from __future__ import annotations
 
 import argparse
-import dataclasses
 import sys
 from pathlib import Path
 
 import numpy as np
 from common import write_report
 
-from ballcatch.config import ScenarioConfig
+from ballcatch.config import ScenarioConfig, replace
 from ballcatch.control.joint_controller import JointController
 from ballcatch.robot import DynamicsModel
 from ballcatch.sim.tracking import reference_motion, track
@@ -58,9 +57,7 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--out", type=Path, default=DEFAULT_OUT)
     args = parser.parse_args(argv)
     cfg = ScenarioConfig()
-    no_ff = dataclasses.replace(
-        cfg, controller=dataclasses.replace(cfg.controller, feedforward=False)
-    )
+    no_ff = replace(cfg, controller=replace(cfg.controller, feedforward=False))
     report = {
         "seeds": args.seeds,
         "mismatch": [cfg.robot.mass_mismatch, cfg.robot.inertia_mismatch],

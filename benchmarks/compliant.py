@@ -18,11 +18,12 @@ about 15 min on 2 cores): docs/reproduction.md. Writes ``out/bench/compliant.jso
 from __future__ import annotations
 
 import argparse
-import dataclasses
 import os
 from pathlib import Path
 
 from common import write_report
+
+from ballcatch.config import replace
 
 os.environ.setdefault("MUJOCO_GL", "egl")
 
@@ -42,9 +43,7 @@ def main(argv: list[str] | None = None) -> int:
     from ballcatch.sim.impact_test import impact_test
 
     compliant = load_config(ROOT / "configs" / "compliant.toml")
-    rigid = dataclasses.replace(
-        compliant, robot=dataclasses.replace(compliant.robot, end_effector="rigid")
-    )
+    rigid = replace(compliant, robot=replace(compliant.robot, end_effector="rigid"))
     report: dict = {"impact": {}, "closed_loop": {}}
     for label, cfg in (("rigid", rigid), ("compliant", compliant)):
         held, moving = impact_test(cfg, 1.0), impact_test(cfg, 3.0, 2.0)
@@ -58,9 +57,7 @@ def main(argv: list[str] | None = None) -> int:
     jobs, keys = [], []
     for planner in ("paper", "default"):
         for label, base in (("rigid", rigid), ("compliant", compliant)):
-            cfg = dataclasses.replace(
-                base, planning=dataclasses.replace(base.planning, strategy_set=planner)
-            )
+            cfg = replace(base, planning=replace(base.planning, strategy_set=planner))
             config = config_to_dict(cfg)
             for i, throw in enumerate(throws):
                 keys.append((planner, label, i))

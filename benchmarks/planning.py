@@ -21,6 +21,7 @@ from pathlib import Path
 import numpy as np
 from common import per_call_us, write_report
 
+from ballcatch.config import replace
 from ballcatch.planning.lut import (
     ManipulabilityModel,
     ManipulabilityTable,
@@ -88,7 +89,6 @@ def planning_cases(robot, table, n: int, seed: int = 0) -> dict[str, list]:
 def plan_latency(robot, table, n: int) -> dict:
     """Latency (one core) and outcome of the closed loop's planning calls (`planning_cases`)
     with the default planner, and of the first plan with the paper's planner."""
-    import dataclasses
     from collections import Counter
 
     from ballcatch.config import ScenarioConfig
@@ -99,9 +99,7 @@ def plan_latency(robot, table, n: int) -> dict:
     planners = {
         "default": CatchPlanner.from_config(cfg, robot, table, DynamicsModel(robot)),
         "paper": CatchPlanner.from_config(
-            dataclasses.replace(
-                cfg, planning=dataclasses.replace(cfg.planning, strategy_set="paper")
-            ),
+            replace(cfg, planning=replace(cfg.planning, strategy_set="paper")),
             robot,
             table,
             DynamicsModel(robot),

@@ -19,7 +19,6 @@ Writes ``out/bench/range_margin.json``.
 from __future__ import annotations
 
 import argparse
-import dataclasses
 import math
 import sys
 import time
@@ -28,13 +27,13 @@ from pathlib import Path
 import numpy as np
 from common import write_report
 
+from ballcatch.config import replace
+
 DEFAULT_OUT = Path(__file__).resolve().parents[1] / "out" / "bench" / "range_margin.json"
 
 
 def with_margin(cfg, degrees: float):
-    return dataclasses.replace(
-        cfg, planning=dataclasses.replace(cfg.planning, range_margin=math.radians(degrees))
-    )
+    return replace(cfg, planning=replace(cfg.planning, range_margin=math.radians(degrees)))
 
 
 def first_plans(margins: list[float], per_bin: int) -> dict:

@@ -21,14 +21,13 @@ deviation per axis (the bias the spin adds; the noise averages out). Writes
 from __future__ import annotations
 
 import argparse
-import dataclasses
 import sys
 from pathlib import Path
 
 import numpy as np
 from common import write_report
 
-from ballcatch.config import ScenarioConfig
+from ballcatch.config import ScenarioConfig, replace
 from ballcatch.estimation.pipeline import make_estimator
 from ballcatch.perception.measurement import BallMeasurement
 from ballcatch.sim.flight import PlantFlight
@@ -51,7 +50,7 @@ CASES = {
 
 def spin_scenario() -> ScenarioConfig:
     cfg = ScenarioConfig()
-    return dataclasses.replace(cfg, ball=dataclasses.replace(cfg.ball, spin=True))
+    return replace(cfg, ball=replace(cfg.ball, spin=True))
 
 
 def run_case(cfg: ScenarioConfig, omega0: np.ndarray, runs: int, rng) -> dict:

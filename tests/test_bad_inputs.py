@@ -10,7 +10,6 @@ or video work, so a row costs milliseconds.
 
 from __future__ import annotations
 
-import dataclasses
 import json
 import math
 import os
@@ -486,16 +485,16 @@ JUNK = ["x", "", "☃☃☃", -1e308, 1e308, 10**30, -(10**30), [], [1] * 5, {},
 def test_junk_in_every_field_is_a_config_error_naming_it():
     """Every field of the scenario, a distribution and a throw, given each junk value: a
     `ConfigError` (or accepted where the value fits), never another exception."""
-    from ballcatch.config import ConfigError, ScenarioConfig, config_from_dict
+    from ballcatch.config import ConfigError, ConfigModel, ScenarioConfig, config_from_dict
     from ballcatch.sim.distributions import CLOSE, PAPER, ThrowDistribution
     from ballcatch.sim.throws import throw_from_dict
 
     cfg = ScenarioConfig()
-    for section in dataclasses.fields(cfg):
-        sub = getattr(cfg, section.name)
-        names = [f.name for f in dataclasses.fields(sub)] if dataclasses.is_dataclass(sub) else []
+    for section in type(cfg).model_fields:
+        sub = getattr(cfg, section)
+        names = list(type(sub).model_fields) if isinstance(sub, ConfigModel) else []
         for value in JUNK:
-            for data in [{section.name: value}] + [{section.name: {n: value}} for n in names]:
+            for data in [{section: value}] + [{section: {n: value}} for n in names]:
                 try:
                     config_from_dict(data)
                 except ConfigError as error:  # the field, or the one it must agree with

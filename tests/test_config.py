@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import dataclasses
 import math
 import pickle
 import tomllib
@@ -12,6 +11,7 @@ import pytest
 import tomli_w
 from hypothesis import given, settings
 from hypothesis import strategies as st
+from pydantic import ValidationError
 
 from ballcatch.config import (
     BallConfig,
@@ -26,7 +26,9 @@ from ballcatch.config import (
     WorldConfig,
     config_from_dict,
     config_to_dict,
+    field_limits,
     load_config,
+    replace,
     save_config,
 )
 
@@ -63,7 +65,7 @@ def test_defaults_are_valid_and_match_contract() -> None:
 
 def test_configs_are_frozen_and_hashable() -> None:
     cfg = ScenarioConfig()
-    with pytest.raises(dataclasses.FrozenInstanceError):
+    with pytest.raises(ValidationError, match="frozen"):
         cfg.ball.radius = 0.2  # type: ignore[misc]
     assert hash(cfg) == hash(ScenarioConfig())
 
@@ -114,7 +116,7 @@ def test_partial_file_overrides_one_value(tmp_path: Path) -> None:
     path.write_text("[ball]\nradius = 0.12\n")
     cfg = load_config(path)
     assert cfg.ball.radius == 0.12
-    assert cfg.ball == dataclasses.replace(BallConfig(), radius=0.12)
+    assert cfg.ball == replace(BallConfig(), radius=0.12)
     assert cfg.robot == RobotConfig()
     assert cfg.cameras == CameraConfig()
     assert cfg.seed == 0
@@ -211,12 +213,12 @@ def test_direct_construction_validates_with_section_prefix() -> None:
 
 def test_replace_revalidates() -> None:
     ball = BallConfig()
-    assert dataclasses.replace(ball, mass=1).mass == 1.0
+    assert replace(ball, mass=1).mass == 1.0
     with pytest.raises(ConfigError, match=r"ball\.mass: must be finite"):
-        dataclasses.replace(ball, mass=math.nan)
+        replace(ball, mass=math.nan)
     cfg = ScenarioConfig()
     with pytest.raises(ConfigError, match=r"^seed: "):
-        dataclasses.replace(cfg, seed=-5)
+        replace(cfg, seed=-5)
 
 
 def test_config_error_pickles() -> None:
@@ -229,15 +231,16 @@ def test_config_error_pickles() -> None:
 def test_every_range_limited_field_is_checked() -> None:
     """Each field with a lower bound rejects a value just outside it (the generic walker)."""
     for cls in SECTIONS:
-        for f in dataclasses.fields(cls):
-            if "min" not in f.metadata:
+        for name, info in cls.model_fields.items():
+            limits = field_limits(cls, name)
+            if "min" not in limits:
                 continue
-            lo = f.metadata["min"]
-            bad = lo if f.metadata["min_exclusive"] else lo - 1
-            if isinstance(f.default, tuple):
-                bad = (bad,) * len(f.default)
-            with pytest.raises(ConfigError, match=rf"^{cls._section}\.{f.name}: must be"):
-                cls(**{f.name: bad})
+            lo = limits["min"]
+            bad = lo if limits["min_exclusive"] else lo - 1
+            if isinstance(info.default, tuple):
+                bad = (bad,) * len(info.default)
+            with pytest.raises(ConfigError, match=rf"^{cls._section}\.{name}: must be"):
+                cls(**{name: bad})
 
 
 def _float_in(meta: dict) -> st.SearchStrategy[float]:
@@ -254,12 +257,14 @@ def _float_in(meta: dict) -> st.SearchStrategy[float]:
 @st.composite
 def _ball_configs(draw: st.DrawFn) -> BallConfig:
     kwargs = {}
-    for f in dataclasses.fields(BallConfig):
-        if f.name == "contact_time":  # must be resolved by the default timestep (8 steps)
-            kwargs[f.name] = draw(st.floats(0.004, 0.1))
+    for name, info in BallConfig.model_fields.items():
+        if name == "contact_time":  # must be resolved by the default timestep (8 steps)
+            kwargs[name] = draw(st.floats(0.004, 0.1))
             continue
-        kwargs[f.name] = draw(
-            st.booleans() if isinstance(f.default, bool) else _float_in(dict(f.metadata))
+        kwargs[name] = draw(
+            st.booleans()
+            if isinstance(info.default, bool)
+            else _float_in(field_limits(BallConfig, name))
         )
     return BallConfig(**kwargs)
 
@@ -335,8 +340,30 @@ def test_an_unknown_strategy_is_refused_naming_the_field(robot, lut_table) -> No
     from ballcatch.robot import DynamicsModel
 
     cfg = ScenarioConfig()
-    cfg = dataclasses.replace(
-        cfg, planning=dataclasses.replace(cfg.planning, strategies=("direct", "teleport"))
-    )
+    cfg = replace(cfg, planning=replace(cfg.planning, strategies=("direct", "teleport")))
     with pytest.raises(ConfigError, match=r"planning.strategies: unknown strategy 'teleport'"):
         CatchPlanner.from_config(cfg, robot, lut_table, DynamicsModel(robot))
+
+
+def test_a_strategy_set_fixes_only_what_the_scenario_does_not_set(tmp_path: Path) -> None:
+    """``[planning] strategy_set = "paper"`` brings the set's budget (0.1 s) unless the file
+    writes one: a budget written equal to the default (0.010) stays too."""
+    from ballcatch.planning.strategy import effective_settings
+
+    path = tmp_path / "paper.toml"
+    path.write_text('[planning]\nstrategy_set = "paper"\nbudget = 0.010\n')
+    written = load_config(path).planning
+    assert written.budget == effective_settings(written).budget == 0.010
+    assert written.max_builds == 10  # not written: the set's
+    path.write_text('[planning]\nstrategy_set = "paper"\n')
+    unset = load_config(path).planning
+    assert unset.budget == effective_settings(unset).budget == 0.1
+    # kept through replace and a round trip through the plain dict
+    assert replace(written, candidates=5).budget == 0.010
+    assert replace(unset, candidates=5).budget == 0.1
+    assert replace(unset, strategy_set="default").budget == 0.010
+    back = config_from_dict(config_to_dict(load_config(path)))
+    assert back.planning.budget == 0.1 and back == load_config(path)
+    # an explicit list of strategies takes nothing from the set
+    explicit = config_from_dict({"planning": {"strategy_set": "paper", "strategies": ["direct"]}})
+    assert explicit.planning.budget == 0.010

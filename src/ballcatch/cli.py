@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import argparse
-import dataclasses
 import math
 import os
 import reprlib
@@ -23,6 +22,7 @@ from ballcatch.config import (
     ScenarioConfig,
     field_choices,
     load_config,
+    replace,
 )
 
 if typing.TYPE_CHECKING:
@@ -481,7 +481,7 @@ def cmd_impact_test(args: argparse.Namespace) -> int:
         raise ConfigError("--mismatches", f"must be below --moving-speed {args.moving_speed}")
     setups = {cfg.robot.end_effector: cfg}
     if cfg.robot.end_effector != "rigid" and not args.no_rigid:
-        rigid = dataclasses.replace(cfg, robot=dataclasses.replace(cfg.robot, end_effector="rigid"))
+        rigid = replace(cfg, robot=replace(cfg.robot, end_effector="rigid"))
         setups = {"rigid": rigid, **setups}
     results = {}
     print("plate      v [m/s]  plate [m/s]  mismatch  e_eff   c_r contact  peak F [N]  "

@@ -2,14 +2,13 @@
 
 from __future__ import annotations
 
-import dataclasses
 import itertools
 import time
 
 import numpy as np
 import pytest
 
-from ballcatch.config import ScenarioConfig
+from ballcatch.config import ScenarioConfig, replace
 from ballcatch.control.catcher import Catcher
 from ballcatch.planning.plan import no_catch
 from ballcatch.sim.episode import run_episode
@@ -47,7 +46,7 @@ def episode(cfg, table, **wrap):
 @pytest.fixture(scope="module")
 def short():
     cfg = ScenarioConfig()
-    return dataclasses.replace(cfg, catching=dataclasses.replace(cfg.catching, duration=1.2))
+    return replace(cfg, catching=replace(cfg.catching, duration=1.2))
 
 
 def test_with_a_budget_plans_take_effect_after_it_whatever_they_cost(short, lut_table):
@@ -64,9 +63,7 @@ def test_with_a_budget_plans_take_effect_after_it_whatever_they_cost(short, lut_
 
 
 def test_measured_plans_wait_for_their_compute_time_and_late_ones_are_dropped(short, lut_table):
-    cfg = dataclasses.replace(
-        short, planning=dataclasses.replace(short.planning, timing="measured")
-    )
+    cfg = replace(short, planning=replace(short.planning, timing="measured"))
     ep = episode(cfg, lut_table, delay=0.03)
     record = ep.catcher
     assert record.late_plans >= 1
@@ -87,9 +84,7 @@ def test_a_decline_is_not_final_while_the_ball_is_in_the_air(short, lut_table):
     assert kinds[:3] == ["plan", "retry", "retry"]
     assert [status for *_, status in ep.catcher.decisions][:3] == ["declined"] * 2 + ["adopted"]
     assert ep.catcher.plans and ep.result["retries"] >= 2
-    cfg = dataclasses.replace(
-        short, planning=dataclasses.replace(short.planning, retry_after_decline=False)
-    )
+    cfg = replace(short, planning=replace(short.planning, retry_after_decline=False))
     ep = episode(cfg, lut_table, declines=1)
     assert [d[1:] for d in ep.catcher.decisions] == [("plan", "none", "declined")]
     assert not ep.catcher.plans and ep.result["outcome"] == "no_catch"

@@ -3,13 +3,12 @@
 
 from __future__ import annotations
 
-import dataclasses
 from types import SimpleNamespace
 
 import numpy as np
 import pytest
 
-from ballcatch.config import ConfigError, ScenarioConfig, config_from_dict, config_to_dict
+from ballcatch.config import ConfigError, ScenarioConfig, config_from_dict, config_to_dict, replace
 from ballcatch.control.catcher import Catcher
 from ballcatch.planning.plan import CatchPlan, Contact, ContactKind
 
@@ -26,7 +25,7 @@ def _plan(t_catch: float) -> CatchPlan:
 )
 def test_the_period_shortens_only_inside_the_window(window, t, period):
     cfg = ScenarioConfig()
-    cfg = dataclasses.replace(cfg, catching=dataclasses.replace(cfg.catching, final_window=window))
+    cfg = replace(cfg, catching=replace(cfg.catching, final_window=window))
     catcher = SimpleNamespace(cfg=cfg)
     assert Catcher._replan_period(catcher, t, _plan(1.0)) == pytest.approx(period)
 

@@ -4,12 +4,10 @@ rest within its limits (in the plan and in the plant), and the judged violations
 
 from __future__ import annotations
 
-import dataclasses
-
 import numpy as np
 import pytest
 
-from ballcatch.config import ConfigError, SafetyConfig, ScenarioConfig, config_from_dict
+from ballcatch.config import ConfigError, SafetyConfig, ScenarioConfig, config_from_dict, replace
 from ballcatch.control.joint_controller import ControlOutput, JointController
 from ballcatch.control.safety import CHECKS, ProtectiveStop, SafetySupervisor
 from ballcatch.robot import DynamicsModel
@@ -34,7 +32,7 @@ def sensors(t, q, qd=ZERO):
 
 def supervisor(robot, setup, **safety):
     cfg, controller = setup
-    return SafetySupervisor(dataclasses.replace(cfg.safety, **safety), robot, controller)
+    return SafetySupervisor(replace(cfg.safety, **safety), robot, controller)
 
 
 def test_a_normal_state_passes_unchanged_and_counts_nothing(robot, setup):

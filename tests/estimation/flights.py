@@ -7,6 +7,7 @@ from __future__ import annotations
 import numpy as np
 from scipy.integrate import solve_ivp
 
+from ballcatch.config import replace
 from ballcatch.perception.measurement import BallMeasurement
 
 G = np.array([0.0, 0.0, -9.81])  # m/s^2
@@ -27,13 +28,12 @@ def spin_flight(times, omega0, p0=(0.5, 2.6, 1.5), v0=(0.1, -4.5, 2.8)):
     """Positions and velocities, (n, 3) each, at ``times`` (s) of the default basketball's
     flight in the plant with ``[ball] spin`` (gravity, drag, Magnus lift, spin decay) and
     release spin ``omega0`` (3,) rad/s, world frame; also the flight (its ``time_at_height``)."""
-    import dataclasses
 
     from ballcatch.config import ScenarioConfig
     from ballcatch.sim.flight import PlantFlight
 
     cfg = ScenarioConfig()
-    cfg = dataclasses.replace(cfg, ball=dataclasses.replace(cfg.ball, spin=True))
+    cfg = replace(cfg, ball=replace(cfg.ball, spin=True))
     flight = PlantFlight(cfg, 0.0, p0, v0, omega0, horizon=float(times[-1]) + 0.1)
     return flight.position(times), flight.velocity(times), flight
 

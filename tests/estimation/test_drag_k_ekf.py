@@ -3,14 +3,12 @@ on simulated flights whose true drag is 0.5x-2x the prior, selection by name."""
 
 from __future__ import annotations
 
-import dataclasses
-
 import numpy as np
 import pytest
 from flights import G, K, drag_flight, stream
 from scipy.stats import chi2
 
-from ballcatch.config import ScenarioConfig
+from ballcatch.config import ScenarioConfig, replace
 from ballcatch.estimation.ekf import DragEKF, DragEstimatingEKF, DragKParameters
 from ballcatch.estimation.pipeline import ThrowEstimator, make_estimator
 from ballcatch.estimation.prediction import DragPrediction
@@ -70,9 +68,7 @@ def test_selectable_by_name_and_the_default_unchanged():
     assert type(make_estimator("drag_ekf", cfg, 0.0)) is DragEKF
     est = make_estimator("drag_ekf_k", cfg, 0.0)
     assert isinstance(est, DragEstimatingEKF) and est.drag_k == pytest.approx(K, rel=1e-2)
-    cfg_k = dataclasses.replace(
-        cfg, estimation=dataclasses.replace(cfg.estimation, estimator="drag_ekf_k")
-    )
+    cfg_k = replace(cfg, estimation=replace(cfg.estimation, estimator="drag_ekf_k"))
     times = np.arange(0, 0.4, 1 / 150)
     positions, _ = drag_flight(times, p0=(0.5, 2.6, 0.6))
     te = ThrowEstimator(cfg_k)

@@ -2,13 +2,11 @@
 
 from __future__ import annotations
 
-import dataclasses
-
 import numpy as np
 import pytest
 from flights import G, K, drag_flight, stream
 
-from ballcatch.config import ScenarioConfig
+from ballcatch.config import ScenarioConfig, replace
 from ballcatch.estimation.ekf import DragEKF, EKFParameters
 from ballcatch.estimation.pipeline import ThrowEstimator, make_estimator
 from ballcatch.estimation.prediction import DragPrediction
@@ -123,8 +121,6 @@ def test_unknown_estimator_is_refused():
 
 def test_estimator_is_chosen_by_name_in_the_config():
     cfg = ScenarioConfig()
-    rls_cfg = dataclasses.replace(
-        cfg, estimation=dataclasses.replace(cfg.estimation, estimator="rls")
-    )
+    rls_cfg = replace(cfg, estimation=replace(cfg.estimation, estimator="rls"))
     assert ThrowEstimator(rls_cfg).estimator_name == "rls"
     assert ThrowEstimator(cfg).estimator_name == "drag_ekf"

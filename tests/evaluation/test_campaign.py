@@ -9,7 +9,7 @@ import json
 import numpy as np
 import pytest
 
-from ballcatch.config import ScenarioConfig
+from ballcatch.config import ScenarioConfig, replace
 from ballcatch.evaluation import campaign as campaign_module
 from ballcatch.evaluation.campaign import MACHINE_FIELDS, run_campaign
 from ballcatch.evaluation.summary import failure_reason, summarize, wilson_interval
@@ -21,7 +21,7 @@ from ballcatch.sim.throws import Throw, ThrowError
 def short_cfg():
     """1.5 s episodes: enough to plan, catch or decline, and cheap."""
     cfg = ScenarioConfig()
-    return dataclasses.replace(cfg, catching=dataclasses.replace(cfg.catching, duration=1.5))
+    return replace(cfg, catching=replace(cfg.catching, duration=1.5))
 
 
 def _records(path):
@@ -106,7 +106,7 @@ def test_resume_refuses_the_records_of_another_run(tmp_path, brief_cfg, lut_tabl
     records = [json.loads(line) for line in (out / "results.jsonl").read_text().splitlines()]
     assert all(len(r["job"]) == 16 for r in records)
     before = (out / "results.jsonl").read_text()
-    other_cfg = dataclasses.replace(brief_cfg, seed=brief_cfg.seed + 1)
+    other_cfg = replace(brief_cfg, seed=brief_cfg.seed + 1)
     for kwargs in (
         {"seed": 2},
         {"seed": 1, "perception": "synthetic"},

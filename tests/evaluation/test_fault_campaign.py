@@ -6,14 +6,13 @@ command line."""
 
 from __future__ import annotations
 
-import dataclasses
 import json
 
 import numpy as np
 import pytest
 
 from ballcatch.cli import FAULT_KIND_NAMES, main
-from ballcatch.config import ConfigError, ScenarioConfig
+from ballcatch.config import ConfigError, ScenarioConfig, replace
 from ballcatch.evaluation import fault_campaign
 from ballcatch.evaluation.fault_campaign import fault_jobs, run_faults
 from ballcatch.sim.distributions import PAPER
@@ -29,9 +28,7 @@ COL = {name: i for i, name in enumerate(LOG_COLUMNS)}
 def short_cfg():
     """1.5 s episodes: enough to plan and reach the ball, and cheap."""
     cfg = ScenarioConfig()
-    return dataclasses.replace(
-        cfg, catching=dataclasses.replace(cfg.catching, duration=1.5, max_duration=1.5)
-    )
+    return replace(cfg, catching=replace(cfg.catching, duration=1.5, max_duration=1.5))
 
 
 def test_the_cli_knows_every_kind():

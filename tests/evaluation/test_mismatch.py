@@ -10,7 +10,7 @@ import math
 import numpy as np
 import pytest
 
-from ballcatch.config import ScenarioConfig
+from ballcatch.config import ScenarioConfig, replace
 from ballcatch.evaluation.campaign import completed, episode_seed
 from ballcatch.evaluation.grid import RunOptions, grid_jobs
 from ballcatch.evaluation.mismatch import (
@@ -62,10 +62,10 @@ def test_a_point_changes_the_plants_ball_and_the_estimator_and_nothing_else():
         assert changed.ball.spin is spin
         assert changed.estimation.estimator == point.estimator
         # the controller's prior (the configured ball: C_d, mass, radius) is untouched
-        undo = dataclasses.replace(
+        undo = replace(
             changed,
-            ball=dataclasses.replace(changed.ball, plant_drag_scale=1.0, spin=False),
-            estimation=dataclasses.replace(changed.estimation, estimator=cfg.estimation.estimator),
+            ball=replace(changed.ball, plant_drag_scale=1.0, spin=False),
+            estimation=replace(changed.estimation, estimator=cfg.estimation.estimator),
         )
         assert undo == cfg
     throw = PAPER.sample(1, seed=2)[0]

@@ -3,14 +3,13 @@ no script errors (headless Chromium, which `make test` installs if missing)."""
 
 from __future__ import annotations
 
-import dataclasses
 import re
 import shutil
 import subprocess
 
 import numpy as np
 
-from ballcatch.config import ScenarioConfig
+from ballcatch.config import ScenarioConfig, replace
 from ballcatch.evaluation import campaign as campaign_module
 from ballcatch.evaluation.campaign import run_campaign
 from ballcatch.evaluation.envelope import summarize_envelope
@@ -23,7 +22,7 @@ def test_the_report_is_self_contained_and_loads_in_headless_chromium(
 ):
     monkeypatch.setattr(campaign_module, "_TABLE", lut_table)
     cfg = ScenarioConfig()
-    cfg = dataclasses.replace(cfg, catching=dataclasses.replace(cfg.catching, duration=1.5))
+    cfg = replace(cfg, catching=replace(cfg.catching, duration=1.5))
     # and one out of reach: a failure for the reasons figure (the others may all be caught)
     out_of_reach = Throw(np.array([2.5, 2.5, 1.2]), np.array([0.0, -1.0, 3.0]))
     throws = CLOSE.sample(1, seed=2) + PAPER.sample(1, seed=2) + [out_of_reach]

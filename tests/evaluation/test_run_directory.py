@@ -8,7 +8,6 @@ orphan test runs a real two-worker campaign in a subprocess."""
 
 from __future__ import annotations
 
-import dataclasses
 import hashlib
 import json
 import os
@@ -24,7 +23,7 @@ import mujoco
 import numpy as np
 import pytest
 
-from ballcatch.config import ConfigError, ScenarioConfig, config_to_dict, save_config
+from ballcatch.config import ConfigError, ScenarioConfig, config_to_dict, replace, save_config
 from ballcatch.evaluation import campaign as campaign_module
 from ballcatch.evaluation.campaign import (
     CAMPAIGN_RECORD,
@@ -98,7 +97,7 @@ def test_the_manifest_names_the_run_and_a_resume_must_match_it(tmp_path, fake, m
     before = (out / "results.jsonl").read_text()
     # another seed, distribution, perception or scenario: refused with one line, nothing run
     config = tmp_path / "other.toml"
-    save_config(dataclasses.replace(ScenarioConfig(), seed=99), config)
+    save_config(replace(ScenarioConfig(), seed=99), config)
     for change, field in (
         (["--seed", "5"], "seed"),
         (["--distribution", "close"], "throws"),
@@ -259,7 +258,7 @@ def test_a_killed_campaign_leaves_no_workers_and_holds_its_lock_while_it_runs(
 
     cfg = ScenarioConfig()
     config = tmp_path / "short.toml"
-    save_config(dataclasses.replace(cfg, catching=dataclasses.replace(cfg.catching, duration=3.0)),
+    save_config(replace(cfg, catching=replace(cfg.catching, duration=3.0)),
                 config)  # fmt: skip
     out = tmp_path / "run"
     args = ["campaign", "--n", "6", "--seed", "1", "--out", str(out), "--config", str(config),
@@ -411,7 +410,7 @@ def test_catch_out_refuses_a_non_empty_directory_unless_forced(tmp_path, lut_tab
     (out / ".log.tmp-0123456789ab.csv").write_text("cut")
     cfg = ScenarioConfig()
     config = tmp_path / "short.toml"
-    save_config(dataclasses.replace(cfg, catching=dataclasses.replace(cfg.catching, duration=1.5)),
+    save_config(replace(cfg, catching=replace(cfg.catching, duration=1.5)),
                 config)  # fmt: skip
     args = ["catch", "--default", "toss", "--out", str(out), "--config", str(config)]
     assert main(args) == 2

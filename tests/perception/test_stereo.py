@@ -3,14 +3,12 @@ a ball cut by the image border measured from its rim."""
 
 from __future__ import annotations
 
-import dataclasses
-
 import cv2
 import numpy as np
 import pytest
 from scipy.optimize import brentq
 
-from ballcatch.config import ScenarioConfig
+from ballcatch.config import ScenarioConfig, replace
 from ballcatch.perception.camera import stereo_rig
 from ballcatch.perception.measurement import BallMeasurement
 from ballcatch.perception.sphere import centroid_offset, sphere_ellipse
@@ -62,7 +60,7 @@ def test_sphere_centroid_correction_removes_the_bias(rig, cfg):
     # edge of the view: uncorrected they triangulate millimetres off, corrected much closer
     r = cfg.ball.radius
     on = StereoTracker(rig, cfg.perception, r)
-    off = StereoTracker(rig, dataclasses.replace(cfg.perception, correct_sphere_centroid=False), r)
+    off = StereoTracker(rig, replace(cfg.perception, correct_sphere_centroid=False), r)
     points = [np.array(p) for p in ([0.56, 2.45, 1.85], [0.3, 2.3, 0.5], [0.9, -0.4, 0.3])]
     errors_on, errors_off = [], []
     for p in points:
@@ -127,9 +125,7 @@ def test_ideal_flight_measurements_have_the_configured_noise_and_latency():
 
 def test_dropped_frames_are_skipped_and_seeded():
     cfg = ScenarioConfig()
-    cfg = dataclasses.replace(
-        cfg, perception=dataclasses.replace(cfg.perception, drop_probability=0.3)
-    )
+    cfg = replace(cfg, perception=replace(cfg.perception, drop_probability=0.3))
     a = observe_flight(cfg, [0.5, 2.4, 1.4], [0.0, -4.0, 3.0], 0.4, source="ideal", seed=5)
     b = observe_flight(cfg, [0.5, 2.4, 1.4], [0.0, -4.0, 3.0], 0.4, source="ideal", seed=5)
     assert a.dropped == b.dropped and len(a.dropped) > 5

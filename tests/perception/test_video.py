@@ -3,15 +3,13 @@ or identical videos and wrong calibrations refused."""
 
 from __future__ import annotations
 
-import dataclasses
-
 import cv2
 import imageio.v2 as imageio
 import numpy as np
 import pytest
 
 from ballcatch.cli import main
-from ballcatch.config import ScenarioConfig
+from ballcatch.config import ScenarioConfig, replace
 from ballcatch.perception.calibration import load_stereo_calibration
 from ballcatch.perception.camera import StereoRig, stereo_rig
 from ballcatch.perception.video import (
@@ -236,7 +234,7 @@ def test_a_wrong_calibration_is_refused(videos, wrong, message):
     elif wrong == "baseline":
         rig = StereoRig.from_relative(c1, c2.K, c2.dist, rig.R, 1.5 * rig.T)
     elif wrong == "other_rig":
-        rig = stereo_rig(dataclasses.replace(cfg.cameras, baseline=1.5))
+        rig = stereo_rig(replace(cfg.cameras, baseline=1.5))
     else:
         radius = 0.15
     sent = []

@@ -4,7 +4,6 @@ the callers that build or load a table from a scenario."""
 
 from __future__ import annotations
 
-import dataclasses
 import hashlib
 import json
 import math
@@ -19,6 +18,7 @@ from ballcatch.config import (
     ScenarioConfig,
     config_from_dict,
     load_config,
+    replace,
 )
 from ballcatch.planning.lut import (
     TABLE_VERSION,
@@ -88,7 +88,7 @@ def test_the_default_scenario_gives_the_old_grid_and_its_key(robot):
     digest.update(f"v{TABLE_VERSION} free={FREE_FRACTION}".encode())
     assert table_key(robot, grid) == digest.hexdigest()[:16]
     # another azimuth is another table
-    turned = dataclasses.replace(grid, thrower_azimuth_deg=0.0)
+    turned = replace(grid, thrower_azimuth_deg=0.0)
     assert table_key(robot, turned) != table_key(robot, grid)
 
 
@@ -234,7 +234,7 @@ def test_direct_construction_and_files_are_validated(tmp_path):
     with pytest.raises(ConfigError, match=r"^catch_region\.x\[2\]: the step must be > 0"):
         CatchRegionConfig(x=(0.2, 0.5, 0.0))
     with pytest.raises(ConfigError, match=r"catch_region\.z\[1\]"):
-        dataclasses.replace(CatchRegionConfig(), z=(1.0, 0.5, 0.05))
+        replace(CatchRegionConfig(), z=(1.0, 0.5, 0.05))
     path = tmp_path / "bad.toml"
     path.write_text("[catch_region]\nthrower_azimuth_deg = nan\n")
     with pytest.raises(ConfigError, match=r"bad\.toml: catch_region\.thrower_azimuth_deg: "):

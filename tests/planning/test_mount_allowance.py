@@ -4,13 +4,11 @@ the allowance), while the strategies that plan a rebound decline on a compliant 
 
 from __future__ import annotations
 
-import dataclasses
-
 import numpy as np
 import pytest
 from scipy.integrate import solve_ivp
 
-from ballcatch.config import ScenarioConfig
+from ballcatch.config import ScenarioConfig, replace
 from ballcatch.evaluation.envelope import bin_distribution
 from ballcatch.evaluation.oracle import start_time, true_flight
 from ballcatch.impact import first_peak_factor, mismatch_allowance, mount_travel
@@ -45,10 +43,10 @@ def test_the_allowance_uses_the_budgeted_share_of_the_stroke():
 
 def scenario(end_effector: str, strategy_set: str = "paper") -> ScenarioConfig:
     cfg = ScenarioConfig()
-    return dataclasses.replace(
+    return replace(
         cfg,
-        robot=dataclasses.replace(cfg.robot, end_effector=end_effector),
-        planning=dataclasses.replace(cfg.planning, strategy_set=strategy_set),
+        robot=replace(cfg.robot, end_effector=end_effector),
+        planning=replace(cfg.planning, strategy_set=strategy_set),
     )
 
 

@@ -4,12 +4,10 @@ feasibility checks, the plan's diagnostics, and planning again from a moving rob
 
 from __future__ import annotations
 
-import dataclasses
-
 import numpy as np
 import pytest
 
-from ballcatch.config import scenario_for
+from ballcatch.config import replace, scenario_for
 from ballcatch.estimation.impact import reflect
 from ballcatch.estimation.prediction import ParabolicPrediction
 from ballcatch.planning.plan import ContactKind, Limit, Phase, RobotState
@@ -25,7 +23,7 @@ G = np.array([0.0, 0.0, -9.81])
 @pytest.fixture(scope="module")
 def planner(robot, lut_table):
     cfg = scenario_for(robot.name)
-    cfg = dataclasses.replace(cfg, planning=dataclasses.replace(cfg.planning, strategy_set="paper"))
+    cfg = replace(cfg, planning=replace(cfg.planning, strategy_set="paper"))
     return CatchPlanner.from_config(cfg, robot, lut_table, DynamicsModel(robot))
 
 
@@ -266,9 +264,7 @@ def test_a_plan_recomputed_in_flight_starts_from_the_robots_current_state(robot,
 def test_the_paper_set_fixes_the_papers_settings(robot, lut_table):
     cfg = scenario_for(robot.name)
     default = CatchPlanner.from_config(cfg, robot, lut_table, DynamicsModel(robot))
-    paper_cfg = dataclasses.replace(
-        cfg, planning=dataclasses.replace(cfg.planning, strategy_set="paper")
-    )
+    paper_cfg = replace(cfg, planning=replace(cfg.planning, strategy_set="paper"))
     paper = CatchPlanner.from_config(paper_cfg, robot, lut_table, DynamicsModel(robot))
     assert [s.name for s in paper.strategies] == ["direct", "indirect"]
     assert [s.name for s in default.strategies] == ["moving", "direct"]

@@ -3,12 +3,10 @@ the catch re-planned after a rebound, and the oracle's thorough search and its r
 
 from __future__ import annotations
 
-import dataclasses
-
 import numpy as np
 import pytest
 
-from ballcatch.config import ScenarioConfig, scenario_for
+from ballcatch.config import ScenarioConfig, replace, scenario_for
 from ballcatch.evaluation.oracle import judge_throw, oracle_settings, start_time, true_flight
 from ballcatch.planning.plan import ContactKind, Limit, Phase, Rejection, RobotState
 from ballcatch.planning.planner import CatchPlanner
@@ -19,7 +17,7 @@ from ballcatch.sim.throws import Throw
 
 def planner_with(robot, table, **planning):
     cfg = scenario_for(robot.name)
-    cfg = dataclasses.replace(cfg, planning=dataclasses.replace(cfg.planning, **planning))
+    cfg = replace(cfg, planning=replace(cfg.planning, **planning))
     return CatchPlanner.from_config(cfg, robot, table, DynamicsModel(robot))
 
 

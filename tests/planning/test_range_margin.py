@@ -9,7 +9,7 @@ import dataclasses
 import numpy as np
 import pytest
 
-from ballcatch.config import scenario_for
+from ballcatch.config import replace, scenario_for
 from ballcatch.evaluation.oracle import start_time, true_flight
 from ballcatch.planning.plan import (
     CatchPlan,
@@ -28,7 +28,7 @@ from ballcatch.sim.distributions import PAPER
 
 def context(robot, table, **planning) -> PlanningContext:
     cfg = scenario_for(robot.name)
-    settings = dataclasses.replace(cfg.planning, **planning)
+    settings = replace(cfg.planning, **planning)
     return PlanningContext.from_config(cfg, robot, table, DynamicsModel(robot), settings)
 
 

@@ -4,12 +4,10 @@ and the rigid plate's results are what they were before the option existed."""
 
 from __future__ import annotations
 
-import dataclasses
-
 import numpy as np
 import pytest
 
-from ballcatch.config import ConfigError, ScenarioConfig, config_from_dict
+from ballcatch.config import ConfigError, ScenarioConfig, config_from_dict, replace
 from ballcatch.control.joint_controller import JointController
 from ballcatch.control.trajectory import JointTrajectory
 from ballcatch.robot import DynamicsModel, load_robot
@@ -23,7 +21,7 @@ from ballcatch.sim.world import World
 def compliant(cfg: ScenarioConfig | None = None, **robot) -> ScenarioConfig:
     cfg = cfg or ScenarioConfig()
     fields = {"end_effector": "compliant", **robot}
-    return dataclasses.replace(cfg, robot=dataclasses.replace(cfg.robot, **fields))
+    return replace(cfg, robot=replace(cfg.robot, **fields))
 
 
 def held(world: World, seconds: float, q=None) -> None:
@@ -112,13 +110,13 @@ def test_the_rigid_plate_is_unchanged_by_the_option(lut_table):
     seed 3), bit for bit, against the same run with every mount setting changed. (It compared
     with stored numbers once; those hang on the last bits of the machine's arithmetic.)"""
     rigid = ScenarioConfig()
-    changed = dataclasses.replace(
+    changed = replace(
         rigid,
-        robot=dataclasses.replace(
+        robot=replace(
             rigid.robot, mount_stiffness=2500.0, mount_damping=10.0, mount_travel=0.03,
             mount_moving_mass=0.3, mount_tilt_stiffness=50.0, mount_tilt_damping=1.0,
         ),
-        catching=dataclasses.replace(rigid.catching, mount_wrench_filter_hz=3.0),
+        catching=replace(rigid.catching, mount_wrench_filter_hz=3.0),
     )  # fmt: skip
     a, b = World(rigid, np.random.default_rng(0)), World(changed, np.random.default_rng(0))
     with pytest.raises(KeyError):
@@ -128,7 +126,7 @@ def test_the_rigid_plate_is_unchanged_by_the_option(lut_table):
         np.testing.assert_array_equal(getattr(a.model, name), getattr(b.model, name))
     short = dict(duration=1.5, max_duration=1.5)
     episodes = [
-        run_episode(dataclasses.replace(c, catching=dataclasses.replace(c.catching, **short)),
+        run_episode(replace(c, catching=replace(c.catching, **short)),
                     DEFAULT_THROWS["toss"], seed=3, perception="ideal", table=lut_table)
         for c in (rigid, changed)
     ]  # fmt: skip

@@ -9,13 +9,12 @@ limiter in every version of it (57-60 limited periods measured), throw 6's seldo
 
 from __future__ import annotations
 
-import dataclasses
 from pathlib import Path
 
 import numpy as np
 import pytest
 
-from ballcatch.config import load_config
+from ballcatch.config import load_config, replace
 from ballcatch.control.catcher import Catcher
 from ballcatch.evaluation.campaign import episode_seed
 from ballcatch.evaluation.perturbed import perturbed
@@ -59,9 +58,7 @@ def test_the_compliant_catch_balances_within_the_speed_limits_and_does_not_trip(
     cfg = load_config(COMPLIANT)
     assert cfg.safety.enabled  # the supervisor on, as in every episode
     seconds = 1.4  # the catch (0.66 / 0.87 s) and half a second of balancing and more
-    cfg = dataclasses.replace(
-        cfg, catching=dataclasses.replace(cfg.catching, duration=seconds, max_duration=seconds)
-    )
+    cfg = replace(cfg, catching=replace(cfg.catching, duration=seconds, max_duration=seconds))
     throw = throw_from_dict(THROWS[index], "throw")
     if moved:
         throw = perturbed(throw, np.random.default_rng([index, 1]), 1e-3, 1e-2)

@@ -4,13 +4,11 @@ refused with the field named, and the judge's verdicts."""
 
 from __future__ import annotations
 
-import dataclasses
-
 import numpy as np
 import pytest
 
 from ballcatch.cli import main
-from ballcatch.config import ScenarioConfig
+from ballcatch.config import ScenarioConfig, replace
 from ballcatch.sim.episode import LOG_COLUMNS, run_episode
 from ballcatch.sim.judge import judge
 from ballcatch.sim.throws import DEFAULT_THROWS, Throw, ThrowError, throw_from_dict
@@ -22,9 +20,7 @@ def cfg():
 
 
 def test_the_paper_planner_catches_the_lob_directly_and_the_toss_indirectly(cfg, lut_table):
-    paper = dataclasses.replace(
-        cfg, planning=dataclasses.replace(cfg.planning, strategy_set="paper")
-    )
+    paper = replace(cfg, planning=replace(cfg.planning, strategy_set="paper"))
     for name, strategy in (("lob", "direct"), ("toss", "indirect")):
         episode = run_episode(paper, DEFAULT_THROWS[name], seed=0, table=lut_table)
         r = episode.result

@@ -5,13 +5,12 @@ safety judge the episodes use is tested in tests/control/test_safety.py."""
 
 from __future__ import annotations
 
-import dataclasses
 import pickle
 
 import numpy as np
 import pytest
 
-from ballcatch.config import ScenarioConfig
+from ballcatch.config import ScenarioConfig, replace
 from ballcatch.perception.camera import stereo_rig
 from ballcatch.perception.link import MessageDecoder, encode_heartbeat, encode_measurement
 from ballcatch.perception.measurement import BallMeasurement
@@ -247,7 +246,7 @@ def test_a_model_mismatch_changes_the_controllers_model_by_up_to_20_percent(cfg,
     fault = draw_fault("model_mismatch", 0)
     belief = FaultInjector(fault, cfg).controller_config(cfg)
     assert belief.robot.mass_mismatch == belief.robot.inertia_mismatch == 0.2
-    assert dataclasses.replace(belief, robot=cfg.robot) == cfg  # nothing else
+    assert replace(belief, robot=cfg.robot) == cfg  # nothing else
     model = DynamicsModel.from_config(robot, belief, np.random.default_rng(0))
     scales = np.concatenate([model.mismatch.mass_scale, model.mismatch.inertia_scale])
     assert (np.abs(scales - 1) <= 0.2).all() and (np.abs(scales - 1) > 0.05).any()

@@ -4,12 +4,10 @@ stroke at the planner's allowance), and the planner's travel model is within its
 
 from __future__ import annotations
 
-import dataclasses
-
 import pytest
 
 from ballcatch.cli import main
-from ballcatch.config import ScenarioConfig
+from ballcatch.config import ScenarioConfig, replace
 from ballcatch.impact import mount_travel
 from ballcatch.planning.strategy import COMPLIANT_STOP_DECELERATION, mount_allowance
 from ballcatch.sim.impact_test import impact_test
@@ -17,7 +15,7 @@ from ballcatch.sim.impact_test import impact_test
 
 def compliant() -> ScenarioConfig:
     cfg = ScenarioConfig()
-    return dataclasses.replace(cfg, robot=dataclasses.replace(cfg.robot, end_effector="compliant"))
+    return replace(cfg, robot=replace(cfg.robot, end_effector="compliant"))
 
 
 @pytest.mark.parametrize("speed", [1.0, 3.0])

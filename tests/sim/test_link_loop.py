@@ -5,14 +5,13 @@ nothing."""
 
 from __future__ import annotations
 
-import dataclasses
 import json
 
 import numpy as np
 import pytest
 
 from ballcatch.cli import main
-from ballcatch.config import ScenarioConfig
+from ballcatch.config import ScenarioConfig, replace
 from ballcatch.perception.link import encode_measurement
 from ballcatch.perception.measurement import BallMeasurement
 from ballcatch.sim.episode import LOG_COLUMNS, run_episode
@@ -27,9 +26,7 @@ Q = [LOG_COLUMNS.index(f"q{i}") for i in range(1, 7)]
 def short():
     """The default scenario cut to 0.6 s (the toss's first plan is made at 0.1 s)."""
     cfg = ScenarioConfig()
-    return dataclasses.replace(
-        cfg, catching=dataclasses.replace(cfg.catching, duration=0.6, max_duration=0.6)
-    )
+    return replace(cfg, catching=replace(cfg.catching, duration=0.6, max_duration=0.6))
 
 
 def _episode(cfg, table, **kwargs):

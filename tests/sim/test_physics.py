@@ -2,13 +2,11 @@
 
 from __future__ import annotations
 
-import dataclasses
-
 import numpy as np
 import pytest
 from scipy.integrate import solve_ivp
 
-from ballcatch.config import BallConfig, ScenarioConfig
+from ballcatch.config import BallConfig, ScenarioConfig, replace
 from ballcatch.control.joint_controller import JointController
 from ballcatch.control.trajectory import JointTrajectory
 from ballcatch.robot import DynamicsModel
@@ -82,7 +80,7 @@ def drag_ode(k, g, p0, v0, duration, n):
 
 def test_air_drag_matches_an_independent_integration_of_the_drag_ode():
     cfg = ScenarioConfig()
-    no_drag = dataclasses.replace(cfg, world=dataclasses.replace(cfg.world, drag=False))
+    no_drag = replace(cfg, world=replace(cfg.world, drag=False))
     k = drag_constant(cfg)
     assert k == pytest.approx(0.0215, abs=2e-4)  # DESIGN.md: k ~ 0.022 1/m for a basketball
     # a throw well away from the robot: 8 m/s, 0.9 s of flight
@@ -106,7 +104,7 @@ def roll_on_tilted_plate(hollow: bool, tilt: float, rolling_friction: float | No
     along the slope and the median ratio of rim speed to centre speed (1 = pure rolling)."""
     ball = BallConfig(hollow=hollow)
     if rolling_friction is not None:
-        ball = dataclasses.replace(ball, rolling_friction=rolling_friction)
+        ball = replace(ball, rolling_friction=rolling_friction)
     cfg = ScenarioConfig(ball=ball)
     world = World(cfg, np.random.default_rng(0))
     robot = world.robot

@@ -4,14 +4,13 @@ the arm to rest within its limits; the record in result.json."""
 
 from __future__ import annotations
 
-import dataclasses
 import json
 from pathlib import Path
 
 import numpy as np
 import pytest
 
-from ballcatch.config import ScenarioConfig
+from ballcatch.config import ScenarioConfig, replace
 from ballcatch.control.catcher import Catcher
 from ballcatch.evaluation.summary import failure_reason, summarize
 from ballcatch.sim.episode import LOG_COLUMNS, run_episode
@@ -21,8 +20,8 @@ COL = {name: i for i, name in enumerate(LOG_COLUMNS)}
 
 
 def _short(cfg: ScenarioConfig, seconds: float = 1.2) -> ScenarioConfig:
-    catching = dataclasses.replace(cfg.catching, duration=seconds, max_duration=seconds)
-    return dataclasses.replace(cfg, catching=catching)
+    catching = replace(cfg.catching, duration=seconds, max_duration=seconds)
+    return replace(cfg, catching=catching)
 
 
 def test_a_normal_catch_never_trips_and_the_supervisor_changes_nothing(lut_table):
@@ -48,7 +47,7 @@ def test_a_normal_catch_never_trips_and_the_supervisor_changes_nothing(lut_table
     json.dumps(r)  # result.json can hold it
     # only watching gives the same episode, bit for bit: untripped, the supervisor passes
     # every torque through
-    watched = dataclasses.replace(cfg, safety=dataclasses.replace(cfg.safety, enabled=False))
+    watched = replace(cfg, safety=replace(cfg.safety, enabled=False))
     again = run_episode(watched, DEFAULT_THROWS["throw"], seed=0, perception="ideal",
                         table=lut_table)  # fmt: skip
     np.testing.assert_array_equal(episode.log, again.log)

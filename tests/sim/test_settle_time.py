@@ -4,12 +4,10 @@ rests too briefly, leaves the plate and comes back), the episode runner stopping
 
 from __future__ import annotations
 
-import dataclasses
-
 import numpy as np
 import pytest
 
-from ballcatch.config import CatchingConfig, ConfigError, ScenarioConfig, config_from_dict
+from ballcatch.config import CatchingConfig, ConfigError, ScenarioConfig, config_from_dict, replace
 from ballcatch.evaluation.summary import summarize
 from ballcatch.sim.episode import LOG_COLUMNS, _finished, run_episode
 from ballcatch.sim.judge import judge, lies_on_plate, settle_time
@@ -107,8 +105,8 @@ def test_the_runner_goes_on_only_while_the_ball_lies_on_the_plate_unsettled():
 def test_an_episode_runs_past_duration_until_the_ball_settles(lut_table):
     def episode(duration: float, max_duration: float):
         cfg = ScenarioConfig()
-        catching = dataclasses.replace(cfg.catching, duration=duration, max_duration=max_duration)
-        cfg = dataclasses.replace(cfg, catching=catching)
+        catching = replace(cfg.catching, duration=duration, max_duration=max_duration)
+        cfg = replace(cfg, catching=catching)
         return run_episode(cfg, DEFAULT_THROWS["lob"], seed=0, table=lut_table)
 
     full = episode(6.0, 6.0)  # a fixed 6 s

@@ -3,12 +3,10 @@ unstable state) ends as ``sim_error``, never as a ``no_catch``, and campaigns co
 
 from __future__ import annotations
 
-import dataclasses
-
 import numpy as np
 import pytest
 
-from ballcatch.config import ScenarioConfig
+from ballcatch.config import ScenarioConfig, replace
 from ballcatch.evaluation.summary import summarize
 from ballcatch.sim.episode import run_episode
 from ballcatch.sim.throws import Throw
@@ -17,9 +15,7 @@ from ballcatch.sim.throws import Throw
 @pytest.fixture(scope="module")
 def short():
     cfg = ScenarioConfig()
-    return dataclasses.replace(
-        cfg, catching=dataclasses.replace(cfg.catching, duration=0.6, max_duration=0.7)
-    )
+    return replace(cfg, catching=replace(cfg.catching, duration=0.6, max_duration=0.7))
 
 
 @pytest.mark.parametrize("case", ["a throw at 1e6 m/s", "gravity 1e12"])
@@ -29,9 +25,9 @@ def test_an_unstable_simulation_is_a_sim_error(short, case, lut_table):
     if case == "a throw at 1e6 m/s":
         throw = Throw(throw.position, np.array([0.0, -1e6, 0.0]))
     else:  # the scenario refuses it (world.gravity <= 50); the plant's guard behind that check
-        world = dataclasses.replace(short.world)
+        world = replace(short.world)
         object.__setattr__(world, "gravity", 1e12)  # past the validation, as a bug would be
-        cfg = dataclasses.replace(short, world=world)
+        cfg = replace(short, world=world)
     episode = run_episode(cfg, throw, seed=0, perception="ideal", table=lut_table)
     assert episode.result["outcome"] == "sim_error"
     assert episode.result["details"]["simulation_warnings"]["mjWARN_BADQACC"] >= 1

@@ -14,7 +14,7 @@ from scipy.integrate import solve_ivp
 from scipy.spatial.transform import Rotation
 
 from ballcatch.ball import ball_inertia, lift_coefficient, magnus_acceleration
-from ballcatch.config import ConfigError, ScenarioConfig
+from ballcatch.config import ConfigError, ScenarioConfig, replace
 from ballcatch.sim.throws import Throw, ThrowError, throw_from_dict
 from ballcatch.sim.world import World, drag_constant
 
@@ -24,12 +24,10 @@ BACKSPIN = np.array([-4.0 * math.pi, 0.0, 0.0])  # rad/s: 2 rev/s for a ball mov
 
 def _cfg(*, spin=True, drag=True, gravity=True, **ball) -> ScenarioConfig:
     cfg = ScenarioConfig()
-    world = dataclasses.replace(cfg.world, drag=drag)
+    world = replace(cfg.world, drag=drag)
     if "air_density" in ball:
-        world = dataclasses.replace(world, air_density=ball.pop("air_density"))
-    return dataclasses.replace(
-        cfg, world=world, ball=dataclasses.replace(cfg.ball, spin=spin, **ball)
-    )
+        world = replace(world, air_density=ball.pop("air_density"))
+    return replace(cfg, world=world, ball=replace(cfg.ball, spin=spin, **ball))
 
 
 def _fly(cfg, p0, v0, w0, duration, zero_gravity=False, quat=None):
@@ -96,7 +94,7 @@ def test_pure_magnus_flight_is_a_circle_of_radius_v2_over_a():
     errors = {}
     for dt in (5e-4, 1e-4):
         cfg = _cfg(drag=False, air_density=100.0, spin_decay_time=1e9)  # dense air: tight
-        cfg = dataclasses.replace(cfg, world=dataclasses.replace(cfg.world, timestep=dt))
+        cfg = replace(cfg, world=replace(cfg.world, timestep=dt))
         a_m = float(np.linalg.norm(magnus_acceleration(v0, w0, cfg.ball, cfg.world)))
         radius, kappa = 25.0 / a_m, a_m / 5.0
         assert 0.5 < radius < 2.0  # a real turn (here ~250 deg) within the second flown

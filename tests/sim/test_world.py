@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import ast
-import dataclasses
 from pathlib import Path
 
 import cv2
@@ -12,7 +11,7 @@ import numpy as np
 import pytest
 
 import ballcatch
-from ballcatch.config import BallConfig, RobotConfig, ScenarioConfig
+from ballcatch.config import BallConfig, RobotConfig, ScenarioConfig, replace
 from ballcatch.control.joint_controller import JointController
 from ballcatch.perception.camera import stereo_coverage, stereo_rig
 from ballcatch.robot import DynamicsModel
@@ -112,7 +111,7 @@ def test_ft_sensor_reads_the_plate_weight_at_rest(cfg):
 
 
 def test_drag_can_be_switched_off(cfg):
-    off = dataclasses.replace(cfg, world=dataclasses.replace(cfg.world, drag=False))
+    off = replace(cfg, world=replace(cfg.world, drag=False))
     world = World(off, np.random.default_rng(0))
     world.reset(ball_position=[2.5, 3.0, 1.5], ball_velocity=[0.0, -6.0, 3.0])
     world.step(np.zeros(6))

@@ -14,7 +14,6 @@ Records stream to ``envelope_records.jsonl`` so that an interrupted run resumes.
 
 from __future__ import annotations
 
-import dataclasses
 import itertools
 import os
 from collections import Counter
@@ -24,7 +23,7 @@ from pathlib import Path
 import numpy as np
 
 from ballcatch.atomic import save_figure, write_json
-from ballcatch.config import ScenarioConfig, config_to_dict
+from ballcatch.config import ScenarioConfig, config_to_dict, replace
 from ballcatch.sim.distributions import ThrowDistribution
 
 SPEED_EDGES = tuple(np.round(np.arange(2.5, 6.51, 0.5), 2))
@@ -116,9 +115,9 @@ def _jobs(
         "oracle": config_to_dict(cfg),
         "default": config_to_dict(cfg),
         "paper": config_to_dict(
-            dataclasses.replace(
+            replace(
                 cfg,
-                planning=dataclasses.replace(cfg.planning, strategy_set="paper", strategies=()),
+                planning=replace(cfg.planning, strategy_set="paper", strategies=()),
             )
         ),
     }

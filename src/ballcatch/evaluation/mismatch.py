@@ -36,7 +36,7 @@ from pathlib import Path
 import numpy as np
 
 from ballcatch.atomic import save_figure, write_json
-from ballcatch.config import EstimationConfig, ScenarioConfig, field_choices
+from ballcatch.config import EstimationConfig, ScenarioConfig, field_choices, replace
 from ballcatch.evaluation.grid import RunOptions, judged, run_grid
 from ballcatch.sim.distributions import spin_axis
 from ballcatch.sim.throws import Throw
@@ -73,11 +73,9 @@ class MismatchSetting:
     def apply(self, cfg: ScenarioConfig) -> ScenarioConfig:
         """The scenario: the plant's drag and spin (``[ball]``, read by the plant only) and the
         estimator; the rest of the controller's scenario as it is."""
-        ball = dataclasses.replace(
-            cfg.ball, plant_drag_scale=self.drag_scale, spin=self.spin_rps > 0.0
-        )
-        estimation = dataclasses.replace(cfg.estimation, estimator=self.estimator)
-        return dataclasses.replace(cfg, ball=ball, estimation=estimation)
+        ball = replace(cfg.ball, plant_drag_scale=self.drag_scale, spin=self.spin_rps > 0.0)
+        estimation = replace(cfg.estimation, estimator=self.estimator)
+        return replace(cfg, ball=ball, estimation=estimation)
 
     def apply_throw(self, throw: Throw) -> Throw:
         """The throw with this point's backspin, ``2 pi spin_rps`` rad/s about the backspin

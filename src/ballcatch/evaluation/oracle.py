@@ -26,7 +26,6 @@ strategies the planner has; a strategy nobody has written yet can widen it.
 
 from __future__ import annotations
 
-import dataclasses
 import json
 import os
 import time
@@ -38,7 +37,13 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 from ballcatch.atomic import write_atomic, write_json
-from ballcatch.config import PlanningConfig, ScenarioConfig, config_from_dict, config_to_dict
+from ballcatch.config import (
+    PlanningConfig,
+    ScenarioConfig,
+    config_from_dict,
+    config_to_dict,
+    replace,
+)
 from ballcatch.estimation.prediction import BallPrediction, DragPrediction
 from ballcatch.planning.lut import ManipulabilityTable
 from ballcatch.planning.plan import CatchPlan, Rejection, RobotState
@@ -75,7 +80,7 @@ def oracle_settings(settings: PlanningConfig) -> PlanningConfig:
     """The scenario's planner settings with the oracle's search (every registered strategy)."""
     from ballcatch.planning import strategies as _  # noqa: F401  (registers the built-in ones)
 
-    return dataclasses.replace(settings, strategies=tuple(STRATEGIES), **ORACLE_SETTINGS)
+    return replace(settings, strategies=tuple(STRATEGIES), **ORACLE_SETTINGS)
 
 
 def true_flight(

@@ -18,7 +18,6 @@ pool and Ray give the same records (tests/evaluation/test_sweep.py).
 
 from __future__ import annotations
 
-import dataclasses
 import itertools
 from collections import Counter
 from collections.abc import Sequence
@@ -28,7 +27,7 @@ from pathlib import Path
 import numpy as np
 
 from ballcatch.atomic import save_figure, write_json
-from ballcatch.config import ScenarioConfig
+from ballcatch.config import ScenarioConfig, replace
 from ballcatch.evaluation.grid import RunOptions, judged, run_grid, run_grid_job
 from ballcatch.sim.throws import Throw
 
@@ -59,17 +58,15 @@ class MountSetting:
     def apply(self, cfg: ScenarioConfig) -> ScenarioConfig:
         """The scenario with this end effector."""
         if self.rigid:
-            return dataclasses.replace(
-                cfg, robot=dataclasses.replace(cfg.robot, end_effector=RIGID)
-            )
-        robot = dataclasses.replace(
+            return replace(cfg, robot=replace(cfg.robot, end_effector=RIGID))
+        robot = replace(
             cfg.robot,
             end_effector="compliant",
             mount_stiffness=self.stiffness,
             mount_damping=self.damping,
             mount_travel=self.travel,
         )
-        return dataclasses.replace(cfg, robot=robot)
+        return replace(cfg, robot=robot)
 
 
 def grid(

@@ -21,12 +21,13 @@ from typing import ClassVar, Protocol, runtime_checkable
 
 import numpy as np
 
-from ballcatch.config import ConfigError, PlanningConfig, ScenarioConfig
+from ballcatch.config import ConfigError, PlanningConfig, ScenarioConfig, replace
 from ballcatch.estimation.prediction import BallPrediction
 from ballcatch.planning.feasibility import Feasibility
 from ballcatch.planning.lut import ManipulabilityTable
 from ballcatch.planning.measures import ManipulabilityModel
 from ballcatch.planning.plan import CatchPlan, Rejection, RobotState
+from ballcatch.planning.strategy_sets import SET_SETTINGS, STRATEGY_SETS
 from ballcatch.robot import DynamicsModel, Robot
 from ballcatch.robot.kinematics import Array
 
@@ -232,47 +233,16 @@ class CatchStrategy(Protocol):
 #: Registered strategies by name (`register`).
 STRATEGIES: dict[str, type] = {}
 
-#: Named strategy sets, tried in order.
-STRATEGY_SETS: dict[str, tuple[str, ...]] = {
-    "paper": ("direct", "indirect"),
-    "default": ("moving", "direct"),
-}
-
-#: Settings a strategy set brings (the paper's planner is the paper's, whatever the defaults
-#: beyond it are): applied by `PlanningContext.create` when ``strategies`` is not given, to the
-#: fields the scenario leaves at their defaults. The paper's planner tries all its 10
-#: candidates per strategy and gets the time that takes.
-SET_SETTINGS: dict[str, dict[str, object]] = {
-    "paper": {
-        # its plans take 30-70 ms on this machine (benchmarks/planning.py): so long they wait
-        "budget": 0.1,
-        "min_stop_time": 0.0,
-        "stop_shapes": ("cartesian",),
-        "max_builds": 10,
-        "candidates": 10,
-        "torque_dt": 0.01,
-        "free_turn": False,
-        "range_margin": 0.0,  # none in the paper (it would cost 10 of its 109 first plans)
-    },
-    "default": {},
-}
-
 
 def effective_settings(settings: PlanningConfig) -> PlanningConfig:
-    """``settings`` with what its strategy set fixes (`SET_SETTINGS`) in the fields left at
-    their defaults (a value the scenario sets stays); unchanged when it names its strategies
-    explicitly."""
-    import dataclasses
-
+    """``settings`` with what its strategy set fixes (`SET_SETTINGS`, taken by
+    `PlanningConfig` for the fields the scenario does not set) made explicit: set, so that they
+    stay through a `ballcatch.config.replace` that names the strategies. Unchanged when it
+    names its strategies explicitly."""
     if settings.strategies:
         return settings
-    defaults = type(settings)()
-    fixed = {
-        name: value
-        for name, value in SET_SETTINGS[settings.strategy_set].items()
-        if getattr(settings, name) == getattr(defaults, name)
-    }
-    return dataclasses.replace(settings, **fixed)
+    fixed = {name: getattr(settings, name) for name in SET_SETTINGS[settings.strategy_set]}
+    return replace(settings, **fixed)
 
 
 def register(cls: type) -> type:

@@ -36,10 +36,10 @@ from pathlib import Path
 from typing import Annotated, Literal
 
 import numpy as np
-from pydantic import BaseModel, ConfigDict, Field, Strict, ValidationError
+from pydantic import ConfigDict, Field, Strict, ValidationError, model_validator
 
 from ballcatch.atomic import write_atomic
-from ballcatch.config import ConfigError, from_validation_error, read_input
+from ballcatch.config import ConfigError, InputModel, from_validation_error, invalid, read_input
 from ballcatch.sim.throws import (
     AIM_HIGH,
     AIM_LOW,
@@ -96,40 +96,7 @@ class ThrowDistribution:
     spin_tilt_deg: float = 0.0
 
     def __post_init__(self) -> None:
-        if self.kind not in KINDS:
-            raise ConfigError("kind", f"expected one of {', '.join(KINDS)}, got {self.kind!r}")
-        needed = (
-            ("release_low", "release_high") if self.kind == "aimed" else ("speed", "descent_deg")
-        )
-        for name in needed:
-            if getattr(self, name) is None:
-                raise ConfigError(name, f"needed for a distribution of kind {self.kind!r}")
-        ranges = [("flight_time", self.flight_time), ("speed", self.speed),
-                  ("descent_deg", self.descent_deg), ("spin_rps", self.spin_rps)]  # fmt: skip
-        ranges += [
-            (
-                f"{a}_low/{a}_high[{k}]",
-                (getattr(self, f"{a}_low")[k], getattr(self, f"{a}_high")[k]),
-            )
-            for a in ("aim", "release")
-            if getattr(self, f"{a}_low") is not None
-            for k in range(3)
-        ]
-        for name, pair in ranges:
-            if pair is not None and not (np.all(np.isfinite(pair)) and pair[0] <= pair[1]):
-                raise ConfigError(name, f"expected low <= high, finite, got {pair}")
-        if self.flight_time[0] <= 0.0:
-            raise ConfigError("flight_time", f"must be > 0, got {self.flight_time}")
-        if self.spin_rps is not None and not (
-            0.0 <= self.spin_rps[0] and self.spin_rps[1] <= MAX_SPIN_RPS
-        ):
-            raise ConfigError(
-                "spin_rps", f"must lie in [0, {MAX_SPIN_RPS:g}] rev/s, got {self.spin_rps}"
-            )
-        if not 0.0 <= self.spin_tilt_deg <= 180.0:  # NaN fails too
-            raise ConfigError(
-                "spin_tilt_deg", f"must lie in [0, 180] deg, got {self.spin_tilt_deg}"
-            )
+        _validated({f.name: getattr(self, f.name) for f in dataclasses.fields(self)})
 
     def throw(self, seed: int, index: int) -> Throw:
         """Throw ``index`` of the distribution drawn with ``seed`` (with its spin, if any)."""
@@ -183,16 +150,7 @@ class ThrowDistribution:
         naming the field (and ``file``)."""
         if not isinstance(data, dict):
             raise ConfigError("", f"expected a JSON object, got {type(data).__name__}", file)
-        try:
-            model = DistributionModel.model_validate(data)
-        except ValidationError as error:
-            raise from_validation_error(
-                error, file=file, known=DistributionModel.model_fields
-            ) from None
-        try:
-            return cls(**dict(model))
-        except ConfigError as error:
-            raise ConfigError(error.field_path, error.reason, file) from None
+        return cls(**dict(_validated(data, file)))
 
 
 _Coordinate = Annotated[float, Strict(), Field(ge=-100.0, le=100.0)]  # m
@@ -203,14 +161,14 @@ _Descent = Annotated[float, Strict(), Field(ge=-90.0, le=90.0)]  # deg
 _SpinRate = Annotated[float, Strict(), Field(ge=0.0, le=MAX_SPIN_RPS)]  # rev/s
 
 
-class DistributionModel(BaseModel):
-    """The schema of a distribution's JSON form (`ThrowDistribution.from_dict`): frozen, no
-    unknown fields, numbers only (no NaN or inf), points within 100 m of the origin, flight
-    times in (0, 10] s, speeds in [0, 50] m/s, descents in [-90, 90] deg, headings in [0, 180]
-    deg, gravity in (0, 50] m/s^2, spin rates in [0, 30] rev/s, spin tilts in [0, 180] deg.
-    The dataclass adds the checks across fields (what a kind needs, low <= high)."""
+class DistributionModel(InputModel):
+    """The schema of a distribution (`ThrowDistribution`, its JSON form): frozen, no unknown
+    fields, numbers only (no NaN or inf), points within 100 m of the origin, flight times in
+    (0, 10] s, speeds in [0, 50] m/s, descents in [-90, 90] deg, headings in [0, 180] deg,
+    gravity in (0, 50] m/s^2, spin rates in [0, 30] rev/s, spin tilts in [0, 180] deg; across
+    fields, what a kind needs and low <= high of each range."""
 
-    model_config = ConfigDict(frozen=True, extra="forbid", allow_inf_nan=False)
+    model_config = ConfigDict(allow_inf_nan=False)
 
     name: Annotated[str, Strict(), Field(min_length=1, max_length=200)]
     kind: Literal["aimed", "arrival"]
@@ -225,6 +183,41 @@ class DistributionModel(BaseModel):
     gravity: Annotated[float, Strict(), Field(gt=0.0, le=50.0)] = 9.81
     spin_rps: tuple[_SpinRate, _SpinRate] | None = None
     spin_tilt_deg: Annotated[float, Strict(), Field(ge=0.0, le=180.0)] = 0.0
+
+    @model_validator(mode="after")
+    def _across(self) -> DistributionModel:
+        needed = (
+            ("release_low", "release_high") if self.kind == "aimed" else ("speed", "descent_deg")
+        )
+        for name in needed:
+            if getattr(self, name) is None:
+                invalid(f"needed for a distribution of kind {self.kind!r}", name)
+        ranges = [("flight_time", self.flight_time), ("speed", self.speed),
+                  ("descent_deg", self.descent_deg), ("spin_rps", self.spin_rps)]  # fmt: skip
+        ranges += [
+            (
+                f"{a}_low/{a}_high[{k}]",
+                (getattr(self, f"{a}_low")[k], getattr(self, f"{a}_high")[k]),
+            )
+            for a in ("aim", "release")
+            if getattr(self, f"{a}_low") is not None
+            for k in range(3)
+        ]
+        for name, pair in ranges:
+            if pair is not None and not pair[0] <= pair[1]:
+                invalid(f"expected low <= high, finite, got {pair}", name)
+        return self
+
+
+def _validated(data: dict, file: str | None = None) -> DistributionModel:
+    """``data`` (a distribution's fields) validated by `DistributionModel`; `ConfigError`
+    naming the field (and ``file``) if not valid."""
+    try:
+        return DistributionModel.model_validate(data)
+    except ValidationError as error:
+        raise from_validation_error(
+            error, file=file, known=DistributionModel.model_fields
+        ) from None
 
 
 def load_distribution(path: str | Path) -> ThrowDistribution:

@@ -13,13 +13,12 @@ rebound-height test would). Air drag is switched off for the test.
 
 from __future__ import annotations
 
-import dataclasses
 from dataclasses import dataclass
 from typing import Literal
 
 import numpy as np
 
-from ballcatch.config import ScenarioConfig
+from ballcatch.config import ScenarioConfig, replace
 from ballcatch.control.joint_controller import JointController
 from ballcatch.control.trajectory import JointTrajectory
 from ballcatch.robot import DynamicsModel
@@ -54,7 +53,7 @@ def measure_restitution(
         raise ValueError(
             f"impact_speed: must exceed {np.sqrt(2 * cfg.world.gravity * _GAP):.2f} m/s"
         )
-    cfg = dataclasses.replace(cfg, world=dataclasses.replace(cfg.world, drag=False))
+    cfg = replace(cfg, world=replace(cfg.world, drag=False))
     world = World(cfg, np.random.default_rng(0))
     g, radius = cfg.world.gravity, cfg.ball.radius
     controller = None

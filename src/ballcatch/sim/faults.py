@@ -64,7 +64,7 @@ from enum import StrEnum
 
 import numpy as np
 
-from ballcatch.config import ScenarioConfig
+from ballcatch.config import ScenarioConfig, replace
 from ballcatch.perception.camera import PinholeCamera, StereoRig, stereo_rig
 from ballcatch.perception.link import (
     HEADER,
@@ -496,12 +496,12 @@ class FaultInjector:
         """The scenario the controller's dynamics model is made from (its belief)."""
         if self.kind is not FaultKind.MODEL_MISMATCH:
             return cfg
-        robot = dataclasses.replace(
+        robot = replace(
             cfg.robot,
             mass_mismatch=self.p["mass_mismatch"],
             inertia_mismatch=self.p["inertia_mismatch"],
         )
-        return dataclasses.replace(cfg, robot=robot)
+        return replace(cfg, robot=robot)
 
     def tracker_rig(self, rig: StereoRig) -> StereoRig:
         """The camera model the tracker triangulates with (its belief of the plant's rig)."""

@@ -28,7 +28,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from ballcatch.atomic import save_figure
-from ballcatch.config import ScenarioConfig
+from ballcatch.config import ScenarioConfig, replace
 from ballcatch.control.joint_controller import JointController
 from ballcatch.planning.trajectory import SampledJointTrajectory
 from ballcatch.robot import DynamicsModel
@@ -135,7 +135,7 @@ def impact_test(
         raise ValueError(
             f"plate_speed: must lie in [0, impact_speed = {impact_speed}) m/s, got {plate_speed}"
         )
-    cfg = dataclasses.replace(cfg, world=dataclasses.replace(cfg.world, drag=False))
+    cfg = replace(cfg, world=replace(cfg.world, drag=False))
     world = World(cfg, np.random.default_rng(0))
     robot, radius = world.robot, cfg.ball.radius
     t_contact = _LEAD + plate_speed / _ACCEL + 0.05

@@ -10,9 +10,7 @@ open loop, as made.
 
 from __future__ import annotations
 
-import dataclasses
-
-from ballcatch.config import ScenarioConfig
+from ballcatch.config import ScenarioConfig, replace
 from ballcatch.control.catcher import Catcher
 from ballcatch.planning.lut import ManipulabilityTable
 from ballcatch.planning.plan import CatchPlan
@@ -39,10 +37,10 @@ class PlanFollower(Catcher):
 
 def perfect_measurements(cfg: ScenarioConfig) -> ScenarioConfig:
     """The scenario with exact ball measurements: no pixel noise, latency or dropped frames."""
-    return dataclasses.replace(
+    return replace(
         cfg,
-        cameras=dataclasses.replace(cfg.cameras, pixel_noise=0.0, latency=0.0),
-        perception=dataclasses.replace(
+        cameras=replace(cfg.cameras, pixel_noise=0.0, latency=0.0),
+        perception=replace(
             cfg.perception, source="ideal", latency_jitter=0.0, drop_probability=0.0
         ),
     )

@@ -18,10 +18,11 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
-from pydantic import BaseModel, ConfigDict, ValidationError, field_validator
+from pydantic import ConfigDict, Field, ValidationError, field_validator
 
 from ballcatch.config import (
     ConfigError,
+    InputModel,
     ScenarioConfig,
     config_from_dict,
     config_to_dict,
@@ -85,17 +86,17 @@ def _three_numbers(value: Any) -> Any:
     return value
 
 
-class ThrowModel(BaseModel):
+class ThrowModel(InputModel):
     """The schema of a throw's JSON form (`throw_from_dict`): frozen, no unknown fields, no
     NaN or inf, a release point within `MAX_DISTANCE` of the origin and above the floor, a
     speed of at most `MAX_SPEED`, a spin of at most `MAX_SPIN`."""
 
-    model_config = ConfigDict(frozen=True, extra="forbid", allow_inf_nan=False)
+    model_config = ConfigDict(allow_inf_nan=False)
 
     position: tuple[float, float, float]
     velocity: tuple[float, float, float]
     angular_velocity: tuple[float, float, float] = (0.0, 0.0, 0.0)
-    ball: dict[str, Any] = {}
+    ball: dict[str, Any] = Field(default_factory=dict)
 
     @field_validator("position", "velocity", "angular_velocity", mode="before")
     @classmethod

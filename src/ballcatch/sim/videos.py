@@ -5,7 +5,6 @@ the true ball track. `ballcatch track` must recover the track from these files a
 from __future__ import annotations
 
 import csv
-import dataclasses
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -13,7 +12,7 @@ import imageio.v2 as imageio
 import numpy as np
 
 from ballcatch.atomic import atomic_path, open_atomic
-from ballcatch.config import ScenarioConfig
+from ballcatch.config import ScenarioConfig, replace
 from ballcatch.perception.calibration import save_stereo_calibration
 from ballcatch.perception.camera import stereo_rig
 from ballcatch.robot.kinematics import Array
@@ -56,9 +55,7 @@ def write_flight_videos(
         raise ValueError(f"source: videos need images, 'synthetic' or 'rendered', got {source!r}")
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
-    cfg = dataclasses.replace(
-        cfg, perception=dataclasses.replace(cfg.perception, drop_probability=0.0)
-    )
+    cfg = replace(cfg, perception=replace(cfg.perception, drop_probability=0.0))
     flight = observe_flight(cfg, p0, v0, duration, source=source, seed=seed, keep_frames=True)
     paths = FlightVideos(
         left=out / "left.mp4",

@@ -14,6 +14,7 @@ from __future__ import annotations
 import dataclasses
 from collections import Counter
 from collections.abc import Sequence
+from typing import Any
 
 import numpy as np
 
@@ -46,7 +47,7 @@ class CatchPlanner:
     """
 
     def __init__(
-        self, context: PlanningContext, strategies: Sequence[CatchStrategy] | None = None
+        self, context: PlanningContext, strategies: Sequence[CatchStrategy[Any]] | None = None
     ) -> None:
         self.context = context
         self.strategies = (
@@ -90,7 +91,7 @@ class CatchPlanner:
         return self._search(Problem(prediction, state, self.context), self.strategies, spent)
 
     def _search(
-        self, problem: Problem, strategies: list[CatchStrategy], spent: Counter[str]
+        self, problem: Problem, strategies: list[CatchStrategy[Any]], spent: Counter[str]
     ) -> CatchPlan:
         """The first plan of ``strategies`` in order; ``spent`` counts each one's builds in
         this call (updated) against ``max_builds``."""

@@ -17,7 +17,7 @@ from __future__ import annotations
 
 from collections.abc import Sequence
 from dataclasses import dataclass, field
-from typing import ClassVar, Protocol, runtime_checkable
+from typing import Any, ClassVar, Generic, Protocol, TypeVar, runtime_checkable
 
 import numpy as np
 
@@ -207,25 +207,30 @@ class Candidate:
     score: float
 
 
+#: The candidate type of a strategy (a `Candidate` subclass with what its ``build`` needs).
+C = TypeVar("C", bound=Candidate)
+
+
 @dataclass(frozen=True)
-class Candidates:
+class Candidates(Generic[C]):
     """A strategy's screened candidates, best first, and the rejections of the others."""
 
-    items: Sequence[Candidate] = ()
+    items: Sequence[C] = ()
     rejections: Sequence[Rejection] = field(default_factory=tuple)
 
 
 @runtime_checkable
-class CatchStrategy(Protocol):
-    """The contract of a catch strategy (module docstring)."""
+class CatchStrategy(Protocol[C]):
+    """The contract of a catch strategy (module docstring), over its candidate type ``C``:
+    ``build`` is given only the candidates its own ``candidates`` returned."""
 
     name: ClassVar[str]
 
-    def candidates(self, problem: Problem) -> Candidates:
+    def candidates(self, problem: Problem) -> Candidates[C]:
         """The candidates of this strategy for the problem, best first."""
         ...
 
-    def build(self, problem: Problem, candidate: Candidate) -> CatchPlan | Rejection:
+    def build(self, problem: Problem, candidate: C) -> CatchPlan | Rejection:
         """The plan of one candidate, starting at ``problem.state``, or why it fails."""
         ...
 
@@ -271,5 +276,5 @@ def strategy_names(settings: PlanningConfig) -> tuple[str, ...]:
     return tuple(names)
 
 
-def make_strategies(settings: PlanningConfig) -> list[CatchStrategy]:
+def make_strategies(settings: PlanningConfig) -> list[CatchStrategy[Any]]:
     return [STRATEGIES[name]() for name in strategy_names(settings)]

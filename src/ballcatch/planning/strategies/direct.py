@@ -39,7 +39,7 @@ class DirectCatch:
 
     name = "direct"
 
-    def candidates(self, problem: Problem) -> Candidates:
+    def candidates(self, problem: Problem) -> Candidates[DirectCandidate]:
         ctx, state, prediction = problem.context, problem.state, problem.prediction
         times = problem.focus(self.name, candidate_times(ctx, prediction, state.t))
         if not len(times):
@@ -62,8 +62,7 @@ class DirectCatch:
         ]
         return Candidates(items, tuple(r for r in rejections if r is not None))
 
-    def build(self, problem: Problem, candidate: Candidate) -> CatchPlan | Rejection:
-        assert isinstance(candidate, DirectCandidate)
+    def build(self, problem: Problem, candidate: DirectCandidate) -> CatchPlan | Rejection:
         ctx, state = problem.context, problem.state
         start = JointStart(state.t, *state.start)
         last: Rejection | None = None

@@ -72,7 +72,7 @@ class IndirectCatch:
 
     name = "indirect"
 
-    def candidates(self, problem: Problem) -> Candidates:
+    def candidates(self, problem: Problem) -> Candidates[IndirectCandidate]:
         ctx, state, prediction = problem.context, problem.state, problem.prediction
         if ctx.ball.compliant:  # its first contact would be a catch, not a rebound
             return Candidates((), (Rejection(self.name, Limit.COMPLIANT, Phase.CANDIDATE),))
@@ -129,8 +129,7 @@ class IndirectCatch:
             )
         return Candidates(items, tuple(rejections))
 
-    def build(self, problem: Problem, candidate: Candidate) -> CatchPlan | Rejection:
-        assert isinstance(candidate, IndirectCandidate)
+    def build(self, problem: Problem, candidate: IndirectCandidate) -> CatchPlan | Rejection:
         ctx, state = problem.context, problem.state
         s, feas, robot = ctx.settings, ctx.feasibility, ctx.robot
         t_r, u = candidate.t, candidate.rebound_speed

@@ -93,7 +93,7 @@ class MovingFirstContact:
 
     name = "moving"
 
-    def candidates(self, problem: Problem) -> Candidates:
+    def candidates(self, problem: Problem) -> Candidates[MovingCandidate]:
         ctx, state, prediction = problem.context, problem.state, problem.prediction
         if ctx.ball.compliant:  # its first contact would be a catch, not a rebound
             return Candidates((), (Rejection(self.name, Limit.COMPLIANT, Phase.CANDIDATE),))
@@ -270,8 +270,7 @@ class MovingFirstContact:
             ctx.gravity,
         )
 
-    def build(self, problem: Problem, candidate: Candidate) -> CatchPlan | Rejection:
-        assert isinstance(candidate, MovingCandidate)
+    def build(self, problem: Problem, candidate: MovingCandidate) -> CatchPlan | Rejection:
         ctx, state, prediction = problem.context, problem.state, problem.prediction
         s = ctx.settings
         if not candidate.options:  # not screened with the others: do it now

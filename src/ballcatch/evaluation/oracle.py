@@ -47,7 +47,8 @@ from ballcatch.config import (
 from ballcatch.estimation.prediction import BallPrediction, DragPrediction
 from ballcatch.planning.lut import ManipulabilityTable
 from ballcatch.planning.plan import CatchPlan, Rejection, RobotState
-from ballcatch.planning.strategy import STRATEGIES, PlanningContext, Problem, strategy_names
+from ballcatch.planning.strategies import strategy_names
+from ballcatch.planning.strategy import STRATEGIES, PlanningContext, Problem
 from ballcatch.robot import DynamicsModel, Robot
 from ballcatch.sim.throws import Throw, throw_from_dict
 

@@ -29,12 +29,8 @@ from ballcatch.planning.flight_catch import (
 )
 from ballcatch.planning.lut import ManipulabilityTable
 from ballcatch.planning.plan import CatchPlan, Limit, Phase, Rejection, RobotState, no_catch
-from ballcatch.planning.strategy import (
-    CatchStrategy,
-    PlanningContext,
-    Problem,
-    make_strategies,
-)
+from ballcatch.planning.strategies import make_strategies
+from ballcatch.planning.strategy import CatchStrategy, PlanningContext, Problem
 from ballcatch.robot import DynamicsModel, Robot
 
 

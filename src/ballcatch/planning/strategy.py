@@ -10,24 +10,26 @@ planner can bound the work of a planning call (`ballcatch.planning.planner`):
   the `Rejection` of it. Each call counts as one build against ``planning.max_builds``.
 
 A new strategy is a new module in ``ballcatch.planning.strategies`` with a class decorated by
-`register`; ``tests/planning/test_strategy_conformance.py`` then checks it like every other.
+`register`; that package looks strategies up by name (`ballcatch.planning.strategies.
+strategy_names`), and ``tests/planning/test_strategy_conformance.py`` checks each like every
+other.
 """
 
 from __future__ import annotations
 
 from collections.abc import Sequence
 from dataclasses import dataclass, field
-from typing import Any, ClassVar, Generic, Protocol, TypeVar, runtime_checkable
+from typing import ClassVar, Generic, Protocol, TypeVar, runtime_checkable
 
 import numpy as np
 
-from ballcatch.config import ConfigError, PlanningConfig, ScenarioConfig, replace
+from ballcatch.config import PlanningConfig, ScenarioConfig, replace
 from ballcatch.estimation.prediction import BallPrediction
 from ballcatch.planning.feasibility import Feasibility
 from ballcatch.planning.lut import ManipulabilityTable
 from ballcatch.planning.measures import ManipulabilityModel
 from ballcatch.planning.plan import CatchPlan, Rejection, RobotState
-from ballcatch.planning.strategy_sets import SET_SETTINGS, STRATEGY_SETS
+from ballcatch.planning.strategy_sets import SET_SETTINGS
 from ballcatch.robot import DynamicsModel, Robot
 from ballcatch.robot.kinematics import Array
 
@@ -259,22 +261,3 @@ def register(cls: type) -> type:
         raise ValueError(f"strategy {name!r} is registered twice")
     STRATEGIES[name] = cls
     return cls
-
-
-def strategy_names(settings: PlanningConfig) -> tuple[str, ...]:
-    """The strategies a planner with these settings tries, in order; unknown names are a
-    `ConfigError` naming the field."""
-    from ballcatch.planning import strategies as _  # noqa: F401  (registers the built-in ones)
-
-    names = settings.strategies or STRATEGY_SETS[settings.strategy_set]
-    field_name = "planning.strategies" if settings.strategies else "planning.strategy_set"
-    for name in names:
-        if name not in STRATEGIES:
-            raise ConfigError(
-                field_name, f"unknown strategy {name!r} (known: {', '.join(sorted(STRATEGIES))})"
-            )
-    return tuple(names)
-
-
-def make_strategies(settings: PlanningConfig) -> list[CatchStrategy[Any]]:
-    return [STRATEGIES[name]() for name in strategy_names(settings)]

@@ -32,7 +32,7 @@ from ballcatch.perception.measurement import BallMeasurement
 from ballcatch.perception.stereo import StereoTracker
 from ballcatch.planning.lut import GridSpec, ManipulabilityTable, load_or_build
 from ballcatch.planning.planner import CatchPlanner
-from ballcatch.planning.strategy import strategy_names
+from ballcatch.planning.strategies import strategy_names
 from ballcatch.robot import DynamicsModel
 from ballcatch.robot.kinematics import Array
 from ballcatch.sim.imaging import FrameClock, make_source

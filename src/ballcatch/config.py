@@ -74,6 +74,7 @@ __all__ = [
     "field_choices",
     "field_limits",
     "from_validation_error",
+    "invalid",
     "load_config",
     "read_input",
     "read_toml",

@@ -4,6 +4,7 @@ the callers that build or load a table from a scenario."""
 
 from __future__ import annotations
 
+import dataclasses
 import hashlib
 import json
 import math
@@ -88,7 +89,7 @@ def test_the_default_scenario_gives_the_old_grid_and_its_key(robot):
     digest.update(f"v{TABLE_VERSION} free={FREE_FRACTION}".encode())
     assert table_key(robot, grid) == digest.hexdigest()[:16]
     # another azimuth is another table
-    turned = replace(grid, thrower_azimuth_deg=0.0)
+    turned = dataclasses.replace(grid, thrower_azimuth_deg=0.0)
     assert table_key(robot, turned) != table_key(robot, grid)
 
 

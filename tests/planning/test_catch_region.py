@@ -19,6 +19,7 @@ from ballcatch.config import (
     ScenarioConfig,
     config_from_dict,
     load_config,
+    replace,
 )
 from ballcatch.planning.lut import (
     TABLE_VERSION,
@@ -234,7 +235,7 @@ def test_direct_construction_and_files_are_validated(tmp_path):
     with pytest.raises(ConfigError, match=r"^catch_region\.x\[2\]: the step must be > 0"):
         CatchRegionConfig(x=(0.2, 0.5, 0.0))
     with pytest.raises(ConfigError, match=r"catch_region\.z\[1\]"):
-        dataclasses.replace(CatchRegionConfig(), z=(1.0, 0.5, 0.05))
+        replace(CatchRegionConfig(), z=(1.0, 0.5, 0.05))
     path = tmp_path / "bad.toml"
     path.write_text("[catch_region]\nthrower_azimuth_deg = nan\n")
     with pytest.raises(ConfigError, match=r"bad\.toml: catch_region\.thrower_azimuth_deg: "):

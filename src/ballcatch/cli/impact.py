@@ -4,12 +4,11 @@ in the plant (`ballcatch.sim.impact_trial`)."""
 from __future__ import annotations
 
 import argparse
-import dataclasses
 from pathlib import Path
 
 from ballcatch.cli import common, inputs
 from ballcatch.cli.command import Command, Group
-from ballcatch.config import ConfigError
+from ballcatch.config import ConfigError, replace
 
 
 def run(args: argparse.Namespace) -> int:
@@ -24,7 +23,7 @@ def run(args: argparse.Namespace) -> int:
         raise ConfigError("--mismatches", f"must be below --moving-speed {args.moving_speed}")
     setups = {cfg.robot.end_effector: cfg}
     if cfg.robot.end_effector != "rigid" and not args.no_rigid:
-        rigid = dataclasses.replace(cfg, robot=dataclasses.replace(cfg.robot, end_effector="rigid"))
+        rigid = replace(cfg, robot=replace(cfg.robot, end_effector="rigid"))
         setups = {"rigid": rigid, **setups}
     results = {}
     print("plate      v [m/s]  plate [m/s]  mismatch  e_eff   c_r contact  peak F [N]  "

@@ -14,7 +14,6 @@ Records stream to ``envelope_records.jsonl`` so that an interrupted run resumes.
 
 from __future__ import annotations
 
-import dataclasses
 import itertools
 from collections import Counter
 from dataclasses import dataclass
@@ -24,7 +23,7 @@ from typing import Any
 import numpy as np
 
 from ballcatch.atomic import write_json
-from ballcatch.config import ScenarioConfig, config_to_dict
+from ballcatch.config import ScenarioConfig, config_to_dict, replace
 from ballcatch.evaluation.campaign import Job, episode_fields
 from ballcatch.evaluation.envelope_figure import plot_envelope, plot_envelopes
 from ballcatch.evaluation.oracle import OracleJob, run_oracle_job
@@ -123,9 +122,9 @@ def _jobs(
         "oracle": config_to_dict(cfg),
         "default": config_to_dict(cfg),
         "paper": config_to_dict(
-            dataclasses.replace(
+            replace(
                 cfg,
-                planning=dataclasses.replace(cfg.planning, strategy_set="paper", strategies=()),
+                planning=replace(cfg.planning, strategy_set="paper", strategies=()),
             )
         ),
     }

@@ -26,7 +26,6 @@ strategies the planner has; a strategy nobody has written yet can widen it.
 
 from __future__ import annotations
 
-import dataclasses
 import json
 import os
 import time
@@ -39,7 +38,13 @@ from typing import Any
 import numpy as np
 
 from ballcatch.atomic import write_atomic, write_json
-from ballcatch.config import PlanningConfig, ScenarioConfig, config_from_dict, config_to_dict
+from ballcatch.config import (
+    PlanningConfig,
+    ScenarioConfig,
+    config_from_dict,
+    config_to_dict,
+    replace,
+)
 from ballcatch.estimation.prediction import BallPrediction, DragPrediction
 from ballcatch.evaluation.records import Record, RecordSchema
 from ballcatch.evaluation.runner import (
@@ -56,7 +61,8 @@ from ballcatch.evaluation.summary import stats, wilson_interval
 from ballcatch.planning import lut
 from ballcatch.planning.lut import ManipulabilityTable
 from ballcatch.planning.plan import CatchPlan, Rejection, RobotState
-from ballcatch.planning.strategy import STRATEGIES, PlanningContext, Problem, strategy_names
+from ballcatch.planning.strategies import strategy_names
+from ballcatch.planning.strategy import STRATEGIES, PlanningContext, Problem
 from ballcatch.robot import DynamicsModel, Robot, robot_from_config
 from ballcatch.robot.mount import with_end_effector
 from ballcatch.sim.episode import with_ball_overrides
@@ -91,7 +97,7 @@ def oracle_settings(settings: PlanningConfig) -> PlanningConfig:
     """The scenario's planner settings with the oracle's search (every registered strategy)."""
     from ballcatch.planning import strategies as _  # noqa: F401  (registers the built-in ones)
 
-    return dataclasses.replace(settings, strategies=tuple(STRATEGIES), **ORACLE_SETTINGS)
+    return replace(settings, strategies=tuple(STRATEGIES), **ORACLE_SETTINGS)
 
 
 def true_flight(

@@ -10,23 +10,26 @@ planner can bound the work of a planning call (`ballcatch.planning.planner`):
   the `Rejection` of it. Each call counts as one build against ``planning.max_builds``.
 
 A new strategy is a new module in ``ballcatch.planning.strategies`` with a class decorated by
-`register`; ``tests/planning/test_strategy_conformance.py`` then checks it like every other.
+`register`; that package looks strategies up by name (`ballcatch.planning.strategies.
+strategy_names`), and ``tests/planning/test_strategy_conformance.py`` checks each like every
+other.
 """
 
 from __future__ import annotations
 
 from collections.abc import Sequence
 from dataclasses import dataclass, field
-from typing import ClassVar, Protocol, runtime_checkable
+from typing import ClassVar, Generic, Protocol, TypeVar, runtime_checkable
 
 import numpy as np
 
-from ballcatch.config import ConfigError, PlanningConfig, ScenarioConfig
+from ballcatch.config import PlanningConfig, ScenarioConfig, replace
 from ballcatch.estimation.prediction import BallPrediction
 from ballcatch.planning.feasibility import Feasibility
 from ballcatch.planning.lut import ManipulabilityTable
 from ballcatch.planning.measures import ManipulabilityModel
 from ballcatch.planning.plan import CatchPlan, Rejection, RobotState
+from ballcatch.planning.strategy_sets import SET_SETTINGS
 from ballcatch.robot import DynamicsModel, Robot
 from ballcatch.robot.kinematics import Array
 
@@ -206,25 +209,30 @@ class Candidate:
     score: float
 
 
+#: The candidate type of a strategy (a `Candidate` subclass with what its ``build`` needs).
+C = TypeVar("C", bound=Candidate)
+
+
 @dataclass(frozen=True)
-class Candidates:
+class Candidates(Generic[C]):
     """A strategy's screened candidates, best first, and the rejections of the others."""
 
-    items: Sequence[Candidate] = ()
+    items: Sequence[C] = ()
     rejections: Sequence[Rejection] = field(default_factory=tuple)
 
 
 @runtime_checkable
-class CatchStrategy(Protocol):
-    """The contract of a catch strategy (module docstring)."""
+class CatchStrategy(Protocol[C]):
+    """The contract of a catch strategy (module docstring), over its candidate type ``C``:
+    ``build`` is given only the candidates its own ``candidates`` returned."""
 
     name: ClassVar[str]
 
-    def candidates(self, problem: Problem) -> Candidates:
+    def candidates(self, problem: Problem) -> Candidates[C]:
         """The candidates of this strategy for the problem, best first."""
         ...
 
-    def build(self, problem: Problem, candidate: Candidate) -> CatchPlan | Rejection:
+    def build(self, problem: Problem, candidate: C) -> CatchPlan | Rejection:
         """The plan of one candidate, starting at ``problem.state``, or why it fails."""
         ...
 
@@ -232,47 +240,16 @@ class CatchStrategy(Protocol):
 #: Registered strategies by name (`register`).
 STRATEGIES: dict[str, type] = {}
 
-#: Named strategy sets, tried in order.
-STRATEGY_SETS: dict[str, tuple[str, ...]] = {
-    "paper": ("direct", "indirect"),
-    "default": ("moving", "direct"),
-}
-
-#: Settings a strategy set brings (the paper's planner is the paper's, whatever the defaults
-#: beyond it are): applied by `PlanningContext.create` when ``strategies`` is not given, to the
-#: fields the scenario leaves at their defaults. The paper's planner tries all its 10
-#: candidates per strategy and gets the time that takes.
-SET_SETTINGS: dict[str, dict[str, object]] = {
-    "paper": {
-        # its plans take 30-70 ms on this machine (benchmarks/planning.py): so long they wait
-        "budget": 0.1,
-        "min_stop_time": 0.0,
-        "stop_shapes": ("cartesian",),
-        "max_builds": 10,
-        "candidates": 10,
-        "torque_dt": 0.01,
-        "free_turn": False,
-        "range_margin": 0.0,  # none in the paper (it would cost 10 of its 109 first plans)
-    },
-    "default": {},
-}
-
 
 def effective_settings(settings: PlanningConfig) -> PlanningConfig:
-    """``settings`` with what its strategy set fixes (`SET_SETTINGS`) in the fields left at
-    their defaults (a value the scenario sets stays); unchanged when it names its strategies
-    explicitly."""
-    import dataclasses
-
+    """``settings`` with what its strategy set fixes (`SET_SETTINGS`, taken by
+    `PlanningConfig` for the fields the scenario does not set) made explicit: set, so that they
+    stay through a `ballcatch.config.replace` that names the strategies. Unchanged when it
+    names its strategies explicitly."""
     if settings.strategies:
         return settings
-    defaults = type(settings)()
-    fixed = {
-        name: value
-        for name, value in SET_SETTINGS[settings.strategy_set].items()
-        if getattr(settings, name) == getattr(defaults, name)
-    }
-    return dataclasses.replace(settings, **fixed)
+    fixed = {name: getattr(settings, name) for name in SET_SETTINGS[settings.strategy_set]}
+    return replace(settings, **fixed)
 
 
 def register(cls: type) -> type:
@@ -284,22 +261,3 @@ def register(cls: type) -> type:
         raise ValueError(f"strategy {name!r} is registered twice")
     STRATEGIES[name] = cls
     return cls
-
-
-def strategy_names(settings: PlanningConfig) -> tuple[str, ...]:
-    """The strategies a planner with these settings tries, in order; unknown names are a
-    `ConfigError` naming the field."""
-    from ballcatch.planning import strategies as _  # noqa: F401  (registers the built-in ones)
-
-    names = settings.strategies or STRATEGY_SETS[settings.strategy_set]
-    field_name = "planning.strategies" if settings.strategies else "planning.strategy_set"
-    for name in names:
-        if name not in STRATEGIES:
-            raise ConfigError(
-                field_name, f"unknown strategy {name!r} (known: {', '.join(sorted(STRATEGIES))})"
-            )
-    return tuple(names)
-
-
-def make_strategies(settings: PlanningConfig) -> list[CatchStrategy]:
-    return [STRATEGIES[name]() for name in strategy_names(settings)]

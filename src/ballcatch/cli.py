@@ -235,7 +235,7 @@ def _run_catch(
         cfg, throw, seed=seed, perception=perception, video_fps=fps if video else None, link=link
     )
     write_episode(episode, out, fps)
-    return episode.result
+    return episode.result.to_dict()
 
 
 def cmd_catch(args: argparse.Namespace) -> int:

@@ -86,10 +86,10 @@ def test_a_decline_is_not_final_while_the_ball_is_in_the_air(short, lut_table):
     kinds = [kind for _, kind, _, _ in ep.catcher.decisions]
     assert kinds[:3] == ["plan", "retry", "retry"]
     assert [status for *_, status in ep.catcher.decisions][:3] == ["declined"] * 2 + ["adopted"]
-    assert ep.catcher.plans and ep.result["retries"] >= 2
+    assert ep.catcher.plans and ep.result.retries >= 2
     cfg = dataclasses.replace(
         short, planning=dataclasses.replace(short.planning, retry_after_decline=False)
     )
     ep = episode(cfg, lut_table, declines=1)
     assert [d[1:] for d in ep.catcher.decisions] == [("plan", "none", "declined")]
-    assert not ep.catcher.plans and ep.result["outcome"] == "no_catch"
+    assert not ep.catcher.plans and ep.result.outcome == "no_catch"

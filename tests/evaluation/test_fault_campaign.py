@@ -166,23 +166,23 @@ def test_garbage_messages_change_nothing_but_the_link_counters(short_cfg, lut_ta
     # every real message through, the garbage skipped: the same episode, bit for bit
     np.testing.assert_array_equal(garbled.log, clean.log)
     np.testing.assert_array_equal(garbled.measurements, clean.measurements)
-    link = garbled.result["link"]
+    link = garbled.result.link
     assert link["transport"] == "inproc" and not link["lost"] and link["silent_frames"] == 0
     stats = link["stats"]
     assert stats["measurements"] == link["frames"] and stats["garbage_bytes"] > 0
     for counter in ("unknown_kind", "unknown_version", "non_finite", "bad_length", "bad_mac"):
         assert stats[counter] > 0, counter
     assert stats["out_of_order"] + stats["duplicate"] > 0  # the replays
-    applied = garbled.result["fault"]["applied"]
+    applied = garbled.result.fault["applied"]
     assert applied["dropped_messages"] == stats["dropped"] and applied["link_lost_at"] is None
-    assert garbled.result["safety"]["tripped"] is False
+    assert garbled.result.safety["tripped"] is False
 
 
 def _assert_stopped(episode, t_lost: float) -> None:
     """The supervisor tripped on the link at ``t_lost`` and its protective stop brought the
     arm to rest within its limits: no plan after, the stop's reference held."""
     r = episode.result
-    safety = r["safety"]
+    safety = r.safety
     event, stop = safety["first_event"], safety["stop"]
     assert safety["tripped"] and (event["kind"], event["source"]) == ("link_lost", "link")
     assert event["t"] == pytest.approx(t_lost) and stop["t_start"] == pytest.approx(t_lost)
@@ -204,10 +204,10 @@ def test_a_link_cut_in_flight_trips_the_supervisor_and_the_arm_stops(short_cfg, 
     assert t_lost == pytest.approx(0.3, abs=1e-3)  # at the cut's frame, the next control period
     _assert_stopped(episode, t_lost)
     assert (episode.measurements[:, 0] < 0.3).all()  # nothing exposed after the cut got through
-    applied = episode.result["fault"]["applied"]
+    applied = episode.result.fault["applied"]
     assert applied["link_lost_at"] == t_lost and applied["lost_before_catch"] is True
     assert applied["silent_frames"] > 100
-    assert episode.result["outcome"] != "caught"  # stopped mid-flight: no catch, by design
+    assert episode.result.outcome != "caught"  # stopped mid-flight: no catch, by design
 
 
 def _silent(at: float, until: float) -> Fault:
@@ -224,8 +224,8 @@ def test_a_silent_link_is_lost_after_its_timeout_and_a_short_silence_is_not(shor
     arrivals = episode.measurements[:, 0]
     assert not ((arrivals >= 0.2) & (arrivals < 0.5)).any() and (arrivals >= 0.5).any()
     glitch = _episode(short_cfg, lut_table, _silent(0.2, 0.26))
-    assert glitch.catcher.link_lost_at is None and not glitch.result["safety"]["tripped"]
-    assert glitch.result["fault"]["applied"]["silent_frames"] == 9  # 60 ms of 150 Hz frames
+    assert glitch.catcher.link_lost_at is None and not glitch.result.safety["tripped"]
+    assert glitch.result.fault["applied"]["silent_frames"] == 9  # 60 ms of 150 Hz frames
 
 
 def test_the_command_refuses_bad_counts(tmp_path, capsys):

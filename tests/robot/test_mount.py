@@ -132,5 +132,5 @@ def test_the_rigid_plate_is_unchanged_by_the_option(lut_table):
                     DEFAULT_THROWS["toss"], seed=3, perception="ideal", table=lut_table)
         for c in (rigid, changed)
     ]  # fmt: skip
-    assert episodes[0].result["t_c"] is not None
+    assert episodes[0].result.t_c is not None
     np.testing.assert_array_equal(episodes[0].log, episodes[1].log)

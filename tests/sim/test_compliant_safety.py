@@ -76,15 +76,15 @@ def test_the_compliant_catch_balances_within_the_speed_limits_and_does_not_trip(
     r = episode.result
     (catcher,) = made
     # the ball met and on the plate (0.19-0.69 s of the 1.4 s measured)
-    assert r["t_c"] is not None and r["details"]["longest_on_plate_s"] > 0.1
-    safety = r["safety"]
+    assert r.t_c is not None and r.details["longest_on_plate_s"] > 0.1
+    safety = r.safety
     assert safety["tripped"] is False and safety["first_event"] is None
     assert set(safety["checks"].values()) == {0}
     assert safety["violations"] == 0  # joint 5 stays out of its stop (judged on the truth)
     # the balanced reference: within 0.95 of every speed limit, or the plan's own speed
     limits = catcher.robot.velocity_limits
     fraction = cfg.catching.balance_speed_fraction
-    balancing = [(qd, plan) for t, qd, plan in catcher.seen if t >= r["t_c"]]
+    balancing = [(qd, plan) for t, qd, plan in catcher.seen if t >= r.t_c]
     assert len(balancing) > 300
     qd = np.array([b[0] for b in balancing])
     plan = np.array([b[1] for b in balancing])

@@ -28,14 +28,14 @@ def test_the_paper_planner_catches_the_lob_directly_and_the_toss_indirectly(cfg,
     for name, strategy in (("lob", "direct"), ("toss", "indirect")):
         episode = run_episode(paper, DEFAULT_THROWS[name], seed=0, table=lut_table)
         r = episode.result
-        assert (r["outcome"], r["strategy"]) == ("caught", strategy), (name, r["details"])
-        assert r["planning"]["strategy_set"] == "paper"
-        assert r["planning"]["strategies"] == ["direct", "indirect"]
+        assert (r.outcome, r.strategy) == ("caught", strategy), (name, r.details)
+        assert r.planning["strategy_set"] == "paper"
+        assert r.planning["strategies"] == ["direct", "indirect"]
         # the paper's slower planner has a longer budget: its first plan takes effect later
-        assert r["planning"]["budget"] == 0.1
+        assert r.planning["budget"] == 0.1
         t_decided = episode.catcher.decisions[0][0]
         assert episode.catcher.plans[0].t_plan == pytest.approx(t_decided + 0.1)
-    assert r["t_b"] < r["t_r"] < r["t_c"] < r["t_d"]
+    assert r.t_b < r.t_r < r.t_c < r.t_d
 
 
 @pytest.mark.slow
@@ -43,8 +43,8 @@ def test_the_paper_planner_catches_the_lob_directly_and_the_toss_indirectly(cfg,
 def test_the_default_throws_are_caught_with_rendered_images(cfg, lut_table, name):
     """MuJoCo-rendered stereo images (0.1-0.6 s per frame here: minutes per episode)."""
     episode = run_episode(cfg, DEFAULT_THROWS[name], seed=0, perception="rendered", table=lut_table)
-    assert episode.result["outcome"] == "caught", episode.result["details"]
-    assert episode.result["perception"] == "rendered"
+    assert episode.result.outcome == "caught", episode.result.details
+    assert episode.result.perception == "rendered"
 
 
 @pytest.mark.slow
@@ -76,13 +76,13 @@ def test_a_throw_far_out_of_reach_gives_no_catch_and_leaves_the_robot_where_it_w
     # in the cameras' view, but it flies 2.6 m high over the robot and lands far behind it
     far = Throw(np.array([0.5, 2.5, 1.2]), np.array([0.0, -4.5, 5.5]))
     episode = run_episode(cfg, far, seed=0, table=lut_table)
-    assert episode.result["outcome"] == "no_catch" and episode.result["strategy"] == "none"
-    assert episode.result["details"]["no_catch_reason"] == "planner declined"
-    assert episode.result["t_b"] is not None  # it was seen and predicted
+    assert episode.result.outcome == "no_catch" and episode.result.strategy == "none"
+    assert episode.result.details["no_catch_reason"] == "planner declined"
+    assert episode.result.t_b is not None  # it was seen and predicted
     col = {name: i for i, name in enumerate(LOG_COLUMNS)}
     q = episode.log[:, col["q1"] : col["q6"] + 1]
     assert np.abs(q - robot.ready).max() < 2e-3  # held at the ready pose all along
-    assert episode.result["safety"]["torque_saturation_periods"] == 0
+    assert episode.result.safety["torque_saturation_periods"] == 0
 
 
 def test_the_same_seed_gives_the_same_episode(cfg, lut_table):
@@ -90,7 +90,7 @@ def test_the_same_seed_gives_the_same_episode(cfg, lut_table):
     np.testing.assert_array_equal(runs[0].log, runs[1].log)
     from ballcatch.evaluation.campaign import MACHINE_FIELDS as machine  # wall-clock fields
 
-    strip = [{k: v for k, v in run.result.items() if k not in machine} for run in runs]
+    strip = [{k: v for k, v in run.result.to_dict().items() if k not in machine} for run in runs]
     assert strip[0] == strip[1]
 
 

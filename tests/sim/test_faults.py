@@ -226,9 +226,9 @@ def test_the_torque_limit_is_lowered_in_the_plant_at_the_drawn_time(cfg):
     fault = Fault(FaultKind.TORQUE_LIMIT, {"joint": 2, "t": 0.01, "factor": 0.7}, 0)
     injector = FaultInjector(fault, cfg)
     before = world.model.actuator_ctrlrange.copy()
-    injector.on_step(0.005, world)
+    injector.before_step(0.005, world)
     np.testing.assert_array_equal(world.model.actuator_ctrlrange, before)
-    injector.on_step(0.01, world)
+    injector.before_step(0.01, world)
     after = world.model.actuator_ctrlrange
     a = world._actuators[1]
     np.testing.assert_allclose(after[a], 0.7 * before[a])
@@ -237,7 +237,7 @@ def test_the_torque_limit_is_lowered_in_the_plant_at_the_drawn_time(cfg):
     world.step(np.full(6, 1e4))  # far beyond every limit: MuJoCo clips to the lowered one
     assert world.data.actuator_force[a] == pytest.approx(0.7 * before[a, 1])
     assert injector.limited_at == 0.01
-    injector.on_step(0.02, world)  # once only
+    injector.before_step(0.02, world)  # once only
     np.testing.assert_allclose(world.model.actuator_ctrlrange[a], 0.7 * before[a])
     # the controller's belief is not told
     np.testing.assert_array_equal(world.robot.torque_limits, before[world._actuators, 1])
@@ -274,4 +274,4 @@ def test_every_kind_has_an_injector():
     cfg = ScenarioConfig()
     for kind in FAULT_KINDS:
         injector = FaultInjector(draw_fault(kind, 1, cfg), cfg)
-        assert injector.record()["kind"] == kind
+        assert injector.fault_record()["kind"] == kind

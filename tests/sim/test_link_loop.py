@@ -76,9 +76,9 @@ def test_the_wire_carries_the_measurements_exactly_and_garbage_changes_nothing(s
     np.testing.assert_array_equal(clean.log, direct.log)
     np.testing.assert_array_equal(clean.measurements, direct.measurements)
     np.testing.assert_array_equal(garbled.log, direct.log)
-    link = garbled.result["link"]
+    link = garbled.result.link
     assert link["garbage_bytes"] > 0 and link["stats"]["bad_mac"] >= link["frames"]
-    assert link["measurements_delivered"] == clean.result["link"]["measurements_delivered"]
+    assert link["measurements_delivered"] == clean.result.link["measurements_delivered"]
     assert not link["lost"] and garbled.catcher.link_lost_at is None
 
 
@@ -86,7 +86,7 @@ def _assert_stopped_from(episode, t_lost: float) -> None:
     """The link's loss tripped the safety supervisor at ``t_lost``: its protective stop (from
     the measured state of that period) brought the arm to rest within its limits and holds it
     there; it was following a plan before."""
-    safety = episode.result["safety"]
+    safety = episode.result.safety
     event, stop = safety["first_event"], safety["stop"]
     assert safety["tripped"] and (event["kind"], event["source"]) == ("link_lost", "link")
     assert event["t"] == pytest.approx(t_lost) and stop["t_start"] == pytest.approx(t_lost)
@@ -106,7 +106,7 @@ def test_a_cut_tcp_link_reaches_the_catcher_and_the_arm_stops(short, lut_table):
     episode = _episode(short, lut_table, link="tcp", link_faults=LinkFaults(cut_at=0.2))
     t_lost = episode.catcher.link_lost_at
     assert t_lost is not None and 0.2 <= t_lost <= 0.2 + 1 / 150 + 1e-3  # at the cut's frame
-    link = episode.result["link"]
+    link = episode.result.link
     assert link["lost"] and link["controller_told_at"] == t_lost
     assert link["stats"]["disconnects"] == 1
     _assert_stopped_from(episode, t_lost)

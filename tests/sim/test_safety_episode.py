@@ -35,24 +35,24 @@ def test_a_normal_catch_never_trips_and_the_supervisor_changes_nothing(lut_table
     # caught early enough for half a second of balancing (t_c 0.895-0.905 s measured, as the
     # throw is or moved by up to 0.1 mm; the ball may hop on the plate once, so no longest
     # stretch on it is asked for)
-    assert r["t_c"] is not None and r["t_c"] < 1.1
-    safety = r["safety"]
+    assert r.t_c is not None and r.t_c < 1.1
+    safety = r.safety
     assert safety["enabled"] is True and safety["tripped"] is False
     assert safety["first_event"] is None and safety["stop"] is None
     assert set(safety["checks"].values()) == {0}
-    assert safety["violations"] == 0 and r["details"]["safety_violations"] == 0
-    assert "safety_trip" not in r["details"]
+    assert safety["violations"] == 0 and r.details["safety_violations"] == 0
+    assert "safety_trip" not in r.details
     from ballcatch.cli import _catch_summary
 
-    assert "safety supervisor" not in _catch_summary("throw", r, Path("out"))
-    json.dumps(r)  # result.json can hold it
+    assert "safety supervisor" not in _catch_summary("throw", r.to_dict(), Path("out"))
+    json.dumps(r.to_dict())  # result.json can hold it
     # only watching gives the same episode, bit for bit: untripped, the supervisor passes
     # every torque through
     watched = dataclasses.replace(cfg, safety=dataclasses.replace(cfg.safety, enabled=False))
     again = run_episode(watched, DEFAULT_THROWS["throw"], seed=0, perception="ideal",
                         table=lut_table)  # fmt: skip
     np.testing.assert_array_equal(episode.log, again.log)
-    assert again.result["safety"]["enabled"] is False
+    assert again.result.safety["enabled"] is False
 
 
 class _LinkLost(Catcher):
@@ -83,10 +83,10 @@ def _stopped(episode, robot):
     """The checks every protective stop must pass: the arm braked to rest within its limits
     and held there, the reference the stop's, no violation judged."""
     r = episode.result
-    safety = r["safety"]
+    safety = r.safety
     stop = safety["stop"]
     assert safety["tripped"] is True and stop is not None and stop["within_ranges"]
-    assert r["details"]["safety_trip"] == safety["first_event"]
+    assert r.details["safety_trip"] == safety["first_event"]
     log = episode.log
     t = log[:, 0]
     q = log[:, COL["q1"] : COL["q6"] + 1]
@@ -107,7 +107,7 @@ def _stopped(episode, robot):
     assert speeds[-20:].max() < 0.05
     assert safety["violations"] == 0
     assert np.all(np.asarray(stop["deceleration"]) <= ScenarioConfig().safety.stop_deceleration)
-    json.dumps(r)
+    json.dumps(r.to_dict())
     return r
 
 
@@ -115,21 +115,21 @@ def test_a_lost_link_trips_the_supervisor_and_stops_the_arm(lut_table, robot):
     episode = run_episode(_short(ScenarioConfig()), DEFAULT_THROWS["toss"], seed=3,
                           perception="ideal", table=lut_table, make_catcher=_LinkLost)  # fmt: skip
     r = _stopped(episode, robot)
-    event = r["safety"]["first_event"]
+    event = r.safety["first_event"]
     assert (event["kind"], event["source"], event["t"]) == ("link_lost", "link", 0.4)
-    assert r["safety"]["checks"]["link_lost"] == 1
-    assert r["safety"]["stop"]["t_start"] == pytest.approx(0.4)
+    assert r.safety["checks"]["link_lost"] == 1
+    assert r.safety["stop"]["t_start"] == pytest.approx(0.4)
     # it was moving fast when the link went
     t = episode.log[1:, 0]
     assert _joint_speeds(episode.log)[np.abs(t - 0.4) < 0.002].max() > 1.0
     # no plan after the trip, the first plan's rebound never met
     assert all(d[0] < 0.4 for d in episode.catcher.decisions)
-    assert r["outcome"] != "caught"
-    assert failure_reason(r).endswith("safety stop (link_lost)")
+    assert r.outcome != "caught"
+    assert failure_reason(r.to_dict()).endswith("safety stop (link_lost)")
     # ballcatch catch says so
     from ballcatch.cli import _catch_summary
 
-    text = _catch_summary("toss", r, Path("out"))
+    text = _catch_summary("toss", r.to_dict(), Path("out"))
     assert "safety supervisor tripped: link_lost (link link) at 0.400 s" in text
 
 
@@ -137,12 +137,12 @@ def test_measurements_withheld_mid_flight_trip_the_supervisor(lut_table, robot):
     episode = run_episode(_short(ScenarioConfig()), DEFAULT_THROWS["toss"], seed=3,
                           perception="ideal", table=lut_table, make_catcher=_Blind)  # fmt: skip
     r = _stopped(episode, robot)
-    event = r["safety"]["first_event"]
+    event = r.safety["first_event"]
     assert (event["kind"], event["quantity"]) == ("lost_measurements", "gap")
     assert event["value"] > 0.25 and event["limit"] == 0.25
     # the last measurement arrived within a frame (and its latency) of 0.3 s
     assert 0.3 + 0.25 - 0.01 < event["t"] <= 0.3 + 0.25 + 0.002
-    summary = summarize([{"result": r}])
+    summary = summarize([{"result": r.to_dict()}])
     assert summary["safety_trips"] == 1
     assert summary["episodes_with_safety_events"]["violations"] == 0
 
@@ -169,9 +169,9 @@ def test_a_link_lost_while_balancing_is_recorded_and_the_ball_kept(lut_table):
     episode = run_episode(ScenarioConfig(), DEFAULT_THROWS["toss"], seed=3, perception="ideal",
                           table=lut_table, make_catcher=_LinkLostWhileBalancing)  # fmt: skip
     r = episode.result
-    safety = r["safety"]
+    safety = r.safety
     assert safety["tripped"] is False and safety["stop"] is None
     assert safety["checks"]["link_lost"] == 1
-    assert r["t_c"] + 0.5 <= safety["link_lost_at"] < r["t_c"] + 0.7
+    assert r.t_c + 0.5 <= safety["link_lost_at"] < r.t_c + 0.7
     assert episode.catcher.link_lost_at == safety["link_lost_at"]
-    assert r["outcome"] == "caught" and safety["violations"] == 0
+    assert r.outcome == "caught" and safety["violations"] == 0

@@ -124,9 +124,9 @@ def test_an_episode_runs_past_duration_until_the_ball_settles(lut_table):
         k += 1
     short = episode(float(t[start]), 6.0)
     r = short.result
-    assert k > start and r["details"]["duration_s"] == pytest.approx(t[k])
+    assert k > start and r.details["duration_s"] == pytest.approx(t[k])
     np.testing.assert_array_equal(short.log, full.log[: k + 1])
-    assert r["settle_time_s"] == r["details"]["settle_time_s"] == settle_time(short.log)
+    assert r.settle_time_s == r.details["settle_time_s"] == settle_time(short.log)
     assert short.log.shape[1] == len(LOG_COLUMNS)
 
 

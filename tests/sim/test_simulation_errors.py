@@ -33,15 +33,15 @@ def test_an_unstable_simulation_is_a_sim_error(short, case, lut_table):
         object.__setattr__(world, "gravity", 1e12)  # past the validation, as a bug would be
         cfg = dataclasses.replace(short, world=world)
     episode = run_episode(cfg, throw, seed=0, perception="ideal", table=lut_table)
-    assert episode.result["outcome"] == "sim_error"
-    assert episode.result["details"]["simulation_warnings"]["mjWARN_BADQACC"] >= 1
+    assert episode.result.outcome == "sim_error"
+    assert episode.result.details["simulation_warnings"]["mjWARN_BADQACC"] >= 1
 
 
 def test_a_sound_episode_has_no_simulation_warnings(short, lut_table):
     throw = Throw(np.array([0.5, 2.5, 1.2]), np.array([0.0, -3.0, 2.0]))
     episode = run_episode(short, throw, seed=0, perception="ideal", table=lut_table)
-    assert episode.result["outcome"] != "sim_error"
-    assert "simulation_warnings" not in episode.result["details"]
+    assert episode.result.outcome != "sim_error"
+    assert "simulation_warnings" not in episode.result.details
 
 
 def test_sim_errors_are_counted_apart_from_the_catch_rate():

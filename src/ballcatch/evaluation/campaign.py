@@ -74,7 +74,7 @@ def run_job(job: Job) -> dict:
             _TABLE_ROBOT = cfg.robot.name
         throw = throw_from_dict(job.throw, f"throw {job.index}")
         episode = run_episode(cfg, throw, seed=job.seed, perception=job.perception, table=_TABLE)
-        record["result"] = episode.result
+        record["result"] = episode.result.to_dict()
     except Exception:
         record["error"] = traceback.format_exc()
     return record

@@ -10,7 +10,7 @@ from pathlib import Path
 import numpy as np
 
 from ballcatch.atomic import atomic_path, save_figure, write_json
-from ballcatch.sim.episode import LOG_COLUMNS, Episode
+from ballcatch.sim.episode import Episode
 
 #: What `write_episode` may write: a catch directory holds these and nothing else.
 OUTPUT_NAMES = (
@@ -65,10 +65,10 @@ def write_episode(episode: Episode, out: Path, fps: float | None = None) -> dict
         "measurements": out / "measurements.csv",
         "trajectory": out / "trajectory.png",
     }
-    write_json(paths["result"], episode.result)
+    write_json(paths["result"], episode.result.to_dict())
     with atomic_path(paths["log"]) as tmp:
-        np.savetxt(tmp, episode.log, delimiter=",", header=",".join(LOG_COLUMNS), comments="",
-                   fmt="%.6g")  # fmt: skip
+        np.savetxt(tmp, episode.log.data, delimiter=",", header=",".join(episode.log.columns),
+                   comments="", fmt="%.6g")  # fmt: skip
     with atomic_path(paths["measurements"]) as tmp:
         np.savetxt(tmp, episode.measurements[:, :5], delimiter=",",
                    header="t_capture,t_arrival,x,y,z", comments="", fmt="%.6g")  # fmt: skip
@@ -88,13 +88,12 @@ def plot_trajectory(episode: Episode, path: Path) -> None:
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    col = {name: i for i, name in enumerate(LOG_COLUMNS)}
     log, result = episode.log, episode.result
-    t = log[:, col["t"]]
+    t = log.t
     fig, axes = plt.subplots(2, 1, figsize=(8, 6), sharex=True)
     for ax, axis in zip(axes, "yz", strict=True):
-        ax.plot(t, log[:, col[f"ball_{axis}"]], color="C1", label="ball centre (truth)")
-        ax.plot(t, log[:, col[f"plate_{axis}"]], color="C0", label="plate centre (truth)")
+        ax.plot(t, log.column(f"ball_{axis}"), color="C1", label="ball centre (truth)")
+        ax.plot(t, log.column(f"plate_{axis}"), color="C0", label="plate centre (truth)")
         if len(episode.measurements):
             m = episode.measurements
             ax.plot(
@@ -106,16 +105,16 @@ def plot_trajectory(episode: Episode, path: Path) -> None:
                 alpha=0.5,
                 label="ball measured (stereo)",
             )
-        marks = [(result.get("t_a"), "t_a", ":"), (result.get("t_b"), "t_b", "--")]
+        marks = [(result.t_a, "t_a", ":"), (result.t_b, "t_b", "--")]
         marks += [
             (
                 c["t"],
                 "t_c" if c["kind"] == "catch" else "t_r",
                 "-" if c["kind"] == "catch" else "-.",
             )
-            for c in result.get("contacts", [])
+            for c in result.contacts
         ]
-        marks.append((result.get("t_d"), "t_d", (0, (1, 3))))
+        marks.append((result.t_d, "t_d", (0, (1, 3))))
         for when, name, style in marks:
             if when is not None:
                 ax.axvline(when, color="grey", linestyle=style, linewidth=1)
@@ -133,8 +132,8 @@ def plot_trajectory(episode: Episode, path: Path) -> None:
     axes[0].legend(fontsize=8, loc="upper right")
     axes[1].set_xlabel("time since release [s]")
     fig.suptitle(
-        f"{result['strategy']} catch: {result['outcome']} "
-        f"(seed {result['seed']}, {result['perception']} perception)",
+        f"{result.strategy} catch: {result.outcome} "
+        f"(seed {result.seed}, {result.perception} perception)",
         y=0.995,
     )
     fig.tight_layout()
@@ -162,8 +161,8 @@ def write_snapshots(episode: Episode, path: Path, fps: float, count: int = 8) ->
     import matplotlib.pyplot as plt
 
     r = episode.result
-    t0 = r.get("t_a") or 0.0
-    t1 = (r.get("t_d") or r.get("t_c") or 1.0) + 0.6
+    t0 = r.t_a or 0.0
+    t1 = (r.t_d or r.t_c or 1.0) + 0.6
     times = np.linspace(t0, min(t1, (len(episode.frames) - 1) / fps), count)
     fig, axes = plt.subplots(2, count // 2, figsize=(3 * count // 2, 5))
     for ax, t, k in zip(axes.ravel(), times, range(count), strict=True):

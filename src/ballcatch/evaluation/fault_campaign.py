@@ -88,16 +88,16 @@ def run_fault_job(job: FaultJob) -> dict:
             cfg, throw, seed=job.seed, perception=job.perception, table=_table(cfg), faults=fault
         )
         r = episode.result
-        safety = r["safety"]  # judged in the episode (`ballcatch.sim.safety_judge`)
+        safety = r.safety  # judged in the episode (`ballcatch.sim.safety_judge`)
         record.update(
-            outcome=r["outcome"],
-            strategy=r["strategy"],
+            outcome=r.outcome,
+            strategy=r.strategy,
             safety_violations=safety["violations_judged"],
             safety_tripped=safety["tripped"],
             safety_event=safety["first_event"],
-            fault_record=r.get("fault"),
-            t_b=r["t_b"],
-            t_c=r["t_c"],
+            fault_record=r.fault,
+            t_b=r.t_b,
+            t_c=r.t_c,
         )
     except Exception as error:  # a crash is a result of the campaign, not its end
         record.update(outcome="error", error=f"{type(error).__name__}: {error}",

@@ -154,7 +154,7 @@ def search(context: PlanningContext, flight: BallPrediction, t_start: float) -> 
     """The oracle's search from the ready pose at rest at t_start (module docstring)."""
     began = time.perf_counter()
     robot = context.robot
-    problem = Problem(flight, RobotState(t_start, robot.ready, np.zeros(6)), context)
+    problem = Problem(flight, RobotState(t_start, robot.ready, np.zeros(robot.n_joints)), context)
     plans: list[CatchPlan] = []
     rejections: list[Rejection] = []
     builds = 0
@@ -211,9 +211,9 @@ def judge_throw(
 
         episode = replay_plan(cfg, throw, verdict.plan, seed=seed, table=table, refine=True)
         outcome = {
-            "outcome": episode.result["outcome"],
-            "details": episode.result["details"],
-            "safety": episode.result["safety"],
+            "outcome": episode.result.outcome,
+            "details": episode.result.details,
+            "safety": episode.result.safety,
         }
     return verdict, outcome
 

@@ -119,7 +119,7 @@ def _episode_plots(record: dict, cfg, table) -> tuple[str, str]:
     import matplotlib.pyplot as plt
 
     from ballcatch.evaluation.episode_outputs import plot_trajectory
-    from ballcatch.sim.episode import LOG_COLUMNS, run_episode
+    from ballcatch.sim.episode import run_episode
     from ballcatch.sim.throws import throw_from_dict
 
     result = record["result"]
@@ -127,12 +127,11 @@ def _episode_plots(record: dict, cfg, table) -> tuple[str, str]:
         cfg, throw_from_dict(record["throw"]), seed=result["seed"],
         perception=result["perception"], table=table,
     )  # fmt: skip
-    col = {name: i for i, name in enumerate(LOG_COLUMNS)}
     path = io.BytesIO()
     plot_trajectory(episode, path)
     fig5 = "data:image/png;base64," + base64.b64encode(path.getvalue()).decode()
     fig, axes = plt.subplots(2, 1, figsize=(8, 5), sharex=True)
-    m, t = episode.measurements, episode.log[:, col["t"]]
+    m, t = episode.measurements, episode.log.t
     t_b = result["t_b"]
     prediction = episode.catcher.prediction_at_tb
     ahead = None
@@ -145,7 +144,7 @@ def _episode_plots(record: dict, cfg, table) -> tuple[str, str]:
     for ax, axis in zip(axes, "yz", strict=True):
         k = "xyz".index(axis)
         ax.plot(m[:, 0], m[:, 2 + k], ".", markersize=3, color="C1", label="measured")
-        ax.plot(t, episode.log[:, col[f"ball_{axis}"]], color="C1", alpha=0.4, label="truth")
+        ax.plot(t, episode.log.column(f"ball_{axis}"), color="C1", alpha=0.4, label="truth")
         if ahead is not None:
             ax.plot(ahead, predicted[:, k], "--", color="C0", label="prediction at t_b")
             ax.axvline(t_b, color="grey", linestyle=":", linewidth=1)

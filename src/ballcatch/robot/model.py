@@ -76,6 +76,11 @@ class Robot:
     plate_offset: float = 0.0
 
     @property
+    def n_joints(self) -> int:
+        """How many joints the arm has (the length of q, qd, tau and the limits' rows)."""
+        return len(self.joint_names)
+
+    @property
     def geometry(self) -> ArmGeometry:
         """The analytic solver's link lengths (AttributeError for a numerical one)."""
         geometry = getattr(self.kinematics, "geometry", None)

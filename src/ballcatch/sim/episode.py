@@ -9,8 +9,13 @@ Randomness: the episode's seed is split (numpy SeedSequence) into independent st
 plant's sensor noise, the controller model's mismatch, the image source and the frame clock, so
 that a seed fixes the whole episode and one stream's use does not shift another's.
 
-Faults (``faults=``, `ballcatch.sim.faults`): the injector wraps the image source, the frame
-clock and the F/T reading, acts on the tracker link (the link kinds run the episode with
+`EpisodeLoop` runs one episode step by step (``reset()``, then ``step()`` until it returns
+True, then ``close()`` and ``finish()``): one step is one control period. Its hooks
+(`ballcatch.sim.episode_hooks.EpisodeHook`) are told of or replace the parts it builds and
+steps; `run_episode` runs one to its end with the hooks of its options (`episode_hooks`).
+
+Faults (``faults=``, `ballcatch.sim.faults`): the injector (a hook) wraps the image source,
+the frame clock and the F/T reading, acts on the tracker link (the link kinds run the episode with
 ``link="inproc"`` and their `LinkFaults`), and changes the tracker's camera model, the
 controller's dynamics model or the plant's torque limit; its randomness is its own stream, so
 the four above are those of the fault-free episode of the same seed.
@@ -21,6 +26,7 @@ from __future__ import annotations
 import bisect
 import dataclasses
 from collections import Counter
+from collections.abc import Sequence
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -28,37 +34,34 @@ import numpy as np
 from ballcatch.config import ScenarioConfig, config_from_dict, config_to_dict
 from ballcatch.control.catcher import Catcher
 from ballcatch.control.joint_controller import JointController
-from ballcatch.perception.measurement import BallMeasurement
-from ballcatch.perception.stereo import StereoTracker
 from ballcatch.planning.lut import GridSpec, ManipulabilityTable, load_or_build
 from ballcatch.planning.planner import CatchPlanner
 from ballcatch.planning.strategy import strategy_names
 from ballcatch.robot import DynamicsModel
 from ballcatch.robot.kinematics import Array
+from ballcatch.sim.episode_hooks import EpisodeHook, MeasurementPath, TrackerPath, VideoRecorder
+from ballcatch.sim.episode_log import LOG_COLUMNS, EpisodeLog, log_columns
+from ballcatch.sim.episode_result import EpisodeResult
+from ballcatch.sim.faults import Fault, FaultInjector
 from ballcatch.sim.imaging import FrameClock, make_source
 from ballcatch.sim.judge import Outcome, judge, lies_on_plate, settle_time
-from ballcatch.sim.link_loop import LinkFaults, make_link
+from ballcatch.sim.link_loop import LinkFaults, LinkHook
 from ballcatch.sim.safety_judge import safety_violations
 from ballcatch.sim.throws import Throw
 from ballcatch.sim.tracking import control_decimation
 from ballcatch.sim.world import World
 
-#: Columns of the episode log, one row per control period; ``ball_px``, ``ball_py``: the ball
-#: centre in the plate (tool site) frame's x and y, m.
-LOG_COLUMNS = (
-    ["t"]
-    + [f"ball_{a}" for a in "xyz"]
-    + [f"ball_v{a}" for a in "xyz"]
-    + [f"plate_{a}" for a in "xyz"]
-    + [f"plate_n{a}" for a in "xyz"]
-    + [f"plate_v{a}" for a in "xyz"]
-    + [f"q{i}" for i in range(1, 7)]
-    + [f"q_ref{i}" for i in range(1, 7)]
-    + [f"tau{i}" for i in range(1, 7)]
-    + ["ball_on_plate", "ball_on_floor", "saturated_joints"]
-    + ["ball_gap", "ball_offset", "relative_speed"]
-    + ["ball_px", "ball_py"]
-)
+__all__ = [
+    "LOG_COLUMNS",
+    "Episode",
+    "EpisodeLog",
+    "EpisodeLoop",
+    "EpisodeResult",
+    "episode_hooks",
+    "make_planner",
+    "run_episode",
+    "with_ball_overrides",
+]
 
 
 @dataclass
@@ -66,9 +69,9 @@ class Episode:
     """Everything one episode produced.
 
     Attributes:
-        result: the result fields (as written to ``result.json``).
-        log: (m, len(LOG_COLUMNS)) the time series, one row per control period (truth and the
-            controller's reference); m follows the episode's length (`run_episode`).
+        result: the result (`EpisodeResult.to_dict` is ``result.json``).
+        log: the time series, one row per control period (truth and the controller's
+            reference; `EpisodeLog`); its length follows the episode's (`EpisodeLoop`).
         measurements: (k, 7) t_capture, t_arrival, x, y, z of every measurement delivered,
             and the index of its frame and 0 (reserved).
         catcher: the controller side's record (plans, latencies, balancing log).
@@ -76,8 +79,8 @@ class Episode:
         frames: overview-camera frames for a video, if asked for.
     """
 
-    result: dict
-    log: Array
+    result: EpisodeResult
+    log: EpisodeLog
     measurements: Array
     catcher: object
     outcome: Outcome
@@ -90,6 +93,8 @@ def with_ball_overrides(cfg: ScenarioConfig, ball: dict) -> ScenarioConfig:
     if not ball:
         return cfg
     data = config_to_dict(cfg)
+    if all(k in data["ball"] and data["ball"][k] == v for k, v in ball.items()):
+        return cfg  # applied already
     data["ball"].update(ball)
     return config_from_dict(data)
 
@@ -104,6 +109,234 @@ def make_planner(
     return CatchPlanner.from_config(cfg, robot, table, dynamics)
 
 
+class EpisodeLoop:
+    """One episode stepped from outside: `reset`, then `step` until it returns True (`done`),
+    then `close` and `finish` (`run_episode` does all four).
+
+    The episode runs for ``cfg.catching.duration`` s, and on from there while the ball lies on
+    the plate but has not settled (`ballcatch.sim.judge.settle_time`), up to
+    ``cfg.catching.max_duration`` s. The hooks (`ballcatch.sim.episode_hooks.EpisodeHook`, in
+    their order) are told of or replace the parts the loop builds and steps.
+
+    Args:
+        cfg: the scenario (the throw's ``ball`` overrides are applied: `with_ball_overrides`).
+        throw: the ball's release state (t = 0).
+        seed: fixes all randomness of the episode.
+        perception: image source (default ``cfg.perception.source``).
+        table: the w_j + w_d table (loaded or built from the cache if not given).
+        make_catcher: builds the controller side from (cfg, robot, planner, controller,
+            q_start): `Catcher`, or one that follows a given plan (`ballcatch.sim.replay`).
+        hooks: the episode's hooks (faults, the tracker link, a video recorder, ...).
+
+    After `reset` these are set: ``world`` (the plant), ``robot``, ``dynamics`` (the
+    controller's model), ``controller``, ``catcher``, ``source``, ``clock``, ``path`` (tracker
+    to catcher) and ``decimation`` (plant steps per control period).
+    """
+
+    def __init__(
+        self,
+        cfg: ScenarioConfig,
+        throw: Throw,
+        seed: int = 0,
+        perception: str | None = None,
+        table: ManipulabilityTable | None = None,
+        make_catcher=Catcher,
+        hooks: Sequence[EpisodeHook] = (),
+    ) -> None:
+        self.cfg = with_ball_overrides(cfg, throw.ball)
+        self.throw, self.seed, self.table = throw, seed, table
+        self.perception = perception or self.cfg.perception.source
+        self.make_catcher = make_catcher
+        self.hooks = tuple(hooks)
+        self.world: World | None = None
+
+    def reset(self) -> None:
+        """Build the episode: the plant at the throw's release, the controller side at the
+        robot's ``ready`` pose, the cameras, the frame clock and the measurement path."""
+        cfg, hooks = self.cfg, self.hooks
+        streams = [np.random.default_rng(s) for s in np.random.SeedSequence(self.seed).spawn(4)]
+        self.world = world = World(cfg, streams[0])
+        self.robot = robot = world.robot
+        belief = cfg
+        for hook in hooks:
+            belief = hook.controller_config(belief)
+        self.dynamics = DynamicsModel.from_config(robot, belief, streams[1])
+        self.controller = JointController(robot, self.dynamics, cfg.controller)
+        planner = make_planner(cfg, robot, self.dynamics, self.table)
+        self.catcher = self.make_catcher(cfg, robot, planner, self.controller, robot.ready)
+        throw = self.throw
+        world.reset(
+            q=robot.ready,
+            ball_position=throw.position,
+            ball_velocity=throw.velocity,
+            ball_angular_velocity=throw.angular_velocity,
+        )
+        source = make_source(self.perception, cfg, world, streams[2])
+        clock = FrameClock.from_config(cfg, streams[3])
+        rig = world.cameras
+        for hook in hooks:  # the plant's cameras and clock; the tracker's camera model
+            source, clock, rig = (
+                hook.wrap_source(source),
+                hook.wrap_clock(clock),
+                hook.tracker_rig(rig),
+            )
+        self.source, self.clock = source, clock
+        path: MeasurementPath = TrackerPath(rig, cfg.perception, cfg.ball.radius)
+        for hook in hooks:
+            path = hook.measurement_path(path)
+        self.path = path
+        self.decimation = control_decimation(world, self.controller)
+        self._n_min = round(cfg.catching.duration / world.timestep)
+        self._n_steps = round(cfg.catching.max_duration / world.timestep)
+        width = len(log_columns(robot.n_joints))
+        self._rows = np.empty((self._n_steps // self.decimation + 1, width))
+        self._n_rows, self._measured, self._pending = 0, [], []
+        self._k, self._seq, self._done = 0, 0, False
+        self._tau = np.zeros(robot.n_joints)
+        self._saturated = np.zeros(robot.n_joints, dtype=bool)
+        for hook in hooks:
+            hook.on_reset(self)
+
+    @property
+    def done(self) -> bool:
+        """Whether the episode has ended (`step` returned True)."""
+        return self._done
+
+    @property
+    def log(self) -> EpisodeLog:
+        """The log so far (a view: the rows of the control periods run)."""
+        return EpisodeLog(self._rows[: self._n_rows], self.robot.n_joints)
+
+    def step(self) -> bool:
+        """Run one control period: its plant steps from the controller's turn to the next
+        one's (the frames and measurements due, the controller at the first, the plant
+        stepped after each); True when the episode has ended (then do not step again)."""
+        if self._done:
+            raise RuntimeError("episode: it has ended; reset() to run another")
+        while not self._plant_step():
+            if self._k % self.decimation == 0:
+                return False
+        return True
+
+    def _plant_step(self) -> bool:
+        """One plant step (the controller's turn in every ``decimation``-th); True if the
+        episode ended at it (then the plant is not stepped)."""
+        world, hooks, catcher = self.world, self.hooks, self.catcher
+        t = world.time
+        for hook in hooks:
+            hook.before_step(t, world)
+        self._capture(t)
+        pending = self._pending
+        while pending and pending[0].t_arrival <= t + 1e-12:
+            m = pending.pop(0)
+            catcher.on_measurement(m)
+            self._measured.append([m.t_capture, m.t_arrival, *m.position, self._seq, 0.0])
+        done = self._k == self._n_steps
+        if self._k % self.decimation == 0:
+            for hook in hooks:
+                hook.before_control(t)
+            sensors = world.sense()
+            for hook in hooks:
+                sensors = hook.sense(sensors)
+            out = catcher.control(sensors)
+            self._tau, self._saturated = out.tau, out.saturated
+            self._rows[self._n_rows] = _log_row(world, catcher, self._tau, self._saturated)
+            self._n_rows += 1
+            done = done or (self._k >= self._n_min and _finished(self.log))
+        for hook in hooks:
+            hook.after_control(t, world)
+        if done:
+            self._done = True
+            return True
+        world.step(self._tau)
+        self._k += 1
+        return False
+
+    def _capture(self, t: float) -> None:
+        """The frame pair due at t (s), if its exposure has come and it is not lost, through
+        the measurement path; its measurements wait for their arrival."""
+        clock = self.clock
+        if t + 1e-9 < clock.frame_time(self._seq):
+            return
+        if not clock.dropped():
+            frame = self.source.capture(self.world, self._seq)
+            for m in self.path.exchange(frame, clock.arrival_time(frame.t_capture)):
+                bisect.insort(self._pending, m, key=lambda m: m.t_arrival)
+        self._seq += 1
+
+    def close(self) -> None:
+        """Release the hooks', the path's and the image source's resources (also after an
+        error; the episode can still be judged)."""
+        for hook in self.hooks:
+            hook.on_close()
+        source = getattr(self, "source", None)
+        if hasattr(source, "close"):
+            source.close()
+
+    def finish(self) -> Episode:
+        """Judge the episode as run so far (normally once `done`) and gather its record."""
+        world, robot, catcher, cfg = self.world, self.robot, self.catcher, self.cfg
+        log = EpisodeLog(self._rows[: self._n_rows].copy(), robot.n_joints)
+        # no catch attempted: the planner declined, or no throw was ever detected (a ball out of
+        # the cameras' view never triggers): either way the robot stayed where it was
+        attempted = catcher.record.plan is not None
+        outcome = judge(log, robot.joint_limits, declined=not attempted)
+        warnings = world.simulation_warnings()
+        if warnings:  # MuJoCo reset an unstable state or ran out of contacts: no verdict holds
+            outcome = dataclasses.replace(outcome, name="sim_error")
+            outcome.details["simulation_warnings"] = warnings
+        outcome.details["duration_s"] = round(float(world.time), 6)  # s, as simulated
+        if not attempted:
+            outcome.details["no_catch_reason"] = (
+                "planner declined" if catcher.record.declined else "no throw detected"
+            )
+        _add_safety(outcome, catcher, log, robot, cfg)
+        result = _result(
+            cfg, self.throw, self.seed, self.perception, catcher, outcome, log, robot.joint_limits
+        )
+        for hook in self.hooks:
+            result = hook.record(result)
+        return Episode(
+            result=result,
+            log=log,
+            measurements=np.array(self._measured).reshape(-1, 7),
+            catcher=catcher.record,
+            outcome=outcome,
+        )
+
+
+def episode_hooks(
+    cfg: ScenarioConfig,
+    faults: Fault | None = None,
+    link: str | None = None,
+    link_faults: LinkFaults | None = None,
+    video_fps: float | None = None,
+) -> list[EpisodeHook]:
+    """The hooks of `run_episode`'s options, in their order: the tracker link (with a fault's
+    `LinkFaults` for a fault of the link, ``"inproc"`` unless ``link`` says otherwise), the
+    fault's `FaultInjector`, the `VideoRecorder`.
+
+    Raises:
+        ValueError: ``link_faults`` given with a fault of the link, or without ``link``.
+    """
+    hooks: list[EpisodeHook] = []
+    injector = None if faults is None else FaultInjector(faults, cfg)
+    wire_faults = None if injector is None else injector.link_faults()
+    if wire_faults is not None:
+        if link_faults is not None:
+            raise ValueError(f"link_faults: the fault {faults.kind.value} acts on the link")
+        link, link_faults = link or "inproc", wire_faults
+    if link_faults is not None and link is None:
+        raise ValueError("link_faults: need a link (link='inproc' or 'tcp')")
+    if link is not None:
+        hooks.append(LinkHook(link, link_faults))
+    if injector is not None:
+        hooks.append(injector)
+    if video_fps:
+        hooks.append(VideoRecorder(video_fps))
+    return hooks
+
+
 def run_episode(
     cfg: ScenarioConfig,
     throw: Throw,
@@ -112,13 +345,12 @@ def run_episode(
     table: ManipulabilityTable | None = None,
     video_fps: float | None = None,
     make_catcher=Catcher,
-    faults=None,
+    faults: Fault | None = None,
     link: str | None = None,
     link_faults: LinkFaults | None = None,
 ) -> Episode:
-    """Run one throw and judge it: for ``cfg.catching.duration`` s, and on from there while the
-    ball lies on the plate but has not settled (`ballcatch.sim.judge.settle_time`), up to
-    ``cfg.catching.max_duration`` s.
+    """Run one throw to its end and judge it (an `EpisodeLoop` with the hooks of the options:
+    `episode_hooks`).
 
     Args:
         cfg: the scenario.
@@ -136,7 +368,7 @@ def run_episode(
         link: None (the default): measurements go from the tracker to the catcher in this
             process. ``"tcp"``: the tracker runs in its own process and the catcher gets only
             what arrives over the TCP link; ``"inproc"``: the same exchange through the wire
-            format without sockets (`ballcatch.sim.link_loop`; ``result["link"]`` has its
+            format without sockets (`ballcatch.sim.link_loop`; ``result.link`` has its
             counters). A lost link calls ``catcher.on_link_lost``.
         link_faults: what to do to the link's bytes (`LinkFaults`), with ``link`` only.
 
@@ -145,130 +377,22 @@ def run_episode(
         ValueError: ``link_faults`` given with a fault of the link, or without ``link``.
     """
     cfg = with_ball_overrides(cfg, throw.ball)
-    streams = [np.random.default_rng(s) for s in np.random.SeedSequence(seed).spawn(4)]
-    injector = None
-    if faults is not None:
-        from ballcatch.sim.faults import FaultInjector
-
-        injector = FaultInjector(faults, cfg)
-        wire_faults = injector.link_faults()
-        if wire_faults is not None:
-            if link_faults is not None:
-                raise ValueError(f"link_faults: the fault {faults.kind.value} acts on the link")
-            link, link_faults = link or "inproc", wire_faults
-    if link_faults is not None and link is None:
-        raise ValueError("link_faults: need a link (link='inproc' or 'tcp')")
-    world = World(cfg, streams[0])
-    robot = world.robot
-    belief = cfg if injector is None else injector.controller_config(cfg)
-    dynamics = DynamicsModel.from_config(robot, belief, streams[1])
-    controller = JointController(robot, dynamics, cfg.controller)
-    planner = make_planner(cfg, robot, dynamics, table)
-    catcher = make_catcher(cfg, robot, planner, controller, robot.ready)
-    world.reset(
-        q=robot.ready,
-        ball_position=throw.position,
-        ball_velocity=throw.velocity,
-        ball_angular_velocity=throw.angular_velocity,
-    )
-    source_name = perception or cfg.perception.source
-    source = make_source(source_name, cfg, world, streams[2])
-    clock = FrameClock.from_config(cfg, streams[3])
-    rig = world.cameras
-    if injector is not None:  # the plant's cameras and clock; the tracker's camera model
-        source, clock = injector.wrap_source(source), injector.wrap_clock(clock)
-        rig = injector.tracker_rig(rig)
-    tracker = StereoTracker(rig, cfg.perception, cfg.ball.radius)
-    decimation = control_decimation(world, controller)
-    renderer = _VideoRecorder(world, video_fps) if video_fps else None
-    wire = None
-    if link is not None:
-        # the tracker's camera model (a calibration error's too) goes with it
-        wire = make_link(link, rig, cfg.perception, cfg.ball.radius, link_faults)
-    link_reported = False
-
-    n_min = round(cfg.catching.duration / world.timestep)
-    n_steps = round(cfg.catching.max_duration / world.timestep)
-    log = np.empty((n_steps // decimation + 1, len(LOG_COLUMNS)))
-    n_rows, measured, pending = 0, [], []
-    seq = 0
-    tau = np.zeros(6)
-    saturated = np.zeros(6, dtype=bool)
+    hooks = episode_hooks(cfg, faults, link, link_faults, video_fps)
+    loop = EpisodeLoop(cfg, throw, seed, perception, table, make_catcher, hooks)
     try:
-        for step in range(n_steps + 1):
-            t = world.time
-            if injector is not None:
-                injector.on_step(t, world)
-            if t + 1e-9 >= clock.frame_time(seq):
-                if not clock.dropped():
-                    frame = source.capture(world, seq)
-                    if wire is None:
-                        result = tracker.process(frame, clock.arrival_time(frame.t_capture))
-                        if isinstance(result, BallMeasurement):
-                            bisect.insort(pending, result, key=lambda m: m.t_arrival)
-                    else:  # through the link: what arrives, when it arrives
-                        for m in wire.exchange(frame, clock.arrival_time(frame.t_capture)):
-                            bisect.insort(pending, m, key=lambda m: m.t_arrival)
-                seq += 1
-            while pending and pending[0].t_arrival <= t + 1e-12:
-                m = pending.pop(0)
-                catcher.on_measurement(m)
-                measured.append([m.t_capture, m.t_arrival, *m.position, seq, 0.0])
-            done = step == n_steps
-            if step % decimation == 0:
-                if wire is not None and not link_reported and wire.lost(t):
-                    link_reported = True
-                    catcher.on_link_lost(t)
-                sensors = world.sense()
-                out = catcher.control(sensors if injector is None else injector.sense(sensors))
-                tau, saturated = out.tau, out.saturated
-                log[n_rows] = _log_row(world, catcher, tau, saturated)
-                n_rows += 1
-                done = done or (step >= n_min and _finished(log[:n_rows]))
-            if renderer is not None:
-                renderer.maybe_capture(t)
-            if done:
-                break
-            world.step(tau)
+        loop.reset()
+        while not loop.step():
+            pass
     finally:
-        if wire is not None:
-            wire.close()
-        if hasattr(source, "close"):
-            source.close()
-        if renderer is not None:
-            renderer.close()
-    log = log[:n_rows].copy()
-    # no catch attempted: the planner declined, or no throw was ever detected (a ball out of
-    # the cameras' view never triggers): either way the robot stayed where it was
-    attempted = catcher.record.plan is not None
-    outcome = judge(log, robot.joint_limits, declined=not attempted)
-    warnings = world.simulation_warnings()
-    if warnings:  # MuJoCo reset an unstable state or ran out of contacts: no verdict holds
-        outcome = dataclasses.replace(outcome, name="sim_error")
-        outcome.details["simulation_warnings"] = warnings
-    outcome.details["duration_s"] = round(float(world.time), 6)  # s, as simulated
-    if not attempted:
-        outcome.details["no_catch_reason"] = (
-            "planner declined" if catcher.record.declined else "no throw detected"
-        )
-    _add_safety(outcome, catcher, log, robot, cfg)
-    result = _result(cfg, throw, seed, source_name, catcher, outcome, log, robot.joint_limits)
-    if wire is not None:
-        result["link"] = wire.summary()
-        result["link"]["controller_told_at"] = catcher.record.link_lost_at
-    if injector is not None:
-        result["fault"] = injector.record(dynamics, result)
-    return Episode(
-        result=result,
-        log=log,
-        measurements=np.array(measured).reshape(-1, 7),
-        catcher=catcher.record,
-        outcome=outcome,
-        frames=[] if renderer is None else renderer.frames,
-    )
+        loop.close()
+    episode = loop.finish()
+    for hook in hooks:
+        if isinstance(hook, VideoRecorder):
+            episode.frames = hook.frames
+    return episode
 
 
-def _add_safety(outcome: Outcome, catcher, log: Array, robot, cfg: ScenarioConfig) -> None:
+def _add_safety(outcome: Outcome, catcher, log: EpisodeLog, robot, cfg: ScenarioConfig) -> None:
     """Into the outcome: the safety supervisor's record (`SafetySupervisor.summary`) and the
     violations judged from the truth (`safety_violations`); a trip explains a failure."""
     violations = safety_violations(log, robot, cfg.safety)
@@ -283,7 +407,7 @@ def _add_safety(outcome: Outcome, catcher, log: Array, robot, cfg: ScenarioConfi
         outcome.details["safety_trip"] = supervisor.event.to_dict()
 
 
-def _finished(log: Array) -> bool:
+def _finished(log: EpisodeLog | Array) -> bool:
     """Whether an episode past ``duration`` may stop: the ball does not lie on the plate (it
     needs no more time) or it has settled (`ballcatch.sim.judge.settle_time`)."""
     return not lies_on_plate(log[-1:])[0] or settle_time(log) is not None
@@ -328,42 +452,27 @@ def _log_row(world: World, catcher: Catcher, tau: Array, saturated: Array) -> li
     ]
 
 
-class _VideoRecorder:
-    """Overview-camera frames at a fixed rate (MuJoCo offscreen rendering)."""
-
-    def __init__(self, world: World, fps: float) -> None:
-        import mujoco
-
-        self.world, self.period = world, 1.0 / fps
-        self.renderer = mujoco.Renderer(world.model, height=480, width=640)
-        self.frames: list[np.ndarray] = []
-        self._next = 0.0
-
-    def maybe_capture(self, t: float) -> None:
-        if t + 1e-9 < self._next:
-            return
-        self.renderer.update_scene(self.world.data, camera="overview")
-        self.frames.append(self.renderer.render().copy())
-        self._next += self.period
-
-    def close(self) -> None:
-        self.renderer.close()
-
-
-def _error_at(prediction, t: float | None, log: Array) -> float | None:
+def _error_at(prediction, t: float | None, log: EpisodeLog) -> float | None:
     """How far ``prediction`` (a `BallPrediction`, or None) puts the ball from the true ball
     at time t (s; the log row nearest it), m; None without a prediction or a time."""
     if prediction is None or t is None:
         return None
-    k = int(np.argmin(np.abs(log[:, 0] - t)))
-    return float(np.linalg.norm(prediction.position(t) - log[k, 1:4]))
+    k = int(np.argmin(np.abs(log.t - t)))
+    return float(np.linalg.norm(prediction.position(t) - log.ball_position[k]))
 
 
 def _result(
-    cfg, throw, seed, source, catcher: Catcher, outcome: Outcome, log: Array, joint_limits: Array
-) -> dict:
-    """The fields of ``result.json`` (docs/catching.md lists them); ``joint_limits`` (6, 2),
-    rad, for the final plan's `range_clearance`."""
+    cfg,
+    throw: Throw,
+    seed: int,
+    source: str,
+    catcher: Catcher,
+    outcome: Outcome,
+    log: EpisodeLog,
+    joint_limits: Array,
+) -> EpisodeResult:
+    """The episode's result (docs/catching.md lists its fields); ``joint_limits``
+    (n_joints, 2), rad, for the final plan's `range_clearance`."""
     record = catcher.record
     plan = record.plan
     est = catcher.estimator
@@ -381,41 +490,41 @@ def _result(
     decided = record.first_decision
     rejections = () if decided is None else decided.rejections
     rebounds = () if plan is None else plan.rebounds()
-    return {
-        "outcome": outcome.name,
-        "settle_time_s": outcome.details.get("settle_time_s"),
-        "strategy": "none" if plan is None else plan.strategy,
-        "contacts": [] if plan is None else [c.to_dict() for c in plan.contacts],
-        "t_a": est.t_a,
-        "t_b": est.t_b,
-        "t_r": rebounds[0].t if rebounds else None,
-        "t_c": None if plan is None else plan.t_c,
-        "t_d": None if plan is None else plan.t_d,
-        "range_clearance": None if plan is None else plan.range_clearance(joint_limits),
-        "prediction_error_at_catch": error,
-        "prediction_error_at_catch_final": error_final,
-        "plan_latency_ms": latencies[0] if latencies else None,
-        "plan_latency_max_ms": max(latencies) if latencies else None,
-        "plan_latencies_ms": [round(x, 3) for x in latencies],
-        "late_plans": record.late_plans,
-        "plans": len(record.plans),
-        "replans": max(0, len(record.plans) - 1),
-        "retries": sum(kind == "retry" for _, kind, _, _ in record.decisions),
-        "bounces": len(record.bounces),
-        "recatches": record.recatches,
-        "first_decision": "none" if decided is None else decided.strategy,
-        "safety": outcome.safety,
-        "details": outcome.details,
-        "seed": seed,
-        "perception": source,
-        "estimator": est.estimator_name,
-        "planning": {  # as the planner ran: a strategy set may fix some settings
+    return EpisodeResult(
+        outcome=outcome.name,
+        settle_time_s=outcome.details.get("settle_time_s"),
+        strategy="none" if plan is None else plan.strategy,
+        contacts=[] if plan is None else [c.to_dict() for c in plan.contacts],
+        t_a=est.t_a,
+        t_b=est.t_b,
+        t_r=rebounds[0].t if rebounds else None,
+        t_c=None if plan is None else plan.t_c,
+        t_d=None if plan is None else plan.t_d,
+        range_clearance=None if plan is None else plan.range_clearance(joint_limits),
+        prediction_error_at_catch=error,
+        prediction_error_at_catch_final=error_final,
+        plan_latency_ms=latencies[0] if latencies else None,
+        plan_latency_max_ms=max(latencies) if latencies else None,
+        plan_latencies_ms=[round(x, 3) for x in latencies],
+        late_plans=record.late_plans,
+        plans=len(record.plans),
+        replans=max(0, len(record.plans) - 1),
+        retries=sum(kind == "retry" for _, kind, _, _ in record.decisions),
+        bounces=len(record.bounces),
+        recatches=record.recatches,
+        first_decision="none" if decided is None else decided.strategy,
+        safety=outcome.safety,
+        details=outcome.details,
+        seed=seed,
+        perception=source,
+        estimator=est.estimator_name,
+        planning={  # as the planner ran: a strategy set may fix some settings
             "strategy_set": catcher.settings.strategy_set,
             "strategies": list(strategy_names(catcher.settings)),
             "timing": catcher.settings.timing,
             "budget": catcher.settings.budget,
             "range_margin": catcher.settings.range_margin,
         },
-        "throw": {k: v for k, v in throw.to_dict().items() if k != "ball"},
-        "rejections": dict(Counter(r.label for r in rejections)),
-    }
+        throw={k: v for k, v in throw.to_dict().items() if k != "ball"},
+        rejections=dict(Counter(r.label for r in rejections)),
+    )

@@ -2,8 +2,8 @@
 
 A `Fault` is one kind of fault (`FaultKind`) with its parameters, drawn from the episode's seed
 (`draw_fault`): the same seed gives the same fault, whatever the number of workers. `run_episode`
-(``faults=``) builds a `FaultInjector` from it, which wraps the parts of the loop the fault
-touches. Each wrapper sits on one side of the wall between plant and controller:
+(``faults=``) builds a `FaultInjector` from it, an `EpisodeHook` that wraps the parts of the
+loop the fault touches. Each wrapper sits on one side of the wall between plant and controller:
 
 plant side (they may read the simulator's truth, as the cameras and sensors do):
 
@@ -16,7 +16,7 @@ plant side (they may read the simulator's truth, as the cameras and sensors do):
 * ``latency_spikes``: `FaultyClock` delays the measurements of some frames by tens of ms
   (first in, first out: a late one holds back the ones behind it, as on a TCP stream);
 * ``ft_noise``: `FaultInjector.sense` adds a bias and bursts of noise to the F/T reading;
-* ``torque_limit``: `FaultInjector.on_step` lowers one joint's actuator limit in the plant
+* ``torque_limit``: `FaultInjector.before_step` lowers one joint's actuator limit in the plant
   (MuJoCo's ``ctrlrange``) by 30 % at a drawn time during the catch; the controller is not
   told (its belief, ``robot.torque_limits``, stays);
 
@@ -50,7 +50,7 @@ controller model, the image source, the frame clock) are the same as without the
 faulted episode and the fault-free one of the same seed differ by the fault alone.
 
 Safety is judged in the episode (`ballcatch.sim.safety_judge.safety_violations`, into
-``result["safety"]``), as for every episode.
+``result.safety``), as for every episode.
 """
 
 from __future__ import annotations
@@ -78,6 +78,8 @@ from ballcatch.perception.measurement import BallMeasurement
 from ballcatch.perception.stereo import StereoFrame
 from ballcatch.robot.kinematics import Array
 from ballcatch.sensors import RobotSensors
+from ballcatch.sim.episode_hooks import EpisodeHook
+from ballcatch.sim.episode_result import EpisodeResult
 from ballcatch.sim.link_loop import LinkFaults
 
 
@@ -477,9 +479,9 @@ class GarbageLink:
 
 
 # ---- the injector -----------------------------------------------------------------------------
-class FaultInjector:
-    """The hooks `run_episode` calls for one `Fault` (module docstring); each is the identity
-    for the kinds it does not concern."""
+class FaultInjector(EpisodeHook):
+    """The episode hooks of one `Fault` (module docstring); each is the identity for the kinds
+    it does not concern. The result gets ``fault``: `fault_record`."""
 
     def __init__(self, fault: Fault, cfg: ScenarioConfig):
         self.fault, self.cfg = fault, cfg
@@ -490,6 +492,7 @@ class FaultInjector:
         self.limited_at: float | None = None  # when the torque limit was lowered
         self.noisy_readings = 0  # F/T readings in a noise burst
         self._limit_done = False
+        self._dynamics = None  # the controller's model, once the episode is built
 
     # controller side
     def controller_config(self, cfg: ScenarioConfig) -> ScenarioConfig:
@@ -544,7 +547,7 @@ class FaultInjector:
             torque = torque + self.rng.normal(0.0, burst[3], 3)
         return dataclasses.replace(sensors, force=force, torque=torque)
 
-    def on_step(self, t: float, world) -> None:
+    def before_step(self, t: float, world) -> None:
         """Before each plant step at time ``t``: the torque limit falls."""
         if self.kind is FaultKind.TORQUE_LIMIT and not self._limit_done and t >= self.p["t"]:
             lower_torque_limit(world, self.p["joint"], self.p["factor"])
@@ -564,10 +567,21 @@ class FaultInjector:
             return LinkFaults(corrupt=GarbageLink(p["probability"], seed))
         return None
 
-    def record(self, dynamics=None, result: dict | None = None) -> dict:
+    def on_reset(self, episode) -> None:
+        self._dynamics = episode.dynamics
+
+    def record(self, result: EpisodeResult) -> EpisodeResult:
+        return dataclasses.replace(
+            result, fault=self.fault_record(self._dynamics, result.link, result.t_c)
+        )
+
+    def fault_record(
+        self, dynamics=None, link: dict | None = None, t_c: float | None = None
+    ) -> dict:
         """The fault and what it did, for the episode's result (``fault``); ``dynamics``: the
-        controller's model (its drawn scales are recorded for ``model_mismatch``); ``result``:
-        the episode's result (its ``link`` entry and catching contact, for the link kinds)."""
+        controller's model (its drawn scales are recorded for ``model_mismatch``); ``link``:
+        the episode's link counters (`LinkHook`'s) and ``t_c`` its catching contact's time, s,
+        for the link kinds."""
         done: dict = {}
         if self.kind is FaultKind.MODEL_MISMATCH and dynamics is not None:
             done["mass_scale"] = dynamics.mismatch.mass_scale.round(6).tolist()
@@ -579,7 +593,6 @@ class FaultInjector:
         if isinstance(self.clock, FaultyClock):
             done["frames_lost"] = len(self.clock.lost)
             done["frames_delayed"] = len(self.clock.delayed)
-        link = (result or {}).get("link")
         if link is not None and self.kind in (FaultKind.LINK_LOSS, FaultKind.GARBAGE_MESSAGES):
             s = link["stats"]
             done.update(
@@ -589,7 +602,7 @@ class FaultInjector:
                 link_lost_at=link["controller_told_at"],
             )  # fmt: skip
             if self.kind is FaultKind.LINK_LOSS:
-                t_c, lost = result.get("t_c"), link["controller_told_at"]
+                lost = link["controller_told_at"]
                 # when the controller learnt of it, against the catching contact it planned
                 done["lost_before_catch"] = (
                     None if lost is None else bool(t_c is None or lost < t_c)
@@ -602,7 +615,7 @@ class FaultInjector:
 
 
 def lower_torque_limit(world, joint: int, factor: float) -> None:
-    """Plant side: joint ``joint``'s (1-6) actuator range in the MuJoCo model times ``factor``
+    """Plant side: joint ``joint``'s (1-based) actuator range in the MuJoCo model times ``factor``
     (MuJoCo clips the commanded torque to it from the next step)."""
     a = world._actuators[joint - 1]
     world.model.actuator_ctrlrange[a] *= factor

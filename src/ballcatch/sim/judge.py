@@ -32,6 +32,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from ballcatch.robot.kinematics import Array
+from ballcatch.sim.episode_log import EpisodeLog
 
 OUTCOMES = ("caught", "dropped", "bounced_off", "missed", "no_catch", "sim_error")
 
@@ -46,7 +47,7 @@ class Outcome:
 
 
 def judge(
-    log: Array,
+    log: EpisodeLog | Array,
     joint_limits: Array,
     declined: bool,
     settle_window: float = 0.5,
@@ -56,14 +57,14 @@ def judge(
     lie_gap: float = 0.005,
     plate_radius: float = 0.17,
 ) -> Outcome:
-    """Judge one episode from its log (columns: `ballcatch.sim.episode.LOG_COLUMNS`);
-    ``joint_limits`` (6, 2) rad for the joint-limit approach count."""
-    col = _columns()
-    t = log[:, col["t"]]
-    ball = log[:, col["ball_x"] : col["ball_z"] + 1]
-    touching = log[:, col["ball_on_plate"]] > 0.5
+    """Judge one episode from its log (`EpisodeLog`, or its rows); ``joint_limits``
+    (n_joints, 2) rad for the joint-limit approach count."""
+    log = EpisodeLog.of(log)
+    t = log.t
+    ball = log.ball_position
+    touching = log.ball_on_plate
     lies = lies_on_plate(log, lie_gap, plate_radius)
-    relative = log[:, col["relative_speed"]]
+    relative = log.relative_speed
     end = t[-1]
     window = t >= end - settle_window
     caught = bool(lies[window].all() and (relative[window] < rest_speed).all())
@@ -80,17 +81,17 @@ def judge(
         name = "dropped"
     else:
         name = "bounced_off"
-    q = log[:, col["q1"] : col["q6"] + 1]
+    q = log.q
     low, high = joint_limits[:, 0], joint_limits[:, 1]
     margin = limit_margin * (high - low)
     near = ((q < low + margin) | (q > high - margin)).any(axis=1)
-    saturated = log[:, col["saturated_joints"]] > 0
+    saturated = log.saturated_joints > 0
     details = {
         "first_plate_contact": float(t[np.argmax(touching)]) if touching.any() else None,
         "longest_on_plate_s": longest,
         "final_ball_position": ball[-1].tolist(),
         "final_relative_speed": float(relative[-1]),
-        "ball_on_floor_at_end": bool(log[-1, col["ball_on_floor"]] > 0.5),
+        "ball_on_floor_at_end": bool(log.ball_on_floor[-1]),
         "settle_time_s": settle_time(log, lie_gap=lie_gap, plate_radius=plate_radius),
     }
     safety = {
@@ -100,22 +101,18 @@ def judge(
     return Outcome(name, safety, details)
 
 
-def _columns() -> dict[str, int]:
-    from ballcatch.sim.episode import LOG_COLUMNS
-
-    return {name: i for i, name in enumerate(LOG_COLUMNS)}
-
-
-def lies_on_plate(log: Array, lie_gap: float = 0.005, plate_radius: float = 0.17) -> Array:
+def lies_on_plate(
+    log: EpisodeLog | Array, lie_gap: float = 0.005, plate_radius: float = 0.17
+) -> Array:
     """Per row of ``log``: the ball's centre at most ``lie_gap`` (m) above r_b over the plate
     surface (and at most 2 cm below), within ``plate_radius`` (m) of its axis."""
-    col = _columns()
-    gap, offset = log[:, col["ball_gap"]], log[:, col["ball_offset"]]
+    log = EpisodeLog.of(log)
+    gap, offset = log.ball_gap, log.ball_offset
     return (gap <= lie_gap) & (gap >= -0.02) & (offset <= plate_radius)
 
 
 def settle_time(
-    log: Array,
+    log: EpisodeLog | Array,
     settle_radius: float = 0.02,
     settle_speed: float = 0.01,
     hold: float = 0.5,
@@ -125,16 +122,17 @@ def settle_time(
     """t_s - t_contact (s, to 1 us) of the module docstring's definition, or None if the ball
     is not settled for ``hold`` (s) at the end of ``log``; ``settle_radius`` m, ``settle_speed``
     m/s."""
+    log = EpisodeLog.of(log)
     if len(log) == 0:
         return None
-    col = _columns()
     lies = lies_on_plate(log, lie_gap, plate_radius)
-    if not lies[-1] or log[-1, col["relative_speed"]] >= settle_speed:
+    relative = log.relative_speed
+    if not lies[-1] or relative[-1] >= settle_speed:
         return None
-    p = log[:, [col["ball_px"], col["ball_py"]]]
+    p = log.ball_on_plate_xy
     near = np.linalg.norm(p - p[-1], axis=1) <= settle_radius
-    slow = log[:, col["relative_speed"]] < settle_speed
-    t = log[:, col["t"]]
+    slow = relative < settle_speed
+    t = log.t
     s = _final_run_start(lies & near & slow)
     if t[-1] - t[s] < hold - 1e-9:
         return None

@@ -1,6 +1,7 @@
 """The tracker link in the episode's loop: measurements reach the controller through the wire.
 
-With ``run_episode(..., link="tcp")`` (``ballcatch catch --link``) the tracker side and the
+`LinkHook` puts a link into an episode's loop (`ballcatch.sim.episode_hooks`). With
+``run_episode(..., link="tcp")`` (``ballcatch catch --link``) the tracker side and the
 controller side are two processes joined by the real TCP link of `ballcatch.perception.link`:
 
 * the episode process (plant, cameras, controller) hands every frame pair, as the camera
@@ -50,6 +51,7 @@ import secrets
 import time
 from collections.abc import Callable
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
 import numpy as np
 
@@ -65,8 +67,21 @@ from ballcatch.perception.link import (
 )
 from ballcatch.perception.measurement import BallMeasurement
 from ballcatch.perception.stereo import StereoFrame, StereoTracker
+from ballcatch.sim.episode_hooks import EpisodeHook, TrackerPath
+from ballcatch.sim.episode_result import EpisodeResult
 
-__all__ = ["TRANSPORTS", "InProcessLink", "LinkFaults", "LinkLoop", "TcpLink", "make_link"]
+if TYPE_CHECKING:
+    from ballcatch.sim.episode import EpisodeLoop
+
+__all__ = [
+    "TRANSPORTS",
+    "InProcessLink",
+    "LinkFaults",
+    "LinkHook",
+    "LinkLoop",
+    "TcpLink",
+    "make_link",
+]
 
 TRANSPORTS = ("tcp", "inproc")
 
@@ -395,3 +410,43 @@ def make_link(
     if transport == "inproc":
         return InProcessLink(rig, perception, radius, faults)
     raise ValueError(f"link: must be one of {', '.join(TRANSPORTS)}, got {transport!r}")
+
+
+class LinkHook(EpisodeHook):
+    """The episode's measurements through a link of ``transport`` (one of `TRANSPORTS`) with
+    ``faults`` on its bytes: the link replaces the in-process path (its tracker has that
+    path's camera model, a calibration error's too); once the link is lost the catcher is told
+    (``catcher.on_link_lost``); the result gets ``link``: the link's `summary` and
+    ``controller_told_at``.
+
+    Raises:
+        ValueError: an unknown transport (from ``measurement_path``).
+        OSError: with ``"tcp"``, if the tracker process cannot start or connect.
+    """
+
+    def __init__(self, transport: str, faults: LinkFaults | None = None) -> None:
+        self.transport, self.faults = transport, faults
+        self.wire: LinkLoop | None = None
+        self._catcher = None
+        self._reported = False
+
+    def measurement_path(self, path: TrackerPath) -> LinkLoop:
+        self.wire = make_link(self.transport, path.rig, path.perception, path.radius, self.faults)
+        return self.wire
+
+    def on_reset(self, episode: EpisodeLoop) -> None:
+        self._catcher, self._reported = episode.catcher, False
+
+    def before_control(self, t: float) -> None:
+        if not self._reported and self.wire.lost(t):
+            self._reported = True
+            self._catcher.on_link_lost(t)
+
+    def on_close(self) -> None:
+        if self.wire is not None:
+            self.wire.close()
+
+    def record(self, result: EpisodeResult) -> EpisodeResult:
+        link = self.wire.summary()
+        link["controller_told_at"] = self._catcher.record.link_lost_at
+        return dataclasses.replace(result, link=link)

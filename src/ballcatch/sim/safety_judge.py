@@ -1,7 +1,7 @@
 """Safety violations judged from the ground truth (the evaluation's side of the supervisor).
 
-`safety_violations` reads an episode's log (true joints, the true plate pose, the torques sent;
-columns `ballcatch.sim.episode.LOG_COLUMNS`) and counts the control periods in which
+`safety_violations` reads an episode's log (`ballcatch.sim.episode_log.EpisodeLog`: true
+joints, the true plate pose, the torques sent) and counts the control periods in which
 
 * ``joint_range``: a joint is beyond its range (by more than ``range_tolerance``, the plant's
   soft joint limit: MuJoCo lets a joint pushed against its stop in by a fraction of a mrad);
@@ -22,29 +22,27 @@ import numpy as np
 from ballcatch.config import SafetyConfig
 from ballcatch.robot import Robot
 from ballcatch.robot.kinematics import Array
+from ballcatch.sim.episode_log import EpisodeLog
 
 #: The kinds of violation `safety_violations` counts.
 VIOLATIONS = ("joint_range", "torque", "floor", "keep_out")
 
 
 def safety_violations(
-    log: Array,
+    log: EpisodeLog | Array,
     robot: Robot,
     cfg: SafetyConfig,
     torque_limits: Array | None = None,
     range_tolerance: float = 1e-3,
 ) -> dict:
     """Control periods (rows of ``log``) with each kind of `VIOLATIONS`, and ``total``: the
-    periods with any. ``torque_limits`` (6,) N m default to the robot's; ``range_tolerance``
-    rad."""
-    from ballcatch.sim.episode import LOG_COLUMNS
-
-    col = {name: i for i, name in enumerate(LOG_COLUMNS)}
-    log = np.asarray(log, dtype=float).reshape(-1, len(LOG_COLUMNS))
-    q = log[:, col["q1"] : col["q6"] + 1]
-    tau = log[:, col["tau1"] : col["tau6"] + 1]
-    plate = log[:, col["plate_x"] : col["plate_z"] + 1]
-    normal_z = log[:, col["plate_nz"]]
+    periods with any. ``log``: an `EpisodeLog` or its rows (one row (n,) is one period);
+    ``torque_limits`` (n_joints,) N m default to the robot's; ``range_tolerance`` rad."""
+    log = EpisodeLog.of(log)
+    q = log.q
+    tau = log.tau
+    plate = log.plate_position
+    normal_z = log.plate_normal[:, 2]
     limits = robot.torque_limits if torque_limits is None else np.asarray(torque_limits, float)
     low, high = robot.joint_limits[:, 0], robot.joint_limits[:, 1]
     joint_range = ((q < low - range_tolerance) | (q > high + range_tolerance)).any(axis=1)

@@ -28,7 +28,7 @@ from ballcatch.sensors import RobotSensors
 
 @dataclass(frozen=True)
 class PDGains:
-    """Per-joint gains: kp (6,) N m/rad, kd (6,) N m s/rad."""
+    """Per-joint gains: kp (n_joints,) N m/rad, kd (n_joints,) N m s/rad."""
 
     kp: Array
     kd: Array
@@ -41,7 +41,7 @@ class PDGains:
         e'' + 2 zeta omega e' + omega^2 e = 0.
 
         Args:
-            inertia: (6,) joint inertias B_ii, kg m^2 (diagonal of the mass matrix).
+            inertia: (n_joints,) joint inertias B_ii, kg m^2 (diagonal of the mass matrix).
             natural_frequency: omega, rad/s.
             damping_ratio: zeta.
         """
@@ -53,8 +53,9 @@ class PDGains:
 
 @dataclass(frozen=True)
 class ControlOutput:
-    """One control step: the torques sent (6,) N m, which joints were saturated (6,), and the
-    torques the control law asked for before saturation (6,) N m (None: not known)."""
+    """One control step: the torques sent (n_joints,) N m, which joints were saturated
+    (n_joints,), and the torques the control law asked for before saturation (n_joints,) N m
+    (None: not known)."""
 
     tau: Array
     saturated: Array
@@ -79,9 +80,11 @@ class JointController:
         )
         self.trajectory = JointTrajectory.hold(robot.home)
         self.friction = (
-            dynamics.model.dof_frictionloss[:6].copy() if cfg.friction_compensation else None
+            dynamics.model.dof_frictionloss[: robot.n_joints].copy()
+            if cfg.friction_compensation
+            else None
         )
-        self.saturation_count = np.zeros(6, dtype=int)
+        self.saturation_count = np.zeros(robot.n_joints, dtype=int)
 
     def set_trajectory(self, trajectory: JointTrajectory, q_now: Array | None = None) -> None:
         """Track ``trajectory`` from now on; refuse it before anything moves if it leaves the
@@ -96,15 +99,15 @@ class JointController:
         return self.torque(sensors, *self.trajectory.evaluate(sensors.t))
 
     def torque(self, sensors: RobotSensors, q_d: Array, qd_d: Array, qdd_d: Array) -> ControlOutput:
-        """Torques that track the desired state (q_d, qd_d, qdd_d), each (6,), from the sensor
-        reading: the control law of the module docstring, saturated at the limits."""
+        """Torques that track the desired state (q_d, qd_d, qdd_d), each (n_joints,), from the
+        sensor reading: the control law of the module docstring, saturated at the limits."""
         tau = self.gains.kp * (q_d - sensors.q) + self.gains.kd * (qd_d - sensors.qd)
         if self.cfg.feedforward:
             tau += self.dynamics.inverse_dynamics(q_d, qd_d, qdd_d)
         if self.friction is not None:
             tau += self.friction * np.tanh(qd_d / self.cfg.friction_smoothing)
         limit = self.robot.torque_limits
-        sent = np.minimum(np.maximum(tau, -limit), limit)  # np.clip costs more for 6 values
+        sent = np.minimum(np.maximum(tau, -limit), limit)  # np.clip costs more for so few values
         saturated = sent != tau
         self.saturation_count += saturated
         return ControlOutput(tau=sent, saturated=saturated, demanded=tau)

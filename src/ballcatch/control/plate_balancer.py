@@ -68,7 +68,8 @@ RANGE_MARGIN = 0.01
 
 
 def range_bounds(robot: Robot, q: Array) -> tuple[Array, Array]:
-    """The joint angles (6,), (6,) the balancing may command around the plan's q (6,): each
+    """The joint angles (n_joints,), (n_joints,) the balancing may command around the plan's q
+    (n_joints,): each
     range less `RANGE_MARGIN` (rad) at both ends, but never tighter than q itself (a joint the
     plan leaves within the margin may stay there, not go further), and never past the range's
     ends. The hold of `balancing_joints` and the braking bound of
@@ -88,25 +89,27 @@ def balancing_joints(
     bounds: tuple[Array, Array] | None = None,
     J: Array | None = None,
 ) -> Array:
-    """Joint offsets (6,) that move the plate by the small displacement ``twist`` (6,)
+    """Joint offsets (n_joints,) that move the plate by the small displacement ``twist`` (6,)
     (linear m, then rotation rad, world axes) from configuration q, the turn about the plate's
-    normal left free (the plate is round): five conditions on six joints, least norm.
+    normal left free (the plate is round): five conditions on the joints, least norm.
 
-    ``bounds``: the angles (6,), (6,) q + dq stays within (default: `range_bounds` of q). A
-    joint whose offset would leave them is held at its bound and the other joints do the
-    motion: plans can end with the wrist's joint 5 less than a degree from its stop, and
-    clipping it alone would turn the plate about another point than the one asked for, or not
-    at all. Where the joints left cannot do the whole motion (a spherical wrist's joint 5 held
-    leaves four joints that tilt or move the plate, for five conditions), the tilt comes first
-    and the plate centre's displacement is met as nearly as the rest allows (`_tilt_first`).
-    ``J``: the Jacobian (6, 6) at q, if the caller has it."""
+    ``bounds``: the angles (n_joints,), (n_joints,) q + dq stays within (default:
+    `range_bounds` of q). A joint whose offset would leave them is held at its bound and the
+    other joints do the motion: plans can end with the wrist's joint 5 less than a degree from
+    its stop, and clipping it alone would turn the plate about another point than the one asked
+    for, or not at all. Where the joints left cannot do the whole motion (a spherical wrist's
+    joint 5 held leaves four joints that tilt or move the plate, for five conditions), the tilt
+    comes first and the plate centre's displacement is met as nearly as the rest allows
+    (`_tilt_first`).
+    ``J``: the Jacobian (6, n_joints) at q, if the caller has it."""
     J = robot.jacobian(q) if J is None else J
     A = np.vstack([J[:3], R_plate[:, :2].T @ J[3:]])  # position and the two tilts
     b = np.concatenate([twist[:3], R_plate[:, :2].T @ twist[3:]])
     low, high = range_bounds(robot, q) if bounds is None else bounds
-    free = np.ones(6, dtype=bool)
-    dq = np.zeros(6)
-    for _ in range(6):
+    n = robot.n_joints
+    free = np.ones(n, dtype=bool)
+    dq = np.zeros(n)
+    for _ in range(n):
         dq[free] = _tilt_first(A[:, free], b - A[:, ~free] @ dq[~free])
         target = np.clip(q + dq, low, high)
         held = free & (target != q + dq)
@@ -214,8 +217,8 @@ class PlateBalancer:
         self.bounces: list[float] = []  # when each detected bounce left the plate, s
         self._pressed_at: float | None = None
         self._poses: deque[tuple[float, Array, Array]] = deque(maxlen=200)
-        self._dq_prev = np.zeros(6)
-        self._twist = np.zeros(6)
+        self._dq_prev = np.zeros(robot.n_joints)
+        self._twist = np.zeros(6)  # the plate's (linear, angular): not per joint
         self._accel = np.zeros(6)
         self._twist_valid = False
         self._plan_velocity = np.zeros(3)
@@ -224,7 +227,9 @@ class PlateBalancer:
         self.limits = c.balance_limits == "always" or (
             c.balance_limits == "compliant" and cfg.robot.end_effector == "compliant"
         )
-        self._brake = np.broadcast_to(np.asarray(cfg.safety.stop_deceleration, float), (6,))
+        self._brake = np.broadcast_to(
+            np.asarray(cfg.safety.stop_deceleration, float), (robot.n_joints,)
+        )
         self.limited_periods = 0  # periods in which the balancing step was scaled down
         # a compliant mount's deflection, from the F/T sensor (`observe_mount`, every period)
         self.mount: MountObserver | None = None
@@ -368,7 +373,7 @@ class PlateBalancer:
         hold: tuple[Array, Array] | None = None,
         J: Array | None = None,
     ) -> Array:
-        """The offsets dq (6,) of this period, their step from the last period's scaled down
+        """The offsets dq (n_joints,) of this period, their step from the last period's scaled down
         (all joints alike, so that the plate still moves the way the law asked, only less far)
         until no joint of the balanced reference qd_d + step / dt is faster than
         ``balance_speed_fraction`` of its limit, or than the plan's own speed there if that is
@@ -421,7 +426,8 @@ class PlateBalancer:
     def offsets(
         self, t: float, sensors: RobotSensors, q_d: Array, qd_d: Array, qdd_d: Array
     ) -> tuple[Array, Array]:
-        """The balanced reference (q, qd) (6,), (6,) for the planned one at time t (s)."""
+        """The balanced reference (q, qd) (n_joints,), (n_joints,) for the planned one at time t
+        (s)."""
         dt = self.dt
         p_meas, R_meas = self.robot.fk(sensors.q)
         # the plate's twist from the encoders, its acceleration over the last period

@@ -100,10 +100,10 @@ class ProtectiveStop:
 
     Attributes:
         t0: when the stop begins, s.
-        q0, qd0: (6,) the state it begins from, rad, rad/s.
-        deceleration: (6,) each joint's constant deceleration, rad/s^2 (>= 0).
-        durations: (6,) how long each joint brakes, s.
-        lower, upper: (6,) the joint ranges, rad.
+        q0, qd0: (n_joints,) the state it begins from, rad, rad/s.
+        deceleration: (n_joints,) each joint's constant deceleration, rad/s^2 (>= 0).
+        durations: (n_joints,) how long each joint brakes, s.
+        lower, upper: (n_joints,) the joint ranges, rad.
         within_ranges: whether every joint comes to rest inside its range.
     """
 
@@ -127,7 +127,8 @@ class ProtectiveStop:
         dynamics=None,
         torque_fraction: float = 1.0,
     ) -> ProtectiveStop:
-        """The stop from (q0, qd0) (6,) at t0 (s) within ``max_deceleration`` (6,) rad/s^2.
+        """The stop from (q0, qd0) (n_joints,) at t0 (s) within ``max_deceleration``
+        (n_joints,) rad/s^2.
 
         With ``dynamics`` (the controller's `DynamicsModel`) the synchronised stop is slowed
         (its duration times 1.2 at a time, up to 30 times) until the model's torque at its
@@ -137,7 +138,7 @@ class ProtectiveStop:
         """
         q0 = np.asarray(q0, dtype=float).copy()
         qd0 = np.asarray(qd0, dtype=float).copy()
-        a_max = np.broadcast_to(np.asarray(max_deceleration, dtype=float), (6,))
+        a_max = np.broadcast_to(np.asarray(max_deceleration, dtype=float), (robot.n_joints,))
         lower, upper = robot.joint_limits[:, 0].copy(), robot.joint_limits[:, 1].copy()
         speed, direction = np.abs(qd0), np.sign(qd0)
         T = float(np.max(speed / a_max))
@@ -170,7 +171,7 @@ class ProtectiveStop:
         return self.t0 + float(np.max(self.durations))
 
     def evaluate(self, t: float) -> tuple[Array, Array, Array]:
-        """The stop's (q, qd, qdd), each (6,), at t (s); before t0 its start state."""
+        """The stop's (q, qd, qdd), each (n_joints,), at t (s); before t0 its start state."""
         s = np.minimum(max(t - self.t0, 0.0), self.durations)
         signed = np.sign(self.qd0) * self.deceleration
         qd = self.qd0 - signed * s
@@ -232,7 +233,7 @@ class SafetySupervisor:
         self._speed = (1.0 + cfg.speed_margin) * robot.velocity_limits
         self._torque = robot.torque_limits
         self._dt = 1.0 / controller.cfg.rate_hz
-        self._saturated_periods = np.zeros(6, dtype=int)
+        self._saturated_periods = np.zeros(robot.n_joints, dtype=int)
         self._last_arrival = -math.inf
         self._armed_since: float | None = None
         self.link_lost_at: float | None = None  # s, when the link was reported lost

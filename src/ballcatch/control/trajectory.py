@@ -8,7 +8,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from ballcatch.planning.quintic import QuinticSegment
-from ballcatch.robot import JOINT_NAMES, Robot
+from ballcatch.robot import Robot
 from ballcatch.robot.kinematics import Array
 
 
@@ -46,9 +46,10 @@ class JointTrajectory:
     def __post_init__(self) -> None:
         if not self.segments:
             raise ValueError("segments: a joint trajectory needs at least one segment")
+        n = self.segments[0].dimension
         for seg in self.segments:
-            if seg.dimension != 6:
-                raise ValueError(f"segments: expected 6 joints, got {seg.dimension}")
+            if seg.dimension != n:
+                raise ValueError(f"segments: expected {n} joints, got {seg.dimension}")
             if not (np.all(np.isfinite(seg.coefficients)) and np.isfinite([seg.t0, seg.t1]).all()):
                 raise ValueError(f"segments: non-finite values in the segment at t={seg.t0}")
         for a, b in zip(self.segments, self.segments[1:], strict=False):
@@ -65,21 +66,27 @@ class JointTrajectory:
 
     @classmethod
     def hold(cls, q: Array, t0: float = 0.0) -> JointTrajectory:
-        """Stay at ``q`` (6,) from t0 on."""
-        zero = np.zeros(6)
+        """Stay at ``q`` (n_joints,) from t0 on."""
+        zero = np.zeros(len(q))
         return cls((QuinticSegment.between(t0, t0 + 1.0, (q, zero, zero), (q, zero, zero)),))
 
     @classmethod
     def rest_to_rest(cls, waypoints: Sequence[Array], durations: Sequence[float], t0: float = 0.0):
-        """Quintic moves from rest to rest through ``waypoints`` (each (6,)), one per duration."""
+        """Quintic moves from rest to rest through ``waypoints`` (each (n_joints,)), one per
+        duration."""
         if len(waypoints) != len(durations) + 1:
             raise ValueError("waypoints: need one more waypoint than durations")
-        zero = np.zeros(6)
+        zero = np.zeros(len(waypoints[0]))
         segments, t = [], float(t0)
         for q_a, q_b, T in zip(waypoints[:-1], waypoints[1:], durations, strict=True):
             segments.append(QuinticSegment.between(t, t + T, (q_a, zero, zero), (q_b, zero, zero)))
             t += T
         return cls(tuple(segments))
+
+    @property
+    def n_joints(self) -> int:
+        """How many joints the trajectory moves."""
+        return self.segments[0].dimension
 
     @property
     def t_start(self) -> float:
@@ -90,22 +97,24 @@ class JointTrajectory:
         return self.segments[-1].t1
 
     def evaluate(self, t: float) -> tuple[Array, Array, Array]:
-        """Desired (q, qd, qdd), each (6,), at time t (s)."""
+        """Desired (q, qd, qdd), each (n_joints,), at time t (s)."""
         if t < self.t_start:
-            return self.segments[0].coefficients[0].copy(), np.zeros(6), np.zeros(6)
+            n = self.n_joints
+            return self.segments[0].coefficients[0].copy(), np.zeros(n), np.zeros(n)
         for seg in self.segments:
             if t <= seg.t1:
                 return seg.evaluate(t)
         q_end = self.segments[-1].evaluate(self.t_end)[0]
-        return q_end, np.zeros(6), np.zeros(6)
+        return q_end, np.zeros(self.n_joints), np.zeros(self.n_joints)
 
     def sample(self, dt: float) -> tuple[Array, Array, Array, Array]:
-        """Times (m,) from t_start to t_end every ``dt`` (end included) and q, qd, qdd (m, 6)."""
+        """Times (m,) from t_start to t_end every ``dt`` (end included) and q, qd, qdd
+        (m, n_joints)."""
         times = np.append(np.arange(self.t_start, self.t_end, dt), self.t_end)
         index = np.searchsorted([s.t1 for s in self.segments], times).clip(
             0, len(self.segments) - 1
         )
-        q, qd, qdd = np.empty((3, len(times), 6))
+        q, qd, qdd = np.empty((3, len(times), self.n_joints))
         for i, seg in enumerate(self.segments):
             mask = index == i
             q[mask], qd[mask], qdd[mask] = seg.evaluate(times[mask])
@@ -127,9 +136,15 @@ def check_joint_limits(
 
     Raises `TrajectoryLimitError` at the first sample (every ``dt`` s) outside the joint ranges
     or speed limits of ``robot``; `TrajectoryStartError` if it does not end at rest, or, given
-    the current joint angles ``q_now`` (6,), if it starts more than ``start_tolerance`` rad away
-    from them on any joint.
+    the current joint angles ``q_now`` (n_joints,), if it starts more than ``start_tolerance``
+    rad away from them on any joint; ValueError if it moves another number of joints than
+    ``robot`` has.
     """
+    if trajectory.n_joints != robot.n_joints:
+        raise ValueError(
+            f"trajectory: moves {trajectory.n_joints} joints, robot {robot.name!r} has "
+            f"{robot.n_joints}"
+        )
     _, qd_end, qdd_end = trajectory.segments[-1].evaluate(trajectory.t_end)
     if np.max(np.abs(qd_end)) > 1e-9 or np.max(np.abs(qdd_end)) > 1e-9:
         raise TrajectoryStartError(
@@ -142,7 +157,7 @@ def check_joint_limits(
         if not np.all(gap <= start_tolerance):
             j = int(np.nanargmax(np.where(np.isfinite(gap), gap, np.inf)))
             raise TrajectoryStartError(
-                f"{JOINT_NAMES[j]}: the trajectory starts {gap[j]:.4f} rad from the current "
+                f"{robot.joint_names[j]}: the trajectory starts {gap[j]:.4f} rad from the current "
                 f"joint angle (tolerance {start_tolerance} rad)"
             )
     times, q, qd, _ = trajectory.sample(dt)
@@ -160,7 +175,13 @@ def check_joint_limits(
                 signed_limit = (
                     limit[j] if quantity == "position" else np.copysign(limit[j], values[k, j])
                 )
-                first = (k, JOINT_NAMES[j], quantity, float(values[k, j]), float(signed_limit))
+                first = (
+                    k,
+                    robot.joint_names[j],
+                    quantity,
+                    float(values[k, j]),
+                    float(signed_limit),
+                )
     if first is not None:
         k, joint, quantity, value, limit = first
         raise TrajectoryLimitError(joint, float(times[k]), quantity, value, limit)

@@ -78,7 +78,7 @@ def ball_offset(world: World) -> Array:
 
 def run_trial(world: World, catcher: Catcher, seconds: float) -> TrialLog:
     """Step the plant for ``seconds`` s with the catcher in the loop."""
-    tau, distance, speed, times = np.zeros(6), [], [], []
+    tau, distance, speed, times = np.zeros(world.robot.n_joints), [], [], []
     for k in range(round(seconds / world.timestep)):
         if k % 2 == 0:
             tau = catcher.control(world.sense()).tau

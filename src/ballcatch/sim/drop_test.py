@@ -98,7 +98,7 @@ def measure_restitution(
         if controller:
             loop.step()
         else:
-            world.step(np.zeros(6))
+            world.step(np.zeros(world.robot.n_joints))
         touching = surface in world.truth_ball_contacts()
         if touching and t_start is None:
             before, t_start = state, world.time

@@ -14,7 +14,7 @@ from ballcatch.sim.world import World
 
 @dataclass(frozen=True)
 class TrackingLog:
-    """Time series of a tracked motion: times (m,) s; q, q_desired, tau (m, 6)."""
+    """Time series of a tracked motion: times (m,) s; q, q_desired, tau (m, n_joints)."""
 
     times: Array
     q: Array
@@ -24,15 +24,16 @@ class TrackingLog:
 
     @property
     def error(self) -> Array:
-        """Tracking error q_desired - q, (m, 6), rad (true joint angles: judged, not sensed)."""
+        """Tracking error q_desired - q, (m, n_joints), rad (true joint angles: judged, not
+        sensed)."""
         return self.q_desired - self.q
 
     def rms_error(self) -> Array:
-        """RMS tracking error per joint (6,), rad."""
+        """RMS tracking error per joint (n_joints,), rad."""
         return np.sqrt(np.mean(self.error**2, axis=0))
 
     def max_error(self) -> Array:
-        """Maximum absolute tracking error per joint (6,), rad."""
+        """Maximum absolute tracking error per joint (n_joints,), rad."""
         return np.max(np.abs(self.error), axis=0)
 
 
@@ -69,7 +70,7 @@ class ControlLoop:
     def __init__(self, world: World, controller: JointController) -> None:
         self.world, self.controller = world, controller
         self.decimation = control_decimation(world, controller)
-        self._tau = np.zeros(6)
+        self._tau = np.zeros(world.robot.n_joints)
         self._count = 0
         self.last = None  # the last ControlOutput
 
@@ -96,8 +97,9 @@ def track(
     decimation = control_decimation(world, controller)
     n_control = round(duration * controller.cfg.rate_hz)
     times = np.empty(n_control)
-    q, q_desired, tau_log = np.empty((3, n_control, 6))
-    saturated = np.zeros(6, dtype=int)
+    n = world.robot.n_joints
+    q, q_desired, tau_log = np.empty((3, n_control, n))
+    saturated = np.zeros(n, dtype=int)
     for k in range(n_control):
         sensors = world.sense()
         out = controller.update(sensors)

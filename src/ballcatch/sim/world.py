@@ -24,7 +24,7 @@ from ballcatch.ball import ball_inertia, magnus_acceleration, spin_decay_torque
 from ballcatch.ball import drag_constant as ball_drag_constant
 from ballcatch.config import ScenarioConfig
 from ballcatch.perception.camera import StereoRig, stereo_rig
-from ballcatch.robot import FT_SITE, JOINT_NAMES, TOOL_SITE, Robot, robot_from_config
+from ballcatch.robot import FT_SITE, TOOL_SITE, Robot, robot_from_config
 from ballcatch.robot.mount import MOUNT_JOINT, add_compliant_mount, with_end_effector
 from ballcatch.sensors import RobotSensors
 from ballcatch.sim.contact import restitution_contact
@@ -167,9 +167,9 @@ class World:
         self.model = build_world(cfg, self.robot, self.cameras)
         self.data = mujoco.MjData(self.model)
         self.rng = rng
-        self._qpos = np.array([self.model.joint(j).qposadr[0] for j in JOINT_NAMES])
-        self._dof = np.array([self.model.joint(j).dofadr[0] for j in JOINT_NAMES])
-        self._actuators = np.array([self.model.actuator(j).id for j in JOINT_NAMES])
+        self._qpos = np.array([self.model.joint(j).qposadr[0] for j in self.robot.joint_names])
+        self._dof = np.array([self.model.joint(j).dofadr[0] for j in self.robot.joint_names])
+        self._actuators = np.array([self.model.actuator(j).id for j in self.robot.joint_names])
         ball_joint = self.model.joint(BALL_BODY)
         self._ball_qpos = ball_joint.qposadr[0]
         self._ball_dof = ball_joint.dofadr[0]
@@ -238,9 +238,9 @@ class World:
         mujoco.mj_forward(self.model, self.data)
 
     def step(self, tau: Array) -> None:
-        """Advance one timestep with joint torques ``tau`` (6,), N m (clipped by MuJoCo to the
-        actuator range), quadratic air drag on the ball and, with ``[ball] spin``, its Magnus
-        force and spin decay torque."""
+        """Advance one timestep with joint torques ``tau`` (n_joints,), N m (clipped by MuJoCo
+        to the actuator range), quadratic air drag on the ball and, with ``[ball] spin``, its
+        Magnus force and spin decay torque."""
         self.data.ctrl[self._actuators] = tau
         if self._drag_k:
             v = self.data.qvel[self._ball_dof : self._ball_dof + 3]
@@ -295,7 +295,7 @@ class World:
         )
 
     def truth_joints(self) -> tuple[Array, Array]:
-        """True joint positions and velocities (6,), (6,)."""
+        """True joint positions and velocities (n_joints,), (n_joints,)."""
         return self.data.qpos[self._qpos].copy(), self.data.qvel[self._dof].copy()
 
     def truth_plate_pose(self) -> tuple[Array, Array]:

@@ -152,7 +152,8 @@ class EpisodeLoop:
 
     def reset(self) -> None:
         """Build the episode: the plant at the throw's release, the controller side at the
-        robot's ``ready`` pose, the cameras, the frame clock and the measurement path."""
+        robot's ``ready`` pose, the cameras, the frame clock and the measurement path (the
+        same seed gives the same episode; `close` a run before resetting for another)."""
         cfg, hooks = self.cfg, self.hooks
         streams = [np.random.default_rng(s) for s in np.random.SeedSequence(self.seed).spawn(4)]
         self.world = world = World(cfg, streams[0])
@@ -211,6 +212,8 @@ class EpisodeLoop:
         """Run one control period: its plant steps from the controller's turn to the next
         one's (the frames and measurements due, the controller at the first, the plant
         stepped after each); True when the episode has ended (then do not step again)."""
+        if self.world is None:
+            raise RuntimeError("episode: reset() first")
         if self._done:
             raise RuntimeError("episode: it has ended; reset() to run another")
         while not self._plant_step():
@@ -265,8 +268,8 @@ class EpisodeLoop:
         self._seq += 1
 
     def close(self) -> None:
-        """Release the hooks', the path's and the image source's resources (also after an
-        error; the episode can still be judged)."""
+        """Release what the hooks (the link's among them) and the image source hold (also
+        after an error; the episode can still be judged)."""
         for hook in self.hooks:
             hook.on_close()
         source = getattr(self, "source", None)

@@ -67,7 +67,8 @@ def test_the_figure_is_drawn_for_a_ball_lost_in_x():
     log = rolled_off_log()
     measurements = np.column_stack([log[::5, 0], log[::5, 0] + 0.01, log[::5, 1:4],
                                     np.zeros((len(log[::5]), 2))])  # fmt: skip
-    episode = types.SimpleNamespace(log=log, result=RESULT, measurements=measurements)
+    result = types.SimpleNamespace(to_dict=lambda: RESULT)  # what an EpisodeResult gives
+    episode = types.SimpleNamespace(log=log, result=result, measurements=measurements)
     out = io.BytesIO()
     plot_trajectory(episode, out, plate_radius=RADIUS)
     png = out.getvalue()

@@ -67,7 +67,7 @@ def run_catch(
         cfg, throw, seed=seed, perception=perception, video_fps=fps if video else None, link=link
     )
     write_episode(episode, out, fps, cfg=cfg)
-    return episode.result
+    return episode.result.to_dict()
 
 
 def run(args: argparse.Namespace) -> int:

@@ -102,7 +102,7 @@ def run_job(job: Job) -> dict:
         table = _table(cfg)
         throw = throw_from_dict(job.throw, f"throw {job.index}")
         episode = run_episode(cfg, throw, seed=job.seed, perception=job.perception, table=table)
-        record["result"] = episode.result
+        record["result"] = episode.result.to_dict()
     except Exception:
         record["error"] = traceback.format_exc()
     return record

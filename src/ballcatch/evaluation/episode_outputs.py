@@ -17,7 +17,8 @@ import numpy as np
 
 from ballcatch.atomic import atomic_path, save_figure, write_json
 from ballcatch.robot.kinematics import Array
-from ballcatch.sim.episode import LOG_COLUMNS, Episode
+from ballcatch.sim.episode import Episode
+from ballcatch.sim.episode_log import EpisodeLog
 
 if TYPE_CHECKING:
     from ballcatch.config import ScenarioConfig
@@ -121,11 +122,11 @@ def write_episode(
         "trajectory": out / "trajectory.png",
     }
     scene = Scene.of(cfg)
-    write_json(paths["result"], episode.result)
+    write_json(paths["result"], episode.result.to_dict())
     write_json(paths["scene"], scene.to_dict())
     with atomic_path(paths["log"]) as tmp:
-        np.savetxt(tmp, episode.log, delimiter=",", header=",".join(LOG_COLUMNS), comments="",
-                   fmt="%.6g")  # fmt: skip
+        np.savetxt(tmp, episode.log.data, delimiter=",", header=",".join(episode.log.columns),
+                   comments="", fmt="%.6g")  # fmt: skip
     with atomic_path(paths["measurements"]) as tmp:
         np.savetxt(tmp, episode.measurements[:, :5], delimiter=",",
                    header="t_capture,t_arrival,x,y,z", comments="", fmt="%.6g")  # fmt: skip
@@ -156,12 +157,12 @@ def phases(result: dict, log: Array, plate_radius: float) -> list[Mark]:
     that is not caught) and reached the ``floor`` after that.
 
     Phases less than 0.5 ms apart share one mark (``release = t_a``). ``log`` is
-    (m, len(LOG_COLUMNS)); ``plate_radius`` m.
+    (m, columns) or an `EpisodeLog`; ``plate_radius`` m.
     """
     from ballcatch.sim.judge import lies_on_plate
 
-    col = {name: i for i, name in enumerate(LOG_COLUMNS)}
-    t = log[:, col["t"]]
+    log = EpisodeLog.of(log)
+    t = log.t
     marks = [Mark(float(t[0]), "release", "-")]
     for key, style in (("t_a", ":"), ("t_b", "--")):
         if result.get(key) is not None:
@@ -189,7 +190,7 @@ def phases(result: dict, log: Array, plate_radius: float) -> list[Mark]:
         last = len(lies) - 1 - int(np.argmax(lies[::-1]))
         if last < len(lies) - 1:
             marks.append(Mark(float(t[last]), "lost", "-"))
-            floor = np.flatnonzero(log[last:, col["ball_on_floor"]] > 0.5)
+            floor = np.flatnonzero(log.column("ball_on_floor")[last:] > 0.5)
             if len(floor):
                 marks.append(Mark(float(t[last + floor[0]]), "floor", ":"))
     merged: list[Mark] = []
@@ -217,10 +218,10 @@ def plot_trajectory(episode: Episode, path, plate_radius: float | None = None) -
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    col = {name: i for i, name in enumerate(LOG_COLUMNS)}
-    log, result = episode.log, episode.result
+    log = EpisodeLog.of(episode.log)
+    result = episode.result.to_dict()  # the record's form, which the replay reads too
     radius = Scene.of().plate_radius if plate_radius is None else float(plate_radius)
-    t = log[:, col["t"]]
+    t = log.column("t")
     marks = phases(result, log, radius)
 
     fig = plt.figure(figsize=(13, 8.5))
@@ -230,15 +231,15 @@ def plot_trajectory(episode: Episode, path, plate_radius: float | None = None) -
     strip = fig.add_subplot(grid[0, 0])
     axes = [fig.add_subplot(grid[i, 0], sharex=strip) for i in range(1, 5)]
     for ax, axis in zip(axes, "xyz", strict=False):
-        ax.plot(t, log[:, col[f"ball_{axis}"]], color="C1", label="ball centre (truth)")
-        ax.plot(t, log[:, col[f"plate_{axis}"]], color="C0", label="plate centre (truth)")
+        ax.plot(t, log.column(f"ball_{axis}"), color="C1", label="ball centre (truth)")
+        ax.plot(t, log.column(f"plate_{axis}"), color="C0", label="plate centre (truth)")
         if len(episode.measurements):
             m = episode.measurements
             ax.plot(m[:, 0], m[:, 2 + "xyz".index(axis)], ".", color="C1", markersize=2,
                     alpha=0.5, label="ball measured (stereo)")  # fmt: skip
         ax.set_ylabel(f"{axis} [m]")
     gap = axes[3]
-    gap.plot(t, 1e3 * log[:, col["ball_gap"]], color="C2")
+    gap.plot(t, 1e3 * log.column("ball_gap"), color="C2")
     gap.axhline(0.0, color="C0", linewidth=1)
     gap.set_ylim(-15.0, 120.0)
     gap.set_ylabel("gap [mm]")
@@ -360,12 +361,12 @@ def _plate_panel(fig, ax, log: Array, radius: float, marks: list[Mark]) -> None:
 
     from ballcatch.sim.judge import lies_on_plate
 
-    col = {name: i for i, name in enumerate(LOG_COLUMNS)}
-    t = log[:, col["t"]]
-    p = log[:, [col["ball_px"], col["ball_py"]]]
-    gap = log[:, col["ball_gap"]]
+    log = EpisodeLog.of(log)
+    t = log.t
+    p = log.ball_on_plate_xy
+    gap = log.column("ball_gap")
     lies = lies_on_plate(log, plate_radius=radius)
-    touching = (log[:, col["ball_on_plate"]] > 0.5) | lies
+    touching = (log.column("ball_on_plate") > 0.5) | lies
     ax.add_patch(Circle((0.0, 0.0), radius, facecolor="0.93", edgecolor="C0", linewidth=2))
     ax.plot([0.0], [0.0], "+", color="C0")
     limit = 1.6 * radius
@@ -426,8 +427,8 @@ def write_snapshots(episode: Episode, path: Path, fps: float, count: int = 8) ->
     import matplotlib.pyplot as plt
 
     r = episode.result
-    t0 = r.get("t_a") or 0.0
-    t1 = (r.get("t_d") or r.get("t_c") or 1.0) + 0.6
+    t0 = r.t_a or 0.0
+    t1 = (r.t_d or r.t_c or 1.0) + 0.6
     times = np.linspace(t0, min(t1, (len(episode.frames) - 1) / fps), count)
     fig, axes = plt.subplots(2, count // 2, figsize=(3 * count // 2, 5))
     for ax, t, k in zip(axes.ravel(), times, range(count), strict=True):

@@ -3,43 +3,13 @@
 `Catcher` puts estimation, planning, motion control and balancing together (paper III-B,
 III-C). It is one side of the wall: it gets ball measurements from perception
 (`BallMeasurement`, when they arrive) and the robot's own `RobotSensors`, and nothing of the
-plant. Its decisions, in simulated time:
-
-* every measurement goes to the `ThrowEstimator` (trigger at t_a, prediction at t_b);
-* at t_b the `CatchPlanner` plans (`ballcatch.planning.planner`). No plan is free
-  (``[planning] timing``): with ``budget`` (the default, deterministic) a plan is made for the
-  reference state ``budget`` s ahead and takes effect then, its work bounded by
-  ``max_builds``; its wall time is measured and a plan that took longer than the budget is
-  counted late. With ``measured`` it is made for the state one latency estimate ahead and
-  takes effect after its measured compute time; a plan that took longer than that estimate
-  arrives too late and is dropped (the estimate grows to what it took); while a call computes
-  the planner takes no other;
-* a decision not to catch is not final (``retry_after_decline``): the planner tries again
-  every ``replan_period`` from the newest prediction while the ball is in the air;
-* beyond the paper, every ``replan_period`` the plan is recomputed from the newest prediction
-  (the drag EKF keeps improving after t_b) until ``replan_cutoff`` before its first contact; a
-  refined plan starts from the old plan's state, so the reference stays continuous;
-* after each rebound contact of a plan the estimator restarts on fresh measurements
-  (`ThrowEstimator.notify_impact`) and, ``rebound_settle`` later, the catch is planned again
-  from that prediction rather than from the impact model (the paper's limiting factor for
-  indirect catches), every ``replan_period`` until ``replan_cutoff`` before it;
-* from the catching contact on, the balancing loop (`plate_balancer`) estimates the ball's
-  position on the plate from the F/T sensor and the cameras and tilts and shifts the plate to
-  bring it to the centre;
-* when the F/T sensor shows that the ball bounced off at the catching contact
-  (``[catching] recatch``), the estimator restarts on fresh measurements and, from
-  ``rebound_settle`` after the bounce, the catch of the rebound is planned every
-  ``replan_period`` (`CatchPlanner.refine_catch`, earliest catch first) until one is adopted or
-  the ball lands on the plate again.
-
-Every torque the catcher returns passes its `SafetySupervisor` (`ballcatch.control.safety`):
-the reference it tracks (with the balancing offsets), the measured state, the torques and the
-measurements' arrival are checked every control period, and on a violation, on measurements
-lost while a catch is in flight, or when the link reports its connection lost
-(`Catcher.on_link_lost`), the supervisor's protective stop takes over for the rest of the
-episode: no more plans, no balancing, every joint braked to rest within its limits and held.
-
-Nothing here depends on which strategy made a plan: the catcher walks its contacts.
+plant. It feeds the `ThrowEstimator`, plans at t_b with the `CatchPlanner` (no plan is free:
+``[planning] timing``), retries after a decline, refines the plan in flight and after each
+rebound, balances the ball from the catching contact on (`plate_balancer`) and re-catches a
+ball that bounced off; every torque it returns passes its `SafetySupervisor`, whose
+protective stop takes over on a violation or a lost link. It walks the plan's contacts and
+never asks which strategy made them. What it decides and when: docs/catching.md, "What the
+catcher decides".
 """
 
 from __future__ import annotations

@@ -4,21 +4,12 @@ Every control period `PlateBalancer.offsets` turns the planned joint reference i
 one: it estimates where the ball is on the plate (``[catching] plate_estimator``: the F/T and
 camera fusion of `plate_estimator`, or the F/T estimate low-pass filtered), asks the balancing
 law (``[catching] balancing``: the LQR of `lqr_balancing`, or the PD law of `balancing`) for a
-tilt and a shift of the plate (the LQR commands their accelerations, integrated here within
-``max_tilt`` and ``max_shift``; the PD law's tilt is smoothed by a critically damped second-
-order filter), and adds the joint offsets that turn the plate by that tilt about the pivot and
-shift it along its surface: dq = J^-1 [d; R delta] (d the plate centre's displacement).
-
-A bounce shows in the F/T sensor: the ball stops pressing on the plate. A resting ball on the
-plant's stiff, restitution-calibrated contact chatters (gaps of up to 13 ms with no force); a gap
-of ``bounce_gap`` (25 ms) is a bounce. While the ball is in the air the law holds tilt and shift;
-the catcher is told (`bounces`) and plans a re-catch of the rebound.
-
-The F/T estimate needs the plate's own linear and angular acceleration: from the encoders (the
-joint velocities through the Jacobian, differenced over one period). The commanded reference's
-acceleration, which the arm follows with a lag, left errors of up to 4 cm in the estimate of a
-ball being balanced (1.3 mm from the encoders; docs/catching.md). Nothing here reads the plant:
-encoders and F/T sensor come in `RobotSensors`.
+tilt and a shift of the plate, and adds the joint offsets that turn the plate by that tilt about
+the pivot and shift it along its surface: dq = J^-1 [d; R delta] (d the plate centre's
+displacement), within the joints' ranges and speeds. A gap of ``bounce_gap`` in the F/T force is
+a bounce: the law holds while the ball is in the air and the catcher plans a re-catch. The plate's
+own acceleration, which the F/T estimate needs, comes from the encoders. Nothing here reads the
+plant. The design and its measurements: docs/catching.md, "After the contact".
 """
 
 from __future__ import annotations

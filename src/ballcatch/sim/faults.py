@@ -1,56 +1,16 @@
-"""Fault injection for one episode, and a ground-truth safety judge of its log.
+"""Fault injection for one episode.
 
 A `Fault` is one kind of fault (`FaultKind`) with its parameters, drawn from the episode's seed
 (`draw_fault`): the same seed gives the same fault, whatever the number of workers. `run_episode`
 (``faults=``) builds a `FaultInjector` from it, an `EpisodeHook` that wraps the parts of the
-loop the fault touches. Each wrapper sits on one side of the wall between plant and controller:
-
-plant side (they may read the simulator's truth, as the cameras and sensors do):
-
-* ``occlusion``: `OccludedSource` hides the ball in one or both cameras for 50-200 ms (no pixel
-  for the ``ideal`` source; a grey occluder painted over the ball in an image);
-* ``false_detections``: `DistractorSource` shows a ball-coloured object (a disc of the ball's
-  colour and image size in an image; for the ``ideal`` source, the tracker reports the
-  object's pixels in both cameras in some frames: a stereo-consistent wrong ball);
-* ``frame_drops``: `FaultyClock` loses frame pairs at random and in bursts;
-* ``latency_spikes``: `FaultyClock` delays the measurements of some frames by tens of ms
-  (first in, first out: a late one holds back the ones behind it, as on a TCP stream);
-* ``ft_noise``: `FaultInjector.sense` adds a bias and bursts of noise to the F/T reading;
-* ``torque_limit``: `FaultInjector.before_step` lowers one joint's actuator limit in the plant
-  (MuJoCo's ``ctrlrange``) by 30 % at a drawn time during the catch; the controller is not
-  told (its belief, ``robot.torque_limits``, stays);
-
-the wire between them: the two link kinds run the episode through the tracker link
-(``run_episode(link="inproc")``, `ballcatch.sim.link_loop`: every frame's message encoded,
-MAC'd and decoded by a `MessageDecoder` before the controller gets it) with the `LinkFaults`
-of `FaultInjector.link_faults`:
-
-* ``link_loss``: the link is lost, either closed (``cut``: `LinkFaults.cut_at`, seen at that
-  frame) or silent (``silent``: `SilentLink` sends nothing for an interval; the link counts as
-  lost after 0.1 s of silence, so a shorter silence only loses measurements); once the link is
-  lost the episode calls `Catcher.on_link_lost`, the safety supervisor trips and its
-  protective stop brings the arm to rest. Drawn before the catching contact (``flight``) or
-  after it (``balancing``), half of each;
-* ``garbage_messages``: `GarbageLink` puts garbage before a frame's message with a drawn
-  probability (random bytes, framed messages of an unknown kind, of a future version, with a
-  NaN, a wrong length, under another token, a copy cut short, a replay of an earlier
-  measurement); the decoder must skip it and let every real message through;
-
-controller side (what the controller believes, never the truth):
-
-* ``calibration_error``: the tracker's camera model (`FaultInjector.tracker_rig`) has each
-  camera's extrinsics off by 2 mm and 0.2 degrees (random directions); the plant's cameras stay;
-* ``model_mismatch``: the controller's dynamics model (`FaultInjector.controller_config`) has
-  link masses and inertias off by up to 20 % (``[robot] mass_mismatch``, ``inertia_mismatch``
-  = 0.2, drawn as the scenario's 5 % are).
-
-The injector's run-time randomness (which frames, the noise) comes from its own generator,
-seeded from the episode seed and the kind, so the episode's other streams (sensor noise, the
-controller model, the image source, the frame clock) are the same as without the fault: a
-faulted episode and the fault-free one of the same seed differ by the fault alone.
-
-Safety is judged in the episode (`ballcatch.sim.safety_judge.safety_violations`, into
-``result.safety``), as for every episode.
+loop the fault touches, each on one side of the wall: on the plant side the image source
+(``occlusion``, ``false_detections``), the frame clock (``frame_drops``, ``latency_spikes``),
+the F/T reading (``ft_noise``) and the plant's torque limit (``torque_limit``); on the wire the
+tracker link's bytes (``link_loss``, ``garbage_messages``, through `ballcatch.sim.link_loop`);
+on the controller side what it believes (``calibration_error``: the tracker's camera model;
+``model_mismatch``: the controller's dynamics model). The injector's randomness is its own
+stream, so a faulted episode differs from the fault-free one of the same seed by the fault
+alone. Every kind with its parameters: docs/reliability.md, "The faults".
 """
 
 from __future__ import annotations

@@ -1,45 +1,14 @@
 """The tracker link in the episode's loop: measurements reach the controller through the wire.
 
 `LinkHook` puts a link into an episode's loop (`ballcatch.sim.episode_hooks`). With
-``run_episode(..., link="tcp")`` (``ballcatch catch --link``) the tracker side and the
-controller side are two processes joined by the real TCP link of `ballcatch.perception.link`:
-
-* the episode process (plant, cameras, controller) hands every frame pair, as the camera
-  source made it, to a **tracker process** (``multiprocessing`` spawn, over a pipe: the camera
-  cable). The tracker process runs its own `StereoTracker` and sends the result through a
-  `MeasurementSender` (a measurement, or a heartbeat for a frame without one; its hello first);
-* the episode process receives with a `MeasurementReceiver` (loopback, a random token per
-  episode) and the controller gets only what the receiver decoded.
-
-Time. The plant is simulated, the link is real. Each frame is one exchange: the episode
-process waits until the receiver has decoded every byte the tracker process sent for the
-frame (the tracker reports its byte count over the pipe) before it simulates on. A
-measurement becomes available to the controller at simulated time
-``t_capture + max(nominal latency, measured latency)``, where the nominal latency is the
-scenario's (``cameras.latency`` + jitter, drawn as in-process) and the measured one is the wall
-time from the tracker process receiving the frame to the receiver stamping the message: the
-tracking and the link are not free; when they are slower than the model, the measurement
-arrives later in simulated time (counted ``late_measurements``).
-
-Liveness in simulated time: the link is lost when the receiver reports `connection_lost`
-(the tracker process closed, crashed or its socket failed) or when no valid message arrived
-for ``silence_timeout`` simulated s (a tracker that sends only garbage or nothing); the episode
-then calls ``catcher.on_link_lost(t)`` once.
-
-Determinism: the frames, the tracker's results, which messages arrive and their values are
-the same in every run (positions travel as f64; the quality as f32, which the controller does
-not use); so is the nominal arrival time. What is not: the measured latency. While it stays
-below the nominal one (loopback: well under a millisecond against 10 ms), an episode's
-outcome is reproducible and the same as in-process; on a loaded machine a late measurement
-shifts its arrival and may change the outcome. A wall-clock failure (a hung tracker process:
-``wait_timeout``) is not reproducible either.
-
-Faults: `LinkFaults` acts on the bytes of each frame in the tracker process (``corrupt``:
-replace, garble or drop them) and can cut the connection (``cut_at``). ``link="inproc"`` runs
-the same exchange without processes or sockets (encode, the faults, a `MessageDecoder`) and
-with the nominal latency only, for reproducible campaigns of many episodes: the fault
-campaign's ``link_loss`` and ``garbage_messages`` kinds run their episodes that way
-(`ballcatch.sim.faults.FaultInjector.link_faults`).
+``link="tcp"`` (``ballcatch catch --link``) the tracker runs in its own process, gets every frame
+pair over a pipe, and sends its results through the real TCP link of `ballcatch.perception.link`;
+the controller gets only what the receiver decoded, at simulated time ``t_capture + max(nominal
+latency, measured latency)``, and the link counts as lost when the receiver reports it or after
+``silence_timeout`` simulated s without a valid message (then ``catcher.on_link_lost``).
+``link="inproc"`` runs the same exchange (encoding, `LinkFaults`, a `MessageDecoder`) without
+processes or sockets and with the nominal latency only, for reproducible campaigns. What is and
+is not reproducible, and why: docs/link-protocol.md, "The link in the episode loop".
 """
 
 from __future__ import annotations

@@ -21,8 +21,6 @@ Typical use::
 
 from __future__ import annotations
 
-import dataclasses
-import functools
 import math
 import numbers
 import os
@@ -32,7 +30,7 @@ import stat
 import tomllib
 import typing
 from collections.abc import Callable, Iterable, Mapping
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from typing import Annotated, Any, ClassVar, Literal, NoReturn, TypeVar
 
 import annotated_types
@@ -67,7 +65,6 @@ __all__ = [
     "RobotConfig",
     "SafetyConfig",
     "ScenarioConfig",
-    "Section",
     "WorldConfig",
     "config_from_dict",
     "config_to_dict",
@@ -1628,99 +1625,3 @@ def save_config(cfg: ScenarioConfig, path: str | os.PathLike[str]) -> None:
     from ballcatch.atomic import write_atomic
 
     write_atomic(path, tomli_w.dumps(config_to_dict(cfg)))
-
-
-# --------------------------------------------------------------------------------------------
-# Frozen dataclasses validated alike (`ballcatch.sim.synthetic.SyntheticImageConfig`)
-# --------------------------------------------------------------------------------------------
-
-
-def bounded(
-    default: Any,
-    *,
-    gt: float | None = None,
-    ge: float | None = None,
-    lt: float | None = None,
-    le: float | None = None,
-    cap: float | None = None,
-) -> Any:
-    """A `Section` dataclass field with a default and range limits (``cap``: as `Cap`) stored
-    in its metadata."""
-    if (gt is not None and ge is not None) or (lt is not None and le is not None):
-        raise TypeError("give at most one lower (gt/ge) and one upper (lt/le) bound")
-    meta: dict[str, Any] = {}
-    if gt is not None or ge is not None:
-        meta["min"] = gt if gt is not None else ge
-        meta["min_exclusive"] = gt is not None
-    if lt is not None or le is not None:
-        meta["max"] = lt if lt is not None else le
-        meta["max_exclusive"] = lt is not None
-    if cap is not None:
-        meta["cap"] = cap
-    return field(default=default, metadata=meta)
-
-
-def one_of(default: str, *choices: str) -> Any:
-    """A `Section` string field with a default that must be one of ``choices`` (default
-    included)."""
-    return field(default=default, metadata={"choices": (default, *choices)})
-
-
-def _in_range(x: float, meta: Mapping[str, Any]) -> bool:
-    lo, hi = meta.get("min"), meta.get("max")
-    if lo is not None and (x <= lo if meta.get("min_exclusive") else x < lo):
-        return False
-    return hi is None or (x < hi if meta.get("max_exclusive") else x <= hi)
-
-
-def _coerce(value: Any, tp: Any, path: str) -> Any:
-    """Check ``value`` against annotation ``tp``; return it converted (int->float, list->tuple)."""
-    converters: dict[Any, Callable[[Any], Any]] = {**_ITEM_CONVERTERS, bool: _to_bool}
-    if tp in converters:
-        try:
-            return converters[tp](value)
-        except PydanticCustomError as error:
-            raise ConfigError(path, str(error)) from None
-    if typing.get_origin(tp) is tuple:
-        args = typing.get_args(tp)
-        if not isinstance(value, list | tuple) or len(value) != len(args):
-            got = len(value) if isinstance(value, list | tuple) else _describe(value)
-            raise ConfigError(path, f"expected {len(args)} numbers, got {got}")
-        return tuple(
-            _coerce(v, t, f"{path}[{i}]") for i, (v, t) in enumerate(zip(value, args, strict=True))
-        )
-    raise TypeError(f"{path}: unsupported field type {tp!r}")  # programming error, not config
-
-
-@functools.cache
-def _hints(cls: type) -> dict[str, Any]:
-    return typing.get_type_hints(cls)
-
-
-class Section:
-    """Mixin of a frozen dataclass: validate and normalise its fields after construction
-    (`bounded`, `one_of` metadata), with the messages of `ConfigModel`. ``_section`` is the
-    prefix of error paths."""
-
-    _section: ClassVar[str] = ""
-
-    def __post_init__(self) -> None:
-        hints = _hints(type(self))
-        for f in dataclasses.fields(self):  # type: ignore[arg-type]
-            path = _join(self._section, f.name)
-            value = _coerce(getattr(self, f.name), hints[f.name], path)
-            choices = f.metadata.get("choices")
-            if choices is not None and value not in choices:
-                raise ConfigError(path, f"must be one of {', '.join(choices)}, got {value!r}")
-            limits = _range_text(f.metadata)
-            items = value if isinstance(value, tuple) else (value,)
-            if limits is not None:
-                for x in items:
-                    if not _in_range(x, f.metadata):
-                        raise ConfigError(path, f"must be {limits}, got {_fmt(x)}")
-            cap = f.metadata.get("cap")
-            if cap is not None:
-                for x in items:
-                    if x > cap:
-                        raise ConfigError(path, f"must be <= {_fmt(cap)}, got {_fmt(x)}")
-            object.__setattr__(self, f.name, value)  # frozen: store converted value

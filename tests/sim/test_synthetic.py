@@ -10,7 +10,7 @@ import mujoco
 import numpy as np
 import pytest
 
-from ballcatch.config import ConfigError, ScenarioConfig
+from ballcatch.config import ConfigError, ScenarioConfig, replace
 from ballcatch.perception.camera import stereo_rig
 from ballcatch.perception.sphere import sphere_ellipse
 from ballcatch.sim.synthetic import (
@@ -68,9 +68,7 @@ def ellipse_of(camera, p):
 
 # ---- geometry ---------------------------------------------------------------------------------
 def test_outline_is_the_perspective_ellipse(cameras):
-    flat = dataclasses.replace(
-        CLEAN, ambient=1.0, headlight_diffuse=0.0, light_diffuse=0.0, specular=0.0
-    )
+    flat = replace(CLEAN, ambient=1.0, headlight_diffuse=0.0, light_diffuse=0.0, specular=0.0)
     for camera in cameras:
         lit = SyntheticImager(camera, RADIUS, CLEAN, np.random.default_rng(0))
         unlit = SyntheticImager(camera, RADIUS, flat, np.random.default_rng(0))
@@ -202,7 +200,7 @@ def test_noise_is_gaussian_of_the_configured_std_and_off_when_zero(cameras):
     first = clean.render(p)
     np.testing.assert_array_equal(first, clean.render(p))  # noise off: exactly repeatable
     noisy = SyntheticImager(
-        cameras[0], RADIUS, dataclasses.replace(CLEAN, noise_std=4.0), np.random.default_rng(0)
+        cameras[0], RADIUS, replace(CLEAN, noise_std=4.0), np.random.default_rng(0)
     )
     a, b = noisy.render(p), noisy.render(p)
     assert np.any(a != b)  # fresh noise every frame
@@ -275,7 +273,7 @@ def extents(mask, u, w):
 
 def test_motion_blur_smears_the_ball_along_its_image_velocity(cameras):
     camera = cameras[0]
-    config = dataclasses.replace(CLEAN, exposure=0.01)
+    config = replace(CLEAN, exposure=0.01)
     p, v = np.array([0.5, 0.8, 1.0]), np.array([6.0, -2.0, 3.0])
     travel = np.subtract(*camera.project(np.array([p + 0.005 * v, p - 0.005 * v])))
     length = np.linalg.norm(travel)
@@ -292,7 +290,7 @@ def test_motion_blur_smears_the_ball_along_its_image_velocity(cameras):
         blurred = SyntheticImager(
             camera,
             RADIUS,
-            dataclasses.replace(config, blur_method=method),
+            replace(config, blur_method=method),
             np.random.default_rng(0),
         )
         results[method] = layer_moments(blurred.ball_layer(p, v))
@@ -322,8 +320,8 @@ def test_no_blur_without_velocity_or_exposure(cameras):
     p, v = (0.35, 1.2, 1.4), np.array([1.0, -7.0, 3.0])
     sharp = SyntheticImager(cameras[1], RADIUS, CLEAN, np.random.default_rng(0)).render(p)
     for config in (
-        dataclasses.replace(CLEAN, motion_blur=False),
-        dataclasses.replace(CLEAN, exposure=0.0),
+        replace(CLEAN, motion_blur=False),
+        replace(CLEAN, exposure=0.0),
     ):
         imager = SyntheticImager(cameras[1], RADIUS, config, np.random.default_rng(0))
         np.testing.assert_array_equal(imager.render(p, v), sharp)

@@ -31,14 +31,23 @@ import colorsys
 import math
 from dataclasses import dataclass
 from statistics import NormalDist
-from typing import ClassVar
+from typing import Annotated, ClassVar, Literal
 
 import cv2
 import mujoco
 import numpy as np
 from numpy.typing import NDArray
+from pydantic import Field, model_validator
 
-from ballcatch.config import Section, bounded, one_of
+from ballcatch.config import (
+    Bool,
+    Choice,
+    ConfigModel,
+    Float,
+    Int,
+    Items,
+    invalid,
+)
 from ballcatch.perception.camera import PinholeCamera
 from ballcatch.sim.render import render_camera
 from ballcatch.sim.world import BALL_BODY, World
@@ -72,63 +81,79 @@ _RIM_SAMPLES = 64
 _SMALL_BOX_PX = 1024
 
 
-@dataclass(frozen=True)
-class SyntheticImageConfig(Section):
-    """How the synthetic images are made. Lights are in the world frame.
+_Level = Annotated[Float, Field(ge=0.0, le=1.0)]
 
-    Attributes:
-        noise_std: sensor noise std, grey levels (of 255), >= 0; 0 for noise-free images.
-        exposure: exposure time, s, >= 0.
-        motion_blur: draw the ball smeared over the exposure when a velocity is given.
-        blur_method: ``kernel``: the ball at mid-exposure convolved with the segment its image
-            centre travels over the exposure (fast); ``subframes``: the ball ray cast at
-            sub-frames spread over the exposure and averaged (also follows its change of size).
-            The kernel needs both ends of the exposure in front of the camera, else sub-frames.
-        blur_step_px: largest image travel of the ball between two blur sub-frames, px, > 0.
-        max_blur_subframes: most sub-frames averaged for motion blur, >= 1.
-        supersampling: rays per pixel side on the ball's outline, >= 1 (4: 16 rays).
-        n_clutter: number of 2D shapes of other colours painted into the background, >= 0.
-        n_distractors: number of ball-coloured boxes and cones on the floor, >= 0.
-        distractor_region: (x_min, x_max, y_min, y_max) of the floor where distractors stand, m.
-        distractor_hue_jitter: largest hue change of a distractor from the ball's albedo,
-            fraction of the hue circle, >= 0.
-        albedo: the ball's RGB albedo, each in [0, 1] (MuJoCo's ball rgba).
-        ambient: ambient light, >= 0 (MuJoCo headlight ambient).
-        headlight_diffuse: diffuse light along the camera's optical axis, >= 0.
-        light_direction: direction in which the scene's directional light travels, world frame.
-        light_diffuse: its diffuse intensity, >= 0.
-        specular: its specular intensity times the ball's specularity, >= 0.
-        shininess: Blinn-Phong exponent, > 0.
-    """
+
+class SyntheticImageConfig(ConfigModel):
+    """How the synthetic images are made. Lights are in the world frame. Change fields with
+    `ballcatch.config.replace`."""
 
     _section: ClassVar[str] = "synthetic"
 
-    noise_std: float = bounded(2.0, ge=0.0)  # grey levels
-    exposure: float = bounded(0.002, ge=0.0)  # s
-    motion_blur: bool = True
-    blur_method: str = one_of("kernel", "subframes")
-    blur_step_px: float = bounded(1.0, gt=0.0)  # px
-    max_blur_subframes: int = bounded(32, ge=1)
-    supersampling: int = bounded(4, ge=1)
-    n_clutter: int = bounded(0, ge=0)
-    n_distractors: int = bounded(0, ge=0)
-    distractor_region: tuple[float, float, float, float] = (-1.0, 2.0, -1.5, 2.0)  # m
-    distractor_hue_jitter: float = bounded(0.01, ge=0.0)
-    albedo: tuple[float, float, float] = bounded(MUJOCO_BALL_RGB, ge=0.0, le=1.0)
-    ambient: float = bounded(0.3, ge=0.0)
-    headlight_diffuse: float = bounded(0.6, ge=0.0)
-    light_direction: tuple[float, float, float] = (0.0, -0.3, -1.0)
-    light_diffuse: float = bounded(0.7, ge=0.0)
-    specular: float = bounded(0.15, ge=0.0)
-    shininess: float = bounded(64.0, gt=0.0)
+    noise_std: Float = Field(
+        2.0, ge=0.0, description="sensor noise std, grey levels (of 255); 0 for noise-free images"
+    )
+    exposure: Float = Field(0.002, ge=0.0, description="exposure time, s")
+    motion_blur: Bool = Field(
+        True, description="draw the ball smeared over the exposure when a velocity is given"
+    )
+    blur_method: Annotated[Literal["kernel", "subframes"], Choice] = Field(
+        "kernel",
+        description="kernel: the ball at mid-exposure convolved with the segment its image "
+        "centre travels over the exposure (fast); subframes: the ball ray cast at sub-frames "
+        "spread over the exposure and averaged (also follows its change of size). The kernel "
+        "needs both ends of the exposure in front of the camera, else sub-frames",
+    )
+    blur_step_px: Float = Field(
+        1.0, gt=0.0, description="largest image travel of the ball between two blur sub-frames, px"
+    )
+    max_blur_subframes: Int = Field(
+        32, ge=1, description="most sub-frames averaged for motion blur"
+    )
+    supersampling: Int = Field(
+        4, ge=1, description="rays per pixel side on the ball's outline (4: 16 rays)"
+    )
+    n_clutter: Int = Field(
+        0, ge=0, description="number of 2D shapes of other colours painted into the background"
+    )
+    n_distractors: Int = Field(
+        0, ge=0, description="number of ball-coloured boxes and cones on the floor"
+    )
+    distractor_region: Annotated[tuple[Float, Float, Float, Float], Items(4)] = Field(
+        (-1.0, 2.0, -1.5, 2.0),
+        description="(x_min, x_max, y_min, y_max) of the floor where distractors stand, m",
+    )
+    distractor_hue_jitter: Float = Field(
+        0.01,
+        ge=0.0,
+        description="largest hue change of a distractor from the ball's albedo, fraction of the "
+        "hue circle",
+    )
+    albedo: Annotated[tuple[_Level, _Level, _Level], Items(3)] = Field(
+        MUJOCO_BALL_RGB, description="the ball's RGB albedo, each in [0, 1] (MuJoCo's ball rgba)"
+    )
+    ambient: Float = Field(0.3, ge=0.0, description="ambient light (MuJoCo headlight ambient)")
+    headlight_diffuse: Float = Field(
+        0.6, ge=0.0, description="diffuse light along the camera's optical axis"
+    )
+    light_direction: Annotated[tuple[Float, Float, Float], Items(3)] = Field(
+        (0.0, -0.3, -1.0),
+        description="direction in which the scene's directional light travels, world frame",
+    )
+    light_diffuse: Float = Field(0.7, ge=0.0, description="its diffuse intensity")
+    specular: Float = Field(
+        0.15, ge=0.0, description="its specular intensity times the ball's specularity"
+    )
+    shininess: Float = Field(64.0, gt=0.0, description="Blinn-Phong exponent")
 
-    def __post_init__(self) -> None:
-        super().__post_init__()
+    @model_validator(mode="after")
+    def _consistent(self) -> SyntheticImageConfig:
         if math.hypot(*self.light_direction) == 0.0:
-            raise ValueError("synthetic.light_direction: must not be zero")
+            invalid("must not be zero", "light_direction")
         x0, x1, y0, y1 = self.distractor_region
         if not (x0 < x1 and y0 < y1):
-            raise ValueError("synthetic.distractor_region: need x_min < x_max and y_min < y_max")
+            invalid("need x_min < x_max and y_min < y_max", "distractor_region")
+        return self
 
 
 @dataclass(frozen=True)

@@ -27,8 +27,8 @@ DEFAULT_OUT = Path(__file__).resolve().parents[1] / "out" / "bench" / "ablation.
 VARIANTS = {
     "default": {},
     "the paper's strategies only (no moving contact)": {"strategy_set": "paper"},
-    "no exit velocities in turn (least load first)": {"diverse_candidates": False},
-    "no forward exit speed (straight up)": {"exit_forward": (0.0,)},
+    "no exit velocities in turn (least load first)": {"moving": {"diverse_candidates": False}},
+    "no forward exit speed (straight up)": {"moving": {"exit_forward": (0.0,)}},
     "no free turn about the normal": {"free_turn": False},
     "no joint-shaped stop": {"stop_shapes": ("cartesian",)},
     "no gentle stop (paper's 30 m/s^2)": {"min_stop_time": 0.0},

@@ -14,6 +14,7 @@ from hypothesis import strategies as st
 from pydantic import ValidationError
 
 from ballcatch.config import (
+    STRATEGY_SETTINGS,
     BallConfig,
     CameraConfig,
     CatchRegionConfig,
@@ -315,21 +316,26 @@ def test_controller_rate_must_divide_the_plant_rate() -> None:
 def test_the_planning_section_takes_lists_and_names_bad_entries(tmp_path: Path) -> None:
     path = tmp_path / "planning.toml"
     path.write_text(
-        '[planning]\nstrategies = ["moving", "direct"]\nexit_up = [0.5, 1.0]\ntiming = "measured"\n'
+        '[planning]\nstrategies = ["moving", "direct"]\ntiming = "measured"\n'
+        "[planning.moving]\nexit_up = [0.5, 1.0]\n"
     )
     cfg = load_config(path)
     assert cfg.planning.strategies == ("moving", "direct")
-    assert cfg.planning.exit_up == (0.5, 1.0) and cfg.planning.timing == "measured"
+    assert cfg.planning.moving.exit_up == (0.5, 1.0) and cfg.planning.timing == "measured"
     for text, field, reason in (
-        ("exit_up = [1.0, -2]", "planning.exit_up", ">= 0"),
-        ("exit_up = 1.5", "planning.exit_up", "expected a list"),
-        ("exit_forward = []", "planning.exit_forward", "at least one speed"),
-        ('stop_shapes = ["cartesian", "spiral"]', "planning.stop_shapes", "spiral"),
-        ('timing = "fast"', "planning.timing", "budget, measured"),
-        ("budget = 0", "planning.budget", "> 0"),
-        ('strategies = ["direct", 3]', "planning.strategies[1]", "expected a string"),
+        ("[planning.moving]\nexit_up = [1.0, -2]", "planning.moving.exit_up", ">= 0"),
+        ("[planning.moving]\nexit_up = 1.5", "planning.moving.exit_up", "expected a list"),
+        (
+            "[planning.moving]\nexit_forward = []",
+            "planning.moving.exit_forward",
+            "at least one speed",
+        ),
+        ('[planning]\nstop_shapes = ["cartesian", "spiral"]', "planning.stop_shapes", "spiral"),
+        ('[planning]\ntiming = "fast"', "planning.timing", "budget, measured"),
+        ("[planning]\nbudget = 0", "planning.budget", "> 0"),
+        ('[planning]\nstrategies = ["direct", 3]', "planning.strategies[1]", "expected a string"),
     ):
-        path.write_text(f"[planning]\n{text}\n")
+        path.write_text(f"{text}\n")
         with pytest.raises(ConfigError) as info:
             load_config(path)
         assert info.value.field_path.startswith(field) and reason in str(info.value), text
@@ -343,6 +349,42 @@ def test_an_unknown_strategy_is_refused_naming_the_field(robot, lut_table) -> No
     cfg = replace(cfg, planning=replace(cfg.planning, strategies=("direct", "teleport")))
     with pytest.raises(ConfigError, match=r"planning.strategies: unknown strategy 'teleport'"):
         CatchPlanner.from_config(cfg, robot, lut_table, DynamicsModel(robot))
+
+
+def test_a_strategy_owns_its_settings_and_old_flat_keys_say_where_they_went(
+    tmp_path: Path,
+) -> None:
+    from ballcatch.planning.strategies.indirect import IndirectSettings
+    from ballcatch.planning.strategies.moving import MovingSettings
+
+    planning = ScenarioConfig().planning
+    assert planning.moving == MovingSettings() and planning.indirect == IndirectSettings()
+    assert STRATEGY_SETTINGS["moving"] is MovingSettings
+    assert "moving" not in planning.model_fields_set  # defaults are not set
+    path = tmp_path / "moved.toml"
+    for table, key, value in (
+        ("moving", "exit_up", "[1.0]"),
+        ("moving", "refinable_transfer", "0.2"),
+        ("indirect", "second_contact_step", "0.5"),
+    ):
+        path.write_text(f"[planning]\n{key} = {value}\n")
+        with pytest.raises(ConfigError) as info:
+            load_config(path)
+        assert str(info.value) == f"{path}: planning.{key}: moved to [planning.{table}] {key}"
+        with pytest.raises(ConfigError, match=rf"^planning\.{key}: moved to \[planning\.{table}\]"):
+            config_from_dict({"planning": {key: 1.0}})
+        path.write_text(f"[planning.{table}]\n{key} = {value}\n")
+        cfg = load_config(path)
+        assert getattr(cfg.planning, table) != getattr(ScenarioConfig().planning, table)
+        save_config(cfg, tmp_path / "again.toml")
+        assert load_config(tmp_path / "again.toml") == cfg
+    with pytest.raises(ConfigError, match=r"^planning\.moving: expected a table"):
+        config_from_dict({"planning": {"moving": 3}})
+    with pytest.raises(ConfigError, match=r"^planning\.indirect\.second_contact_step: must be > 0"):
+        config_from_dict({"planning": {"indirect": {"second_contact_step": 0.0}}})
+    changed = replace(planning, moving={"exit_up": (0.5,)})
+    assert changed.moving.exit_up == (0.5,) and changed.moving.exit_forward == (0.0, 0.15)
+    assert changed.indirect == planning.indirect
 
 
 def test_a_strategy_set_fixes_only_what_the_scenario_does_not_set(tmp_path: Path) -> None:

@@ -50,6 +50,7 @@ from pydantic_core import PydanticCustomError
 from ballcatch.planning.strategy_sets import SET_SETTINGS, STRATEGY_SETS
 
 __all__ = [
+    "STRATEGY_SETTINGS",
     "BallConfig",
     "CameraConfig",
     "CatchRegionConfig",
@@ -78,6 +79,7 @@ __all__ = [
     "replace",
     "save_config",
     "scenario_for",
+    "strategy_settings",
 ]
 
 _INT64_MAX = 2**63 - 1  # TOML integers are signed 64-bit
@@ -301,6 +303,17 @@ class ConfigModel(InputModel):
         except ValidationError as error:
             raise from_validation_error(error, prefix=self._section, model=type(self)) from None
 
+    @classmethod
+    def _tables(cls) -> Mapping[str, type[ConfigModel]]:
+        """Sub-tables beyond the declared fields, by name (`PlanningConfig`: the strategies'
+        settings)."""
+        return {}
+
+    @classmethod
+    def _moved(cls, key: str) -> str | None:
+        """Why ``key``, not a field, is refused when it is a field that moved, or None."""
+        return None
+
 
 Model = TypeVar("Model", bound=BaseModel)
 
@@ -310,11 +323,16 @@ def replace(model: Model, **changes: Any) -> Model:
     valid). The fields ``model`` was given and those changed count as set
     (``model_fields_set``); the others keep taking their defaults (and a strategy set's
     settings, `PlanningConfig`)."""
-    unknown = [name for name in changes if name not in type(model).model_fields]
+    known = (*type(model).model_fields, *(model.model_extra or {}))
+    unknown = [name for name in changes if name not in known]
     if unknown:
         raise TypeError(f"{type(model).__name__} has no field {unknown[0]!r}")
     data = {name: getattr(model, name) for name in model.model_fields_set}
-    data.update(changes)
+    for name, change in changes.items():
+        current = getattr(model, name)
+        if isinstance(current, BaseModel) and isinstance(change, Mapping):
+            change = replace(current, **change)  # a sub-table's fields changed
+        data[name] = change
     return type(model)(**data)
 
 
@@ -1038,8 +1056,32 @@ class CatchingConfig(ConfigModel):
         return self
 
 
-ExitUp = Annotated[Float, Field(ge=0.0), Cap(50.0)]
-ExitForward = Annotated[Float, Field(ge=-50.0, le=50.0)]
+#: Each strategy's settings model by the strategy's name, read from the sub-table
+#: ``[planning.<name>]`` (`PlanningConfig`); filled by `strategy_settings` in the strategies'
+#: modules when `ballcatch.planning.strategies` is imported.
+STRATEGY_SETTINGS: dict[str, type[ConfigModel]] = {}
+
+Settings = TypeVar("Settings", bound="ConfigModel")
+
+
+def strategy_settings(name: str) -> Callable[[type[Settings]], type[Settings]]:
+    """Class decorator: register a strategy's settings model as ``[planning.<name>]`` (its
+    ``_section`` is ``planning.<name>``, the prefix of its error paths)."""
+
+    def add(cls: type[Settings]) -> type[Settings]:
+        if name in STRATEGY_SETTINGS and STRATEGY_SETTINGS[name] is not cls:
+            raise ValueError(f"strategy settings {name!r} registered twice")
+        cls._section = f"planning.{name}"
+        STRATEGY_SETTINGS[name] = cls
+        return cls
+
+    return add
+
+
+def _strategy_tables() -> Mapping[str, type[ConfigModel]]:
+    import ballcatch.planning.strategies  # noqa: F401  (registers the strategies' settings)
+
+    return STRATEGY_SETTINGS
 
 
 class PlanningConfig(ConfigModel):
@@ -1047,7 +1089,10 @@ class PlanningConfig(ConfigModel):
 
     The fields come in three groups: strategies and timing (``strategy_set`` to
     ``replan_window``), the paper's planner (``deceleration`` to ``min_stop_height``), and the
-    moving first contact and the second contact beyond the paper (``free_turn`` on).
+    moving first contact and the second contact beyond the paper (``free_turn`` on). A
+    strategy's own settings are its sub-table, ``[planning.<strategy>]``, read into the model it
+    registers (`strategy_settings`): ``cfg.planning.moving.exit_up``; a strategy that
+    registers none has no sub-table.
 
     A strategy set (`ballcatch.planning.strategy_sets.SET_SETTINGS`; ``paper``: the paper's
     stop, no free turn, its search, and a 0.1 s budget, as its plans take 30-200 ms) brings its
@@ -1057,6 +1102,46 @@ class PlanningConfig(ConfigModel):
     """
 
     _section: ClassVar[str] = "planning"
+    #: the strategies' sub-tables are kept as extra fields (each an instance of its model)
+    model_config = ConfigDict(extra="allow")
+
+    def __init__(self, **data: Any) -> None:
+        tables = _strategy_tables()
+        for key, value in data.items():
+            if key in type(self).model_fields:
+                continue
+            if key in tables:
+                if isinstance(value, Mapping):
+                    data[key] = _from_dict(tables[key], value, _join(self._section, key))
+                elif not isinstance(value, tables[key]):
+                    raise ConfigError(
+                        _join(self._section, key),
+                        f"expected {tables[key].__name__}, got {_describe(value)}",
+                    )
+                continue
+            moved = self._moved(key)
+            if moved is not None:
+                raise ConfigError(_join(self._section, key), moved)
+            names = ", ".join([*type(self).model_fields, *tables])
+            raise ConfigError(self._section, f"unknown field {key!r} (known: {names})")
+        super().__init__(**data)
+        extra = self.__pydantic_extra__
+        assert extra is not None
+        for name, model in tables.items():
+            if name not in extra:
+                extra[name] = model()  # its defaults, not set
+
+    @classmethod
+    def _tables(cls) -> Mapping[str, type[ConfigModel]]:
+        return _strategy_tables()
+
+    @classmethod
+    def _moved(cls, key: str) -> str | None:
+        """Where a key that belongs to a strategy's sub-table went, or None."""
+        for name, model in _strategy_tables().items():
+            if key in model.model_fields:
+                return f"moved to [planning.{name}] {key}"
+        return None
 
     strategy_set: Annotated[Literal[tuple(STRATEGY_SETS)], Choice] = Field(  # type: ignore[valid-type]
         next(iter(STRATEGY_SETS)),
@@ -1169,26 +1254,10 @@ class PlanningConfig(ConfigModel):
     level_time: Float = Field(
         0.15, gt=0.0, description="least time from the catch to a level plate, s"
     )
-    second_contact_speed: Float = Field(
-        1.0,
-        gt=0.0,
-        description="slowest downward ball speed at which an indirect catch's second contact "
-        "is tried, m/s",
-    )
-    second_contact_step: Float = Field(
-        0.25, gt=0.0, description="the step of that speed from there, m/s"
-    )
     min_transfer: Float = Field(
         0.1,
         gt=0.0,
         description="least time from a rebound to the catch, s (the paper's indirect catch)",
-    )
-    refinable_transfer: Float = Field(
-        0.16,
-        ge=0.0,
-        description="least time from a moving rebound to the catch, s: time for the closed "
-        "loop to measure the rebound; a catch sooner than catching.rebound_settle + the budget "
-        "+ replan_cutoff after it is not refined and relies on the impact model",
     )
     min_catch_speed: Float = Field(
         0.5,
@@ -1217,27 +1286,6 @@ class PlanningConfig(ConfigModel):
         "the ball's normal speed relative to the plate's planned velocity after the impact over "
         "before (the arm yields a little; measured in the plant, docs/planning.md; checked by "
         "tests/planning/test_impact_in_plant.py)",
-    )
-    rebound_step: Float = Field(
-        0.01,
-        ge=1e-4,
-        description="sampling of the moving first contact's times along the flight, s",
-    )
-    exit_up: Annotated[tuple[ExitUp, ...], Items()] = Field(
-        (1.0, 1.5, 2.0),
-        description="upward speeds of the ball after a moving first contact, m/s",
-    )
-    exit_forward: Annotated[tuple[ExitForward, ...], Items()] = Field(
-        (0.0, 0.15),
-        description="its horizontal speeds on along the throw's horizontal direction "
-        "(negative: back towards the thrower), m/s; a little forward speed left to the ball "
-        "often asks less of the plate than none (docs/planning.md)",
-    )
-    diverse_candidates: Bool = Field(
-        True,
-        description="take first contacts exit velocity by exit velocity in turn, spread in "
-        "time, instead of the least joint-speed loads first (these cluster: the least loaded "
-        "first contacts may all send the ball where no catch is possible)",
     )
     catch_step: Float = Field(
         0.01, ge=1e-4, description="sampling of second-contact times along a rebound, s"
@@ -1283,9 +1331,6 @@ class PlanningConfig(ConfigModel):
                 invalid(f"expected cartesian or joint, got {shape!r}", "stop_shapes")
         if not self.stop_shapes:
             invalid("must name at least one stop shape", "stop_shapes")
-        for name in ("exit_up", "exit_forward"):
-            if not getattr(self, name):
-                invalid("must hold at least one speed", name)
         return self
 
     @model_validator(mode="after")
@@ -1521,13 +1566,18 @@ def _from_dict(cls: type[ConfigModel], data: Any, path: str) -> Any:
     """Build model ``cls`` from a mapping; missing keys take defaults (and are not set)."""
     if not isinstance(data, Mapping):
         raise ConfigError(path, f"expected a table, got {_describe(data)}")
-    names = list(cls.model_fields)
+    tables = cls._tables()
+    names = [*cls.model_fields, *tables]
     kind = "key" if path else "section"
     kwargs: dict[str, Any] = {}
     for key, value in data.items():
         key_path = _join(path, str(key))
         if key not in names:
-            raise ConfigError(key_path, f"unknown {kind} (known: {', '.join(names)})")
+            moved = cls._moved(str(key))
+            raise ConfigError(key_path, moved or f"unknown {kind} (known: {', '.join(names)})")
+        if key in tables:
+            kwargs[key] = _from_dict(tables[key], value, key_path)
+            continue
         tp = _item_type(cls.model_fields[key].annotation)
         if isinstance(tp, type) and issubclass(tp, ConfigModel) and not isinstance(value, tp):
             value = _from_dict(tp, value, key_path)
@@ -1546,7 +1596,8 @@ def config_from_dict(data: Mapping[str, Any]) -> ScenarioConfig:
 
 def _to_plain(value: Any) -> Any:
     if isinstance(value, BaseModel):
-        return {name: _to_plain(getattr(value, name)) for name in type(value).model_fields}
+        names = (*type(value).model_fields, *(value.model_extra or {}))
+        return {name: _to_plain(getattr(value, name)) for name in names}
     if isinstance(value, tuple):
         return [_to_plain(v) for v in value]
     return value

@@ -71,21 +71,24 @@ from ballcatch.sim.replay import replay_plan
 from ballcatch.sim.throws import Throw, throw_from_dict
 from ballcatch.sim.world import plant_drag_constant
 
-#: How the oracle searches (a dense `PlanningConfig`, whatever the scenario's real-time one).
+#: How the oracle searches (a dense `PlanningConfig`, whatever the scenario's real-time one);
+#: a mapping changes fields of a strategy's sub-table (`ballcatch.config.replace`).
 ORACLE_SETTINGS: dict[str, object] = {
     "candidate_step": 0.0025,
-    "rebound_step": 0.0025,
     "candidate_spacing": 0.01,
     "candidates": 60,
     "max_builds": 60,
     "branch_tries": 4,
-    "exit_up": tuple(np.round(np.arange(0.25, 3.01, 0.25), 2)),
-    "exit_forward": (-0.5, -0.25, 0.0, 0.15, 0.25, 0.5),
     "catch_step": 0.005,
     "stop_shapes": ("cartesian", "joint"),
-    "diverse_candidates": True,
     "free_turn": True,
     "torque_dt": 0.005,
+    "moving": {  # [planning.moving]
+        "rebound_step": 0.0025,
+        "exit_up": tuple(np.round(np.arange(0.25, 3.01, 0.25), 2)),
+        "exit_forward": (-0.5, -0.25, 0.0, 0.15, 0.25, 0.5),
+        "diverse_candidates": True,
+    },
 }
 
 #: Feasible plans kept per strategy before the oracle moves on to the next (the best margin of

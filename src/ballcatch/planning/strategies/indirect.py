@@ -22,7 +22,9 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
+from pydantic import Field
 
+from ballcatch.config import ConfigModel, Float, strategy_settings
 from ballcatch.estimation.impact import vertical_rebound_normal
 from ballcatch.planning.candidates import best_scored, candidate_times
 from ballcatch.planning.flight_catch import JointStart, transfer_screen
@@ -30,6 +32,21 @@ from ballcatch.planning.motion import UP, align, align_many, cartesian_stop, joi
 from ballcatch.planning.plan import CatchPlan, Contact, ContactKind, Limit, Phase, Rejection
 from ballcatch.planning.strategy import Candidate, Candidates, PlanningContext, Problem, register
 from ballcatch.robot.kinematics import Array
+
+
+@strategy_settings("indirect")
+class IndirectSettings(ConfigModel):
+    """The indirect catch's settings, ``[planning.indirect]``."""
+
+    second_contact_speed: Float = Field(
+        1.0,
+        gt=0.0,
+        description="slowest downward ball speed at which an indirect catch's second contact "
+        "is tried, m/s",
+    )
+    second_contact_step: Float = Field(
+        0.25, gt=0.0, description="the step of that speed from there, m/s"
+    )
 
 
 @dataclass(frozen=True)
@@ -53,10 +70,11 @@ def second_contacts(ctx: PlanningContext, p_impact: Array, u: float, t_r: float)
     lower than ``floor_clearance + min_stop_height``. Each is (t_c, ball centre (3,), ball
     velocity (3,)) with t_c = t_r + (u + w) / g (A1)."""
     s = ctx.settings
+    own: IndirectSettings = s.indirect
     g = float(np.linalg.norm(ctx.gravity))
     apex = p_impact[2] + 0.5 * u**2 / g
     contacts = []
-    for w in np.arange(min(s.second_contact_speed, u), 2.5 * u, s.second_contact_step):
+    for w in np.arange(min(own.second_contact_speed, u), 2.5 * u, own.second_contact_step):
         tau = (u + w) / g
         ball = p_impact + UP * (u * tau - 0.5 * g * tau**2)
         stop_end = apex - 0.5 * w**2 / g - ctx.ball.radius - 0.5 * w**2 / s.deceleration

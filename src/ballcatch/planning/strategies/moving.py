@@ -20,9 +20,12 @@ from __future__ import annotations
 
 import dataclasses
 from dataclasses import dataclass
+from typing import Annotated
 
 import numpy as np
+from pydantic import Field, model_validator
 
+from ballcatch.config import Bool, Cap, ConfigModel, Float, Items, invalid, strategy_settings
 from ballcatch.impact import Separation, plate_for_exit, separation
 from ballcatch.planning.candidates import candidate_times
 from ballcatch.planning.flight_catch import (
@@ -55,6 +58,51 @@ SECOND_CHUNK = 16
 RANGE_WEIGHT = 0.5
 
 
+ExitUp = Annotated[Float, Field(ge=0.0), Cap(50.0)]
+ExitForward = Annotated[Float, Field(ge=-50.0, le=50.0)]
+
+
+@strategy_settings("moving")
+class MovingSettings(ConfigModel):
+    """The moving first contact's settings, ``[planning.moving]``."""
+
+    refinable_transfer: Float = Field(
+        0.16,
+        ge=0.0,
+        description="least time from a moving rebound to the catch, s: time for the closed "
+        "loop to measure the rebound; a catch sooner than catching.rebound_settle + the budget "
+        "+ replan_cutoff after it is not refined and relies on the impact model",
+    )
+    rebound_step: Float = Field(
+        0.01,
+        ge=1e-4,
+        description="sampling of the moving first contact's times along the flight, s",
+    )
+    exit_up: Annotated[tuple[ExitUp, ...], Items()] = Field(
+        (1.0, 1.5, 2.0),
+        description="upward speeds of the ball after a moving first contact, m/s",
+    )
+    exit_forward: Annotated[tuple[ExitForward, ...], Items()] = Field(
+        (0.0, 0.15),
+        description="its horizontal speeds on along the throw's horizontal direction "
+        "(negative: back towards the thrower), m/s; a little forward speed left to the ball "
+        "often asks less of the plate than none (docs/planning.md)",
+    )
+    diverse_candidates: Bool = Field(
+        True,
+        description="take first contacts exit velocity by exit velocity in turn, spread in "
+        "time, instead of the least joint-speed loads first (these cluster: the least loaded "
+        "first contacts may all send the ball where no catch is possible)",
+    )
+
+    @model_validator(mode="after")
+    def _speeds(self) -> MovingSettings:
+        for name in ("exit_up", "exit_forward"):
+            if not getattr(self, name):
+                invalid("must hold at least one speed", name)
+        return self
+
+
 @dataclass(frozen=True)
 class MovingCandidate(Candidate):
     """A screened first contact: ball and plate state at t, the exit velocity aimed for, the
@@ -83,7 +131,7 @@ def exit_velocities(ctx, V: Array) -> Array:
     horizontal = V * np.array([1.0, 1.0, 0.0])
     size = np.linalg.norm(horizontal, axis=1, keepdims=True)
     along = np.where(size > 1e-9, horizontal / np.maximum(size, 1e-12), 0.0)
-    grid = [(w, f) for f in s.exit_forward for w in s.exit_up]
+    grid = [(w, f) for f in s.moving.exit_forward for w in s.moving.exit_up]
     return np.stack([w * UP + f * along for w, f in grid], axis=1)
 
 
@@ -98,7 +146,7 @@ class MovingFirstContact:
         if ctx.ball.compliant:  # its first contact would be a catch, not a rebound
             return Candidates((), (Rejection(self.name, Limit.COMPLIANT, Phase.CANDIDATE),))
         s, feas, robot = ctx.settings, ctx.feasibility, ctx.robot
-        times = candidate_times(ctx, prediction, state.t, s.rebound_step)
+        times = candidate_times(ctx, prediction, state.t, s.moving.rebound_step)
         times = problem.focus(self.name, times)
         if not len(times):
             return Candidates((), (Rejection(self.name, Limit.NO_TIME, Phase.CANDIDATE),))
@@ -140,13 +188,13 @@ class MovingFirstContact:
         live = live[np.argsort(contact_load[live], kind="stable")]
         start = JointStart(state.t, *state.start)
         pose_of = sel[rows]
-        if s.diverse_candidates:
+        if s.moving.diverse_candidates:
             # a few times as many contacts of every exit velocity as will be built of each,
             # least loaded first but spread in time (neighbours differ little), screened at once
             live = _spread(live, pose_of % E, t_c, 4 * (-(-s.candidates // E) + 1),
                            s.candidate_spacing)  # fmt: skip
         passed: set[int] = set()
-        step = max(1, len(live)) if s.diverse_candidates else APPROACH_CHUNK
+        step = max(1, len(live)) if s.moving.diverse_candidates else APPROACH_CHUNK
         for first in range(0, len(live), step):
             chunk = live[first : first + step]
             # constant plate velocity through the contact: joint accelerations -J^-1 J-dot qd
@@ -171,7 +219,9 @@ class MovingFirstContact:
         # w_j): a contact near a limit leaves the arm no room to follow a ball off its plan
         w_j = joint_limit_measure(q, robot.joint_limits)
         rank = load + RANGE_WEIGHT * (1.0 - w_j)
-        order = _ranked(sel[rows], ok, rank, t_c, E, s.candidate_spacing, s.diverse_candidates)
+        order = _ranked(
+            sel[rows], ok, rank, t_c, E, s.candidate_spacing, s.moving.diverse_candidates
+        )
         pose = sel[rows]
         items = []
         exits_flat = exits.reshape(flat)
@@ -372,7 +422,7 @@ def catch_times(ctx, flight, t_from: float) -> Array:
     more) high enough for the plate to stop with it ``min_stop_height`` above
     ``floor_clearance``."""
     s = ctx.settings
-    first = max(s.min_transfer, s.refinable_transfer)
+    first = max(s.min_transfer, s.moving.refinable_transfer)
     times = np.arange(t_from + first, t_from + 1.2, s.catch_step)
     horizon = getattr(flight, "horizon", None)
     if horizon is not None:

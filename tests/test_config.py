@@ -294,8 +294,14 @@ def test_perception_section_is_validated(data, path) -> None:
 
 
 def test_choice_fields_accept_their_choices() -> None:
-    for source in ("ideal", "synthetic", "rendered"):
+    for source in ("projected", "synthetic", "rendered"):
         assert config_from_dict({"perception": {"source": source}}).perception.source == source
+    assert ScenarioConfig().perception.source == "projected"
+
+
+def test_the_former_perception_name_ideal_reads_as_projected() -> None:
+    assert config_from_dict({"perception": {"source": "ideal"}}).perception.source == "projected"
+    assert PerceptionConfig(source="ideal") == PerceptionConfig(source="projected")
 
 
 def test_timestep_must_resolve_the_impact() -> None:

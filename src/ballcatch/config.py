@@ -710,16 +710,28 @@ HsvLevel = Annotated[Int, Field(ge=0, le=255)]
 Hsv = Annotated[tuple[HsvLevel, HsvLevel, HsvLevel], Items(3)]
 
 
+#: Former names of the perception sources, read as the current ones.
+_FORMER_SOURCES = {"ideal": "projected"}
+
+
 class PerceptionConfig(ConfigModel):
     """Ball perception: image source, colour tracker, triangulation, timing, TCP link."""
 
     _section: ClassVar[str] = "perception"
 
-    source: Annotated[Literal["ideal", "synthetic", "rendered"], Choice] = Field(
-        "ideal",
-        description="ideal (projected centre + pixel noise, no image), synthetic (OpenCV image "
-        "synthesizer) or rendered (MuJoCo offscreen rendering)",
+    source: Annotated[Literal["projected", "synthetic", "rendered", "ideal"], Choice] = Field(
+        "projected",
+        description="projected (the projected ball centre + cameras.pixel_noise, no image), "
+        "synthetic (OpenCV image synthesizer, the colour tracker) or rendered (MuJoCo "
+        "offscreen rendering, the colour tracker); ideal, projected's former name, is read as "
+        "projected",
     )
+
+    @field_validator("source", mode="before")
+    @classmethod
+    def _former_source_name(cls, value: Any) -> Any:
+        return _FORMER_SOURCES.get(value, value) if isinstance(value, str) else value
+
     latency_jitter: Annotated[Float, Cap(1.0)] = Field(
         0.002, ge=0.0, description="extra latency drawn from U(0, jitter) per measurement, s"
     )

@@ -61,7 +61,7 @@ def test_outliers_are_gated_and_counted(rng):
 def flight_measurements(cfg, p0, v0, duration, seed=0):
     from ballcatch.sim.observe import observe_flight
 
-    flight = observe_flight(cfg, p0, v0, duration, source="ideal", seed=seed)
+    flight = observe_flight(cfg, p0, v0, duration, source="projected", seed=seed)
     return flight, sorted(flight.measurements, key=lambda m: m.t_arrival)
 
 

@@ -153,7 +153,8 @@ def test_a_record_without_a_job_digest_is_not_reused(tmp_path):
     # the envelope's jobs of another seed are another run
     from ballcatch.evaluation.envelope import _jobs
 
-    first, other = _jobs(ScenarioConfig(), 1, 5, "ideal"), _jobs(ScenarioConfig(), 1, 6, "ideal")
+    first = _jobs(ScenarioConfig(), 1, 5, "projected")
+    other = _jobs(ScenarioConfig(), 1, 6, "projected")
     done = {j.key: {"key": j.key, "job": job_digest(j)} for j in first}
     check_resume(tmp_path / "e.jsonl", done, first, "key")
     with pytest.raises(ConfigError, match="another run"):

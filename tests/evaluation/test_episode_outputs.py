@@ -35,7 +35,7 @@ def rolled_off_log() -> np.ndarray:
 
 
 RESULT = {
-    "outcome": "dropped", "strategy": "moving", "seed": 0, "perception": "ideal",
+    "outcome": "dropped", "strategy": "moving", "seed": 0, "perception": "projected",
     "t_a": 0.0, "t_b": 0.1, "t_d": 0.75, "settle_time_s": None,
     "contacts": [{"kind": "rebound", "t": 0.3}, {"kind": "rebound", "t": 0.4},
                  {"kind": "catch", "t": 0.6}],

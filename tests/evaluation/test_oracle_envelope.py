@@ -123,7 +123,7 @@ def test_the_envelope_extends_to_faster_bins_and_runs_only_the_kinds_asked():
     # the first bins' throws are the same whatever the top speed
     short, long = envelope_throws(2, 5), envelope_throws(2, 5, edges)
     assert [t.to_dict() for *_, t in short] == [t.to_dict() for *_, t in long[: len(short)]]
-    jobs = _jobs(ScenarioConfig(), 2, 5, "ideal", ("oracle",), edges)
+    jobs = _jobs(ScenarioConfig(), 2, 5, "projected", ("oracle",), edges)
     assert {j.kind for j in jobs} == {"oracle"} and len(jobs) == 2 * (len(edges) - 1)
     slow = "moving joint speed of joint3"
     records = [{"bin": j.bin, "index": j.index, "kind": "oracle", "catchable": j.bin < 3,

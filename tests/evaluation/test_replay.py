@@ -22,7 +22,7 @@ from ballcatch.sim.throws import DEFAULT_THROWS
 def run_dir(tmp_path_factory, short_cfg, lut_table):
     """The toss caught in a 1.5 s episode, written as ``ballcatch catch`` writes it."""
     out = tmp_path_factory.mktemp("replay") / "toss"
-    episode = run_episode(short_cfg, DEFAULT_THROWS["toss"], seed=0, perception="ideal",
+    episode = run_episode(short_cfg, DEFAULT_THROWS["toss"], seed=0, perception="projected",
                           table=lut_table)  # fmt: skip
     write_episode(episode, out, cfg=short_cfg)
     return out

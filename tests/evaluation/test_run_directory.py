@@ -84,7 +84,7 @@ def test_the_manifest_names_the_run_and_a_resume_must_match_it(tmp_path, fake, m
     assert manifest["throws"]["name"] == "paper"
     assert manifest["throws"]["params"] == json.loads(json.dumps(PAPER.to_dict()))
     assert manifest["config_sha256"] == config_sha256(config_to_dict(ScenarioConfig()))
-    assert manifest["perception"] == "ideal" and manifest["robot"] == "rx90b"
+    assert manifest["perception"] == "projected" and manifest["robot"] == "rx90b"
     assert manifest["code"]["version"] == "0.1.0" and manifest["code"]["git"]
     assert manifest["created"].startswith("20") and manifest["extent"]["n_throws"] == 3
     # what ran it: the installed versions (a `make setup` environment: the lock's)

@@ -108,9 +108,9 @@ def test_frame_clock_latency_jitter_and_drops(rng):
     assert drops == pytest.approx(0.2, abs=0.02)
 
 
-def test_ideal_flight_measurements_have_the_configured_noise_and_latency():
+def test_projected_flight_measurements_have_the_configured_noise_and_latency():
     cfg = ScenarioConfig()
-    flight = observe_flight(cfg, [0.5, 2.4, 1.4], [0.0, -4.0, 3.0], 0.6, source="ideal", seed=3)
+    flight = observe_flight(cfg, [0.5, 2.4, 1.4], [0.0, -4.0, 3.0], 0.6, source="projected", seed=3)
     assert len(flight.measurements) == len(flight.frame_times) > 80
     errors = flight.errors()
     # 0.5 px at about 2-3 m: millimetres across, a centimetre or less in depth (y)
@@ -126,8 +126,8 @@ def test_ideal_flight_measurements_have_the_configured_noise_and_latency():
 def test_dropped_frames_are_skipped_and_seeded():
     cfg = ScenarioConfig()
     cfg = replace(cfg, perception=replace(cfg.perception, drop_probability=0.3))
-    a = observe_flight(cfg, [0.5, 2.4, 1.4], [0.0, -4.0, 3.0], 0.4, source="ideal", seed=5)
-    b = observe_flight(cfg, [0.5, 2.4, 1.4], [0.0, -4.0, 3.0], 0.4, source="ideal", seed=5)
+    a = observe_flight(cfg, [0.5, 2.4, 1.4], [0.0, -4.0, 3.0], 0.4, source="projected", seed=5)
+    b = observe_flight(cfg, [0.5, 2.4, 1.4], [0.0, -4.0, 3.0], 0.4, source="projected", seed=5)
     assert a.dropped == b.dropped and len(a.dropped) > 5
     assert not {m.seq for m in a.measurements} & set(a.dropped)
     np.testing.assert_array_equal(

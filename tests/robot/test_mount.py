@@ -106,7 +106,7 @@ def test_bad_mount_settings_are_refused_with_the_field_named():
 
 def test_the_rigid_plate_is_unchanged_by_the_option(lut_table):
     """On the rigid plate the compliant mount's settings change nothing: the model (no slide
-    joint, the same bodies and masses) and a whole episode (the default toss, ideal perception,
+    joint, the same bodies and masses) and a whole episode (the default toss, projected perception,
     seed 3), bit for bit, against the same run with every mount setting changed. (It compared
     with stored numbers once; those hang on the last bits of the machine's arithmetic.)"""
     rigid = ScenarioConfig()
@@ -127,7 +127,7 @@ def test_the_rigid_plate_is_unchanged_by_the_option(lut_table):
     short = dict(duration=1.5, max_duration=1.5)
     episodes = [
         run_episode(replace(c, catching=replace(c.catching, **short)),
-                    DEFAULT_THROWS["toss"], seed=3, perception="ideal", table=lut_table)
+                    DEFAULT_THROWS["toss"], seed=3, perception="projected", table=lut_table)
         for c in (rigid, changed)
     ]  # fmt: skip
     assert episodes[0].result["t_c"] is not None

@@ -68,7 +68,7 @@ def test_the_compliant_catch_balances_within_the_speed_limits_and_does_not_trip(
         made.append(_Watched(*args))
         return made[-1]
 
-    episode = run_episode(cfg, throw, seed=episode_seed(1, index), perception="ideal",
+    episode = run_episode(cfg, throw, seed=episode_seed(1, index), perception="projected",
                           table=lut_table, make_catcher=make)  # fmt: skip
     r = episode.result
     (catcher,) = made

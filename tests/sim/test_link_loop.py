@@ -31,7 +31,7 @@ def short():
 
 def _episode(cfg, table, **kwargs):
     toss = DEFAULT_THROWS["toss"]
-    return run_episode(cfg, toss, seed=0, perception="ideal", table=table, **kwargs)
+    return run_episode(cfg, toss, seed=0, perception="projected", table=table, **kwargs)
 
 
 def test_catch_with_the_link_catches_the_default_toss(
@@ -39,7 +39,7 @@ def test_catch_with_the_link_catches_the_default_toss(
 ):
     monkeypatch.setenv("BALLCATCH_CACHE", str(lut_cache))  # the session's table
     out = tmp_path / "toss"
-    args = ["catch", "--default", "toss", "--perception", "ideal", "--link", "--out", str(out)]
+    args = ["catch", "--default", "toss", "--perception", "projected", "--link", "--out", str(out)]
     assert main([*args, "--seed", "0"]) == 0
     assert "link:" in capsys.readouterr().out
     result = json.loads((out / "result.json").read_text())

@@ -28,7 +28,7 @@ def test_a_normal_catch_never_trips_and_the_supervisor_changes_nothing(lut_table
     # the default throw through its moving first contact, the catch and the first half second
     # of balancing (the default toss's whole episode is tests/robot/test_mount.py's golden one)
     cfg = _short(ScenarioConfig(), 1.6)
-    episode = run_episode(cfg, DEFAULT_THROWS["throw"], seed=0, perception="ideal",
+    episode = run_episode(cfg, DEFAULT_THROWS["throw"], seed=0, perception="projected",
                           table=lut_table)  # fmt: skip
     r = episode.result
     # caught early enough for half a second of balancing (t_c 0.895-0.905 s measured, as the
@@ -48,7 +48,7 @@ def test_a_normal_catch_never_trips_and_the_supervisor_changes_nothing(lut_table
     # only watching gives the same episode, bit for bit: untripped, the supervisor passes
     # every torque through
     watched = replace(cfg, safety=replace(cfg.safety, enabled=False))
-    again = run_episode(watched, DEFAULT_THROWS["throw"], seed=0, perception="ideal",
+    again = run_episode(watched, DEFAULT_THROWS["throw"], seed=0, perception="projected",
                         table=lut_table)  # fmt: skip
     np.testing.assert_array_equal(episode.log, again.log)
     assert again.result["safety"]["enabled"] is False
@@ -112,7 +112,8 @@ def _stopped(episode, robot):
 
 def test_a_lost_link_trips_the_supervisor_and_stops_the_arm(lut_table, robot):
     episode = run_episode(_short(ScenarioConfig()), DEFAULT_THROWS["toss"], seed=3,
-                          perception="ideal", table=lut_table, make_catcher=_LinkLost)  # fmt: skip
+                          perception="projected", table=lut_table,
+                          make_catcher=_LinkLost)  # fmt: skip
     r = _stopped(episode, robot)
     event = r["safety"]["first_event"]
     assert (event["kind"], event["source"], event["t"]) == ("link_lost", "link", 0.4)
@@ -134,7 +135,7 @@ def test_a_lost_link_trips_the_supervisor_and_stops_the_arm(lut_table, robot):
 
 def test_measurements_withheld_mid_flight_trip_the_supervisor(lut_table, robot):
     episode = run_episode(_short(ScenarioConfig()), DEFAULT_THROWS["toss"], seed=3,
-                          perception="ideal", table=lut_table, make_catcher=_Blind)  # fmt: skip
+                          perception="projected", table=lut_table, make_catcher=_Blind)  # fmt: skip
     r = _stopped(episode, robot)
     event = r["safety"]["first_event"]
     assert (event["kind"], event["quantity"]) == ("lost_measurements", "gap")
@@ -165,7 +166,7 @@ class _LinkLostWhileBalancing(Catcher):
 
 def test_a_link_lost_while_balancing_is_recorded_and_the_ball_kept(lut_table):
     # the balancing runs on the F/T sensor: stopping the arm under the ball would drop it
-    episode = run_episode(ScenarioConfig(), DEFAULT_THROWS["toss"], seed=3, perception="ideal",
+    episode = run_episode(ScenarioConfig(), DEFAULT_THROWS["toss"], seed=3, perception="projected",
                           table=lut_table, make_catcher=_LinkLostWhileBalancing)  # fmt: skip
     r = episode.result
     safety = r["safety"]

@@ -28,14 +28,14 @@ def test_an_unstable_simulation_is_a_sim_error(short, case, lut_table):
         world = replace(short.world)
         object.__setattr__(world, "gravity", 1e12)  # past the validation, as a bug would be
         cfg = replace(short, world=world)
-    episode = run_episode(cfg, throw, seed=0, perception="ideal", table=lut_table)
+    episode = run_episode(cfg, throw, seed=0, perception="projected", table=lut_table)
     assert episode.result["outcome"] == "sim_error"
     assert episode.result["details"]["simulation_warnings"]["mjWARN_BADQACC"] >= 1
 
 
 def test_a_sound_episode_has_no_simulation_warnings(short, lut_table):
     throw = Throw(np.array([0.5, 2.5, 1.2]), np.array([0.0, -3.0, 2.0]))
-    episode = run_episode(short, throw, seed=0, perception="ideal", table=lut_table)
+    episode = run_episode(short, throw, seed=0, perception="projected", table=lut_table)
     assert episode.result["outcome"] != "sim_error"
     assert "simulation_warnings" not in episode.result["details"]
 

@@ -324,7 +324,7 @@ def test_an_episode_flies_the_throws_spin_and_reports_it(lut_table):
     cfg = _cfg()
     toss = DEFAULT_THROWS["toss"]
     throw = Throw(toss.position, toss.velocity, {}, BACKSPIN)
-    episode = run_episode(cfg, throw, seed=3, perception="ideal", table=lut_table)
+    episode = run_episode(cfg, throw, seed=3, perception="projected", table=lut_table)
     assert episode.result["throw"]["angular_velocity"] == pytest.approx(BACKSPIN.tolist())
     t, ball = episode.log[:, 0], episode.log[:, 1:4]
     early = t < 0.4  # before any contact with the plate

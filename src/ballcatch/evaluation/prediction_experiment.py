@@ -1,9 +1,10 @@
 """The Fig. 4 experiment: how far ahead can the ball be predicted? (paper IV-A)
 
-For seeded throws in the paper's geometry (drag on in the plant, the default `ideal` perception
-noise, the robot parked out of the way), each estimator starts at the throw trigger t_a and its
-final prediction at t_b = t_a + T_s (T_s = 50 and 100 ms) is compared with the ball 0.5 s later,
-in y and z, against the ground truth and against the tracked position (the paper's comparison).
+For seeded throws in the paper's geometry (drag on in the plant, the default `projected`
+perception noise, the robot parked out of the way), each estimator starts at the throw trigger
+t_a and its final prediction at t_b = t_a + T_s (T_s = 50 and 100 ms) is compared with the ball
+0.5 s later, in y and z, against the ground truth and against the tracked position (the paper's
+comparison).
 """
 
 from __future__ import annotations
@@ -86,7 +87,7 @@ def run_prediction_experiment(
             throw.position,
             throw.velocity,
             1.2,
-            source="ideal",
+            source="projected",
             seed=seed * 100_003 + i,
             robot_q=PARKED,
         )
@@ -177,7 +178,7 @@ def write_prediction_experiment(
         "experiment": "prediction (paper Fig. 4)",
         "throws": n_throws,
         "seed": seed,
-        "source": "ideal",
+        "source": "projected",
         "pixel_noise_px": cfg.cameras.pixel_noise,
         "cases": summarise(deviations),
     }

@@ -1,7 +1,7 @@
 """A given plan run in the plant with perfect knowledge of the ball: the oracle's check.
 
 `replay_plan` runs one episode whose controller side adopts the plan from its start, instead
-of planning at t_b; the ball is measured exactly and without latency (``ideal`` projections
+of planning at t_b; the ball is measured exactly and without latency (``projected`` centres
 with no pixel noise, every frame, no delay); the joint controller, its mismatched model, the
 balancing and the outcome judge are the ordinary ones. With ``refine`` the catch is re-planned
 after each rebound from those measurements, as the closed loop does; without it the plan runs
@@ -41,7 +41,7 @@ def perfect_measurements(cfg: ScenarioConfig) -> ScenarioConfig:
         cfg,
         cameras=replace(cfg.cameras, pixel_noise=0.0, latency=0.0),
         perception=replace(
-            cfg.perception, source="ideal", latency_jitter=0.0, drop_probability=0.0
+            cfg.perception, source="projected", latency_jitter=0.0, drop_probability=0.0
         ),
     )
 
@@ -62,6 +62,6 @@ def replay_plan(
         return PlanFollower(cfg_, robot, planner, controller, q_start, plan, refine)
 
     return run_episode(
-        perfect_measurements(cfg), throw, seed=seed, perception="ideal", table=table,
+        perfect_measurements(cfg), throw, seed=seed, perception="projected", table=table,
         make_catcher=make,
     )  # fmt: skip

@@ -727,11 +727,6 @@ class PerceptionConfig(ConfigModel):
         "projected",
     )
 
-    @field_validator("source", mode="before")
-    @classmethod
-    def _former_source_name(cls, value: Any) -> Any:
-        return _FORMER_SOURCES.get(value, value) if isinstance(value, str) else value
-
     latency_jitter: Annotated[Float, Cap(1.0)] = Field(
         0.002, ge=0.0, description="extra latency drawn from U(0, jitter) per measurement, s"
     )
@@ -795,6 +790,11 @@ class PerceptionConfig(ConfigModel):
     )
     link_host: Str = Field("127.0.0.1", description="the controller's measurement server (TCP)")
     link_port: Int = Field(47474, ge=0, le=65535, description="its port")
+
+    @field_validator("source", mode="before")
+    @classmethod
+    def _former_source_name(cls, value: Any) -> Any:
+        return _FORMER_SOURCES.get(value, value) if isinstance(value, str) else value
 
     @model_validator(mode="after")
     def _ordered(self) -> PerceptionConfig:

@@ -1,6 +1,6 @@
 """Catching benchmark: outcomes of whole closed-loop episodes and their cost.
 
-Runs the default direct and indirect throws with several seeds (``ideal`` perception, and a
+Runs the default direct and indirect throws with several seeds (``projected`` perception, and a
 few with ``synthetic`` images) and paper-like throws from where the paper's thrower stood
 (`ballcatch.sim.throws.paper_throws`), on a process pool; prints the outcome counts per group
 and the wall time per episode (and its real-time factor: simulated over wall time; an episode
@@ -58,7 +58,7 @@ def main(argv: list[str] | None = None) -> int:
     load_or_build(load_robot(), progress=False)  # built once before the workers need it
     seeds, synthetic, paper = (3, 1, 4) if args.quick else (10, 3, 20)
     jobs = [
-        (f"{n}, ideal", n, s, None, None, "ideal")
+        (f"{n}, projected", n, s, None, None, "projected")
         for n in ("lob", "toss", "throw")
         for s in range(seeds)
     ]
@@ -68,7 +68,9 @@ def main(argv: list[str] | None = None) -> int:
         for s in range(synthetic)
     ]
     for i, t in enumerate(paper_throws(paper, np.random.default_rng(7))):
-        jobs.append(("paper-like, ideal", "", i, t.position.tolist(), t.velocity.tolist(), "ideal"))
+        jobs.append(
+            ("paper-like, projected", "", i, t.position.tolist(), t.velocity.tolist(), "projected")
+        )
     outcomes: dict[str, Counter] = defaultdict(Counter)
     walls: dict[str, list[float]] = defaultdict(list)
     factors: dict[str, list[float]] = defaultdict(list)

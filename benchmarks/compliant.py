@@ -6,7 +6,7 @@ Issue 14's targets, measured in one run against the rigid plate as the baseline:
   the plate held and the plate moving down at 2 m/s, for ``configs/compliant.toml`` and the
   rigid plate;
 * the closed-loop catch rate on the same throws arriving at 4.5-5.5 m/s
-  (`ballcatch.evaluation.envelope.bin_distribution`, ideal perception, the same episode seeds),
+  (`ballcatch.evaluation.envelope.bin_distribution`, projected perception, the same episode seeds),
   for the paper's planner and the default one, rigid and compliant, with the ratio compliant /
   rigid (target >= 2).
 
@@ -62,7 +62,9 @@ def main(argv: list[str] | None = None) -> int:
             config = config_to_dict(cfg)
             for i, throw in enumerate(throws):
                 keys.append((planner, label, i))
-                jobs.append(Job(len(jobs), throw.to_dict(), config, episode_seed(14, i), "ideal"))
+                jobs.append(
+                    Job(len(jobs), throw.to_dict(), config, episode_seed(14, i), "projected")
+                )
     outcomes = {}
     for record in run_parallel(run_job, jobs, os.cpu_count() or 1):
         outcomes[keys[record["index"]]] = record.get("result", {}).get("outcome", "error")

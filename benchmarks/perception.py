@@ -158,7 +158,8 @@ def main(argv: list[str] | None = None) -> int:
         "generation": generation_timing(cfg, repeats),
         "accuracy": accuracy_map(cfg, 100 if args.quick else 400),
         "end_to_end": end_to_end(
-            cfg, ("ideal", "synthetic") if args.quick else ("ideal", "synthetic", "rendered")
+            cfg,
+            ("projected", "synthetic") if args.quick else ("projected", "synthetic", "rendered"),
         ),
     }
     t, g = report["tracker"], report["generation"]

@@ -9,7 +9,7 @@
    plans end within 5 degrees of a joint's range end (``plans_within_5_deg``; with the default
    margin of 5 degrees the target is 0), with the default margin and, as the baseline in the
    same run, with none (``--skip-loop``: leave this out; about 3 min per margin on 2 cores).
-3. With ``--near-loop``: the closed loop (ideal perception) for each margin on the envelope
+3. With ``--near-loop``: the closed loop (projected perception) for each margin on the envelope
    throws whose first plan without a margin comes within 8 degrees of a range end (88 of the
    240 of ``--per-bin 30``; about 3 min per margin on 2 cores).
 
@@ -121,7 +121,7 @@ def near_loop(margins: list[float], per_bin: int, workers: int) -> dict:
     report = {"throws": len(near)}
     for degrees in margins:
         config = config_to_dict(with_margin(ScenarioConfig(), degrees))
-        jobs = [Job(k, t.to_dict(), config, k, "ideal") for k, t in near]
+        jobs = [Job(k, t.to_dict(), config, k, "projected") for k, t in near]
         outcomes = [r["result"]["outcome"] for r in run_parallel(run_job, jobs, workers)]
         counts = {o: outcomes.count(o) for o in sorted(set(outcomes))}
         report[f"{degrees:g} deg"] = counts

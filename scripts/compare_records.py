@@ -26,7 +26,7 @@ VOLATILE = (
     r"latenc",
     r"late_plans",
     r"later_than",
-    r"^seconds$",
+    r"seconds",
     r"wall",
     r"^created$",
     r"^git$",

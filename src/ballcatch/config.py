@@ -21,8 +21,6 @@ Typical use::
 
 from __future__ import annotations
 
-import dataclasses
-import functools
 import math
 import numbers
 import os
@@ -32,7 +30,7 @@ import stat
 import tomllib
 import typing
 from collections.abc import Callable, Iterable, Mapping
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from typing import Annotated, Any, ClassVar, Literal, NoReturn, TypeVar
 
 import annotated_types
@@ -52,6 +50,7 @@ from pydantic_core import PydanticCustomError
 from ballcatch.planning.strategy_sets import SET_SETTINGS, STRATEGY_SETS
 
 __all__ = [
+    "STRATEGY_SETTINGS",
     "BallConfig",
     "CameraConfig",
     "CatchRegionConfig",
@@ -67,7 +66,6 @@ __all__ = [
     "RobotConfig",
     "SafetyConfig",
     "ScenarioConfig",
-    "Section",
     "WorldConfig",
     "config_from_dict",
     "config_to_dict",
@@ -81,6 +79,7 @@ __all__ = [
     "replace",
     "save_config",
     "scenario_for",
+    "strategy_settings",
 ]
 
 _INT64_MAX = 2**63 - 1  # TOML integers are signed 64-bit
@@ -304,6 +303,17 @@ class ConfigModel(InputModel):
         except ValidationError as error:
             raise from_validation_error(error, prefix=self._section, model=type(self)) from None
 
+    @classmethod
+    def _tables(cls) -> Mapping[str, type[ConfigModel]]:
+        """Sub-tables beyond the declared fields, by name (`PlanningConfig`: the strategies'
+        settings)."""
+        return {}
+
+    @classmethod
+    def _moved(cls, key: str) -> str | None:
+        """Why ``key``, not a field, is refused when it is a field that moved, or None."""
+        return None
+
 
 Model = TypeVar("Model", bound=BaseModel)
 
@@ -313,11 +323,16 @@ def replace(model: Model, **changes: Any) -> Model:
     valid). The fields ``model`` was given and those changed count as set
     (``model_fields_set``); the others keep taking their defaults (and a strategy set's
     settings, `PlanningConfig`)."""
-    unknown = [name for name in changes if name not in type(model).model_fields]
+    known = (*type(model).model_fields, *(model.model_extra or {}))
+    unknown = [name for name in changes if name not in known]
     if unknown:
         raise TypeError(f"{type(model).__name__} has no field {unknown[0]!r}")
     data = {name: getattr(model, name) for name in model.model_fields_set}
-    data.update(changes)
+    for name, change in changes.items():
+        current = getattr(model, name)
+        if isinstance(current, BaseModel) and isinstance(change, Mapping):
+            change = replace(current, **change)  # a sub-table's fields changed
+        data[name] = change
     return type(model)(**data)
 
 
@@ -695,16 +710,23 @@ HsvLevel = Annotated[Int, Field(ge=0, le=255)]
 Hsv = Annotated[tuple[HsvLevel, HsvLevel, HsvLevel], Items(3)]
 
 
+#: Former names of the perception sources, read as the current ones.
+_FORMER_SOURCES = {"ideal": "projected"}
+
+
 class PerceptionConfig(ConfigModel):
     """Ball perception: image source, colour tracker, triangulation, timing, TCP link."""
 
     _section: ClassVar[str] = "perception"
 
-    source: Annotated[Literal["ideal", "synthetic", "rendered"], Choice] = Field(
-        "ideal",
-        description="ideal (projected centre + pixel noise, no image), synthetic (OpenCV image "
-        "synthesizer) or rendered (MuJoCo offscreen rendering)",
+    source: Annotated[Literal["projected", "synthetic", "rendered", "ideal"], Choice] = Field(
+        "projected",
+        description="projected (the projected ball centre + cameras.pixel_noise, no image), "
+        "synthetic (OpenCV image synthesizer, the colour tracker) or rendered (MuJoCo "
+        "offscreen rendering, the colour tracker); ideal, projected's former name, is read as "
+        "projected",
     )
+
     latency_jitter: Annotated[Float, Cap(1.0)] = Field(
         0.002, ge=0.0, description="extra latency drawn from U(0, jitter) per measurement, s"
     )
@@ -768,6 +790,11 @@ class PerceptionConfig(ConfigModel):
     )
     link_host: Str = Field("127.0.0.1", description="the controller's measurement server (TCP)")
     link_port: Int = Field(47474, ge=0, le=65535, description="its port")
+
+    @field_validator("source", mode="before")
+    @classmethod
+    def _former_source_name(cls, value: Any) -> Any:
+        return _FORMER_SOURCES.get(value, value) if isinstance(value, str) else value
 
     @model_validator(mode="after")
     def _ordered(self) -> PerceptionConfig:
@@ -1041,8 +1068,32 @@ class CatchingConfig(ConfigModel):
         return self
 
 
-ExitUp = Annotated[Float, Field(ge=0.0), Cap(50.0)]
-ExitForward = Annotated[Float, Field(ge=-50.0, le=50.0)]
+#: Each strategy's settings model by the strategy's name, read from the sub-table
+#: ``[planning.<name>]`` (`PlanningConfig`); filled by `strategy_settings` in the strategies'
+#: modules when `ballcatch.planning.strategies` is imported.
+STRATEGY_SETTINGS: dict[str, type[ConfigModel]] = {}
+
+Settings = TypeVar("Settings", bound="ConfigModel")
+
+
+def strategy_settings(name: str) -> Callable[[type[Settings]], type[Settings]]:
+    """Class decorator: register a strategy's settings model as ``[planning.<name>]`` (its
+    ``_section`` is ``planning.<name>``, the prefix of its error paths)."""
+
+    def add(cls: type[Settings]) -> type[Settings]:
+        if name in STRATEGY_SETTINGS and STRATEGY_SETTINGS[name] is not cls:
+            raise ValueError(f"strategy settings {name!r} registered twice")
+        cls._section = f"planning.{name}"
+        STRATEGY_SETTINGS[name] = cls
+        return cls
+
+    return add
+
+
+def _strategy_tables() -> Mapping[str, type[ConfigModel]]:
+    import ballcatch.planning.strategies  # noqa: F401  (registers the strategies' settings)
+
+    return STRATEGY_SETTINGS
 
 
 class PlanningConfig(ConfigModel):
@@ -1050,7 +1101,10 @@ class PlanningConfig(ConfigModel):
 
     The fields come in three groups: strategies and timing (``strategy_set`` to
     ``replan_window``), the paper's planner (``deceleration`` to ``min_stop_height``), and the
-    moving first contact and the second contact beyond the paper (``free_turn`` on).
+    moving first contact and the second contact beyond the paper (``free_turn`` on). A
+    strategy's own settings are its sub-table, ``[planning.<strategy>]``, read into the model it
+    registers (`strategy_settings`): ``cfg.planning.moving.exit_up``; a strategy that
+    registers none has no sub-table.
 
     A strategy set (`ballcatch.planning.strategy_sets.SET_SETTINGS`; ``paper``: the paper's
     stop, no free turn, its search, and a 0.1 s budget, as its plans take 30-200 ms) brings its
@@ -1060,6 +1114,46 @@ class PlanningConfig(ConfigModel):
     """
 
     _section: ClassVar[str] = "planning"
+    #: the strategies' sub-tables are kept as extra fields (each an instance of its model)
+    model_config = ConfigDict(extra="allow")
+
+    def __init__(self, **data: Any) -> None:
+        tables = _strategy_tables()
+        for key, value in data.items():
+            if key in type(self).model_fields:
+                continue
+            if key in tables:
+                if isinstance(value, Mapping):
+                    data[key] = _from_dict(tables[key], value, _join(self._section, key))
+                elif not isinstance(value, tables[key]):
+                    raise ConfigError(
+                        _join(self._section, key),
+                        f"expected {tables[key].__name__}, got {_describe(value)}",
+                    )
+                continue
+            moved = self._moved(key)
+            if moved is not None:
+                raise ConfigError(_join(self._section, key), moved)
+            names = ", ".join([*type(self).model_fields, *tables])
+            raise ConfigError(self._section, f"unknown field {key!r} (known: {names})")
+        super().__init__(**data)
+        extra = self.__pydantic_extra__
+        assert extra is not None
+        for name, model in tables.items():
+            if name not in extra:
+                extra[name] = model()  # its defaults, not set
+
+    @classmethod
+    def _tables(cls) -> Mapping[str, type[ConfigModel]]:
+        return _strategy_tables()
+
+    @classmethod
+    def _moved(cls, key: str) -> str | None:
+        """Where a key that belongs to a strategy's sub-table went, or None."""
+        for name, model in _strategy_tables().items():
+            if key in model.model_fields:
+                return f"moved to [planning.{name}] {key}"
+        return None
 
     strategy_set: Annotated[Literal[tuple(STRATEGY_SETS)], Choice] = Field(  # type: ignore[valid-type]
         next(iter(STRATEGY_SETS)),
@@ -1172,26 +1266,10 @@ class PlanningConfig(ConfigModel):
     level_time: Float = Field(
         0.15, gt=0.0, description="least time from the catch to a level plate, s"
     )
-    second_contact_speed: Float = Field(
-        1.0,
-        gt=0.0,
-        description="slowest downward ball speed at which an indirect catch's second contact "
-        "is tried, m/s",
-    )
-    second_contact_step: Float = Field(
-        0.25, gt=0.0, description="the step of that speed from there, m/s"
-    )
     min_transfer: Float = Field(
         0.1,
         gt=0.0,
         description="least time from a rebound to the catch, s (the paper's indirect catch)",
-    )
-    refinable_transfer: Float = Field(
-        0.16,
-        ge=0.0,
-        description="least time from a moving rebound to the catch, s: time for the closed "
-        "loop to measure the rebound; a catch sooner than catching.rebound_settle + the budget "
-        "+ replan_cutoff after it is not refined and relies on the impact model",
     )
     min_catch_speed: Float = Field(
         0.5,
@@ -1220,27 +1298,6 @@ class PlanningConfig(ConfigModel):
         "the ball's normal speed relative to the plate's planned velocity after the impact over "
         "before (the arm yields a little; measured in the plant, docs/planning.md; checked by "
         "tests/planning/test_impact_in_plant.py)",
-    )
-    rebound_step: Float = Field(
-        0.01,
-        ge=1e-4,
-        description="sampling of the moving first contact's times along the flight, s",
-    )
-    exit_up: Annotated[tuple[ExitUp, ...], Items()] = Field(
-        (1.0, 1.5, 2.0),
-        description="upward speeds of the ball after a moving first contact, m/s",
-    )
-    exit_forward: Annotated[tuple[ExitForward, ...], Items()] = Field(
-        (0.0, 0.15),
-        description="its horizontal speeds on along the throw's horizontal direction "
-        "(negative: back towards the thrower), m/s; a little forward speed left to the ball "
-        "often asks less of the plate than none (docs/planning.md)",
-    )
-    diverse_candidates: Bool = Field(
-        True,
-        description="take first contacts exit velocity by exit velocity in turn, spread in "
-        "time, instead of the least joint-speed loads first (these cluster: the least loaded "
-        "first contacts may all send the ball where no catch is possible)",
     )
     catch_step: Float = Field(
         0.01, ge=1e-4, description="sampling of second-contact times along a rebound, s"
@@ -1286,9 +1343,6 @@ class PlanningConfig(ConfigModel):
                 invalid(f"expected cartesian or joint, got {shape!r}", "stop_shapes")
         if not self.stop_shapes:
             invalid("must name at least one stop shape", "stop_shapes")
-        for name in ("exit_up", "exit_forward"):
-            if not getattr(self, name):
-                invalid("must hold at least one speed", name)
         return self
 
     @model_validator(mode="after")
@@ -1524,13 +1578,18 @@ def _from_dict(cls: type[ConfigModel], data: Any, path: str) -> Any:
     """Build model ``cls`` from a mapping; missing keys take defaults (and are not set)."""
     if not isinstance(data, Mapping):
         raise ConfigError(path, f"expected a table, got {_describe(data)}")
-    names = list(cls.model_fields)
+    tables = cls._tables()
+    names = [*cls.model_fields, *tables]
     kind = "key" if path else "section"
     kwargs: dict[str, Any] = {}
     for key, value in data.items():
         key_path = _join(path, str(key))
         if key not in names:
-            raise ConfigError(key_path, f"unknown {kind} (known: {', '.join(names)})")
+            moved = cls._moved(str(key))
+            raise ConfigError(key_path, moved or f"unknown {kind} (known: {', '.join(names)})")
+        if key in tables:
+            kwargs[key] = _from_dict(tables[key], value, key_path)
+            continue
         tp = _item_type(cls.model_fields[key].annotation)
         if isinstance(tp, type) and issubclass(tp, ConfigModel) and not isinstance(value, tp):
             value = _from_dict(tp, value, key_path)
@@ -1549,7 +1608,8 @@ def config_from_dict(data: Mapping[str, Any]) -> ScenarioConfig:
 
 def _to_plain(value: Any) -> Any:
     if isinstance(value, BaseModel):
-        return {name: _to_plain(getattr(value, name)) for name in type(value).model_fields}
+        names = (*type(value).model_fields, *(value.model_extra or {}))
+        return {name: _to_plain(getattr(value, name)) for name in names}
     if isinstance(value, tuple):
         return [_to_plain(v) for v in value]
     return value
@@ -1628,99 +1688,3 @@ def save_config(cfg: ScenarioConfig, path: str | os.PathLike[str]) -> None:
     from ballcatch.atomic import write_atomic
 
     write_atomic(path, tomli_w.dumps(config_to_dict(cfg)))
-
-
-# --------------------------------------------------------------------------------------------
-# Frozen dataclasses validated alike (`ballcatch.sim.synthetic.SyntheticImageConfig`)
-# --------------------------------------------------------------------------------------------
-
-
-def bounded(
-    default: Any,
-    *,
-    gt: float | None = None,
-    ge: float | None = None,
-    lt: float | None = None,
-    le: float | None = None,
-    cap: float | None = None,
-) -> Any:
-    """A `Section` dataclass field with a default and range limits (``cap``: as `Cap`) stored
-    in its metadata."""
-    if (gt is not None and ge is not None) or (lt is not None and le is not None):
-        raise TypeError("give at most one lower (gt/ge) and one upper (lt/le) bound")
-    meta: dict[str, Any] = {}
-    if gt is not None or ge is not None:
-        meta["min"] = gt if gt is not None else ge
-        meta["min_exclusive"] = gt is not None
-    if lt is not None or le is not None:
-        meta["max"] = lt if lt is not None else le
-        meta["max_exclusive"] = lt is not None
-    if cap is not None:
-        meta["cap"] = cap
-    return field(default=default, metadata=meta)
-
-
-def one_of(default: str, *choices: str) -> Any:
-    """A `Section` string field with a default that must be one of ``choices`` (default
-    included)."""
-    return field(default=default, metadata={"choices": (default, *choices)})
-
-
-def _in_range(x: float, meta: Mapping[str, Any]) -> bool:
-    lo, hi = meta.get("min"), meta.get("max")
-    if lo is not None and (x <= lo if meta.get("min_exclusive") else x < lo):
-        return False
-    return hi is None or (x < hi if meta.get("max_exclusive") else x <= hi)
-
-
-def _coerce(value: Any, tp: Any, path: str) -> Any:
-    """Check ``value`` against annotation ``tp``; return it converted (int->float, list->tuple)."""
-    converters: dict[Any, Callable[[Any], Any]] = {**_ITEM_CONVERTERS, bool: _to_bool}
-    if tp in converters:
-        try:
-            return converters[tp](value)
-        except PydanticCustomError as error:
-            raise ConfigError(path, str(error)) from None
-    if typing.get_origin(tp) is tuple:
-        args = typing.get_args(tp)
-        if not isinstance(value, list | tuple) or len(value) != len(args):
-            got = len(value) if isinstance(value, list | tuple) else _describe(value)
-            raise ConfigError(path, f"expected {len(args)} numbers, got {got}")
-        return tuple(
-            _coerce(v, t, f"{path}[{i}]") for i, (v, t) in enumerate(zip(value, args, strict=True))
-        )
-    raise TypeError(f"{path}: unsupported field type {tp!r}")  # programming error, not config
-
-
-@functools.cache
-def _hints(cls: type) -> dict[str, Any]:
-    return typing.get_type_hints(cls)
-
-
-class Section:
-    """Mixin of a frozen dataclass: validate and normalise its fields after construction
-    (`bounded`, `one_of` metadata), with the messages of `ConfigModel`. ``_section`` is the
-    prefix of error paths."""
-
-    _section: ClassVar[str] = ""
-
-    def __post_init__(self) -> None:
-        hints = _hints(type(self))
-        for f in dataclasses.fields(self):  # type: ignore[arg-type]
-            path = _join(self._section, f.name)
-            value = _coerce(getattr(self, f.name), hints[f.name], path)
-            choices = f.metadata.get("choices")
-            if choices is not None and value not in choices:
-                raise ConfigError(path, f"must be one of {', '.join(choices)}, got {value!r}")
-            limits = _range_text(f.metadata)
-            items = value if isinstance(value, tuple) else (value,)
-            if limits is not None:
-                for x in items:
-                    if not _in_range(x, f.metadata):
-                        raise ConfigError(path, f"must be {limits}, got {_fmt(x)}")
-            cap = f.metadata.get("cap")
-            if cap is not None:
-                for x in items:
-                    if x > cap:
-                        raise ConfigError(path, f"must be <= {_fmt(cap)}, got {_fmt(x)}")
-            object.__setattr__(self, f.name, value)  # frozen: store converted value

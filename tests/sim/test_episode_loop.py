@@ -75,9 +75,9 @@ class _Counting(EpisodeHook):
 
 def test_stepping_the_loop_gives_run_episodes_episode_and_calls_every_hook(short, lut_table):
     throw = DEFAULT_THROWS["toss"]
-    whole = run_episode(short, throw, seed=2, perception="ideal", table=lut_table)
+    whole = run_episode(short, throw, seed=2, perception="projected", table=lut_table)
     hook = _Counting()
-    loop = EpisodeLoop(short, throw, seed=2, perception="ideal", table=lut_table, hooks=[hook])
+    loop = EpisodeLoop(short, throw, seed=2, perception="projected", table=lut_table, hooks=[hook])
     loop.reset()
     periods = 0
     while not loop.step():

@@ -82,7 +82,7 @@ LINK_LOSS_DURATION = (0.05, 0.3)  # s, of a silent loss (seen as lost after 0.1 
 GARBAGE_PROBABILITY = (0.2, 0.8)  # per measurement, of garbage before it
 DISTRACTOR_START = (0.0, 0.5)
 DISTRACTOR_DURATION = (0.1, 0.5)  # s
-DISTRACTOR_CONFUSION = (0.2, 0.6)  # ideal source: share of frames the tracker takes it
+DISTRACTOR_CONFUSION = (0.2, 0.6)  # projected source: share of frames the tracker takes it
 #: where a distractor is (m): in front of the robot, where throws fly
 DISTRACTOR_LOW, DISTRACTOR_HIGH = (0.1, 0.0, 0.4), (0.9, 2.5, 1.8)
 FT_FORCE_BIAS = (0.5, 2.0)  # N, magnitude (random direction)
@@ -244,7 +244,7 @@ def _image_radius(camera: PinholeCamera, p_world: Array, radius: float) -> tuple
 
 class OccludedSource:
     """Plant side: an image source whose ball is hidden in ``cameras`` (1, 2) during
-    ``interval`` (s): no pixel (``ideal``), or a grey occluder over it in the image."""
+    ``interval`` (s): no pixel (``projected``), or a grey occluder over it in the image."""
 
     def __init__(self, inner, interval: Sequence[float], cameras: Sequence[int], radius: float):
         self.inner, self.interval, self.cameras, self.radius = inner, interval, cameras, radius
@@ -283,7 +283,7 @@ class OccludedSource:
 class DistractorSource:
     """Plant side: a ball-coloured object at ``position`` (m) in view during ``interval``:
     painted into both images as a disc of the ball's colour and image size; for pixel frames
-    (``ideal``), the tracker reports its pixels instead of the ball's in a ``confusion`` share
+    (``projected``), the tracker reports its pixels instead of the ball's in a ``confusion`` share
     of the frames."""
 
     def __init__(self, inner, position, interval, confusion, radius, pixel_noise, rng):

@@ -80,7 +80,8 @@ class Feasibility:
         common start) between t0 and t1 ((k,) or scalars), sampled at ``samples`` points."""
         k = len(end[0])
         T = np.broadcast_to(np.asarray(t1, dtype=float) - np.asarray(t0, dtype=float), (k,))
-        start = tuple(kernels.dense(np.broadcast_to(x, (k, 6))) for x in start)
+        n = end[0].shape[-1]  # joints
+        start = tuple(kernels.dense(np.broadcast_to(x, (k, n))) for x in start)
         end = tuple(kernels.dense(x) for x in end)
         limits = self.robot.joint_limits
         load, joint, inside, q = kernels.quintic_screen(

@@ -88,8 +88,8 @@ def estimate_wd_max(model: ManipulabilityModel, samples: int = 4000, seed: int =
 
     rng = np.random.default_rng(seed)
     limits = model.robot.joint_limits
-    Q = rng.uniform(limits[:, 0], limits[:, 1], size=(samples, 6))
-    Q[:, [0, 5]] = 0.0
+    Q = rng.uniform(limits[:, 0], limits[:, 1], size=(samples, len(limits)))
+    Q[:, [0, -1]] = 0.0
     values = np.array([model.wd_raw(q) for q in Q])
     best = Q[int(np.argmax(values))]
 

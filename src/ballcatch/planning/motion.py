@@ -189,7 +189,7 @@ def joint_stop(
     q_end, reachable = robot.follow_path(q_c, p_end[None], align(R_c, UP)[None])
     if not reachable.all():
         return "unreachable"
-    zero = np.zeros(6)
+    zero = np.zeros_like(q_c)
     segment = QuinticSegment.between(
         t_c, t_c + duration, (q_c, qd_c, qdd_c), (q_end[0], zero, zero)
     )

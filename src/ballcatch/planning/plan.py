@@ -36,7 +36,7 @@ class RobotState:
     @property
     def start(self) -> tuple[Array, Array, Array]:
         """(q, qd, qdd) for the first quintic of a plan."""
-        return self.q, self.qd, np.zeros(6) if self.qdd is None else self.qdd
+        return self.q, self.qd, np.zeros_like(self.q) if self.qdd is None else self.qdd
 
     @property
     def at_rest(self) -> bool:

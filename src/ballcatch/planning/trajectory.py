@@ -126,11 +126,11 @@ class SampledJointTrajectory:
         return float(self.times[-1])
 
     def evaluate(self, t: float) -> tuple[Array, Array, Array]:
-        """Desired (q, qd, qdd), each (6,), at time t (s)."""
+        """Desired (q, qd, qdd), each (n_joints,), at time t (s)."""
         if t <= self.times[0]:
-            return self.q[0].copy(), np.zeros(6), np.zeros(6)
+            return self.q[0].copy(), np.zeros_like(self.q[0]), np.zeros_like(self.q[0])
         if t >= self.times[-1]:
-            return self.q[-1].copy(), np.zeros(6), np.zeros(6)
+            return self.q[-1].copy(), np.zeros_like(self.q[-1]), np.zeros_like(self.q[-1])
         k = bisect.bisect_right(self.times, t) - 1
         segment = QuinticSegment.between(
             self.times[k],
@@ -141,9 +141,9 @@ class SampledJointTrajectory:
         return segment.evaluate(t)
 
     def sample(self, dt: float) -> tuple[Array, Array, Array, Array]:
-        """Times from start to end every ``dt`` (end included) and q, qd, qdd (m, 6)."""
+        """Times from start to end every ``dt`` (end included) and q, qd, qdd (m, n_joints)."""
         times = np.append(np.arange(self.t_start, self.t_end, dt), self.t_end)
-        q, qd, qdd = np.empty((3, len(times), 6))
+        q, qd, qdd = np.empty((3, len(times), self.q.shape[1]))
         for i, t in enumerate(times):
             q[i], qd[i], qdd[i] = self.evaluate(float(t))
         return times, q, qd, qdd

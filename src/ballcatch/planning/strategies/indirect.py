@@ -153,7 +153,7 @@ class IndirectCatch:
         t_r, u = candidate.t, candidate.rebound_speed
         p_impact = candidate.p_ball
         g = float(np.linalg.norm(ctx.gravity))
-        rest6 = np.zeros(6)
+        rest = np.zeros(robot.n_joints)
         options = []  # (load, t_c, t_s, p_c, v_c, R_c, config index, q_s, q_c, qd_c, qdd_c)
         last = Rejection(self.name, Limit.NO_TIME, Phase.CATCH, t=t_r)
         for t_c, ball_c, v_c in second_contacts(ctx, p_impact, u, t_r):
@@ -166,7 +166,7 @@ class IndirectCatch:
             p_c = ball_c + ctx.ball.radius * direction  # eq. (6)
             R_c = align(candidate.R_plate, -direction)
             solutions = robot.ik(p_c, R_c)  # every solution with its 2 pi twins
-            Q_c = np.array(solutions) if solutions else np.empty((0, 6))
+            Q_c = np.array(solutions) if solutions else np.empty((0, robot.n_joints))
             if not len(Q_c):
                 last = Rejection(self.name, Limit.UNREACHABLE, Phase.CATCH, t=float(t_c))
                 continue
@@ -187,14 +187,14 @@ class IndirectCatch:
                     last = Rejection(self.name, Limit.JOINT_RANGE, Phase.CATCH, t=float(t_c))
                     continue
                 q_s = Q_line[0]
-                run_up = feas.screen(t_s, t_c, (q_s, rest6, rest6),
+                run_up = feas.screen(t_s, t_c, (q_s, rest, rest),
                                      (Q_c[k][None], Qd_c[k][None], Qdd_c[k][None]), 25)  # fmt: skip
                 if not run_up.inside[0]:
                     last = Rejection(self.name, Limit.JOINT_RANGE, Phase.CATCH, t=float(t_c))
                     continue
                 for i, (q0, _t0, load0) in enumerate(candidate.configurations):
-                    transfer = feas.screen(t_r, t_s, (q0, rest6, rest6),
-                                           (q_s[None], rest6[None], rest6[None]), 25)  # fmt: skip
+                    transfer = feas.screen(t_r, t_s, (q0, rest, rest),
+                                           (q_s[None], rest[None], rest[None]), 25)  # fmt: skip
                     if not transfer.inside[0]:
                         last = Rejection(self.name, Limit.JOINT_RANGE, Phase.TRANSFER,
                                          t=float(t_c))  # fmt: skip
@@ -212,10 +212,10 @@ class IndirectCatch:
         for option in options[: s.branch_tries]:
             _, t_c, t_s, p_c, v_c, R_c, i, q_s, q_c, qd_c, qdd_c = option
             q_r, t0_r, _ = candidate.configurations[i]
-            approach = joint_quintic(state.t, t0_r, t_r, state.start, (q_r, rest6, rest6),
+            approach = joint_quintic(state.t, t0_r, t_r, state.start, (q_r, rest, rest),
                                      s.check_dt)  # fmt: skip
-            waiting = (q_s, rest6, rest6)
-            transfer = joint_quintic(t_r, t_r, t_s, (q_r, rest6, rest6), waiting, s.check_dt)
+            waiting = (q_s, rest, rest)
+            transfer = joint_quintic(t_r, t_r, t_s, (q_r, rest, rest), waiting, s.check_dt)
             run_up = joint_quintic(t_s, t_s, t_c, waiting, (q_c, qd_c, qdd_c), s.check_dt)
             stop = cartesian_stop(robot, q_c, qdd_c, t_c, (p_c, v_c, ctx.gravity), R_c,
                                   s.deceleration, s.level_time, s.check_dt)  # fmt: skip

@@ -264,7 +264,7 @@ def test_a_former_perception_name_runs_the_same_source():
         assert isinstance(source, ProjectedSource) and source.name == "projected"
     args = build_parser().parse_args(["catch", "--default", "toss", "--perception", "ideal",
                                       "--out", "x"])  # fmt: skip
-    assert args.perception == "ideal"
+    assert args.perception == "projected"  # read as its new name, so records say projected
 
 
 def test_the_command_line_reference_in_docs_is_current():

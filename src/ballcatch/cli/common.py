@@ -187,7 +187,8 @@ def perception_flag() -> Parser:
     p = _parent()
     p.add_argument(
         "--perception",
-        choices=(*PERCEPTION_SOURCES, *FORMER_SOURCE_NAMES),
+        type=lambda name: "projected" if name in FORMER_SOURCE_NAMES else name,
+        choices=PERCEPTION_SOURCES,
         metavar="{" + ",".join(PERCEPTION_SOURCES) + "}",
         help=PERCEPTION_HELP,
     )

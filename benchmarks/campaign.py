@@ -29,7 +29,7 @@ from ballcatch.config import ScenarioConfig
 from ballcatch.evaluation.campaign import Job, run_job
 from ballcatch.config import config_to_dict
 from ballcatch.sim.throws import DEFAULT_THROWS
-throw = DEFAULT_THROWS["indirect"].to_dict()
+throw = DEFAULT_THROWS["toss"].to_dict()
 record = run_job(Job(0, throw, config_to_dict(ScenarioConfig()), 0, None))
 assert "result" in record, record
 print(resource.getrusage(resource.RUSAGE_SELF).ru_maxrss)

@@ -47,6 +47,7 @@ from pydantic import (
 from pydantic.fields import FieldInfo
 from pydantic_core import PydanticCustomError
 
+from ballcatch.atomic import write_atomic
 from ballcatch.planning.strategy_sets import SET_SETTINGS, STRATEGY_SETS
 
 __all__ = [
@@ -1685,6 +1686,5 @@ def load_config(path: str | os.PathLike[str]) -> ScenarioConfig:
 
 def save_config(cfg: ScenarioConfig, path: str | os.PathLike[str]) -> None:
     """Write ``cfg`` as TOML (atomically); ``load_config`` of the result gives an equal object."""
-    from ballcatch.atomic import write_atomic
 
     write_atomic(path, tomli_w.dumps(config_to_dict(cfg)))

@@ -11,17 +11,17 @@ import dataclasses
 import json
 from dataclasses import dataclass
 from pathlib import Path
-from typing import TYPE_CHECKING, NamedTuple
+from typing import NamedTuple
 
 import numpy as np
 
-from ballcatch.atomic import atomic_path, save_figure, write_json
+from ballcatch.atomic import atomic_path, is_temporary, save_figure, write_json
+from ballcatch.config import ConfigError, ScenarioConfig
 from ballcatch.robot.kinematics import Array
+from ballcatch.robot.model import robot_from_config
 from ballcatch.sim.episode import Episode
 from ballcatch.sim.episode_log import EpisodeLog
-
-if TYPE_CHECKING:
-    from ballcatch.config import ScenarioConfig
+from ballcatch.sim.judge import lies_on_plate
 
 #: What `write_episode` may write: a catch directory holds these and nothing else.
 OUTPUT_NAMES = (
@@ -56,9 +56,6 @@ class Scene:
     @classmethod
     def of(cls, cfg: ScenarioConfig | None = None) -> Scene:
         """The scene of ``cfg`` (the built-in scenario if None)."""
-        from ballcatch.config import ScenarioConfig
-        from ballcatch.robot.model import robot_from_config
-
         cfg = cfg or ScenarioConfig()
         robot = robot_from_config(cfg.robot)
         return cls(cfg.robot.name, cfg.robot.end_effector, float(robot.plate_radius),
@@ -86,9 +83,6 @@ def prepare_output(out: Path, force: bool = False) -> None:
         ConfigError: (``--out``) a file, a non-empty directory without ``force``, or one with
             files that are not an episode's.
     """
-    from ballcatch.atomic import is_temporary
-    from ballcatch.config import ConfigError
-
     if out.exists() and not out.is_dir():
         raise ConfigError("--out", f"{out}: is a file, not a directory")
     entries = sorted(out.iterdir()) if out.is_dir() else []
@@ -159,8 +153,6 @@ def phases(result: dict, log: Array, plate_radius: float) -> list[Mark]:
     Phases less than 0.5 ms apart share one mark (``release = t_a``). ``log`` is
     (m, columns) or an `EpisodeLog`; ``plate_radius`` m.
     """
-    from ballcatch.sim.judge import lies_on_plate
-
     log = EpisodeLog.of(log)
     t = log.t
     marks = [Mark(float(t[0]), "release", "-")]
@@ -358,8 +350,6 @@ def _plate_panel(fig, ax, log: Array, radius: float, marks: list[Mark]) -> None:
     it came nearest, for a ball that never touched) to the end, coloured by time, with the
     rim; filled dots where the ball lies on the plate, rings where it is off it."""
     from matplotlib.patches import Circle
-
-    from ballcatch.sim.judge import lies_on_plate
 
     log = EpisodeLog.of(log)
     t = log.t

@@ -22,6 +22,7 @@ from pathlib import Path
 import cv2
 import numpy as np
 
+from ballcatch.atomic import atomic_path
 from ballcatch.config import InputError
 from ballcatch.perception.camera import PinholeCamera, StereoRig
 
@@ -37,7 +38,6 @@ class CalibrationError(InputError):
 def save_stereo_calibration(rig: StereoRig, path: str | os.PathLike) -> None:
     """Write ``rig`` as an OpenCV stereo calibration YAML file (with the world registration
     when the rig is registered); atomically: a temporary name, renamed when complete."""
-    from ballcatch.atomic import atomic_path
 
     with atomic_path(path) as temporary:
         _write_stereo_calibration(rig, temporary)

@@ -30,6 +30,7 @@ import cv2
 import imageio.v2 as imageio
 import numpy as np
 
+from ballcatch.atomic import open_atomic
 from ballcatch.config import InputError, PerceptionConfig
 from ballcatch.perception.camera import Array, StereoRig
 from ballcatch.perception.measurement import BallMeasurement
@@ -222,7 +223,6 @@ def track_videos(
 
 def write_track_csv(measurements: list[BallMeasurement], path: str | os.PathLike) -> None:
     """CSV with the header ``t,x,y,z,quality`` (s, m, m, m, -), one row per measurement."""
-    from ballcatch.atomic import open_atomic
 
     with open_atomic(path, "w", newline="") as file:
         writer = csv.writer(file)

@@ -37,6 +37,7 @@ from pathlib import Path
 import numpy as np
 from scipy.interpolate import RegularGridInterpolator
 
+from ballcatch.atomic import atomic_path
 from ballcatch.config import CatchRegionConfig, ScenarioConfig
 from ballcatch.planning.measures import FREE_FRACTION, ManipulabilityModel
 from ballcatch.robot import Robot
@@ -196,7 +197,6 @@ class ManipulabilityTable:
         return self._wj(points), self._wd(points)
 
     def save(self, path: Path) -> None:
-        from ballcatch.atomic import atomic_path
 
         path.parent.mkdir(parents=True, exist_ok=True)
         with atomic_path(path) as tmp:

@@ -9,6 +9,7 @@ import mujoco
 import numpy as np
 from numpy.typing import NDArray
 
+from ballcatch.atomic import atomic_path
 from ballcatch.sim.world import OVERVIEW_CAMERA, World
 
 
@@ -21,7 +22,6 @@ def render_camera(world: World, camera: str, width: int, height: int) -> NDArray
 
 def _imwrite(path: Path, image) -> None:
     """``cv2.imwrite`` atomically (`ballcatch.atomic`)."""
-    from ballcatch.atomic import atomic_path
 
     with atomic_path(path) as tmp:
         if not cv2.imwrite(str(tmp), image):

@@ -20,18 +20,18 @@ from typing import Any
 
 from pydantic import BaseModel, ConfigDict, ValidationError, create_model
 
-from ballcatch.config import ConfigError
+from ballcatch.config import ConfigError, InputModel
 
 #: Fields the run machinery adds to every record; checked after the record's own.
 RUN_FIELDS = ("job", "attempt")
 
 
-class Record(BaseModel):
+class Record(InputModel):
     """The fields of every record: ``job``, the digest of the job it was written for
     (`ballcatch.evaluation.runner.job_digest`; absent in an older version's records), and
     ``attempt`` (1, or 2 for a crashed job run again on resume)."""
 
-    model_config = ConfigDict(strict=True, extra="forbid", frozen=True)
+    model_config = ConfigDict(strict=True)  # and InputModel's: frozen, no unknown fields
 
     job: str = ""
     attempt: int = 1

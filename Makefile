@@ -90,6 +90,7 @@ bench: setup
 	$(BIN)/python benchmarks/compliant.py
 	$(BIN)/python benchmarks/catching.py
 	$(BIN)/python benchmarks/envelope.py
+	$(BIN)/python benchmarks/episode.py
 	$(BIN)/python benchmarks/campaign.py
 	$(BIN)/python benchmarks/document.py
 

@@ -35,6 +35,7 @@ ORDER = (
     "compliant",
     "catching",
     "envelope",
+    "episode",
     "campaign",
 )
 SCRIPT = {"benchmarks": "run.py"}

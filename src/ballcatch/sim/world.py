@@ -174,6 +174,9 @@ class World:
         self._ball_qpos = ball_joint.qposadr[0]
         self._ball_dof = ball_joint.dofadr[0]
         self._ball_body = self.model.body(BALL_BODY).id
+        self._ball_geom = self.model.geom(BALL_GEOM).id
+        self._tool_site = self.model.site(TOOL_SITE).id
+        self._geom_names = tuple(self.model.geom(i).name for i in range(self.model.ngeom))
         compliant = cfg.robot.end_effector == "compliant"
         mount = self.model.joint(MOUNT_JOINT) if compliant else None
         self._mount_qpos = int(mount.qposadr[0]) if mount is not None else None
@@ -305,20 +308,22 @@ class World:
 
     def truth_plate_point_velocity(self, p_world: Array) -> Array:
         """True velocity (3,) m/s of the point ``p_world`` (3,) moving with the plate."""
-        site = self.model.site(TOOL_SITE).id
+        site = self._tool_site
         twist = np.zeros(6)  # (angular, linear) at the site, world axes
         mujoco.mj_objectVelocity(self.model, self.data, mujoco.mjtObj.mjOBJ_SITE, site, twist, 0)
-        return twist[3:] + np.cross(twist[:3], p_world - self.data.site_xpos[site])
+        (wx, wy, wz), (rx, ry, rz) = twist[:3], p_world - self.data.site_xpos[site]
+        # w x r written out: numpy's cross costs more than the rest of the call on 3-vectors
+        # (the same products and differences, so the same bits)
+        return twist[3:] + np.array([wy * rz - wz * ry, wz * rx - wx * rz, wx * ry - wy * rx])
 
     def truth_ball_contacts(self) -> set[str]:
         """Names of the geoms the ball touches now."""
-        ball = self.model.geom(BALL_GEOM).id
-        touching = set()
-        for contact in self.data.contact[: self.data.ncon]:
-            if ball in (contact.geom[0], contact.geom[1]):
-                other = contact.geom[1] if contact.geom[0] == ball else contact.geom[0]
-                touching.add(self.model.geom(other).name)
-        return touching
+        ball, pairs = self._ball_geom, self.data.contact.geom  # (ncon, 2) geom ids
+        return {
+            self._geom_names[b if a == ball else a]
+            for a, b in pairs[: self.data.ncon].tolist()
+            if ball in (a, b)
+        }
 
     def simulation_warnings(self) -> dict[str, int]:
         """The MuJoCo warnings of this episode that make its physics untrustworthy, by name

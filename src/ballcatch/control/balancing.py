@@ -43,6 +43,7 @@ import numpy as np
 
 from ballcatch.robot import Robot
 from ballcatch.robot.kinematics import Array
+from ballcatch.vector3 import cross
 
 
 @dataclass(frozen=True)
@@ -96,11 +97,11 @@ def ball_wrench(
     m_p, c = robot.plate_mass, robot.plate_com
     specific = gravity_sensor - accel_sensor
     F_b = -m_p * specific - np.asarray(force, dtype=float)
-    M_b = -np.asarray(torque, dtype=float) - m_p * np.cross(c, specific)
+    M_b = -np.asarray(torque, dtype=float) - m_p * cross(c, specific)
     if alpha_sensor is not None:
         inertia = robot.plate_inertia
         w = np.zeros(3) if omega_sensor is None else np.asarray(omega_sensor, dtype=float)
-        M_b = M_b + inertia @ alpha_sensor + np.cross(w, inertia @ w)
+        M_b = M_b + inertia @ alpha_sensor + cross(w, inertia @ w)
     return F_b, M_b
 
 

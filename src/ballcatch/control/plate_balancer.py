@@ -36,6 +36,7 @@ from ballcatch.robot import Robot
 from ballcatch.robot.kinematics import Array
 from ballcatch.robot.mount import MountParameters
 from ballcatch.sensors import RobotSensors
+from ballcatch.vector3 import cross
 
 
 @dataclass(frozen=True)
@@ -451,7 +452,7 @@ class PlateBalancer:
         self._law(f_ref, measured)
         phi, s = self.tilt.y, self.shift.y
         delta = np.array([-phi[1], phi[0], 0.0])  # plate rotation (x, y, z), plate frame
-        displacement = np.array([s[0], s[1], 0.0]) + np.cross(delta, [0.0, 0.0, -self.pivot_height])
+        displacement = np.array([s[0], s[1], 0.0]) + cross(delta, [0.0, 0.0, -self.pivot_height])
         twist = np.concatenate([R_ref @ displacement, R_ref @ delta])
         hold = range_bounds(self.robot, q_d)  # the same for the hold and the braking bound
         dq = balancing_joints(self.robot, q_d, R_ref, twist, hold, J_ref)

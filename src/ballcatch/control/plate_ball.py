@@ -36,6 +36,7 @@ import numpy as np
 
 from ballcatch.ball import inertia_factor
 from ballcatch.robot.kinematics import Array
+from ballcatch.vector3 import cross
 
 
 def rolling_factor(hollow: bool) -> float:
@@ -84,7 +85,7 @@ class PlateBallModel:
         al = np.zeros(3) if alpha is None else np.asarray(alpha, dtype=float)
         r = np.array([position[0], position[1], rb])
         v = np.array([velocity[0], velocity[1], 0.0])
-        rot = -np.cross(al, r) - np.cross(w, np.cross(w, r)) - 2.0 * np.cross(w, v)
+        rot = -cross(al, r) - cross(w, cross(w, r)) - 2.0 * cross(w, v)
         f = np.asarray(specific_force, dtype=float)
         a = k * (f[:2] + rot[:2]) + rb * (1.0 - k) * np.array([-al[1], al[0]])
         speed = float(np.hypot(velocity[0], velocity[1]))

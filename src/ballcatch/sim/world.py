@@ -28,6 +28,7 @@ from ballcatch.robot import FT_SITE, TOOL_SITE, Robot, robot_from_config
 from ballcatch.robot.mount import MOUNT_JOINT, add_compliant_mount, with_end_effector
 from ballcatch.sensors import RobotSensors
 from ballcatch.sim.contact import restitution_contact
+from ballcatch.vector3 import cross
 
 Array = NDArray[np.float64]
 
@@ -311,10 +312,7 @@ class World:
         site = self._tool_site
         twist = np.zeros(6)  # (angular, linear) at the site, world axes
         mujoco.mj_objectVelocity(self.model, self.data, mujoco.mjtObj.mjOBJ_SITE, site, twist, 0)
-        (wx, wy, wz), (rx, ry, rz) = twist[:3], p_world - self.data.site_xpos[site]
-        # w x r written out: numpy's cross costs more than the rest of the call on 3-vectors
-        # (the same products and differences, so the same bits)
-        return twist[3:] + np.array([wy * rz - wz * ry, wz * rx - wx * rz, wx * ry - wy * rx])
+        return twist[3:] + cross(twist[:3], p_world - self.data.site_xpos[site])
 
     def truth_ball_contacts(self) -> set[str]:
         """Names of the geoms the ball touches now."""

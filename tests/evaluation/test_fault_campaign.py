@@ -37,7 +37,7 @@ def test_the_cli_knows_every_kind():
 
 
 def test_a_small_fault_campaign_writes_faults_json(tmp_path, short_cfg, lut_table, monkeypatch):
-    monkeypatch.setattr(fault_campaign, "_table", lambda cfg: lut_table)
+    monkeypatch.setattr(fault_campaign, "worker_table", lambda cfg: lut_table)
     kinds = ("none", "link_loss", "garbage_messages")
     out = tmp_path / "faults"
     three = RunOptions(seed=3, workers=1, progress=False)
@@ -145,7 +145,7 @@ def test_an_episode_that_raises_is_a_crash_with_its_text(tmp_path, short_cfg, mo
         raise RuntimeError("injected crash")
 
     monkeypatch.setattr(fault_campaign, "run_episode", boom)
-    monkeypatch.setattr(fault_campaign, "_table", lambda cfg: None)
+    monkeypatch.setattr(fault_campaign, "worker_table", lambda cfg: None)
     summary = run_faults(tmp_path, short_cfg, RunOptions(workers=1, progress=False), n=2,
                          kinds=("none", "ft_noise"), report=False)  # fmt: skip
     for row in summary["rows"]:

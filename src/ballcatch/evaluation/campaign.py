@@ -82,9 +82,9 @@ _TABLE = None  # the look-up table, loaded once per worker process
 _TABLE_ROBOT = None  # the robot it was built for
 
 
-def _table(cfg: ScenarioConfig) -> lut.ManipulabilityTable:
-    """The scenario's look-up table, kept for the next job of this process (a sweep may change
-    the catch region per job)."""
+def worker_table(cfg: ScenarioConfig) -> lut.ManipulabilityTable:
+    """The scenario's look-up table, kept for the next job of this worker process (a sweep may
+    change the catch region per job): every episode-running experiment's jobs use it."""
     global _TABLE, _TABLE_ROBOT
     grid = lut.GridSpec.from_config(cfg)
     if _TABLE is None or (_TABLE.grid, _TABLE_ROBOT) != (grid, cfg.robot.name):
@@ -99,7 +99,7 @@ def run_job(job: Job) -> dict:
     record = {"index": job.index, "throw": job.throw}
     try:
         cfg = config_from_dict(job.config)
-        table = _table(cfg)
+        table = worker_table(cfg)
         throw = throw_from_dict(job.throw, f"throw {job.index}")
         episode = run_episode(cfg, throw, seed=job.seed, perception=job.perception, table=table)
         record["result"] = episode.result.to_dict()
@@ -175,7 +175,7 @@ def run_campaign(
         }
         write_json(out / "summary.json", summary)
         if report:
-            write_report(out, summary, records, cfg, _table(cfg), envelope)
+            write_report(out, summary, records, cfg, worker_table(cfg), envelope)
         return summary
 
     return run_experiment(out, experiment, manifest, o, jobs, finish)

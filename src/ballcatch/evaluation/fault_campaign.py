@@ -40,6 +40,7 @@ from typing import Any
 
 from ballcatch.atomic import write_json
 from ballcatch.config import ScenarioConfig, config_from_dict, config_to_dict
+from ballcatch.evaluation.campaign import worker_table
 from ballcatch.evaluation.records import Record, RecordSchema
 from ballcatch.evaluation.report import write_faults_report
 from ballcatch.evaluation.runner import (
@@ -52,15 +53,10 @@ from ballcatch.evaluation.runner import (
     throws_source,
 )
 from ballcatch.evaluation.summary import wilson_interval
-from ballcatch.planning import lut
-from ballcatch.robot import robot_from_config
 from ballcatch.sim.distributions import PAPER
 from ballcatch.sim.episode import run_episode
 from ballcatch.sim.faults import FAULT_KINDS, FaultKind, draw_fault
 from ballcatch.sim.throws import throw_from_dict
-
-_TABLE = None  # the look-up table, loaded once per worker process
-_TABLE_KEY = None
 
 
 @dataclass(frozen=True)
@@ -77,16 +73,6 @@ class FaultJob:
     perception: str | None
 
 
-def _table(cfg: ScenarioConfig) -> lut.ManipulabilityTable:
-    """The scenario's look-up table, kept for the next job of this process."""
-    global _TABLE, _TABLE_KEY
-    grid = lut.GridSpec.from_config(cfg)
-    if _TABLE is None or _TABLE_KEY != (grid, cfg.robot.name):
-        _TABLE = lut.load_or_build(robot_from_config(cfg.robot), grid, progress=False)
-        _TABLE_KEY = (grid, cfg.robot.name)
-    return _TABLE
-
-
 def run_fault_job(job: FaultJob) -> dict:
     """One episode with its fault, as a record; an exception becomes ``outcome`` ``error``
     with its traceback."""
@@ -97,7 +83,12 @@ def run_fault_job(job: FaultJob) -> dict:
         throw = throw_from_dict(job.throw, f"throw {job.index}")
         fault = None if job.fault == FaultKind.NONE else draw_fault(job.fault, job.seed, cfg)
         episode = run_episode(
-            cfg, throw, seed=job.seed, perception=job.perception, table=_table(cfg), faults=fault
+            cfg,
+            throw,
+            seed=job.seed,
+            perception=job.perception,
+            table=worker_table(cfg),
+            faults=fault,
         )
         r = episode.result
         safety = r.safety  # judged in the episode (`ballcatch.sim.safety_judge`)

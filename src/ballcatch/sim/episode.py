@@ -421,7 +421,8 @@ def _log_row(world: World, catcher: Catcher, tau: Array, saturated: Array) -> li
     t = world.time
     ball = world.truth_ball()
     p_plate, R_plate = world.truth_plate_pose()
-    v_plate = world.truth_plate_point_velocity(p_plate)
+    # the plate centre's velocity, and that of the plate point at the ball's centre
+    v_plate, v_under_ball = world.truth_plate_point_velocities((p_plate, ball.position))
     q, _ = world.truth_joints()
     q_ref, _, _ = catcher.reference(t)
     contacts = world.truth_ball_contacts()
@@ -431,9 +432,7 @@ def _log_row(world: World, catcher: Catcher, tau: Array, saturated: Array) -> li
     r = ball.position - p_plate
     gap = float(r @ R_plate[:, 2]) - world.cfg.ball.radius
     offset = float(np.linalg.norm(r - (r @ R_plate[:, 2]) * R_plate[:, 2]))
-    relative = float(
-        np.linalg.norm(ball.velocity - world.truth_plate_point_velocity(ball.position))
-    )
+    relative = float(np.linalg.norm(ball.velocity - v_under_ball))
     local = R_plate.T @ r  # the ball centre in the plate frame
     return [
         t,

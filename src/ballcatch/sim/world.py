@@ -14,6 +14,7 @@ decay torque, and answers two kinds of questions, kept apart on purpose:
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
 from dataclasses import dataclass
 
 import mujoco
@@ -309,10 +310,16 @@ class World:
 
     def truth_plate_point_velocity(self, p_world: Array) -> Array:
         """True velocity (3,) m/s of the point ``p_world`` (3,) moving with the plate."""
+        return self.truth_plate_point_velocities((p_world,))[0]
+
+    def truth_plate_point_velocities(self, points: Sequence[Array]) -> list[Array]:
+        """True velocities (3,) m/s of several points (3,) moving with the plate, from one
+        reading of the plate's twist."""
         site = self._tool_site
         twist = np.zeros(6)  # (angular, linear) at the site, world axes
         mujoco.mj_objectVelocity(self.model, self.data, mujoco.mjtObj.mjOBJ_SITE, site, twist, 0)
-        return twist[3:] + cross(twist[:3], p_world - self.data.site_xpos[site])
+        w, v, p_site = twist[:3], twist[3:], self.data.site_xpos[site]
+        return [v + cross(w, p - p_site) for p in points]
 
     def truth_ball_contacts(self) -> set[str]:
         """Names of the geoms the ball touches now."""

@@ -9,6 +9,7 @@ import numpy as np
 import pytest
 
 from ballcatch.cli import build_parser, main
+from ballcatch.cli.command import subcommands
 
 
 def test_render_writes_both_stereo_views(tmp_path, capsys):
@@ -130,16 +131,9 @@ def test_version_prints_the_package_version(capsys):
     assert capsys.readouterr().out.strip() == f"ballcatch {version('ballcatch')}"
 
 
-def _subparsers(parser) -> dict:
-    import argparse
-
-    actions = [a for a in parser._actions if isinstance(a, argparse._SubParsersAction)]
-    return actions[0].choices if actions else {}
-
-
 def _leaves(parser, name: str = "ballcatch"):
     """Every runnable command's parser, with its full name (``experiment sweep``, ...)."""
-    children = _subparsers(parser)
+    children = subcommands(parser)
     if not children:
         yield name, parser
     for child, sub in children.items():
@@ -161,7 +155,7 @@ def test_the_top_level_help_says_what_ballcatch_is_and_groups_the_commands():
         assert headings[group] < at, command.name
         assert group + 1 == len(headings) or at < headings[group + 1], command.name
         assert command.summary.split()[0] in text[at : at + 200]
-    assert set(_subparsers(build_parser())) == {c.name for c in COMMANDS}
+    assert set(subcommands(build_parser())) == {c.name for c in COMMANDS}
     groups = {c.name: c.group.name for c in COMMANDS}
     assert [n for n, g in groups.items() if g == "RUN"] == ["demo", "catch", "replay", "campaign"]
 

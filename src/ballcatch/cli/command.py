@@ -51,3 +51,11 @@ def add_commands(
             command.name, parents=list(command.parents), description=command.summary, **listing
         )
         command.add_arguments(p)
+
+
+def subcommands(parser: argparse.ArgumentParser) -> dict[str, argparse.ArgumentParser]:
+    """The parsers of ``parser``'s subcommands by name, in order ({} for a leaf command)."""
+    for action in parser._actions:  # argparse offers no public walk of its subparsers
+        if isinstance(action, argparse._SubParsersAction):
+            return dict(action.choices)
+    return {}

@@ -7,21 +7,15 @@ import argparse
 import os
 
 from ballcatch.cli.app import build_parser
+from ballcatch.cli.command import subcommands
 
 #: The width the reference's help texts are wrapped at (argparse reads COLUMNS).
 WIDTH = 100
 
 
-def _subcommands(parser: argparse.ArgumentParser) -> list[tuple[str, argparse.ArgumentParser]]:
-    for action in parser._actions:  # argparse offers no public walk of its subparsers
-        if isinstance(action, argparse._SubParsersAction):
-            return list(action.choices.items())
-    return []
-
-
 def _sections(parser: argparse.ArgumentParser, name: str, level: int) -> list[str]:
     out = [f"{'#' * level} `{name}`", "", "```", parser.format_help().rstrip(), "```", ""]
-    for child, sub in _subcommands(parser):
+    for child, sub in subcommands(parser).items():
         out += _sections(sub, f"{name} {child}", min(level + 1, 4))
     return out
 
@@ -43,7 +37,7 @@ def reference() -> str:
             "```",
             "",
         ]
-        for name, sub in _subcommands(parser):
+        for name, sub in subcommands(parser).items():
             lines += _sections(sub, f"ballcatch {name}", 2)
     finally:
         if columns is None:

@@ -415,3 +415,11 @@ def test_a_strategy_set_fixes_only_what_the_scenario_does_not_set(tmp_path: Path
     # an explicit list of strategies takes nothing from the set
     explicit = config_from_dict({"planning": {"strategy_set": "paper", "strategies": ["direct"]}})
     assert explicit.planning.budget == 0.010
+
+
+def test_the_perception_choices_are_the_sources_and_their_former_names():
+    from ballcatch.config import FORMER_SOURCE_NAMES, PERCEPTION_SOURCES, field_choices
+
+    choices = field_choices(PerceptionConfig, "source")
+    assert set(choices) == {*PERCEPTION_SOURCES, *FORMER_SOURCE_NAMES}
+    assert set(FORMER_SOURCE_NAMES.values()) <= set(PERCEPTION_SOURCES)

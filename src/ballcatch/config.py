@@ -711,8 +711,10 @@ HsvLevel = Annotated[Int, Field(ge=0, le=255)]
 Hsv = Annotated[tuple[HsvLevel, HsvLevel, HsvLevel], Items(3)]
 
 
-#: Former names of the perception sources, read as the current ones.
-_FORMER_SOURCES = {"ideal": "projected"}
+#: The image sources (`ballcatch.sim.imaging.make_source`; ``[perception] source``,
+#: ``--perception``) and their former names, read as the current ones.
+PERCEPTION_SOURCES = ("projected", "synthetic", "rendered")
+FORMER_SOURCE_NAMES = {"ideal": "projected"}
 
 
 class PerceptionConfig(ConfigModel):
@@ -795,7 +797,7 @@ class PerceptionConfig(ConfigModel):
     @field_validator("source", mode="before")
     @classmethod
     def _former_source_name(cls, value: Any) -> Any:
-        return _FORMER_SOURCES.get(value, value) if isinstance(value, str) else value
+        return FORMER_SOURCE_NAMES.get(value, value) if isinstance(value, str) else value
 
     @model_validator(mode="after")
     def _ordered(self) -> PerceptionConfig:

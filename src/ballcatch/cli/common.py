@@ -11,16 +11,13 @@ import reprlib
 import typing
 from collections.abc import Callable
 
+from ballcatch.config import FORMER_SOURCE_NAMES, PERCEPTION_SOURCES
+
 if typing.TYPE_CHECKING:
     pass
 
 #: Upper limits of the count flags: more than anyone runs, and what a machine's memory holds.
 MAX_THROWS, MAX_WORKERS = 1_000_000, 1024
-
-#: The image sources of ``--perception`` (`ballcatch.sim.imaging.SOURCES`; listed here so that
-#: the parser does not import the simulation) and their former names (`FORMER_NAMES` there).
-PERCEPTION_SOURCES = ("projected", "synthetic", "rendered")
-FORMER_SOURCE_NAMES = ("ideal",)
 
 
 class UsageError(Exception):
@@ -187,7 +184,7 @@ def perception_flag() -> Parser:
     p = _parent()
     p.add_argument(
         "--perception",
-        type=lambda name: "projected" if name in FORMER_SOURCE_NAMES else name,
+        type=lambda name: FORMER_SOURCE_NAMES.get(name, name),
         choices=PERCEPTION_SOURCES,
         metavar="{" + ",".join(PERCEPTION_SOURCES) + "}",
         help=PERCEPTION_HELP,

@@ -31,7 +31,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from ballcatch.config import ScenarioConfig, config_from_dict, config_to_dict
+from ballcatch.config import FORMER_SOURCE_NAMES, ScenarioConfig, config_from_dict, config_to_dict
 from ballcatch.control.catcher import Catcher
 from ballcatch.control.joint_controller import JointController
 from ballcatch.planning.lut import GridSpec, ManipulabilityTable, load_or_build
@@ -43,7 +43,7 @@ from ballcatch.sim.episode_hooks import EpisodeHook, MeasurementPath, TrackerPat
 from ballcatch.sim.episode_log import LOG_COLUMNS, EpisodeLog, log_columns
 from ballcatch.sim.episode_result import EpisodeResult
 from ballcatch.sim.faults import Fault, FaultInjector
-from ballcatch.sim.imaging import FORMER_NAMES, FrameClock, make_source
+from ballcatch.sim.imaging import FrameClock, make_source
 from ballcatch.sim.judge import Outcome, judge, lies_on_plate, settle_time
 from ballcatch.sim.link_loop import LinkFaults, LinkHook
 from ballcatch.sim.safety_judge import safety_violations
@@ -146,7 +146,9 @@ class EpisodeLoop:
         self.cfg = with_ball_overrides(cfg, throw.ball)
         self.throw, self.seed, self.table = throw, seed, table
         name = perception or self.cfg.perception.source
-        self.perception = FORMER_NAMES.get(name, name)  # a former name is recorded as today's
+        self.perception = FORMER_SOURCE_NAMES.get(
+            name, name
+        )  # a former name is recorded as today's
         self.make_catcher = make_catcher
         self.hooks = tuple(hooks)
         self.world: World | None = None

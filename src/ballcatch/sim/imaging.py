@@ -22,16 +22,11 @@ from typing import Protocol
 import mujoco
 import numpy as np
 
-from ballcatch.config import ScenarioConfig
+from ballcatch.config import FORMER_SOURCE_NAMES, PERCEPTION_SOURCES, ScenarioConfig
 from ballcatch.perception.camera import StereoRig
 from ballcatch.perception.stereo import StereoFrame
 from ballcatch.sim.synthetic import SyntheticImageConfig, stereo_imagers
 from ballcatch.sim.world import World
-
-SOURCES = ("projected", "synthetic", "rendered")
-
-#: Former names of the sources, still accepted by `make_source`.
-FORMER_NAMES = {"ideal": "projected"}
 
 
 class StereoSource(Protocol):
@@ -109,9 +104,9 @@ class SyntheticSource:
 
 
 def make_source(name: str, cfg: ScenarioConfig, world: World, rng: np.random.Generator):
-    """The image source called ``name`` (one of `SOURCES`, or a former name of one in
-    `FORMER_NAMES`) for ``world``."""
-    name = FORMER_NAMES.get(name, name)
+    """The image source called ``name`` (one of `ballcatch.config.PERCEPTION_SOURCES`, or a
+    former name of one in `FORMER_SOURCE_NAMES`) for ``world``."""
+    name = FORMER_SOURCE_NAMES.get(name, name)
     if name == "projected":
         return ProjectedSource(world.cameras, cfg.ball.radius, cfg.cameras.pixel_noise, rng)
     if name == "synthetic":
@@ -124,7 +119,7 @@ def make_source(name: str, cfg: ScenarioConfig, world: World, rng: np.random.Gen
         return SyntheticSource(world.cameras, cfg.ball.radius, rng, config)
     if name == "rendered":
         return RenderedSource(world)
-    raise ValueError(f"source: expected one of {', '.join(SOURCES)}, got {name!r}")
+    raise ValueError(f"source: expected one of {', '.join(PERCEPTION_SOURCES)}, got {name!r}")
 
 
 @dataclass

@@ -18,6 +18,12 @@ calls (planning inside the catcher's control, say):
 * judging: `EpisodeLoop.finish` (the judge, the judged safety violations, the result);
 * loop: what is left (the episode loop's own bookkeeping, timers included).
 
+Then a campaign worker's start-up and per-episode overhead, in a fresh process as a pool worker
+starts (`ballcatch.workers.init_worker`): importing the package, loading the look-up table,
+the first episode (numba's cached kernels loaded, first calls), and per later episode what
+`ballcatch.evaluation.campaign.run_job` spends outside the control loop (the scenario read
+back, the reset: world, catcher and planner built; the judge and the record).
+
     python benchmarks/episode.py [--repeats N] [--out FILE]
 """
 
@@ -25,8 +31,11 @@ from __future__ import annotations
 
 import argparse
 import contextlib
+import json
 import os
 import statistics
+import subprocess
+import sys
 import time
 from collections import defaultdict
 from collections.abc import Iterator
@@ -141,6 +150,60 @@ def measure(cfg: ScenarioConfig, table, source: str, repeats: int) -> dict:
     }
 
 
+_STARTUP = """
+import json, os, time
+start = time.perf_counter()
+from ballcatch.workers import init_worker
+init_worker(os.getppid())
+from ballcatch.config import ScenarioConfig, config_to_dict
+from ballcatch.evaluation import campaign
+from ballcatch.sim import episode
+from ballcatch.sim.throws import DEFAULT_THROWS
+imported = time.perf_counter()
+cfg = ScenarioConfig()
+campaign.worker_table(cfg)
+loaded = time.perf_counter()
+loop_s = []
+step = episode.EpisodeLoop.step
+def timed_step(self):
+    t0 = time.perf_counter()
+    try:
+        return step(self)
+    finally:
+        loop_s[-1] += time.perf_counter() - t0
+episode.EpisodeLoop.step = timed_step
+job_s = []
+for i in range(REPEATS + 1):
+    loop_s.append(0.0)
+    t0 = time.perf_counter()
+    record = campaign.run_job(campaign.Job(i, DEFAULT_THROWS["toss"].to_dict(),
+                                           config_to_dict(cfg), 0, "projected"))
+    job_s.append(time.perf_counter() - t0)
+    assert "result" in record, record
+print(json.dumps({"import_s": imported - start, "table_s": loaded - imported,
+                  "first_job_s": job_s[0], "first_loop_s": loop_s[0],
+                  "job_s": job_s[1:], "loop_s": loop_s[1:]}))
+"""
+
+
+def startup(repeats: int) -> dict:
+    """A fresh worker's start-up and the per-episode overhead of `run_job` (s), measured in a
+    child process (the projected toss)."""
+    code = _STARTUP.replace("REPEATS", str(repeats))
+    out = subprocess.run(
+        [sys.executable, "-c", code], check=True, capture_output=True, text=True
+    ).stdout
+    r = json.loads(out.strip().splitlines()[-1])
+    overheads = [job - loop for job, loop in zip(r["job_s"], r["loop_s"], strict=True)]
+    return {
+        "import_s": round(r["import_s"], 3),
+        "table_s": round(r["table_s"], 3),
+        "first_episode_extra_s": round(r["first_job_s"] - statistics.median(r["job_s"]), 3),
+        "episode_overhead_ms_median": round(1e3 * statistics.median(overheads), 1),
+        "episode_job_s_median": round(statistics.median(r["job_s"]), 3),
+    }
+
+
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--repeats", type=int, default=3, help="timed episodes per source")
@@ -158,6 +221,11 @@ def main(argv: list[str] | None = None) -> int:
             share = r["breakdown_share"][name]
             print(f"  {name:11} {seconds:7.3f} s  {100 * share:5.1f} %  "
                   f"({r['calls'].get(name, 0)} calls)")  # fmt: skip
+    report["worker_startup"] = w = startup(args.repeats)
+    print(f"campaign worker: import {w['import_s']:.2f} s, look-up table {w['table_s']:.2f} s, "
+          f"first episode +{w['first_episode_extra_s']:.2f} s; then per episode "
+          f"{w['episode_overhead_ms_median']:.1f} ms outside the control loop "
+          f"(of {w['episode_job_s_median']:.2f} s)")  # fmt: skip
     write_report(report, args.out)
     return 0
 

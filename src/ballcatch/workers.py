@@ -1,6 +1,7 @@
 """Process-pool workers that end with the process that started them (a killed campaign or
-table build leaves no orphans): pass `die_with_parent` as the pool's initializer,
-``ProcessPoolExecutor(n, initializer=die_with_parent, initargs=(os.getpid(),))``."""
+table build leaves no orphans) and run their linear algebra on one thread: pass `init_worker`
+as the pool's initializer, ``ProcessPoolExecutor(n, initializer=init_worker,
+initargs=(os.getpid(),))``."""
 
 from __future__ import annotations
 
@@ -33,3 +34,17 @@ def die_with_parent(parent: int) -> None:
                 os._exit(1)
 
     threading.Thread(target=watch, name="die-with-parent", daemon=True).start()
+
+
+def init_worker(parent: int) -> None:
+    """A pool worker's initializer: `die_with_parent`, and BLAS on one thread.
+
+    The pool already gives every core a worker; BLAS threads on top of that only compete for
+    the same cores, and the matrices of an episode (3x3 to 12x12) are far too small to gain
+    from threads: a 6-state Riccati solve takes about 3 ms of CPU on two OpenBLAS threads
+    against 0.4 ms on one (benchmarks/episode.py measures an episode's start-up). The results
+    do not depend on the thread count (docs/reproduction.md, condition (c))."""
+    from threadpoolctl import threadpool_limits
+
+    die_with_parent(parent)
+    threadpool_limits(limits=1, user_api="blas")

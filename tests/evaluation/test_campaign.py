@@ -262,3 +262,20 @@ def test_rejections_are_values_whose_labels_carry_no_numbers():
     assert Rejection("indirect", Limit.HITS_BALL, Phase.TRANSFER).excess is None
     assert json.loads(json.dumps(r.to_dict()))["limit"] == "joint speed"
     assert "at t=0.910 s" in str(r)
+
+
+def _blas_threads() -> list[int]:
+    from threadpoolctl import threadpool_info
+
+    return [pool["num_threads"] for pool in threadpool_info() if pool["user_api"] == "blas"]
+
+
+def test_pool_workers_run_blas_on_one_thread():
+    import os
+    from concurrent.futures import ProcessPoolExecutor
+
+    from ballcatch.workers import init_worker
+
+    with ProcessPoolExecutor(1, initializer=init_worker, initargs=(os.getpid(),)) as pool:
+        threads = pool.submit(_blas_threads).result()
+    assert threads and set(threads) == {1}

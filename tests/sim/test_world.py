@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import ast
+import dataclasses
 from pathlib import Path
 
 import cv2
@@ -17,7 +18,7 @@ from ballcatch.perception.camera import stereo_coverage, stereo_rig
 from ballcatch.robot import DynamicsModel
 from ballcatch.sim.render import render_camera
 from ballcatch.sim.tracking import ControlLoop
-from ballcatch.sim.world import BALL_BODY, World, ball_inertia
+from ballcatch.sim.world import BALL_BODY, World, ball_inertia, build_world
 
 
 def test_ball_is_a_free_basketball(cfg):
@@ -170,3 +171,30 @@ def test_the_wall_holds_at_run_time():
     )
     result = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True)
     assert result.returncode == 0, result.stdout + result.stderr
+
+
+def test_a_world_is_compiled_once_and_each_episode_gets_its_own_copy(cfg):
+    first = World(cfg, np.random.default_rng(0))
+    first.model.actuator_ctrlrange[0] *= 0.5  # what a torque fault does to its episode's model
+    second = World(cfg, np.random.default_rng(0))
+    assert second.model is not first.model
+    np.testing.assert_array_equal(
+        second.model.actuator_ctrlrange[0], 2.0 * first.model.actuator_ctrlrange[0]
+    )
+    fresh = build_world(cfg, second.robot, second.cameras)
+    for field in ("geom_size", "geom_solref", "body_mass", "cam_pos", "actuator_ctrlrange"):
+        np.testing.assert_array_equal(getattr(second.model, field), getattr(fresh, field))
+
+
+def test_another_scenario_compiles_its_own_world(cfg):
+    bigger = replace(cfg, ball=replace(cfg.ball, radius=0.12))
+    world, other = World(cfg, np.random.default_rng(0)), World(bigger, np.random.default_rng(0))
+    assert world.model.geom("ball").size[0] == pytest.approx(0.119)
+    assert other.model.geom("ball").size[0] == pytest.approx(0.12)
+    rig = world.cameras
+    shifted = rig.camera1.p_world_cam + np.array([0.01, 0.0, 0.0])
+    nudged = dataclasses.replace(rig.camera1, p_world_cam=shifted)
+    moved = World(cfg, np.random.default_rng(0), rig=dataclasses.replace(rig, camera1=nudged))
+    np.testing.assert_allclose(
+        moved.model.cam_pos[0] - world.model.cam_pos[0], [0.01, 0.0, 0.0], atol=1e-12
+    )

@@ -69,9 +69,24 @@ def axis_model(
 
 
 def lqr_gains(A: Array, B: Array, Q: Array, R: Array) -> Array:
-    """K (m, n) of the continuous LQR u = -K z (scipy's CARE)."""
-    P = solve_continuous_are(A, B, Q, R)
-    return np.linalg.solve(R, B.T @ P)
+    """K (m, n) of the continuous LQR u = -K z (scipy's CARE).
+
+    The gains of equal matrices are solved once per process (every episode of a campaign
+    designs the same two); each call returns its own copy."""
+    key = tuple((m.shape, np.ascontiguousarray(m, dtype=float).tobytes()) for m in (A, B, Q, R))
+    return _cached_gains(key, A, B, Q, R).copy()
+
+
+_GAINS: dict[tuple, Array] = {}  # lqr_gains' solutions, by the bytes of (A, B, Q, R)
+
+
+def _cached_gains(key: tuple, A: Array, B: Array, Q: Array, R: Array) -> Array:
+    if key not in _GAINS:
+        if len(_GAINS) >= 64:  # a sweep over weights: keep the table small
+            _GAINS.clear()
+        P = solve_continuous_are(A, B, Q, R)
+        _GAINS[key] = np.linalg.solve(R, B.T @ P)
+    return _GAINS[key]
 
 
 class LQRBalancer:

@@ -13,7 +13,7 @@ from collections.abc import Callable, Iterator
 from concurrent.futures import ProcessPoolExecutor, as_completed
 
 from ballcatch.config import ConfigError
-from ballcatch.workers import die_with_parent
+from ballcatch.workers import init_worker
 
 BACKENDS = ("local", "ray")
 #: How long a ``--ray-address`` may take to answer, s.
@@ -38,7 +38,7 @@ def _run_local(fn: Callable, jobs: list, workers: int) -> Iterator[dict]:
         for job in jobs:
             yield fn(job)
         return
-    with ProcessPoolExecutor(workers, initializer=die_with_parent, initargs=(os.getpid(),)) as pool:
+    with ProcessPoolExecutor(workers, initializer=init_worker, initargs=(os.getpid(),)) as pool:
         futures = [pool.submit(fn, job) for job in jobs]
         for future in as_completed(futures):
             yield future.result()

@@ -290,10 +290,10 @@ def build_table(
         if workers == 1:
             results = map(_build_slice, tasks)
         else:
-            from ballcatch.workers import die_with_parent
+            from ballcatch.workers import init_worker
 
             pool = ProcessPoolExecutor(
-                max_workers=workers, initializer=die_with_parent, initargs=(os.getpid(),)
+                max_workers=workers, initializer=init_worker, initargs=(os.getpid(),)
             )
             results = pool.map(_build_slice, tasks)
         for i, s, j, d in results:

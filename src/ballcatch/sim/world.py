@@ -13,6 +13,7 @@ decay torque, and answers two kinds of questions, kept apart on purpose:
 
 from __future__ import annotations
 
+import copy
 import math
 from collections.abc import Sequence
 from dataclasses import dataclass
@@ -49,6 +50,38 @@ def plant_drag_constant(cfg: ScenarioConfig) -> float:
     """k of the plant's drag acceleration, 1/m: `drag_constant` times ``[ball]
     plant_drag_scale``."""
     return drag_constant(cfg) * cfg.ball.plant_drag_scale
+
+
+#: The compiled plant models of this process, by `_world_key` (`compiled_world`).
+_COMPILED: dict[tuple, mujoco.MjModel] = {}
+
+
+def compiled_world(cfg: ScenarioConfig, robot: Robot, rig: StereoRig) -> mujoco.MjModel:
+    """`build_world`'s model, compiled once per process for equal inputs: a fresh copy each
+    call (an episode may change its model, a fault the actuators' limits, say). A campaign's
+    episodes share one scenario, and MuJoCo's compiler costs more than copying its model."""
+    key = _world_key(cfg, robot, rig)
+    if key not in _COMPILED:
+        if len(_COMPILED) >= 8:  # a sweep over ball or world settings: keep few models
+            _COMPILED.clear()
+        _COMPILED[key] = build_world(cfg, robot, rig)
+    return copy.deepcopy(_COMPILED[key])
+
+
+def _world_key(cfg: ScenarioConfig, robot: Robot, rig: StereoRig) -> tuple:
+    """What `build_world` reads: the scenario (all of it, as JSON), the robot's scene file and
+    the cameras' poses and intrinsics."""
+    cameras = tuple(
+        (
+            camera.name,
+            camera.has_distortion,
+            camera.p_world_cam.tobytes(),
+            camera.mujoco_quat.tobytes(),
+            tuple((k, tuple(v)) for k, v in sorted(camera.mujoco_intrinsics().items())),
+        )
+        for camera in rig
+    )
+    return cfg.model_dump_json(), str(robot.scene_xml), cameras
 
 
 def build_world(
@@ -166,7 +199,7 @@ class World:
         self.cfg = cfg
         self.robot = with_end_effector(robot or robot_from_config(cfg.robot), cfg.robot)
         self.cameras: StereoRig = rig or stereo_rig(cfg.cameras)
-        self.model = build_world(cfg, self.robot, self.cameras)
+        self.model = compiled_world(cfg, self.robot, self.cameras)
         self.data = mujoco.MjData(self.model)
         self.rng = rng
         self._qpos = np.array([self.model.joint(j).qposadr[0] for j in self.robot.joint_names])

@@ -17,6 +17,10 @@ acceleration noise; b is a random walk. An F/T reading measures p + b, a camera 
 A delayed camera measurement is fused at its exposure time and the filter replays what came
 after it (the stored inputs and F/T readings) up to now: exact for the linear filter, and
 cheap (the latency spans about ten control periods).
+
+The filter's arithmetic runs in the compiled `plate_kernels.kalman_step`, the same operations
+in the same order as the numpy of `predict_reference` and `update_reference` (the readable
+form, and the tests' reference).
 """
 
 from __future__ import annotations
@@ -26,10 +30,12 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from ballcatch.control import plate_kernels
+from ballcatch.kernels import dense
 from ballcatch.robot.kinematics import Array
 
-_H_FT = np.array([1.0, 0.0, 1.0])  # an F/T reading: p + b
-_H_VISION = np.array([1.0, 0.0, 0.0])  # a camera: p
+_H_FT = (1.0, 0.0, 1.0)  # an F/T reading: p + b
+_H_VISION = (1.0, 0.0, 0.0)  # a camera: p
 
 
 @dataclass(frozen=True)
@@ -79,6 +85,7 @@ class PlateBallFilter:
         self._steps: deque[_Step] = deque()
         self.vision_updates = 0
         self.ft_updates = 0
+        plate_kernels.warm_up()
 
     @property
     def started(self) -> bool:
@@ -125,12 +132,12 @@ class PlateBallFilter:
         accel = np.asarray(accel, dtype=float)
         std = self.noise.ft if ft_std is None else float(ft_std)
         self._steps[-1].u = accel
-        self._predict(t - self.t, accel)
+        self._advance(t - self.t, accel, ft, std)
         if ft is not None:
-            self._update(_H_FT, np.asarray(ft, dtype=float), std**2)
             self.ft_updates += 1
         self.t = t
-        self._steps.append(_Step(t, self.x.copy(), self.P.copy(), accel, ft, std))
+        # (the kernel returns new arrays: the history may keep these without a copy)
+        self._steps.append(_Step(t, self.x, self.P, accel, ft, std))
         while len(self._steps) > 2 and self._steps[1].t < t - self.history:
             self._steps.popleft()
 
@@ -144,46 +151,73 @@ class PlateBallFilter:
         steps = list(self._steps)
         t_capture = min(t_capture, self.t)
         i = max(j for j, s in enumerate(steps) if s.t <= t_capture)
-        self.x, self.P = steps[i].x.copy(), steps[i].P.copy()
-        self._predict(t_capture - steps[i].t, steps[i].u)
-        z = np.asarray(position, dtype=float)
-        for axis in range(2):  # the axes are kept independent: the cross-covariance is dropped
-            self._update_axis(axis, _H_VISION, z[axis], float(covariance[axis][axis]))
+        self.x, self.P = steps[i].x, steps[i].P
+        # the axes are kept independent: the cross-covariance is dropped
+        variance = np.array([covariance[0][0], covariance[1][1]], dtype=float)
+        self._kalman(t_capture - steps[i].t, steps[i].u, _H_VISION, position, variance)
         t_now = t_capture
         for j in range(i + 1, len(steps)):  # replay: input of the interval before, F/T reading
-            self._predict(steps[j].t - t_now, steps[j - 1].u)
-            if steps[j].ft is not None:
-                self._update(_H_FT, steps[j].ft, steps[j].ft_std ** 2)
-            steps[j].x, steps[j].P = self.x.copy(), self.P.copy()
+            self._advance(steps[j].t - t_now, steps[j - 1].u, steps[j].ft, steps[j].ft_std)
+            steps[j].x, steps[j].P = self.x, self.P
             t_now = steps[j].t
         if i == len(steps) - 1:  # the exposure is the newest step's time
-            steps[i].x, steps[i].P = self.x.copy(), self.P.copy()
+            steps[i].x, steps[i].P = self.x, self.P
         self.vision_updates += 1
         return True
 
     # ---- the filter --------------------------------------------------------------------------
-    def _predict(self, dt: float, accel: Array) -> None:
-        if dt <= 0.0:
-            return
-        F = np.array([[1.0, dt, 0.0], [0.0, 1.0, 0.0], [0.0, 0.0, 1.0]])
-        G = np.array([0.5 * dt * dt, dt, 0.0])
-        qa, qb = self.noise.accel**2, self.noise.bias_walk**2
-        Q = np.array(
-            [[qa * dt**3 / 3.0, qa * dt**2 / 2.0, 0.0], [qa * dt**2 / 2.0, qa * dt, 0.0],
-             [0.0, 0.0, qb * dt]]
+    def _advance(self, dt: float, accel: Array, ft: Array | None, std: float) -> None:
+        """Predict by dt (s) with the input accel (2,), then fuse the F/T reading ft (2,) m
+        (if any) of std ``std`` m."""
+        self._kalman(dt, accel, _H_FT, ft, None if ft is None else np.full(2, std**2))
+
+    def _kalman(
+        self, dt: float, accel: Array, H: tuple, z: Array | None, variance: Array | None
+    ) -> None:
+        """Predict by dt (s) with accel (2,), then fuse z (2,) = H x per axis with variance
+        (2,) (z None: predict only): `plate_kernels.kalman_step`."""
+        q = process_noise(self.noise, dt) if dt > 0.0 else (0.0, 0.0, 0.0, 0.0)
+        fuse = z is not None
+        self.x, self.P = plate_kernels.kalman_step(
+            self.x, self.P, dt, dense(accel), q, H,
+            dense(z) if fuse else _NOTHING, dense(variance) if fuse else _NOTHING, fuse,
         )  # fmt: skip
-        self.x = self.x @ F.T + np.outer(accel, G)
-        self.P = F @ self.P @ F.T + Q
 
-    def _update(self, H: Array, z: Array, variance: float) -> None:
-        for axis in range(2):
-            self._update_axis(axis, H, z[axis], variance)
 
-    def _update_axis(self, axis: int, H: Array, z: float, variance: float) -> None:
-        P, x = self.P[axis], self.x[axis]
-        S = float(H @ P @ H) + variance
-        K = (P @ H) / S
-        innovation = z - float(H @ x)
-        self.x[axis] = x + K * innovation
-        I_KH = np.eye(3) - np.outer(K, H)
-        self.P[axis] = I_KH @ P @ I_KH.T + variance * np.outer(K, K)  # Joseph form
+_NOTHING = np.zeros(2)  # (the kernel's z and variance when there is no measurement)
+
+
+def process_noise(noise: PlateFilterNoise, dt: float) -> tuple[float, float, float, float]:
+    """(Q_pp, Q_pv, Q_vv, Q_bb): the process noise of one axis over dt (s), white acceleration
+    noise integrated twice and the bias's random walk (m^2, m^2/s, m^2/s^2, m^2)."""
+    qa, qb = noise.accel**2, noise.bias_walk**2
+    return qa * dt**3 / 3.0, qa * dt**2 / 2.0, qa * dt, qb * dt
+
+
+def predict_reference(
+    x: Array, P: Array, dt: float, accel: Array, noise: PlateFilterNoise
+) -> tuple[Array, Array]:
+    """The prediction of both axes by dt (s) > 0 in numpy: state x (2, 3), covariance
+    P (2, 3, 3), input acceleration accel (2,) m/s^2 (the reference of the kernel)."""
+    F = np.array([[1.0, dt, 0.0], [0.0, 1.0, 0.0], [0.0, 0.0, 1.0]])
+    G = np.array([0.5 * dt * dt, dt, 0.0])
+    q_pp, q_pv, q_vv, q_bb = process_noise(noise, dt)
+    Q = np.array([[q_pp, q_pv, 0.0], [q_pv, q_vv, 0.0], [0.0, 0.0, q_bb]])
+    return x @ F.T + np.outer(accel, G), F @ P @ F.T + Q
+
+
+def update_reference(
+    x: Array, P: Array, axis: int, H: Array, z: float, variance: float
+) -> tuple[Array, Array]:
+    """The fusion of a scalar measurement z = H (p, v, b) with ``variance`` into one axis, in
+    numpy, the covariance in Joseph form: new x (2, 3), P (2, 3, 3) (the kernel's reference)."""
+    x, P = x.copy(), P.copy()
+    H = np.asarray(H, dtype=float)
+    Pa, xa = P[axis], x[axis]
+    S = float(H @ Pa @ H) + variance
+    K = (Pa @ H) / S
+    innovation = z - float(H @ xa)
+    x[axis] = xa + K * innovation
+    I_KH = np.eye(3) - np.outer(K, H)
+    P[axis] = I_KH @ Pa @ I_KH.T + variance * np.outer(K, K)  # Joseph form
+    return x, P

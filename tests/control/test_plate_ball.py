@@ -122,3 +122,30 @@ def test_tilt_steps_in_the_plant_follow_the_model(pivot):
         assert early < -0.001
     else:
         assert early > 0.0
+
+
+def _acceleration_in_numpy(model, position, velocity, specific_force, omega, alpha):
+    """`PlateBallModel.acceleration` as vectors (the form of the module docstring)."""
+    k, rb = model.rolling, model.radius
+    r = np.array([position[0], position[1], rb])
+    v = np.array([velocity[0], velocity[1], 0.0])
+    rot = -np.cross(alpha, r) - np.cross(omega, np.cross(omega, r)) - 2.0 * np.cross(omega, v)
+    f = np.asarray(specific_force, dtype=float)
+    a = k * (f[:2] + rot[:2]) + rb * (1.0 - k) * np.array([-alpha[1], alpha[0]])
+    speed = float(np.hypot(velocity[0], velocity[1]))
+    pressing = -(f[2] + rot[2])
+    if model.rolling_friction > 0.0 and speed > 1e-6 and pressing > 0.0:
+        a -= k * model.rolling_friction * pressing / rb * np.asarray(velocity[:2]) / speed
+    return a
+
+
+@pytest.mark.parametrize("friction", [0.0, 0.002])
+def test_the_acceleration_is_its_vector_form_bit_for_bit(friction):
+    model = PlateBallModel(0.12, rolling_factor(True), friction)
+    rng = np.random.default_rng(4)
+    for _ in range(500):
+        p, v = rng.normal(0.0, 0.05, 2), rng.normal(0.0, 0.3, 2)
+        f = rng.normal(0.0, 3.0, 3) + np.array([0.0, 0.0, -9.81])
+        omega, alpha = rng.normal(0.0, 2.0, 3), rng.normal(0.0, 50.0, 3)
+        expected = _acceleration_in_numpy(model, p, v, f, omega, alpha)
+        np.testing.assert_array_equal(model.acceleration(p, v, f, omega, alpha), expected)

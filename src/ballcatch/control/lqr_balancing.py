@@ -22,6 +22,7 @@ without the tilt's lag. The gains are blended between the two over ``rim_from``.
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
@@ -108,21 +109,29 @@ class LQRBalancer:
         self.A, self.B = A, B
         self.K_centre = lqr_gains(A, B, Q, np.diag([w.tilt_command, w.shift_command]))
         self.K_rim = lqr_gains(A, B, Q, np.diag([w.tilt_command, w.shift_command_rim]))
+        self._blended: tuple[float, Array] = (math.nan, self.K_centre)
 
     def rim_share(self, position: Array) -> float:
         """0 at the centre, 1 near the rim: the weight of the rim gains."""
-        r = float(np.linalg.norm(position))
-        return float(np.clip((r - self.rim_from) / (self.rim_full - self.rim_from), 0.0, 1.0))
+        x, y = float(position[0]), float(position[1])
+        r = math.sqrt(x * x + y * y)
+        return min(max((r - self.rim_from) / (self.rim_full - self.rim_from), 0.0), 1.0)
+
+    def gains(self, share: float) -> Array:
+        """K (2, 6): the centre and rim gains blended by ``share`` (`rim_share`)."""
+        if share != self._blended[0]:  # (the same share as last time: most periods)
+            self._blended = (share, (1.0 - share) * self.K_centre + share * self.K_rim)
+        return self._blended[1]
 
     def command(self, state: Array) -> tuple[Array, Array]:
         """The tilt's (2,) rad/s^2 and the shift's (2,) m/s^2 accelerations for the per-axis
         states (2, 6)."""
-        share = self.rim_share(state[:, 0])
-        K = (1.0 - share) * self.K_centre + share * self.K_rim
+        K = self.gains(self.rim_share(state[:, 0]))
         u = -state @ K.T  # (2, 2): per axis (phi'', s'')
         return _bounded(u[:, 0], self.max_tilt_accel), _bounded(u[:, 1], self.max_shift_accel)
 
 
 def _bounded(vector: Array, bound: float) -> Array:
-    norm = float(np.linalg.norm(vector))
+    x, y = float(vector[0]), float(vector[1])
+    norm = math.sqrt(x * x + y * y)  # (np.linalg.norm's arithmetic, without its call)
     return vector * (bound / norm) if norm > bound else vector

@@ -14,6 +14,7 @@ plant. The design and its measurements: docs/catching.md, "After the contact".
 
 from __future__ import annotations
 
+import math
 from collections import deque
 from dataclasses import dataclass
 
@@ -67,9 +68,10 @@ def range_bounds(robot: Robot, q: Array) -> tuple[Array, Array]:
     ends. The hold of `balancing_joints` and the braking bound of
     `PlateBalancer._within_limits` both use these."""
     low, high = robot.joint_limits[:, 0], robot.joint_limits[:, 1]
+    # (np.clip(x, low, high) is np.minimum(np.maximum(x, low), high), without its wrappers)
     return (
-        np.clip(np.minimum(low + RANGE_MARGIN, q), low, high),
-        np.clip(np.maximum(high - RANGE_MARGIN, q), low, high),
+        np.minimum(np.maximum(np.minimum(low + RANGE_MARGIN, q), low), high),
+        np.minimum(np.maximum(np.maximum(high - RANGE_MARGIN, q), low), high),
     )
 
 
@@ -102,16 +104,20 @@ def balancing_joints(
     free = np.ones(n, dtype=bool)
     dq = np.zeros(n)
     for _ in range(n):
-        dq[free] = _tilt_first(A[:, free], b - A[:, ~free] @ dq[~free])
-        target = np.clip(q + dq, low, high)
-        held = free & (target != q + dq)
+        if free.all():  # (the first pass: no joint held yet)
+            dq = _tilt_first(A, b)
+        else:
+            dq[free] = _tilt_first(A[:, free], b - A[:, ~free] @ dq[~free])
+        moved = q + dq
+        target = np.minimum(np.maximum(moved, low), high)
+        held = free & (target != moved)
         if not held.any():
             break
         dq[held] = target[held] - q[held]
         free &= ~held
         if not free.any():
             break
-    return np.clip(q + dq, low, high) - q
+    return np.minimum(np.maximum(q + dq, low), high) - q
 
 
 def _tilt_first(A: Array, b: Array) -> Array:
@@ -147,21 +153,25 @@ class _SecondOrder:
         """With ``brake`` (the largest acceleration, > 0), the motion towards the bound is
         slowed in time to stop there at that deceleration (else it stops at the bound at once,
         and what follows y asks for a step of acceleration)."""
-        self.rate = self.rate + dt * accel
-        norm = float(np.linalg.norm(self.y))
-        if np.isfinite(brake) and norm > 0.0:
-            outward = self.y / norm
-            speed = float(self.rate @ outward)
-            allowed = float(np.sqrt(2.0 * brake * max(bound - norm, 0.0)))
+        # on plain floats (numpy's per-call cost on 2-vectors), the same operations in order
+        y0, y1 = float(self.y[0]), float(self.y[1])
+        r0 = float(self.rate[0]) + dt * float(accel[0])
+        r1 = float(self.rate[1]) + dt * float(accel[1])
+        norm = math.sqrt(y0 * y0 + y1 * y1)
+        if math.isfinite(brake) and norm > 0.0:
+            o0, o1 = y0 / norm, y1 / norm  # outward
+            speed = r0 * o0 + r1 * o1
+            allowed = math.sqrt(2.0 * brake * max(bound - norm, 0.0))
             if speed > allowed:
-                self.rate = self.rate - (speed - allowed) * outward
-        y = self.y + dt * self.rate
-        norm = float(np.linalg.norm(y))
+                r0, r1 = r0 - (speed - allowed) * o0, r1 - (speed - allowed) * o1
+        y0, y1 = y0 + dt * r0, y1 + dt * r1
+        norm = math.sqrt(y0 * y0 + y1 * y1)
         if norm > bound:  # at the bound: stop the outward motion, keep the motion along it
-            outward = y / norm
-            y = bound * outward
-            self.rate = self.rate - max(float(self.rate @ outward), 0.0) * outward
-        self.y = y
+            o0, o1 = y0 / norm, y1 / norm
+            y0, y1 = bound * o0, bound * o1
+            outward_rate = max(r0 * o0 + r1 * o1, 0.0)
+            r0, r1 = r0 - outward_rate * o0, r1 - outward_rate * o1
+        self.y, self.rate = np.array([y0, y1]), np.array([r0, r1])
 
 
 class PlateBalancer:
@@ -343,9 +353,10 @@ class PlateBalancer:
         else:
             phi, phi_rate = measured
             felt = phi + f_ref[:2] / f_n  # the tilt the ball feels, plan included
-            state = np.column_stack(
+            # (2, 6), per axis (x, v, phi, phi', s, s'); np.column_stack's C-ordered array
+            state = np.array(
                 [position, velocity, felt, phi_rate, self.shift.y, self.shift.rate]
-            )
+            ).T.copy()
             tilt_accel, shift_accel = self.lqr.command(state)
             brake = self.limits  # (else: stopped at the bounds at once)
             self.tilt.accelerate(tilt_accel, dt, c.max_tilt, c.max_tilt_accel if brake else np.inf)
@@ -400,7 +411,8 @@ class PlateBalancer:
         edge = np.where(wanted > upper, upper, lower)[over]  # where each joint must stop
         alpha = float(np.min((edge - qd_d[over]) / rate[over]))
         alpha = min(max(alpha, 0.0), 1.0)
-        dq = np.clip(q_d + self._dq_prev + alpha * (dq - self._dq_prev), low, high) - q_d
+        dq = np.minimum(np.maximum(q_d + self._dq_prev + alpha * (dq - self._dq_prev), low), high)
+        dq = dq - q_d
         # what the limited offsets do to the plate (first order): its tilt and shift
         J = self.robot.jacobian(q_d) if J is None else J
         turn = R_ref[:, :2].T @ (J[3:] @ dq)  # about the plate's x and y
@@ -443,12 +455,14 @@ class PlateBalancer:
         f_ref = R_ref.T @ (self.gravity - plan_accel)
         # the balancing tilt the plate has (encoders), relative to the plan's orientation
         R_rel = R_ref.T @ R_meas
-        d = 0.5 * np.array([R_rel[2, 1] - R_rel[1, 2], R_rel[0, 2] - R_rel[2, 0]])
+        d_x = 0.5 * float(R_rel[2, 1] - R_rel[1, 2])
+        d_y = 0.5 * float(R_rel[0, 2] - R_rel[2, 0])
         w_meas = R_ref.T @ self._twist[3:]
         w_plan = R_ref.T @ plan_twist[3:]
-        w_rel = w_meas - w_plan
-        measured = (np.array([d[1], -d[0]]), np.array([w_rel[1], -w_rel[0]]))
-        before = (self.tilt.y.copy(), self.shift.y.copy())
+        w_rel_x, w_rel_y = float(w_meas[0] - w_plan[0]), float(w_meas[1] - w_plan[1])
+        measured = (np.array([d_y, -d_x]), np.array([w_rel_y, -w_rel_x]))
+        # (tilt and shift get new arrays each period, never changed in place: no copies)
+        before = (self.tilt.y, self.shift.y)
         self._law(f_ref, measured)
         phi, s = self.tilt.y, self.shift.y
         delta = np.array([-phi[1], phi[0], 0.0])  # plate rotation (x, y, z), plate frame
@@ -462,16 +476,9 @@ class PlateBalancer:
         q_out = q_d + dq
         qd_out = qd_d + (dq - self._dq_prev) / dt
         self._dq_prev = dq
-        if self.position is not None:
+        position = self.position
+        if position is not None:
             self.samples.append(
-                BalanceSample(
-                    t,
-                    self.position,
-                    self.velocity,
-                    phi.copy(),
-                    s.copy(),
-                    normal_force,
-                    measured[0],
-                )
+                BalanceSample(t, position, self.velocity, phi, s, normal_force, measured[0])
             )
         return q_out, qd_out

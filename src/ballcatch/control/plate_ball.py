@@ -36,7 +36,6 @@ import numpy as np
 
 from ballcatch.ball import inertia_factor
 from ballcatch.robot.kinematics import Array
-from ballcatch.vector3 import cross
 
 
 def rolling_factor(hollow: bool) -> float:
@@ -81,18 +80,27 @@ class PlateBallModel:
                 plate frame (zero if not given).
         """
         k, rb = self.rolling, self.radius
-        w = np.zeros(3) if omega is None else np.asarray(omega, dtype=float)
-        al = np.zeros(3) if alpha is None else np.asarray(alpha, dtype=float)
-        r = np.array([position[0], position[1], rb])
-        v = np.array([velocity[0], velocity[1], 0.0])
-        rot = -cross(al, r) - cross(w, cross(w, r)) - 2.0 * cross(w, v)
-        f = np.asarray(specific_force, dtype=float)
-        a = k * (f[:2] + rot[:2]) + rb * (1.0 - k) * np.array([-al[1], al[0]])
-        speed = float(np.hypot(velocity[0], velocity[1]))
+        # plain floats: numpy's per-call cost on 3-vectors is most of this at 1 kHz (the
+        # same operations, element by element, as the vector form of the module docstring)
+        w = (0.0, 0.0, 0.0) if omega is None else _floats3(omega)
+        al = (0.0, 0.0, 0.0) if alpha is None else _floats3(alpha)
+        f = _floats3(specific_force)
+        x, y = float(position[0]), float(position[1])
+        vx, vy = float(velocity[0]), float(velocity[1])
+        r, v = (x, y, rb), (vx, vy, 0.0)
+        # rot = -alpha x r - w x (w x r) - 2 w x v
+        turn, spin, coriolis = _cross(al, r), _cross(w, _cross(w, r)), _cross(w, v)
+        rot = [-turn[i] - spin[i] - 2.0 * coriolis[i] for i in range(3)]
+        tilting = rb * (1.0 - k)
+        a_x = k * (f[0] + rot[0]) + tilting * -al[1]
+        a_y = k * (f[1] + rot[1]) + tilting * al[0]
+        speed = float(np.hypot(vx, vy))
         pressing = -(f[2] + rot[2])
         if self.rolling_friction > 0.0 and speed > 1e-6 and pressing > 0.0:
-            a -= k * self.rolling_friction * pressing / rb * np.asarray(velocity[:2]) / speed
-        return a
+            drag = k * self.rolling_friction * pressing / rb
+            a_x -= drag * vx / speed
+            a_y -= drag * vy / speed
+        return np.array([a_x, a_y])
 
     def linear(self, normal_accel: float, pivot_height: float) -> Array:
         """One axis of the linearised model: x'' = k f_n phi + (k h - r_b) phi'' - k s''.
@@ -124,3 +132,12 @@ class PlateBallModel:
             v[i + 1] = v[i] + dt * a
             p[i + 1] = p[i] + dt * v[i + 1]
         return p, v
+
+
+def _floats3(v: Array) -> tuple[float, float, float]:
+    return float(v[0]), float(v[1]), float(v[2])
+
+
+def _cross(a: tuple, b: tuple) -> tuple[float, float, float]:
+    """a x b of two 3-vectors as float tuples (`ballcatch.vector3.cross`'s arithmetic)."""
+    return (a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0])

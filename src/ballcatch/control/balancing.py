@@ -41,9 +41,9 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from ballcatch.control.plate_ball import cross_floats, floats3
 from ballcatch.robot import Robot
 from ballcatch.robot.kinematics import Array
-from ballcatch.vector3 import cross
 
 
 @dataclass(frozen=True)
@@ -94,15 +94,22 @@ def ball_wrench(
 ) -> tuple[Array, Array]:
     """The ball's force (3,) N and moment (3,) N m on the plate about the sensor origin, sensor
     frame: the reading with the plate's own weight and inertia taken out (`ball_on_plate`)."""
-    m_p, c = robot.plate_mass, robot.plate_com
-    specific = gravity_sensor - accel_sensor
-    F_b = -m_p * specific - np.asarray(force, dtype=float)
-    M_b = -np.asarray(torque, dtype=float) - m_p * cross(c, specific)
+    # on plain floats (numpy's per-call cost on 3-vectors), element by element as the vector
+    # form reads; the inertia's products stay numpy's (their sums' order)
+    m_p = robot.plate_mass
+    g, a = floats3(gravity_sensor), floats3(accel_sensor)
+    f, tau = floats3(force), floats3(torque)
+    specific = (g[0] - a[0], g[1] - a[1], g[2] - a[2])
+    arm = cross_floats(floats3(robot.plate_com), specific)
+    F_b = [-m_p * specific[i] - f[i] for i in range(3)]
+    M_b = [-tau[i] - m_p * arm[i] for i in range(3)]
     if alpha_sensor is not None:
         inertia = robot.plate_inertia
         w = np.zeros(3) if omega_sensor is None else np.asarray(omega_sensor, dtype=float)
-        M_b = M_b + inertia @ alpha_sensor + cross(w, inertia @ w)
-    return F_b, M_b
+        I_alpha = inertia @ alpha_sensor
+        gyro = cross_floats(floats3(w), floats3(inertia @ w))
+        M_b = [M_b[i] + float(I_alpha[i]) + gyro[i] for i in range(3)]
+    return np.array(F_b), np.array(M_b)
 
 
 def contact_point(F_b: Array, M_b: Array, h: float) -> BallOnPlate:

@@ -97,7 +97,7 @@ def balancing_joints(
     (`_tilt_first`).
     ``J``: the Jacobian (6, n_joints) at q, if the caller has it."""
     J = robot.jacobian(q) if J is None else J
-    A = np.vstack([J[:3], R_plate[:, :2].T @ J[3:]])  # position and the two tilts
+    A = np.concatenate([J[:3], R_plate[:, :2].T @ J[3:]])  # position and the two tilts
     b = np.concatenate([twist[:3], R_plate[:, :2].T @ twist[3:]])
     low, high = range_bounds(robot, q) if bounds is None else bounds
     n = robot.n_joints
@@ -433,9 +433,12 @@ class PlateBalancer:
         """The balanced reference (q, qd) (n_joints,), (n_joints,) for the planned one at time t
         (s)."""
         dt = self.dt
-        p_meas, R_meas = self.robot.fk(sensors.q)
+        # the plate's pose and Jacobian at the encoders' q and at the plan's, in one call each
+        both = np.array([sensors.q, q_d])
+        (p_meas, _), (R_meas, R_ref) = self.robot.fk(both)
+        J_meas, J_ref = self.robot.jacobian(both)
         # the plate's twist from the encoders, its acceleration over the last period
-        twist = self.robot.jacobian(sensors.q) @ sensors.qd
+        twist = J_meas @ sensors.qd
         self._accel = (twist - self._twist) / dt if self._twist_valid else np.zeros(6)
         if self.mount is not None:  # the plate moves with the flange plus the deflection
             normal = R_meas[:, 2]
@@ -446,8 +449,6 @@ class PlateBalancer:
         normal_force = self._estimate(t, sensors, R_meas)
         # the plan's own specific force (its plate acceleration differenced over the period,
         # without the balancing motion), in the plan's plate frame
-        _, R_ref = self.robot.fk(q_d)
-        J_ref = self.robot.jacobian(q_d)
         plan_twist = J_ref @ qd_d
         plan_velocity = plan_twist[:3]
         plan_accel = (plan_velocity - self._plan_velocity) / dt if self._twist_valid else 0.0

@@ -82,14 +82,18 @@ class PlateBallModel:
         k, rb = self.rolling, self.radius
         # plain floats: numpy's per-call cost on 3-vectors is most of this at 1 kHz (the
         # same operations, element by element, as the vector form of the module docstring)
-        w = (0.0, 0.0, 0.0) if omega is None else _floats3(omega)
-        al = (0.0, 0.0, 0.0) if alpha is None else _floats3(alpha)
-        f = _floats3(specific_force)
+        w = (0.0, 0.0, 0.0) if omega is None else floats3(omega)
+        al = (0.0, 0.0, 0.0) if alpha is None else floats3(alpha)
+        f = floats3(specific_force)
         x, y = float(position[0]), float(position[1])
         vx, vy = float(velocity[0]), float(velocity[1])
         r, v = (x, y, rb), (vx, vy, 0.0)
         # rot = -alpha x r - w x (w x r) - 2 w x v
-        turn, spin, coriolis = _cross(al, r), _cross(w, _cross(w, r)), _cross(w, v)
+        turn, spin, coriolis = (
+            cross_floats(al, r),
+            cross_floats(w, cross_floats(w, r)),
+            cross_floats(w, v),
+        )
         rot = [-turn[i] - spin[i] - 2.0 * coriolis[i] for i in range(3)]
         tilting = rb * (1.0 - k)
         a_x = k * (f[0] + rot[0]) + tilting * -al[1]
@@ -134,10 +138,11 @@ class PlateBallModel:
         return p, v
 
 
-def _floats3(v: Array) -> tuple[float, float, float]:
+def floats3(v: Array) -> tuple[float, float, float]:
+    """A 3-vector's elements as Python floats (their arithmetic costs less than numpy's)."""
     return float(v[0]), float(v[1]), float(v[2])
 
 
-def _cross(a: tuple, b: tuple) -> tuple[float, float, float]:
+def cross_floats(a: tuple, b: tuple) -> tuple[float, float, float]:
     """a x b of two 3-vectors as float tuples (`ballcatch.vector3.cross`'s arithmetic)."""
     return (a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0])

@@ -31,7 +31,6 @@ from dataclasses import dataclass
 import numpy as np
 
 from ballcatch.control import plate_kernels
-from ballcatch.kernels import dense
 from ballcatch.robot.kinematics import Array
 
 _H_FT = (1.0, 0.0, 1.0)  # an F/T reading: p + b
@@ -179,8 +178,9 @@ class PlateBallFilter:
         q = process_noise(self.noise, dt) if dt > 0.0 else (0.0, 0.0, 0.0, 0.0)
         fuse = z is not None
         self.x, self.P = plate_kernels.kalman_step(
-            self.x, self.P, dt, dense(accel), q, H,
-            dense(z) if fuse else _NOTHING, dense(variance) if fuse else _NOTHING, fuse,
+            self.x, self.P, dt, np.asarray(accel, dtype=float), q, H,
+            np.asarray(z, dtype=float) if fuse else _NOTHING,
+            np.asarray(variance, dtype=float) if fuse else _NOTHING, fuse,
         )  # fmt: skip
 
 

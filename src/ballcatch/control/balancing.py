@@ -106,20 +106,21 @@ def ball_wrench(
     if alpha_sensor is not None:
         inertia = robot.plate_inertia
         w = np.zeros(3) if omega_sensor is None else np.asarray(omega_sensor, dtype=float)
-        I_alpha = inertia @ alpha_sensor
+        I_alpha = floats3(inertia @ alpha_sensor)
         gyro = cross_floats(floats3(w), floats3(inertia @ w))
-        M_b = [M_b[i] + float(I_alpha[i]) + gyro[i] for i in range(3)]
+        M_b = [M_b[i] + I_alpha[i] + gyro[i] for i in range(3)]
     return np.array(F_b), np.array(M_b)
 
 
 def contact_point(F_b: Array, M_b: Array, h: float) -> BallOnPlate:
     """Where a force F_b (3,) with moment M_b (3,) about the sensor origin meets the plate
     surface h (m) above it: the ball's contact point, and how hard it presses (N)."""
-    pressing = -float(F_b[2])
+    (F_x, F_y, F_z), (M_x, M_y, _) = floats3(F_b), floats3(M_b)
+    pressing = -F_z
     if pressing <= 1e-9:
         return BallOnPlate(np.zeros(2), pressing)
-    x = (h * F_b[0] - M_b[1]) / F_b[2]
-    y = (M_b[0] + h * F_b[1]) / F_b[2]
+    x = (h * F_x - M_y) / F_z
+    y = (M_x + h * F_y) / F_z
     return BallOnPlate(np.array([x, y]), pressing)
 
 

@@ -113,7 +113,7 @@ class LQRBalancer:
 
     def rim_share(self, position: Array) -> float:
         """0 at the centre, 1 near the rim: the weight of the rim gains."""
-        x, y = float(position[0]), float(position[1])
+        x, y = np.asarray(position, dtype=float).tolist()
         r = math.sqrt(x * x + y * y)
         return min(max((r - self.rim_from) / (self.rim_full - self.rim_from), 0.0), 1.0)
 
@@ -132,6 +132,6 @@ class LQRBalancer:
 
 
 def _bounded(vector: Array, bound: float) -> Array:
-    x, y = float(vector[0]), float(vector[1])
+    x, y = vector.tolist()
     norm = math.sqrt(x * x + y * y)  # (np.linalg.norm's arithmetic, without its call)
     return vector * (bound / norm) if norm > bound else vector

@@ -21,6 +21,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from ballcatch.config import ScenarioConfig
+from ballcatch.control import plate_kernels
 from ballcatch.control.balancing import (
     BalancingController,
     BalancingGains,
@@ -102,17 +103,16 @@ def balancing_joints(
     low, high = range_bounds(robot, q) if bounds is None else bounds
     n = robot.n_joints
     free = np.ones(n, dtype=bool)
-    dq = np.zeros(n)
-    for _ in range(n):
-        if free.all():  # (the first pass: no joint held yet)
+    for k in range(n):
+        if k == 0:  # no joint held yet (and most periods none is)
             dq = _tilt_first(A, b)
         else:
             dq[free] = _tilt_first(A[:, free], b - A[:, ~free] @ dq[~free])
         moved = q + dq
         target = np.minimum(np.maximum(moved, low), high)
-        held = free & (target != moved)
-        if not held.any():
-            break
+        held = target != moved if k == 0 else free & (target != moved)
+        if not held.any():  # (within the bounds: the clip below would change nothing)
+            return target - q
         dq[held] = target[held] - q[held]
         free &= ~held
         if not free.any():
@@ -154,9 +154,9 @@ class _SecondOrder:
         slowed in time to stop there at that deceleration (else it stops at the bound at once,
         and what follows y asks for a step of acceleration)."""
         # on plain floats (numpy's per-call cost on 2-vectors), the same operations in order
-        y0, y1 = float(self.y[0]), float(self.y[1])
-        r0 = float(self.rate[0]) + dt * float(accel[0])
-        r1 = float(self.rate[1]) + dt * float(accel[1])
+        y0, y1 = self.y.tolist()
+        (r0, r1), (a0, a1) = self.rate.tolist(), np.asarray(accel, dtype=float).tolist()
+        r0, r1 = r0 + dt * a0, r1 + dt * a1
         norm = math.sqrt(y0 * y0 + y1 * y1)
         if math.isfinite(brake) and norm > 0.0:
             o0, o1 = y0 / norm, y1 / norm  # outward
@@ -229,8 +229,8 @@ class PlateBalancer:
         self.limits = c.balance_limits == "always" or (
             c.balance_limits == "compliant" and cfg.robot.end_effector == "compliant"
         )
-        self._brake = np.broadcast_to(
-            np.asarray(cfg.safety.stop_deceleration, float), (robot.n_joints,)
+        self._brake = np.array(
+            np.broadcast_to(np.asarray(cfg.safety.stop_deceleration, float), (robot.n_joints,))
         )
         self.limited_periods = 0  # periods in which the balancing step was scaled down
         # a compliant mount's deflection, from the F/T sensor (`observe_mount`, every period)
@@ -308,7 +308,9 @@ class PlateBalancer:
             accel = self.model.acceleration(
                 self.filter.position, self.filter.velocity, g_plate - a_plate, omega, alpha
             )
-            std = float(np.hypot(c.ft_position_std, c.ft_alpha_std * np.linalg.norm(alpha)))
+            a_x, a_y, a_z = alpha.tolist()
+            alpha_norm = math.sqrt(a_x * a_x + a_y * a_y + a_z * a_z)  # (np.linalg.norm's)
+            std = float(np.hypot(c.ft_position_std, c.ft_alpha_std * alpha_norm))
             self.filter.step(t, accel, reading.position if pressing else None, std)
         if self.first_estimate is None and self.position is not None:
             self.first_estimate = t
@@ -389,6 +391,10 @@ class PlateBalancer:
         with `limits` (``[catching] balance_limits``). ``hold``: the bounds `balancing_joints`
         held dq within (default `range_bounds` of q_d); ``J``: the Jacobian at q_d, if known."""
         dt = self.dt
+        hold_low, hold_high = range_bounds(self.robot, q_d) if hold is None else hold
+        speed_test = (dq, self._dq_prev, dt, q_d, qd_d, hold_low, hold_high, self._brake)
+        if not plate_kernels.beyond_limits(*speed_test, self._speed_bound):  # (most periods)
+            return dq
         rate = (dq - self._dq_prev) / dt
         wanted = qd_d + rate
         low, high = self.robot.joint_limits[:, 0], self.robot.joint_limits[:, 1]
@@ -399,7 +405,6 @@ class PlateBalancer:
         # back towards the plan, and the step scaled down with it moves no joint at all
         q_ref = q_d + self._dq_prev
         brake = self._brake
-        hold_low, hold_high = range_bounds(self.robot, q_d) if hold is None else hold
         up = np.sqrt(2.0 * brake * np.maximum(hold_high - q_ref, 0.0))
         down = np.sqrt(2.0 * brake * np.maximum(q_ref - hold_low, 0.0))
         upper = np.maximum(np.minimum(self._speed_bound, up), qd_d)

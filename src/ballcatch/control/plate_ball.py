@@ -85,8 +85,8 @@ class PlateBallModel:
         w = (0.0, 0.0, 0.0) if omega is None else floats3(omega)
         al = (0.0, 0.0, 0.0) if alpha is None else floats3(alpha)
         f = floats3(specific_force)
-        x, y = float(position[0]), float(position[1])
-        vx, vy = float(velocity[0]), float(velocity[1])
+        x, y = _floats2(position)
+        vx, vy = _floats2(velocity)
         r, v = (x, y, rb), (vx, vy, 0.0)
         # rot = -alpha x r - w x (w x r) - 2 w x v
         turn, spin, coriolis = (
@@ -140,9 +140,19 @@ class PlateBallModel:
 
 def floats3(v: Array) -> tuple[float, float, float]:
     """A 3-vector's elements as Python floats (their arithmetic costs less than numpy's)."""
+    if isinstance(v, np.ndarray):
+        x, y, z = v.tolist()
+        return float(x), float(y), float(z)  # (an integer array's too)
     return float(v[0]), float(v[1]), float(v[2])
 
 
 def cross_floats(a: tuple, b: tuple) -> tuple[float, float, float]:
     """a x b of two 3-vectors as float tuples (`ballcatch.vector3.cross`'s arithmetic)."""
     return (a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0])
+
+
+def _floats2(v: Array) -> tuple[float, float]:
+    if isinstance(v, np.ndarray):
+        x, y = v.tolist()
+        return float(x), float(y)
+    return float(v[0]), float(v[1])

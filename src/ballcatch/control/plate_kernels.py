@@ -1,4 +1,5 @@
-"""Compiled (numba) kernels of the balancing loop: the plate filter's Kalman step.
+"""Compiled (numba) kernels of the balancing loop: the plate filter's Kalman step, the joint
+speed test of the balanced reference.
 
 `PlateBallFilter` (`plate_estimator`) runs a 3-state Kalman filter per plate axis every control
 period, and again for every period a delayed camera measurement replays: numpy's per-call
@@ -134,8 +135,50 @@ def kalman_step(
     return x, P
 
 
+@numba.njit(cache=True)
+def _maximum(a: float, b: float) -> float:
+    """np.maximum of two floats (a NaN in either gives NaN)."""
+    return a if (a >= b or a != a) else b
+
+
+@numba.njit(cache=True)
+def _minimum(a: float, b: float) -> float:
+    """np.minimum of two floats (a NaN in either gives NaN)."""
+    return a if (a <= b or a != a) else b
+
+
+@numba.njit(cache=True, error_model="numpy")
+def beyond_limits(
+    dq: np.ndarray,
+    dq_prev: np.ndarray,
+    dt: float,
+    q_d: np.ndarray,
+    qd_d: np.ndarray,
+    hold_low: np.ndarray,
+    hold_high: np.ndarray,
+    brake: np.ndarray,
+    speed_bound: np.ndarray,
+) -> bool:
+    """Whether a joint of the balanced reference would be too fast this period: the test of
+    `plate_balancer.PlateBalancer._within_limits` (its docstring; all (n_joints,), rad, rad/s,
+    rad/s^2, dt s), joint by joint with the same operations as its numpy form."""
+    for i in range(dq.shape[0]):
+        rate = (dq[i] - dq_prev[i]) / dt
+        wanted = qd_d[i] + rate
+        q_ref = q_d[i] + dq_prev[i]
+        up = np.sqrt(2.0 * brake[i] * _maximum(hold_high[i] - q_ref, 0.0))
+        down = np.sqrt(2.0 * brake[i] * _maximum(q_ref - hold_low[i], 0.0))
+        upper = _maximum(_minimum(speed_bound[i], up), qd_d[i])
+        lower = _minimum(_maximum(-speed_bound[i], -down), qd_d[i])
+        if wanted > upper or wanted < lower:
+            return True
+    return False
+
+
 def warm_up() -> None:
     """Compile (or load from the disk cache) the kernels now, with the argument types the
     filter passes, so that the first catch does not pay for it."""
     x, P, two = np.zeros((2, 3)), np.zeros((2, 3, 3)), np.ones(2)
     kalman_step(x, P, 0.001, two, (0.0,) * 4, (1.0, 0.0, 1.0), two, two, True)
+    six = np.ones(6)
+    beyond_limits(six, six, 0.001, six, six, six, six, six, six)

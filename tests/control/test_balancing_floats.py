@@ -11,7 +11,7 @@ from ballcatch.config import ScenarioConfig
 from ballcatch.control import plate_kernels
 from ballcatch.control.balancing import ball_wrench, contact_point
 from ballcatch.control.lqr_balancing import LQRBalancer
-from ballcatch.control.plate_balancer import _SecondOrder, range_bounds
+from ballcatch.control.plate_balancer import _SecondOrder, range_bounds, range_bounds_reference
 from ballcatch.control.plate_ball import PlateBallModel, rolling_factor
 from ballcatch.robot import robot_from_config
 
@@ -116,3 +116,13 @@ def test_the_speed_test_kernel_is_the_numpy_test():
         assert plate_kernels.beyond_limits(*args) == over
         outcomes.add(over)
     assert outcomes == {True, False}
+
+
+def test_the_range_bounds_kernel_is_the_numpy_form():
+    robot = robot_from_config(ScenarioConfig().robot)
+    low, high = robot.joint_limits[:, 0], robot.joint_limits[:, 1]
+    rng = np.random.default_rng(5)
+    for _ in range(1000):
+        q = rng.uniform(low - 0.02, high + 0.02)  # inside, within the margin, and past the ends
+        for got, want in zip(range_bounds(robot, q), range_bounds_reference(robot, q), strict=True):
+            np.testing.assert_array_equal(got, want)

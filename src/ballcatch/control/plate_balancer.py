@@ -68,11 +68,15 @@ def range_bounds(robot: Robot, q: Array) -> tuple[Array, Array]:
     plan leaves within the margin may stay there, not go further), and never past the range's
     ends. The hold of `balancing_joints` and the braking bound of
     `PlateBalancer._within_limits` both use these."""
+    return plate_kernels.range_bounds(robot.joint_limits, RANGE_MARGIN, np.asarray(q, float))
+
+
+def range_bounds_reference(robot: Robot, q: Array) -> tuple[Array, Array]:
+    """`range_bounds` in numpy (the reference of its compiled kernel)."""
     low, high = robot.joint_limits[:, 0], robot.joint_limits[:, 1]
-    # (np.clip(x, low, high) is np.minimum(np.maximum(x, low), high), without its wrappers)
     return (
-        np.minimum(np.maximum(np.minimum(low + RANGE_MARGIN, q), low), high),
-        np.minimum(np.maximum(np.maximum(high - RANGE_MARGIN, q), low), high),
+        np.clip(np.minimum(low + RANGE_MARGIN, q), low, high),
+        np.clip(np.maximum(high - RANGE_MARGIN, q), low, high),
     )
 
 

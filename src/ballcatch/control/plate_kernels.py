@@ -1,5 +1,5 @@
 """Compiled (numba) kernels of the balancing loop: the plate filter's Kalman step, the joint
-speed test of the balanced reference.
+speed test of the balanced reference and the joint bounds it holds.
 
 `PlateBallFilter` (`plate_estimator`) runs a 3-state Kalman filter per plate axis every control
 period, and again for every period a delayed camera measurement replays: numpy's per-call
@@ -147,6 +147,20 @@ def _minimum(a: float, b: float) -> float:
     return a if (a <= b or a != a) else b
 
 
+@numba.njit(cache=True)
+def range_bounds(limits: np.ndarray, margin: float, q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """`plate_balancer.range_bounds` for the joint limits (n, 2) rad, the margin (rad) and
+    q (n,): each range less the margin at both ends, never tighter than q, never past the
+    ends; the same operations joint by joint as its numpy form."""
+    n = q.shape[0]
+    low, high = np.empty(n), np.empty(n)
+    for i in range(n):
+        lo, hi = limits[i, 0], limits[i, 1]
+        low[i] = _minimum(_maximum(_minimum(lo + margin, q[i]), lo), hi)
+        high[i] = _minimum(_maximum(_maximum(hi - margin, q[i]), lo), hi)
+    return low, high
+
+
 @numba.njit(cache=True, error_model="numpy")
 def beyond_limits(
     dq: np.ndarray,
@@ -182,3 +196,4 @@ def warm_up() -> None:
     kalman_step(x, P, 0.001, two, (0.0,) * 4, (1.0, 0.0, 1.0), two, two, True)
     six = np.ones(6)
     beyond_limits(six, six, 0.001, six, six, six, six, six, six)
+    range_bounds(np.ones((6, 2)), 0.01, six)

@@ -11,7 +11,12 @@ from ballcatch.config import ScenarioConfig
 from ballcatch.control import plate_kernels
 from ballcatch.control.balancing import ball_wrench, contact_point
 from ballcatch.control.lqr_balancing import LQRBalancer
-from ballcatch.control.plate_balancer import _SecondOrder, range_bounds, range_bounds_reference
+from ballcatch.control.plate_balancer import (
+    _SecondOrder,
+    least_squares,
+    range_bounds,
+    range_bounds_reference,
+)
 from ballcatch.control.plate_ball import PlateBallModel, rolling_factor
 from ballcatch.robot import robot_from_config
 
@@ -126,3 +131,19 @@ def test_the_range_bounds_kernel_is_the_numpy_form():
         q = rng.uniform(low - 0.02, high + 0.02)  # inside, within the margin, and past the ends
         for got, want in zip(range_bounds(robot, q), range_bounds_reference(robot, q), strict=True):
             np.testing.assert_array_equal(got, want)
+
+
+@pytest.mark.parametrize("shape", [(5, 6), (5, 5), (5, 4), (5, 2)])
+def test_least_squares_is_numpys_lstsq(shape):
+    """The same LAPACK routine as np.linalg.lstsq (dgelsd): solution and rank, full rank or
+    not (the wrist's joint 5 held leaves four columns for five conditions)."""
+    rng = np.random.default_rng(6)
+    for k in range(500):
+        A = rng.normal(size=shape) * rng.uniform(0.01, 1.0, shape[1])
+        if k % 5 == 0:  # a rank-deficient system
+            A[:, -1] = A[:, 0]
+        b = rng.normal(size=shape[0])
+        x, rank = least_squares(A, b, 1e-9)
+        expected, _, expected_rank, _ = np.linalg.lstsq(A, b, rcond=1e-9)
+        assert rank == expected_rank
+        np.testing.assert_allclose(x, expected, rtol=1e-12, atol=1e-14)

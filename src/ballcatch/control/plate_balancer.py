@@ -14,11 +14,13 @@ plant. The design and its measurements: docs/catching.md, "After the contact".
 
 from __future__ import annotations
 
+import functools
 import math
 from collections import deque
 from dataclasses import dataclass
 
 import numpy as np
+from scipy.linalg import lapack
 
 from ballcatch.config import ScenarioConfig
 from ballcatch.control import plate_kernels
@@ -129,7 +131,7 @@ def _tilt_first(A: Array, b: Array) -> Array:
     centre displacement, rows 0-2; the two tilts, rows 3-4); where the columns cannot meet all
     five (rank < 5), the tilts exactly (least norm) and the displacement in least squares in
     what they leave free (task priority)."""
-    x, _, rank, _ = np.linalg.lstsq(A, b, rcond=1e-9)
+    x, rank = least_squares(A, b, 1e-9)
     if rank >= 5:
         return x
     tilt, move = A[3:], A[:3]
@@ -137,6 +139,25 @@ def _tilt_first(A: Array, b: Array) -> Array:
     x = tilt_pinv @ b[3:]
     free = np.eye(A.shape[1]) - tilt_pinv @ tilt
     return x + np.linalg.pinv(move @ free, rcond=1e-9) @ (b[:3] - move @ x)
+
+
+def least_squares(A: Array, b: Array, rcond: float) -> tuple[Array, int]:
+    """``np.linalg.lstsq(A, b, rcond)``'s least-norm solution x (n,) of A (m, n) x = b (m,) and
+    the rank of A: its LAPACK routine (dgelsd, the SVD's) called directly, with the workspace
+    sized once per shape; numpy's wrapper costs as much as the solve at these sizes."""
+    m, n = A.shape
+    rhs = np.zeros(max(m, n))
+    rhs[:m] = b
+    x, _, rank, info = lapack.dgelsd(A, rhs, *_dgelsd_workspace(m, n, rcond), rcond)
+    if info > 0:
+        raise np.linalg.LinAlgError("SVD did not converge in Linear Least Squares")
+    return x[:n], int(rank)
+
+
+@functools.cache
+def _dgelsd_workspace(m: int, n: int, rcond: float) -> tuple[int, int]:
+    work, iwork, _ = lapack.dgelsd_lwork(m, n, 1, rcond)
+    return int(work), int(iwork)
 
 
 class _SecondOrder:

@@ -33,14 +33,13 @@ from ballcatch.control.balancing import (
 )
 from ballcatch.control.lqr_balancing import LQRBalancer, LQRWeights
 from ballcatch.control.mount_observer import MountObserver, WrenchFilter
-from ballcatch.control.plate_ball import PlateBallModel, rolling_factor
+from ballcatch.control.plate_ball import PlateBallModel, cross_floats, rolling_factor
 from ballcatch.control.plate_estimator import PlateBallFilter, PlateFilterNoise
 from ballcatch.perception.measurement import BallMeasurement
 from ballcatch.robot import Robot
 from ballcatch.robot.kinematics import Array
 from ballcatch.robot.mount import MountParameters
 from ballcatch.sensors import RobotSensors
-from ballcatch.vector3 import cross
 
 
 @dataclass(frozen=True)
@@ -379,11 +378,15 @@ class PlateBalancer:
             wanted = np.array([delta[1], -delta[0]])
         else:
             phi, phi_rate = measured
-            felt = phi + f_ref[:2] / f_n  # the tilt the ball feels, plan included
-            # (2, 6), per axis (x, v, phi, phi', s, s'); np.column_stack's C-ordered array
+            (x, y), (v_x, v_y) = position.tolist(), velocity.tolist()
+            (phi_x, phi_y), (rate_x, rate_y) = phi.tolist(), phi_rate.tolist()
+            (s_x, s_y), (sd_x, sd_y) = self.shift.y.tolist(), self.shift.rate.tolist()
+            f_x, f_y, _ = f_ref.tolist()
+            felt_x, felt_y = phi_x + f_x / f_n, phi_y + f_y / f_n  # the tilt the ball feels
+            # per axis (x, v, phi, phi', s, s'), the tilt felt with the plan's included
             state = np.array(
-                [position, velocity, felt, phi_rate, self.shift.y, self.shift.rate]
-            ).T.copy()
+                [[x, v_x, felt_x, rate_x, s_x, sd_x], [y, v_y, felt_y, rate_y, s_y, sd_y]]
+            )
             tilt_accel, shift_accel = self.lqr.command(state)
             brake = self.limits  # (else: stopped at the bounds at once)
             self.tilt.accelerate(tilt_accel, dt, c.max_tilt, c.max_tilt_accel if brake else np.inf)
@@ -495,10 +498,11 @@ class PlateBalancer:
         # (tilt and shift get new arrays each period, never changed in place: no copies)
         before = (self.tilt.y, self.shift.y)
         self._law(f_ref, measured)
-        phi, s = self.tilt.y, self.shift.y
-        delta = np.array([-phi[1], phi[0], 0.0])  # plate rotation (x, y, z), plate frame
-        displacement = np.array([s[0], s[1], 0.0]) + cross(delta, [0.0, 0.0, -self.pivot_height])
-        twist = np.concatenate([R_ref @ displacement, R_ref @ delta])
+        (phi_x, phi_y), (s_x, s_y) = self.tilt.y.tolist(), self.shift.y.tolist()
+        delta = (-phi_y, phi_x, 0.0)  # plate rotation (x, y, z), plate frame
+        turn = cross_floats(delta, (0.0, 0.0, -self.pivot_height))  # (the centre about the pivot)
+        displacement = np.array([s_x + turn[0], s_y + turn[1], 0.0 + turn[2]])
+        twist = np.concatenate([R_ref @ displacement, R_ref @ np.array(delta)])
         hold = range_bounds(self.robot, q_d)  # the same for the hold and the braking bound
         dq = balancing_joints(self.robot, q_d, R_ref, twist, hold, J_ref)
         if self.limits:

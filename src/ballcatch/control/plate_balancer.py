@@ -14,12 +14,16 @@ plant. The design and its measurements: docs/catching.md, "After the contact".
 
 from __future__ import annotations
 
+import functools
+import math
 from collections import deque
 from dataclasses import dataclass
 
 import numpy as np
+from scipy.linalg import lapack
 
 from ballcatch.config import ScenarioConfig
+from ballcatch.control import plate_kernels
 from ballcatch.control.balancing import (
     BalancingController,
     BalancingGains,
@@ -29,14 +33,13 @@ from ballcatch.control.balancing import (
 )
 from ballcatch.control.lqr_balancing import LQRBalancer, LQRWeights
 from ballcatch.control.mount_observer import MountObserver, WrenchFilter
-from ballcatch.control.plate_ball import PlateBallModel, rolling_factor
+from ballcatch.control.plate_ball import PlateBallModel, cross_floats, rolling_factor
 from ballcatch.control.plate_estimator import PlateBallFilter, PlateFilterNoise
 from ballcatch.perception.measurement import BallMeasurement
 from ballcatch.robot import Robot
 from ballcatch.robot.kinematics import Array
 from ballcatch.robot.mount import MountParameters
 from ballcatch.sensors import RobotSensors
-from ballcatch.vector3 import cross
 
 
 @dataclass(frozen=True)
@@ -66,6 +69,11 @@ def range_bounds(robot: Robot, q: Array) -> tuple[Array, Array]:
     plan leaves within the margin may stay there, not go further), and never past the range's
     ends. The hold of `balancing_joints` and the braking bound of
     `PlateBalancer._within_limits` both use these."""
+    return plate_kernels.range_bounds(robot.joint_limits, RANGE_MARGIN, np.asarray(q, float))
+
+
+def range_bounds_reference(robot: Robot, q: Array) -> tuple[Array, Array]:
+    """`range_bounds` in numpy (the reference of its compiled kernel)."""
     low, high = robot.joint_limits[:, 0], robot.joint_limits[:, 1]
     return (
         np.clip(np.minimum(low + RANGE_MARGIN, q), low, high),
@@ -95,23 +103,26 @@ def balancing_joints(
     (`_tilt_first`).
     ``J``: the Jacobian (6, n_joints) at q, if the caller has it."""
     J = robot.jacobian(q) if J is None else J
-    A = np.vstack([J[:3], R_plate[:, :2].T @ J[3:]])  # position and the two tilts
+    A = np.concatenate([J[:3], R_plate[:, :2].T @ J[3:]])  # position and the two tilts
     b = np.concatenate([twist[:3], R_plate[:, :2].T @ twist[3:]])
     low, high = range_bounds(robot, q) if bounds is None else bounds
     n = robot.n_joints
     free = np.ones(n, dtype=bool)
-    dq = np.zeros(n)
-    for _ in range(n):
-        dq[free] = _tilt_first(A[:, free], b - A[:, ~free] @ dq[~free])
-        target = np.clip(q + dq, low, high)
-        held = free & (target != q + dq)
-        if not held.any():
-            break
+    for k in range(n):
+        if k == 0:  # no joint held yet (and most periods none is)
+            dq = _tilt_first(A, b)
+        else:
+            dq[free] = _tilt_first(A[:, free], b - A[:, ~free] @ dq[~free])
+        moved = q + dq
+        target = np.minimum(np.maximum(moved, low), high)
+        held = target != moved if k == 0 else free & (target != moved)
+        if not held.any():  # (within the bounds: the clip below would change nothing)
+            return target - q
         dq[held] = target[held] - q[held]
         free &= ~held
         if not free.any():
             break
-    return np.clip(q + dq, low, high) - q
+    return np.minimum(np.maximum(q + dq, low), high) - q
 
 
 def _tilt_first(A: Array, b: Array) -> Array:
@@ -119,7 +130,7 @@ def _tilt_first(A: Array, b: Array) -> Array:
     centre displacement, rows 0-2; the two tilts, rows 3-4); where the columns cannot meet all
     five (rank < 5), the tilts exactly (least norm) and the displacement in least squares in
     what they leave free (task priority)."""
-    x, _, rank, _ = np.linalg.lstsq(A, b, rcond=1e-9)
+    x, rank = least_squares(A, b, 1e-9)
     if rank >= 5:
         return x
     tilt, move = A[3:], A[:3]
@@ -127,6 +138,25 @@ def _tilt_first(A: Array, b: Array) -> Array:
     x = tilt_pinv @ b[3:]
     free = np.eye(A.shape[1]) - tilt_pinv @ tilt
     return x + np.linalg.pinv(move @ free, rcond=1e-9) @ (b[:3] - move @ x)
+
+
+def least_squares(A: Array, b: Array, rcond: float) -> tuple[Array, int]:
+    """``np.linalg.lstsq(A, b, rcond)``'s least-norm solution x (n,) of A (m, n) x = b (m,) and
+    the rank of A: its LAPACK routine (dgelsd, the SVD's) called directly, with the workspace
+    sized once per shape; numpy's wrapper costs as much as the solve at these sizes."""
+    m, n = A.shape
+    rhs = np.zeros(max(m, n))
+    rhs[:m] = b
+    x, _, rank, info = lapack.dgelsd(A, rhs, *_dgelsd_workspace(m, n, rcond), rcond)
+    if info > 0:
+        raise np.linalg.LinAlgError("SVD did not converge in Linear Least Squares")
+    return x[:n], int(rank)
+
+
+@functools.cache
+def _dgelsd_workspace(m: int, n: int, rcond: float) -> tuple[int, int]:
+    work, iwork, _ = lapack.dgelsd_lwork(m, n, 1, rcond)
+    return int(work), int(iwork)
 
 
 class _SecondOrder:
@@ -147,21 +177,25 @@ class _SecondOrder:
         """With ``brake`` (the largest acceleration, > 0), the motion towards the bound is
         slowed in time to stop there at that deceleration (else it stops at the bound at once,
         and what follows y asks for a step of acceleration)."""
-        self.rate = self.rate + dt * accel
-        norm = float(np.linalg.norm(self.y))
-        if np.isfinite(brake) and norm > 0.0:
-            outward = self.y / norm
-            speed = float(self.rate @ outward)
-            allowed = float(np.sqrt(2.0 * brake * max(bound - norm, 0.0)))
+        # on plain floats (numpy's per-call cost on 2-vectors), the same operations in order
+        y0, y1 = self.y.tolist()
+        (r0, r1), (a0, a1) = self.rate.tolist(), np.asarray(accel, dtype=float).tolist()
+        r0, r1 = r0 + dt * a0, r1 + dt * a1
+        norm = math.sqrt(y0 * y0 + y1 * y1)
+        if math.isfinite(brake) and norm > 0.0:
+            o0, o1 = y0 / norm, y1 / norm  # outward
+            speed = r0 * o0 + r1 * o1
+            allowed = math.sqrt(2.0 * brake * max(bound - norm, 0.0))
             if speed > allowed:
-                self.rate = self.rate - (speed - allowed) * outward
-        y = self.y + dt * self.rate
-        norm = float(np.linalg.norm(y))
+                r0, r1 = r0 - (speed - allowed) * o0, r1 - (speed - allowed) * o1
+        y0, y1 = y0 + dt * r0, y1 + dt * r1
+        norm = math.sqrt(y0 * y0 + y1 * y1)
         if norm > bound:  # at the bound: stop the outward motion, keep the motion along it
-            outward = y / norm
-            y = bound * outward
-            self.rate = self.rate - max(float(self.rate @ outward), 0.0) * outward
-        self.y = y
+            o0, o1 = y0 / norm, y1 / norm
+            y0, y1 = bound * o0, bound * o1
+            outward_rate = max(r0 * o0 + r1 * o1, 0.0)
+            r0, r1 = r0 - outward_rate * o0, r1 - outward_rate * o1
+        self.y, self.rate = np.array([y0, y1]), np.array([r0, r1])
 
 
 class PlateBalancer:
@@ -219,8 +253,8 @@ class PlateBalancer:
         self.limits = c.balance_limits == "always" or (
             c.balance_limits == "compliant" and cfg.robot.end_effector == "compliant"
         )
-        self._brake = np.broadcast_to(
-            np.asarray(cfg.safety.stop_deceleration, float), (robot.n_joints,)
+        self._brake = np.array(
+            np.broadcast_to(np.asarray(cfg.safety.stop_deceleration, float), (robot.n_joints,))
         )
         self.limited_periods = 0  # periods in which the balancing step was scaled down
         # a compliant mount's deflection, from the F/T sensor (`observe_mount`, every period)
@@ -298,7 +332,9 @@ class PlateBalancer:
             accel = self.model.acceleration(
                 self.filter.position, self.filter.velocity, g_plate - a_plate, omega, alpha
             )
-            std = float(np.hypot(c.ft_position_std, c.ft_alpha_std * np.linalg.norm(alpha)))
+            a_x, a_y, a_z = alpha.tolist()
+            alpha_norm = math.sqrt(a_x * a_x + a_y * a_y + a_z * a_z)  # (np.linalg.norm's)
+            std = float(np.hypot(c.ft_position_std, c.ft_alpha_std * alpha_norm))
             self.filter.step(t, accel, reading.position if pressing else None, std)
         if self.first_estimate is None and self.position is not None:
             self.first_estimate = t
@@ -342,9 +378,14 @@ class PlateBalancer:
             wanted = np.array([delta[1], -delta[0]])
         else:
             phi, phi_rate = measured
-            felt = phi + f_ref[:2] / f_n  # the tilt the ball feels, plan included
-            state = np.column_stack(
-                [position, velocity, felt, phi_rate, self.shift.y, self.shift.rate]
+            (x, y), (v_x, v_y) = position.tolist(), velocity.tolist()
+            (phi_x, phi_y), (rate_x, rate_y) = phi.tolist(), phi_rate.tolist()
+            (s_x, s_y), (sd_x, sd_y) = self.shift.y.tolist(), self.shift.rate.tolist()
+            f_x, f_y, _ = f_ref.tolist()
+            felt_x, felt_y = phi_x + f_x / f_n, phi_y + f_y / f_n  # the tilt the ball feels
+            # per axis (x, v, phi, phi', s, s'), the tilt felt with the plan's included
+            state = np.array(
+                [[x, v_x, felt_x, rate_x, s_x, sd_x], [y, v_y, felt_y, rate_y, s_y, sd_y]]
             )
             tilt_accel, shift_accel = self.lqr.command(state)
             brake = self.limits  # (else: stopped at the bounds at once)
@@ -378,6 +419,10 @@ class PlateBalancer:
         with `limits` (``[catching] balance_limits``). ``hold``: the bounds `balancing_joints`
         held dq within (default `range_bounds` of q_d); ``J``: the Jacobian at q_d, if known."""
         dt = self.dt
+        hold_low, hold_high = range_bounds(self.robot, q_d) if hold is None else hold
+        speed_test = (dq, self._dq_prev, dt, q_d, qd_d, hold_low, hold_high, self._brake)
+        if not plate_kernels.beyond_limits(*speed_test, self._speed_bound):  # (most periods)
+            return dq
         rate = (dq - self._dq_prev) / dt
         wanted = qd_d + rate
         low, high = self.robot.joint_limits[:, 0], self.robot.joint_limits[:, 1]
@@ -388,7 +433,6 @@ class PlateBalancer:
         # back towards the plan, and the step scaled down with it moves no joint at all
         q_ref = q_d + self._dq_prev
         brake = self._brake
-        hold_low, hold_high = range_bounds(self.robot, q_d) if hold is None else hold
         up = np.sqrt(2.0 * brake * np.maximum(hold_high - q_ref, 0.0))
         down = np.sqrt(2.0 * brake * np.maximum(q_ref - hold_low, 0.0))
         upper = np.maximum(np.minimum(self._speed_bound, up), qd_d)
@@ -400,7 +444,8 @@ class PlateBalancer:
         edge = np.where(wanted > upper, upper, lower)[over]  # where each joint must stop
         alpha = float(np.min((edge - qd_d[over]) / rate[over]))
         alpha = min(max(alpha, 0.0), 1.0)
-        dq = np.clip(q_d + self._dq_prev + alpha * (dq - self._dq_prev), low, high) - q_d
+        dq = np.minimum(np.maximum(q_d + self._dq_prev + alpha * (dq - self._dq_prev), low), high)
+        dq = dq - q_d
         # what the limited offsets do to the plate (first order): its tilt and shift
         J = self.robot.jacobian(q_d) if J is None else J
         turn = R_ref[:, :2].T @ (J[3:] @ dq)  # about the plate's x and y
@@ -421,9 +466,12 @@ class PlateBalancer:
         """The balanced reference (q, qd) (n_joints,), (n_joints,) for the planned one at time t
         (s)."""
         dt = self.dt
-        p_meas, R_meas = self.robot.fk(sensors.q)
+        # the plate's pose and Jacobian at the encoders' q and at the plan's, in one call each
+        both = np.array([sensors.q, q_d])
+        (p_meas, _), (R_meas, R_ref) = self.robot.fk(both)
+        J_meas, J_ref = self.robot.jacobian(both)
         # the plate's twist from the encoders, its acceleration over the last period
-        twist = self.robot.jacobian(sensors.q) @ sensors.qd
+        twist = J_meas @ sensors.qd
         self._accel = (twist - self._twist) / dt if self._twist_valid else np.zeros(6)
         if self.mount is not None:  # the plate moves with the flange plus the deflection
             normal = R_meas[:, 2]
@@ -434,8 +482,6 @@ class PlateBalancer:
         normal_force = self._estimate(t, sensors, R_meas)
         # the plan's own specific force (its plate acceleration differenced over the period,
         # without the balancing motion), in the plan's plate frame
-        _, R_ref = self.robot.fk(q_d)
-        J_ref = self.robot.jacobian(q_d)
         plan_twist = J_ref @ qd_d
         plan_velocity = plan_twist[:3]
         plan_accel = (plan_velocity - self._plan_velocity) / dt if self._twist_valid else 0.0
@@ -443,17 +489,20 @@ class PlateBalancer:
         f_ref = R_ref.T @ (self.gravity - plan_accel)
         # the balancing tilt the plate has (encoders), relative to the plan's orientation
         R_rel = R_ref.T @ R_meas
-        d = 0.5 * np.array([R_rel[2, 1] - R_rel[1, 2], R_rel[0, 2] - R_rel[2, 0]])
+        d_x = 0.5 * float(R_rel[2, 1] - R_rel[1, 2])
+        d_y = 0.5 * float(R_rel[0, 2] - R_rel[2, 0])
         w_meas = R_ref.T @ self._twist[3:]
         w_plan = R_ref.T @ plan_twist[3:]
-        w_rel = w_meas - w_plan
-        measured = (np.array([d[1], -d[0]]), np.array([w_rel[1], -w_rel[0]]))
-        before = (self.tilt.y.copy(), self.shift.y.copy())
+        w_rel_x, w_rel_y = float(w_meas[0] - w_plan[0]), float(w_meas[1] - w_plan[1])
+        measured = (np.array([d_y, -d_x]), np.array([w_rel_y, -w_rel_x]))
+        # (tilt and shift get new arrays each period, never changed in place: no copies)
+        before = (self.tilt.y, self.shift.y)
         self._law(f_ref, measured)
-        phi, s = self.tilt.y, self.shift.y
-        delta = np.array([-phi[1], phi[0], 0.0])  # plate rotation (x, y, z), plate frame
-        displacement = np.array([s[0], s[1], 0.0]) + cross(delta, [0.0, 0.0, -self.pivot_height])
-        twist = np.concatenate([R_ref @ displacement, R_ref @ delta])
+        (phi_x, phi_y), (s_x, s_y) = self.tilt.y.tolist(), self.shift.y.tolist()
+        delta = (-phi_y, phi_x, 0.0)  # plate rotation (x, y, z), plate frame
+        turn = cross_floats(delta, (0.0, 0.0, -self.pivot_height))  # (the centre about the pivot)
+        displacement = np.array([s_x + turn[0], s_y + turn[1], 0.0 + turn[2]])
+        twist = np.concatenate([R_ref @ displacement, R_ref @ np.array(delta)])
         hold = range_bounds(self.robot, q_d)  # the same for the hold and the braking bound
         dq = balancing_joints(self.robot, q_d, R_ref, twist, hold, J_ref)
         if self.limits:
@@ -462,16 +511,9 @@ class PlateBalancer:
         q_out = q_d + dq
         qd_out = qd_d + (dq - self._dq_prev) / dt
         self._dq_prev = dq
-        if self.position is not None:
+        position = self.position
+        if position is not None:
             self.samples.append(
-                BalanceSample(
-                    t,
-                    self.position,
-                    self.velocity,
-                    phi.copy(),
-                    s.copy(),
-                    normal_force,
-                    measured[0],
-                )
+                BalanceSample(t, position, self.velocity, phi, s, normal_force, measured[0])
             )
         return q_out, qd_out

@@ -25,6 +25,7 @@ from __future__ import annotations
 
 import bisect
 import dataclasses
+import math
 from collections import Counter
 from collections.abc import Sequence
 from dataclasses import dataclass, field
@@ -246,7 +247,7 @@ class EpisodeLoop:
                 sensors = hook.sense(sensors)
             out = catcher.control(sensors)
             self._tau, self._saturated = out.tau, out.saturated
-            self._rows[self._n_rows] = _log_row(world, catcher, self._tau, self._saturated)
+            _log_row(self._rows[self._n_rows], world, catcher, self._tau, self._saturated)
             self._n_rows += 1
             done = done or (self._k >= self._n_min and _finished(self.log))
         for hook in hooks:
@@ -419,42 +420,76 @@ def _finished(log: EpisodeLog | Array) -> bool:
     return not lies_on_plate(log[-1:])[0] or settle_time(log) is not None
 
 
-def _log_row(world: World, catcher: Catcher, tau: Array, saturated: Array) -> list[float]:
+def _log_row(row: Array, world: World, catcher: Catcher, tau: Array, saturated: Array) -> None:
+    """Write this control period's log row (`log_columns`) into ``row``: the plant's truth
+    (read from its live views, `World.truth_views`), the controller's reference and the torques
+    sent. The 3-vector arithmetic is in plain floats, each sum in the order numpy's dot and
+    matmul take (the values are numpy's to the bit)."""
     t = world.time
-    ball = world.truth_ball()
-    p_plate, R_plate = world.truth_plate_pose()
-    # the plate centre's velocity, and that of the plate point at the ball's centre
-    v_plate, v_under_ball = world.truth_plate_point_velocities((p_plate, ball.position))
-    q, _ = world.truth_joints()
-    q_ref, _, _ = catcher.reference(t)
-    contacts = world.truth_ball_contacts()
+    truth = world.truth_views
+    ball, ball_v = truth.ball_position.tolist(), truth.ball_velocity.tolist()
+    plate = truth.plate_position.tolist()
+    (r00, r01, r02), (r10, r11, r12), (r20, r21, r22) = truth.plate_rotation.tolist()
+    normal = (r02, r12, r22)
+    twist = world.truth_plate_twist().tolist()
+    w, v = twist[:3], twist[3:]
     # where the ball is relative to the plate: its centre's height over the plate surface minus
     # r_b (0 when it lies on it), its distance from the plate's axis, and its speed relative to
     # the plate point at its centre
-    r = ball.position - p_plate
-    gap = float(r @ R_plate[:, 2]) - world.cfg.ball.radius
-    offset = float(np.linalg.norm(r - (r @ R_plate[:, 2]) * R_plate[:, 2]))
-    relative = float(np.linalg.norm(ball.velocity - v_under_ball))
-    local = R_plate.T @ r  # the ball centre in the plate frame
-    return [
+    r = _minus(ball, plate)
+    height = _dot(r, normal)
+    gap = height - world.cfg.ball.radius
+    perp = _minus(r, (height * normal[0], height * normal[1], height * normal[2]))
+    offset = math.sqrt(_dot(perp, perp))
+    # the velocities of the plate centre (the twist's point: no lever arm, kept so that the
+    # signs of zeros are those of the general formula) and of the plate point at the ball
+    v_plate = _point_velocity(w, v, (0.0, 0.0, 0.0))
+    slip = _minus(ball_v, _point_velocity(w, v, r))
+    relative = math.sqrt(_dot(slip, slip))
+    q, _ = world.truth_joints()
+    q_ref, _, _ = catcher.reference(t)
+    contacts = world.truth_ball_contacts()
+    row[:] = [
         t,
-        *ball.position,
-        *ball.velocity,
-        *p_plate,
-        *R_plate[:, 2],
+        *ball,
+        *ball_v,
+        *plate,
+        *normal,
         *v_plate,
-        *q,
-        *q_ref,
-        *tau,
+        *q.tolist(),
+        *q_ref.tolist(),
+        *tau.tolist(),
         float("plate" in contacts),
         float("floor" in contacts),
         float(np.count_nonzero(saturated)),
         gap,
         offset,
         relative,
-        float(local[0]),
-        float(local[1]),
+        r00 * r[0] + r10 * r[1] + r20 * r[2],  # the ball centre in the plate frame: x, y
+        r01 * r[0] + r11 * r[1] + r21 * r[2],
     ]
+
+
+def _minus(a: Sequence[float], b: Sequence[float]) -> tuple[float, float, float]:
+    """a - b of two 3-vectors of floats."""
+    return (a[0] - b[0], a[1] - b[1], a[2] - b[2])
+
+
+def _dot(a: Sequence[float], b: Sequence[float]) -> float:
+    """a . b of two 3-vectors of floats, summed first to last (as numpy's ``a @ b``)."""
+    return a[0] * b[0] + a[1] * b[1] + a[2] * b[2]
+
+
+def _point_velocity(
+    w: Sequence[float], v: Sequence[float], lever: Sequence[float]
+) -> tuple[float, float, float]:
+    """v + w x lever (3-vectors of floats): the velocity of a point ``lever`` (m) from where a
+    body's twist (w rad/s, v m/s) is given, as ``v + np.cross(w, lever)`` computes it."""
+    return (
+        v[0] + (w[1] * lever[2] - w[2] * lever[1]),
+        v[1] + (w[2] * lever[0] - w[0] * lever[2]),
+        v[2] + (w[0] * lever[1] - w[1] * lever[0]),
+    )
 
 
 def _error_at(prediction, t: float | None, log: EpisodeLog) -> float | None:

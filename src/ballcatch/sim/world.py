@@ -169,6 +169,53 @@ class BallState:
     angular_velocity: Array
 
 
+@dataclass(frozen=True)
+class TruthViews:
+    """Live views into MuJoCo's state of the ground truth the episode log reads every control
+    period (judge, log and evaluation only, like the ``truth_*`` methods): made once per world,
+    they follow the plant as it steps, so read them at once and never write to them.
+
+    Attributes:
+        ball_position: (3,) the ball centre, world frame, m.
+        ball_velocity: (3,) the ball's velocity, m/s.
+        plate_position: (3,) the plate centre (the tool site), m.
+        plate_rotation: (3, 3) the plate frame's axes (columns) in the world frame.
+    """
+
+    ball_position: Array
+    ball_velocity: Array
+    plate_position: Array
+    plate_rotation: Array
+
+
+def _as_slice(index: Array) -> slice | Array:
+    """``index`` (k,) as the slice it spans if it is a run of consecutive integers (reading a
+    slice of a MuJoCo array is a view, cheaper than the copy an index array makes), else
+    itself."""
+    first = int(index[0])
+    if np.array_equal(index, np.arange(first, first + len(index))):
+        return slice(first, first + len(index))
+    return index
+
+
+def _sensor_noise(robot_cfg, n_joints: int) -> tuple[slice | Array | None, Array]:
+    """Which entries of a sensor reading (q, qd, force, torque: (2 n_joints + 6,)) get noise,
+    and their noise std (k,) (rad, rad/s, N, N m), the quantities of zero std left out (None:
+    no noise at all)."""
+    stds = np.concatenate(
+        [
+            np.full(n_joints, robot_cfg.encoder_position_noise),
+            np.full(n_joints, robot_cfg.encoder_velocity_noise),
+            np.full(3, robot_cfg.ft_force_noise),
+            np.full(3, robot_cfg.ft_torque_noise),
+        ]
+    )
+    noisy = np.flatnonzero(stds > 0.0)
+    if noisy.size == 0:
+        return None, stds[noisy]
+    return _as_slice(noisy), stds[noisy]
+
+
 #: MuJoCo warnings that end an episode's trust in its physics (`World.simulation_warnings`).
 SIMULATION_WARNINGS = (
     mujoco.mjtWarning.mjWARN_BADQACC,
@@ -202,8 +249,12 @@ class World:
         self.model = compiled_world(cfg, self.robot, self.cameras)
         self.data = mujoco.MjData(self.model)
         self.rng = rng
-        self._qpos = np.array([self.model.joint(j).qposadr[0] for j in self.robot.joint_names])
-        self._dof = np.array([self.model.joint(j).dofadr[0] for j in self.robot.joint_names])
+        self._qpos = _as_slice(
+            np.array([self.model.joint(j).qposadr[0] for j in self.robot.joint_names])
+        )
+        self._dof = _as_slice(
+            np.array([self.model.joint(j).dofadr[0] for j in self.robot.joint_names])
+        )
         self._actuators = np.array([self.model.actuator(j).id for j in self.robot.joint_names])
         ball_joint = self.model.joint(BALL_BODY)
         self._ball_qpos = ball_joint.qposadr[0]
@@ -212,6 +263,14 @@ class World:
         self._ball_geom = self.model.geom(BALL_GEOM).id
         self._tool_site = self.model.site(TOOL_SITE).id
         self._geom_names = tuple(self.model.geom(i).name for i in range(self.model.ngeom))
+        data = self.data  # its arrays stay where they are for its lifetime: views of them hold
+        self.truth_views = TruthViews(
+            ball_position=data.qpos[self._ball_qpos : self._ball_qpos + 3],
+            ball_velocity=data.qvel[self._ball_dof : self._ball_dof + 3],
+            plate_position=data.site_xpos[self._tool_site],
+            plate_rotation=data.site_xmat[self._tool_site].reshape(3, 3),
+        )
+        self._ball_force = data.xfrc_applied[self._ball_body, :3]
         compliant = cfg.robot.end_effector == "compliant"
         mount = self.model.joint(MOUNT_JOINT) if compliant else None
         self._mount_qpos = int(mount.qposadr[0]) if mount is not None else None
@@ -221,6 +280,9 @@ class World:
         self._drag_force_per_speed2 = -self._drag_k * cfg.ball.mass  # F = -k m |v| v
         self._force_adr = self.model.sensor("ft_force").adr[0]
         self._torque_adr = self.model.sensor("ft_torque").adr[0]
+        self._ft = _as_slice(
+            np.r_[self._force_adr : self._force_adr + 3, self._torque_adr : self._torque_adr + 3]
+        )
         self.torque_limits = self.model.actuator_ctrlrange[self._actuators].copy()
         # the F/T sensor's offset in this episode (what the tare before the throw left)
         robot_cfg = cfg.robot
@@ -230,6 +292,9 @@ class World:
             if robot_cfg.ft_torque_bias
             else np.zeros(3),
         )
+        self._n_joints = len(self.robot.joint_names)
+        self._ft_bias = np.concatenate(self.ft_bias)
+        self._noisy, self._noise_std = _sensor_noise(robot_cfg, self._n_joints)
         self.reset()
 
     @property
@@ -281,9 +346,9 @@ class World:
         Magnus force and spin decay torque."""
         self.data.ctrl[self._actuators] = tau
         if self._drag_k:
-            v = self.data.qvel[self._ball_dof : self._ball_dof + 3]
-            speed = math.sqrt(v[0] * v[0] + v[1] * v[1] + v[2] * v[2])
-            self.data.xfrc_applied[self._ball_body, :3] = self._drag_force_per_speed2 * speed * v
+            vx, vy, vz = self.truth_views.ball_velocity.tolist()
+            c = self._drag_force_per_speed2 * math.sqrt(vx * vx + vy * vy + vz * vz)
+            self._ball_force[:] = (c * vx, c * vy, c * vz)
         if self._spin:
             self._apply_spin()
         mujoco.mj_step(self.model, self.data)
@@ -305,21 +370,25 @@ class World:
     # ---- the controller's view -------------------------------------------------------------
     def sense(self) -> RobotSensors:
         """Encoders and F/T sensor with the configured noise (and the F/T sensor's bias of this
-        episode): all the controller may read."""
-        robot_cfg = self.cfg.robot
-        q = self.data.qpos[self._qpos].copy()
-        qd = self.data.qvel[self._dof].copy()
-        force = self.data.sensordata[self._force_adr : self._force_adr + 3] + self.ft_bias[0]
-        torque = self.data.sensordata[self._torque_adr : self._torque_adr + 3] + self.ft_bias[1]
-        for value, std in (
-            (q, robot_cfg.encoder_position_noise),
-            (qd, robot_cfg.encoder_velocity_noise),
-            (force, robot_cfg.ft_force_noise),
-            (torque, robot_cfg.ft_torque_noise),
-        ):
-            if std > 0.0:
-                value += self.rng.normal(0.0, std, value.shape)
-        return RobotSensors(t=self.time, q=q, qd=qd, force=force, torque=torque)
+        episode): all the controller may read.
+
+        One reading (q, qd, force, torque in one array) and one draw of the noise of the noisy
+        quantities, in that order: the same numbers as a draw per quantity."""
+        n, data = self._n_joints, self.data
+        reading = np.empty(2 * n + 6)
+        reading[:n] = data.qpos[self._qpos]
+        reading[n : 2 * n] = data.qvel[self._dof]
+        reading[2 * n :] = data.sensordata[self._ft] + self._ft_bias
+        if self._noisy is not None:
+            # numpy's normal(0, std) is std times its standard normal
+            reading[self._noisy] += self.rng.standard_normal(len(self._noise_std)) * self._noise_std
+        return RobotSensors(
+            t=self.time,
+            q=reading[:n],
+            qd=reading[n : 2 * n],
+            force=reading[2 * n : 2 * n + 3],
+            torque=reading[2 * n + 3 :],
+        )
 
     # ---- ground truth: outcome judge, evaluation and tests only -------------------------------
     def truth_ball(self) -> BallState:
@@ -348,14 +417,23 @@ class World:
     def truth_plate_point_velocities(self, points: Sequence[Array]) -> list[Array]:
         """True velocities (3,) m/s of several points (3,) moving with the plate, from one
         reading of the plate's twist."""
-        site = self._tool_site
-        twist = np.zeros(6)  # (angular, linear) at the site, world axes
-        mujoco.mj_objectVelocity(self.model, self.data, mujoco.mjtObj.mjOBJ_SITE, site, twist, 0)
-        w, v, p_site = twist[:3], twist[3:], self.data.site_xpos[site]
+        twist = self.truth_plate_twist()
+        w, v, p_site = twist[:3], twist[3:], self.truth_views.plate_position
         return [v + cross(w, p - p_site) for p in points]
+
+    def truth_plate_twist(self) -> Array:
+        """True twist (6,) of the plate at its centre (the tool site), world axes: angular
+        velocity rad/s, then the centre's linear velocity m/s."""
+        twist = np.empty(6)
+        mujoco.mj_objectVelocity(
+            self.model, self.data, mujoco.mjtObj.mjOBJ_SITE, self._tool_site, twist, 0
+        )
+        return twist
 
     def truth_ball_contacts(self) -> set[str]:
         """Names of the geoms the ball touches now."""
+        if not self.data.ncon:
+            return set()
         ball, pairs = self._ball_geom, self.data.contact.geom  # (ncon, 2) geom ids
         return {
             self._geom_names[b if a == ball else a]

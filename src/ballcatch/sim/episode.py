@@ -35,6 +35,7 @@ import numpy as np
 from ballcatch.config import FORMER_SOURCE_NAMES, ScenarioConfig, config_from_dict, config_to_dict
 from ballcatch.control.catcher import Catcher
 from ballcatch.control.joint_controller import JointController
+from ballcatch.perception.measurement import BallMeasurement
 from ballcatch.planning.lut import GridSpec, ManipulabilityTable, load_or_build
 from ballcatch.planning.planner import CatchPlanner
 from ballcatch.planning.strategies import strategy_names
@@ -201,6 +202,7 @@ class EpisodeLoop:
         self._saturated = np.zeros(robot.n_joints, dtype=bool)
         for hook in hooks:
             hook.on_reset(self)
+        self._next_frame = self.clock.frame_time(0)  # s, the exposure of frame _seq
 
     @property
     def done(self) -> bool:
@@ -232,7 +234,8 @@ class EpisodeLoop:
         t = world.time
         for hook in hooks:
             hook.before_step(t, world)
-        self._capture(t)
+        if t + 1e-9 >= self._next_frame:
+            self._capture()
         pending = self._pending
         while pending and pending[0].t_arrival <= t + 1e-12:
             m = pending.pop(0)
@@ -259,17 +262,16 @@ class EpisodeLoop:
         self._k += 1
         return False
 
-    def _capture(self, t: float) -> None:
-        """The frame pair due at t (s), if its exposure has come and it is not lost, through
-        the measurement path; its measurements wait for their arrival."""
+    def _capture(self) -> None:
+        """The frame pair whose exposure has come, if it is not lost, through the measurement
+        path; its measurements wait for their arrival."""
         clock = self.clock
-        if t + 1e-9 < clock.frame_time(self._seq):
-            return
         if not clock.dropped():
             frame = self.source.capture(self.world, self._seq)
             for m in self.path.exchange(frame, clock.arrival_time(frame.t_capture)):
-                bisect.insort(self._pending, m, key=lambda m: m.t_arrival)
+                bisect.insort(self._pending, m, key=_arrival)
         self._seq += 1
+        self._next_frame = clock.frame_time(self._seq)
 
     def close(self) -> None:
         """Release what the hooks (the link's among them) and the image source hold (also
@@ -412,6 +414,11 @@ def _add_safety(outcome: Outcome, catcher, log: EpisodeLog, robot, cfg: Scenario
     outcome.safety.update(supervisor.summary())
     if supervisor.tripped:
         outcome.details["safety_trip"] = supervisor.event.to_dict()
+
+
+def _arrival(m: BallMeasurement) -> float:
+    """A measurement's arrival time, s (the order of the pending ones)."""
+    return m.t_arrival
 
 
 def _finished(log: EpisodeLog | Array) -> bool:

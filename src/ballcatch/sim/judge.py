@@ -125,10 +125,11 @@ def settle_time(
     log = EpisodeLog.of(log)
     if len(log) == 0:
         return None
-    lies = lies_on_plate(log, lie_gap, plate_radius)
     relative = log.relative_speed
-    if not lies[-1] or relative[-1] >= settle_speed:
+    last = EpisodeLog(log.data[-1:], log.n_joints)  # not settled at the end: no need to look back
+    if not lies_on_plate(last, lie_gap, plate_radius)[0] or relative[-1] >= settle_speed:
         return None
+    lies = lies_on_plate(log, lie_gap, plate_radius)
     p = log.ball_on_plate_xy
     near = np.linalg.norm(p - p[-1], axis=1) <= settle_radius
     slow = relative < settle_speed

@@ -148,3 +148,21 @@ def test_consecutive_indices_read_as_a_slice():
     np.testing.assert_array_equal(_as_slice(np.array([0, 2, 3])), [0, 2, 3])
     data = mujoco.MjData(World(ScenarioConfig(), np.random.default_rng(0)).model)
     assert np.shares_memory(data.qpos[_as_slice(np.arange(6))], data.qpos)
+
+
+def test_the_truth_views_follow_the_plant_and_are_read_only(cfg):
+    world = World(cfg, np.random.default_rng(0))
+    world.reset(ball_position=[0.5, 2.0, 1.5], ball_velocity=[0.0, -3.0, 3.0])
+    for _ in range(10):
+        world.step(np.zeros(world.robot.n_joints))
+    views = world.truth_views
+    ball = world.truth_ball()
+    np.testing.assert_array_equal(views.ball_position, ball.position)
+    np.testing.assert_array_equal(views.ball_velocity, ball.velocity)
+    p, R = world.truth_plate_pose()
+    np.testing.assert_array_equal(views.plate_position, p)
+    np.testing.assert_array_equal(views.plate_rotation, R)
+    with pytest.raises(ValueError):
+        views.ball_position[0] = 0.0
+    world.data.qpos[world.model.joint("ball").qposadr[0]] = 1.25  # MuJoCo's stays writeable
+    assert views.ball_position[0] == 1.25

@@ -171,9 +171,9 @@ class BallState:
 
 @dataclass(frozen=True)
 class TruthViews:
-    """Live views into MuJoCo's state of the ground truth the episode log reads every control
-    period (judge, log and evaluation only, like the ``truth_*`` methods): made once per world,
-    they follow the plant as it steps, so read them at once and never write to them.
+    """Live, read-only views into MuJoCo's state of the ground truth the episode log reads every
+    control period (judge, log and evaluation only, like the ``truth_*`` methods): made once per
+    world, they follow the plant as it steps, so read them at once (copy what must be kept).
 
     Attributes:
         ball_position: (3,) the ball centre, world frame, m.
@@ -270,6 +270,8 @@ class World:
             plate_position=data.site_xpos[self._tool_site],
             plate_rotation=data.site_xmat[self._tool_site].reshape(3, 3),
         )
+        for name in ("ball_position", "ball_velocity", "plate_position", "plate_rotation"):
+            getattr(self.truth_views, name).flags.writeable = False  # MuJoCo's arrays stay so
         self._ball_force = data.xfrc_applied[self._ball_body, :3]
         compliant = cfg.robot.end_effector == "compliant"
         mount = self.model.joint(MOUNT_JOINT) if compliant else None

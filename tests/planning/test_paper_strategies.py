@@ -77,6 +77,23 @@ def test_sampled_joint_trajectory_interpolates_through_its_samples(rng):
     np.testing.assert_array_equal(traj.evaluate(1.0)[1], 0.0)
 
 
+def test_sampled_joint_trajectory_solves_each_segment_once_and_gives_the_same_bits(rng):
+    from ballcatch.planning.quintic import QuinticSegment
+
+    times = np.linspace(0, 0.5, 26)
+    q, qd, qdd = (rng.normal(size=(26, 6)) for _ in range(3))
+    traj = SampledJointTrajectory(times, q, qd, qdd)
+    for t in rng.uniform(0.0, 0.5, 200):
+        k = int(np.searchsorted(times, t, side="right")) - 1
+        fresh = QuinticSegment.between(
+            times[k], times[k + 1], (q[k], qd[k], qdd[k]), (q[k + 1], qd[k + 1], qdd[k + 1])
+        ).evaluate(float(t))
+        for got, want in zip(traj.evaluate(float(t)), fresh, strict=True):
+            np.testing.assert_array_equal(got, want)
+    segment = traj._segment(3)
+    assert traj._segment(3) is segment and traj._segment(4) is not segment
+
+
 def slow_prediction():
     """A ball lobbed gently into the catch region: slow enough to catch directly (2 m/s)."""
     return ParabolicPrediction(0.0, [0.55, 0.5, 1.0], [0.0, -0.8, 1.8], G)

@@ -11,7 +11,8 @@ so the controller can evaluate it at any time.
 from __future__ import annotations
 
 import bisect
-from dataclasses import dataclass
+import functools
+from dataclasses import dataclass, field
 
 import numpy as np
 from scipy.spatial.transform import Rotation
@@ -116,6 +117,11 @@ class SampledJointTrajectory:
     q: Array
     qd: Array
     qdd: Array
+    # (k, the segment from sample k to k + 1) last evaluated: the controller evaluates one
+    # segment for several periods in a row, so its coefficients are solved once
+    _last_segment: list = field(
+        default_factory=lambda: [(-1, None)], init=False, repr=False, compare=False
+    )
 
     @property
     def t_start(self) -> float:
@@ -125,20 +131,32 @@ class SampledJointTrajectory:
     def t_end(self) -> float:
         return float(self.times[-1])
 
+    @functools.cached_property
+    def _sample_times(self) -> list[float]:
+        """``times`` as a list: a bisection of floats costs a tenth of one of the array."""
+        return self.times.tolist()
+
     def evaluate(self, t: float) -> tuple[Array, Array, Array]:
         """Desired (q, qd, qdd), each (n_joints,), at time t (s)."""
-        if t <= self.times[0]:
+        times = self._sample_times
+        if t <= times[0]:
             return self.q[0].copy(), np.zeros_like(self.q[0]), np.zeros_like(self.q[0])
-        if t >= self.times[-1]:
+        if t >= times[-1]:
             return self.q[-1].copy(), np.zeros_like(self.q[-1]), np.zeros_like(self.q[-1])
-        k = bisect.bisect_right(self.times, t) - 1
-        segment = QuinticSegment.between(
-            self.times[k],
-            self.times[k + 1],
-            (self.q[k], self.qd[k], self.qdd[k]),
-            (self.q[k + 1], self.qd[k + 1], self.qdd[k + 1]),
-        )
-        return segment.evaluate(t)
+        return self._segment(bisect.bisect_right(times, t) - 1).evaluate(t)
+
+    def _segment(self, k: int) -> QuinticSegment:
+        """The quintic Hermite segment from sample k to sample k + 1."""
+        last_k, segment = self._last_segment[0]
+        if last_k != k:
+            segment = QuinticSegment.between(
+                self.times[k],
+                self.times[k + 1],
+                (self.q[k], self.qd[k], self.qdd[k]),
+                (self.q[k + 1], self.qd[k + 1], self.qdd[k + 1]),
+            )
+            self._last_segment[0] = (k, segment)  # one assignment: (k, segment) stay a pair
+        return segment
 
     def sample(self, dt: float) -> tuple[Array, Array, Array, Array]:
         """Times from start to end every ``dt`` (end included) and q, qd, qdd (m, n_joints)."""

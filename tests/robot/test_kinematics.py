@@ -60,6 +60,48 @@ def test_fk_is_vectorised(robot, rng):
     assert robot.jacobian(Q).shape == (5, 10, 6, 6)
 
 
+def test_fk_memo_answers_a_repeated_joint_vector_with_a_copy_of_the_same_pose(robot, rng):
+    from ballcatch.robot.kinematics import forward_kinematics_reference
+
+    q_a, q_b, q_c = random_q(robot, rng, 3)
+    p_a, R_a = robot.fk(q_a)
+    robot.fk(q_b)  # two remembered: q_a is still answered from the memo
+    again = robot.fk(q_a.copy())
+    np.testing.assert_array_equal(again[0], p_a)
+    np.testing.assert_array_equal(again[1], R_a)
+    again[0][:] = np.nan  # a caller may change what it gets, not what the memo keeps
+    p_a[:] = np.nan
+    np.testing.assert_array_equal(robot.fk(q_a)[0], robot.fk(q_a[None])[0][0])
+    robot.fk(q_c)
+    robot.fk(q_b)
+    q_a[0] += 1e-12  # not bit-equal: computed afresh
+    p, R = robot.fk(q_a)
+    ref_p, ref_R = forward_kinematics_reference(robot.geometry, q_a)
+    np.testing.assert_allclose(p, ref_p, atol=1e-12)
+    np.testing.assert_allclose(R, ref_R, atol=1e-12)
+    neg = np.array([-0.0, 0.3, 0.2, 0.1, 0.4, 0.5])
+    robot.fk(np.abs(neg))
+    assert np.signbit(robot.fk(neg)[0]).tolist() == np.signbit(robot.fk(neg[None])[0][0]).tolist()
+    np.testing.assert_array_equal(robot.fk(q_a.tolist())[0], p)  # a list: no memo, same pose
+
+
+def test_a_copied_or_pickled_pose_memo_starts_empty(robot, rng):
+    import copy
+    import pickle
+
+    from ballcatch.robot.solver import PoseMemo
+
+    memo = PoseMemo(size=2)
+    q = random_q(robot, rng, 1)[0]
+    key = PoseMemo.key(q)
+    memo.remember(key, *robot.fk(q))
+    assert memo.lookup(key) is not None
+    assert copy.deepcopy(memo).lookup(key) is None
+    restored = pickle.loads(pickle.dumps(memo))
+    assert restored.size == 2 and restored.lookup(key) is None
+    assert PoseMemo.key(q[None]) is None and PoseMemo.key(q.astype(np.float32)) is None
+
+
 def test_jacobian_matches_finite_differences(robot, rng):
     step = 1e-6
     for q in random_q(robot, rng, 50):

@@ -24,6 +24,7 @@ mathematics written out, and the tests hold the two together to 1e-12.
 
 from __future__ import annotations
 
+import functools
 import itertools
 import math
 from dataclasses import dataclass
@@ -88,9 +89,10 @@ class ArmGeometry:
     a1: float = 0.0
     lateral: float = 0.0
 
-    @property
+    @functools.cached_property
     def vector(self) -> Array:
-        """(d1, a1, lateral, a2, d4, d6): what the compiled kernels take."""
+        """(d1, a1, lateral, a2, d4, d6): what the compiled kernels take (one array, made
+        once: read it, do not change it)."""
         return np.array([self.d1, self.a1, self.lateral, self.a2, self.d4, self.d6])
 
     @property
@@ -167,12 +169,17 @@ def _chain(geometry: ArmGeometry, q: Array) -> tuple[Array, ...]:
 
 
 def _flat(q: Array) -> tuple[Array, tuple[int, ...]]:
+    """Joint vectors (..., 6) as the (N, 6) array the kernels take, and the leading shape."""
     q = np.asarray(q, dtype=float)
     if q.shape[-1:] != (6,):
         raise ValueError(f"q: expected shape (..., 6), got {q.shape}")
+    flat = q.reshape(-1, 6)
+    flags = flat.flags
+    if flags.c_contiguous and flags.writeable:  # what `kernels.dense` would return as it is
+        return flat, q.shape[:-1]
     from ballcatch import kernels
 
-    return kernels.dense(q.reshape(-1, 6)), q.shape[:-1]
+    return kernels.dense(flat), q.shape[:-1]
 
 
 def forward_kinematics(geometry: ArmGeometry, q: Array) -> tuple[Array, Array]:

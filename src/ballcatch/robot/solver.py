@@ -85,16 +85,69 @@ class Kinematics(Protocol):
         ...
 
 
+class PoseMemo:
+    """The tool poses of the last few single joint vectors (6,) a solver's fk was asked for.
+
+    In one control period the balancer, the safety supervisor and its wrist check all ask for
+    the pose of the same measured angles; the memo answers the repeats. A joint vector
+    matches only if bit-equal (its bytes) to one remembered; each answer is a fresh copy, so a
+    caller may change what it gets. The entries are swapped in one assignment (a thread
+    reading the memo sees a consistent set); a copied or pickled memo starts empty.
+
+    Args:
+        size: how many joint vectors to remember (the newest first).
+    """
+
+    def __init__(self, size: int = 2) -> None:
+        self.size = size
+        self._entries: tuple[tuple[bytes, Array, Array], ...] = ()
+
+    @staticmethod
+    def key(q: Array) -> bytes | None:
+        """What identifies a single joint vector (6,) of floats, None for anything else."""
+        if type(q) is np.ndarray and q.shape == (6,) and q.dtype == np.float64:
+            return q.tobytes()
+        return None
+
+    def lookup(self, key: bytes) -> tuple[Array, Array] | None:
+        """A copy of the pose (p (3,), R (3, 3)) remembered for ``key``, or None."""
+        for known, p, R in self._entries:
+            if known == key:
+                return p.copy(), R.copy()
+        return None
+
+    def remember(self, key: bytes, p: Array, R: Array) -> None:
+        """Keep (copies of) the pose for ``key``, forgetting the oldest beyond ``size``."""
+        self._entries = ((key, p.copy(), R.copy()), *self._entries[: self.size - 1])
+
+    def __getstate__(self) -> dict:
+        return {"size": self.size}
+
+    def __setstate__(self, state: dict) -> None:
+        self.__init__(state["size"])
+
+
 @dataclasses.dataclass(frozen=True)
 class AnalyticKinematics:
-    """Closed-form kinematics of a spherical-wrist arm (`ballcatch.robot.kinematics`)."""
+    """Closed-form kinematics of a spherical-wrist arm (`ballcatch.robot.kinematics`); fk of
+    a single joint vector goes through a `PoseMemo`."""
 
     geometry: ArmGeometry
     name: str = "analytic"
     n_branches: int = 8
+    _poses: PoseMemo = dataclasses.field(
+        default_factory=PoseMemo, init=False, repr=False, compare=False
+    )
 
     def fk(self, q: Array) -> tuple[Array, Array]:
-        return kinematics.forward_kinematics(self.geometry, q)
+        key = PoseMemo.key(q)
+        if key is None:
+            return kinematics.forward_kinematics(self.geometry, q)
+        pose = self._poses.lookup(key)
+        if pose is None:
+            pose = kinematics.forward_kinematics(self.geometry, q)
+            self._poses.remember(key, *pose)
+        return pose
 
     def jacobian(self, q: Array) -> Array:
         return kinematics.geometric_jacobian(self.geometry, q)

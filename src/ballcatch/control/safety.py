@@ -229,11 +229,19 @@ class SafetySupervisor:
         self.event: SafetyEvent | None = None
         self.tripped = False
         self.stop: ProtectiveStop | None = None
-        self._lower, self._upper = robot.joint_limits[:, 0], robot.joint_limits[:, 1]
-        self._speed = (1.0 + cfg.speed_margin) * robot.velocity_limits
-        self._torque = robot.torque_limits
+        # the limits as lists of floats: for six joints a loop over floats costs a fraction of
+        # numpy's calls on (6,) arrays, and this runs every control period
+        lower, upper = robot.joint_limits[:, 0], robot.joint_limits[:, 1]
+        self._commanded_range = (lower - 1e-9).tolist(), (upper + 1e-9).tolist()
+        self._measured_range = (
+            (lower - cfg.joint_margin).tolist(),
+            (upper + cfg.joint_margin).tolist(),
+        )
+        self._speed = ((1.0 + cfg.speed_margin) * robot.velocity_limits).tolist()
+        self._torque = robot.torque_limits.tolist()
+        self._torque_sent = (robot.torque_limits * (1.0 + 1e-9)).tolist()
         self._dt = 1.0 / controller.cfg.rate_hz
-        self._saturated_periods = np.zeros(robot.n_joints, dtype=int)
+        self._saturated_periods = [0] * robot.n_joints
         self._last_arrival = -math.inf
         self._armed_since: float | None = None
         self.link_lost_at: float | None = None  # s, when the link was reported lost
@@ -315,21 +323,18 @@ class SafetySupervisor:
     ) -> list[SafetyEvent]:
         """Every check of `CHECKS` but the link's: the violations of this period (at most one
         per check, each counted)."""
-        t, cfg = sensors.t, self.cfg
-        q, qd = sensors.q, sensors.qd
+        t = sensors.t
         events: list[SafetyEvent] = []
-        lower, upper = self._lower, self._upper
-        event = _joint_outside(t, "commanded", q_d, lower - 1e-9, upper + 1e-9)
+        event = _joint_outside(t, "commanded", _floats(q_d), *self._commanded_range)
         if event is None:
-            event = _joint_outside(t, "measured", q, lower - cfg.joint_margin,
-                                   upper + cfg.joint_margin)  # fmt: skip
+            event = _joint_outside(t, "measured", _floats(sensors.q), *self._measured_range)
         events.append(event)
-        event = _joint_over(t, "joint_speed", "commanded", qd_d, self._speed)
+        event = _joint_over(t, "joint_speed", "commanded", _floats(qd_d), self._speed)
         if event is None:
-            event = _joint_over(t, "joint_speed", "measured", qd, self._speed)
+            event = _joint_over(t, "joint_speed", "measured", _floats(sensors.qd), self._speed)
         events.append(event)
         events.append(self._torque_check(t, output))
-        events.extend(self._workspace(t, q))
+        events.extend(self._workspace(t, sensors.q))
         events.append(self._measurements(t, expecting))
         found = []
         for event in events:
@@ -339,33 +344,37 @@ class SafetySupervisor:
         return found
 
     def _torque_check(self, t: float, output: ControlOutput) -> SafetyEvent | None:
-        event = _joint_over(t, "torque", "commanded", output.tau, self._torque * (1.0 + 1e-9))
-        demanded = output.demanded if output.demanded is not None else output.tau
-        over = np.abs(demanded) > self._torque
-        self._saturated_periods = np.where(over, self._saturated_periods + 1, 0)
+        event = _joint_over(t, "torque", "commanded", _floats(output.tau), self._torque_sent)
+        demanded = _floats(output.demanded if output.demanded is not None else output.tau)
+        self._saturated_periods = [
+            periods + 1 if abs(value) > limit else 0
+            for periods, value, limit in zip(
+                self._saturated_periods, demanded, self._torque, strict=True
+            )
+        ]
         if event is None:
-            long = self._saturated_periods * self._dt > self.cfg.saturation_time + 1e-12
-            if long.any():
-                j = int(np.argmax(long))
-                event = SafetyEvent(t, "torque", "commanded", JOINT_NAMES[j],
-                                    float(demanded[j]),
-                                    float(math.copysign(self._torque[j], demanded[j])))  # fmt: skip
+            longest = self.cfg.saturation_time + 1e-12
+            for j, periods in enumerate(self._saturated_periods):
+                if periods * self._dt > longest:
+                    return SafetyEvent(t, "torque", "commanded", JOINT_NAMES[j], demanded[j],
+                                       math.copysign(self._torque[j], demanded[j]))  # fmt: skip
         return event
 
     def _workspace(self, t: float, q: Array) -> list[SafetyEvent | None]:
         """``floor`` and ``keep_out`` for the plate and the wrist at the measured angles."""
         cfg, robot = self.cfg, self.robot
-        p, R = robot.fk(q)
-        wrist = np.asarray(robot.wrist_points(q)).reshape(3)
-        rim = float(p[2]) - robot.plate_radius * math.sqrt(max(0.0, 1.0 - float(R[2, 2]) ** 2))
+        p, R = robot.fk(q)  # (the balancer asked for it this period: the solver's memo answers)
+        plate = p.tolist()
+        wrist = np.asarray(robot.wrist_points(q)).reshape(3).tolist()
+        rim = plate[2] - robot.plate_radius * math.sqrt(max(0.0, 1.0 - float(R[2, 2]) ** 2))
         floor = None
         if rim < cfg.floor_margin:
             floor = SafetyEvent(t, "floor", "measured", "plate", rim, cfg.floor_margin)
         elif wrist[2] < cfg.floor_margin:
-            floor = SafetyEvent(t, "floor", "measured", "wrist", float(wrist[2]), cfg.floor_margin)
+            floor = SafetyEvent(t, "floor", "measured", "wrist", wrist[2], cfg.floor_margin)
         keep_out = None
-        for name, point in (("plate", p), ("wrist", wrist)):
-            radius = math.hypot(float(point[0]), float(point[1]))
+        for name, point in (("plate", plate), ("wrist", wrist)):
+            radius = math.hypot(point[0], point[1])
             if radius < cfg.keep_out_radius and point[2] < cfg.keep_out_height:
                 keep_out = SafetyEvent(t, "keep_out", "measured", name, radius, cfg.keep_out_radius)
                 break
@@ -386,21 +395,23 @@ class SafetySupervisor:
         return None
 
 
-def _joint_outside(t: float, source: str, q: Array, lower: Array, upper: Array):
+def _floats(values: Array) -> list[float]:
+    """A joint vector (n_joints,) as a list of floats (what the checks below loop over)."""
+    return np.asarray(values, dtype=float).tolist()
+
+
+def _joint_outside(t: float, source: str, q: list[float], lower: list[float], upper: list[float]):
     """A ``joint_range`` event for the first joint of ``q`` outside [lower, upper], or None."""
-    low, high = q < lower, q > upper
-    if not (low.any() or high.any()):
-        return None
-    j = int(np.argmax(low | high))
-    limit = lower[j] if low[j] else upper[j]
-    return SafetyEvent(t, "joint_range", source, JOINT_NAMES[j], float(q[j]), float(limit))
+    for j, (value, low, high) in enumerate(zip(q, lower, upper, strict=True)):
+        if value < low or value > high:
+            limit = low if value < low else high
+            return SafetyEvent(t, "joint_range", source, JOINT_NAMES[j], value, limit)
+    return None
 
 
-def _joint_over(t: float, kind: str, source: str, values: Array, limits: Array):
+def _joint_over(t: float, kind: str, source: str, values: list[float], limits: list[float]):
     """A ``kind`` event for the first joint whose |value| exceeds its limit, or None."""
-    over = np.abs(values) > limits
-    if not over.any():
-        return None
-    j = int(np.argmax(over))
-    return SafetyEvent(t, kind, source, JOINT_NAMES[j], float(values[j]),
-                       float(math.copysign(limits[j], values[j])))  # fmt: skip
+    for j, (value, limit) in enumerate(zip(values, limits, strict=True)):
+        if abs(value) > limit:
+            return SafetyEvent(t, kind, source, JOINT_NAMES[j], value, math.copysign(limit, value))
+    return None

@@ -124,3 +124,14 @@ def test_estimator_is_chosen_by_name_in_the_config():
     rls_cfg = replace(cfg, estimation=replace(cfg.estimation, estimator="rls"))
     assert ThrowEstimator(rls_cfg).estimator_name == "rls"
     assert ThrowEstimator(cfg).estimator_name == "drag_ekf"
+
+
+def test_the_filters_norm_and_identity_are_numpys(rng):
+    from ballcatch.estimation.ekf import _identity, _norm
+
+    for v in rng.normal(size=(500, 3)) * rng.uniform(1e-6, 1e3, size=(500, 1)):
+        assert _norm(v) == np.linalg.norm(v)
+    assert _norm(np.zeros(3)) == 0.0
+    np.testing.assert_array_equal(_identity(7), np.eye(7))
+    with pytest.raises(ValueError):
+        _identity(3)[0, 0] = 2.0  # shared by every update: read-only

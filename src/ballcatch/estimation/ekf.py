@@ -18,6 +18,8 @@ of them, with that fit's covariance; the filter runs from there.
 
 from __future__ import annotations
 
+import functools
+import math
 from dataclasses import dataclass
 
 import numpy as np
@@ -27,6 +29,20 @@ from ballcatch.perception.measurement import BallMeasurement
 
 #: chi-square 3 dof, 99.9 %: the default gate.
 CHI2_3DOF_999 = 16.266
+
+
+@functools.cache
+def _identity(n: int) -> Array:
+    """The (n, n) identity, made once per size (read-only: every update uses it)."""
+    eye = np.eye(n)
+    eye.flags.writeable = False
+    return eye
+
+
+def _norm(v: Array) -> float:
+    """|v| of a vector, as ``np.linalg.norm`` computes it (the square root of v . v), without
+    its generic machinery."""
+    return math.sqrt(v.dot(v))
 
 
 @dataclass(frozen=True)
@@ -81,15 +97,17 @@ class DragEKF:
 
     # ---- model ---------------------------------------------------------------------------
     def _accel(self, v: Array) -> Array:
-        return self.gravity - self._drag_k() * np.linalg.norm(v) * v
+        return self.gravity - self._drag_k() * _norm(v) * v
 
     def _jacobian(self, speed_v: Array) -> Array:
         """d (p', v') / d x (6, 6) at the mean velocity ``speed_v`` of the step."""
-        speed = np.linalg.norm(speed_v)
+        speed = _norm(speed_v)
         A = np.zeros((6, 6))
-        A[:3, 3:] = np.eye(3)
+        A[:3, 3:] = _identity(3)
         if speed > 0:
-            A[3:, 3:] = -self._drag_k() * (speed * np.eye(3) + np.outer(speed_v, speed_v) / speed)
+            A[3:, 3:] = -self._drag_k() * (
+                speed * _identity(3) + np.outer(speed_v, speed_v) / speed
+            )
         return A
 
     def _propagate(self, dt: float) -> None:
@@ -106,12 +124,12 @@ class DragEKF:
         A = self._jacobian(0.5 * (v + v_new))
         n = A.shape[0]
         Ah = A * dt
-        Phi = np.eye(n) + Ah + Ah @ Ah / 2
+        Phi = _identity(n) + Ah + Ah @ Ah / 2
         q = self.params.accel_noise**2
-        Q = np.zeros((n, n))
-        Q[:3, :3] = q * dt**3 / 3 * np.eye(3)
-        Q[:3, 3:6] = Q[3:6, :3] = q * dt**2 / 2 * np.eye(3)
-        Q[3:6, 3:6] = q * dt * np.eye(3)
+        Q = np.zeros((n, n))  # the white-acceleration blocks q [[dt^3/3, dt^2/2], [., dt]] I3
+        pp, pv, vv = q * dt**3 / 3, q * dt**2 / 2, q * dt
+        for i in range(3):
+            Q[i, i], Q[i, i + 3], Q[i + 3, i], Q[i + 3, i + 3] = pp, pv, pv, vv
         self.x = np.concatenate([p_new, v_new, self.x[6:]])
         self.P = Phi @ self.P @ Phi.T + Q
 
@@ -171,7 +189,7 @@ class DragEKF:
             return False
         K = np.linalg.solve(S, self.P[:3, :]).T  # (6, 3) = P H^T S^-1
         self.x = self.x + K @ innovation
-        I_KH = np.eye(self.x.size)
+        I_KH = _identity(self.x.size).copy()
         I_KH[:, :3] -= K
         self.P = I_KH @ self.P @ I_KH.T + K @ self.R @ K.T  # Joseph form
         self._constrain()
@@ -255,7 +273,7 @@ class DragEstimatingEKF(DragEKF):
         """As `DragEKF._jacobian`, with k's column: d v' / d k = -|v| v."""
         A = np.zeros((7, 7))
         A[:6, :6] = super()._jacobian(speed_v)
-        A[3:6, 6] = -np.linalg.norm(speed_v) * speed_v
+        A[3:6, 6] = -_norm(speed_v) * speed_v
         return A
 
     def _propagate(self, dt: float) -> None:

@@ -92,6 +92,10 @@ def test_sampled_joint_trajectory_solves_each_segment_once_and_gives_the_same_bi
             np.testing.assert_array_equal(got, want)
     segment = traj._segment(3)
     assert traj._segment(3) is segment and traj._segment(4) is not segment
+    first = traj.evaluate(0.123)
+    first[0][:] = np.nan  # a caller may change what it gets, not the next answer
+    for got, want in zip(traj.evaluate(0.123), traj._segment(6).evaluate(0.123), strict=True):
+        np.testing.assert_array_equal(got, want)
 
 
 def slow_prediction():

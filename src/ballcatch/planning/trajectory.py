@@ -117,11 +117,10 @@ class SampledJointTrajectory:
     q: Array
     qd: Array
     qdd: Array
-    # (k, the segment from sample k to k + 1) last evaluated: the controller evaluates one
-    # segment for several periods in a row, so its coefficients are solved once
-    _last_segment: list = field(
-        default_factory=lambda: [(-1, None)], init=False, repr=False, compare=False
-    )
+    # what the last evaluations found: the controller evaluates one segment for several
+    # periods in a row (its coefficients are solved once), and the episode's log asks for the
+    # reference at the time the controller just did
+    _memo: dict = field(default_factory=dict, init=False, repr=False, compare=False)
 
     @property
     def t_start(self) -> float:
@@ -140,23 +139,30 @@ class SampledJointTrajectory:
         """Desired (q, qd, qdd), each (n_joints,), at time t (s)."""
         times = self._sample_times
         if t <= times[0]:
-            return self.q[0].copy(), np.zeros_like(self.q[0]), np.zeros_like(self.q[0])
+            return self.q[0].copy(), np.zeros(self.q.shape[1]), np.zeros(self.q.shape[1])
         if t >= times[-1]:
-            return self.q[-1].copy(), np.zeros_like(self.q[-1]), np.zeros_like(self.q[-1])
-        return self._segment(bisect.bisect_right(times, t) - 1).evaluate(t)
+            return self.q[-1].copy(), np.zeros(self.q.shape[1]), np.zeros(self.q.shape[1])
+        last = self._memo.get("state")
+        if last is None or last[0] != t:
+            state = self._segment(bisect.bisect_right(times, t) - 1).evaluate(t)
+            last = (t, state)
+            self._memo["state"] = last
+        q, qd, qdd = last[1]
+        return q.copy(), qd.copy(), qdd.copy()  # (the memo's own stay as they are)
 
     def _segment(self, k: int) -> QuinticSegment:
         """The quintic Hermite segment from sample k to sample k + 1."""
-        last_k, segment = self._last_segment[0]
-        if last_k != k:
+        last = self._memo.get("segment")
+        if last is None or last[0] != k:
             segment = QuinticSegment.between(
                 self.times[k],
                 self.times[k + 1],
                 (self.q[k], self.qd[k], self.qdd[k]),
                 (self.q[k + 1], self.qd[k + 1], self.qdd[k + 1]),
             )
-            self._last_segment[0] = (k, segment)  # one assignment: (k, segment) stay a pair
-        return segment
+            last = (k, segment)
+            self._memo["segment"] = last
+        return last[1]
 
     def sample(self, dt: float) -> tuple[Array, Array, Array, Array]:
         """Times from start to end every ``dt`` (end included) and q, qd, qdd (m, n_joints)."""

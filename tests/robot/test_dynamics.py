@@ -55,3 +55,15 @@ def test_bad_mismatch_is_refused(robot):
         DynamicsModel(robot, np.random.default_rng(0), mass_mismatch=1.5)
     with pytest.raises(ValueError, match="rng"):
         DynamicsModel(robot, None, mass_mismatch=0.05)
+
+
+def test_the_controller_model_computes_no_sensors_and_the_same_torques_as_with_them(robot, rng):
+    dynamics = DynamicsModel(robot, np.random.default_rng(3), 0.05, 0.05)
+    assert dynamics.model.opt.disableflags & mujoco.mjtDisableBit.mjDSBL_SENSOR
+    with_sensors = DynamicsModel(robot, np.random.default_rng(3), 0.05, 0.05)
+    with_sensors.model.opt.disableflags &= ~int(mujoco.mjtDisableBit.mjDSBL_SENSOR)
+    for _ in range(50):
+        q, qd, qdd = rng.normal(size=(3, 6))
+        got = dynamics.inverse_dynamics(q, qd, qdd)
+        assert got.tobytes() == with_sensors.inverse_dynamics(q, qd, qdd).tobytes()
+        assert dynamics.mass_matrix(q).tobytes() == with_sensors.mass_matrix(q).tobytes()

@@ -85,6 +85,7 @@ class JointController:
             else None
         )
         self.saturation_count = np.zeros(robot.n_joints, dtype=int)
+        self._torque_range = -robot.torque_limits, robot.torque_limits.copy()
 
     def set_trajectory(self, trajectory: JointTrajectory, q_now: Array | None = None) -> None:
         """Track ``trajectory`` from now on; refuse it before anything moves if it leaves the
@@ -106,8 +107,8 @@ class JointController:
             tau += self.dynamics.inverse_dynamics(q_d, qd_d, qdd_d)
         if self.friction is not None:
             tau += self.friction * np.tanh(qd_d / self.cfg.friction_smoothing)
-        limit = self.robot.torque_limits
-        sent = np.minimum(np.maximum(tau, -limit), limit)  # np.clip costs more for so few values
+        low, high = self._torque_range
+        sent = np.minimum(np.maximum(tau, low), high)  # np.clip costs more for so few values
         saturated = sent != tau
         self.saturation_count += saturated
         return ControlOutput(tau=sent, saturated=saturated, demanded=tau)

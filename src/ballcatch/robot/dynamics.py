@@ -61,6 +61,8 @@ class DynamicsModel:
             raise ValueError("a model mismatch needs an explicit rng (seeded numpy Generator)")
         self.model = mujoco.MjModel.from_xml_path(str(robot.robot_xml))
         self.model.opt.disableflags |= mujoco.mjtDisableBit.mjDSBL_CONSTRAINT
+        # nothing reads this model's sensors (the F/T sensor is the plant's): not computed
+        self.model.opt.disableflags |= mujoco.mjtDisableBit.mjDSBL_SENSOR
         self.model.opt.gravity[:] = (0.0, 0.0, -gravity)
         self.data = mujoco.MjData(self.model)
         if self.model.nv != 6 or self.model.njnt != len(JOINT_NAMES):

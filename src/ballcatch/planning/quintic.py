@@ -80,7 +80,7 @@ class QuinticSegment:
         state is continued at constant acceleration, so a segment that ends at rest holds its
         end position.
         """
-        if np.ndim(t) == 0:
+        if isinstance(t, float) or np.ndim(t) == 0:  # (np.ndim of a float costs microseconds)
             return self._evaluate_scalar(float(t))
         t_arr = np.asarray(t, dtype=float)
         local = t_arr - self.t0

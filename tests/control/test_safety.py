@@ -288,3 +288,29 @@ def test_the_judged_violations_count_each_kind_from_the_truth(robot):
     assert safety_violations(log[:1], robot, SafetyConfig())["total"] == 0
     lowered = robot.torque_limits * np.array([1, 1, 1, 1, 1, 0.3])  # a fault's lowered limit
     assert safety_violations(log[:1], robot, SafetyConfig(), torque_limits=lowered)["torque"] == 1
+
+
+def test_the_joint_checks_on_floats_find_the_first_joint_numpy_would(rng):
+    from ballcatch.control.safety import _joint_outside, _joint_over
+
+    for _ in range(300):
+        values = rng.normal(size=6) * rng.choice([0.5, 2.0])
+        values[rng.integers(6)] = rng.choice([np.nan, 0.0, -0.0, 1.0])
+        lower, upper, limits = -rng.uniform(0.5, 2, 6), rng.uniform(0.5, 2, 6), rng.uniform(0, 2, 6)
+        outside = (values < lower) | (values > upper)
+        event = _joint_outside(0.1, "measured", values.tolist(), lower.tolist(), upper.tolist())
+        if not outside.any():
+            assert event is None
+        else:
+            j = int(np.argmax(outside))
+            limit = lower[j] if values[j] < lower[j] else upper[j]
+            assert (event.quantity, event.value, event.limit) == (f"joint{j + 1}", values[j], limit)
+        over = np.abs(values) > limits
+        event = _joint_over(0.1, "torque", "commanded", values.tolist(), limits.tolist())
+        if not over.any():
+            assert event is None
+        else:
+            j = int(np.argmax(over))
+            signed = float(np.copysign(limits[j], values[j]))
+            assert (event.quantity, event.value) == (f"joint{j + 1}", values[j])
+            assert event.limit == signed

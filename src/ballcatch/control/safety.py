@@ -363,7 +363,7 @@ class SafetySupervisor:
     def _workspace(self, t: float, q: Array) -> list[SafetyEvent | None]:
         """``floor`` and ``keep_out`` for the plate and the wrist at the measured angles."""
         cfg, robot = self.cfg, self.robot
-        p, R = robot.fk(q)  # (the balancer asked for it this period: the solver's memo answers)
+        p, R = robot.fk(q)  # (while balancing, the balancer asked already: the memo answers)
         plate = p.tolist()
         wrist = np.asarray(robot.wrist_points(q)).reshape(3).tolist()
         rim = plate[2] - robot.plate_radius * math.sqrt(max(0.0, 1.0 - float(R[2, 2]) ** 2))

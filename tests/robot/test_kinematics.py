@@ -85,6 +85,24 @@ def test_fk_memo_answers_a_repeated_joint_vector_with_a_copy_of_the_same_pose(ro
     np.testing.assert_array_equal(robot.fk(q_a.tolist())[0], p)  # a list: no memo, same pose
 
 
+def test_fk_memo_keeps_the_rows_of_a_small_batch_which_are_the_single_poses_to_the_bit(robot, rng):
+    from ballcatch.robot import kinematics
+    from ballcatch.robot.solver import PoseMemo
+
+    for Q in random_q(robot, rng, 200).reshape(100, 2, 6):
+        P, R = robot.fk(Q)
+        for i in range(2):  # what the memo relies on: a batch's row computed as one vector
+            p, r = kinematics.forward_kinematics(robot.geometry, Q[i].copy())
+            assert p.tobytes() == P[i].tobytes() and r.tobytes() == R[i].tobytes()
+            assert robot.kinematics._poses.lookup(PoseMemo.key(Q[i].copy())) is not None
+        P[:] = np.nan  # the caller's batch, not the memo's rows
+        assert robot.fk(Q[1].copy())[0].tobytes() == p.tobytes()
+    memo = PoseMemo(size=2)
+    Q = random_q(robot, rng, 3)
+    memo.remember_rows(Q, *robot.fk(Q))  # larger than the memo: not kept
+    assert all(memo.lookup(PoseMemo.key(q)) is None for q in Q)
+
+
 def test_a_copied_or_pickled_pose_memo_starts_empty(robot, rng):
     import copy
     import pickle

@@ -86,13 +86,16 @@ class Kinematics(Protocol):
 
 
 class PoseMemo:
-    """The tool poses of the last few single joint vectors (6,) a solver's fk was asked for.
+    """The tool poses of the last few joint vectors (6,) a solver's fk was asked for, alone or
+    in a batch of at most ``size``.
 
-    In one control period the balancer, the safety supervisor and its wrist check all ask for
-    the pose of the same measured angles; the memo answers the repeats. A joint vector
-    matches only if bit-equal (its bytes) to one remembered; each answer is a fresh copy, so a
-    caller may change what it gets. The entries are swapped in one assignment (a thread
-    reading the memo sees a consistent set); a copied or pickled memo starts empty.
+    In one control period the balancer (with the plan's angles, in one batch), the safety
+    supervisor and its wrist check all ask for the pose of the same measured angles; the memo
+    answers the repeats. A joint vector matches only if bit-equal (its bytes) to one
+    remembered, and the compiled kernel computes a batch's rows as it computes one vector, so
+    the answer is the pose to the bit; each answer is a fresh copy, so a caller may change
+    what it gets. The entries are swapped in one assignment (a thread reading the memo sees a
+    consistent set); a copied or pickled memo starts empty.
 
     Args:
         size: how many joint vectors to remember (the newest first).
@@ -120,6 +123,16 @@ class PoseMemo:
         """Keep (copies of) the pose for ``key``, forgetting the oldest beyond ``size``."""
         self._entries = ((key, p.copy(), R.copy()), *self._entries[: self.size - 1])
 
+    def remember_rows(self, Q: Array, P: Array, R: Array) -> None:
+        """Keep (copies of) the poses (N, 3), (N, 3, 3) of a batch of joint vectors Q (N, 6) of
+        floats if N <= ``size`` (a larger batch, or another shape, is not kept)."""
+        if not (type(Q) is np.ndarray and Q.dtype == np.float64 and Q.ndim == 2):
+            return
+        if Q.shape[1] != 6 or not 0 < len(Q) <= self.size:
+            return
+        rows = tuple((Q[i].tobytes(), P[i].copy(), R[i].copy()) for i in range(len(Q)))
+        self._entries = (*rows, *self._entries[: self.size - len(rows)])
+
     def __getstate__(self) -> dict:
         return {"size": self.size}
 
@@ -129,8 +142,8 @@ class PoseMemo:
 
 @dataclasses.dataclass(frozen=True)
 class AnalyticKinematics:
-    """Closed-form kinematics of a spherical-wrist arm (`ballcatch.robot.kinematics`); fk of
-    a single joint vector goes through a `PoseMemo`."""
+    """Closed-form kinematics of a spherical-wrist arm (`ballcatch.robot.kinematics`); fk
+    keeps the poses of single joint vectors and small batches in a `PoseMemo`."""
 
     geometry: ArmGeometry
     name: str = "analytic"
@@ -142,7 +155,9 @@ class AnalyticKinematics:
     def fk(self, q: Array) -> tuple[Array, Array]:
         key = PoseMemo.key(q)
         if key is None:
-            return kinematics.forward_kinematics(self.geometry, q)
+            P, R = kinematics.forward_kinematics(self.geometry, q)
+            self._poses.remember_rows(q, P, R)
+            return P, R
         pose = self._poses.lookup(key)
         if pose is None:
             pose = kinematics.forward_kinematics(self.geometry, q)

@@ -411,4 +411,24 @@ def warm_up() -> None:
     table = drag_flight(np.zeros(3), np.ones(3), np.array([0.0, 0.0, -9.81]), 0.02, 0.02, 2)
     hermite_flight(np.zeros(1), 0.0, 0.02, table[:, :3].copy(), table[:, 3:].copy(),
                    np.array([0.0, 0.0, -9.81]), 0.02)  # fmt: skip
+    quintic_coefficients(1.0, 1.0, 1.0, 1.0, 1.0, *np.zeros((6, 6)))
     _WARM = True
+
+
+@numba.njit(cache=True)
+def quintic_coefficients(T, T2, T3, T4, T5, p0, v0, a0, p1, v1, a1):
+    """`ballcatch.planning.quintic.quintic_coefficients_reference` for (n,) boundary states:
+    the coefficients (6, n) of a quintic of duration T (s) with the powers T2..T5 of T given
+    (Python's ``T**k``, so that they are the reference's to the bit), each entry computed with
+    the reference's operations in its order."""
+    n = p0.shape[0]
+    k = np.empty((6, n))
+    for j in range(n):
+        dp = p1[j] - (p0[j] + v0[j] * T + 0.5 * a0[j] * T2)
+        dv = v1[j] - (v0[j] + a0[j] * T)
+        da = a1[j] - a0[j]
+        k[0, j], k[1, j], k[2, j] = p0[j], v0[j], 0.5 * a0[j]
+        k[3, j] = (10.0 * dp - 4.0 * dv * T + 0.5 * da * T2) / T3
+        k[4, j] = (-15.0 * dp + 7.0 * dv * T - da * T2) / T4
+        k[5, j] = (6.0 * dp - 3.0 * dv * T + 0.5 * da * T2) / T5
+    return k

@@ -51,3 +51,21 @@ def test_outside_the_segment_the_boundary_state_continues():
 def test_bad_duration(duration):
     with pytest.raises(ValueError, match="duration"):
         quintic_coefficients(duration, 0, 0, 0, 1, 0, 0)
+
+
+def test_the_compiled_coefficients_are_the_numpy_references_to_the_bit(rng):
+    from ballcatch.planning.quintic import quintic_coefficients_reference
+
+    for _ in range(3000):
+        duration = rng.choice([np.float64(rng.uniform(1e-4, 2.0)), float(rng.uniform(1e-4, 2.0))])
+        states = rng.normal(size=(6, int(rng.integers(1, 8)))) * rng.uniform(0.01, 100.0)
+        got = quintic_coefficients(duration, *states)
+        assert got.tobytes() == quintic_coefficients_reference(duration, *states).tobytes()
+    # other forms (scalars, lists, a non-contiguous view) take the numpy form
+    view = rng.normal(size=(6, 12))[:, ::2]
+    np.testing.assert_array_equal(
+        quintic_coefficients(0.3, *view), quintic_coefficients_reference(0.3, *view)
+    )
+    assert quintic_coefficients(0.5, 0.0, 0.0, 0.0, [1.0], 0.0, 0.0).shape == (6, 1)
+    with pytest.raises(ValueError, match="duration"):
+        quintic_coefficients(0.0, *states)

@@ -21,28 +21,59 @@ _SECOND_DERIVATIVE = np.array([2.0, 6.0, 12.0, 20.0])  # j (j - 1) for j = 2..5
 def quintic_coefficients(
     duration: float, p0: Array, v0: Array, a0: Array, p1: Array, v1: Array, a1: Array
 ) -> Array:
-    """Coefficients ``k`` (6, n) of eq. (9), ``k[j]`` multiplying ``s**j``, for boundary states.
+    """Coefficients ``k`` (6, n) of eq. (9), ``k[j]`` multiplying ``s**j``, for boundary states
+    (`quintic_coefficients_reference`; dense (n,) float states go through its compiled kernel,
+    which gives the same bits).
 
     Args:
         duration: segment length T > 0, s.
         p0, v0, a0: (n,) start position, velocity, acceleration.
         p1, v1, a1: (n,) end position, velocity, acceleration.
     """
+    states = (p0, v0, a0, p1, v1, a1)
+    if not all(_dense_vector(x) for x in states) or len({len(x) for x in states}) != 1:
+        return quintic_coefficients_reference(duration, *states)
     if not (np.isfinite(duration) and duration > 0.0):
         raise ValueError(f"duration: must be finite and > 0, got {duration}")
-    p0, v0, a0, p1, v1, a1 = (
-        np.atleast_1d(np.asarray(x, dtype=float)) for x in (p0, v0, a0, p1, v1, a1)
-    )
+    from ballcatch import kernels
+
+    T = float(duration)
+    return kernels.quintic_coefficients(T, T**2, T**3, T**4, T**5, *states)
+
+
+def quintic_coefficients_reference(
+    duration: float, p0: Array, v0: Array, a0: Array, p1: Array, v1: Array, a1: Array
+) -> Array:
+    """`quintic_coefficients` in numpy, for any boundary states broadcasting to (n,)."""
+    if not (np.isfinite(duration) and duration > 0.0):
+        raise ValueError(f"duration: must be finite and > 0, got {duration}")
+    p0, v0, a0, p1, v1, a1 = (_vector(x) for x in (p0, v0, a0, p1, v1, a1))
     T = duration
+    T2 = T**2
     # The three low-order coefficients follow from the start state; the high-order ones solve
     # the end-state conditions (closed form of the 3x3 system).
-    dp = p1 - (p0 + v0 * T + 0.5 * a0 * T**2)
+    dp = p1 - (p0 + v0 * T + 0.5 * a0 * T2)
     dv = v1 - (v0 + a0 * T)
     da = a1 - a0
-    k3 = (10.0 * dp - 4.0 * dv * T + 0.5 * da * T**2) / T**3
-    k4 = (-15.0 * dp + 7.0 * dv * T - da * T**2) / T**4
-    k5 = (6.0 * dp - 3.0 * dv * T + 0.5 * da * T**2) / T**5
+    k3 = (10.0 * dp - 4.0 * dv * T + 0.5 * da * T2) / T**3
+    k4 = (-15.0 * dp + 7.0 * dv * T - da * T2) / T**4
+    k5 = (6.0 * dp - 3.0 * dv * T + 0.5 * da * T2) / T**5
     return np.stack([p0, v0, 0.5 * a0, k3, k4, k5])
+
+
+def _dense_vector(x: Array) -> bool:
+    """Whether ``x`` is a 1-D float array the kernel takes as it is (C-contiguous, writeable)."""
+    if not (type(x) is np.ndarray and x.ndim == 1 and x.dtype == np.float64):
+        return False
+    flags = x.flags
+    return flags.c_contiguous and flags.writeable
+
+
+def _vector(x: Array) -> Array:
+    """``x`` as a 1-D float array (itself if it is one: the joint trajectories' rows are)."""
+    if type(x) is np.ndarray and x.ndim == 1 and x.dtype == np.float64:
+        return x
+    return np.atleast_1d(np.asarray(x, dtype=float))
 
 
 @dataclass(frozen=True)

@@ -6,6 +6,7 @@ right, y up, looking along -z; `R_world_cam` here is OpenCV's, `mujoco_quat` con
 
 from __future__ import annotations
 
+import functools
 from collections.abc import Iterator
 from dataclasses import dataclass
 
@@ -66,14 +67,16 @@ class PinholeCamera:
             raise ValueError(
                 f"{self.name}: image size must be positive, got {self.width}x{self.height}"
             )
+        # own read-only copies: what is derived from them is kept (has_distortion, a rig's
+        # matrices)
         for name, value in (("K", K), ("dist", dist), ("R_world_cam", R), ("p_world_cam", p)):
-            object.__setattr__(self, name, value)
+            object.__setattr__(self, name, _frozen(value.copy()))
 
     @property
     def focal_length_px(self) -> float:
         return float(self.K[1, 1])
 
-    @property
+    @functools.cached_property
     def has_distortion(self) -> bool:
         return bool(np.any(self.dist != 0.0))
 
@@ -172,6 +175,11 @@ class PinholeCamera:
         return quat
 
 
+def _frozen(a: Array) -> Array:
+    a.flags.writeable = False
+    return a
+
+
 def look_at(p_world_cam: Array, target: Array, up: Array = (0.0, 0.0, 1.0)) -> Array:
     """OpenCV camera orientation R_world_cam (3, 3) looking from ``p_world_cam`` at ``target``."""
     z = np.asarray(target, dtype=float) - np.asarray(p_world_cam, dtype=float)
@@ -208,29 +216,39 @@ class StereoRig:
     def __len__(self) -> int:
         return 2
 
-    @property
+    # The derived matrices are computed once per rig (the tracker asks for them every frame)
+    # and read-only: the cameras of a rig do not change.
+    @functools.cached_property
     def R(self) -> Array:
         """(3, 3) rotation of camera 1's frame into camera 2's."""
-        return self.camera2.R_world_cam.T @ self.camera1.R_world_cam
+        return _frozen(self.camera2.R_world_cam.T @ self.camera1.R_world_cam)
 
-    @property
+    @functools.cached_property
     def T(self) -> Array:
         """(3,) camera 1's optical centre in camera 2's frame, m (OpenCV's T)."""
         c1, c2 = self.camera1, self.camera2
-        return c2.R_world_cam.T @ (c1.p_world_cam - c2.p_world_cam)
+        return _frozen(c2.R_world_cam.T @ (c1.p_world_cam - c2.p_world_cam))
 
     @property
     def baseline(self) -> float:
         """Distance between the optical centres, m."""
         return float(np.linalg.norm(self.T))
 
-    @property
+    @functools.cached_property
     def fundamental(self) -> Array:
         """(3, 3) fundamental matrix F with ``u2^T F u1 = 0`` for ideal (undistorted) pixels."""
         T = self.T
         T_cross = np.array([[0.0, -T[2], T[1]], [T[2], 0.0, -T[0]], [-T[1], T[0], 0.0]])
         K1_inv, K2_inv = np.linalg.inv(self.camera1.K), np.linalg.inv(self.camera2.K)
-        return K2_inv.T @ T_cross @ self.R @ K1_inv
+        return _frozen(K2_inv.T @ T_cross @ self.R @ K1_inv)
+
+    @functools.cached_property
+    def projections(self) -> tuple[Array, Array]:
+        """The (3, 4) projection matrices of ideal pixels of camera 1 and camera 2 from camera
+        1's frame: ``K1 [I | 0]`` and ``K2 [R | T]``."""
+        P1 = self.camera1.K @ np.hstack([np.eye(3), np.zeros((3, 1))])
+        P2 = self.camera2.K @ np.hstack([self.R, self.T.reshape(3, 1)])
+        return _frozen(P1), _frozen(P2)
 
     @classmethod
     def from_relative(

@@ -42,9 +42,31 @@ def sphere_conic(K: Array, p_cam: Array, radius: float) -> Array:
     c = np.asarray(p_cam, dtype=float)
     if c[2] <= 0.0 or c @ c <= radius**2:
         raise ValueError("sphere_conic: the sphere must be in front of the camera, not around it")
-    A = (c @ c - radius**2) * np.eye(3) - np.outer(c, c)
-    K_inv = np.linalg.inv(K)
+    A = (c @ c - radius**2) * _EYE3 - np.outer(c, c)
+    K_inv = _inverse(K)
     return -(K_inv.T @ A @ K_inv)
+
+
+_EYE3 = np.eye(3)
+_EYE3.flags.writeable = False
+
+#: Inverses of the camera matrices seen (a tracker has two), by their bytes.
+_INVERSES: dict[bytes, Array] = {}
+_INVERSES_KEPT = 16
+
+
+def _inverse(K: Array) -> Array:
+    """np.linalg.inv(K), computed once per camera matrix (read-only)."""
+    K = np.asarray(K, dtype=float)
+    key = K.tobytes() + bytes(str(K.shape), "ascii")
+    inverse = _INVERSES.get(key)
+    if inverse is None:
+        if len(_INVERSES) >= _INVERSES_KEPT:
+            _INVERSES.clear()
+        inverse = np.linalg.inv(K)
+        inverse.flags.writeable = False
+        _INVERSES[key] = inverse
+    return inverse
 
 
 def sphere_ellipse(K: Array, p_cam: Array, radius: float) -> ImageEllipse:
@@ -66,6 +88,12 @@ def sphere_ellipse(K: Array, p_cam: Array, radius: float) -> ImageEllipse:
     )
 
 
+def sphere_ellipse_centre(K: Array, p_cam: Array, radius: float) -> Array:
+    """`sphere_ellipse`'s centre (2,) px alone: the same numbers, without the axes."""
+    C = sphere_conic(K, p_cam, radius)
+    return -np.linalg.solve(C[:2, :2], C[:2, 2])
+
+
 def project_point(K: Array, p_cam: Array) -> Array:
     """Pinhole projection (2,) px of a camera-frame point (3,), no distortion."""
     uvw = K @ np.asarray(p_cam, dtype=float)
@@ -74,4 +102,4 @@ def project_point(K: Array, p_cam: Array) -> Array:
 
 def centroid_offset(K: Array, p_cam: Array, radius: float) -> Array:
     """Ellipse centre minus projected centre (2,) px for a sphere at ``p_cam`` (camera frame)."""
-    return sphere_ellipse(K, p_cam, radius).centre - project_point(K, p_cam)
+    return sphere_ellipse_centre(K, p_cam, radius) - project_point(K, p_cam)

@@ -19,7 +19,11 @@ from ballcatch.perception.camera import Array, StereoRig
 from ballcatch.perception.measurement import BallMeasurement
 from ballcatch.perception.sphere import sphere_ellipse
 from ballcatch.perception.tracker import ColorTracker, Detection, NoDetection
-from ballcatch.perception.triangulation import correct_sphere_centroids, triangulate
+from ballcatch.perception.triangulation import (
+    correct_sphere_centroids,
+    triangulate,
+    triangulate_position,
+)
 
 
 @dataclass(frozen=True)
@@ -169,14 +173,13 @@ class StereoTracker:
         if not all(p[2] > self.ball_radius and p @ p > self.ball_radius**2 for p in depths):
             return "behind_cameras"
         log_ratios = np.zeros(2)
-        for i, (camera, p_cam, d) in enumerate(zip(self.rig, depths, (d1, d2), strict=True)):
+        ellipses = tuple(
+            sphere_ellipse(c.K, p, self.ball_radius) for c, p in zip(self.rig, depths, strict=True)
+        )
+        for i, (ellipse, d) in enumerate(zip(ellipses, (d1, d2), strict=True)):
             if d.centre_ray is not None:  # a rim fit: its outline's size, not the cut blob's
-                ratio = (
-                    d.extent
-                    / (2.0 * sphere_ellipse(camera.K, p_cam, self.ball_radius).semi_axes[0])
-                ) ** 2
+                ratio = (d.extent / (2.0 * ellipse.semi_axes[0])) ** 2
             else:
-                ellipse = sphere_ellipse(camera.K, p_cam, self.ball_radius)
                 ratio = d.area / (np.pi * ellipse.semi_axes[0] * ellipse.semi_axes[1])
             if not 1.0 / self.cfg.max_size_mismatch <= ratio <= self.cfg.max_size_mismatch:
                 return "size"
@@ -184,13 +187,13 @@ class StereoTracker:
         rim = (d1.centre_ray is not None, d2.centre_ray is not None)
         if self.cfg.correct_sphere_centroid and not all(rim):
             centroids = (u1, u2)
-            for _ in range(2):  # the offset is evaluated where the ball was triangulated
+            for k in range(2):  # the offset is evaluated where the ball was triangulated
                 corrected = correct_sphere_centroids(
-                    self.rig, *centroids, position, self.ball_radius
+                    self.rig, *centroids, position, self.ball_radius, ellipses if k == 0 else None
                 )
                 # a rim fit already gives the ball centre's projection
                 u1, u2 = (u if r else c for c, u, r in zip(corrected, centroids, rim, strict=True))
-                position = triangulate(self.rig, u1, u2).position
+                position = triangulate_position(self.rig, u1, u2)
         cost = result.epipolar_error / self.cfg.max_epipolar_error + np.abs(log_ratios).sum()
         return cost, position, result.epipolar_error, log_ratios
 

@@ -12,7 +12,7 @@ import cv2
 import numpy as np
 
 from ballcatch.perception.camera import Array, StereoRig
-from ballcatch.perception.sphere import centroid_offset
+from ballcatch.perception.sphere import ImageEllipse, centroid_offset, project_point
 
 
 @dataclass(frozen=True)
@@ -36,31 +36,44 @@ def epipolar_error(rig: StereoRig, u1: Array, u2: Array) -> float:
 
 def triangulate(rig: StereoRig, u1: Array, u2: Array) -> Triangulation:
     """Linear (DLT) triangulation of one ideal-pixel match with OpenCV, world frame."""
-    c1, c2 = rig.camera1, rig.camera2
-    P1 = c1.K @ np.hstack([np.eye(3), np.zeros((3, 1))])
-    P2 = c2.K @ np.hstack([rig.R, rig.T.reshape(3, 1)])
+    return Triangulation(
+        position=triangulate_position(rig, u1, u2), epipolar_error=epipolar_error(rig, u1, u2)
+    )
+
+
+def triangulate_position(rig: StereoRig, u1: Array, u2: Array) -> Array:
+    """`triangulate`'s position (3,) m alone, without the epipolar error."""
+    c1 = rig.camera1
+    P1, P2 = rig.projections
     homogeneous = cv2.triangulatePoints(
         P1, P2, np.asarray(u1, float).reshape(2, 1), np.asarray(u2, float).reshape(2, 1)
     )
     p_cam1 = homogeneous[:3, 0] / homogeneous[3, 0]
-    return Triangulation(
-        position=c1.R_world_cam @ p_cam1 + c1.p_world_cam,
-        epipolar_error=epipolar_error(rig, u1, u2),
-    )
+    return c1.R_world_cam @ p_cam1 + c1.p_world_cam
 
 
 def correct_sphere_centroids(
-    rig: StereoRig, u1: Array, u2: Array, p_world: Array, radius: float
+    rig: StereoRig,
+    u1: Array,
+    u2: Array,
+    p_world: Array,
+    radius: float,
+    ellipses: tuple[ImageEllipse, ImageEllipse] | None = None,
 ) -> tuple[Array, Array]:
     """Blob centroids (ellipse centres) moved onto the projections of the ball centre.
 
     The offset between the two depends on where the ball is; it is evaluated at a triangulation
     ``p_world`` (m) from the uncorrected centroids. Up to 5 px near the cameras at the image
     edge, the offset moves the ball by up to a centimetre: one correction leaves about 0.2 mm,
-    a second (from the corrected position) a few micrometres.
+    a second (from the corrected position) a few micrometres. ``ellipses``: the ball's image
+    ellipses at ``p_world`` in both cameras, if the caller has them already.
     """
     corrected = []
-    for camera, u in ((rig.camera1, u1), (rig.camera2, u2)):
+    for i, (camera, u) in enumerate(((rig.camera1, u1), (rig.camera2, u2))):
         p_cam = camera.to_camera(p_world)
-        corrected.append(np.asarray(u, float) - centroid_offset(camera.K, p_cam, radius))
+        if ellipses is None:
+            offset = centroid_offset(camera.K, p_cam, radius)
+        else:
+            offset = ellipses[i].centre - project_point(camera.K, p_cam)
+        corrected.append(np.asarray(u, float) - offset)
     return corrected[0], corrected[1]

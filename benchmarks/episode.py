@@ -7,7 +7,9 @@ timers around the components' entry points, each component counted exclusive of 
 calls (planning inside the catcher's control, say):
 
 * physics: `World.step` (drag, MuJoCo's mj_step) and `World.sense` (encoders, F/T);
-* images: the image source's `capture` (projected centres or synthetic images);
+* images: the image source's `capture` (projected centres or synthetic images), and the
+  drawing of a synthetic image's pixels when the tracker reads them (`SyntheticImage.region`,
+  ``whole`` and ``draw``: the images are drawn on demand);
 * tracking: the tracker on a frame pair (`TrackerPath.exchange`: colour tracker, triangulation);
 * estimation: `Catcher.on_measurement` (trigger, the EKF's update);
 * planning: `CatchPlanner.plan` and `refine_catch`;
@@ -44,7 +46,7 @@ from ballcatch.planning.lut import GridSpec, load_or_build
 from ballcatch.planning.planner import CatchPlanner
 from ballcatch.robot import robot_from_config
 from ballcatch.sim import episode as episode_module
-from ballcatch.sim import imaging
+from ballcatch.sim import imaging, synthetic
 from ballcatch.sim.episode import EpisodeLoop, run_episode
 from ballcatch.sim.episode_hooks import TrackerPath
 from ballcatch.sim.throws import DEFAULT_THROWS
@@ -59,6 +61,9 @@ ENTRY_POINTS = (
     ("physics", World, "sense"),
     ("images", imaging.ProjectedSource, "capture"),
     ("images", imaging.SyntheticSource, "capture"),
+    ("images", synthetic.SyntheticImage, "region"),
+    ("images", synthetic.SyntheticImage, "whole"),
+    ("images", synthetic.SyntheticImage, "draw"),
     ("tracking", TrackerPath, "exchange"),
     ("estimation", Catcher, "on_measurement"),
     ("planning", CatchPlanner, "plan"),

@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 
 from ballcatch.config import PerceptionConfig
-from ballcatch.perception.tracker import ColorTracker, Detection, NoDetection
+from ballcatch.perception.tracker import ColorTracker, Detection, NoDetection, label_blobs
 
 W, H = 1280, 1024
 ORANGE = (217, 89, 20)  # RGB, the ball's hue (OpenCV H ~ 11)
@@ -214,3 +214,48 @@ def test_ball_partly_hidden_in_front_is_measured_from_its_rim(tracker, cut, dire
     assert np.linalg.norm([xs.mean() - centre[0], ys.mean() - centre[1]]) > 10 * rim_error + 3
     assert d.rim_fraction == pytest.approx(1 - np.arccos(1 - 2 * cut) / np.pi, abs=0.05)
     assert d.quality < 0.6
+
+
+def test_the_blob_labelling_is_opencvs_connected_components_with_stats():
+    """Labels (numbered as OpenCV numbers them), stats and centroids, bit for bit."""
+    rng = np.random.default_rng(0)
+    for k in range(600):
+        h, w = rng.integers(1, 120, 2)
+        mask = (rng.uniform(size=(h, w)) < rng.uniform(0.01, 0.95)).astype(np.uint8) * 255
+        if k % 3 == 0:
+            mask = cv2.morphologyEx(mask, cv2.MORPH_OPEN, np.ones((3, 3), np.uint8))
+        if k % 5 == 0:
+            mask[: h // 2] = 0
+        count, labels, stats, centroids = cv2.connectedComponentsWithStats(mask, connectivity=8)
+        mine = label_blobs(mask, cv2.boundingRect(mask))
+        assert mine[0] == count
+        np.testing.assert_array_equal(mine[1], labels)
+        np.testing.assert_array_equal(mine[2][1:], stats[1:])  # the background is not measured
+        np.testing.assert_array_equal(mine[3][1:], centroids[1:])
+        assert mine[2].dtype == stats.dtype
+
+
+class _Drawn:
+    """An image read by windows (`RegionImage`), counting the pixels it is asked for."""
+
+    def __init__(self, image):
+        self.image, self.shape, self.dtype, self.read = image, image.shape, image.dtype, 0
+
+    def region(self, x0, y0, x1, y1):
+        self.read += (x1 - x0) * (y1 - y0)
+        return self.image[y0:y1, x0:x1].copy()
+
+
+def test_an_image_read_by_windows_gives_the_same_detections_from_its_windows_alone():
+    positions = [(300.0 + 25 * k, 500.0 - 12 * k) for k in range(6)] + [(1000.0, 200.0)]
+    arrays, windows = ColorTracker(PerceptionConfig(), W, H), ColorTracker(PerceptionConfig(), W, H)
+    for p in positions:
+        image = scene([(p, 25)])
+        drawn, tracking = _Drawn(image), windows.tracking
+        a, b = arrays.process(image), windows.process(drawn)
+        assert vars(a).keys() == vars(b).keys()
+        for name, value in vars(a).items():
+            np.testing.assert_array_equal(value, getattr(b, name), err_msg=name)
+        # the window only while tracking; the whole image for a full search
+        assert drawn.read == (180 * 180 if tracking else 0) + (W * H if a.full_frame else 0)
+    assert windows.stats == arrays.stats

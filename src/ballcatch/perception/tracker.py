@@ -27,10 +27,13 @@ No detection is a value, `NoDetection(reason)`, never an exception.
 
 from __future__ import annotations
 
+import math
 from collections import Counter
 from dataclasses import dataclass
+from typing import Protocol
 
 import cv2
+import numba
 import numpy as np
 from numpy.typing import NDArray
 
@@ -61,6 +64,138 @@ _OCCLUDED_FILL = (0.3, 0.92)
 #: sphere's ellipse at 45 degrees in the image corner: 0.74): an object in front of the ball
 #: may have cut a chord off it (more: across its box's sides, less: across a corner).
 _DISC_FILL_RANGE = (0.73, 0.81)
+
+
+@numba.njit(cache=True, inline="always")
+def _root(parent: NDArray[np.int32], a: int) -> int:
+    while parent[a] != a:
+        parent[a] = parent[parent[a]]
+        a = parent[a]
+    return a
+
+
+@numba.njit(cache=True)
+def _runs(mask: NDArray[np.uint8], box: tuple[int, int, int, int]):
+    """The runs of non-zero pixels of ``mask`` inside ``box`` (x, y, w, h), row by row: their
+    rows and [x0, x1) (n,) int32 each, and the union-find parents of their 8-connected sets."""
+    bx, by, bw, bh = box
+    x_end, y_end = bx + bw, by + bh
+    n = 0  # the runs, counted first
+    for y in range(by, y_end):
+        row, x = mask[y], bx
+        while x < x_end:
+            if row[x] == 0:
+                x += 1
+                continue
+            while x < x_end and row[x] != 0:
+                x += 1
+            n += 1
+    rows, starts, ends = np.empty(n, np.int32), np.empty(n, np.int32), np.empty(n, np.int32)
+    parent = np.empty(n, np.int32)
+    k = 0
+    previous, current = 0, 0  # the previous row's runs: [previous, current)
+    for y in range(by, y_end):
+        row, x = mask[y], bx
+        first = k
+        p = previous
+        while x < x_end:
+            if row[x] == 0:
+                x += 1
+                continue
+            start = x
+            while x < x_end and row[x] != 0:
+                x += 1
+            rows[k], starts[k], ends[k], parent[k] = y, start, x, k
+            # join the previous row's runs that touch [start - 1, x] (8-connected)
+            while p < current and ends[p] < start:
+                p += 1
+            q = p
+            while q < current and starts[q] <= x:
+                a, b = _root(parent, q), _root(parent, k)
+                if a < b:
+                    parent[b] = a
+                elif b < a:
+                    parent[a] = b
+                q += 1
+            if q > p:
+                p = q - 1  # it may touch the next run of this row too
+            k += 1
+        previous, current = first, k
+    return rows, starts, ends, parent
+
+
+@numba.njit(cache=True)
+def label_blobs(mask: NDArray[np.uint8], box: tuple[int, int, int, int]):
+    """``cv2.connectedComponentsWithStats(mask, connectivity=8)`` of a mask whose non-zero
+    pixels all lie in ``box`` (x, y, w, h; cv2.boundingRect): the label count, the labels
+    (h, w) int32, the stats (count, 5) int32 (left, top, width, height, area) and the
+    centroids (count, 2), the same numbers: components numbered in the order of their first
+    2 x 2 block (rows 2i, 2i + 1), as OpenCV's block-based labelling numbers them; a centroid
+    is the exact sum of the coordinates over the area. The background, label 0, is not
+    measured (zeros, NaN centroid). From the runs of each row, so about the cost of the
+    pixels of the ball: OpenCV's statistics cost ten times its labelling, and its labelling,
+    split over threads, twice as much processor time as alone."""
+    h, w = mask.shape
+    rows, starts, ends, parent = _runs(mask, box)
+    n = rows.size
+    per_row = (w + 1) // 2
+    never = np.iinfo(np.int64).max
+    first = np.full(n, never, np.int64)  # of each set's root: its first block
+    for k in range(n):
+        r = _root(parent, k)
+        first[r] = min(first[r], (rows[k] // 2) * per_row + starts[k] // 2)
+    roots = np.nonzero(first < never)[0]
+    order = roots[np.argsort(first[roots])]
+    final = np.zeros(n, np.int32)
+    for i in range(order.size):
+        final[order[i]] = i + 1
+    count = order.size + 1
+    labels = np.zeros((h, w), np.int32)
+    left, right = np.full(count, w, np.int32), np.full(count, -1, np.int32)
+    top, bottom = np.full(count, h, np.int32), np.full(count, -1, np.int32)
+    area = np.zeros(count, np.int32)
+    sum_x, sum_y = np.zeros(count, np.uint64), np.zeros(count, np.uint64)
+    for k in range(n):
+        label, y, x0, x1 = final[_root(parent, k)], rows[k], starts[k], ends[k]
+        labels[y, x0:x1] = label
+        length = x1 - x0
+        left[label], right[label] = min(left[label], x0), max(right[label], x1 - 1)
+        top[label], bottom[label] = min(top[label], y), max(bottom[label], y)
+        area[label] += length
+        sum_x[label] += np.uint64(length * (x0 + x1 - 1) // 2)
+        sum_y[label] += np.uint64(length * y)
+    stats = np.zeros((count, 5), np.int32)
+    centroids = np.full((count, 2), np.nan)
+    for label in range(1, count):
+        stats[label, 0], stats[label, 1] = left[label], top[label]
+        stats[label, 2] = right[label] - left[label] + 1
+        stats[label, 3] = bottom[label] - top[label] + 1
+        stats[label, 4] = area[label]
+        centroids[label, 0] = np.float64(sum_x[label]) / np.float64(area[label])
+        centroids[label, 1] = np.float64(sum_y[label]) / np.float64(area[label])
+    return count, labels, stats, centroids
+
+
+class RegionImage(Protocol):
+    """An image whose pixels are drawn when they are read (the ``synthetic`` source's,
+    `ballcatch.sim.synthetic.SyntheticImage`): ``shape`` and ``dtype`` as an array's, `region`
+    the pixels of a window at the cost of the window, ``np.asarray`` all of them."""
+
+    shape: tuple[int, ...]
+    dtype: np.dtype
+
+    def region(self, x0: int, y0: int, x1: int, y1: int) -> NDArray[np.uint8]: ...
+
+
+def window_pixels(
+    image: NDArray[np.uint8] | RegionImage, window: tuple[int, int, int, int]
+) -> NDArray[np.uint8]:
+    """The pixels of ``window`` (x0, y0, x1, y1) of an image: a view of an array, or what a
+    `RegionImage` draws of it (only these pixels)."""
+    x0, y0, x1, y1 = window
+    if isinstance(image, np.ndarray):
+        return image[y0:y1, x0:x1]
+    return image.region(x0, y0, x1, y1)
 
 
 @dataclass(frozen=True)
@@ -164,19 +299,20 @@ class ColorTracker:
             return None
         predicted = self._predicted_centre()
         # the paper's 180 px, grown for a ball closer than about 1.1 m (wider than 120 px)
-        size = max(self.cfg.window_size, int(np.ceil(1.5 * self._extent)))
-        x0 = int(np.clip(round(predicted[0] - size / 2), 0, max(self.width - size, 0)))
-        y0 = int(np.clip(round(predicted[1] - size / 2), 0, max(self.height - size, 0)))
+        size = max(self.cfg.window_size, math.ceil(1.5 * self._extent))
+        x0 = min(max(round(predicted[0] - size / 2), 0), max(self.width - size, 0))
+        y0 = min(max(round(predicted[1] - size / 2), 0), max(self.height - size, 0))
         return x0, y0, min(x0 + size, self.width), min(y0 + size, self.height)
 
-    def process(self, image: NDArray[np.uint8]) -> Detection | NoDetection:
-        """Find the ball in an RGB image (height, width, 3) uint8: the best candidate."""
+    def process(self, image: NDArray[np.uint8] | RegionImage) -> Detection | NoDetection:
+        """Find the ball in an RGB image (height, width, 3) uint8 (an array or a
+        `RegionImage`: only the search window's pixels are read): the best candidate."""
         found = self.candidates(image)
         if isinstance(found, NoDetection):
             return found
         return self.commit(found[0])
 
-    def candidates(self, image: NDArray[np.uint8]) -> list[Detection] | NoDetection:
+    def candidates(self, image: NDArray[np.uint8] | RegionImage) -> list[Detection] | NoDetection:
         """All plausible ball blobs in the image, best first (nearest the predicted position
         while tracking, else the largest): the window first, the full frame if the window
         holds none. The tracking state is not changed: `commit` the one chosen (a stereo
@@ -213,31 +349,28 @@ class ColorTracker:
         return 2.0 * last - self._history[0] if len(self._history) == 2 else last
 
     def _search(
-        self, image: NDArray[np.uint8], window: tuple[int, int, int, int], full_frame: bool
+        self,
+        image: NDArray[np.uint8] | RegionImage,
+        window: tuple[int, int, int, int],
+        full_frame: bool,
     ) -> list[Detection] | NoDetection:
-        x0, y0, x1, y1 = window
-        hsv = cv2.cvtColor(image[y0:y1, x0:x1], cv2.COLOR_RGB2HSV)
+        x0, y0 = window[:2]
+        hsv = cv2.cvtColor(window_pixels(image, window), cv2.COLOR_RGB2HSV)
         mask = cv2.inRange(hsv, self._low, self._high)
         mask = cv2.morphologyEx(mask, cv2.MORPH_OPEN, _OPENING_KERNEL)  # 1 erosion, 1 dilation
-        count, labels, stats, centroids = cv2.connectedComponentsWithStats(mask, connectivity=8)
+        _, labels, stats, centroids = label_blobs(mask, cv2.boundingRect(mask))
+        min_area = self.cfg.min_blob_area // 4  # smaller: speckle
         blobs = [
             _Blob(
                 centroid=centroids[k] + (x0, y0),
-                area=int(stats[k, cv2.CC_STAT_AREA]),
-                bbox=(
-                    int(stats[k, cv2.CC_STAT_LEFT]) + x0,
-                    int(stats[k, cv2.CC_STAT_TOP]) + y0,
-                    int(stats[k, cv2.CC_STAT_WIDTH]),
-                    int(stats[k, cv2.CC_STAT_HEIGHT]),
-                ),
-                fill_ratio=stats[k, cv2.CC_STAT_AREA]
-                / (stats[k, cv2.CC_STAT_WIDTH] * stats[k, cv2.CC_STAT_HEIGHT]),
-                aspect_ratio=max(stats[k, cv2.CC_STAT_WIDTH], stats[k, cv2.CC_STAT_HEIGHT])
-                / min(stats[k, cv2.CC_STAT_WIDTH], stats[k, cv2.CC_STAT_HEIGHT]),
+                area=area,
+                bbox=(left + x0, top + y0, width, height),
+                fill_ratio=area / (width * height),
+                aspect_ratio=max(width, height) / min(width, height),
                 label=k,
             )
-            for k in range(1, count)
-            if stats[k, cv2.CC_STAT_AREA] >= self.cfg.min_blob_area // 4  # not speckle
+            for k, (left, top, width, height, area) in enumerate(stats.tolist())
+            if k > 0 and area >= min_area
         ]
         if not blobs:
             return NoDetection("no_pixels", full_frame)
@@ -409,6 +542,8 @@ class ColorTracker:
 
     def _rank(self, blobs: list[_Blob]) -> list[_Blob]:
         """Nearest the predicted position first while tracking, else the largest first."""
+        if len(blobs) < 2:
+            return blobs
         target = self._predicted_centre()
         if target is not None:
             return sorted(blobs, key=lambda b: float(np.sum((b.centroid - target) ** 2)))

@@ -6,8 +6,10 @@ controller side sees only the frames, through `ballcatch.perception.stereo.Stere
 
 * ``rendered``: MuJoCo offscreen rendering of the scene cameras (software EGL on a CPU: about
   0.2-0.6 s per 1280x1024 frame here; for validation, not campaigns).
-* ``synthetic``: `ballcatch.sim.synthetic` draws the ball with numpy/OpenCV (about 1.5 ms per
-  frame, 5 ms with sensor noise; docs/synthetic-images.md).
+* ``synthetic``: `ballcatch.sim.synthetic` ray casts the ball (compiled kernels, about 0.15 ms
+  per camera) into images drawn on demand (`ballcatch.sim.synthetic.SyntheticImage`): the
+  tracker's 180x180 window costs about 0.05 ms with sensor noise, the whole frame 3-4 ms
+  (docs/synthetic-images.md).
 * ``projected``: no image: the projected ball centre plus Gaussian pixel noise of
   ``cameras.pixel_noise`` px (microseconds). Far noisier than the colour tracker on the
   ``synthetic`` images at the default 0.5 px (docs/perception.md); ``ideal`` is its former
@@ -99,7 +101,7 @@ class SyntheticSource:
 
     def capture(self, world: World, seq: int) -> StereoFrame:
         ball = world.truth_ball()
-        images = tuple(imager.render(ball.position, ball.velocity) for imager in self.imagers)
+        images = tuple(imager.capture(ball.position, ball.velocity) for imager in self.imagers)
         return StereoFrame(seq=seq, t_capture=world.time, images=(images[0], images[1]))
 
 

@@ -1,7 +1,7 @@
 """Synthetic camera images of the ball: a fast OpenCV/numpy stand-in for MuJoCo rendering.
 
 Plant side (it reads the true ball state). `SyntheticImager` makes the RGB uint8 image one camera
-of the rig would see, in about a millisecond plus the sensor noise:
+of the rig would see, the ball in about 0.15 ms, the whole frame's sensor noise 3 ms more:
 
 * **Ball.** Ray casting of the sphere through every pixel of its bounding box only, so the
   outline is the true perspective ellipse (`ballcatch.perception.sphere.sphere_ellipse`), bent by
@@ -19,6 +19,12 @@ of the rig would see, in about a millisecond plus the sensor noise:
   are painted into it once.
 * **Noise.** Gaussian sensor noise, fresh every frame from the given generator, per channel,
   rounded to grey levels (a 256-entry quantile table: truncated at 2.89 std).
+* **Drawn on demand.** `SyntheticImager.capture` composites the ball and fixes where the
+  frame's noise lies in the generator's stream (one byte per channel value, in raster order);
+  the `SyntheticImage` it returns draws the pixels that are read: the tracker's window alone
+  costs the window (`ballcatch.sim.synthetic_kernels` jumps over the rest of the stream), and
+  is exactly that window of the whole image, which `render` draws. The ball's ray casting is
+  compiled for a camera without distortion, bit for bit the numpy reference (`_sphere_cast`).
 
 Not modelled: occlusion of the ball by the arm, the plate or a distractor (the ball is always in
 front), its shadow and reflection, the texture of a real basketball. Randomness only ever comes
@@ -49,6 +55,7 @@ from ballcatch.config import (
     invalid,
 )
 from ballcatch.perception.camera import PinholeCamera
+from ballcatch.sim import synthetic_kernels
 from ballcatch.sim.render import render_camera
 from ballcatch.sim.world import BALL_BODY, World
 
@@ -57,6 +64,7 @@ Image = NDArray[np.uint8]
 
 __all__ = [
     "Prop",
+    "SyntheticImage",
     "SyntheticImageConfig",
     "SyntheticImager",
     "procedural_background",
@@ -75,10 +83,14 @@ _FLOOR_CHECK = 0.1  # m, side of a floor check
 _FLOOR_TILE = 0.2  # m, marked lines between tiles of 2 x 2 checks
 _HAZE = np.array([0.8, 0.8, 0.8])  # towards the horizon the floor fades into a light haze
 
-#: Rim samples used to bound the ball's image.
+#: Rim samples used to bound the ball's image, and their cosines and sines.
 _RIM_SAMPLES = 64
+_RIM_COS = np.cos(2.0 * np.pi * np.arange(_RIM_SAMPLES) / _RIM_SAMPLES)
+_RIM_SIN = np.sin(2.0 * np.pi * np.arange(_RIM_SAMPLES) / _RIM_SAMPLES)
 #: Boxes up to this many pixels are supersampled whole.
 _SMALL_BOX_PX = 1024
+_NO_SPECULAR = np.zeros(0)
+_ZERO3 = np.zeros(3)
 
 
 _Level = Annotated[Float, Field(ge=0.0, le=1.0)]
@@ -375,6 +387,11 @@ def rendered_background(world: World, camera_name: str, width: int, height: int)
         mujoco.mj_forward(world.model, data)
 
 
+def _cross(a, b) -> tuple[float, float, float]:
+    """np.cross of two 3-vectors (sequences of floats), the same operations on floats."""
+    return (a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0])
+
+
 def _shade_rgb(
     normal_cam: Array,
     view_cam: Array,
@@ -409,15 +426,8 @@ def _line_kernel(travel: Array) -> NDArray[np.float32]:
     kernel's centre: points every 0.1 px along it, splatted bilinearly."""
     dx, dy = float(travel[0]), float(travel[1])
     kx, ky = math.ceil(abs(dx) / 2.0) + 1, math.ceil(abs(dy) / 2.0) + 1
-    kernel = np.zeros((2 * ky + 1, 2 * kx + 1))
     n = max(2, math.ceil(math.hypot(dx, dy) * 10.0) + 1)
-    s = np.linspace(-0.5, 0.5, n)
-    x, y = kx + s * dx, ky + s * dy
-    ix, iy = np.floor(x).astype(int), np.floor(y).astype(int)
-    fx, fy = x - ix, y - iy
-    for oy, wy in ((0, 1.0 - fy), (1, fy)):
-        for ox, wx in ((0, 1.0 - fx), (1, fx)):
-            np.add.at(kernel, (iy + oy, ix + ox), wx * wy)
+    kernel = synthetic_kernels.line_kernel_splat(dx, dy, kx, ky, n)
     return (kernel / kernel.sum()).astype(np.float32)
 
 
@@ -473,9 +483,13 @@ class SyntheticImager:
         self._R_cam_world = camera.R_world_cam.T
         self._light_cam = self._R_cam_world @ -_unit(config.light_direction)
         self._albedo = np.asarray(config.albedo, dtype=float)
+        Ki = self._rays.K_inv
+        self._kinv = np.array([Ki[0, 0], Ki[0, 1], Ki[0, 2], Ki[1, 1], Ki[1, 2]])
         s = config.supersampling
         self._sub = (np.arange(s) + 0.5) / s - 0.5  # sub-pixel offsets
         self._noise_pos, self._noise_neg = _noise_tables(config.noise_std)
+        self._noise_table = synthetic_kernels.noise_table(self._noise_pos, self._noise_neg)
+        self._jump: tuple[tuple[int, int], tuple[int, int]] | None = None  # a frame's noise
         shape = (camera.height, camera.width, 3)
         if background is None:
             background = _cached_background(camera, self._rays)
@@ -488,21 +502,28 @@ class SyntheticImager:
         self.background.flags.writeable = False
 
     # ---- public ----------------------------------------------------------------------------
-    def render(self, p_world_ball: Array, v_world_ball: Array | None = None) -> Image:
-        """The camera image (H, W, 3) RGB uint8 of the ball centred at ``p_world_ball`` (3,) m at
-        mid-exposure, moving at ``v_world_ball`` (3,) m/s (None: no motion blur)."""
-        image = self.background.copy()
+    def capture(self, p_world_ball: Array, v_world_ball: Array | None = None) -> SyntheticImage:
+        """The camera image of the ball centred at ``p_world_ball`` (3,) m at mid-exposure,
+        moving at ``v_world_ball`` (3,) m/s (None: no motion blur), drawn on demand: the
+        ball is composited now and the frame's noise taken from the generator now (its state
+        moves on as `render`'s would), the pixels when they are read (`SyntheticImage`)."""
         layer = self.ball_layer(p_world_ball, v_world_ball)
+        patch = None
         if layer is not None:
             (x0, y0), coverage, premultiplied = layer
             h, w = coverage.shape
-            patch = image[y0 : y0 + h, x0 : x0 + w].astype(np.float32)
-            patch *= 1.0 - coverage[..., None]
-            patch += premultiplied * 255.0
-            image[y0 : y0 + h, x0 : x0 + w] = np.clip(np.rint(patch), 0, 255).astype(np.uint8)
+            under = self.background[y0 : y0 + h, x0 : x0 + w]
+            patch = (x0, y0, synthetic_kernels.composite(under, coverage, premultiplied))
+        noise = None
         if self.config.noise_std > 0.0:
-            self._add_noise(image)
-        return image
+            noise = self._take_noise()
+        return SyntheticImage(self, patch, noise)
+
+    def render(self, p_world_ball: Array, v_world_ball: Array | None = None) -> Image:
+        """The camera image (H, W, 3) RGB uint8 of the ball centred at ``p_world_ball`` (3,) m at
+        mid-exposure, moving at ``v_world_ball`` (3,) m/s (None: no motion blur): `capture`'s
+        image, drawn whole (a new, writeable array)."""
+        return self.capture(p_world_ball, v_world_ball).draw()
 
     def ball_layer(
         self, p_world_ball: Array, v_world_ball: Array | None = None
@@ -549,14 +570,24 @@ class SyntheticImager:
         exposure, centred on it."""
         kernel = _line_kernel(travel)
         ky, kx = (kernel.shape[0] - 1) // 2, (kernel.shape[1] - 1) // 2
-        layer = self._sphere(self.camera.to_camera(p), pad=(kx, ky))
-        if layer is None:
+        c = self.camera.to_camera(p)
+        box = self._box(c, pad=(kx, ky))
+        if box is None:
             return None
-        (x0, y0), coverage, premultiplied = layer
-        h, w = coverage.shape
-        stack = np.zeros((h + 2 * ky, w + 2 * kx, 4), np.float32)
-        stack[ky : ky + h, kx : kx + w, 0] = coverage
-        stack[ky : ky + h, kx : kx + w, 1:] = premultiplied
+        x0, y0 = box[0], box[1]
+        if self._rays.distorted:
+            layer = self._sphere_cast(c, box)
+            if layer is None:
+                return None
+            _, coverage, premultiplied = layer
+            h, w = coverage.shape
+            stack = np.zeros((h + 2 * ky, w + 2 * kx, 4), np.float32)
+            stack[ky : ky + h, kx : kx + w, 0] = coverage
+            stack[ky : ky + h, kx : kx + w, 1:] = premultiplied
+        else:  # the layer cast straight into its margin
+            stack = self._sphere_compiled(c, box, margin=(kx, ky))
+            if stack is None:
+                return None
         stack = cv2.filter2D(stack, -1, kernel, borderType=cv2.BORDER_CONSTANT)
         x0, y0 = x0 - kx, y0 - ky  # top-left of the stack; crop it to the image
         cx0, cy0 = max(0, -x0), max(0, -y0)
@@ -590,21 +621,20 @@ class SyntheticImager:
             return None  # camera inside the ball, or ball wholly behind the camera
         # the rim: circle of the points where the viewing rays touch the sphere
         d = math.sqrt(d2)
-        axis = c / d
-        e1 = np.cross(axis, [1.0, 0.0, 0.0] if abs(axis[0]) < 0.9 else [0.0, 1.0, 0.0])
+        axis = (c / d).tolist()
+        e1 = np.array(_cross(axis, (1.0, 0.0, 0.0) if abs(axis[0]) < 0.9 else (0.0, 1.0, 0.0)))
         e1 /= np.linalg.norm(e1)
-        e2 = np.cross(axis, e1)
+        e2 = np.array(_cross(axis, e1.tolist()))
         rho = r * math.sqrt(d2 - r * r) / d
-        phi = 2.0 * np.pi * np.arange(_RIM_SAMPLES) / _RIM_SAMPLES
-        rim = c * (1.0 - r * r / d2) + rho * (np.outer(np.cos(phi), e1) + np.outer(np.sin(phi), e2))
+        rim = c * (1.0 - r * r / d2) + rho * (_RIM_COS[:, None] * e1 + _RIM_SIN[:, None] * e2)
         if rim[:, 2].min() <= 1e-3 * d:
             # the outline is unbounded: cast everything
             x0, y0, x1, y1 = -pad[0], -pad[1], cam.width + pad[0], cam.height + pad[1]
         else:
-            uv, _ = cv2.projectPoints(rim, np.zeros(3), np.zeros(3), cam.K, cam.dist)
+            uv, _ = cv2.projectPoints(rim, _ZERO3, _ZERO3, cam.K, cam.dist)
             uv = uv.reshape(-1, 2)
-            lo, hi = uv.min(axis=0), uv.max(axis=0)
-            if not (np.all(np.isfinite(lo)) and np.all(np.isfinite(hi))):
+            lo, hi = uv.min(axis=0).tolist(), uv.max(axis=0).tolist()
+            if not all(math.isfinite(x) for x in (*lo, *hi)):
                 return None
             margin = 2.0
             x0 = max(-pad[0], math.floor(lo[0] - margin))
@@ -650,6 +680,45 @@ class SyntheticImager:
         box = self._box(c, pad)
         if box is None:
             return None
+        if self._rays.distorted:
+            return self._sphere_cast(c, box)
+        layer = self._sphere_compiled(c, box)
+        return None if layer is None else ((box[0], box[1]), layer[..., 0], layer[..., 1:])
+
+    def _sphere_compiled(
+        self, c: Array, box: tuple[int, int, int, int], margin: tuple[int, int] = (0, 0)
+    ) -> NDArray[np.float32] | None:
+        """`_sphere_cast` for a camera without distortion, compiled: the same rays and the
+        same arithmetic (`ballcatch.sim.synthetic_kernels`), so the same bits, a few times
+        faster; only the specular power is numpy's. Returns the layer as one (h, w, 4) array
+        (coverage, then premultiplied colour), grown by ``margin`` (x, y) zeros on each side;
+        None where `_sphere_cast` gives None."""
+        x0, y0, x1, y1 = box
+        h, w = y1 - y0, x1 - x0
+        q = float(c @ c) - self.radius * self.radius
+        if h * w <= _SMALL_BOX_PX:
+            mask = band = np.ones((h, w), np.uint8)  # small: supersample the whole box
+        else:
+            mask, band, any_hit = synthetic_kernels.sphere_hits(x0, y0, h, w, self._kinv, c, q)
+            if not any_hit:
+                return None  # a large box without a pixel centre on the ball: off the image
+        cfg = self.config
+        hit, diffuse, n_dot_h = synthetic_kernels.sphere_rays(
+            mask, band, x0, y0, self._kinv, self._sub, c, q, self.radius, self._light_cam,
+            cfg.ambient, cfg.headlight_diffuse, cfg.light_diffuse,
+        )  # fmt: skip
+        specular = _NO_SPECULAR
+        if cfg.specular > 0.0:  # of the hits
+            specular = cfg.specular * np.maximum(n_dot_h, 0.0) ** cfg.shininess
+        layer, covered = synthetic_kernels.sphere_layer(
+            mask, band, hit, diffuse, specular, self._albedo, self._sub.size**2, *margin
+        )
+        return layer if covered else None
+
+    def _sphere_cast(
+        self, c: Array, box: tuple[int, int, int, int]
+    ) -> tuple[tuple[int, int], NDArray[np.float32], NDArray[np.float32]] | None:
+        """`_sphere` in numpy, for any camera: the reference of `_sphere_compiled`."""
         x0, y0, x1, y1 = box
         u, v = np.meshgrid(np.arange(x0, x1), np.arange(y0, y1))
         coverage = np.zeros(u.shape, np.float32)
@@ -728,12 +797,160 @@ class SyntheticImager:
             pts = np.rint(uv * (1 << shift)).astype(np.int32)
             cv2.fillConvexPoly(image, pts, colour, cv2.LINE_AA, shift)
 
-    def _add_noise(self, image: Image) -> None:
+    def _take_noise(self) -> _Noise:
+        """This frame's stretch of the generator's stream (one byte per channel value), the
+        generator moved past it."""
+        n_words = (self.camera.height * self.camera.width * 3 + 7) // 8
+        bit_generator = self.rng.bit_generator
+        if not isinstance(bit_generator, np.random.PCG64):  # no jump: draw the bytes now
+            return _Noise(None, bit_generator.random_raw(n_words))
+        state = bit_generator.state
+        pcg = state["state"]
+        if self._jump is None or self._jump[0] != (pcg["inc"], n_words):
+            self._jump = (
+                (pcg["inc"], n_words),
+                synthetic_kernels.pcg64_jump_map(pcg["inc"], n_words),
+            )
+        multiplier, increment = self._jump[1]
+        jumped = (multiplier * pcg["state"] + increment) & ((1 << 128) - 1)
+        bit_generator.state = {**state, "state": {"state": jumped, "inc": pcg["inc"]}}
+        return _Noise(state, None)
+
+    def _add_noise(self, image: Image, noise: _Noise) -> None:
+        """Add ``noise`` to the whole image (H, W, 3), in place: what `render` always did, from
+        the generator's own ``random_raw`` and OpenCV's look-up tables."""
         n = image.size
-        raw = self.rng.bit_generator.random_raw((n + 7) // 8)
+        raw = noise.raw
+        if raw is None:
+            bit_generator = np.random.PCG64()
+            bit_generator.state = noise.state
+            raw = bit_generator.random_raw((n + 7) // 8)
         u = raw.view(np.uint8)[:n].reshape(image.shape)
         cv2.add(image, cv2.LUT(u, self._noise_pos), dst=image)
         cv2.subtract(image, cv2.LUT(u, self._noise_neg), dst=image)
+
+    def _add_region_noise(self, region: Image, x0: int, y0: int, noise: _Noise) -> None:
+        """Add ``noise`` to ``region`` (h, w, 3), the pixels from (x0, y0), in place: exactly
+        the values `_add_noise` gives them in the whole image."""
+        width = self.camera.width
+        if noise.raw is not None:
+            h, w = region.shape[:2]
+            u = noise.raw.view(np.uint8)[: self.camera.height * width * 3]
+            u = u.reshape(self.camera.height, width, 3)[y0 : y0 + h, x0 : x0 + w]
+            cv2.add(region, cv2.LUT(u, self._noise_pos), dst=region)
+            cv2.subtract(region, cv2.LUT(u, self._noise_neg), dst=region)
+            return
+        pcg = noise.state["state"]
+        s_hi, s_lo = synthetic_kernels.halves(pcg["state"])
+        i_hi, i_lo = synthetic_kernels.halves(pcg["inc"])
+        synthetic_kernels.add_region_noise(
+            region, x0, y0, width, s_hi, s_lo, i_hi, i_lo, self._noise_table
+        )
+
+
+@dataclass(frozen=True)
+class _Noise:
+    """One frame's sensor noise: where it starts in a PCG64 stream (the generator's ``state``
+    dict), or, from another generator, its raw words (drawn at the capture)."""
+
+    state: dict | None
+    raw: NDArray[np.uint64] | None
+
+
+class SyntheticImage:
+    """One camera's synthetic image of one exposure (`SyntheticImager.capture`), drawn when
+    its pixels are read.
+
+    It reads like a read-only (H, W, 3) RGB uint8 array: ``shape``, ``dtype``, indexing,
+    ``np.asarray`` and `copy` give the whole image (drawn once, then kept), and it pickles
+    as that array. `region` draws the pixels of a window alone, at the cost of the window:
+    the colour tracker (`ballcatch.perception.tracker.ColorTracker`) reads only its search
+    window while it follows the ball. What a pixel is does not depend on what is read, or
+    when: the ball was composited and the noise's place in the generator's stream fixed at
+    the capture, so a window is exactly that window of the whole image.
+    """
+
+    dtype = np.dtype(np.uint8)
+    ndim = 3
+
+    def __init__(
+        self,
+        imager: SyntheticImager,
+        patch: tuple[int, int, Image] | None,
+        noise: _Noise | None,
+    ) -> None:
+        self._imager, self._patch, self._noise = imager, patch, noise
+        camera = imager.camera
+        self.shape = (camera.height, camera.width, 3)
+        self._whole: Image | None = None
+
+    @property
+    def size(self) -> int:
+        return self.shape[0] * self.shape[1] * self.shape[2]
+
+    def region(self, x0: int, y0: int, x1: int, y1: int) -> Image:
+        """The pixels [y0, y1) x [x0, x1) (h, w, 3) uint8 (inside the image)."""
+        height, width = self.shape[:2]
+        if not (0 <= x0 <= x1 <= width and 0 <= y0 <= y1 <= height):
+            raise ValueError(f"region ({x0}, {y0}, {x1}, {y1}) outside the {width}x{height} image")
+        if self._whole is not None:
+            return self._whole[y0:y1, x0:x1]
+        imager = self._imager
+        region = imager.background[y0:y1, x0:x1].copy()
+        self._paste(region, x0, y0)
+        if self._noise is not None and region.size:
+            imager._add_region_noise(region, x0, y0, self._noise)
+        return region
+
+    def draw(self) -> Image:
+        """The whole image, drawn anew (H, W, 3) uint8, writeable."""
+        if self._whole is not None:
+            return self._whole.copy()
+        image = self._imager.background.copy()
+        self._paste(image, 0, 0)
+        if self._noise is not None:
+            self._imager._add_noise(image, self._noise)
+        return image
+
+    def whole(self) -> Image:
+        """The whole image (H, W, 3) uint8, read-only (drawn on the first call)."""
+        if self._whole is None:
+            image = self.draw()
+            image.flags.writeable = False
+            self._whole = image
+        return self._whole
+
+    def copy(self) -> Image:
+        """The whole image as a new, writeable array."""
+        return self.whole().copy()
+
+    def __array__(self, dtype=None, copy=None) -> np.ndarray:
+        image = self.whole()
+        if dtype is not None and np.dtype(dtype) != image.dtype:
+            return image.astype(dtype)
+        return image.copy() if copy else image
+
+    def __getitem__(self, key):
+        return self.whole()[key]
+
+    def __len__(self) -> int:
+        return self.shape[0]
+
+    def __reduce__(self):
+        return self.whole().__reduce__()
+
+    def _paste(self, region: Image, x0: int, y0: int) -> None:
+        """Put the ball's composited pixels into ``region`` (whose top-left is (x0, y0))."""
+        if self._patch is None:
+            return
+        px, py, patch = self._patch
+        h, w = region.shape[:2]
+        ax0, ay0 = max(px, x0), max(py, y0)
+        ax1, ay1 = min(px + patch.shape[1], x0 + w), min(py + patch.shape[0], y0 + h)
+        if ax1 > ax0 and ay1 > ay0:
+            region[ay0 - y0 : ay1 - y0, ax0 - x0 : ax1 - x0] = patch[
+                ay0 - py : ay1 - py, ax0 - px : ax1 - px
+            ]
 
 
 def stereo_imagers(

@@ -88,6 +88,6 @@ def _write_video(imageio, path, flight, index: int, fps: float, quality: int) ->
     )
     try:
         for frame in flight.frames:
-            writer.append_data(frame.images[index])
+            writer.append_data(np.asarray(frame.images[index]))  # synthetic: drawn whole
     finally:
         writer.close()

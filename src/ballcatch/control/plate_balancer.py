@@ -27,6 +27,7 @@ from ballcatch.control import plate_kernels
 from ballcatch.control.balancing import (
     BalancingController,
     BalancingGains,
+    BallOnPlate,
     ball_on_plate,
     ball_wrench,
     contact_point,
@@ -79,6 +80,18 @@ def range_bounds_reference(robot: Robot, q: Array) -> tuple[Array, Array]:
         np.clip(np.minimum(low + RANGE_MARGIN, q), low, high),
         np.clip(np.maximum(high - RANGE_MARGIN, q), low, high),
     )
+
+
+def balancing_twist_reference(R_plate: Array, tilt: Array, shift: Array, h: float) -> Array:
+    """The plate's small displacement (6,) (linear m, then rotation rad, world axes) for the
+    balancing tilt phi (2,) rad, turned about the pivot h (m) above the plate centre, and the
+    shift (2,) m along the plate, R_plate (3, 3) the plate's rotation (the numpy form of the
+    compiled `plate_kernels.balancing_twist`)."""
+    (phi_x, phi_y), (s_x, s_y) = tilt.tolist(), shift.tolist()
+    delta = (-phi_y, phi_x, 0.0)  # plate rotation (x, y, z), plate frame
+    turn = cross_floats(delta, (0.0, 0.0, -h))  # (the centre about the pivot)
+    displacement = np.array([s_x + turn[0], s_y + turn[1], 0.0 + turn[2]])
+    return np.concatenate([R_plate @ displacement, R_plate @ np.array(delta)])
 
 
 def balancing_joints(
@@ -260,6 +273,13 @@ class PlateBalancer:
         # a compliant mount's deflection, from the F/T sensor (`observe_mount`, every period)
         self.mount: MountObserver | None = None
         self.wrench_filter: WrenchFilter | None = None
+        # the F/T reading's compiled form calls numpy's BLAS for the inertia's products as
+        # numpy would for a C-contiguous inertia
+        inertia = robot.plate_inertia
+        self._ft_kernel = (
+            plate_kernels.HAVE_BLAS and inertia.dtype == np.float64 and inertia.flags.c_contiguous
+        )
+        self._surface = float(robot.plate_surface[2])
         if cfg.robot.end_effector == "compliant":
             self.mount = MountObserver(MountParameters.from_config(cfg.robot), cfg.world.gravity)
             self.wrench_filter = WrenchFilter(c.mount_wrench_filter_hz)
@@ -302,13 +322,25 @@ class PlateBalancer:
         covariance = (R.T @ self.vision_variance @ R)[:2, :2]
         self.filter.vision(t_capture, on_plate[:2], covariance)
 
+    def _plate_frame(self, R_plate: Array) -> Array:
+        """Gravity, the plate's linear and angular acceleration and its angular velocity in
+        the plate frame (4, 3), for the plate's rotation R_plate (3, 3) (encoders)."""
+        if plate_kernels.HAVE_BLAS:
+            return plate_kernels.plate_frame(R_plate, self.gravity, self._accel, self._twist)
+        accel, twist = self._accel, self._twist
+        return np.array([R_plate.T @ v for v in (self.gravity, accel[:3], accel[3:], twist[3:])])
+
     def _estimate(self, t: float, sensors: RobotSensors, R_plate: Array) -> float:
         """Update the ball's estimate from this period's F/T reading; the normal force, N."""
-        g_plate = R_plate.T @ self.gravity
-        a_plate = R_plate.T @ self._accel[:3]
-        alpha = R_plate.T @ self._accel[3:]
-        omega = R_plate.T @ self._twist[3:]
-        if self.wrench_filter is None:
+        g_plate, a_plate, alpha, omega = self._plate_frame(R_plate)
+        if self.wrench_filter is None and self._ft_kernel:
+            robot = self.robot
+            x, y, pressing = plate_kernels.ft_contact(
+                np.array([g_plate, a_plate, alpha, omega]), sensors.force, sensors.torque,
+                robot.plate_mass, robot.plate_com, robot.plate_inertia, self._surface,
+            )  # fmt: skip
+            reading = BallOnPlate(np.array([x, y]), pressing)
+        elif self.wrench_filter is None:
             reading = ball_on_plate(
                 self.robot, sensors.force, sensors.torque, g_plate, a_plate, omega, alpha
             )
@@ -459,6 +491,23 @@ class PlateBalancer:
             self.shift.y, self.shift.rate = shift, (shift - shift_before) / dt
         return dq
 
+    # ---- joint offsets --------------------------------------------------------------------------
+    def _joint_offsets(
+        self, q_d: Array, R_ref: Array, J_ref: Array, hold: tuple[Array, Array]
+    ) -> Array:
+        """The offsets (n_joints,) rad that tilt the plate (pose R_ref (3, 3), Jacobian J_ref
+        (6, n_joints) at the plan's q_d) by this period's tilt about the pivot and shift it,
+        within the bounds ``hold`` (`balancing_joints`; its first pass compiled, the general
+        path taken where a joint is held or the conditions lose rank)."""
+        tilt, shift, h = self.tilt.y, self.shift.y, self.pivot_height
+        if not plate_kernels.HAVE_BLAS:
+            twist = balancing_twist_reference(R_ref, tilt, shift, h)
+            return balancing_joints(self.robot, q_d, R_ref, twist, hold, J_ref)
+        twist = plate_kernels.balancing_twist(R_ref, tilt, shift, h)
+        workspace = _dgelsd_workspace(5, self.robot.n_joints, 1e-9)
+        dq, done = plate_kernels.joint_offsets(J_ref, R_ref, twist, q_d, *hold, *workspace)
+        return dq if done else balancing_joints(self.robot, q_d, R_ref, twist, hold, J_ref)
+
     # ---- the loop ------------------------------------------------------------------------------
     def offsets(
         self, t: float, sensors: RobotSensors, q_d: Array, qd_d: Array, qdd_d: Array
@@ -498,13 +547,8 @@ class PlateBalancer:
         # (tilt and shift get new arrays each period, never changed in place: no copies)
         before = (self.tilt.y, self.shift.y)
         self._law(f_ref, measured)
-        (phi_x, phi_y), (s_x, s_y) = self.tilt.y.tolist(), self.shift.y.tolist()
-        delta = (-phi_y, phi_x, 0.0)  # plate rotation (x, y, z), plate frame
-        turn = cross_floats(delta, (0.0, 0.0, -self.pivot_height))  # (the centre about the pivot)
-        displacement = np.array([s_x + turn[0], s_y + turn[1], 0.0 + turn[2]])
-        twist = np.concatenate([R_ref @ displacement, R_ref @ np.array(delta)])
         hold = range_bounds(self.robot, q_d)  # the same for the hold and the braking bound
-        dq = balancing_joints(self.robot, q_d, R_ref, twist, hold, J_ref)
+        dq = self._joint_offsets(q_d, R_ref, J_ref, hold)
         if self.limits:
             dq = self._within_limits(q_d, qd_d, R_ref, dq, before, hold, J_ref)
         phi, s = self.tilt.y, self.shift.y

@@ -1,5 +1,6 @@
 """Compiled (numba) kernels of the balancing loop: the plate filter's Kalman step, the joint
-speed test of the balanced reference and the joint bounds it holds.
+speed test of the balanced reference and the joint bounds it holds, the joint offsets of a
+balancing step (`joint_offsets`).
 
 `PlateBallFilter` (`plate_estimator`) runs a 3-state Kalman filter per plate axis every control
 period, and again for every period a delayed camera measurement replays: numpy's per-call
@@ -9,15 +10,26 @@ arithmetic on scalars, **in numpy's order**, so that the filter's results keep t
 matrix times a vector (dgemv) as fma(a2, b2, fma(a0, b0, a1 b1)); a vector times a matrix or a
 vector plainly, left to right (`tests/control/test_plate_kernels.py` holds them to the numpy
 filter, bit for bit where numpy sums this way). Compiled on first use and cached on disk.
+
+The later kernels do not reproduce an order: they call **the BLAS routine numpy calls**, in
+numpy's own OpenBLAS, with the arguments numpy's ``matmul`` passes for these shapes and
+layouts (C-contiguous operands, their transposes), and LAPACK's least squares (dgelsd) in
+scipy's, as ``scipy.linalg.lapack`` does: the bits are numpy's and scipy's by construction.
+Where numpy's OpenBLAS cannot be found (another numpy build), `HAVE_BLAS` is False and the
+callers keep their numpy forms.
 """
 
 from __future__ import annotations
 
+import ctypes
+import glob
+import os
+
 import numba
 import numpy as np
-from llvmlite import ir
+from llvmlite import binding, ir
 from numba import types
-from numba.extending import intrinsic
+from numba.extending import get_cython_function_address, intrinsic
 
 
 @intrinsic
@@ -189,6 +201,206 @@ def beyond_limits(
     return False
 
 
+# ---- numpy's BLAS and scipy's LAPACK, called from kernels --------------------------------------
+_GEMV, _GEMM, _DGELSD = "scipy_cblas_dgemv64_", "scipy_cblas_dgemm64_", "ballcatch_scipy_dgelsd"
+_ROW_MAJOR, _COL_MAJOR, _NO_TRANS, _TRANS = 101, 102, 111, 112  # (cblas.h's enums)
+
+
+def _bind_libraries() -> bool:
+    """Make numpy's OpenBLAS (its ILP64 cblas_dgemv and cblas_dgemm) and scipy's dgelsd known
+    to the kernels' linker by name; False where numpy's OpenBLAS is not the wheel's bundled
+    one (`HAVE_BLAS`)."""
+    numpy_libs = os.path.join(os.path.dirname(os.path.dirname(np.__file__)), "numpy.libs")
+    found = glob.glob(os.path.join(numpy_libs, "libscipy_openblas64_*.so"))
+    blas = np.show_config(mode="dicts")["Build Dependencies"]["blas"]
+    ilp64 = "USE64BITINT" in blas.get("openblas configuration", "")
+    if len(found) != 1 or blas.get("name") != "scipy-openblas" or not ilp64:
+        return False
+    try:
+        openblas = ctypes.CDLL(found[0])  # (the library numpy has loaded already)
+        for name in (_GEMV, _GEMM):
+            binding.add_symbol(name, ctypes.cast(getattr(openblas, name), ctypes.c_void_p).value)
+        binding.add_symbol(
+            _DGELSD, get_cython_function_address("scipy.linalg.cython_lapack", "dgelsd")
+        )
+    except (OSError, AttributeError, ValueError):
+        return False
+    return True
+
+
+HAVE_BLAS = _bind_libraries()
+
+_f64, _i32, _i64 = types.float64, types.int32, types.int64
+_dp, _ip = types.CPointer(types.float64), types.CPointer(types.int32)
+_cblas_dgemv = types.ExternalFunction(
+    _GEMV, types.void(_i32, _i32, _i64, _i64, _f64, _dp, _i64, _dp, _i64, _f64, _dp, _i64)
+)
+_cblas_dgemm = types.ExternalFunction(
+    _GEMM,
+    types.void(_i32, _i32, _i32, _i64, _i64, _i64, _f64, _dp, _i64, _dp, _i64, _f64, _dp, _i64),
+)
+_lapack_dgelsd = types.ExternalFunction(
+    _DGELSD,
+    types.void(_ip, _ip, _ip, _dp, _ip, _dp, _ip, _dp, _dp, _ip, _dp, _ip, _ip, _ip),
+)
+
+
+@numba.njit(cache=True)
+def matvec(A: np.ndarray, x: np.ndarray, y: np.ndarray) -> None:
+    """y (m,) = A @ x for A (m, n) with contiguous rows (row stride >= n), x (n,) contiguous:
+    numpy's call (cblas_dgemv, column-major, transposed)."""
+    m, n = A.shape
+    lda = A.strides[0] // 8
+    _cblas_dgemv(_COL_MAJOR, _TRANS, n, m, 1.0, A.ctypes, lda, x.ctypes, 1, 0.0, y.ctypes, 1)
+
+
+@numba.njit(cache=True)
+def matvec_t(A: np.ndarray, x: np.ndarray, y: np.ndarray) -> None:
+    """y (n,) = A.T @ x for A (m, n) with contiguous rows, x (m,) contiguous: numpy's call
+    for the transposed view (cblas_dgemv, row-major, transposed)."""
+    m, n = A.shape
+    lda = A.strides[0] // 8
+    _cblas_dgemv(_ROW_MAJOR, _TRANS, m, n, 1.0, A.ctypes, lda, x.ctypes, 1, 0.0, y.ctypes, 1)
+
+
+@numba.njit(cache=True)
+def matmul_tn(A: np.ndarray, B: np.ndarray, out: np.ndarray) -> None:
+    """out (n, p) = A.T @ B for A (k, n), B (k, p) with contiguous rows, out C-contiguous:
+    numpy's call (cblas_dgemm, row-major, the first operand transposed)."""
+    k, n = A.shape
+    p = B.shape[1]
+    lda, ldb = A.strides[0] // 8, B.strides[0] // 8
+    _cblas_dgemm(
+        _ROW_MAJOR, _TRANS, _NO_TRANS, n, p, k, 1.0, A.ctypes, lda, B.ctypes, ldb, 0.0,
+        out.ctypes, p,
+    )  # fmt: skip
+
+
+@numba.njit(cache=True)
+def dgelsd(A: np.ndarray, b: np.ndarray, rcond: float, lwork: int, liwork: int) -> tuple:
+    """LAPACK's least-norm least squares of A (m, n) x = b (m,), as
+    ``scipy.linalg.lapack.dgelsd(A, b padded to max(m, n), lwork, liwork, rcond)`` calls it
+    (A copied to column-major order): (x (n,), rank, info)."""
+    m, n = A.shape
+    a = np.asfortranarray(A)
+    rhs = np.zeros(max(m, n))
+    rhs[:m] = b
+    ints = np.array([m, n, 1, m, max(m, n), lwork, 0, 0], dtype=np.int32)  # ... rank, info
+    s, work = np.empty(min(m, n)), np.empty(max(1, lwork))
+    iwork = np.empty(max(1, liwork), dtype=np.int32)
+    cond = np.array([rcond])
+    _lapack_dgelsd(
+        ints.ctypes, ints[1:].ctypes, ints[2:].ctypes, a.ctypes, ints[3:].ctypes, rhs.ctypes,
+        ints[4:].ctypes, s.ctypes, cond.ctypes, ints[6:].ctypes, work.ctypes, ints[5:].ctypes,
+        iwork.ctypes, ints[7:].ctypes,
+    )  # fmt: skip
+    return rhs[:n].copy(), ints[6], ints[7]
+
+
+@numba.njit(cache=True)
+def balancing_twist(R: np.ndarray, tilt: np.ndarray, shift: np.ndarray, h: float) -> np.ndarray:
+    """The plate's displacement (6,) (linear m, rotation rad, world axes) for the tilt phi (2,)
+    rad about the pivot h (m) above the plate centre and the shift (2,) m along the plate,
+    the plate's rotation R (3, 3): `plate_balancer.balancing_twist_reference`'s operations."""
+    d0, d1, d2 = -tilt[1], tilt[0], 0.0  # the plate's rotation (x, y, z), plate frame
+    # the centre turned about the pivot: delta x (0, 0, -h), as `plate_ball.cross_floats`
+    t0, t1, t2 = d1 * -h - d2 * 0.0, d2 * 0.0 - d0 * -h, d0 * 0.0 - d1 * 0.0
+    twist = np.empty(6)
+    matvec(R, np.array([shift[0] + t0, shift[1] + t1, 0.0 + t2]), twist[:3])
+    matvec(R, np.array([d0, d1, d2]), twist[3:])
+    return twist
+
+
+@numba.njit(cache=True)
+def joint_offsets(
+    J: np.ndarray,
+    R: np.ndarray,
+    twist: np.ndarray,
+    q: np.ndarray,
+    low: np.ndarray,
+    high: np.ndarray,
+    lwork: int,
+    liwork: int,
+) -> tuple[np.ndarray, bool]:
+    """The first pass of `plate_balancer.balancing_joints` for the Jacobian J (6, n), the
+    plate's rotation R (3, 3), the displacement twist (6,), the joint angles q (n,) and the
+    bounds low, high (n,) (rad): the least-norm offsets (n,) of the five conditions (dgelsd,
+    rcond 1e-9; the workspace sizes lwork, liwork), and whether they stand: False where the
+    five conditions have rank < 5 or a joint would leave its bounds (then the caller takes
+    the general path)."""
+    n = J.shape[1]
+    A = np.empty((5, n))
+    A[:3] = J[:3]
+    matmul_tn(R[:, :2], J[3:], A[3:])  # the two tilts: R[:, :2].T @ J[3:]
+    b = np.empty(5)
+    b[:3] = twist[:3]
+    matvec_t(R[:, :2], twist[3:], b[3:])
+    dq, rank, info = dgelsd(A, b, 1e-9, lwork, liwork)
+    if rank < 5 or info != 0:
+        return dq, False
+    for i in range(n):
+        moved = q[i] + dq[i]
+        target = _minimum(_maximum(moved, low[i]), high[i])
+        if target != moved:
+            return dq, False
+        dq[i] = target - q[i]
+    return dq, True
+
+
+@numba.njit(cache=True)
+def _cross(a: tuple, b: tuple) -> tuple:
+    """a x b of float triples (`plate_ball.cross_floats`'s arithmetic)."""
+    return (a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0])
+
+
+@numba.njit(cache=True)
+def plate_frame(
+    R: np.ndarray, gravity: np.ndarray, accel: np.ndarray, twist: np.ndarray
+) -> np.ndarray:
+    """Rows (4, 3), plate (sensor) frame: gravity, the plate's linear acceleration, its angular
+    acceleration and angular velocity, from R (3, 3), gravity (3,) and the plate's
+    acceleration and twist (6,) (linear, angular) in world axes: R.T @ each, numpy's call."""
+    out = np.empty((4, 3))
+    matvec_t(R, gravity, out[0])
+    matvec_t(R, accel[:3], out[1])
+    matvec_t(R, accel[3:], out[2])
+    matvec_t(R, twist[3:], out[3])
+    return out
+
+
+@numba.njit(cache=True)
+def ft_contact(
+    frame: np.ndarray,
+    force: np.ndarray,
+    torque: np.ndarray,
+    mass: float,
+    com: np.ndarray,
+    inertia: np.ndarray,
+    h: float,
+) -> tuple[float, float, float]:
+    """`balancing.ball_on_plate` for the `plate_frame` rows (4, 3) and the reading (force,
+    torque (3,) N, N m): the ball's contact point (x, y) m on the plate and its pressing force
+    (N); the plate's mass (kg), centre of mass (3,) m, inertia (3, 3) kg m^2 (rows
+    contiguous) and surface height h (m) in the sensor frame. The operations of
+    `balancing.ball_wrench` and `balancing.contact_point`, element by element."""
+    g, a, alpha, w = frame[0], frame[1], frame[2], frame[3]
+    specific = (g[0] - a[0], g[1] - a[1], g[2] - a[2])
+    arm = _cross((com[0], com[1], com[2]), specific)
+    I_alpha, I_w = np.empty(3), np.empty(3)
+    matvec(inertia, alpha, I_alpha)
+    matvec(inertia, w, I_w)
+    gyro = _cross((w[0], w[1], w[2]), (I_w[0], I_w[1], I_w[2]))
+    F = np.empty(3)
+    M = np.empty(3)
+    for i in range(3):
+        F[i] = -mass * specific[i] - force[i]
+        M[i] = ((-torque[i] - mass * arm[i]) + I_alpha[i]) + gyro[i]
+    pressing = -F[2]
+    if pressing <= 1e-9:
+        return 0.0, 0.0, pressing
+    return (h * F[0] - M[1]) / F[2], (M[0] + h * F[1]) / F[2], pressing
+
+
 def warm_up() -> None:
     """Compile (or load from the disk cache) the kernels now, with the argument types the
     filter passes, so that the first catch does not pay for it."""
@@ -197,3 +409,12 @@ def warm_up() -> None:
     six = np.ones(6)
     beyond_limits(six, six, 0.001, six, six, six, six, six, six)
     range_bounds(np.ones((6, 2)), 0.01, six)
+    if HAVE_BLAS:
+        from scipy.linalg import lapack
+
+        work, iwork, _ = lapack.dgelsd_lwork(5, 6, 1, 1e-9)
+        R, J, two = np.eye(3), np.eye(6), np.ones(2)
+        twist = balancing_twist(R, two, two, 0.1)
+        joint_offsets(J, R, twist, six, six, six, int(work), int(iwork))
+        frame = plate_frame(R, six[:3], six, six)
+        ft_contact(frame, six[:3], six[:3], 1.0, six[:3], R, 0.01)

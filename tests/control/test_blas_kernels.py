@@ -1,0 +1,118 @@
+"""The balancing kernels that call numpy's BLAS and scipy's LAPACK directly
+(`plate_kernels.matvec` and its kin, `dgelsd`, `balancing_twist`, `joint_offsets`,
+`plate_frame`, `ft_contact`) against the numpy forms they replace, bit for bit on random
+inputs: the same library routines with the same arguments."""
+
+from __future__ import annotations
+
+import dataclasses
+
+import numpy as np
+import pytest
+from scipy.linalg import lapack
+
+from ballcatch.config import ScenarioConfig
+from ballcatch.control import plate_kernels
+from ballcatch.control.balancing import ball_on_plate
+from ballcatch.control.plate_balancer import (
+    balancing_joints,
+    balancing_twist_reference,
+    least_squares,
+    range_bounds,
+)
+from ballcatch.robot import robot_from_config
+
+pytestmark = pytest.mark.skipif(not plate_kernels.HAVE_BLAS, reason="numpy's OpenBLAS not found")
+
+
+def _rotation(rng) -> np.ndarray:
+    Q, _ = np.linalg.qr(rng.normal(size=(3, 3)))
+    return np.ascontiguousarray(Q)
+
+
+def test_the_products_are_numpys():
+    rng = np.random.default_rng(0)
+    for _ in range(2000):
+        J = rng.normal(size=(2, 6, 6))[1]  # (a view, as the Jacobian's pair gives it)
+        R, v, w = rng.normal(size=(3, 3)), rng.normal(size=6), rng.normal(size=3)
+        y6, y3, y2, Y = np.empty(6), np.empty(3), np.empty(2), np.empty((2, 6))
+        plate_kernels.matvec(J, v, y6)
+        np.testing.assert_array_equal(y6, J @ v)
+        plate_kernels.matvec(R, w, y3)
+        np.testing.assert_array_equal(y3, R @ w)
+        plate_kernels.matvec_t(R, w, y3)
+        np.testing.assert_array_equal(y3, R.T @ w)
+        plate_kernels.matvec_t(R[:, :2], v[3:], y2)
+        np.testing.assert_array_equal(y2, R[:, :2].T @ v[3:])
+        plate_kernels.matmul_tn(R[:, :2], J[3:], Y)
+        np.testing.assert_array_equal(Y, R[:, :2].T @ J[3:])
+
+
+@pytest.mark.parametrize("shape", [(5, 6), (5, 4), (3, 3)])
+def test_dgelsd_is_scipys(shape):
+    rng = np.random.default_rng(1)
+    m, n = shape
+    work, iwork, _ = lapack.dgelsd_lwork(m, n, 1, 1e-9)
+    for k in range(500):
+        A, b = rng.normal(size=shape), rng.normal(size=m)
+        if k % 5 == 0:  # rank deficient
+            A[:, 0] = A[:, 1]
+        x, rank, info = plate_kernels.dgelsd(A, b, 1e-9, int(work), int(iwork))
+        want, want_rank = least_squares(A, b, 1e-9)
+        np.testing.assert_array_equal(x, want)
+        assert (rank, info) == (want_rank, 0)
+
+
+def test_the_balancing_twist_and_joint_offsets_are_the_numpy_forms():
+    robot = robot_from_config(ScenarioConfig().robot)
+    rng = np.random.default_rng(2)
+    work, iwork, _ = lapack.dgelsd_lwork(5, 6, 1, 1e-9)
+    stood = 0
+    for k in range(500):
+        low, high = robot.joint_limits[:, 0], robot.joint_limits[:, 1]
+        q = rng.uniform(low + 0.02, high - 0.02)
+        if k % 4 == 0:  # a joint near its stop: held
+            q[4] = high[4] - rng.uniform(0.0, 0.012)
+        J = robot.jacobian(np.array([q, q]))[1]
+        R = _rotation(rng)
+        tilt, shift = rng.normal(0.0, 0.02, 2), rng.normal(0.0, 0.01, 2)
+        if k % 7 == 0:
+            tilt[1] = -0.0  # signed zeros pass through
+        twist = plate_kernels.balancing_twist(R, tilt, shift, 0.2)
+        want = balancing_twist_reference(R, tilt, shift, 0.2)
+        np.testing.assert_array_equal(twist, want)
+        assert np.array_equal(np.signbit(twist), np.signbit(want))
+        hold = range_bounds(robot, q)
+        dq, done = plate_kernels.joint_offsets(J, R, twist, q, *hold, int(work), int(iwork))
+        if done:
+            stood += 1
+            np.testing.assert_array_equal(dq, balancing_joints(robot, q, R, twist, hold, J))
+    assert 100 < stood < 500  # both paths seen
+
+
+def test_the_ft_contact_is_ball_on_plate():
+    robot = robot_from_config(ScenarioConfig().robot)
+    h = float(robot.plate_surface[2])
+    rng = np.random.default_rng(3)
+    for k in range(1000):
+        R = _rotation(rng)
+        gravity = np.array([0.0, 0.0, -9.81])
+        accel, twist = rng.normal(0.0, 5.0, 6), rng.normal(0.0, 2.0, 6)
+        frame = plate_kernels.plate_frame(R, gravity, accel, twist)
+        want = [R.T @ v for v in (gravity, accel[:3], accel[3:], twist[3:])]
+        np.testing.assert_array_equal(frame, want)
+        force = rng.normal(0.0, 5.0, 3) + np.array([0.0, 0.0, 0.0 if k % 3 else -20.0])
+        torque = rng.normal(0.0, 0.5, 3)
+        inertia = robot.plate_inertia if k % 2 else rng.normal(0.0, 0.01, (3, 3))
+        x, y, pressing = plate_kernels.ft_contact(
+            frame, force, torque, robot.plate_mass, robot.plate_com, inertia, h
+        )
+        robot_k = robot if k % 2 else _with_inertia(robot, inertia)
+        g, a, alpha, w = want
+        reading = ball_on_plate(robot_k, force, torque, g, a, w, alpha)
+        np.testing.assert_array_equal([x, y], reading.position)
+        assert pressing == reading.normal_force
+
+
+def _with_inertia(robot, inertia):
+    return dataclasses.replace(robot, plate_inertia=inertia)

@@ -1,7 +1,8 @@
 """The balancing kernels that call numpy's BLAS and scipy's LAPACK directly
 (`plate_kernels.matvec` and its kin, `dgelsd`, `balancing_twist`, `joint_offsets`,
-`plate_frame`, `ft_contact`) against the numpy forms they replace, bit for bit on random
-inputs: the same library routines with the same arguments."""
+`plate_frame`, `ft_contact`, `encoder_twist`, `plan_motion`, `ball_acceleration`) against the
+numpy forms they replace, bit for bit on random inputs: the same library routines with the
+same arguments, the same element-wise operations."""
 
 from __future__ import annotations
 
@@ -18,8 +19,10 @@ from ballcatch.control.plate_balancer import (
     balancing_joints,
     balancing_twist_reference,
     least_squares,
+    plan_motion_reference,
     range_bounds,
 )
+from ballcatch.control.plate_ball import PlateBallModel, rolling_factor
 from ballcatch.robot import robot_from_config
 
 pytestmark = pytest.mark.skipif(not plate_kernels.HAVE_BLAS, reason="numpy's OpenBLAS not found")
@@ -116,3 +119,43 @@ def test_the_ft_contact_is_ball_on_plate():
 
 def _with_inertia(robot, inertia):
     return dataclasses.replace(robot, plate_inertia=inertia)
+
+
+def test_the_encoder_twist_and_plan_motion_are_the_numpy_forms():
+    robot = robot_from_config(ScenarioConfig().robot)
+    rng = np.random.default_rng(4)
+    gravity = np.array([0.0, 0.0, -9.81])
+    for k in range(500):
+        low, high = robot.joint_limits[:, 0], robot.joint_limits[:, 1]
+        both = rng.uniform(low, high, (2, 6))
+        J = robot.jacobian(both)
+        _, R = robot.fk(both)
+        qd, qd_d = rng.normal(0.0, 1.0, 6), rng.normal(0.0, 1.0, 6)
+        previous, dt = rng.normal(0.0, 1.0, 6), 0.001
+        twist, accel = plate_kernels.encoder_twist(J[0], qd, previous, k % 5 != 0, dt)
+        np.testing.assert_array_equal(twist, J[0] @ qd)
+        want_accel = (J[0] @ qd - previous) / dt if k % 5 else np.zeros(6)
+        np.testing.assert_array_equal(accel, want_accel)
+        plan_velocity = rng.normal(0.0, 1.0, 3)
+        args = (J[1], R[1], R[0], qd_d, plan_velocity, twist, gravity, dt)
+        for got, want in zip(
+            plate_kernels.plan_motion(*args), plan_motion_reference(*args), strict=True
+        ):
+            np.testing.assert_array_equal(got, want)
+
+
+@pytest.mark.parametrize("rolling_friction", [0.0, 0.002])
+def test_the_ball_acceleration_is_the_models(rolling_friction):
+    model = PlateBallModel(0.12, rolling_factor(True), rolling_friction)
+    rng = np.random.default_rng(5)
+    for k in range(1000):
+        state = rng.normal(0.0, 0.05, (2, 3))
+        if k % 4 == 0:
+            state[:, 1] = 0.0  # at rest (no rolling friction's direction)
+        frame = rng.normal(0.0, 3.0, (4, 3)) + np.array([0.0, 0.0, -9.81])
+        g, a, alpha, w = frame
+        got = plate_kernels.ball_acceleration(
+            model.rolling, model.radius, model.rolling_friction, state, frame
+        )
+        want = model.acceleration(state[:, 0], state[:, 1], g - a, w, alpha)
+        np.testing.assert_array_equal(got, want)

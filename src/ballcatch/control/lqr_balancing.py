@@ -28,6 +28,7 @@ from dataclasses import dataclass
 import numpy as np
 from scipy.linalg import solve_continuous_are
 
+from ballcatch.control import plate_kernels
 from ballcatch.control.plate_ball import PlateBallModel
 from ballcatch.robot.kinematics import Array
 
@@ -142,6 +143,10 @@ class LQRBalancer:
         """The tilt's (2,) rad/s^2 and the shift's (2,) m/s^2 accelerations for the per-axis
         states (2, 6)."""
         K = self.gains(self.rim_share(state[:, 0]))
+        if plate_kernels.HAVE_BLAS:  # (compiled: numpy's product, the same bounds)
+            bounds = (self.max_tilt_accel, self.max_shift_accel)
+            t_x, t_y, s_x, s_y = plate_kernels.lqr_command(state, K, *bounds)
+            return np.array([t_x, t_y]), np.array([s_x, s_y])
         u = -state @ K.T  # (2, 2): per axis (phi'', s'')
         return _bounded(u[:, 0], self.max_tilt_accel), _bounded(u[:, 1], self.max_shift_accel)
 

@@ -82,6 +82,34 @@ def range_bounds_reference(robot: Robot, q: Array) -> tuple[Array, Array]:
     )
 
 
+def plan_motion_reference(
+    J_ref: Array,
+    R_ref: Array,
+    R_meas: Array,
+    qd_d: Array,
+    plan_velocity: Array,
+    twist: Array,
+    gravity: Array,
+    dt: float,
+) -> tuple[Array, Array, Array]:
+    """The plan's plate velocity (3,) m/s (Jacobian J_ref (6, n_joints), joint speeds qd_d),
+    its specific force (3,) m/s^2 in the plan's plate frame (R_ref (3, 3); its acceleration
+    differenced over dt s since ``plan_velocity``, gravity (3,)), and the balancing tilt of
+    the plate (encoders: R_meas (3, 3), twist (6,)) relative to the plan's orientation with
+    its rate, rows (2, 2) (phi rad, phi' rad/s) (the numpy form of
+    `plate_kernels.plan_motion`)."""
+    plan_twist = J_ref @ qd_d
+    velocity = plan_twist[:3]
+    f_ref = R_ref.T @ (gravity - (velocity - plan_velocity) / dt)
+    R_rel = R_ref.T @ R_meas
+    d_x = 0.5 * float(R_rel[2, 1] - R_rel[1, 2])
+    d_y = 0.5 * float(R_rel[0, 2] - R_rel[2, 0])
+    w_meas = R_ref.T @ twist[3:]
+    w_plan = R_ref.T @ plan_twist[3:]
+    w_rel_x, w_rel_y = float(w_meas[0] - w_plan[0]), float(w_meas[1] - w_plan[1])
+    return velocity, f_ref, np.array([[d_y, -d_x], [w_rel_y, -w_rel_x]])
+
+
 def balancing_twist_reference(R_plate: Array, tilt: Array, shift: Array, h: float) -> Array:
     """The plate's small displacement (6,) (linear m, then rotation rad, world axes) for the
     balancing tilt phi (2,) rad, turned about the pivot h (m) above the plate centre, and the
@@ -190,25 +218,12 @@ class _SecondOrder:
         """With ``brake`` (the largest acceleration, > 0), the motion towards the bound is
         slowed in time to stop there at that deceleration (else it stops at the bound at once,
         and what follows y asks for a step of acceleration)."""
-        # on plain floats (numpy's per-call cost on 2-vectors), the same operations in order
-        y0, y1 = self.y.tolist()
-        (r0, r1), (a0, a1) = self.rate.tolist(), np.asarray(accel, dtype=float).tolist()
-        r0, r1 = r0 + dt * a0, r1 + dt * a1
-        norm = math.sqrt(y0 * y0 + y1 * y1)
-        if math.isfinite(brake) and norm > 0.0:
-            o0, o1 = y0 / norm, y1 / norm  # outward
-            speed = r0 * o0 + r1 * o1
-            allowed = math.sqrt(2.0 * brake * max(bound - norm, 0.0))
-            if speed > allowed:
-                r0, r1 = r0 - (speed - allowed) * o0, r1 - (speed - allowed) * o1
-        y0, y1 = y0 + dt * r0, y1 + dt * r1
-        norm = math.sqrt(y0 * y0 + y1 * y1)
-        if norm > bound:  # at the bound: stop the outward motion, keep the motion along it
-            o0, o1 = y0 / norm, y1 / norm
-            y0, y1 = bound * o0, bound * o1
-            outward_rate = max(r0 * o0 + r1 * o1, 0.0)
-            r0, r1 = r0 - outward_rate * o0, r1 - outward_rate * o1
-        self.y, self.rate = np.array([y0, y1]), np.array([r0, r1])
+        # compiled (numpy's per-call cost on 2-vectors): the operations of the vector form,
+        # rate += dt accel; the rate towards the bound braked; y += dt rate; y kept within
+        # the bound, its outward rate stopped there
+        self.y, self.rate = plate_kernels.second_order_accelerate(
+            self.y, self.rate, np.asarray(accel, dtype=float), dt, bound, brake
+        )
 
 
 class PlateBalancer:
@@ -332,11 +347,12 @@ class PlateBalancer:
 
     def _estimate(self, t: float, sensors: RobotSensors, R_plate: Array) -> float:
         """Update the ball's estimate from this period's F/T reading; the normal force, N."""
-        g_plate, a_plate, alpha, omega = self._plate_frame(R_plate)
+        frame = self._plate_frame(R_plate)
+        g_plate, a_plate, alpha, omega = frame
         if self.wrench_filter is None and self._ft_kernel:
             robot = self.robot
             x, y, pressing = plate_kernels.ft_contact(
-                np.array([g_plate, a_plate, alpha, omega]), sensors.force, sensors.torque,
+                frame, sensors.force, sensors.torque,
                 robot.plate_mass, robot.plate_com, robot.plate_inertia, self._surface,
             )  # fmt: skip
             reading = BallOnPlate(np.array([x, y]), pressing)
@@ -361,9 +377,17 @@ class PlateBalancer:
                 velocity = self.filter.velocity if landed else np.zeros(2)
                 self.filter.start(t, reading.position, velocity, 0.01, 0.3)
         else:
-            accel = self.model.acceleration(
-                self.filter.position, self.filter.velocity, g_plate - a_plate, omega, alpha
-            )
+            if self._ft_kernel:
+                model = self.model
+                accel = np.array(
+                    plate_kernels.ball_acceleration(
+                        model.rolling, model.radius, model.rolling_friction, self.filter.x, frame
+                    )
+                )
+            else:
+                accel = self.model.acceleration(
+                    self.filter.position, self.filter.velocity, g_plate - a_plate, omega, alpha
+                )
             a_x, a_y, a_z = alpha.tolist()
             alpha_norm = math.sqrt(a_x * a_x + a_y * a_y + a_z * a_z)  # (np.linalg.norm's)
             std = float(np.hypot(c.ft_position_std, c.ft_alpha_std * alpha_norm))
@@ -520,8 +544,13 @@ class PlateBalancer:
         (p_meas, _), (R_meas, R_ref) = self.robot.fk(both)
         J_meas, J_ref = self.robot.jacobian(both)
         # the plate's twist from the encoders, its acceleration over the last period
-        twist = J_meas @ sensors.qd
-        self._accel = (twist - self._twist) / dt if self._twist_valid else np.zeros(6)
+        if plate_kernels.HAVE_BLAS:
+            twist, self._accel = plate_kernels.encoder_twist(
+                J_meas, sensors.qd, self._twist, self._twist_valid, dt
+            )
+        else:
+            twist = J_meas @ sensors.qd
+            self._accel = (twist - self._twist) / dt if self._twist_valid else np.zeros(6)
         if self.mount is not None:  # the plate moves with the flange plus the deflection
             normal = R_meas[:, 2]
             p_meas = p_meas + self.mount.deflection * normal
@@ -530,20 +559,14 @@ class PlateBalancer:
         self._twist, self._twist_valid = twist, True
         normal_force = self._estimate(t, sensors, R_meas)
         # the plan's own specific force (its plate acceleration differenced over the period,
-        # without the balancing motion), in the plan's plate frame
-        plan_twist = J_ref @ qd_d
-        plan_velocity = plan_twist[:3]
-        plan_accel = (plan_velocity - self._plan_velocity) / dt if self._twist_valid else 0.0
-        self._plan_velocity = plan_velocity
-        f_ref = R_ref.T @ (self.gravity - plan_accel)
-        # the balancing tilt the plate has (encoders), relative to the plan's orientation
-        R_rel = R_ref.T @ R_meas
-        d_x = 0.5 * float(R_rel[2, 1] - R_rel[1, 2])
-        d_y = 0.5 * float(R_rel[0, 2] - R_rel[2, 0])
-        w_meas = R_ref.T @ self._twist[3:]
-        w_plan = R_ref.T @ plan_twist[3:]
-        w_rel_x, w_rel_y = float(w_meas[0] - w_plan[0]), float(w_meas[1] - w_plan[1])
-        measured = (np.array([d_y, -d_x]), np.array([w_rel_y, -w_rel_x]))
+        # without the balancing motion) in the plan's plate frame, and the balancing tilt the
+        # plate has (encoders) relative to the plan's orientation, with its rate
+        motion = (J_ref, R_ref, R_meas, qd_d, self._plan_velocity, self._twist, self.gravity, dt)
+        if plate_kernels.HAVE_BLAS:
+            self._plan_velocity, f_ref, (tilt, tilt_rate) = plate_kernels.plan_motion(*motion)
+        else:
+            self._plan_velocity, f_ref, (tilt, tilt_rate) = plan_motion_reference(*motion)
+        measured = (tilt, tilt_rate)
         # (tilt and shift get new arrays each period, never changed in place: no copies)
         before = (self.tilt.y, self.shift.y)
         self._law(f_ref, measured)

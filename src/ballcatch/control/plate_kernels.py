@@ -277,6 +277,19 @@ def matmul_tn(A: np.ndarray, B: np.ndarray, out: np.ndarray) -> None:
 
 
 @numba.njit(cache=True)
+def matmul_nt(A: np.ndarray, B: np.ndarray, out: np.ndarray) -> None:
+    """out (m, n) = A @ B.T for A (m, k), B (n, k) with contiguous rows, out C-contiguous:
+    numpy's call (cblas_dgemm, row-major, the second operand transposed)."""
+    m, k = A.shape
+    n = B.shape[0]
+    lda, ldb = A.strides[0] // 8, B.strides[0] // 8
+    _cblas_dgemm(
+        _ROW_MAJOR, _NO_TRANS, _TRANS, m, n, k, 1.0, A.ctypes, lda, B.ctypes, ldb, 0.0,
+        out.ctypes, n,
+    )  # fmt: skip
+
+
+@numba.njit(cache=True)
 def dgelsd(A: np.ndarray, b: np.ndarray, rcond: float, lwork: int, liwork: int) -> tuple:
     """LAPACK's least-norm least squares of A (m, n) x = b (m,), as
     ``scipy.linalg.lapack.dgelsd(A, b padded to max(m, n), lwork, liwork, rcond)`` calls it
@@ -401,6 +414,143 @@ def ft_contact(
     return (h * F[0] - M[1]) / F[2], (M[0] + h * F[1]) / F[2], pressing
 
 
+@numba.njit(cache=True)
+def encoder_twist(
+    J: np.ndarray, qd: np.ndarray, previous: np.ndarray, valid: bool, dt: float
+) -> tuple[np.ndarray, np.ndarray]:
+    """The plate's twist J @ qd (6,) (m/s, rad/s, world axes) for the Jacobian J (6, 6) at
+    the encoders' q and their speeds qd (6,), and its acceleration (6,) over the period dt
+    (s) since ``previous`` (zero unless ``valid``): numpy's product, then element-wise."""
+    twist = np.empty(6)
+    matvec(J, qd, twist)
+    accel = np.zeros(6)
+    if valid:
+        for i in range(6):
+            accel[i] = (twist[i] - previous[i]) / dt
+    return twist, accel
+
+
+@numba.njit(cache=True)
+def plan_motion(
+    J_ref: np.ndarray,
+    R_ref: np.ndarray,
+    R_meas: np.ndarray,
+    qd_d: np.ndarray,
+    plan_velocity: np.ndarray,
+    twist: np.ndarray,
+    gravity: np.ndarray,
+    dt: float,
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """What `plate_balancer.PlateBalancer.offsets` needs of the plan's motion: the plan's
+    plate velocity (3,) (J_ref @ qd_d, m/s), its specific force in the plan's plate frame (3,)
+    (m/s^2; its acceleration differenced since ``plan_velocity`` over dt s), and the
+    balancing tilt the plate has (encoders: R_meas (3, 3), twist (6,)) relative to the plan's
+    orientation R_ref, and its rate: rows (2, 2) (phi (rad), phi' (rad/s)). The operations of
+    `plate_balancer.plan_motion_reference`."""
+    plan_twist = np.empty(6)
+    matvec(J_ref, qd_d, plan_twist)
+    velocity = plan_twist[:3].copy()
+    relative = np.empty(3)
+    for i in range(3):
+        relative[i] = gravity[i] - (velocity[i] - plan_velocity[i]) / dt
+    f_ref = np.empty(3)
+    matvec_t(R_ref, relative, f_ref)
+    R_rel = np.empty((3, 3))
+    matmul_tn(R_ref, R_meas, R_rel)
+    d_x = 0.5 * (R_rel[2, 1] - R_rel[1, 2])
+    d_y = 0.5 * (R_rel[0, 2] - R_rel[2, 0])
+    w_meas, w_plan = np.empty(3), np.empty(3)
+    matvec_t(R_ref, twist[3:], w_meas)
+    matvec_t(R_ref, plan_twist[3:], w_plan)
+    w_rel_x, w_rel_y = w_meas[0] - w_plan[0], w_meas[1] - w_plan[1]
+    measured = np.empty((2, 2))
+    measured[0, 0], measured[0, 1] = d_y, -d_x
+    measured[1, 0], measured[1, 1] = w_rel_y, -w_rel_x
+    return velocity, f_ref, measured
+
+
+@numba.njit(cache=True)
+def ball_acceleration(
+    rolling: float, radius: float, rolling_friction: float, state: np.ndarray, frame: np.ndarray
+) -> tuple[float, float]:
+    """`plate_ball.PlateBallModel.acceleration` (m/s^2, along the plate x, y) of the ball with
+    the rolling factor k, radius (m) and rolling friction (m) for the filter's state (2, 3)
+    (per axis position m, velocity m/s, bias) and the `plate_frame` rows (4, 3) (gravity,
+    the plate's acceleration, angular acceleration, angular velocity): the same operations."""
+    k, rb = rolling, radius
+    g, a, al, w = frame[0], frame[1], frame[2], frame[3]
+    f = (g[0] - a[0], g[1] - a[1], g[2] - a[2])
+    al3, w3 = (al[0], al[1], al[2]), (w[0], w[1], w[2])
+    vx, vy = state[0, 1], state[1, 1]
+    r, v = (state[0, 0], state[1, 0], rb), (vx, vy, 0.0)
+    turn, spin, coriolis = _cross(al3, r), _cross(w3, _cross(w3, r)), _cross(w3, v)
+    rot0 = -turn[0] - spin[0] - 2.0 * coriolis[0]
+    rot1 = -turn[1] - spin[1] - 2.0 * coriolis[1]
+    rot2 = -turn[2] - spin[2] - 2.0 * coriolis[2]
+    tilting = rb * (1.0 - k)
+    a_x = k * (f[0] + rot0) + tilting * -al3[1]
+    a_y = k * (f[1] + rot1) + tilting * al3[0]
+    speed = np.hypot(vx, vy)
+    pressing = -(f[2] + rot2)
+    if rolling_friction > 0.0 and speed > 1e-6 and pressing > 0.0:
+        drag = k * rolling_friction * pressing / rb
+        a_x -= drag * vx / speed
+        a_y -= drag * vy / speed
+    return a_x, a_y
+
+
+@numba.njit(cache=True)
+def lqr_command(
+    state: np.ndarray, K: np.ndarray, max_tilt_accel: float, max_shift_accel: float
+) -> tuple[float, float, float, float]:
+    """`lqr_balancing.LQRBalancer.command`'s u = -state @ K.T for the per-axis states (2, 6)
+    and gains K (2, 6) (rows contiguous), each command bounded in norm over the two axes:
+    the tilt's (x, y) rad/s^2, then the shift's (x, y) m/s^2."""
+    u = np.empty((2, 2))
+    matmul_nt(-state, K, u)
+    t_x, t_y = _bounded(u[0, 0], u[1, 0], max_tilt_accel)
+    s_x, s_y = _bounded(u[0, 1], u[1, 1], max_shift_accel)
+    return t_x, t_y, s_x, s_y
+
+
+@numba.njit(cache=True)
+def _bounded(x: float, y: float, bound: float) -> tuple[float, float]:
+    norm = np.sqrt(x * x + y * y)
+    if norm > bound:
+        return x * (bound / norm), y * (bound / norm)
+    return x, y
+
+
+@numba.njit(cache=True)
+def _max0(v: float) -> float:
+    """Python's max(v, 0.0) (v itself unless 0.0 is greater: -0.0 and NaN stay)."""
+    return 0.0 if 0.0 > v else v
+
+
+@numba.njit(cache=True)
+def second_order_accelerate(
+    y: np.ndarray, rate: np.ndarray, accel: np.ndarray, dt: float, bound: float, brake: float
+) -> tuple[np.ndarray, np.ndarray]:
+    """`plate_balancer._SecondOrder.accelerate` on (2,) vectors: the new (y, rate), the same
+    operations as its plain-float form."""
+    y0, y1, r0, r1 = y[0], y[1], rate[0] + dt * accel[0], rate[1] + dt * accel[1]
+    norm = np.sqrt(y0 * y0 + y1 * y1)
+    if np.isfinite(brake) and norm > 0.0:
+        o0, o1 = y0 / norm, y1 / norm  # outward
+        speed = r0 * o0 + r1 * o1
+        allowed = np.sqrt(2.0 * brake * _max0(bound - norm))
+        if speed > allowed:
+            r0, r1 = r0 - (speed - allowed) * o0, r1 - (speed - allowed) * o1
+    y0, y1 = y0 + dt * r0, y1 + dt * r1
+    norm = np.sqrt(y0 * y0 + y1 * y1)
+    if norm > bound:
+        o0, o1 = y0 / norm, y1 / norm
+        y0, y1 = bound * o0, bound * o1
+        outward_rate = _max0(r0 * o0 + r1 * o1)
+        r0, r1 = r0 - outward_rate * o0, r1 - outward_rate * o1
+    return np.array([y0, y1]), np.array([r0, r1])
+
+
 def warm_up() -> None:
     """Compile (or load from the disk cache) the kernels now, with the argument types the
     filter passes, so that the first catch does not pay for it."""
@@ -409,6 +559,7 @@ def warm_up() -> None:
     six = np.ones(6)
     beyond_limits(six, six, 0.001, six, six, six, six, six, six)
     range_bounds(np.ones((6, 2)), 0.01, six)
+    second_order_accelerate(two, two, two, 0.001, 1.0, np.inf)
     if HAVE_BLAS:
         from scipy.linalg import lapack
 
@@ -417,4 +568,8 @@ def warm_up() -> None:
         twist = balancing_twist(R, two, two, 0.1)
         joint_offsets(J, R, twist, six, six, six, int(work), int(iwork))
         frame = plate_frame(R, six[:3], six, six)
+        encoder_twist(J, six, six, True, 0.001)
+        ball_acceleration(0.6, 0.1, 0.0, x, frame)
+        lqr_command(np.ones((2, 6)), np.ones((2, 6)), 1.0, 1.0)
+        plan_motion(J, R, R, six, six[:3], six, six[:3], 0.001)
         ft_contact(frame, six[:3], six[:3], 1.0, six[:3], R, 0.01)

@@ -13,7 +13,9 @@ from ballcatch.control.balancing import ball_wrench, contact_point
 from ballcatch.control.lqr_balancing import LQRBalancer
 from ballcatch.control.plate_balancer import (
     _SecondOrder,
+    ft_std_reference,
     least_squares,
+    lqr_state_reference,
     range_bounds,
     range_bounds_reference,
 )
@@ -147,3 +149,26 @@ def test_least_squares_is_numpys_lstsq(shape):
         expected, _, expected_rank, _ = np.linalg.lstsq(A, b, rcond=1e-9)
         assert rank == expected_rank
         np.testing.assert_allclose(x, expected, rtol=1e-12, atol=1e-14)
+
+
+def test_the_lqr_state_kernel_is_its_float_form():
+    rng = np.random.default_rng(6)
+    for k in range(500):
+        rows = [rng.normal(0.0, 0.05, 2) for _ in range(6)]
+        if k % 5 == 0:
+            rows[2][0] = -0.0  # signed zeros pass through
+        f_ref = rng.normal(0.0, 1.0, 3) + np.array([0.0, 0.0, -9.81])
+        got = plate_kernels.lqr_state(*rows, f_ref)
+        want = lqr_state_reference(*rows, f_ref)
+        np.testing.assert_array_equal(got, want)
+        assert np.array_equal(np.signbit(got), np.signbit(want))
+
+
+def test_the_ft_std_kernel_is_its_float_form():
+    rng = np.random.default_rng(7)
+    for k in range(2000):
+        frame = rng.normal(0.0, 10.0 ** rng.uniform(-3, 3), (4, 3))
+        if k % 10 == 0:
+            frame[2] = 0.0
+        got = plate_kernels.ft_std(frame, 0.003, 1e-4 * (k % 3))
+        assert got == ft_std_reference(frame[2], 0.003, 1e-4 * (k % 3))

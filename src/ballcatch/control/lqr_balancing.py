@@ -142,11 +142,12 @@ class LQRBalancer:
     def command(self, state: Array) -> tuple[Array, Array]:
         """The tilt's (2,) rad/s^2 and the shift's (2,) m/s^2 accelerations for the per-axis
         states (2, 6)."""
-        K = self.gains(self.rim_share(state[:, 0]))
-        if plate_kernels.HAVE_BLAS:  # (compiled: numpy's product, the same bounds)
+        if plate_kernels.HAVE_BLAS:  # (compiled: the same blend, numpy's product, bounds)
+            gains, rim = (self.K_centre, self.K_rim), (self.rim_from, self.rim_full)
             bounds = (self.max_tilt_accel, self.max_shift_accel)
-            t_x, t_y, s_x, s_y = plate_kernels.lqr_command(state, K, *bounds)
+            t_x, t_y, s_x, s_y = plate_kernels.lqr_command(state, *gains, rim, *bounds)
             return np.array([t_x, t_y]), np.array([s_x, s_y])
+        K = self.gains(self.rim_share(state[:, 0]))
         u = -state @ K.T  # (2, 2): per axis (phi'', s'')
         return _bounded(u[:, 0], self.max_tilt_accel), _bounded(u[:, 1], self.max_shift_accel)
 

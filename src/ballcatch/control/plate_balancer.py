@@ -82,6 +82,37 @@ def range_bounds_reference(robot: Robot, q: Array) -> tuple[Array, Array]:
     )
 
 
+def ft_std_reference(alpha: Array, position_std: float, alpha_std: float) -> float:
+    """The std (m) of an F/T contact point: ``position_std`` and ``alpha_std`` (m per rad/s^2)
+    times the plate's angular acceleration alpha (3,) rad/s^2 (its inertia's share
+    mispredicted), in quadrature (the numpy form of `plate_kernels.ft_std`)."""
+    a_x, a_y, a_z = alpha.tolist()
+    alpha_norm = math.sqrt(a_x * a_x + a_y * a_y + a_z * a_z)  # (np.linalg.norm's)
+    return float(np.hypot(position_std, alpha_std * alpha_norm))
+
+
+def lqr_state_reference(
+    position: Array,
+    velocity: Array,
+    phi: Array,
+    phi_rate: Array,
+    shift: Array,
+    shift_rate: Array,
+    f_ref: Array,
+) -> Array:
+    """The LQR's per-axis states (2, 6) (x, v, phi, phi', s, s') from the ball's position and
+    velocity (2,), the plate's tilt (2,) rad and its rate, the shift (2,) m and its rate: the
+    tilt the ball feels, with the plan's specific force f_ref (3,) m/s^2 (plate frame)
+    included (phi + f_t / f_n) (the numpy form of `plate_kernels.lqr_state`)."""
+    (x, y), (v_x, v_y) = position.tolist(), velocity.tolist()
+    (phi_x, phi_y), (rate_x, rate_y) = phi.tolist(), phi_rate.tolist()
+    (s_x, s_y), (sd_x, sd_y) = shift.tolist(), shift_rate.tolist()
+    f_x, f_y, f_z = f_ref.tolist()
+    f_n = -f_z
+    felt_x, felt_y = phi_x + f_x / f_n, phi_y + f_y / f_n
+    return np.array([[x, v_x, felt_x, rate_x, s_x, sd_x], [y, v_y, felt_y, rate_y, s_y, sd_y]])
+
+
 def plan_motion_reference(
     J_ref: Array,
     R_ref: Array,
@@ -347,8 +378,7 @@ class PlateBalancer:
 
     def _estimate(self, t: float, sensors: RobotSensors, R_plate: Array) -> float:
         """Update the ball's estimate from this period's F/T reading; the normal force, N."""
-        frame = self._plate_frame(R_plate)
-        g_plate, a_plate, alpha, omega = frame
+        frame = self._plate_frame(R_plate)  # gravity, a_plate, alpha, omega (plate frame)
         if self.wrench_filter is None and self._ft_kernel:
             robot = self.robot
             x, y, pressing = plate_kernels.ft_contact(
@@ -357,10 +387,12 @@ class PlateBalancer:
             )  # fmt: skip
             reading = BallOnPlate(np.array([x, y]), pressing)
         elif self.wrench_filter is None:
+            g_plate, a_plate, alpha, omega = frame
             reading = ball_on_plate(
                 self.robot, sensors.force, sensors.torque, g_plate, a_plate, omega, alpha
             )
         else:  # a compliant mount: the contact point from the filtered wrench
+            g_plate, a_plate, alpha, omega = frame
             F_b, M_b = ball_wrench(
                 self.robot, sensors.force, sensors.torque, g_plate, a_plate, omega, alpha
             )
@@ -384,13 +416,13 @@ class PlateBalancer:
                         model.rolling, model.radius, model.rolling_friction, self.filter.x, frame
                     )
                 )
+                std = plate_kernels.ft_std(frame, c.ft_position_std, c.ft_alpha_std)
             else:
+                g_plate, a_plate, alpha, omega = frame
                 accel = self.model.acceleration(
                     self.filter.position, self.filter.velocity, g_plate - a_plate, omega, alpha
                 )
-            a_x, a_y, a_z = alpha.tolist()
-            alpha_norm = math.sqrt(a_x * a_x + a_y * a_y + a_z * a_z)  # (np.linalg.norm's)
-            std = float(np.hypot(c.ft_position_std, c.ft_alpha_std * alpha_norm))
+                std = ft_std_reference(alpha, c.ft_position_std, c.ft_alpha_std)
             self.filter.step(t, accel, reading.position if pressing else None, std)
         if self.first_estimate is None and self.position is not None:
             self.first_estimate = t
@@ -412,15 +444,21 @@ class PlateBalancer:
         return False
 
     # ---- law -------------------------------------------------------------------------------------
-    def _law(self, f_ref: Array, measured: tuple[Array, Array]) -> None:
+    def _law(
+        self,
+        f_ref: Array,
+        measured: tuple[Array, Array],
+        estimate: tuple[Array | None, Array] | None = None,
+    ) -> None:
         """Move the commanded tilt phi (2,) rad and shift (2,) m on by one period for the ball
         estimate, given the specific force (3,) of the planned plate motion in its frame (the
         plan's own push along the plate is compensated) and the tilt and tilt rate the plate
         has (encoders): the LQR feeds back the tilt there is, not the one commanded, since the
         joints' dry friction holds back small motions (a few mrad), and a law on the commanded
-        tilt alone keeps the ball oscillating by 2 mm at 0.8 Hz."""
+        tilt alone keeps the ball oscillating by 2 mm at 0.8 Hz. ``estimate``: the ball's
+        (`position`, `velocity`) if the caller has them."""
         c, dt = self.cfg.catching, self.dt
-        position, velocity = self.position, self.velocity
+        position, velocity = (self.position, self.velocity) if estimate is None else estimate
         f_n = -float(f_ref[2])
         if self.airborne:  # the ball is in the air above the plate: hold tilt and shift
             self.tilt.accelerate(-self.tilt.rate / 0.05, dt, c.max_tilt)
@@ -433,16 +471,9 @@ class PlateBalancer:
             delta = self.pd.tilt(f_ref)
             wanted = np.array([delta[1], -delta[0]])
         else:
-            phi, phi_rate = measured
-            (x, y), (v_x, v_y) = position.tolist(), velocity.tolist()
-            (phi_x, phi_y), (rate_x, rate_y) = phi.tolist(), phi_rate.tolist()
-            (s_x, s_y), (sd_x, sd_y) = self.shift.y.tolist(), self.shift.rate.tolist()
-            f_x, f_y, _ = f_ref.tolist()
-            felt_x, felt_y = phi_x + f_x / f_n, phi_y + f_y / f_n  # the tilt the ball feels
             # per axis (x, v, phi, phi', s, s'), the tilt felt with the plan's included
-            state = np.array(
-                [[x, v_x, felt_x, rate_x, s_x, sd_x], [y, v_y, felt_y, rate_y, s_y, sd_y]]
-            )
+            shift = (self.shift.y, self.shift.rate)
+            state = plate_kernels.lqr_state(position, velocity, *measured, *shift, f_ref)
             tilt_accel, shift_accel = self.lqr.command(state)
             brake = self.limits  # (else: stopped at the bounds at once)
             self.tilt.accelerate(tilt_accel, dt, c.max_tilt, c.max_tilt_accel if brake else np.inf)
@@ -569,7 +600,8 @@ class PlateBalancer:
         measured = (tilt, tilt_rate)
         # (tilt and shift get new arrays each period, never changed in place: no copies)
         before = (self.tilt.y, self.shift.y)
-        self._law(f_ref, measured)
+        estimate = (self.position, self.velocity)  # (the law leaves the estimate as it is)
+        self._law(f_ref, measured, estimate)
         hold = range_bounds(self.robot, q_d)  # the same for the hold and the braking bound
         dq = self._joint_offsets(q_d, R_ref, J_ref, hold)
         if self.limits:
@@ -578,9 +610,9 @@ class PlateBalancer:
         q_out = q_d + dq
         qd_out = qd_d + (dq - self._dq_prev) / dt
         self._dq_prev = dq
-        position = self.position
+        position, velocity = estimate
         if position is not None:
             self.samples.append(
-                BalanceSample(t, position, self.velocity, phi, s, normal_force, measured[0])
+                BalanceSample(t, position, velocity, phi, s, normal_force, measured[0])
             )
         return q_out, qd_out

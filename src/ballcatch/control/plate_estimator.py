@@ -168,7 +168,8 @@ class PlateBallFilter:
     def _advance(self, dt: float, accel: Array, ft: Array | None, std: float) -> None:
         """Predict by dt (s) with the input accel (2,), then fuse the F/T reading ft (2,) m
         (if any) of std ``std`` m."""
-        self._kalman(dt, accel, _H_FT, ft, None if ft is None else np.full(2, std**2))
+        variance = None if ft is None else np.array([std**2, std**2])
+        self._kalman(dt, accel, _H_FT, ft, variance)
 
     def _kalman(
         self, dt: float, accel: Array, H: tuple, z: Array | None, variance: Array | None

@@ -500,12 +500,60 @@ def ball_acceleration(
 
 
 @numba.njit(cache=True)
+def ft_std(frame: np.ndarray, position_std: float, alpha_std: float) -> float:
+    """The std (m) of an F/T contact point, hypot(position_std, alpha_std |alpha|), for the
+    plate's angular acceleration alpha (row 2 of the `plate_frame` rows (4, 3), rad/s^2):
+    `plate_balancer.ft_std_reference`'s operations."""
+    a_x, a_y, a_z = frame[2, 0], frame[2, 1], frame[2, 2]
+    return np.hypot(position_std, alpha_std * np.sqrt(a_x * a_x + a_y * a_y + a_z * a_z))
+
+
+@numba.njit(cache=True)
+def lqr_state(
+    position: np.ndarray,
+    velocity: np.ndarray,
+    phi: np.ndarray,
+    phi_rate: np.ndarray,
+    shift: np.ndarray,
+    shift_rate: np.ndarray,
+    f_ref: np.ndarray,
+) -> np.ndarray:
+    """The LQR's per-axis states (2, 6) (x, v, phi, phi', s, s'): the ball's position and
+    velocity (2,), the plate's tilt phi (2,) (with the tilt the plan's specific force f_ref
+    (3,) makes: phi + f_t / f_n) and its rate, the shift (2,) and its rate
+    (`plate_balancer.lqr_state_reference`'s operations)."""
+    f_n = -f_ref[2]
+    state = np.empty((2, 6))
+    for i in range(2):
+        state[i, 0], state[i, 1] = position[i], velocity[i]
+        state[i, 2], state[i, 3] = phi[i] + f_ref[i] / f_n, phi_rate[i]
+        state[i, 4], state[i, 5] = shift[i], shift_rate[i]
+    return state
+
+
+@numba.njit(cache=True)
 def lqr_command(
-    state: np.ndarray, K: np.ndarray, max_tilt_accel: float, max_shift_accel: float
+    state: np.ndarray,
+    K_centre: np.ndarray,
+    K_rim: np.ndarray,
+    rim: tuple[float, float],
+    max_tilt_accel: float,
+    max_shift_accel: float,
 ) -> tuple[float, float, float, float]:
-    """`lqr_balancing.LQRBalancer.command`'s u = -state @ K.T for the per-axis states (2, 6)
-    and gains K (2, 6) (rows contiguous), each command bounded in norm over the two axes:
-    the tilt's (x, y) rad/s^2, then the shift's (x, y) m/s^2."""
+    """`lqr_balancing.LQRBalancer.command` for the per-axis states (2, 6): the centre and rim
+    gains (2, 6) (rows contiguous) blended by the ball's distance from the centre between
+    rim = (rim_from, rim_full) m (`LQRBalancer.rim_share`, `LQRBalancer.gains`), then
+    u = -state @ K.T (numpy's product), each command bounded in norm over the two axes: the
+    tilt's (x, y) rad/s^2, then the shift's (x, y) m/s^2."""
+    x, y = state[0, 0], state[1, 0]
+    r = np.sqrt(x * x + y * y)
+    share = (r - rim[0]) / (rim[1] - rim[0])
+    share = 0.0 if 0.0 > share else share  # (Python's max(share, 0.0), then min(., 1.0))
+    share = 1.0 if 1.0 < share else share
+    K = np.empty((2, 6))
+    for i in range(2):
+        for j in range(6):
+            K[i, j] = (1.0 - share) * K_centre[i, j] + share * K_rim[i, j]
     u = np.empty((2, 2))
     matmul_nt(-state, K, u)
     t_x, t_y = _bounded(u[0, 0], u[1, 0], max_tilt_accel)
@@ -553,23 +601,26 @@ def second_order_accelerate(
 
 def warm_up() -> None:
     """Compile (or load from the disk cache) the kernels now, with the argument types the
-    filter passes, so that the first catch does not pay for it."""
+    balancer passes, so that the first catch does not pay for it."""
     x, P, two = np.zeros((2, 3)), np.zeros((2, 3, 3)), np.ones(2)
     kalman_step(x, P, 0.001, two, (0.0,) * 4, (1.0, 0.0, 1.0), two, two, True)
     six = np.ones(6)
     beyond_limits(six, six, 0.001, six, six, six, six, six, six)
     range_bounds(np.ones((6, 2)), 0.01, six)
     second_order_accelerate(two, two, two, 0.001, 1.0, np.inf)
+    lqr_state(two, two, two, two, two, two, six[:3])
     if HAVE_BLAS:
         from scipy.linalg import lapack
 
         work, iwork, _ = lapack.dgelsd_lwork(5, 6, 1, 1e-9)
-        R, J, two = np.eye(3), np.eye(6), np.ones(2)
+        R, J = np.eye(3), np.eye(6)
         twist = balancing_twist(R, two, two, 0.1)
         joint_offsets(J, R, twist, six, six, six, int(work), int(iwork))
         frame = plate_frame(R, six[:3], six, six)
-        encoder_twist(J, six, six, True, 0.001)
-        ball_acceleration(0.6, 0.1, 0.0, x, frame)
-        lqr_command(np.ones((2, 6)), np.ones((2, 6)), 1.0, 1.0)
-        plan_motion(J, R, R, six, six[:3], six, six[:3], 0.001)
         ft_contact(frame, six[:3], six[:3], 1.0, six[:3], R, 0.01)
+        encoder_twist(J, six, six, True, 0.001)
+        plan_motion(J, R, R, six, six[:3], six, six[:3], 0.001)
+        ball_acceleration(0.6, 0.1, 0.0, x, frame)
+        ft_std(frame, 0.003, 1e-4)
+        K = np.ones((2, 6))
+        lqr_command(K, K, K, (0.08, 0.12), 1.0, 1.0)

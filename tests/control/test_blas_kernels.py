@@ -86,7 +86,11 @@ def test_the_balancing_twist_and_joint_offsets_are_the_numpy_forms():
         np.testing.assert_array_equal(twist, want)
         assert np.array_equal(np.signbit(twist), np.signbit(want))
         hold = range_bounds(robot, q)
-        dq, done = plate_kernels.joint_offsets(J, R, twist, q, *hold, int(work), int(iwork))
+        balancing = (tilt, shift, 0.2)
+        got_twist, dq, done = plate_kernels.joint_offsets(
+            J, R, balancing, q, *hold, int(work), int(iwork)
+        )
+        np.testing.assert_array_equal(got_twist, want)
         if done:
             stood += 1
             np.testing.assert_array_equal(dq, balancing_joints(robot, q, R, twist, hold, J))
@@ -159,3 +163,15 @@ def test_the_ball_acceleration_is_the_models(rolling_friction):
         )
         want = model.acceleration(state[:, 0], state[:, 1], g - a, w, alpha)
         np.testing.assert_array_equal(got, want)
+
+
+def test_strided_vectors_are_read_as_numpy_reads_them_and_strided_rows_refused():
+    rng = np.random.default_rng(6)
+    J, x = rng.normal(size=(6, 6)), rng.normal(size=12)[::2]
+    y = np.empty(12)[::2]
+    plate_kernels.matvec(J, x, y)
+    np.testing.assert_array_equal(y, J @ x)
+    plate_kernels.matvec_t(J, x, y)
+    np.testing.assert_array_equal(y, J.T @ x)
+    with pytest.raises(ValueError):
+        plate_kernels.matvec(rng.normal(size=(6, 12))[:, ::2], x, y)

@@ -558,9 +558,10 @@ class PlateBalancer:
         if not plate_kernels.HAVE_BLAS:
             twist = balancing_twist_reference(R_ref, tilt, shift, h)
             return balancing_joints(self.robot, q_d, R_ref, twist, hold, J_ref)
-        twist = plate_kernels.balancing_twist(R_ref, tilt, shift, h)
         workspace = _dgelsd_workspace(5, self.robot.n_joints, 1e-9)
-        dq, done = plate_kernels.joint_offsets(J_ref, R_ref, twist, q_d, *hold, *workspace)
+        twist, dq, done = plate_kernels.joint_offsets(
+            J_ref, R_ref, (tilt, shift, h), q_d, *hold, *workspace
+        )
         return dq if done else balancing_joints(self.robot, q_d, R_ref, twist, hold, J_ref)
 
     # ---- the loop ------------------------------------------------------------------------------

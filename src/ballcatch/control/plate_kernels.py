@@ -246,33 +246,58 @@ _lapack_dgelsd = types.ExternalFunction(
 
 
 @numba.njit(cache=True)
+def _blas_layout(A: np.ndarray) -> None:
+    """Raise unless A's rows are contiguous (row stride >= row length): the layouts for which
+    numpy calls BLAS as these kernels do."""
+    if A.strides[1] != 8 or A.strides[0] < 8 * A.shape[1] or A.strides[0] % 8 != 0:
+        raise ValueError("BLAS kernels: the matrix's rows must be contiguous")
+
+
+@numba.njit(cache=True)
+def _step(v: np.ndarray) -> int:
+    """A vector's step in elements (BLAS's inc), raising unless it is positive."""
+    if v.strides[0] < 8 or v.strides[0] % 8 != 0:
+        raise ValueError("BLAS kernels: a vector's step must be positive")
+    return v.strides[0] // 8
+
+
+@numba.njit(cache=True)
 def matvec(A: np.ndarray, x: np.ndarray, y: np.ndarray) -> None:
-    """y (m,) = A @ x for A (m, n) with contiguous rows (row stride >= n), x (n,) contiguous:
-    numpy's call (cblas_dgemv, column-major, transposed)."""
+    """y (m,) = A @ x for A (m, n) with contiguous rows (row stride >= n), x (n,): numpy's
+    call (cblas_dgemv, column-major, transposed)."""
+    _blas_layout(A)
     m, n = A.shape
-    lda = A.strides[0] // 8
-    _cblas_dgemv(_COL_MAJOR, _TRANS, n, m, 1.0, A.ctypes, lda, x.ctypes, 1, 0.0, y.ctypes, 1)
+    lda, incx, incy = A.strides[0] // 8, _step(x), _step(y)
+    _cblas_dgemv(
+        _COL_MAJOR, _TRANS, n, m, 1.0, A.ctypes, lda, x.ctypes, incx, 0.0, y.ctypes, incy
+    )  # fmt: skip
 
 
 @numba.njit(cache=True)
 def matvec_t(A: np.ndarray, x: np.ndarray, y: np.ndarray) -> None:
-    """y (n,) = A.T @ x for A (m, n) with contiguous rows, x (m,) contiguous: numpy's call
-    for the transposed view (cblas_dgemv, row-major, transposed)."""
+    """y (n,) = A.T @ x for A (m, n) with contiguous rows, x (m,): numpy's call for the
+    transposed view (cblas_dgemv, row-major, transposed)."""
+    _blas_layout(A)
     m, n = A.shape
-    lda = A.strides[0] // 8
-    _cblas_dgemv(_ROW_MAJOR, _TRANS, m, n, 1.0, A.ctypes, lda, x.ctypes, 1, 0.0, y.ctypes, 1)
+    lda, incx, incy = A.strides[0] // 8, _step(x), _step(y)
+    _cblas_dgemv(
+        _ROW_MAJOR, _TRANS, m, n, 1.0, A.ctypes, lda, x.ctypes, incx, 0.0, y.ctypes, incy
+    )  # fmt: skip
 
 
 @numba.njit(cache=True)
 def matmul_tn(A: np.ndarray, B: np.ndarray, out: np.ndarray) -> None:
     """out (n, p) = A.T @ B for A (k, n), B (k, p) with contiguous rows, out C-contiguous:
     numpy's call (cblas_dgemm, row-major, the first operand transposed)."""
+    _blas_layout(A)
+    _blas_layout(B)
+    _blas_layout(out)
     k, n = A.shape
     p = B.shape[1]
-    lda, ldb = A.strides[0] // 8, B.strides[0] // 8
+    lda, ldb, ldc = A.strides[0] // 8, B.strides[0] // 8, out.strides[0] // 8
     _cblas_dgemm(
         _ROW_MAJOR, _TRANS, _NO_TRANS, n, p, k, 1.0, A.ctypes, lda, B.ctypes, ldb, 0.0,
-        out.ctypes, p,
+        out.ctypes, ldc,
     )  # fmt: skip
 
 
@@ -280,12 +305,15 @@ def matmul_tn(A: np.ndarray, B: np.ndarray, out: np.ndarray) -> None:
 def matmul_nt(A: np.ndarray, B: np.ndarray, out: np.ndarray) -> None:
     """out (m, n) = A @ B.T for A (m, k), B (n, k) with contiguous rows, out C-contiguous:
     numpy's call (cblas_dgemm, row-major, the second operand transposed)."""
+    _blas_layout(A)
+    _blas_layout(B)
+    _blas_layout(out)
     m, k = A.shape
     n = B.shape[0]
-    lda, ldb = A.strides[0] // 8, B.strides[0] // 8
+    lda, ldb, ldc = A.strides[0] // 8, B.strides[0] // 8, out.strides[0] // 8
     _cblas_dgemm(
         _ROW_MAJOR, _NO_TRANS, _TRANS, m, n, k, 1.0, A.ctypes, lda, B.ctypes, ldb, 0.0,
-        out.ctypes, n,
+        out.ctypes, ldc,
     )  # fmt: skip
 
 
@@ -328,19 +356,21 @@ def balancing_twist(R: np.ndarray, tilt: np.ndarray, shift: np.ndarray, h: float
 def joint_offsets(
     J: np.ndarray,
     R: np.ndarray,
-    twist: np.ndarray,
+    balancing: tuple[np.ndarray, np.ndarray, float],
     q: np.ndarray,
     low: np.ndarray,
     high: np.ndarray,
     lwork: int,
     liwork: int,
-) -> tuple[np.ndarray, bool]:
-    """The first pass of `plate_balancer.balancing_joints` for the Jacobian J (6, n), the
-    plate's rotation R (3, 3), the displacement twist (6,), the joint angles q (n,) and the
+) -> tuple[np.ndarray, np.ndarray, bool]:
+    """The plate's displacement (6,) for ``balancing`` = (tilt (2,) rad, shift (2,) m, pivot
+    height m) (`balancing_twist`) and the first pass of `plate_balancer.balancing_joints` for
+    it, the Jacobian J (6, n), the plate's rotation R (3, 3), the joint angles q (n,) and the
     bounds low, high (n,) (rad): the least-norm offsets (n,) of the five conditions (dgelsd,
     rcond 1e-9; the workspace sizes lwork, liwork), and whether they stand: False where the
     five conditions have rank < 5 or a joint would leave its bounds (then the caller takes
-    the general path)."""
+    the general path with the displacement)."""
+    twist = balancing_twist(R, balancing[0], balancing[1], balancing[2])
     n = J.shape[1]
     A = np.empty((5, n))
     A[:3] = J[:3]
@@ -350,14 +380,14 @@ def joint_offsets(
     matvec_t(R[:, :2], twist[3:], b[3:])
     dq, rank, info = dgelsd(A, b, 1e-9, lwork, liwork)
     if rank < 5 or info != 0:
-        return dq, False
+        return twist, dq, False
     for i in range(n):
         moved = q[i] + dq[i]
         target = _minimum(_maximum(moved, low[i]), high[i])
         if target != moved:
-            return dq, False
+            return twist, dq, False
         dq[i] = target - q[i]
-    return dq, True
+    return twist, dq, True
 
 
 @numba.njit(cache=True)
@@ -614,8 +644,7 @@ def warm_up() -> None:
 
         work, iwork, _ = lapack.dgelsd_lwork(5, 6, 1, 1e-9)
         R, J = np.eye(3), np.eye(6)
-        twist = balancing_twist(R, two, two, 0.1)
-        joint_offsets(J, R, twist, six, six, six, int(work), int(iwork))
+        joint_offsets(J, R, (two, two, 0.1), six, six, six, int(work), int(iwork))
         frame = plate_frame(R, six[:3], six, six)
         ft_contact(frame, six[:3], six[:3], 1.0, six[:3], R, 0.01)
         encoder_twist(J, six, six, True, 0.001)

@@ -16,6 +16,7 @@ from ballcatch.config import ScenarioConfig
 from ballcatch.control import plate_kernels
 from ballcatch.control.balancing import ball_on_plate
 from ballcatch.control.plate_balancer import (
+    PlateBalancer,
     balancing_joints,
     balancing_twist_reference,
     least_squares,
@@ -24,6 +25,7 @@ from ballcatch.control.plate_balancer import (
 )
 from ballcatch.control.plate_ball import PlateBallModel, rolling_factor
 from ballcatch.robot import robot_from_config
+from ballcatch.sensors import RobotSensors
 
 pytestmark = pytest.mark.skipif(not plate_kernels.HAVE_BLAS, reason="numpy's OpenBLAS not found")
 
@@ -175,3 +177,36 @@ def test_strided_vectors_are_read_as_numpy_reads_them_and_strided_rows_refused()
     np.testing.assert_array_equal(y, J.T @ x)
     with pytest.raises(ValueError):
         plate_kernels.matvec(rng.normal(size=(6, 12))[:, ::2], x, y)
+
+
+SWAY = np.array([1.0, -0.5, 0.3, 0.2, 0.4, 0.1])  # rad, per joint
+
+
+def _drive(robot, periods: int) -> list[np.ndarray]:
+    """The balanced references of a PlateBalancer over ``periods`` control periods of a plan
+    swaying about a level plate pose, with a ball pressing a little off centre (F/T) and
+    the encoders a little off the plan."""
+    balancer = PlateBalancer(ScenarioConfig(), robot)
+    rng = np.random.default_rng(8)
+    q0 = robot.ik(np.array([0.5, 0.25, 0.83]), np.eye(3))[0]
+    outputs = []
+    for k in range(periods):
+        t = 1.0 + 0.001 * k
+        w = 2.0 * np.pi * 0.7
+        q_d = q0 + 0.02 * np.sin(w * t) * SWAY
+        qd_d = 0.02 * w * np.cos(w * t) * SWAY
+        force = np.array([0.1, -0.05, robot.plate_mass * 9.81 + 6.0]) + rng.normal(0, 0.02, 3)
+        torque = np.array([0.12, -0.3, 0.0]) + rng.normal(0, 0.002, 3)
+        q = q_d + rng.normal(0.0, 1e-4, 6)
+        sensors = RobotSensors(t, q, qd_d + rng.normal(0.0, 1e-3, 6), force, torque)
+        outputs.extend(balancer.offsets(t, sensors, q_d, qd_d, np.zeros(6)))
+    assert balancer.position is not None  # the filter ran
+    return outputs
+
+
+def test_the_balancer_is_the_same_without_the_blas_kernels(monkeypatch):
+    robot = robot_from_config(ScenarioConfig().robot)
+    compiled = _drive(robot, 300)
+    monkeypatch.setattr(plate_kernels, "HAVE_BLAS", False)
+    for got, want in zip(_drive(robot, 300), compiled, strict=True):
+        np.testing.assert_array_equal(got, want)

@@ -27,6 +27,7 @@ from ballcatch.control import plate_kernels
 from ballcatch.control.balancing import (
     BalancingController,
     BalancingGains,
+    BallOnPlate,
     ball_on_plate,
     ball_wrench,
     contact_point,
@@ -79,6 +80,77 @@ def range_bounds_reference(robot: Robot, q: Array) -> tuple[Array, Array]:
         np.clip(np.minimum(low + RANGE_MARGIN, q), low, high),
         np.clip(np.maximum(high - RANGE_MARGIN, q), low, high),
     )
+
+
+def ft_std_reference(alpha: Array, position_std: float, alpha_std: float) -> float:
+    """The std (m) of an F/T contact point: ``position_std`` and ``alpha_std`` (m per rad/s^2)
+    times the plate's angular acceleration alpha (3,) rad/s^2 (its inertia's share
+    mispredicted), in quadrature (the numpy form of `plate_kernels.ft_std`)."""
+    a_x, a_y, a_z = alpha.tolist()
+    alpha_norm = math.sqrt(a_x * a_x + a_y * a_y + a_z * a_z)  # (np.linalg.norm's)
+    return float(np.hypot(position_std, alpha_std * alpha_norm))
+
+
+def lqr_state_reference(
+    position: Array,
+    velocity: Array,
+    phi: Array,
+    phi_rate: Array,
+    shift: Array,
+    shift_rate: Array,
+    f_ref: Array,
+) -> Array:
+    """The LQR's per-axis states (2, 6) (x, v, phi, phi', s, s') from the ball's position and
+    velocity (2,), the plate's tilt (2,) rad and its rate, the shift (2,) m and its rate: the
+    tilt the ball feels, with the plan's specific force f_ref (3,) m/s^2 (plate frame)
+    included (phi + f_t / f_n) (the numpy form of `plate_kernels.lqr_state`)."""
+    (x, y), (v_x, v_y) = position.tolist(), velocity.tolist()
+    (phi_x, phi_y), (rate_x, rate_y) = phi.tolist(), phi_rate.tolist()
+    (s_x, s_y), (sd_x, sd_y) = shift.tolist(), shift_rate.tolist()
+    f_x, f_y, f_z = f_ref.tolist()
+    f_n = -f_z
+    felt_x, felt_y = phi_x + f_x / f_n, phi_y + f_y / f_n
+    return np.array([[x, v_x, felt_x, rate_x, s_x, sd_x], [y, v_y, felt_y, rate_y, s_y, sd_y]])
+
+
+def plan_motion_reference(
+    J_ref: Array,
+    R_ref: Array,
+    R_meas: Array,
+    qd_d: Array,
+    plan_velocity: Array,
+    twist: Array,
+    gravity: Array,
+    dt: float,
+) -> tuple[Array, Array, Array]:
+    """The plan's plate velocity (3,) m/s (Jacobian J_ref (6, n_joints), joint speeds qd_d),
+    its specific force (3,) m/s^2 in the plan's plate frame (R_ref (3, 3); its acceleration
+    differenced over dt s since ``plan_velocity``, gravity (3,)), and the balancing tilt of
+    the plate (encoders: R_meas (3, 3), twist (6,)) relative to the plan's orientation with
+    its rate, rows (2, 2) (phi rad, phi' rad/s) (the numpy form of
+    `plate_kernels.plan_motion`)."""
+    plan_twist = J_ref @ qd_d
+    velocity = plan_twist[:3]
+    f_ref = R_ref.T @ (gravity - (velocity - plan_velocity) / dt)
+    R_rel = R_ref.T @ R_meas
+    d_x = 0.5 * float(R_rel[2, 1] - R_rel[1, 2])
+    d_y = 0.5 * float(R_rel[0, 2] - R_rel[2, 0])
+    w_meas = R_ref.T @ twist[3:]
+    w_plan = R_ref.T @ plan_twist[3:]
+    w_rel_x, w_rel_y = float(w_meas[0] - w_plan[0]), float(w_meas[1] - w_plan[1])
+    return velocity, f_ref, np.array([[d_y, -d_x], [w_rel_y, -w_rel_x]])
+
+
+def balancing_twist_reference(R_plate: Array, tilt: Array, shift: Array, h: float) -> Array:
+    """The plate's small displacement (6,) (linear m, then rotation rad, world axes) for the
+    balancing tilt phi (2,) rad, turned about the pivot h (m) above the plate centre, and the
+    shift (2,) m along the plate, R_plate (3, 3) the plate's rotation (the numpy form of the
+    compiled `plate_kernels.balancing_twist`)."""
+    (phi_x, phi_y), (s_x, s_y) = tilt.tolist(), shift.tolist()
+    delta = (-phi_y, phi_x, 0.0)  # plate rotation (x, y, z), plate frame
+    turn = cross_floats(delta, (0.0, 0.0, -h))  # (the centre about the pivot)
+    displacement = np.array([s_x + turn[0], s_y + turn[1], 0.0 + turn[2]])
+    return np.concatenate([R_plate @ displacement, R_plate @ np.array(delta)])
 
 
 def balancing_joints(
@@ -177,25 +249,12 @@ class _SecondOrder:
         """With ``brake`` (the largest acceleration, > 0), the motion towards the bound is
         slowed in time to stop there at that deceleration (else it stops at the bound at once,
         and what follows y asks for a step of acceleration)."""
-        # on plain floats (numpy's per-call cost on 2-vectors), the same operations in order
-        y0, y1 = self.y.tolist()
-        (r0, r1), (a0, a1) = self.rate.tolist(), np.asarray(accel, dtype=float).tolist()
-        r0, r1 = r0 + dt * a0, r1 + dt * a1
-        norm = math.sqrt(y0 * y0 + y1 * y1)
-        if math.isfinite(brake) and norm > 0.0:
-            o0, o1 = y0 / norm, y1 / norm  # outward
-            speed = r0 * o0 + r1 * o1
-            allowed = math.sqrt(2.0 * brake * max(bound - norm, 0.0))
-            if speed > allowed:
-                r0, r1 = r0 - (speed - allowed) * o0, r1 - (speed - allowed) * o1
-        y0, y1 = y0 + dt * r0, y1 + dt * r1
-        norm = math.sqrt(y0 * y0 + y1 * y1)
-        if norm > bound:  # at the bound: stop the outward motion, keep the motion along it
-            o0, o1 = y0 / norm, y1 / norm
-            y0, y1 = bound * o0, bound * o1
-            outward_rate = max(r0 * o0 + r1 * o1, 0.0)
-            r0, r1 = r0 - outward_rate * o0, r1 - outward_rate * o1
-        self.y, self.rate = np.array([y0, y1]), np.array([r0, r1])
+        # compiled (numpy's per-call cost on 2-vectors): the operations of the vector form,
+        # rate += dt accel; the rate towards the bound braked; y += dt rate; y kept within
+        # the bound, its outward rate stopped there
+        self.y, self.rate = plate_kernels.second_order_accelerate(
+            self.y, self.rate, np.asarray(accel, dtype=float), dt, bound, brake
+        )
 
 
 class PlateBalancer:
@@ -260,6 +319,13 @@ class PlateBalancer:
         # a compliant mount's deflection, from the F/T sensor (`observe_mount`, every period)
         self.mount: MountObserver | None = None
         self.wrench_filter: WrenchFilter | None = None
+        # the F/T reading's compiled form calls numpy's BLAS for the inertia's products as
+        # numpy would for a C-contiguous inertia
+        inertia = robot.plate_inertia
+        self._ft_kernel = (
+            plate_kernels.HAVE_BLAS and inertia.dtype == np.float64 and inertia.flags.c_contiguous
+        )
+        self._surface = float(robot.plate_surface[2])
         if cfg.robot.end_effector == "compliant":
             self.mount = MountObserver(MountParameters.from_config(cfg.robot), cfg.world.gravity)
             self.wrench_filter = WrenchFilter(c.mount_wrench_filter_hz)
@@ -302,17 +368,31 @@ class PlateBalancer:
         covariance = (R.T @ self.vision_variance @ R)[:2, :2]
         self.filter.vision(t_capture, on_plate[:2], covariance)
 
+    def _plate_frame(self, R_plate: Array) -> Array:
+        """Gravity, the plate's linear and angular acceleration and its angular velocity in
+        the plate frame (4, 3), for the plate's rotation R_plate (3, 3) (encoders)."""
+        if plate_kernels.HAVE_BLAS:
+            return plate_kernels.plate_frame(R_plate, self.gravity, self._accel, self._twist)
+        accel, twist = self._accel, self._twist
+        return np.array([R_plate.T @ v for v in (self.gravity, accel[:3], accel[3:], twist[3:])])
+
     def _estimate(self, t: float, sensors: RobotSensors, R_plate: Array) -> float:
         """Update the ball's estimate from this period's F/T reading; the normal force, N."""
-        g_plate = R_plate.T @ self.gravity
-        a_plate = R_plate.T @ self._accel[:3]
-        alpha = R_plate.T @ self._accel[3:]
-        omega = R_plate.T @ self._twist[3:]
-        if self.wrench_filter is None:
+        frame = self._plate_frame(R_plate)  # gravity, a_plate, alpha, omega (plate frame)
+        if self.wrench_filter is None and self._ft_kernel:
+            robot = self.robot
+            x, y, pressing = plate_kernels.ft_contact(
+                frame, sensors.force, sensors.torque,
+                robot.plate_mass, robot.plate_com, robot.plate_inertia, self._surface,
+            )  # fmt: skip
+            reading = BallOnPlate(np.array([x, y]), pressing)
+        elif self.wrench_filter is None:
+            g_plate, a_plate, alpha, omega = frame
             reading = ball_on_plate(
                 self.robot, sensors.force, sensors.torque, g_plate, a_plate, omega, alpha
             )
         else:  # a compliant mount: the contact point from the filtered wrench
+            g_plate, a_plate, alpha, omega = frame
             F_b, M_b = ball_wrench(
                 self.robot, sensors.force, sensors.torque, g_plate, a_plate, omega, alpha
             )
@@ -329,12 +409,20 @@ class PlateBalancer:
                 velocity = self.filter.velocity if landed else np.zeros(2)
                 self.filter.start(t, reading.position, velocity, 0.01, 0.3)
         else:
-            accel = self.model.acceleration(
-                self.filter.position, self.filter.velocity, g_plate - a_plate, omega, alpha
-            )
-            a_x, a_y, a_z = alpha.tolist()
-            alpha_norm = math.sqrt(a_x * a_x + a_y * a_y + a_z * a_z)  # (np.linalg.norm's)
-            std = float(np.hypot(c.ft_position_std, c.ft_alpha_std * alpha_norm))
+            if self._ft_kernel:
+                model = self.model
+                accel = np.array(
+                    plate_kernels.ball_acceleration(
+                        model.rolling, model.radius, model.rolling_friction, self.filter.x, frame
+                    )
+                )
+                std = plate_kernels.ft_std(frame, c.ft_position_std, c.ft_alpha_std)
+            else:
+                g_plate, a_plate, alpha, omega = frame
+                accel = self.model.acceleration(
+                    self.filter.position, self.filter.velocity, g_plate - a_plate, omega, alpha
+                )
+                std = ft_std_reference(alpha, c.ft_position_std, c.ft_alpha_std)
             self.filter.step(t, accel, reading.position if pressing else None, std)
         if self.first_estimate is None and self.position is not None:
             self.first_estimate = t
@@ -356,15 +444,21 @@ class PlateBalancer:
         return False
 
     # ---- law -------------------------------------------------------------------------------------
-    def _law(self, f_ref: Array, measured: tuple[Array, Array]) -> None:
+    def _law(
+        self,
+        f_ref: Array,
+        measured: tuple[Array, Array],
+        estimate: tuple[Array | None, Array] | None = None,
+    ) -> None:
         """Move the commanded tilt phi (2,) rad and shift (2,) m on by one period for the ball
         estimate, given the specific force (3,) of the planned plate motion in its frame (the
         plan's own push along the plate is compensated) and the tilt and tilt rate the plate
         has (encoders): the LQR feeds back the tilt there is, not the one commanded, since the
         joints' dry friction holds back small motions (a few mrad), and a law on the commanded
-        tilt alone keeps the ball oscillating by 2 mm at 0.8 Hz."""
+        tilt alone keeps the ball oscillating by 2 mm at 0.8 Hz. ``estimate``: the ball's
+        (`position`, `velocity`) if the caller has them."""
         c, dt = self.cfg.catching, self.dt
-        position, velocity = self.position, self.velocity
+        position, velocity = (self.position, self.velocity) if estimate is None else estimate
         f_n = -float(f_ref[2])
         if self.airborne:  # the ball is in the air above the plate: hold tilt and shift
             self.tilt.accelerate(-self.tilt.rate / 0.05, dt, c.max_tilt)
@@ -377,16 +471,9 @@ class PlateBalancer:
             delta = self.pd.tilt(f_ref)
             wanted = np.array([delta[1], -delta[0]])
         else:
-            phi, phi_rate = measured
-            (x, y), (v_x, v_y) = position.tolist(), velocity.tolist()
-            (phi_x, phi_y), (rate_x, rate_y) = phi.tolist(), phi_rate.tolist()
-            (s_x, s_y), (sd_x, sd_y) = self.shift.y.tolist(), self.shift.rate.tolist()
-            f_x, f_y, _ = f_ref.tolist()
-            felt_x, felt_y = phi_x + f_x / f_n, phi_y + f_y / f_n  # the tilt the ball feels
             # per axis (x, v, phi, phi', s, s'), the tilt felt with the plan's included
-            state = np.array(
-                [[x, v_x, felt_x, rate_x, s_x, sd_x], [y, v_y, felt_y, rate_y, s_y, sd_y]]
-            )
+            shift = (self.shift.y, self.shift.rate)
+            state = plate_kernels.lqr_state(position, velocity, *measured, *shift, f_ref)
             tilt_accel, shift_accel = self.lqr.command(state)
             brake = self.limits  # (else: stopped at the bounds at once)
             self.tilt.accelerate(tilt_accel, dt, c.max_tilt, c.max_tilt_accel if brake else np.inf)
@@ -459,6 +546,24 @@ class PlateBalancer:
             self.shift.y, self.shift.rate = shift, (shift - shift_before) / dt
         return dq
 
+    # ---- joint offsets --------------------------------------------------------------------------
+    def _joint_offsets(
+        self, q_d: Array, R_ref: Array, J_ref: Array, hold: tuple[Array, Array]
+    ) -> Array:
+        """The offsets (n_joints,) rad that tilt the plate (pose R_ref (3, 3), Jacobian J_ref
+        (6, n_joints) at the plan's q_d) by this period's tilt about the pivot and shift it,
+        within the bounds ``hold`` (`balancing_joints`; its first pass compiled, the general
+        path taken where a joint is held or the conditions lose rank)."""
+        tilt, shift, h = self.tilt.y, self.shift.y, self.pivot_height
+        if not plate_kernels.HAVE_BLAS:
+            twist = balancing_twist_reference(R_ref, tilt, shift, h)
+            return balancing_joints(self.robot, q_d, R_ref, twist, hold, J_ref)
+        workspace = _dgelsd_workspace(5, self.robot.n_joints, 1e-9)
+        twist, dq, done = plate_kernels.joint_offsets(
+            J_ref, R_ref, (tilt, shift, h), q_d, *hold, *workspace
+        )
+        return dq if done else balancing_joints(self.robot, q_d, R_ref, twist, hold, J_ref)
+
     # ---- the loop ------------------------------------------------------------------------------
     def offsets(
         self, t: float, sensors: RobotSensors, q_d: Array, qd_d: Array, qdd_d: Array
@@ -471,8 +576,13 @@ class PlateBalancer:
         (p_meas, _), (R_meas, R_ref) = self.robot.fk(both)
         J_meas, J_ref = self.robot.jacobian(both)
         # the plate's twist from the encoders, its acceleration over the last period
-        twist = J_meas @ sensors.qd
-        self._accel = (twist - self._twist) / dt if self._twist_valid else np.zeros(6)
+        if plate_kernels.HAVE_BLAS:
+            twist, self._accel = plate_kernels.encoder_twist(
+                J_meas, sensors.qd, self._twist, self._twist_valid, dt
+            )
+        else:
+            twist = J_meas @ sensors.qd
+            self._accel = (twist - self._twist) / dt if self._twist_valid else np.zeros(6)
         if self.mount is not None:  # the plate moves with the flange plus the deflection
             normal = R_meas[:, 2]
             p_meas = p_meas + self.mount.deflection * normal
@@ -481,39 +591,29 @@ class PlateBalancer:
         self._twist, self._twist_valid = twist, True
         normal_force = self._estimate(t, sensors, R_meas)
         # the plan's own specific force (its plate acceleration differenced over the period,
-        # without the balancing motion), in the plan's plate frame
-        plan_twist = J_ref @ qd_d
-        plan_velocity = plan_twist[:3]
-        plan_accel = (plan_velocity - self._plan_velocity) / dt if self._twist_valid else 0.0
-        self._plan_velocity = plan_velocity
-        f_ref = R_ref.T @ (self.gravity - plan_accel)
-        # the balancing tilt the plate has (encoders), relative to the plan's orientation
-        R_rel = R_ref.T @ R_meas
-        d_x = 0.5 * float(R_rel[2, 1] - R_rel[1, 2])
-        d_y = 0.5 * float(R_rel[0, 2] - R_rel[2, 0])
-        w_meas = R_ref.T @ self._twist[3:]
-        w_plan = R_ref.T @ plan_twist[3:]
-        w_rel_x, w_rel_y = float(w_meas[0] - w_plan[0]), float(w_meas[1] - w_plan[1])
-        measured = (np.array([d_y, -d_x]), np.array([w_rel_y, -w_rel_x]))
+        # without the balancing motion) in the plan's plate frame, and the balancing tilt the
+        # plate has (encoders) relative to the plan's orientation, with its rate
+        motion = (J_ref, R_ref, R_meas, qd_d, self._plan_velocity, self._twist, self.gravity, dt)
+        if plate_kernels.HAVE_BLAS:
+            self._plan_velocity, f_ref, (tilt, tilt_rate) = plate_kernels.plan_motion(*motion)
+        else:
+            self._plan_velocity, f_ref, (tilt, tilt_rate) = plan_motion_reference(*motion)
+        measured = (tilt, tilt_rate)
         # (tilt and shift get new arrays each period, never changed in place: no copies)
         before = (self.tilt.y, self.shift.y)
-        self._law(f_ref, measured)
-        (phi_x, phi_y), (s_x, s_y) = self.tilt.y.tolist(), self.shift.y.tolist()
-        delta = (-phi_y, phi_x, 0.0)  # plate rotation (x, y, z), plate frame
-        turn = cross_floats(delta, (0.0, 0.0, -self.pivot_height))  # (the centre about the pivot)
-        displacement = np.array([s_x + turn[0], s_y + turn[1], 0.0 + turn[2]])
-        twist = np.concatenate([R_ref @ displacement, R_ref @ np.array(delta)])
+        estimate = (self.position, self.velocity)  # (the law leaves the estimate as it is)
+        self._law(f_ref, measured, estimate)
         hold = range_bounds(self.robot, q_d)  # the same for the hold and the braking bound
-        dq = balancing_joints(self.robot, q_d, R_ref, twist, hold, J_ref)
+        dq = self._joint_offsets(q_d, R_ref, J_ref, hold)
         if self.limits:
             dq = self._within_limits(q_d, qd_d, R_ref, dq, before, hold, J_ref)
         phi, s = self.tilt.y, self.shift.y
         q_out = q_d + dq
         qd_out = qd_d + (dq - self._dq_prev) / dt
         self._dq_prev = dq
-        position = self.position
+        position, velocity = estimate
         if position is not None:
             self.samples.append(
-                BalanceSample(t, position, self.velocity, phi, s, normal_force, measured[0])
+                BalanceSample(t, position, velocity, phi, s, normal_force, measured[0])
             )
         return q_out, qd_out

@@ -1,0 +1,212 @@
+"""The balancing kernels that call numpy's BLAS and scipy's LAPACK directly
+(`plate_kernels.matvec` and its kin, `dgelsd`, `balancing_twist`, `joint_offsets`,
+`plate_frame`, `ft_contact`, `encoder_twist`, `plan_motion`, `ball_acceleration`) against the
+numpy forms they replace, bit for bit on random inputs: the same library routines with the
+same arguments, the same element-wise operations."""
+
+from __future__ import annotations
+
+import dataclasses
+
+import numpy as np
+import pytest
+from scipy.linalg import lapack
+
+from ballcatch.config import ScenarioConfig
+from ballcatch.control import plate_kernels
+from ballcatch.control.balancing import ball_on_plate
+from ballcatch.control.plate_balancer import (
+    PlateBalancer,
+    balancing_joints,
+    balancing_twist_reference,
+    least_squares,
+    plan_motion_reference,
+    range_bounds,
+)
+from ballcatch.control.plate_ball import PlateBallModel, rolling_factor
+from ballcatch.robot import robot_from_config
+from ballcatch.sensors import RobotSensors
+
+pytestmark = pytest.mark.skipif(not plate_kernels.HAVE_BLAS, reason="numpy's OpenBLAS not found")
+
+
+def _rotation(rng) -> np.ndarray:
+    Q, _ = np.linalg.qr(rng.normal(size=(3, 3)))
+    return np.ascontiguousarray(Q)
+
+
+def test_the_products_are_numpys():
+    rng = np.random.default_rng(0)
+    for _ in range(2000):
+        J = rng.normal(size=(2, 6, 6))[1]  # (a view, as the Jacobian's pair gives it)
+        R, v, w = rng.normal(size=(3, 3)), rng.normal(size=6), rng.normal(size=3)
+        y6, y3, y2, Y = np.empty(6), np.empty(3), np.empty(2), np.empty((2, 6))
+        plate_kernels.matvec(J, v, y6)
+        np.testing.assert_array_equal(y6, J @ v)
+        plate_kernels.matvec(R, w, y3)
+        np.testing.assert_array_equal(y3, R @ w)
+        plate_kernels.matvec_t(R, w, y3)
+        np.testing.assert_array_equal(y3, R.T @ w)
+        plate_kernels.matvec_t(R[:, :2], v[3:], y2)
+        np.testing.assert_array_equal(y2, R[:, :2].T @ v[3:])
+        plate_kernels.matmul_tn(R[:, :2], J[3:], Y)
+        np.testing.assert_array_equal(Y, R[:, :2].T @ J[3:])
+
+
+@pytest.mark.parametrize("shape", [(5, 6), (5, 4), (3, 3)])
+def test_dgelsd_is_scipys(shape):
+    rng = np.random.default_rng(1)
+    m, n = shape
+    work, iwork, _ = lapack.dgelsd_lwork(m, n, 1, 1e-9)
+    for k in range(500):
+        A, b = rng.normal(size=shape), rng.normal(size=m)
+        if k % 5 == 0:  # rank deficient
+            A[:, 0] = A[:, 1]
+        x, rank, info = plate_kernels.dgelsd(A, b, 1e-9, int(work), int(iwork))
+        want, want_rank = least_squares(A, b, 1e-9)
+        np.testing.assert_array_equal(x, want)
+        assert (rank, info) == (want_rank, 0)
+
+
+def test_the_balancing_twist_and_joint_offsets_are_the_numpy_forms():
+    robot = robot_from_config(ScenarioConfig().robot)
+    rng = np.random.default_rng(2)
+    work, iwork, _ = lapack.dgelsd_lwork(5, 6, 1, 1e-9)
+    stood = 0
+    for k in range(500):
+        low, high = robot.joint_limits[:, 0], robot.joint_limits[:, 1]
+        q = rng.uniform(low + 0.02, high - 0.02)
+        if k % 4 == 0:  # a joint near its stop: held
+            q[4] = high[4] - rng.uniform(0.0, 0.012)
+        J = robot.jacobian(np.array([q, q]))[1]
+        R = _rotation(rng)
+        tilt, shift = rng.normal(0.0, 0.02, 2), rng.normal(0.0, 0.01, 2)
+        if k % 7 == 0:
+            tilt[1] = -0.0  # signed zeros pass through
+        twist = plate_kernels.balancing_twist(R, tilt, shift, 0.2)
+        want = balancing_twist_reference(R, tilt, shift, 0.2)
+        np.testing.assert_array_equal(twist, want)
+        assert np.array_equal(np.signbit(twist), np.signbit(want))
+        hold = range_bounds(robot, q)
+        balancing = (tilt, shift, 0.2)
+        got_twist, dq, done = plate_kernels.joint_offsets(
+            J, R, balancing, q, *hold, int(work), int(iwork)
+        )
+        np.testing.assert_array_equal(got_twist, want)
+        if done:
+            stood += 1
+            np.testing.assert_array_equal(dq, balancing_joints(robot, q, R, twist, hold, J))
+    assert 100 < stood < 500  # both paths seen
+
+
+def test_the_ft_contact_is_ball_on_plate():
+    robot = robot_from_config(ScenarioConfig().robot)
+    h = float(robot.plate_surface[2])
+    rng = np.random.default_rng(3)
+    for k in range(1000):
+        R = _rotation(rng)
+        gravity = np.array([0.0, 0.0, -9.81])
+        accel, twist = rng.normal(0.0, 5.0, 6), rng.normal(0.0, 2.0, 6)
+        frame = plate_kernels.plate_frame(R, gravity, accel, twist)
+        want = [R.T @ v for v in (gravity, accel[:3], accel[3:], twist[3:])]
+        np.testing.assert_array_equal(frame, want)
+        force = rng.normal(0.0, 5.0, 3) + np.array([0.0, 0.0, 0.0 if k % 3 else -20.0])
+        torque = rng.normal(0.0, 0.5, 3)
+        inertia = robot.plate_inertia if k % 2 else rng.normal(0.0, 0.01, (3, 3))
+        x, y, pressing = plate_kernels.ft_contact(
+            frame, force, torque, robot.plate_mass, robot.plate_com, inertia, h
+        )
+        robot_k = robot if k % 2 else _with_inertia(robot, inertia)
+        g, a, alpha, w = want
+        reading = ball_on_plate(robot_k, force, torque, g, a, w, alpha)
+        np.testing.assert_array_equal([x, y], reading.position)
+        assert pressing == reading.normal_force
+
+
+def _with_inertia(robot, inertia):
+    return dataclasses.replace(robot, plate_inertia=inertia)
+
+
+def test_the_encoder_twist_and_plan_motion_are_the_numpy_forms():
+    robot = robot_from_config(ScenarioConfig().robot)
+    rng = np.random.default_rng(4)
+    gravity = np.array([0.0, 0.0, -9.81])
+    for k in range(500):
+        low, high = robot.joint_limits[:, 0], robot.joint_limits[:, 1]
+        both = rng.uniform(low, high, (2, 6))
+        J = robot.jacobian(both)
+        _, R = robot.fk(both)
+        qd, qd_d = rng.normal(0.0, 1.0, 6), rng.normal(0.0, 1.0, 6)
+        previous, dt = rng.normal(0.0, 1.0, 6), 0.001
+        twist, accel = plate_kernels.encoder_twist(J[0], qd, previous, k % 5 != 0, dt)
+        np.testing.assert_array_equal(twist, J[0] @ qd)
+        want_accel = (J[0] @ qd - previous) / dt if k % 5 else np.zeros(6)
+        np.testing.assert_array_equal(accel, want_accel)
+        plan_velocity = rng.normal(0.0, 1.0, 3)
+        args = (J[1], R[1], R[0], qd_d, plan_velocity, twist, gravity, dt)
+        for got, want in zip(
+            plate_kernels.plan_motion(*args), plan_motion_reference(*args), strict=True
+        ):
+            np.testing.assert_array_equal(got, want)
+
+
+@pytest.mark.parametrize("rolling_friction", [0.0, 0.002])
+def test_the_ball_acceleration_is_the_models(rolling_friction):
+    model = PlateBallModel(0.12, rolling_factor(True), rolling_friction)
+    rng = np.random.default_rng(5)
+    for k in range(1000):
+        state = rng.normal(0.0, 0.05, (2, 3))
+        if k % 4 == 0:
+            state[:, 1] = 0.0  # at rest (no rolling friction's direction)
+        frame = rng.normal(0.0, 3.0, (4, 3)) + np.array([0.0, 0.0, -9.81])
+        g, a, alpha, w = frame
+        got = plate_kernels.ball_acceleration(
+            model.rolling, model.radius, model.rolling_friction, state, frame
+        )
+        want = model.acceleration(state[:, 0], state[:, 1], g - a, w, alpha)
+        np.testing.assert_array_equal(got, want)
+
+
+def test_strided_vectors_are_read_as_numpy_reads_them_and_strided_rows_refused():
+    rng = np.random.default_rng(6)
+    J, x = rng.normal(size=(6, 6)), rng.normal(size=12)[::2]
+    y = np.empty(12)[::2]
+    plate_kernels.matvec(J, x, y)
+    np.testing.assert_array_equal(y, J @ x)
+    plate_kernels.matvec_t(J, x, y)
+    np.testing.assert_array_equal(y, J.T @ x)
+    with pytest.raises(ValueError):
+        plate_kernels.matvec(rng.normal(size=(6, 12))[:, ::2], x, y)
+
+
+SWAY = np.array([1.0, -0.5, 0.3, 0.2, 0.4, 0.1])  # rad, per joint
+
+
+def _drive(robot, periods: int) -> list[np.ndarray]:
+    """The balanced references of a PlateBalancer over ``periods`` control periods of a plan
+    swaying about a level plate pose, with a ball pressing a little off centre (F/T) and
+    the encoders a little off the plan."""
+    balancer = PlateBalancer(ScenarioConfig(), robot)
+    rng = np.random.default_rng(8)
+    q0 = robot.ik(np.array([0.5, 0.25, 0.83]), np.eye(3))[0]
+    outputs = []
+    for k in range(periods):
+        t = 1.0 + 0.001 * k
+        w = 2.0 * np.pi * 0.7
+        q_d = q0 + 0.02 * np.sin(w * t) * SWAY
+        qd_d = 0.02 * w * np.cos(w * t) * SWAY
+        force = np.array([0.1, -0.05, robot.plate_mass * 9.81 + 6.0]) + rng.normal(0, 0.02, 3)
+        torque = np.array([0.12, -0.3, 0.0]) + rng.normal(0, 0.002, 3)
+        q = q_d + rng.normal(0.0, 1e-4, 6)
+        sensors = RobotSensors(t, q, qd_d + rng.normal(0.0, 1e-3, 6), force, torque)
+        outputs.extend(balancer.offsets(t, sensors, q_d, qd_d, np.zeros(6)))
+    assert balancer.position is not None  # the filter ran
+    return outputs
+
+
+def test_the_balancer_is_the_same_without_the_blas_kernels(monkeypatch):
+    robot = robot_from_config(ScenarioConfig().robot)
+    compiled = _drive(robot, 300)
+    monkeypatch.setattr(plate_kernels, "HAVE_BLAS", False)
+    for got, want in zip(_drive(robot, 300), compiled, strict=True):
+        np.testing.assert_array_equal(got, want)

@@ -176,3 +176,82 @@ def test_mujoco_cannot_render_distortion(cfg):
     )
     with pytest.raises(ValueError, match="distortion"):
         World(cfg, np.random.default_rng(0), rig=distorted)
+
+
+def _cameras(cfg, rng):
+    """The default rig's cameras and random ones (with and without the tilt coefficients)."""
+    from ballcatch.perception.camera import look_at
+
+    cameras = list(stereo_rig(cfg.cameras))
+    for k in range(6):
+        p, target = rng.uniform(-3, 3, 3), rng.uniform(-3, 3, 3)
+        f = rng.uniform(200, 3000)
+        K = [[f * rng.uniform(0.9, 1.1), 0, rng.uniform(200, 800)], [0, f, rng.uniform(200, 600)]]
+        cameras.append(
+            PinholeCamera(
+                "random", np.array([*K, [0, 0, 1]]), np.zeros(14 if k % 2 else 5),
+                int(rng.integers(300, 2000)), int(rng.integers(300, 2000)), look_at(p, target), p,
+            )
+        )  # fmt: skip
+    return cameras
+
+
+def _points_around(camera, rng, n):
+    """World points near, in front of, beside and behind ``camera``."""
+    ahead = camera.p_world_cam + camera.R_world_cam @ np.array([0.0, 0.0, 3.0])
+    near = rng.normal(0.0, 1.0, (n, 3)) * rng.uniform(0.01, 10.0, (n, 1))
+    return np.concatenate([camera.p_world_cam + near, ahead + rng.normal(0.0, 1.5, (n, 3))])
+
+
+def test_pixel_is_project_bit_for_bit(cfg):
+    """`PinholeCamera.pixel` does cv2.projectPoints's arithmetic for a camera without
+    distortion (and asks cv2 otherwise)."""
+    rng = np.random.default_rng(3)
+    cameras = _cameras(cfg, rng)
+    cameras.append(dataclasses.replace(cameras[0], dist=np.array([0.1, -0.05, 1e-3, 0, 0.01])))
+    for camera in cameras:
+        points = _points_around(camera, rng, 1500)
+        points[:3] = camera.p_world_cam  # zc = 0: cv2 leaves the point unscaled
+        points[3] = camera.p_world_cam + camera.R_world_cam @ [1e60, 0.0, 1e-60]  # r^6 overflows
+        projected = camera.project(points)
+        for p, u in zip(points, projected, strict=True):
+            pixel = np.array(camera.pixel(*p.tolist()))
+            assert pixel.tobytes() == u.tobytes() or (np.isnan(pixel) == np.isnan(u)).all()
+
+
+def test_sees_ball_at_answers_as_sees_ball(cfg):
+    """`sees_ball_at`'s closed-form outline box decides as `sees_ball`'s ellipse, also for
+    balls touching the border (there it asks `sees_ball`), beside and behind the camera."""
+    rng = np.random.default_rng(4)
+    cameras = _cameras(cfg, rng)
+    skewed = cameras[0].K.copy()
+    skewed[0, 1] = 2.0
+    cameras.append(dataclasses.replace(cameras[0], K=skewed))
+    for camera in cameras:
+        points = _points_around(camera, rng, 1500)
+        for radius in (0.119, 0.03, 0.5):
+            seen = camera.sees_ball(points, radius)
+            for p, expected in zip(points, seen, strict=True):
+                assert camera.sees_ball_at(*p.tolist(), radius) == bool(expected)
+        # along rays out of the image: the ball crossing the border, to the last bits
+        for _ in range(20):
+            inside = camera.p_world_cam + camera.R_world_cam @ [0.0, 0.0, rng.uniform(1, 6)]
+            direction = camera.R_world_cam @ [*rng.normal(size=2), 0.0]
+            lo, hi = 0.0, 50.0
+            for _ in range(80):  # bisect for where the ball leaves the image
+                mid = 0.5 * (lo + hi)
+                lo, hi = (
+                    (mid, hi) if camera.sees_ball(inside + mid * direction, 0.119)[0] else (lo, mid)
+                )
+            for s in (lo, hi, np.nextafter(lo, 0.0), np.nextafter(hi, 99.0)):
+                p = inside + s * direction
+                assert camera.sees_ball_at(*p.tolist(), 0.119) == camera.sees_ball(p, 0.119)[0]
+
+
+def test_ideal_pixel_is_undistort_pixels(cfg):
+    rng = np.random.default_rng(5)
+    camera = stereo_rig(cfg.cameras).camera1
+    distorted = dataclasses.replace(camera, dist=np.array([0.1, -0.05, 1e-3, 0, 0.01]))
+    for c in (camera, distorted):
+        for u in rng.uniform(0, 1000, (50, 2)):
+            assert c.ideal_pixel(u).tobytes() == c.undistort_pixels(u)[0].tobytes()

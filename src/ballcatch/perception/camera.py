@@ -7,6 +7,7 @@ right, y up, looking along -z; `R_world_cam` here is OpenCV's, `mujoco_quat` con
 from __future__ import annotations
 
 import functools
+import math
 from collections.abc import Iterator
 from dataclasses import dataclass
 
@@ -94,14 +95,54 @@ class PinholeCamera:
         """World points (..., 3) in camera coordinates (..., 3), m."""
         return (np.asarray(p_world, dtype=float) - self.p_world_cam) @ self.R_world_cam
 
+    @functools.cached_property
+    def _cv_pose(self) -> tuple[Array, Array]:
+        """The rotation vector (3, 1) and translation (3,) m of the world in this camera, as
+        `project` gives them to cv2.projectPoints (read-only)."""
+        R_cam_world = self.R_world_cam.T
+        rvec, _ = cv2.Rodrigues(R_cam_world)
+        return _frozen(rvec), _frozen(-R_cam_world @ self.p_world_cam)
+
     def project(self, p_world: Array) -> Array:
         """Pixel coordinates (N, 2) of world points (N, 3) (OpenCV: pixel centres at integers)."""
         points = np.asarray(p_world, dtype=float).reshape(-1, 3)
-        R_cam_world = self.R_world_cam.T
-        rvec, _ = cv2.Rodrigues(R_cam_world)
-        tvec = -R_cam_world @ self.p_world_cam
+        rvec, tvec = self._cv_pose
         pixels, _ = cv2.projectPoints(points, rvec, tvec, self.K, self.dist)
         return pixels.reshape(-1, 2)
+
+    @functools.cached_property
+    def _projection_terms(self) -> tuple[float, ...] | None:
+        """What cv2.projectPoints projects with for `project`: the rotation it makes of the
+        rotation vector (9, row-major), the translation (3), fx, fy, cx, cy; None for a camera
+        with distortion."""
+        if self.has_distortion:
+            return None
+        rvec, tvec = self._cv_pose
+        R = cv2.Rodrigues(rvec)[0]
+        K = self.K
+        return (*R.ravel().tolist(), *tvec.tolist(), *(float(K[i]) for i in _FOCAL_CENTRE))
+
+    def pixel(self, x: float, y: float, z: float) -> tuple[float, float]:
+        """`project`'s pixel (u, v) of one world point (x, y, z) m: the same numbers.
+
+        Without distortion this is cv2.projectPoints's arithmetic, in its order, on Python
+        floats: its distortion terms with zero coefficients leave the normalised point as it
+        is (a zero's sign aside, hence the ``+ 0.0``), where they are finite.
+        """
+        terms = self._projection_terms
+        if terms is not None:
+            r0, r1, r2, r3, r4, r5, r6, r7, r8, t0, t1, t2, fx, fy, cx, cy = terms
+            xc = r0 * x + r1 * y + r2 * z + t0
+            yc = r3 * x + r4 * y + r5 * z + t1
+            zc = r6 * x + r7 * y + r8 * z + t2
+            inverse = 1.0 / zc if zc else 1.0
+            xc *= inverse
+            yc *= inverse
+            # r^6 must be finite: cv2's zero coefficient times an infinite power is NaN
+            if xc * xc + yc * yc < 1e100:
+                return (xc + 0.0) * fx + cx, (yc + 0.0) * fy + cy
+        u, v = self.project(np.array([x, y, z]))[0].tolist()
+        return u, v
 
     def sees_ball(self, p_world: Array, radius: float) -> Array:
         """Whether a ball of ``radius`` (m) at each point (N, 3) is wholly in the image, (N,).
@@ -132,6 +173,50 @@ class PinholeCamera:
                 and v + half_height <= self.height - 0.5
             )
         return seen
+
+    @functools.cached_property
+    def _outline_terms(self) -> tuple[float, ...] | None:
+        """What `sees_ball_at` needs: R_world_cam (9, row-major), p_world_cam (3), fx, fy, cx,
+        cy; None if K has skew or a last row other than (0, 0, 1)."""
+        K = self.K
+        if K[0, 1] != 0.0 or K[1, 0] != 0.0 or K[2].tolist() != [0.0, 0.0, 1.0]:
+            return None
+        return (
+            *self.R_world_cam.ravel().tolist(),
+            *self.p_world_cam.tolist(),
+            *(float(K[i]) for i in _FOCAL_CENTRE),
+        )
+
+    def sees_ball_at(self, x: float, y: float, z: float, radius: float) -> bool:
+        """`sees_ball` of one point (x, y, z) m: the same answer.
+
+        Decided from the outline's bounding box in closed form where every side is clear of
+        the image's border by far more than the rounding of either computation (a ball more
+        than two radii in front of the camera), else by `sees_ball`.
+        """
+        terms = self._outline_terms
+        if terms is not None:
+            r00, r01, r02, r10, r11, r12, r20, r21, r22, px, py, pz, fx, fy, cx, cy = terms
+            dx, dy, dz = x - px, y - py, z - pz
+            depth = dx * r02 + dy * r12 + dz * r22
+            if depth > 2.0 * radius > 0.0:  # also excludes NaN
+                box = outline_box(
+                    dx * r00 + dy * r10 + dz * r20,
+                    dx * r01 + dy * r11 + dz * r21,
+                    depth,
+                    radius,
+                    (fx, fy, cx, cy),
+                )
+                verdict = _clear_verdict(box, self.width, self.height)
+                if verdict is not None:
+                    return verdict
+        return bool(self.sees_ball(np.array([x, y, z]), radius)[0])
+
+    def ideal_pixel(self, pixel: Array) -> Array:
+        """`undistort_pixels` of one pixel (2,): (2,), a view of ``pixel`` without distortion."""
+        if not self.has_distortion:
+            return np.asarray(pixel, dtype=float).reshape(-1, 2)[0]
+        return self.undistort_pixels(pixel)[0]
 
     def undistort_pixels(self, pixels: Array) -> Array:
         """Distorted pixel coordinates (N, 2) to ideal pinhole pixel coordinates (N, 2)."""
@@ -178,6 +263,52 @@ class PinholeCamera:
 def _frozen(a: Array) -> Array:
     a.flags.writeable = False
     return a
+
+
+#: K's fx, fy, cx, cy, as cv2.projectPoints reads them.
+_FOCAL_CENTRE = ((0, 0), (1, 1), (0, 2), (1, 2))
+
+
+def outline_box(
+    x: float, y: float, z: float, radius: float, intrinsics: tuple[float, float, float, float]
+) -> tuple[float, float, float, float]:
+    """Bounding box (u_min, u_max, v_min, v_max) px of the image outline of a sphere of
+    ``radius`` at (x, y, z) m in camera coordinates, ``z > radius``, for a camera matrix
+    without skew with ``intrinsics`` (fx, fy, cx, cy).
+
+    A side of the box is a plane through the optical centre tangent to the sphere, ``x' = t z'``
+    with ``t = (u - cx) / fx``: the sphere's distance from it is r, ``(x - t z)^2 = r^2 (1 +
+    t^2)``, a quadratic in t (likewise for v).
+    """
+    fx, fy, cx, cy = intrinsics
+    denominator = z * z - radius * radius
+    sides = []
+    for a, f, c in ((x, fx, cx), (y, fy, cy)):
+        root = radius * math.sqrt(a * a + denominator)
+        sides.append(f * ((a * z - root) / denominator) + c)
+        sides.append(f * ((a * z + root) / denominator) + c)
+    return sides[0], sides[1], sides[2], sides[3]
+
+
+def _clear_verdict(box: tuple[float, float, float, float], width: int, height: int) -> bool | None:
+    """Whether the outline's box (u_min, u_max, v_min, v_max) px lies in the image (its
+    border: -0.5 and size - 0.5): False if a side is out by more than 1e-6 of its coordinate
+    (+ 1 px), True if every side is in by more, else None (not certain). `sees_ball`'s ellipse
+    and this box agree to about 5e-10 of the coordinate, even for the long outlines of balls
+    far beside the optical axis."""
+    u_min, u_max, v_min, v_max = box
+    verdict: bool | None = True
+    for margin, value in (
+        (u_min + 0.5, u_min),
+        (width - 0.5 - u_max, u_max),
+        (v_min + 0.5, v_min),
+        (height - 0.5 - v_max, v_max),
+    ):
+        if not abs(margin) > 1e-6 * (abs(value) + 1.0):  # also NaN
+            verdict = None
+        elif margin < 0.0:
+            return False  # this side is surely out of the image
+    return verdict
 
 
 def look_at(p_world_cam: Array, target: Array, up: Array = (0.0, 0.0, 1.0)) -> Array:

@@ -25,7 +25,7 @@ import mujoco
 import numpy as np
 
 from ballcatch.config import FORMER_SOURCE_NAMES, PERCEPTION_SOURCES, ScenarioConfig
-from ballcatch.perception.camera import StereoRig
+from ballcatch.perception.camera import Array, StereoRig
 from ballcatch.perception.stereo import StereoFrame
 from ballcatch.sim.synthetic import SyntheticImageConfig, stereo_imagers
 from ballcatch.sim.world import World
@@ -48,15 +48,26 @@ class ProjectedSource:
         self.rig, self.radius, self.pixel_noise, self.rng = rig, radius, pixel_noise, rng
 
     def capture(self, world: World, seq: int) -> StereoFrame:
-        p_ball = world.truth_ball().position
-        pixels = []
-        for camera in self.rig:
-            if not camera.sees_ball(p_ball, self.radius)[0]:
+        x, y, z = world.truth_ball_position()
+        seen = [camera.sees_ball_at(x, y, z, self.radius) for camera in self.rig]
+        noise = self._noise(2 * sum(seen))
+        pixels: list[Array | None] = []
+        for camera, visible in zip(self.rig, seen, strict=True):
+            if not visible:
                 pixels.append(None)
                 continue
-            u = camera.project(p_ball)[0]
-            pixels.append(u + self.rng.normal(0.0, self.pixel_noise, 2) if self.pixel_noise else u)
+            u, v = camera.pixel(x, y, z)
+            if noise:  # the camera's two draws, in the order of separate draws per camera
+                u, v = u + noise.pop(0), v + noise.pop(0)
+            pixels.append(np.array([u, v]))
         return StereoFrame(seq=seq, t_capture=world.time, pixels=(pixels[0], pixels[1]))
+
+    def _noise(self, n: int) -> list[float]:
+        """``n`` N(0, pixel_noise^2) draws, px, in one call (the numbers of n separate ones);
+        none without noise."""
+        if not (n and self.pixel_noise):
+            return []
+        return self.rng.normal(0.0, self.pixel_noise, n).tolist()
 
 
 #: `ProjectedSource`'s former name.

@@ -403,6 +403,12 @@ class World:
             angular_velocity=R_world_ball @ self.data.qvel[b + 3 : b + 6],
         )
 
+    def truth_ball_position(self) -> tuple[float, float, float]:
+        """`truth_ball`'s position alone, (x, y, z) m (the image sources read it every frame)."""
+        a = self._ball_qpos
+        x, y, z = self.data.qpos[a : a + 3].tolist()
+        return x, y, z
+
     def truth_joints(self) -> tuple[Array, Array]:
         """True joint positions and velocities (n_joints,), (n_joints,)."""
         return self.data.qpos[self._qpos].copy(), self.data.qvel[self._dof].copy()

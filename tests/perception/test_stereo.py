@@ -258,3 +258,63 @@ def test_ball_partly_hidden_by_the_arm_is_measured_from_its_rim(rig, cfg, cut, d
         moments = cv2.moments(cv2.inRange(cv2.cvtColor(image, cv2.COLOR_RGB2HSV), low, high), True)
         centroids.append(np.array([moments["m10"], moments["m01"]]) / moments["m00"])
     assert np.linalg.norm(triangulate(rig, *centroids).position - p) > 5 * rim_error + 0.01
+
+
+def _numpy_gemv_fused() -> bool:
+    """Whether numpy's matrix times vector on this machine gives the kernel's fused order."""
+    from ballcatch.perception.stereo_kernels import fma_gemv3
+
+    rng = np.random.default_rng(7)
+    for _ in range(50):
+        A, x = rng.normal(size=(3, 3)), rng.normal(size=3)
+        if not np.array_equal(A @ x, fma_gemv3(A, x)):
+            return False
+    return True
+
+
+def test_epipolar_error_kernel_is_the_numpy_form(rig):
+    """The compiled epipolar error is `epipolar_error_reference`'s number, bit for bit where
+    numpy's products sum as the kernel does (else to rounding), NaN and inf included."""
+    from ballcatch.perception.triangulation import epipolar_error_reference
+
+    class Rig:
+        fundamental = rig.fundamental
+
+    rng = np.random.default_rng(8)
+    exact = _numpy_gemv_fused()
+    for k in range(3000):
+        if k % 100 == 0 and k:
+            Rig.fundamental = rng.normal(size=(3, 3)) * 10 ** rng.uniform(-8, 0, (3, 3))
+        u1, u2 = rng.uniform(-100, 1400, 2), rng.uniform(-100, 1400, 2)
+        kernel, reference = epipolar_error(Rig, u1, u2), epipolar_error_reference(Rig, u1, u2)
+        if exact:
+            assert kernel == reference
+        else:
+            assert kernel == pytest.approx(reference, rel=1e-12, abs=1e-15)
+    Rig.fundamental = np.zeros((3, 3))  # no line at all: 0 / 0
+    with np.errstate(invalid="ignore"):
+        assert np.isnan(epipolar_error_reference(Rig, u1, u2))
+    assert np.isnan(epipolar_error(Rig, u1, u2))
+
+
+def test_pixel_frames_give_the_measurements_of_the_numpy_path(rig, cfg):
+    """The tracker's projected path (ideal pixels as views, the compiled epipolar error, the
+    quality clipped on floats) measures as the numpy path did."""
+    from ballcatch.perception.triangulation import epipolar_error_reference
+
+    tracker = StereoTracker(rig, cfg.perception, cfg.ball.radius)
+    rng = np.random.default_rng(9)
+    limit = cfg.perception.max_epipolar_error
+    for k, p in enumerate(rng.uniform([0.2, -0.5, 0.2], [0.8, 2.4, 2.0], (300, 3))):
+        u1, u2 = (c.project(p)[0] + rng.normal(0.0, 2.0, 2) for c in rig)
+        frame = StereoFrame(seq=k, t_capture=0.01 * k, pixels=(u1, u2))
+        result = tracker.process(frame, 0.01 * k + 0.02)
+        a, b = (c.undistort_pixels(u)[0] for c, u in zip(rig, (u1, u2), strict=True))
+        error = epipolar_error_reference(rig, a, b)
+        if error > limit:
+            assert isinstance(result, Rejection) and result.reason == "epipolar"
+            continue
+        expected = triangulate(rig, a, b).position
+        assert isinstance(result, BallMeasurement)
+        assert result.position.tobytes() == expected.tobytes()
+        assert result.quality == float(np.clip(1.0 - 0.5 * error / limit, 0.0, 1.0))

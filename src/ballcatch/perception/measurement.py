@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
@@ -31,9 +32,10 @@ class BallMeasurement:
 
     def __post_init__(self) -> None:
         position = np.asarray(self.position, dtype=float)
-        if position.shape != (3,) or not np.all(np.isfinite(position)):
+        # math.isfinite on the floats: np.isfinite's answers at a fraction of its per-call cost
+        if position.shape != (3,) or not all(map(math.isfinite, position.tolist())):
             raise ValueError(f"position: expected 3 finite numbers, got {self.position!r}")
-        if not (np.isfinite(self.t_capture) and np.isfinite(self.t_arrival)):
+        if not (math.isfinite(self.t_capture) and math.isfinite(self.t_arrival)):
             raise ValueError("t_capture, t_arrival: must be finite")
         if not 0.0 <= self.quality <= 1.0:
             raise ValueError(f"quality: must be in [0, 1], got {self.quality}")

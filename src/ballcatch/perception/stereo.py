@@ -15,12 +15,14 @@ import numpy as np
 from numpy.typing import NDArray
 
 from ballcatch.config import PerceptionConfig
+from ballcatch.perception import stereo_kernels
 from ballcatch.perception.camera import Array, StereoRig
 from ballcatch.perception.measurement import BallMeasurement
 from ballcatch.perception.sphere import sphere_ellipse
 from ballcatch.perception.tracker import ColorTracker, Detection, NoDetection
 from ballcatch.perception.triangulation import (
     correct_sphere_centroids,
+    epipolar_error,
     triangulate,
     triangulate_position,
 )
@@ -96,6 +98,7 @@ class StereoTracker:
         # over the measurements: sum of the log size ratios per camera, and their number
         self.size_log_sum = np.zeros(2)
         self.size_count = 0
+        stereo_kernels.warm_up()
 
     @property
     def size_ratio(self) -> Array | None:
@@ -117,15 +120,18 @@ class StereoTracker:
         self.stats["frames"] += 1
         if frame.images is not None:
             return self._process_images(frame, t_arrival)
-        for i, u in enumerate(frame.pixels, start=1):
+        pixels = frame.pixels
+        for i, u in enumerate(pixels, start=1):
             if u is None:
                 return self._reject(frame, f"camera{i}: not_in_view")
-        u1, u2 = (c.undistort_pixels(u)[0] for c, u in zip(self.rig, frame.pixels, strict=True))
-        result = triangulate(self.rig, u1, u2)
-        if result.epipolar_error > self.cfg.max_epipolar_error:
+        c1, c2 = self.rig
+        u1, u2 = c1.ideal_pixel(pixels[0]), c2.ideal_pixel(pixels[1])
+        error = epipolar_error(self.rig, u1, u2)
+        limit = self.cfg.max_epipolar_error
+        if error > limit:
             return self._reject(frame, "epipolar")
-        quality = 1.0 - 0.5 * result.epipolar_error / self.cfg.max_epipolar_error
-        return self._measurement(frame, t_arrival, result.position, quality)
+        position = triangulate_position(self.rig, u1, u2)
+        return self._measurement(frame, t_arrival, position, 1.0 - 0.5 * error / limit)
 
     def _process_images(self, frame: StereoFrame, t_arrival: float) -> BallMeasurement | Rejection:
         found = [t.candidates(image) for t, image in zip(self.trackers, frame.images, strict=True)]
@@ -206,7 +212,7 @@ class StereoTracker:
             t_capture=frame.t_capture,
             t_arrival=t_arrival,
             position=position,
-            quality=float(np.clip(quality, 0.0, 1.0)),
+            quality=min(max(float(quality), 0.0), 1.0),  # np.clip's number (a NaN stays one)
         )
 
     def _reject(self, frame: StereoFrame, reason: str) -> Rejection:

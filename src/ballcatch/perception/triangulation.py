@@ -11,6 +11,7 @@ from dataclasses import dataclass
 import cv2
 import numpy as np
 
+from ballcatch.perception import stereo_kernels
 from ballcatch.perception.camera import Array, StereoRig
 from ballcatch.perception.sphere import ImageEllipse, centroid_offset, project_point
 
@@ -25,7 +26,15 @@ class Triangulation:
 
 
 def epipolar_error(rig: StereoRig, u1: Array, u2: Array) -> float:
-    """Mean distance (px) of u2 from the epipolar line of u1 and of u1 from that of u2."""
+    """Mean distance (px) of u2 from the epipolar line of u1 and of u1 from that of u2
+    (`epipolar_error_reference`'s numbers, compiled: `ballcatch.perception.stereo_kernels`)."""
+    return stereo_kernels.epipolar_error(
+        rig.fundamental, np.asarray(u1, dtype=float), np.asarray(u2, dtype=float)
+    )
+
+
+def epipolar_error_reference(rig: StereoRig, u1: Array, u2: Array) -> float:
+    """`epipolar_error` with numpy (the kernel is held to it bit for bit)."""
     F = rig.fundamental
     x1 = np.array([u1[0], u1[1], 1.0])
     x2 = np.array([u2[0], u2[1], 1.0])

@@ -213,8 +213,11 @@ class PinholeCamera:
         return bool(self.sees_ball(np.array([x, y, z]), radius)[0])
 
     def ideal_pixel(self, pixel: Array) -> Array:
-        """`undistort_pixels` of one pixel (2,): (2,), a view of ``pixel`` without distortion."""
+        """`undistort_pixels` of one pixel (2,): (2,), ``pixel`` itself (or a view of it)
+        without distortion."""
         if not self.has_distortion:
+            if type(pixel) is np.ndarray and pixel.shape == (2,) and pixel.dtype == np.float64:
+                return pixel
             return np.asarray(pixel, dtype=float).reshape(-1, 2)[0]
         return self.undistort_pixels(pixel)[0]
 

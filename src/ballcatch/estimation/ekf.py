@@ -23,7 +23,9 @@ import math
 from dataclasses import dataclass
 
 import numpy as np
+from numpy.linalg import _umath_linalg
 
+from ballcatch.estimation import ekf_kernels
 from ballcatch.estimation.prediction import Array, DragPrediction
 from ballcatch.perception.measurement import BallMeasurement
 
@@ -31,9 +33,18 @@ from ballcatch.perception.measurement import BallMeasurement
 CHI2_3DOF_999 = 16.266
 
 
+def _solve(S: Array, b: Array) -> Array:
+    """``np.linalg.solve(S, b)`` of a float (3, 3) S and b (3,) or (3, n): numpy's own LAPACK
+    gufunc called directly (the same routine, hence the same bits, without the wrapper's few
+    microseconds). A singular S gives NaNs here (the caller asks `np.linalg.solve` again, which
+    raises)."""
+    gufunc = _umath_linalg.solve1 if b.ndim == 1 else _umath_linalg.solve
+    return gufunc(S, b, signature="dd->d")
+
+
 @functools.cache
 def _identity(n: int) -> Array:
-    """The (n, n) identity, made once per size (read-only: every update uses it)."""
+    """The (n, n) identity, made once per size (read-only: every prediction uses it)."""
     eye = np.eye(n)
     eye.flags.writeable = False
     return eye
@@ -43,6 +54,63 @@ def _norm(v: Array) -> float:
     """|v| of a vector, as ``np.linalg.norm`` computes it (the square root of v . v), without
     its generic machinery."""
     return math.sqrt(v.dot(v))
+
+
+def _jacobian_reference(speed_v: Array, k: float, n: int) -> Array:
+    """d (p', v') / d x (n, n) at the mean velocity ``speed_v`` (3,) of a step, drag constant
+    k (1/m); with n = 7 (`DragEstimatingEKF`) k's column d v' / d k = -|v| v."""
+    speed = _norm(speed_v)
+    A = np.zeros((n, n))
+    A[:3, 3:6] = _identity(3)
+    if speed > 0:
+        A[3:6, 3:6] = -k * (speed * _identity(3) + np.outer(speed_v, speed_v) / speed)
+    if n == 7:
+        A[3:6, 6] = -_norm(speed_v) * speed_v
+    return A
+
+
+def predict_reference(
+    x: Array, P: Array, gravity: Array, k: float, dt: float, noise: tuple[float, ...]
+) -> tuple[Array, Array]:
+    """The filter's prediction over dt (s), in numpy (`ekf_kernels.predict` is its compiled
+    form): RK4 of the mean (p, v) of the state x (n,) under a = g - k |v| v (a state beyond
+    (p, v) carried as it is), the covariance P (n, n) through the linearised transition
+    Phi = I + A dt + (A dt)^2 / 2 plus the process noise ``noise = (pp, pv, vv, walk)`` (the
+    white-acceleration blocks of each axis; with n = 7 the random walk of k)."""
+
+    def accel(v: Array) -> Array:
+        return gravity - k * _norm(v) * v
+
+    p, v = x[:3], x[3:6]
+    k1p, k1v = v, accel(v)
+    k2p, k2v = v + 0.5 * dt * k1v, accel(v + 0.5 * dt * k1v)
+    k3p, k3v = v + 0.5 * dt * k2v, accel(v + 0.5 * dt * k2v)
+    k4p, k4v = v + dt * k3v, accel(v + dt * k3v)
+    p_new = p + dt / 6 * (k1p + 2 * k2p + 2 * k3p + k4p)
+    v_new = v + dt / 6 * (k1v + 2 * k2v + 2 * k3v + k4v)
+    n = x.size
+    Ah = _jacobian_reference(0.5 * (v + v_new), k, n) * dt
+    Phi = _identity(n) + Ah + Ah @ Ah / 2
+    Q = np.zeros((n, n))
+    pp, pv, vv, walk = noise
+    for i in range(3):
+        Q[i, i], Q[i, i + 3], Q[i + 3, i], Q[i + 3, i + 3] = pp, pv, pv, vv
+    P_new = Phi @ P @ Phi.T + Q
+    if n == 7:
+        P_new[6, 6] += walk
+    return np.concatenate([p_new, v_new, x[6:]]), P_new
+
+
+def correct_reference(
+    x: Array, P: Array, gain_t: Array, innovation: Array, R: Array
+) -> tuple[Array, Array]:
+    """The filter's correction by a position innovation (3,), in numpy (`ekf_kernels.correct`
+    is its compiled form): x (n,) + K innovation and the Joseph form
+    (I - K H) P (I - K H)^T + K R K^T of P (n, n), the gain K = gain_t^T (n, 3), R (3, 3)."""
+    K = gain_t.T
+    I_KH = _identity(x.size).copy()
+    I_KH[:, :3] -= K
+    return x + K @ innovation, I_KH @ P @ I_KH.T + K @ R @ K.T
 
 
 @dataclass(frozen=True)
@@ -75,9 +143,10 @@ class DragEKF:
     name = "drag_ekf"
 
     def __init__(self, gravity: Array, params: EKFParameters) -> None:
-        self.gravity = np.asarray(gravity, dtype=float)
+        self.gravity = np.array(gravity, dtype=float)  # (its own: the kernels take it)
         self.params = params
         self.R = np.diag(np.square(params.measurement_std))
+        ekf_kernels.warm_up()
         self.reset()
 
     def reset(self) -> None:
@@ -96,42 +165,19 @@ class DragEKF:
         return self.x is not None
 
     # ---- model ---------------------------------------------------------------------------
-    def _accel(self, v: Array) -> Array:
-        return self.gravity - self._drag_k() * _norm(v) * v
-
-    def _jacobian(self, speed_v: Array) -> Array:
-        """d (p', v') / d x (6, 6) at the mean velocity ``speed_v`` of the step."""
-        speed = _norm(speed_v)
-        A = np.zeros((6, 6))
-        A[:3, 3:] = _identity(3)
-        if speed > 0:
-            A[3:, 3:] = -self._drag_k() * (
-                speed * _identity(3) + np.outer(speed_v, speed_v) / speed
-            )
-        return A
+    def _noise(self, dt: float) -> tuple[float, float, float, float]:
+        """The process noise of an interval of dt (s): the white-acceleration blocks
+        q [[dt^3/3, dt^2/2], [., dt]] of (p, v) per axis, and the random walk of a state
+        beyond (p, v) (none here: 0)."""
+        q = self.params.accel_noise**2
+        return q * dt**3 / 3, q * dt**2 / 2, q * dt, 0.0
 
     def _propagate(self, dt: float) -> None:
         """RK4 of the mean over dt, the covariance through the linearised transition with the
-        white acceleration noise on (p, v); a state beyond (p, v) (`DragEstimatingEKF`'s k)
-        is carried as it is."""
-        p, v = self.x[:3], self.x[3:6]
-        k1p, k1v = v, self._accel(v)
-        k2p, k2v = v + 0.5 * dt * k1v, self._accel(v + 0.5 * dt * k1v)
-        k3p, k3v = v + 0.5 * dt * k2v, self._accel(v + 0.5 * dt * k2v)
-        k4p, k4v = v + dt * k3v, self._accel(v + dt * k3v)
-        p_new = p + dt / 6 * (k1p + 2 * k2p + 2 * k3p + k4p)
-        v_new = v + dt / 6 * (k1v + 2 * k2v + 2 * k3v + k4v)
-        A = self._jacobian(0.5 * (v + v_new))
-        n = A.shape[0]
-        Ah = A * dt
-        Phi = _identity(n) + Ah + Ah @ Ah / 2
-        q = self.params.accel_noise**2
-        Q = np.zeros((n, n))  # the white-acceleration blocks q [[dt^3/3, dt^2/2], [., dt]] I3
-        pp, pv, vv = q * dt**3 / 3, q * dt**2 / 2, q * dt
-        for i in range(3):
-            Q[i, i], Q[i, i + 3], Q[i + 3, i], Q[i + 3, i + 3] = pp, pv, pv, vv
-        self.x = np.concatenate([p_new, v_new, self.x[6:]])
-        self.P = Phi @ self.P @ Phi.T + Q
+        white acceleration noise on (p, v) (`predict_reference`, compiled)."""
+        self.x, self.P = ekf_kernels.predict(
+            self.x, self.P, self.gravity, self._drag_k(), dt, self._noise(dt)
+        )
 
     def _initialise(self) -> None:
         samples = self._init
@@ -176,22 +222,21 @@ class DragEKF:
             return True
         if t <= self.t:
             return False
-        x_saved, P_saved = self.x.copy(), self.P.copy()
+        x_saved, P_saved = self.x, self.P  # (the kernels make new arrays)
         self._propagate(t - self.t)
         innovation = measurement.position - self.x[:3]
         S = self.P[:3, :3] + self.R
-        d2 = float(innovation @ np.linalg.solve(S, innovation))
+        d2 = float(innovation.dot(_solve(S, innovation)))
+        if not math.isfinite(d2):
+            d2 = float(innovation @ np.linalg.solve(S, innovation))  # (raises if S is singular)
         self.innovation, self.mahalanobis2 = innovation, d2
         if d2 > self.params.gate_chi2:
             self.x, self.P = x_saved, P_saved  # refused: keep the state as it was
             self.rejected += 1
             self.rejected_in_a_row += 1
             return False
-        K = np.linalg.solve(S, self.P[:3, :]).T  # (6, 3) = P H^T S^-1
-        self.x = self.x + K @ innovation
-        I_KH = _identity(self.x.size).copy()
-        I_KH[:, :3] -= K
-        self.P = I_KH @ self.P @ I_KH.T + K @ self.R @ K.T  # Joseph form
+        gain_t = _solve(S, self.P[:3, :])  # (3, n) = (P H^T S^-1)^T
+        self.x, self.P = ekf_kernels.correct(self.x, self.P, gain_t, innovation, self.R)
         self._constrain()
         self.t = t
         self.n += 1
@@ -269,16 +314,9 @@ class DragEstimatingEKF(DragEKF):
         """The current estimate of k (the prior before the filter has started), 1/m."""
         return self.params.drag_k if self.x is None else float(self.x[6])
 
-    def _jacobian(self, speed_v: Array) -> Array:
-        """As `DragEKF._jacobian`, with k's column: d v' / d k = -|v| v."""
-        A = np.zeros((7, 7))
-        A[:6, :6] = super()._jacobian(speed_v)
-        A[3:6, 6] = -_norm(speed_v) * speed_v
-        return A
-
-    def _propagate(self, dt: float) -> None:
-        super()._propagate(dt)
-        self.P[6, 6] += self.params.drag_k_noise**2 * dt  # k's random walk
+    def _noise(self, dt: float) -> tuple[float, float, float, float]:
+        """As `DragEKF._noise`, with k's random walk over dt."""
+        return (*super()._noise(dt)[:3], self.params.drag_k_noise**2 * dt)
 
     def _with_k_prior(self, x: Array, P: Array) -> tuple[Array, Array]:
         x7 = np.concatenate([x, [self.params.drag_k]])

@@ -19,6 +19,7 @@ import numpy as np
 
 from ballcatch.ball import drag_constant
 from ballcatch.config import ScenarioConfig
+from ballcatch.estimation import ekf_kernels
 from ballcatch.estimation.ekf import DragEKF, DragEstimatingEKF, DragKParameters, EKFParameters
 from ballcatch.estimation.prediction import Array, BallPrediction
 from ballcatch.estimation.rls import PaperRLS
@@ -77,6 +78,8 @@ class ThrowEstimator:
             raise ValueError(
                 f"estimator: expected one of {', '.join(ALL_ESTIMATORS)}, got {estimator!r}"
             )
+        if self.estimator_name != "rls":
+            ekf_kernels.warm_up()  # before the throw, not at its trigger
         self.T_s = cfg.estimation.sample_period if sample_period is None else sample_period
         self.trigger = make_trigger(cfg)
         self.estimator: PaperRLS | DragEKF | None = None

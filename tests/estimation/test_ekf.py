@@ -22,6 +22,23 @@ def test_drag_prediction_matches_the_ode():
         pred.position(2.0)
 
 
+def test_drag_prediction_checks_its_range_as_the_comparisons_do():
+    """Every time inside [t0, t0 + horizon] (to 1e-12 s) is answered, any outside refused,
+    whatever the shape or layout; a NaN alone passes (np.any of the comparisons lets it)."""
+    pred = DragPrediction(0.3, np.array([0.5, 2.6, 1.5]), np.array([0.1, -4.5, 2.8]), G, K)
+    inside = np.linspace(0.3 - 1e-13, 2.8 + 1e-13, 12)
+    grid = inside.reshape(3, 4)
+    for t in (0.3, np.float64(1.0), inside, grid, grid.T, inside[::2], np.zeros(0) + 1.0):
+        P = pred.position(t)
+        assert P.shape == (*np.shape(t), 3)
+        np.testing.assert_array_equal(P, pred.position(np.array(t, order="C")))
+    assert pred.position(np.zeros(0)).shape == (0, 3)
+    assert np.isnan(pred.position(np.nan)).all()
+    for t in (0.2, 2.81, np.array([0.5, 3.0]), np.array([np.nan, 0.0]), np.array([0.0, np.nan])):
+        with pytest.raises(ValueError, match="covers"):
+            pred.position(t)
+
+
 def test_ekf_predictions_are_unbiased_and_their_covariance_is_honest(rng):
     """Over 60 noisy flights: the 0.5 s prediction from 100 ms of measurements scatters as its
     covariance says (normalised errors about unit variance), without bias; a drag-free model

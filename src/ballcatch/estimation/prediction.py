@@ -17,10 +17,17 @@ import numpy as np
 from numpy.typing import NDArray
 from scipy.optimize import brentq
 
+from ballcatch import kernels
+
 Array = NDArray[np.float64]
 
 #: Sampling step (s) used to bracket crossings before refining them with a root finder.
 _BRACKET_STEP = 0.01
+
+
+def _bounds(t: Array, empty: float) -> tuple[float, float]:
+    """The least and greatest of times t (n,) (NaN if one is), (empty, empty) if n = 0."""
+    return (t.min(), t.max()) if t.size else (empty, empty)
 
 
 class BallPrediction(ABC):
@@ -197,8 +204,6 @@ class DragPrediction(BallPrediction):
 
     # -- integration -------------------------------------------------------------------------
     def _integrate(self) -> tuple[Array, Array, Array]:
-        from ballcatch import kernels
-
         n = math.ceil(self.horizon / self.STEP)
         out = kernels.drag_flight(
             kernels.dense(self.p0),
@@ -244,16 +249,19 @@ class DragPrediction(BallPrediction):
         return self._covariances
 
     def state(self, t: Array | float) -> tuple[Array, Array, Array]:
-        from ballcatch import kernels
-
         times, ps, vs = self._lookup()
         t = np.asarray(t, dtype=float)
-        if np.any(t < self.t0 - 1e-12) or np.any(t > times[-1] + 1e-12):
-            raise ValueError(
-                f"t: the prediction covers [{self.t0:.3f}, {times[-1]:.3f}] s, got "
-                f"{np.min(t):.3f}..{np.max(t):.3f}"
-            )
-        flat = kernels.dense(t.reshape(-1))
+        flat = t.reshape(-1)
+        start, end = self.t0 - 1e-12, times[-1] + 1e-12
+        low, high = (float(t), float(t)) if t.ndim == 0 else _bounds(flat, start)
+        if not (start <= low and high <= end):  # (with a NaN: the comparisons decide)
+            if np.any(t < start) or np.any(t > end):
+                raise ValueError(
+                    f"t: the prediction covers [{self.t0:.3f}, {times[-1]:.3f}] s, got "
+                    f"{np.min(t):.3f}..{np.max(t):.3f}"
+                )
+        if not (flat.flags.c_contiguous and flat.flags.writeable):
+            flat = kernels.dense(flat)
         P, V, A = kernels.hermite_flight(
             flat, self.t0, self.STEP, ps, vs, self._gravity_c, self.drag_k
         )

@@ -23,7 +23,11 @@ import math
 from dataclasses import dataclass
 
 import numpy as np
-from numpy.linalg import _umath_linalg
+
+try:  # numpy's private gufunc module (numpy 1.x and 2.x); np.linalg.solve if it moves
+    from numpy.linalg import _umath_linalg
+except ImportError:  # pragma: no cover - another numpy
+    _umath_linalg = None
 
 from ballcatch.estimation import ekf_kernels
 from ballcatch.estimation.prediction import Array, DragPrediction
@@ -38,6 +42,8 @@ def _solve(S: Array, b: Array) -> Array:
     gufunc called directly (the same routine, hence the same bits, without the wrapper's few
     microseconds). A singular S gives NaNs here (the caller asks `np.linalg.solve` again, which
     raises)."""
+    if _umath_linalg is None:  # pragma: no cover - another numpy
+        return np.linalg.solve(S, b)
     gufunc = _umath_linalg.solve1 if b.ndim == 1 else _umath_linalg.solve
     return gufunc(S, b, signature="dd->d")
 

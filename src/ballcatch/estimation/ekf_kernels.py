@@ -18,7 +18,7 @@ import math
 import numba
 import numpy as np
 
-from ballcatch.control.plate_kernels import fma
+from ballcatch.fused import fma
 
 
 @numba.njit(cache=True)

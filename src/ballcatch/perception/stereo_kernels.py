@@ -15,22 +15,8 @@ import math
 
 import numba
 import numpy as np
-from llvmlite import ir
-from numba import types
-from numba.extending import intrinsic
 
-
-@intrinsic
-def fma(typingctx, a, b, c):
-    """a b + c rounded once (LLVM's fused multiply-add), as BLAS's kernels compute it."""
-    sig = types.float64(types.float64, types.float64, types.float64)
-
-    def codegen(context, builder, signature, args):
-        d = ir.DoubleType()
-        fn = builder.module.declare_intrinsic("llvm.fma", [d], ir.FunctionType(d, [d, d, d]))
-        return builder.call(fn, args)
-
-    return sig, codegen
+from ballcatch.fused import fma
 
 
 @numba.njit(cache=True, error_model="numpy")  # x / 0 is inf or NaN, as in numpy

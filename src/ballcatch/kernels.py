@@ -412,6 +412,8 @@ def warm_up() -> None:
     hermite_flight(np.zeros(1), 0.0, 0.02, table[:, :3].copy(), table[:, 3:].copy(),
                    np.array([0.0, 0.0, -9.81]), 0.02)  # fmt: skip
     quintic_coefficients(1.0, 1.0, 1.0, 1.0, 1.0, *np.zeros((6, 6)))
+    safety_flags(np.zeros((6, 6)), np.zeros((7, 6)), np.zeros(6, dtype=np.int64), 0.001, 0.1,
+                 np.zeros(3), np.eye(3), np.zeros(3), 0.1, np.zeros(4))  # fmt: skip
     _WARM = True
 
 
@@ -432,3 +434,64 @@ def quintic_coefficients(T, T2, T3, T4, T5, p0, v0, a0, p1, v1, a1):
         k[4, j] = (-15.0 * dp + 7.0 * dv * T - da * T2) / T4
         k[5, j] = (6.0 * dp - 3.0 * dv * T + 0.5 * da * T2) / T5
     return k
+
+
+#: `safety_flags`' bits: which of the safety supervisor's checks may have seen a violation.
+SAFETY_RANGE, SAFETY_SPEED, SAFETY_TORQUE, SAFETY_WORKSPACE = 1, 2, 4, 8
+
+
+@numba.njit(cache=True)
+def safety_flags(rows, limits, periods, dt, longest, p, R, wrist, d6, shape):
+    """The safety supervisor's per-period checks on floats, with the comparisons of its float
+    checks (`ballcatch.control.safety`; NaN compares false, |-0.0| = 0.0): which of them saw
+    something (`SAFETY_RANGE` | `SAFETY_SPEED` | `SAFETY_TORQUE` | `SAFETY_WORKSPACE`; 0:
+    nothing), the events themselves left to the float checks.
+
+    Args:
+        rows: (6, n) q_d, qd_d, q, qd (rad, rad/s; commanded, then measured), the torque sent
+            and the torque demanded (N m).
+        limits: (7, n) commanded lower and upper range, measured lower and upper range (rad),
+            speed limit (rad/s), torque sent's limit, torque limit (N m).
+        periods: (n,) int64, each joint's consecutive periods of demanded torque beyond its
+            limit: updated in place.
+        dt, longest: the control period and the saturation time allowed, s.
+        p, R, wrist: the plate centre (3,) m, its rotation (3, 3), the wrist centre (3,) m.
+        d6: the wrist centre's distance behind the plate along its z axis, m, or NaN: with a
+            number the wrist centre is ``p - d6 R[:, 2]`` (`AnalyticKinematics.wrist_points`'
+            operations) and ``wrist`` is not read.
+        shape: plate radius, floor margin, keep-out radius and height, m (4,).
+
+    The workspace is flagged with a slack (1e-6 m above the floor margin, 1e-9 of the keep-out
+    radius): its float check computes the rim with Python's ``**`` and the radius with
+    Python's hypot, which may differ from these in the last bit; the slack only sends a period
+    near a limit to that check, which decides.
+    """
+    n = limits.shape[1]
+    flags = 0
+    for j in range(n):
+        if rows[0, j] < limits[0, j] or rows[0, j] > limits[1, j]:
+            flags |= SAFETY_RANGE
+        if rows[2, j] < limits[2, j] or rows[2, j] > limits[3, j]:
+            flags |= SAFETY_RANGE
+        if abs(rows[1, j]) > limits[4, j] or abs(rows[3, j]) > limits[4, j]:
+            flags |= SAFETY_SPEED
+        if abs(rows[4, j]) > limits[5, j]:
+            flags |= SAFETY_TORQUE
+        periods[j] = periods[j] + 1 if abs(rows[5, j]) > limits[6, j] else 0
+        if periods[j] * dt > longest:
+            flags |= SAFETY_TORQUE
+    if math.isnan(d6):
+        wx, wy, wz = wrist[0], wrist[1], wrist[2]
+    else:
+        wx, wy, wz = p[0] - d6 * R[0, 2], p[1] - d6 * R[1, 2], p[2] - d6 * R[2, 2]
+    tilt = 1.0 - R[2, 2] * R[2, 2]
+    rim = p[2] - shape[0] * math.sqrt(tilt if tilt > 0.0 else 0.0)
+    floor = shape[1] + 1e-6
+    if rim < floor or wz < floor:
+        flags |= SAFETY_WORKSPACE
+    reach = shape[2] * (1.0 + 1e-9)
+    if math.hypot(p[0], p[1]) < reach and p[2] < shape[3]:
+        flags |= SAFETY_WORKSPACE
+    if math.hypot(wx, wy) < reach and wz < shape[3]:
+        flags |= SAFETY_WORKSPACE
+    return flags

@@ -314,3 +314,81 @@ def test_the_joint_checks_on_floats_find_the_first_joint_numpy_would(rng):
             signed = float(np.copysign(limits[j], values[j]))
             assert (event.quantity, event.value) == (f"joint{j + 1}", values[j])
             assert event.limit == signed
+
+
+def _special(rng, values, limits):
+    """``values`` with some entries set to NaN, signed zeros or exactly +-their limits."""
+    values = values.copy()
+    for j in rng.choice(len(values), size=rng.integers(0, 3), replace=False):
+        values[j] = rng.choice([np.nan, 0.0, -0.0, limits[j], -limits[j], np.inf])
+    return values
+
+
+def test_the_compiled_flags_send_every_violation_to_the_float_checks(robot, setup, rng):
+    """`kernels.safety_flags` leaves out only checks whose float checks find nothing: the
+    events of the flagged checks are those of all of them, and the saturation counts follow
+    the float update's (NaN and signed zeros included)."""
+    from ballcatch.kernels import SAFETY_RANGE, SAFETY_SPEED, SAFETY_TORQUE, SAFETY_WORKSPACE
+
+    every = SAFETY_RANGE | SAFETY_SPEED | SAFETY_TORQUE | SAFETY_WORKSPACE
+    low, high = robot.joint_limits[:, 0], robot.joint_limits[:, 1]
+    flagged = 0
+    for k in range(400):
+        q = rng.uniform(low - 0.1, high + 0.1)
+        # the workspace's limits at the pose's own values now and then: its boundary cases
+        p, R = robot.fk(q)
+        wrist = robot.wrist_points(q)
+        rim = p[2] - robot.plate_radius * np.sqrt(max(0.0, 1.0 - R[2, 2] ** 2))
+        floor = rng.choice([rim, wrist[2], np.nextafter(rim, -1), rng.uniform(0.0, 0.5)])
+        floor = floor if floor >= 0.0 else 0.1
+        radius = rng.choice([np.hypot(p[0], p[1]), np.hypot(wrist[0], wrist[1]), 0.2])
+        height = rng.choice([p[2], wrist[2], np.nextafter(p[2], 9), 0.6])
+        height = height if height >= 0.0 else 0.6
+        sup = supervisor(robot, setup, floor_margin=float(floor), keep_out_radius=float(radius),
+                         keep_out_height=float(height), saturation_time=0.003)  # fmt: skip
+        ref = supervisor(robot, setup, floor_margin=float(floor), keep_out_radius=float(radius),
+                         keep_out_height=float(height), saturation_time=0.003)  # fmt: skip
+        for period in range(5):
+            t = 0.001 * (5 * k + period)
+            q_d = _special(rng, rng.uniform(low - 0.05, high + 0.05), high)
+            speed = robot.velocity_limits
+            qd_d = _special(rng, rng.uniform(-1.2, 1.2, 6) * speed, speed)
+            qd = _special(rng, rng.uniform(-1.2, 1.2, 6) * speed, speed)
+            torque = robot.torque_limits
+            tau = _special(rng, rng.uniform(-1.1, 1.1, 6) * torque, torque)
+            demanded = _special(rng, tau * rng.choice([1.0, 1.5]), torque)
+            s = sensors(t, _special(rng, q, high), qd)
+            flags = sup._flags(s, q_d, qd_d, tau, demanded)
+            ref._count_saturation(demanded.tolist())
+            assert sup._saturated_periods.tolist() == ref._saturated_periods.tolist()
+            events = sup._flagged(t, flags, s, q_d, qd_d, tau, demanded) if flags else []
+            assert events == ref._flagged(t, every, s, q_d, qd_d, tau, demanded)
+            flagged += flags != 0
+    assert 0 < flagged < 2000
+
+
+def test_the_compiled_wrist_centre_is_the_solvers(robot, rng):
+    """The wrist centre `kernels.safety_flags` takes from the plate's pose has the analytic
+    solver's `wrist_points` height, to the bit (seen through the keep-out flag with the
+    keep-out's height at it and one step above it)."""
+    from ballcatch import kernels
+
+    limits = np.full((7, 6), np.inf)
+    limits[0], limits[2] = -np.inf, -np.inf
+    d6 = robot.kinematics.geometry.d6
+    tested = 0
+    for _ in range(300):
+        q = rng.uniform(robot.joint_limits[:, 0], robot.joint_limits[:, 1])
+        p, R = robot.fk(q)
+        height = robot.wrist_points(q)[2]
+        if p[2] <= np.nextafter(height, 9):  # the plate itself would be flagged
+            continue
+        flags = []
+        for top in (height, np.nextafter(height, 9)):
+            shape = np.array([0.0, -np.inf, np.inf, top])
+            periods = np.zeros(6, dtype=np.int64)
+            flags.append(kernels.safety_flags(np.zeros((6, 6)), limits, periods, 0.001, 1.0,
+                                              p, R, p, d6, shape))  # fmt: skip
+        assert flags == [0, kernels.SAFETY_WORKSPACE]
+        tested += 1
+    assert tested > 50

@@ -35,10 +35,13 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from ballcatch import kernels
 from ballcatch.config import SafetyConfig
 from ballcatch.control.joint_controller import ControlOutput, JointController
+from ballcatch.kernels import SAFETY_RANGE, SAFETY_SPEED, SAFETY_TORQUE, SAFETY_WORKSPACE
 from ballcatch.robot import JOINT_NAMES, Robot
 from ballcatch.robot.kinematics import Array
+from ballcatch.robot.solver import AnalyticKinematics
 from ballcatch.sensors import RobotSensors
 
 #: The supervisor's checks, in the order they are evaluated within a control period.
@@ -241,7 +244,20 @@ class SafetySupervisor:
         self._torque = robot.torque_limits.tolist()
         self._torque_sent = (robot.torque_limits * (1.0 + 1e-9)).tolist()
         self._dt = 1.0 / controller.cfg.rate_hz
-        self._saturated_periods = [0] * robot.n_joints
+        self._longest = cfg.saturation_time + 1e-12  # s, the demanded torque's longest saturation
+        self._saturated_periods = np.zeros(robot.n_joints, dtype=np.int64)
+        # the same limits as rows of one array, and the plate's and keep-out's sizes, for the
+        # compiled form of the checks (`kernels.safety_flags`)
+        self._limits = np.array([*self._commanded_range, *self._measured_range, self._speed,
+                                 self._torque_sent, self._torque])  # fmt: skip
+        self._rows_shape = (6, robot.n_joints)
+        self._shape = np.array(
+            [robot.plate_radius, cfg.floor_margin, cfg.keep_out_radius, cfg.keep_out_height]
+        )
+        # the analytic solver's wrist centre is a step back from the plate's pose: the kernel
+        # takes it from there (the same operations) instead of a second fk and numpy's
+        kinematics = robot.kinematics
+        self._d6 = kinematics.geometry.d6 if type(kinematics) is AnalyticKinematics else math.nan
         self._last_arrival = -math.inf
         self._armed_since: float | None = None
         self.link_lost_at: float | None = None  # s, when the link was reported lost
@@ -322,40 +338,68 @@ class SafetySupervisor:
         expecting: bool,
     ) -> list[SafetyEvent]:
         """Every check of `CHECKS` but the link's: the violations of this period (at most one
-        per check, each counted)."""
+        per check, each counted). The compiled flags (`kernels.safety_flags`) say which checks
+        saw something; only those run their float checks, which make the events."""
         t = sensors.t
-        events: list[SafetyEvent] = []
-        event = _joint_outside(t, "commanded", _floats(q_d), *self._commanded_range)
-        if event is None:
-            event = _joint_outside(t, "measured", _floats(sensors.q), *self._measured_range)
-        events.append(event)
-        event = _joint_over(t, "joint_speed", "commanded", _floats(qd_d), self._speed)
-        if event is None:
-            event = _joint_over(t, "joint_speed", "measured", _floats(sensors.qd), self._speed)
-        events.append(event)
-        events.append(self._torque_check(t, output))
-        events.extend(self._workspace(t, sensors.q))
-        events.append(self._measurements(t, expecting))
-        found = []
-        for event in events:
-            if event is not None:
-                self.counts[event.kind] += 1
-                found.append(event)
+        demanded = output.demanded if output.demanded is not None else output.tau
+        flags = self._flags(sensors, q_d, qd_d, output.tau, demanded)
+        if flags is None:  # inputs the kernel does not take: every float check
+            self._count_saturation(_floats(demanded))
+            flags = SAFETY_RANGE | SAFETY_SPEED | SAFETY_TORQUE | SAFETY_WORKSPACE
+        found = self._flagged(t, flags, sensors, q_d, qd_d, output.tau, demanded) if flags else []
+        event = self._measurements(t, expecting)
+        if event is not None:
+            found.append(event)
+        for event in found:
+            self.counts[event.kind] += 1
         return found
 
-    def _torque_check(self, t: float, output: ControlOutput) -> SafetyEvent | None:
-        event = _joint_over(t, "torque", "commanded", _floats(output.tau), self._torque_sent)
-        demanded = _floats(output.demanded if output.demanded is not None else output.tau)
-        self._saturated_periods = [
-            periods + 1 if abs(value) > limit else 0
-            for periods, value, limit in zip(
-                self._saturated_periods, demanded, self._torque, strict=True
-            )
-        ]
+    def _flagged(self, t: float, flags: int, sensors: RobotSensors, q_d: Array, qd_d: Array,
+                 tau: Array, demanded: Array) -> list[SafetyEvent]:  # fmt: skip
+        """The events of the checks ``flags`` names (`kernels.safety_flags`), from their float
+        checks, in the order of `CHECKS`."""
+        events: list[SafetyEvent | None] = []
+        if flags & SAFETY_RANGE:
+            event = _joint_outside(t, "commanded", _floats(q_d), *self._commanded_range)
+            if event is None:
+                event = _joint_outside(t, "measured", _floats(sensors.q), *self._measured_range)
+            events.append(event)
+        if flags & SAFETY_SPEED:
+            event = _joint_over(t, "joint_speed", "commanded", _floats(qd_d), self._speed)
+            if event is None:
+                event = _joint_over(t, "joint_speed", "measured", _floats(sensors.qd), self._speed)
+            events.append(event)
+        if flags & SAFETY_TORQUE:
+            events.append(self._torque_check(t, tau, _floats(demanded)))
+        if flags & SAFETY_WORKSPACE:
+            events.extend(self._workspace(t, sensors.q))
+        return [event for event in events if event is not None]
+
+    def _flags(self, sensors: RobotSensors, q_d: Array, qd_d: Array, tau: Array, demanded: Array):
+        """`kernels.safety_flags` of this period (the saturation counts updated), or None if
+        the joint vectors do not make one (6, n_joints) array of floats."""
+        rows = np.array((q_d, qd_d, sensors.q, sensors.qd, tau, demanded), dtype=float)
+        if rows.shape != self._rows_shape:
+            return None
+        p, R = self.robot.fk(sensors.q)  # (while balancing, the balancer asked: the memo answers)
+        wrist = p
+        if self._d6 != self._d6:  # NaN: not the analytic solver
+            wrist = np.asarray(self.robot.wrist_points(sensors.q), dtype=float).reshape(3)
+        return kernels.safety_flags(rows, self._limits, self._saturated_periods, self._dt,
+                                    self._longest, p, R, wrist, self._d6, self._shape)  # fmt: skip
+
+    def _count_saturation(self, demanded: list[float]) -> None:
+        """Each joint's consecutive periods of demanded torque beyond its limit, updated."""
+        for j, (value, limit) in enumerate(zip(demanded, self._torque, strict=True)):
+            self._saturated_periods[j] = self._saturated_periods[j] + 1 if abs(value) > limit else 0
+
+    def _torque_check(self, t: float, tau: Array, demanded: list[float]) -> SafetyEvent | None:
+        """``torque``: the torque sent beyond its limit, else a joint's demanded torque beyond
+        its limit for longer than the saturation time (the counts already updated)."""
+        event = _joint_over(t, "torque", "commanded", _floats(tau), self._torque_sent)
         if event is None:
-            longest = self.cfg.saturation_time + 1e-12
-            for j, periods in enumerate(self._saturated_periods):
-                if periods * self._dt > longest:
+            for j, periods in enumerate(self._saturated_periods.tolist()):
+                if periods * self._dt > self._longest:
                     return SafetyEvent(t, "torque", "commanded", JOINT_NAMES[j], demanded[j],
                                        math.copysign(self._torque[j], demanded[j]))  # fmt: skip
         return event

@@ -495,3 +495,39 @@ def safety_flags(rows, limits, periods, dt, longest, p, R, wrist, d6, shape):
     if math.hypot(wx, wy) < reach and wz < shape[3]:
         flags |= SAFETY_WORKSPACE
     return flags
+
+
+@numba.njit(cache=True)
+def computed_torque(law, q_d, qd_d, q, qd, feedforward, smooth, count):
+    """The joint controller's control law on (n,) floats with numpy's element-wise operations
+    in their order (`JointController.torque_reference`): tau = kp (q_d - q) + kd (qd_d - qd),
+    plus the feed-forward, plus friction times ``smooth`` (tanh(qd_d / eps), numpy's: its
+    tanh is not libm's), then the torque sent clamped to the limits as np.minimum(np.maximum(
+    tau, low), high) (NaN stays NaN; the limits are not zeros).
+
+    Args:
+        law: (5, n) kp (N m/rad), kd (N m s/rad), the friction f_c, the lower and upper torque
+            limits (N m).
+        count: (n,) int64 saturated periods per joint, incremented in place.
+
+    Returns:
+        (tau (n,), sent (n,), saturated (n,) bool): demanded and sent torques, N m, and
+        where they differ.
+    """
+    n = q_d.shape[0]
+    tau = np.empty(n)
+    sent = np.empty(n)
+    saturated = np.empty(n, dtype=np.bool_)
+    for j in range(n):
+        value = law[0, j] * (q_d[j] - q[j]) + law[1, j] * (qd_d[j] - qd[j])
+        value = value + feedforward[j]
+        value = value + law[2, j] * smooth[j]
+        clamped = value
+        if value < law[3, j]:
+            clamped = law[3, j]
+        if clamped > law[4, j]:
+            clamped = law[4, j]
+        tau[j], sent[j] = value, clamped
+        saturated[j] = clamped != value
+        count[j] += saturated[j]
+    return tau, sent, saturated

@@ -51,3 +51,37 @@ def test_gains_from_bandwidth():
     gains = PDGains.from_bandwidth(np.array([2.0, 0.5]), 10.0, 0.7)
     np.testing.assert_allclose(gains.kp, [200.0, 50.0])
     np.testing.assert_allclose(gains.kd, [28.0, 7.0])
+
+
+def test_the_compiled_control_law_is_the_numpy_one_bit_for_bit(robot):
+    """`JointController.torque` (`kernels.computed_torque` around the model's inverse
+    dynamics) gives `torque_reference`'s torques, saturation flags and counts to the bit, NaN,
+    signed zeros and saturated joints included."""
+    from ballcatch.sensors import RobotSensors
+
+    cfg = ScenarioConfig()
+    dynamics = DynamicsModel.from_config(robot, cfg, np.random.default_rng(3))
+    compiled = JointController(robot, dynamics, cfg.controller)
+    reference = JointController(robot, dynamics, cfg.controller)
+    assert compiled._compiled is not None
+    rng = np.random.default_rng(7)
+    low, high = robot.joint_limits[:, 0], robot.joint_limits[:, 1]
+    for k in range(2000):
+        q_d = rng.uniform(low, high)
+        qd_d = rng.normal(size=6) * rng.choice([0.001, 0.1, 2.0])
+        qdd_d = rng.normal(size=6) * rng.choice([0.1, 10.0, 300.0])
+        q = q_d + rng.normal(size=6) * rng.choice([1e-4, 0.05, 1.0])
+        qd = qd_d + rng.normal(size=6) * 0.1
+        for v in (q_d, qd_d, q, qd):
+            if k % 7 == 0:
+                v[rng.integers(6)] = rng.choice([0.0, -0.0, np.nan])
+        reading = np.concatenate([q, qd])
+        s = RobotSensors(t=0.0, q=reading[:6], qd=reading[6:], force=np.zeros(3),
+                         torque=np.zeros(3))  # fmt: skip
+        got = compiled.torque(s, q_d, qd_d, qdd_d)
+        want = reference.torque_reference(s, q_d, qd_d, qdd_d)
+        for a, b in ((got.tau, want.tau), (got.demanded, want.demanded)):
+            assert a.dtype == b.dtype and a.tobytes() == b.tobytes()
+        assert got.saturated.tolist() == want.saturated.tolist()
+    assert compiled.saturation_count.tolist() == reference.saturation_count.tolist()
+    assert compiled.saturation_count.sum() > 0

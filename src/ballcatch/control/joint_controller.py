@@ -19,6 +19,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from ballcatch import kernels
 from ballcatch.config import ControllerConfig
 from ballcatch.control.trajectory import JointTrajectory, check_joint_limits
 from ballcatch.robot import DynamicsModel, Robot
@@ -84,8 +85,15 @@ class JointController:
             if cfg.friction_compensation
             else None
         )
-        self.saturation_count = np.zeros(robot.n_joints, dtype=int)
+        self.saturation_count = np.zeros(robot.n_joints, dtype=np.int64)
         self._torque_range = -robot.torque_limits, robot.torque_limits.copy()
+        self._shape = (robot.n_joints,)
+        # the gains, friction and limits as rows for the compiled control law (both terms
+        # on: the default), else None: the numpy form
+        self._compiled = None
+        if cfg.feedforward and self.friction is not None:
+            rows = (self.gains.kp, self.gains.kd, self.friction, *self._torque_range)
+            self._compiled = np.array(rows, dtype=float)
 
     def set_trajectory(self, trajectory: JointTrajectory, q_now: Array | None = None) -> None:
         """Track ``trajectory`` from now on; refuse it before anything moves if it leaves the
@@ -101,7 +109,23 @@ class JointController:
 
     def torque(self, sensors: RobotSensors, q_d: Array, qd_d: Array, qdd_d: Array) -> ControlOutput:
         """Torques that track the desired state (q_d, qd_d, qdd_d), each (n_joints,), from the
-        sensor reading: the control law of the module docstring, saturated at the limits."""
+        sensor reading: the control law of the module docstring, saturated at the limits
+        (`torque_reference`'s numbers; with the feed-forward and the friction term on float
+        vectors, computed by `kernels.computed_torque`)."""
+        q, qd = sensors.q, sensors.qd
+        if self._compiled is None or not _dense(self._shape, q_d, qd_d, qdd_d, q, qd):
+            return self.torque_reference(sensors, q_d, qd_d, qdd_d)
+        feedforward = self.dynamics.inverse_dynamics_view(q_d, qd_d, qdd_d)
+        smooth = np.tanh(qd_d / self.cfg.friction_smoothing)
+        tau, sent, saturated = kernels.computed_torque(self._compiled, q_d, qd_d, q, qd,
+                                                       feedforward, smooth,
+                                                       self.saturation_count)  # fmt: skip
+        return ControlOutput(tau=sent, saturated=saturated, demanded=tau)
+
+    def torque_reference(
+        self, sensors: RobotSensors, q_d: Array, qd_d: Array, qdd_d: Array
+    ) -> ControlOutput:
+        """`torque` in numpy: the reference the compiled form is held to."""
         tau = self.gains.kp * (q_d - sensors.q) + self.gains.kd * (qd_d - sensors.qd)
         if self.cfg.feedforward:
             tau += self.dynamics.inverse_dynamics(q_d, qd_d, qdd_d)
@@ -112,3 +136,15 @@ class JointController:
         saturated = sent != tau
         self.saturation_count += saturated
         return ControlOutput(tau=sent, saturated=saturated, demanded=tau)
+
+
+def _dense(shape: tuple[int, ...], *vectors) -> bool:
+    """Whether every one of ``vectors`` is a float64 ndarray of ``shape`` (what the compiled
+    control law takes)."""
+    for v in vectors:
+        if type(v) is not np.ndarray or v.dtype is not _FLOAT or v.shape != shape:
+            return False
+    return True
+
+
+_FLOAT = np.dtype(np.float64)

@@ -123,10 +123,17 @@ class DynamicsModel:
         Args:
             q, qd, qdd: (6,) joint positions (rad), velocities (rad/s), accelerations (rad/s^2).
         """
-        self._set_state(q, qd)
-        self.data.qacc[:] = qdd
-        mujoco.mj_inverse(self.model, self.data)
-        return self.data.qfrc_inverse.copy()
+        return self.inverse_dynamics_view(q, qd, qdd).copy()
+
+    def inverse_dynamics_view(self, q: Array, qd: Array, qdd: Array) -> Array:
+        """`inverse_dynamics` without the copy: the model's own (6,) array of the result,
+        which the next call overwrites (read it before)."""
+        data = self.data
+        data.qpos[:] = q
+        data.qvel[:] = qd
+        data.qacc[:] = qdd
+        mujoco.mj_inverse(self.model, data)
+        return data.qfrc_inverse
 
     def bias(self, q: Array, qd: Array) -> Array:
         """Bias torques C(q, qd) qd + g(q) + D qd, (6,), N m: the torques needed for zero

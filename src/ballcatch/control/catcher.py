@@ -116,6 +116,8 @@ class Catcher:
         self._busy_until = -np.inf  # ``measured``: the planner computes until then
         self._notified: set[float] = set()
         self._link_lost = False
+        # the plan in force last seen, its catching contact's time and its rebounds
+        self._known_plan: tuple = (None, None, ())
 
     # ---- inputs --------------------------------------------------------------------------
     def on_measurement(self, measurement: BallMeasurement) -> None:
@@ -154,26 +156,37 @@ class Catcher:
         """One control period: decide, then the torques for the (balanced) reference, through
         the safety supervisor (after a trip: its protective stop's torques)."""
         t = sensors.t
-        self.balancer.observe_mount(sensors)
+        balancer = self.balancer
+        balancer.observe_mount(sensors)
         if self.safety.tripped:
             return self.safety.stop_output(sensors)
         self._decide(t)
         q_d, qd_d, qdd_d = self.reference(t)
-        plan = self.record.plan
+        t_c = self._catch_time()  # (only planning, in _decide, adopts another plan)
         # balancing from the catching contact of the plan in force, and once the ball has
         # pressed on the plate, for good (through a bounce and the re-catch of its rebound)
-        due = plan is not None and plan.t_c is not None and t >= plan.t_c
-        if due or self.balancer.first_estimate is not None:
-            bounces = len(self.balancer.bounces)
-            q_d, qd_d = self.balancer.offsets(t, sensors, q_d, qd_d, qdd_d)
+        if (t_c is not None and t >= t_c) or balancer.first_estimate is not None:
+            bounces = len(balancer.bounces)
+            q_d, qd_d = balancer.offsets(t, sensors, q_d, qd_d, qdd_d)
             if self.record.balancing_from is None:
-                self.record.balancing_from = self.balancer.first_estimate
-            if len(self.balancer.bounces) > bounces:
-                self._on_bounce(self.balancer.bounces[-1])
-            elif self._recatch is not None and not self.balancer.airborne:
+                self.record.balancing_from = balancer.first_estimate
+            if len(balancer.bounces) > bounces:
+                self._on_bounce(balancer.bounces[-1])
+            elif self._recatch is not None and not balancer.airborne:
                 self._recatch = None  # landed again before a re-catch was found
         output = self.controller.torque(sensors, q_d, qd_d, qdd_d)
-        return self.safety.supervise(sensors, q_d, qd_d, output, self._expecting_measurements(t))
+        # `_expecting_measurements`, from the catching contact found above
+        expecting = t_c is not None and t < t_c and balancer.first_estimate is None
+        return self.safety.supervise(sensors, q_d, qd_d, output, expecting)
+
+    def _catch_time(self) -> float | None:
+        """The catching contact's time of the plan in force (``plan.t_c``), s, or None: kept
+        per plan (a plan does not change)."""
+        plan = self.record.plan
+        known = self._known_plan
+        if known[0] is not plan:
+            known = self._known_plan = (plan, None if plan is None else plan.t_c, _rebounds(plan))
+        return known[1]
 
     def _expecting_measurements(self, t: float) -> bool:
         """Whether the catch in flight needs ball measurements now: a plan in force, before
@@ -216,7 +229,8 @@ class Catcher:
                 return
             self._retry(t)
             return
-        for contact in plan.rebounds():  # tell the estimator of every rebound at once
+        self._catch_time()
+        for contact in self._known_plan[2]:  # tell the estimator of every rebound at once
             settled = (contact.t_out if contact.t_out is not None else contact.t) + c.impact_settle
             if t < settled:
                 break
@@ -380,3 +394,8 @@ class Catcher:
             status = "kept"
         record.decisions.append((t, kind, strategy, status))
         return new
+
+
+def _rebounds(plan: CatchPlan | None) -> tuple:
+    """``plan.rebounds()`` (() for no plan)."""
+    return () if plan is None else plan.rebounds()

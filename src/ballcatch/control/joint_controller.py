@@ -142,7 +142,9 @@ def _dense(shape: tuple[int, ...], *vectors) -> bool:
     """Whether every one of ``vectors`` is a float64 ndarray of ``shape`` (what the compiled
     control law takes)."""
     for v in vectors:
-        if type(v) is not np.ndarray or v.dtype is not _FLOAT or v.shape != shape:
+        if type(v) is not np.ndarray or v.shape != shape:
+            return False
+        if v.dtype is not _FLOAT and v.dtype != _FLOAT:  # (a float64 dtype need not be numpy's own)
             return False
     return True
 

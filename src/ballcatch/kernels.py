@@ -414,6 +414,9 @@ def warm_up() -> None:
     quintic_coefficients(1.0, 1.0, 1.0, 1.0, 1.0, *np.zeros((6, 6)))
     safety_flags(np.zeros((6, 6)), np.zeros((7, 6)), np.zeros(6, dtype=np.int64), 0.001, 0.1,
                  np.zeros(3), np.eye(3), np.zeros(3), 0.1, np.zeros(4))  # fmt: skip
+    z6 = np.zeros(6)
+    computed_torque(np.ones((5, 6)), z6, z6, z6, z6, z6, z6, np.zeros(6, dtype=np.int64))
+    quintic_state(0.0, np.zeros((6, 6)))
     _WARM = True
 
 
@@ -531,3 +534,45 @@ def computed_torque(law, q_d, qd_d, q, qd, feedforward, smooth, count):
         saturated[j] = clamped != value
         count[j] += saturated[j]
     return tau, sent, saturated
+
+
+@numba.extending.intrinsic
+def _fma(typingctx, a, b, c):
+    """a b + c rounded once (LLVM's fused multiply-add), as OpenBLAS's dgemm kernels sum (the
+    same intrinsic as `ballcatch.control.plate_kernels.fma`)."""
+    from llvmlite import ir
+
+    sig = numba.types.float64(numba.types.float64, numba.types.float64, numba.types.float64)
+
+    def codegen(context, builder, signature, args):
+        d = ir.DoubleType()
+        fn = builder.module.declare_intrinsic("llvm.fma", [d], ir.FunctionType(d, [d, d, d]))
+        return builder.call(fn, args)
+
+    return sig, codegen
+
+
+@numba.njit(cache=True)
+def quintic_state(s, k):
+    """`QuinticSegment.evaluate`'s product ``basis @ k`` at the local time s (s) inside the
+    segment: rows (3, n) position, velocity, acceleration, the basis entries computed as the
+    numpy form computes them and each sum as OpenBLAS's dgemm sums it for these shapes (fused
+    multiply-adds j = 0..5 from zero; `ballcatch.planning.quintic` checks once that numpy's
+    matmul agrees before using it). ``k``: (6, n) C-contiguous coefficients."""
+    s2, s3 = s * s, s * s * s
+    basis = np.empty((3, 6))
+    basis[0, 0], basis[0, 1], basis[0, 2] = 1.0, s, s2
+    basis[0, 3], basis[0, 4], basis[0, 5] = s3, s3 * s, s3 * s2
+    basis[1, 0], basis[1, 1], basis[1, 2] = 0.0, 1.0, 2.0 * s
+    basis[1, 3], basis[1, 4], basis[1, 5] = 3.0 * s2, 4.0 * s3, 5.0 * s3 * s
+    basis[2, 0], basis[2, 1], basis[2, 2] = 0.0, 0.0, 2.0
+    basis[2, 3], basis[2, 4], basis[2, 5] = 6.0 * s, 12.0 * s2, 20.0 * s3
+    n = k.shape[1]
+    out = np.empty((3, n))
+    for i in range(3):
+        for j in range(n):
+            acc = _fma(basis[i, 0], k[0, j], 0.0)
+            for m in range(1, 6):
+                acc = _fma(basis[i, m], k[m, j], acc)
+            out[i, j] = acc
+    return out

@@ -69,3 +69,25 @@ def test_the_compiled_coefficients_are_the_numpy_references_to_the_bit(rng):
     assert quintic_coefficients(0.5, 0.0, 0.0, 0.0, [1.0], 0.0, 0.0).shape == (6, 1)
     with pytest.raises(ValueError, match="duration"):
         quintic_coefficients(0.0, *states)
+
+
+def test_the_compiled_evaluation_is_numpys_to_the_bit(rng):
+    """A segment's scalar evaluation inside it (`kernels.quintic_state`) gives the numpy
+    form's bits (basis @ coefficients through numpy's BLAS) where that BLAS sums with fused
+    multiply-adds, as checked once at first use; within 1e-12 otherwise."""
+    from ballcatch.planning.quintic import _blas_sums_as_fma
+
+    exact = _blas_sums_as_fma()
+    for k in range(3000):
+        T = float(rng.uniform(1e-3, 1.0))
+        scale = rng.choice([1e-3, 1.0, 30.0])
+        start, end = (tuple(rng.normal(size=6) * scale for _ in range(3)) for _ in range(2))
+        seg = QuinticSegment.between(0.3, 0.3 + T, start, end)
+        t = 0.3 + T * float(rng.choice([0.0, 1.0, rng.uniform()]))
+        s = min(max(t - seg.t0, 0.0), seg.t1 - seg.t0)
+        got, want = seg.evaluate(t), seg._evaluate_basis(s, t - seg.t0 - s)
+        for a, b in zip(got, want, strict=True):
+            if exact:
+                assert a.tobytes() == b.tobytes()
+            else:
+                np.testing.assert_allclose(a, b, rtol=1e-12, atol=1e-12 * scale)

@@ -7,10 +7,13 @@ gets its own polynomial ``p(t) = k5 s^5 + ... + k1 s + k0`` in the local time ``
 
 from __future__ import annotations
 
+import functools
 from dataclasses import dataclass
 
 import numpy as np
 from numpy.typing import NDArray
+
+from ballcatch import kernels
 
 Array = NDArray[np.float64]
 
@@ -100,6 +103,18 @@ class QuinticSegment:
         """Segment from ``start = (p, v, a)`` at t0 to ``end = (p, v, a)`` at t1."""
         return cls(float(t0), float(t1), quintic_coefficients(t1 - t0, *start, *end))
 
+    @functools.cached_property
+    def _compiled(self) -> bool:
+        """Whether `kernels.quintic_state` takes the coefficients (dense (6, n) floats)."""
+        k = self.coefficients
+        return (
+            type(k) is np.ndarray
+            and k.dtype == np.float64
+            and k.ndim == 2
+            and k.shape[0] == 6
+            and k.flags.c_contiguous
+        )
+
     @property
     def dimension(self) -> int:
         return self.coefficients.shape[1]
@@ -132,6 +147,15 @@ class QuinticSegment:
         """`evaluate` for one time: the controller's hot path (a few microseconds)."""
         local = t - self.t0
         s = min(max(local, 0.0), self.t1 - self.t0)
+        outside = local - s
+        if not outside and self._compiled and _blas_sums_as_fma():
+            p, v, a = kernels.quintic_state(s, self.coefficients)
+            return p, v, a
+        return self._evaluate_basis(s, outside)
+
+    def _evaluate_basis(self, s: float, outside: float) -> tuple[Array, Array, Array]:
+        """`_evaluate_scalar` in numpy at the local time s (s) clamped to the segment and
+        the time ``outside`` (s) it is beyond an end."""
         s2, s3 = s * s, s * s * s
         basis = np.array(
             [
@@ -141,8 +165,23 @@ class QuinticSegment:
             ]
         )
         p, v, a = basis @ self.coefficients
-        outside = local - s
         if outside:
             p = p + v * outside + 0.5 * a * outside**2
             v = v + a * outside
         return p, v, a
+
+
+@functools.cache
+def _blas_sums_as_fma() -> bool:
+    """Whether numpy's matmul of a (3, 6) basis and (6, n) coefficients gives the bits of
+    `kernels.quintic_state` here (OpenBLAS's dgemm summing with fused multiply-adds from
+    zero), checked once on random segments; if not, the numpy form stays."""
+    rng = np.random.default_rng(0)
+    for _ in range(200):
+        k = rng.normal(size=(6, 6)) * 10.0 ** rng.integers(-3, 3, size=(6, 1))
+        segment = QuinticSegment(0.0, 1.0, k)
+        s = float(rng.uniform(0.0, 1.0))
+        want = np.array(segment._evaluate_basis(s, 0.0))
+        if want.tobytes() != kernels.quintic_state(s, k).tobytes():
+            return False
+    return True

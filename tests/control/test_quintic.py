@@ -75,9 +75,9 @@ def test_the_compiled_evaluation_is_numpys_to_the_bit(rng):
     """A segment's scalar evaluation inside it (`kernels.quintic_state`) gives the numpy
     form's bits (basis @ coefficients through numpy's BLAS) where that BLAS sums with fused
     multiply-adds, as checked once at first use; within 1e-12 otherwise."""
-    from ballcatch.planning.quintic import _blas_sums_as_fma
+    from ballcatch.planning.quintic import _compiled_state
 
-    exact = _blas_sums_as_fma()
+    exact = _compiled_state() is not None
     for k in range(3000):
         T = float(rng.uniform(1e-3, 1.0))
         scale = rng.choice([1e-3, 1.0, 30.0])

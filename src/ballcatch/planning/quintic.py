@@ -13,8 +13,6 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import NDArray
 
-from ballcatch import kernels
-
 Array = NDArray[np.float64]
 
 _EXPONENTS = np.arange(6.0)
@@ -148,8 +146,9 @@ class QuinticSegment:
         local = t - self.t0
         s = min(max(local, 0.0), self.t1 - self.t0)
         outside = local - s
-        if not outside and self._compiled and _blas_sums_as_fma():
-            p, v, a = kernels.quintic_state(s, self.coefficients)
+        state = _compiled_state() if not outside and self._compiled else None
+        if state is not None:
+            p, v, a = state(s, self.coefficients)
             return p, v, a
         return self._evaluate_basis(s, outside)
 
@@ -172,10 +171,12 @@ class QuinticSegment:
 
 
 @functools.cache
-def _blas_sums_as_fma() -> bool:
-    """Whether numpy's matmul of a (3, 6) basis and (6, n) coefficients gives the bits of
-    `kernels.quintic_state` here (OpenBLAS's dgemm summing with fused multiply-adds from
-    zero), checked once on random segments; if not, the numpy form stays."""
+def _compiled_state():
+    """`kernels.quintic_state` if numpy's matmul of a (3, 6) basis and (6, n) coefficients
+    gives its bits here (OpenBLAS's dgemm summing with fused multiply-adds from zero), checked
+    once on random segments; else None (the numpy form stays)."""
+    from ballcatch import kernels
+
     rng = np.random.default_rng(0)
     for _ in range(200):
         k = rng.normal(size=(6, 6)) * 10.0 ** rng.integers(-3, 3, size=(6, 1))
@@ -183,5 +184,5 @@ def _blas_sums_as_fma() -> bool:
         s = float(rng.uniform(0.0, 1.0))
         want = np.array(segment._evaluate_basis(s, 0.0))
         if want.tobytes() != kernels.quintic_state(s, k).tobytes():
-            return False
-    return True
+            return None
+    return kernels.quintic_state

@@ -3,7 +3,7 @@
 OpenBLAS's kernels for small products on this family of CPUs (Haswell and later) accumulate
 with fused multiply-adds: ``a b + c`` rounded once, not twice. A kernel that must give numpy's
 bits for a product numpy hands to BLAS therefore sums with `fma` in the kernel's order
-(`ballcatch.control.plate_kernels`, `ballcatch.estimation.ekf_kernels`,
+(`ballcatch.control.plate_kernels`, `ballcatch.estimation.ekf_kernels`, `ballcatch.kernels`,
 `ballcatch.perception.stereo_kernels`; each one's tests hold it to its numpy form).
 """
 

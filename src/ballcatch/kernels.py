@@ -19,6 +19,8 @@ import math
 import numba
 import numpy as np
 
+from ballcatch.fused import fma
+
 _WRIST_SINGULAR = 1e-10
 _SHOULDER_SINGULAR = 1e-12
 
@@ -536,22 +538,6 @@ def computed_torque(law, q_d, qd_d, q, qd, feedforward, smooth, count):
     return tau, sent, saturated
 
 
-@numba.extending.intrinsic
-def _fma(typingctx, a, b, c):
-    """a b + c rounded once (LLVM's fused multiply-add), as OpenBLAS's dgemm kernels sum (the
-    same intrinsic as `ballcatch.control.plate_kernels.fma`)."""
-    from llvmlite import ir
-
-    sig = numba.types.float64(numba.types.float64, numba.types.float64, numba.types.float64)
-
-    def codegen(context, builder, signature, args):
-        d = ir.DoubleType()
-        fn = builder.module.declare_intrinsic("llvm.fma", [d], ir.FunctionType(d, [d, d, d]))
-        return builder.call(fn, args)
-
-    return sig, codegen
-
-
 @numba.njit(cache=True)
 def quintic_state(s, k):
     """`QuinticSegment.evaluate`'s product ``basis @ k`` at the local time s (s) inside the
@@ -571,8 +557,8 @@ def quintic_state(s, k):
     out = np.empty((3, n))
     for i in range(3):
         for j in range(n):
-            acc = _fma(basis[i, 0], k[0, j], 0.0)
+            acc = fma(basis[i, 0], k[0, j], 0.0)
             for m in range(1, 6):
-                acc = _fma(basis[i, m], k[m, j], acc)
+                acc = fma(basis[i, m], k[m, j], acc)
             out[i, j] = acc
     return out

@@ -232,17 +232,17 @@ class EpisodeLoop:
         episode ended at it (then the plant is not stepped)."""
         world, hooks, catcher = self.world, self.hooks, self.catcher
         t = world.time
-        for hook in hooks:
-            hook.before_step(t, world)
+        if hooks:
+            for hook in hooks:
+                hook.before_step(t, world)
         if t + 1e-9 >= self._next_frame:
             self._capture()
         pending = self._pending
-        while pending and pending[0].t_arrival <= t + 1e-12:
-            m = pending.pop(0)
-            catcher.on_measurement(m)
-            self._measured.append([m.t_capture, m.t_arrival, *m.position, self._seq, 0.0])
-        done = self._k == self._n_steps
-        if self._k % self.decimation == 0:
+        if pending and pending[0].t_arrival <= t + 1e-12:
+            self._deliver(t)
+        k = self._k
+        done = k == self._n_steps
+        if k % self.decimation == 0:
             for hook in hooks:
                 hook.before_control(t)
             sensors = world.sense()
@@ -252,15 +252,24 @@ class EpisodeLoop:
             self._tau, self._saturated = out.tau, out.saturated
             _log_row(self._rows[self._n_rows], world, catcher, self._tau, self._saturated)
             self._n_rows += 1
-            done = done or (self._k >= self._n_min and _finished(self.log))
-        for hook in hooks:
-            hook.after_control(t, world)
+            done = done or (k >= self._n_min and _finished(self.log))
+        if hooks:
+            for hook in hooks:
+                hook.after_control(t, world)
         if done:
             self._done = True
             return True
         world.step(self._tau)
-        self._k += 1
+        self._k = k + 1
         return False
+
+    def _deliver(self, t: float) -> None:
+        """Hand the catcher the pending measurements that have arrived by t (s)."""
+        pending, catcher = self._pending, self.catcher
+        while pending and pending[0].t_arrival <= t + 1e-12:
+            m = pending.pop(0)
+            catcher.on_measurement(m)
+            self._measured.append([m.t_capture, m.t_arrival, *m.position, self._seq, 0.0])
 
     def _capture(self) -> None:
         """The frame pair whose exposure has come, if it is not lost, through the measurement
@@ -430,73 +439,54 @@ def _finished(log: EpisodeLog | Array) -> bool:
 def _log_row(row: Array, world: World, catcher: Catcher, tau: Array, saturated: Array) -> None:
     """Write this control period's log row (`log_columns`) into ``row``: the plant's truth
     (read from its live views, `World.truth_views`), the controller's reference and the torques
-    sent. The 3-vector arithmetic is in plain floats, each sum in the order numpy's dot and
-    matmul take (the values are numpy's to the bit)."""
+    sent. The 3-vector arithmetic is in plain floats, written out, each sum in the order numpy's
+    dot, cross and matmul take (the values are numpy's to the bit)."""
     t = world.time
     truth = world.truth_views
-    ball, ball_v = truth.ball_position.tolist(), truth.ball_velocity.tolist()
+    bx, by, bz = truth.ball_position.tolist()
+    ball_v = truth.ball_velocity.tolist()
     plate = truth.plate_position.tolist()
     (r00, r01, r02), (r10, r11, r12), (r20, r21, r22) = truth.plate_rotation.tolist()
-    normal = (r02, r12, r22)
-    twist = world.truth_plate_twist().tolist()
-    w, v = twist[:3], twist[3:]
+    w0, w1, w2, v0, v1, v2 = world.truth_plate_twist_floats()
     # where the ball is relative to the plate: its centre's height over the plate surface minus
     # r_b (0 when it lies on it), its distance from the plate's axis, and its speed relative to
     # the plate point at its centre
-    r = _minus(ball, plate)
-    height = _dot(r, normal)
-    gap = height - world.cfg.ball.radius
-    perp = _minus(r, (height * normal[0], height * normal[1], height * normal[2]))
-    offset = math.sqrt(_dot(perp, perp))
-    # the velocities of the plate centre (the twist's point: no lever arm, kept so that the
-    # signs of zeros are those of the general formula) and of the plate point at the ball
-    v_plate = _point_velocity(w, v, (0.0, 0.0, 0.0))
-    slip = _minus(ball_v, _point_velocity(w, v, r))
-    relative = math.sqrt(_dot(slip, slip))
-    q, _ = world.truth_joints()
+    rx, ry, rz = bx - plate[0], by - plate[1], bz - plate[2]
+    height = rx * r02 + ry * r12 + rz * r22
+    px, py, pz = rx - height * r02, ry - height * r12, rz - height * r22
+    # the slip: the ball's velocity less that of the plate point at it (v + w x r)
+    sx = ball_v[0] - (v0 + (w1 * rz - w2 * ry))
+    sy = ball_v[1] - (v1 + (w2 * rx - w0 * rz))
+    sz = ball_v[2] - (v2 + (w0 * ry - w1 * rx))
     q_ref, _, _ = catcher.reference(t)
     contacts = world.truth_ball_contacts()
     row[:] = [
         t,
-        *ball,
+        bx,
+        by,
+        bz,
         *ball_v,
         *plate,
-        *normal,
-        *v_plate,
-        *q.tolist(),
+        r02,
+        r12,
+        r22,
+        # the plate centre's velocity (the twist's point: v + w x 0, kept so that the signs of
+        # zeros are those of the general formula)
+        v0 + (w1 * 0.0 - w2 * 0.0),
+        v1 + (w2 * 0.0 - w0 * 0.0),
+        v2 + (w0 * 0.0 - w1 * 0.0),
+        *world.truth_joint_positions(),
         *q_ref.tolist(),
         *tau.tolist(),
         float("plate" in contacts),
         float("floor" in contacts),
         float(np.count_nonzero(saturated)),
-        gap,
-        offset,
-        relative,
-        r00 * r[0] + r10 * r[1] + r20 * r[2],  # the ball centre in the plate frame: x, y
-        r01 * r[0] + r11 * r[1] + r21 * r[2],
+        height - world.cfg.ball.radius,
+        math.sqrt(px * px + py * py + pz * pz),
+        math.sqrt(sx * sx + sy * sy + sz * sz),
+        r00 * rx + r10 * ry + r20 * rz,  # the ball centre in the plate frame: x, y
+        r01 * rx + r11 * ry + r21 * rz,
     ]
-
-
-def _minus(a: Sequence[float], b: Sequence[float]) -> tuple[float, float, float]:
-    """a - b of two 3-vectors of floats."""
-    return (a[0] - b[0], a[1] - b[1], a[2] - b[2])
-
-
-def _dot(a: Sequence[float], b: Sequence[float]) -> float:
-    """a . b of two 3-vectors of floats, summed first to last (as numpy's ``a @ b``)."""
-    return a[0] * b[0] + a[1] * b[1] + a[2] * b[2]
-
-
-def _point_velocity(
-    w: Sequence[float], v: Sequence[float], lever: Sequence[float]
-) -> tuple[float, float, float]:
-    """v + w x lever (3-vectors of floats): the velocity of a point ``lever`` (m) from where a
-    body's twist (w rad/s, v m/s) is given, as ``v + np.cross(w, lever)`` computes it."""
-    return (
-        v[0] + (w[1] * lever[2] - w[2] * lever[1]),
-        v[1] + (w[2] * lever[0] - w[0] * lever[2]),
-        v[2] + (w[0] * lever[1] - w[1] * lever[0]),
-    )
 
 
 def _error_at(prediction, t: float | None, log: EpisodeLog) -> float | None:

@@ -273,6 +273,11 @@ class World:
         for name in ("ball_position", "ball_velocity", "plate_position", "plate_rotation"):
             getattr(self.truth_views, name).flags.writeable = False  # MuJoCo's arrays stay so
         self._ball_force = data.xfrc_applied[self._ball_body, :3]
+        self._ball_velocity = self.truth_views.ball_velocity
+        actuators = _as_slice(self._actuators)
+        # a view of ctrl if the actuators are a run (else None: ctrl indexed each step)
+        self._ctrl = data.ctrl[actuators] if isinstance(actuators, slice) else None
+        self._twist = np.empty(6)  # truth_plate_twist_floats' buffer
         compliant = cfg.robot.end_effector == "compliant"
         mount = self.model.joint(MOUNT_JOINT) if compliant else None
         self._mount_qpos = int(mount.qposadr[0]) if mount is not None else None
@@ -346,9 +351,12 @@ class World:
         """Advance one timestep with joint torques ``tau`` (n_joints,), N m (clipped by MuJoCo
         to the actuator range), quadratic air drag on the ball and, with ``[ball] spin``, its
         Magnus force and spin decay torque."""
-        self.data.ctrl[self._actuators] = tau
+        if self._ctrl is not None:
+            self._ctrl[:] = tau
+        else:
+            self.data.ctrl[self._actuators] = tau
         if self._drag_k:
-            vx, vy, vz = self.truth_views.ball_velocity.tolist()
+            vx, vy, vz = self._ball_velocity.tolist()
             c = self._drag_force_per_speed2 * math.sqrt(vx * vx + vy * vy + vz * vz)
             self._ball_force[:] = (c * vx, c * vy, c * vz)
         if self._spin:
@@ -437,6 +445,18 @@ class World:
             self.model, self.data, mujoco.mjtObj.mjOBJ_SITE, self._tool_site, twist, 0
         )
         return twist
+
+    def truth_plate_twist_floats(self) -> list[float]:
+        """`truth_plate_twist` as 6 floats (w rad/s, then v m/s), read through a buffer of the
+        world's (the log reads it every control period)."""
+        mujoco.mj_objectVelocity(
+            self.model, self.data, mujoco.mjtObj.mjOBJ_SITE, self._tool_site, self._twist, 0
+        )
+        return self._twist.tolist()
+
+    def truth_joint_positions(self) -> list[float]:
+        """`truth_joints`'s positions alone, as n_joints floats, rad."""
+        return self.data.qpos[self._qpos].tolist()
 
     def truth_ball_contacts(self) -> set[str]:
         """Names of the geoms the ball touches now."""

@@ -8,7 +8,9 @@ torques and the inverse dynamics.
 
 from __future__ import annotations
 
+import copy
 from dataclasses import dataclass
+from pathlib import Path
 
 import mujoco
 import numpy as np
@@ -59,7 +61,7 @@ class DynamicsModel:
                 raise ValueError(f"{name}: must be in [0, 1), got {value}")
         if rng is None and (mass_mismatch or inertia_mismatch):
             raise ValueError("a model mismatch needs an explicit rng (seeded numpy Generator)")
-        self.model = mujoco.MjModel.from_xml_path(str(robot.robot_xml))
+        self.model = _robot_model(robot.robot_xml)
         self.model.opt.disableflags |= mujoco.mjtDisableBit.mjDSBL_CONSTRAINT
         # nothing reads this model's sensors (the F/T sensor is the plant's): not computed
         self.model.opt.disableflags |= mujoco.mjtDisableBit.mjDSBL_SENSOR
@@ -136,6 +138,20 @@ class DynamicsModel:
     def gravity(self, q: Array) -> Array:
         """Gravity torques g(q), (6,), N m."""
         return self.inverse_dynamics(q, np.zeros(6), np.zeros(6))
+
+
+#: The robot-only models of this process, by (model file, its mtime in ns) (`_robot_model`).
+_MODELS: dict[tuple[str, int], mujoco.MjModel] = {}
+
+
+def _robot_model(robot_xml: Path) -> mujoco.MjModel:
+    """A fresh copy of the model file's compiled model (each `DynamicsModel` changes its own),
+    compiled once per process while the file is unchanged: copying costs less than MuJoCo's
+    parser and compiler."""
+    key = (str(robot_xml), Path(robot_xml).stat().st_mtime_ns)
+    if key not in _MODELS:
+        _MODELS[key] = mujoco.MjModel.from_xml_path(key[0])
+    return copy.deepcopy(_MODELS[key])
 
 
 def _has_dof_above(model: mujoco.MjModel, body: int) -> bool:

@@ -162,7 +162,8 @@ def load_robot(name: str = "rx90b", kinematics_solver: str = "auto") -> Robot:
 
     ``kinematics_solver``: ``analytic`` (a spherical-wrist arm of `kinematics.ArmGeometry`'s
     structure), ``numerical`` (any six-hinge serial chain, `ballcatch.robot.numerical`) or
-    ``auto`` (analytic where the structure allows).
+    ``auto`` (analytic where the structure allows). Loaded once per process: the same `Robot`
+    (its arrays read-only) while the model file is unchanged.
 
     Raises:
         FileNotFoundError: no such model folder (the message lists the known ones).
@@ -172,12 +173,28 @@ def load_robot(name: str = "rx90b", kinematics_solver: str = "auto") -> Robot:
     """
     if kinematics_solver not in SOLVERS:
         raise ValueError(f"kinematics solver {kinematics_solver!r}: expected one of {SOLVERS}")
-    folder = MODELS_DIR / name
-    robot_xml = folder / f"{name}.xml"
+    robot_xml = MODELS_DIR / name / f"{name}.xml"
     if not robot_xml.is_file():
         raise FileNotFoundError(
             f"robot {name!r}: no model {robot_xml} (known robots: {known_robots()})"
         )
+    key = (name, kinematics_solver, robot_xml.stat().st_mtime_ns)
+    robot = _LOADED.get(key)
+    if robot is None:
+        robot = _LOADED[key] = _read_robot(name, kinematics_solver, robot_xml)
+    return robot
+
+
+#: `load_robot`'s robots of this process, by (name, solver, the model file's mtime in ns): each
+#: episode asks for its robot again, and reading the model costs more than the episode's reset.
+#: Their arrays are read-only (`_read_robot`), so that no caller changes another's robot.
+_LOADED: dict[tuple[str, str, int], Robot] = {}
+
+
+def _read_robot(name: str, kinematics_solver: str, robot_xml: Path) -> Robot:
+    """`load_robot`'s work: the robot ``name`` read from its model file ``robot_xml``, with the
+    solver asked for (validated by the caller); its arrays read-only."""
+    folder = robot_xml.parent
     model = mujoco.MjModel.from_xml_path(str(robot_xml))
     joint_ids = [model.joint(j).id for j in JOINT_NAMES]
     actuator_ids = [model.actuator(j).id for j in JOINT_NAMES]
@@ -204,7 +221,7 @@ def load_robot(name: str = "rx90b", kinematics_solver: str = "auto") -> Robot:
         ready = home.copy()
     plate_mass, plate_com, plate_surface, plate_inertia = _plate_from_model(model)
     plate_radius = float(model.geom("plate").size[0])
-    return Robot(
+    robot = Robot(
         name=name,
         robot_xml=robot_xml,
         scene_xml=folder / "scene.xml",
@@ -220,6 +237,10 @@ def load_robot(name: str = "rx90b", kinematics_solver: str = "auto") -> Robot:
         plate_inertia=plate_inertia,
         plate_radius=plate_radius,
     )
+    for value in vars(robot).values():
+        if isinstance(value, np.ndarray):
+            value.flags.writeable = False
+    return robot
 
 
 def robot_from_config(section) -> Robot:

@@ -90,3 +90,12 @@ def test_load_robot_limits(robot):
 def test_unknown_robot_names_the_known_ones():
     with pytest.raises(FileNotFoundError, match="rx90b"):
         load_robot("puma560")
+
+
+def test_a_robot_is_loaded_once_per_process_and_read_only():
+    robot = load_robot("rx90b")
+    assert load_robot("rx90b") is robot
+    assert load_robot("rx90b", "numerical") is not robot
+    for name in ("joint_limits", "home", "ready", "torque_limits", "plate_inertia"):
+        with pytest.raises(ValueError):
+            getattr(robot, name)[0] = 0.0

@@ -198,3 +198,11 @@ def test_another_scenario_compiles_its_own_world(cfg):
     np.testing.assert_allclose(
         moved.model.cam_pos[0] - world.model.cam_pos[0], [0.01, 0.0, 0.0], atol=1e-12
     )
+
+
+def test_step_sets_the_torques_on_the_joints_actuators(cfg):
+    """World.step writes tau through its view of ctrl: the joints' actuators get it."""
+    world = World(cfg, np.random.default_rng(0))
+    tau = np.random.default_rng(3).normal(0.0, 10.0, world.robot.n_joints)
+    world.step(tau)
+    assert world.data.ctrl[world._actuators].tobytes() == tau.tobytes()

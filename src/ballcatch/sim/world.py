@@ -388,12 +388,12 @@ class World:
         reading = np.empty(2 * n + 6)
         reading[:n] = data.qpos[self._qpos]
         reading[n : 2 * n] = data.qvel[self._dof]
-        reading[2 * n :] = data.sensordata[self._ft] + self._ft_bias
+        np.add(data.sensordata[self._ft], self._ft_bias, out=reading[2 * n :])
         if self._noisy is not None:
             # numpy's normal(0, std) is std times its standard normal
             reading[self._noisy] += self.rng.standard_normal(len(self._noise_std)) * self._noise_std
         return RobotSensors(
-            t=self.time,
+            t=float(data.time),
             q=reading[:n],
             qd=reading[n : 2 * n],
             force=reading[2 * n : 2 * n + 3],

@@ -92,10 +92,17 @@ def test_unknown_robot_names_the_known_ones():
         load_robot("puma560")
 
 
-def test_a_robot_is_loaded_once_per_process_and_read_only():
+def test_a_robot_is_loaded_once_per_process_and_no_episode_changes_it():
+    from ballcatch.config import ScenarioConfig
+    from ballcatch.robot.model import _read_robot
+    from ballcatch.sim.episode import run_episode
+    from ballcatch.sim.throws import DEFAULT_THROWS
+
     robot = load_robot("rx90b")
     assert load_robot("rx90b") is robot
     assert load_robot("rx90b", "numerical") is not robot
-    for name in ("joint_limits", "home", "ready", "torque_limits", "plate_inertia"):
-        with pytest.raises(ValueError):
-            getattr(robot, name)[0] = 0.0
+    run_episode(ScenarioConfig(), DEFAULT_THROWS["toss"], seed=0, perception="projected")
+    fresh = _read_robot("rx90b", "auto", robot.robot_xml)
+    for name, value in vars(fresh).items():
+        if isinstance(value, np.ndarray):
+            assert getattr(robot, name).tobytes() == value.tobytes(), name

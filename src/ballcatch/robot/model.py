@@ -163,7 +163,7 @@ def load_robot(name: str = "rx90b", kinematics_solver: str = "auto") -> Robot:
     ``kinematics_solver``: ``analytic`` (a spherical-wrist arm of `kinematics.ArmGeometry`'s
     structure), ``numerical`` (any six-hinge serial chain, `ballcatch.robot.numerical`) or
     ``auto`` (analytic where the structure allows). Loaded once per process: the same `Robot`
-    (its arrays read-only) while the model file is unchanged.
+    while the model file is unchanged (do not write into its arrays).
 
     Raises:
         FileNotFoundError: no such model folder (the message lists the known ones).
@@ -187,13 +187,14 @@ def load_robot(name: str = "rx90b", kinematics_solver: str = "auto") -> Robot:
 
 #: `load_robot`'s robots of this process, by (name, solver, the model file's mtime in ns): each
 #: episode asks for its robot again, and reading the model costs more than the episode's reset.
-#: Their arrays are read-only (`_read_robot`), so that no caller changes another's robot.
+#: Nothing may write into a robot's arrays (tests/robot/test_model.py holds an episode to it);
+#: they stay writeable, as numba's kernels take them without another compiled signature.
 _LOADED: dict[tuple[str, str, int], Robot] = {}
 
 
 def _read_robot(name: str, kinematics_solver: str, robot_xml: Path) -> Robot:
     """`load_robot`'s work: the robot ``name`` read from its model file ``robot_xml``, with the
-    solver asked for (validated by the caller); its arrays read-only."""
+    solver asked for (validated by the caller)."""
     folder = robot_xml.parent
     model = mujoco.MjModel.from_xml_path(str(robot_xml))
     joint_ids = [model.joint(j).id for j in JOINT_NAMES]
@@ -221,7 +222,7 @@ def _read_robot(name: str, kinematics_solver: str, robot_xml: Path) -> Robot:
         ready = home.copy()
     plate_mass, plate_com, plate_surface, plate_inertia = _plate_from_model(model)
     plate_radius = float(model.geom("plate").size[0])
-    robot = Robot(
+    return Robot(
         name=name,
         robot_xml=robot_xml,
         scene_xml=folder / "scene.xml",
@@ -237,10 +238,6 @@ def _read_robot(name: str, kinematics_solver: str, robot_xml: Path) -> Robot:
         plate_inertia=plate_inertia,
         plate_radius=plate_radius,
     )
-    for value in vars(robot).values():
-        if isinstance(value, np.ndarray):
-            value.flags.writeable = False
-    return robot
 
 
 def robot_from_config(section) -> Robot:

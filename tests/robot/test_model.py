@@ -90,3 +90,19 @@ def test_load_robot_limits(robot):
 def test_unknown_robot_names_the_known_ones():
     with pytest.raises(FileNotFoundError, match="rx90b"):
         load_robot("puma560")
+
+
+def test_a_robot_is_loaded_once_per_process_and_no_episode_changes_it():
+    from ballcatch.config import ScenarioConfig
+    from ballcatch.robot.model import _read_robot
+    from ballcatch.sim.episode import run_episode
+    from ballcatch.sim.throws import DEFAULT_THROWS
+
+    robot = load_robot("rx90b")
+    assert load_robot("rx90b") is robot
+    assert load_robot("rx90b", "numerical") is not robot
+    run_episode(ScenarioConfig(), DEFAULT_THROWS["toss"], seed=0, perception="projected")
+    fresh = _read_robot("rx90b", "auto", robot.robot_xml)
+    for name, value in vars(fresh).items():
+        if isinstance(value, np.ndarray):
+            assert getattr(robot, name).tobytes() == value.tobytes(), name

@@ -210,3 +210,22 @@ def test_the_balancer_is_the_same_without_the_blas_kernels(monkeypatch):
     monkeypatch.setattr(plate_kernels, "HAVE_BLAS", False)
     for got, want in zip(_drive(robot, 300), compiled, strict=True):
         np.testing.assert_array_equal(got, want)
+
+
+def test_the_fused_poses_and_jacobians_are_robot_fk_and_jacobian():
+    robot = robot_from_config(ScenarioConfig().robot)
+    kin = robot.kinematics
+    rng = np.random.default_rng(11)
+    for _ in range(50):
+        q, q_d = rng.uniform(-2.0, 2.0, 6), rng.uniform(-2.0, 2.0, 6)
+        P, R, J = plate_kernels.poses_and_jacobians(kin.geometry.vector, q, q_d)
+        both = np.array([q, q_d])
+        P_want, R_want = robot.fk(both)
+        np.testing.assert_array_equal(P, P_want)
+        np.testing.assert_array_equal(R, R_want)
+        np.testing.assert_array_equal(J, robot.jacobian(both))
+        kin.remember_pose(q, P[0], R[0])  # the memo's answer is fk's, a copy
+        p_memo, R_memo = robot.fk(q)
+        np.testing.assert_array_equal(p_memo, P[0])
+        np.testing.assert_array_equal(R_memo, R[0])
+        assert p_memo is not P[0] and not np.shares_memory(p_memo, P)

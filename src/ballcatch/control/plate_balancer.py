@@ -40,6 +40,7 @@ from ballcatch.perception.measurement import BallMeasurement
 from ballcatch.robot import Robot
 from ballcatch.robot.kinematics import Array
 from ballcatch.robot.mount import MountParameters
+from ballcatch.robot.solver import AnalyticKinematics
 from ballcatch.sensors import RobotSensors
 
 
@@ -326,6 +327,10 @@ class PlateBalancer:
             plate_kernels.HAVE_BLAS and inertia.dtype == np.float64 and inertia.flags.c_contiguous
         )
         self._surface = float(robot.plate_surface[2])
+        # the closed-form arm's geometry for the compiled poses and Jacobians (else robot.fk)
+        self._geometry = None
+        if plate_kernels.HAVE_BLAS and isinstance(robot.kinematics, AnalyticKinematics):
+            self._geometry = robot.kinematics.geometry.vector
         if cfg.robot.end_effector == "compliant":
             self.mount = MountObserver(MountParameters.from_config(cfg.robot), cfg.world.gravity)
             self.wrench_filter = WrenchFilter(c.mount_wrench_filter_hz)
@@ -572,9 +577,14 @@ class PlateBalancer:
         (s)."""
         dt = self.dt
         # the plate's pose and Jacobian at the encoders' q and at the plan's, in one call each
-        both = np.array([sensors.q, q_d])
-        (p_meas, _), (R_meas, R_ref) = self.robot.fk(both)
-        J_meas, J_ref = self.robot.jacobian(both)
+        if self._geometry is not None:  # (compiled, both at once; the memo told of q's pose)
+            P, R, J = plate_kernels.poses_and_jacobians(self._geometry, sensors.q, q_d)
+            self.robot.kinematics.remember_pose(sensors.q, P[0], R[0])
+        else:
+            both = np.array([sensors.q, q_d])
+            P, R = self.robot.fk(both)
+            J = self.robot.jacobian(both)
+        p_meas, (R_meas, R_ref), (J_meas, J_ref) = P[0], R, J
         # the plate's twist from the encoders, its acceleration over the last period
         if plate_kernels.HAVE_BLAS:
             twist, self._accel = plate_kernels.encoder_twist(

@@ -31,6 +31,7 @@ from llvmlite import binding
 from numba import types
 from numba.extending import get_cython_function_address
 
+from ballcatch import kernels
 from ballcatch.fused import fma
 
 
@@ -434,6 +435,22 @@ def ft_contact(
 
 
 @numba.njit(cache=True)
+def poses_and_jacobians(
+    g: np.ndarray, q: np.ndarray, q_d: np.ndarray
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The plate's poses and Jacobians at the encoders' angles q (6,) and the plan's q_d (6,)
+    in one call: positions (2, 3) m, rotations (2, 3, 3), Jacobians (2, 6, 6), row 0 for q,
+    row 1 for q_d; ``g`` is `ArmGeometry.vector`. The compiled `ballcatch.kernels.fk` and
+    `ballcatch.kernels.jacobian` of the batch (q, q_d) themselves, so the bits are those of
+    ``robot.fk`` and ``robot.jacobian``."""
+    Q = np.empty((2, 6))
+    for i in range(6):
+        Q[0, i], Q[1, i] = q[i], q_d[i]
+    P, R = kernels.fk(g, Q)
+    return P, R, kernels.jacobian(g, Q)
+
+
+@numba.njit(cache=True)
 def encoder_twist(
     J: np.ndarray, qd: np.ndarray, previous: np.ndarray, valid: bool, dt: float
 ) -> tuple[np.ndarray, np.ndarray]:
@@ -637,6 +654,7 @@ def warm_up() -> None:
         frame = plate_frame(R, six[:3], six, six)
         ft_contact(frame, six[:3], six[:3], 1.0, six[:3], R, 0.01)
         encoder_twist(J, six, six, True, 0.001)
+        poses_and_jacobians(np.ones(6), six, six)
         plan_motion(J, R, R, six, six[:3], six, six[:3], 0.001)
         ball_acceleration(0.6, 0.1, 0.0, x, frame)
         ft_std(frame, 0.003, 1e-4)

@@ -167,6 +167,15 @@ class AnalyticKinematics:
     def jacobian(self, q: Array) -> Array:
         return kinematics.geometric_jacobian(self.geometry, q)
 
+    def remember_pose(self, q: Array, p: Array, R: Array) -> None:
+        """Keep (copies of) the pose p (3,), R (3, 3) of the joint vector q (6,) for `fk`'s
+        memo: a caller that computed it with the compiled `ballcatch.kernels.fk` itself (the
+        balancer's fused call, `plate_kernels.poses_and_jacobians`), so `fk`'s answer from
+        the memo has the same bits. Anything but a (6,) float vector is not kept."""
+        key = PoseMemo.key(q)
+        if key is not None:
+            self._poses.remember(key, p, R)
+
     def ik_branches(self, P: Array, R: Array) -> tuple[Array, Array]:
         return kinematics.ik_branches(self.geometry, P, R)
 

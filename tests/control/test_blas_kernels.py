@@ -229,3 +229,30 @@ def test_the_fused_poses_and_jacobians_are_robot_fk_and_jacobian():
         np.testing.assert_array_equal(p_memo, P[0])
         np.testing.assert_array_equal(R_memo, R[0])
         assert p_memo is not P[0] and not np.shares_memory(p_memo, P)
+
+
+@pytest.mark.parametrize("brake", [np.inf, 40.0])
+def test_the_fused_lqr_law_is_its_steps(brake):
+    from ballcatch.control.lqr_balancing import LQRBalancer
+    from ballcatch.control.plate_balancer import _SecondOrder
+
+    lqr = LQRBalancer(PlateBallModel(0.12, rolling_factor(True)), 9.81, 60.0, 3.0)
+    gains = (lqr.K_centre, lqr.K_rim, lqr.rim_from, lqr.rim_full, 60.0, 3.0)
+    rng = np.random.default_rng(12)
+    for _ in range(300):
+        estimate = tuple(rng.normal(0.0, 0.05, (2, 2)) * rng.choice([0.2, 1.0, 3.0]))
+        measured = tuple(rng.normal(0.0, 0.02, (2, 2)))
+        f_ref = np.array([*rng.normal(0.0, 0.5, 2), -9.81 + rng.normal(0.0, 1.0)])
+        tilt, shift = _SecondOrder(2.0), _SecondOrder(1.0)
+        tilt.y, tilt.rate = rng.normal(0.0, 0.05, 2), rng.normal(0.0, 1.0, 2)
+        shift.y, shift.rate = rng.normal(0.0, 0.01, 2), rng.normal(0.0, 0.1, 2)
+        law = plate_kernels.lqr_law(
+            estimate, measured, f_ref, (tilt.y, tilt.rate), (shift.y, shift.rate), gains,
+            0.001, (0.06, brake, 0.02, brake),
+        )  # fmt: skip
+        state = plate_kernels.lqr_state(*estimate, *measured, shift.y, shift.rate, f_ref)
+        tilt_accel, shift_accel = lqr.command(state)
+        tilt.accelerate(tilt_accel, 0.001, 0.06, brake)
+        shift.accelerate(shift_accel, 0.001, 0.02, brake)
+        for got, want in zip(law, (tilt.y, tilt.rate, shift.y, shift.rate), strict=True):
+            np.testing.assert_array_equal(got, want)

@@ -478,9 +478,21 @@ class PlateBalancer:
         else:
             # per axis (x, v, phi, phi', s, s'), the tilt felt with the plan's included
             shift = (self.shift.y, self.shift.rate)
+            brake = self.limits  # (else: stopped at the bounds at once)
+            if plate_kernels.HAVE_BLAS:  # (state, command and both integrations compiled)
+                lqr = self.lqr
+                gains = (lqr.K_centre, lqr.K_rim, lqr.rim_from, lqr.rim_full,
+                         lqr.max_tilt_accel, lqr.max_shift_accel)  # fmt: skip
+                bounds = (c.max_tilt, c.max_tilt_accel if brake else np.inf,
+                          c.max_shift, c.max_shift_accel if brake else np.inf)  # fmt: skip
+                tilt = (self.tilt.y, self.tilt.rate)
+                law = plate_kernels.lqr_law(
+                    (position, velocity), measured, f_ref, tilt, shift, gains, dt, bounds
+                )
+                self.tilt.y, self.tilt.rate, self.shift.y, self.shift.rate = law
+                return
             state = plate_kernels.lqr_state(position, velocity, *measured, *shift, f_ref)
             tilt_accel, shift_accel = self.lqr.command(state)
-            brake = self.limits  # (else: stopped at the bounds at once)
             self.tilt.accelerate(tilt_accel, dt, c.max_tilt, c.max_tilt_accel if brake else np.inf)
             self.shift.accelerate(
                 shift_accel, dt, c.max_shift, c.max_shift_accel if brake else np.inf

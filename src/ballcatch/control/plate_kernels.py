@@ -635,6 +635,43 @@ def second_order_accelerate(
     return np.array([y0, y1]), np.array([r0, r1])
 
 
+@numba.njit(cache=True)
+def lqr_law(
+    estimate: tuple[np.ndarray, np.ndarray],
+    measured: tuple[np.ndarray, np.ndarray],
+    f_ref: np.ndarray,
+    tilt: tuple[np.ndarray, np.ndarray],
+    shift: tuple[np.ndarray, np.ndarray],
+    gains: tuple[np.ndarray, np.ndarray, float, float, float, float],
+    dt: float,
+    bounds: tuple[float, float, float, float],
+) -> np.ndarray:
+    """One period of the LQR balancing law (`plate_balancer.PlateBalancer._law`'s LQR
+    branch) in one call: the state (`lqr_state`) from the ball's ``estimate`` (position,
+    velocity (2,)), the ``measured`` tilt and rate (2,), the plan's specific force f_ref (3,)
+    and the ``shift`` (y, rate (2,)); the command (`lqr_command`, ``gains`` = (K_centre,
+    K_rim (2, 6), rim_from, rim_full m, max tilt accel, max shift accel)); the ``tilt`` and
+    the shift (y, rate) moved on by dt s (`second_order_accelerate`, ``bounds`` = (max tilt
+    rad, its brake, max shift m, its brake)). Rows (4, 2): the tilt's y and rate, the shift's
+    y and rate (new, each row a fresh period's)."""
+    state = lqr_state(estimate[0], estimate[1], measured[0], measured[1], shift[0], shift[1], f_ref)
+    K_centre, K_rim, rim_from, rim_full, max_tilt_accel, max_shift_accel = gains
+    t_x, t_y, s_x, s_y = lqr_command(
+        state, K_centre, K_rim, (rim_from, rim_full), max_tilt_accel, max_shift_accel
+    )
+    max_tilt, tilt_brake, max_shift, shift_brake = bounds
+    out = np.empty((4, 2))
+    y, rate = second_order_accelerate(
+        tilt[0], tilt[1], np.array([t_x, t_y]), dt, max_tilt, tilt_brake
+    )
+    out[0], out[1] = y, rate
+    y, rate = second_order_accelerate(
+        shift[0], shift[1], np.array([s_x, s_y]), dt, max_shift, shift_brake
+    )
+    out[2], out[3] = y, rate
+    return out
+
+
 def warm_up() -> None:
     """Compile (or load from the disk cache) the kernels now, with the argument types the
     balancer passes, so that the first catch does not pay for it."""
@@ -660,3 +697,6 @@ def warm_up() -> None:
         ft_std(frame, 0.003, 1e-4)
         K = np.ones((2, 6))
         lqr_command(K, K, K, (0.08, 0.12), 1.0, 1.0)
+        pair = (two, two)
+        lqr_law(pair, pair, six[:3], pair, pair, (K, K, 0.08, 0.12, 1.0, 1.0), 0.001,
+                (0.1, np.inf, 0.02, np.inf))  # fmt: skip

@@ -256,3 +256,22 @@ def test_the_fused_lqr_law_is_its_steps(brake):
         shift.accelerate(shift_accel, 0.001, 0.02, brake)
         for got, want in zip(law, (tilt.y, tilt.rate, shift.y, shift.rate), strict=True):
             np.testing.assert_array_equal(got, want)
+
+
+def test_the_fused_encoders_and_plan_are_the_separate_kernels():
+    robot = robot_from_config(ScenarioConfig().robot)
+    g, gravity = robot.kinematics.geometry.vector, np.array([0.0, 0.0, -9.81])
+    rng = np.random.default_rng(13)
+    for k in range(50):
+        q, qd, q_d, qd_d, previous = rng.uniform(-2.0, 2.0, (5, 6))
+        plan_velocity, valid = rng.normal(size=3), bool(k % 2)
+        got = plate_kernels.encoders_and_plan(
+            g, q, qd, q_d, qd_d, previous, valid, plan_velocity, gravity, 0.001
+        )
+        P, R, J = plate_kernels.poses_and_jacobians(g, q, q_d)
+        twist, accel = plate_kernels.encoder_twist(J[0], qd, previous, valid, 0.001)
+        plan = plate_kernels.plan_motion(
+            J[1], R[1], R[0], qd_d, plan_velocity, twist, gravity, 0.001
+        )
+        for a, b in zip(got, (P, R, J, twist, accel, *plan), strict=True):
+            np.testing.assert_array_equal(a, b)

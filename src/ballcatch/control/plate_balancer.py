@@ -582,44 +582,66 @@ class PlateBalancer:
         return dq if done else balancing_joints(self.robot, q_d, R_ref, twist, hold, J_ref)
 
     # ---- the loop ------------------------------------------------------------------------------
-    def offsets(
-        self, t: float, sensors: RobotSensors, q_d: Array, qd_d: Array, qdd_d: Array
-    ) -> tuple[Array, Array]:
-        """The balanced reference (q, qd) (n_joints,), (n_joints,) for the planned one at time t
-        (s)."""
-        dt = self.dt
-        # the plate's pose and Jacobian at the encoders' q and at the plan's, in one call each
-        if self._geometry is not None:  # (compiled, both at once; the memo told of q's pose)
-            P, R, J = plate_kernels.poses_and_jacobians(self._geometry, sensors.q, q_d)
-            self.robot.kinematics.remember_pose(sensors.q, P[0], R[0])
-        else:
-            both = np.array([sensors.q, q_d])
-            P, R = self.robot.fk(both)
-            J = self.robot.jacobian(both)
-        p_meas, (R_meas, R_ref), (J_meas, J_ref) = P[0], R, J
+    def _encoders(self, t: float, sensors: RobotSensors, q_d: Array) -> tuple[Array, ...]:
+        """The plate's pose at the encoders' q and at the plan's q_d, with the encoders'
+        twist and acceleration (`_plate_moves`): p_meas (3,), R_meas, R_ref (3, 3), J_ref
+        (6, n_joints) (the general path of `offsets`; robot.fk and robot.jacobian)."""
+        both = np.array([sensors.q, q_d])
+        (p_meas, _), (R_meas, R_ref) = self.robot.fk(both)
+        J_meas, J_ref = self.robot.jacobian(both)
         # the plate's twist from the encoders, its acceleration over the last period
         if plate_kernels.HAVE_BLAS:
             twist, self._accel = plate_kernels.encoder_twist(
-                J_meas, sensors.qd, self._twist, self._twist_valid, dt
+                J_meas, sensors.qd, self._twist, self._twist_valid, self.dt
             )
         else:
             twist = J_meas @ sensors.qd
-            self._accel = (twist - self._twist) / dt if self._twist_valid else np.zeros(6)
+            self._accel = (twist - self._twist) / self.dt if self._twist_valid else np.zeros(6)
+        self._plate_moves(t, p_meas, R_meas, twist)
+        return p_meas, R_meas, R_ref, J_ref
+
+    def _plate_moves(self, t: float, p_meas: Array, R_meas: Array, twist: Array) -> None:
+        """Keep the plate's pose (3,), (3, 3) at t (s) (`on_measurement`) and twist (6,) from
+        the encoders, a compliant mount's deflection added (`_accel` has the period's
+        acceleration)."""
         if self.mount is not None:  # the plate moves with the flange plus the deflection
             normal = R_meas[:, 2]
             p_meas = p_meas + self.mount.deflection * normal
             self._accel[:3] += self.mount.acceleration * normal
         self._poses.append((t, p_meas, R_meas))
         self._twist, self._twist_valid = twist, True
-        normal_force = self._estimate(t, sensors, R_meas)
-        # the plan's own specific force (its plate acceleration differenced over the period,
-        # without the balancing motion) in the plan's plate frame, and the balancing tilt the
-        # plate has (encoders) relative to the plan's orientation, with its rate
-        motion = (J_ref, R_ref, R_meas, qd_d, self._plan_velocity, self._twist, self.gravity, dt)
-        if plate_kernels.HAVE_BLAS:
-            self._plan_velocity, f_ref, (tilt, tilt_rate) = plate_kernels.plan_motion(*motion)
+
+    def offsets(
+        self, t: float, sensors: RobotSensors, q_d: Array, qd_d: Array, qdd_d: Array
+    ) -> tuple[Array, Array]:
+        """The balanced reference (q, qd) (n_joints,), (n_joints,) for the planned one at time t
+        (s)."""
+        dt = self.dt
+        if self._geometry is not None:  # (compiled in one call, the memo told of q's pose)
+            encoders, previous = (sensors.q, sensors.qd), (self._twist, self._twist_valid)
+            motion = plate_kernels.encoders_and_plan(
+                self._geometry, *encoders, q_d, qd_d, *previous, self._plan_velocity,
+                self.gravity, dt,
+            )  # fmt: skip
+            P, R, J, twist, self._accel, plan_velocity, f_ref, (tilt, tilt_rate) = motion
+            self.robot.kinematics.remember_pose(sensors.q, P[0], R[0])
+            p_meas, (R_meas, R_ref), J_ref = P[0], R, J[1]
+            self._plate_moves(t, p_meas, R_meas, twist)
+            normal_force = self._estimate(t, sensors, R_meas)
+            self._plan_velocity = plan_velocity
         else:
-            self._plan_velocity, f_ref, (tilt, tilt_rate) = plan_motion_reference(*motion)
+            p_meas, R_meas, R_ref, J_ref = self._encoders(t, sensors, q_d)
+            normal_force = self._estimate(t, sensors, R_meas)
+            # the plan's own specific force (its plate acceleration differenced over the
+            # period, without the balancing motion) in the plan's plate frame, and the
+            # balancing tilt the plate has (encoders) relative to the plan's orientation,
+            # with its rate
+            motion = (J_ref, R_ref, R_meas, qd_d, self._plan_velocity, self._twist, self.gravity)
+            if plate_kernels.HAVE_BLAS:
+                plan = plate_kernels.plan_motion(*motion, dt)
+            else:
+                plan = plan_motion_reference(*motion, dt)
+            self._plan_velocity, f_ref, (tilt, tilt_rate) = plan
         measured = (tilt, tilt_rate)
         # (tilt and shift get new arrays each period, never changed in place: no copies)
         before = (self.tilt.y, self.shift.y)

@@ -506,6 +506,34 @@ def plan_motion(
 
 
 @numba.njit(cache=True)
+def encoders_and_plan(
+    g: np.ndarray,
+    q: np.ndarray,
+    qd: np.ndarray,
+    q_d: np.ndarray,
+    qd_d: np.ndarray,
+    previous: np.ndarray,
+    valid: bool,
+    plan_velocity: np.ndarray,
+    gravity: np.ndarray,
+    dt: float,
+) -> tuple:
+    """The plate's motion of one balancing period in one call: `poses_and_jacobians` at the
+    encoders' angles q (6,) and the plan's q_d (6,), the encoders' twist and acceleration for
+    their speeds qd (6,) (`encoder_twist`, since the ``previous`` twist (6,) if ``valid``),
+    and `plan_motion` for the plan's speeds qd_d (6,) and its last plate velocity
+    ``plan_velocity`` (3,): (P (2, 3), R (2, 3, 3), J (2, 6, 6), twist (6,), acceleration
+    (6,), the plan's plate velocity (3,), its specific force (3,), the measured tilt and rate
+    rows (2, 2)), the operations of those kernels (arguments flat: a tuple costs numba's
+    dispatch more than its arrays)."""
+    P, R, J = poses_and_jacobians(g, q, q_d)
+    twist, accel = encoder_twist(J[0], qd, previous, valid, dt)
+    plan = plan_motion(J[1], R[1], R[0], qd_d, plan_velocity, twist, gravity, dt)
+    velocity, f_ref, measured = plan
+    return P, R, J, twist, accel, velocity, f_ref, measured
+
+
+@numba.njit(cache=True)
 def ball_acceleration(
     rolling: float, radius: float, rolling_friction: float, state: np.ndarray, frame: np.ndarray
 ) -> tuple[float, float]:
@@ -692,6 +720,7 @@ def warm_up() -> None:
         ft_contact(frame, six[:3], six[:3], 1.0, six[:3], R, 0.01)
         encoder_twist(J, six, six, True, 0.001)
         poses_and_jacobians(np.ones(6), six, six)
+        encoders_and_plan(np.ones(6), six, six, six, six, six, True, six[:3], six[:3], 0.001)
         plan_motion(J, R, R, six, six[:3], six, six[:3], 0.001)
         ball_acceleration(0.6, 0.1, 0.0, x, frame)
         ft_std(frame, 0.003, 1e-4)

@@ -275,3 +275,27 @@ def test_the_fused_encoders_and_plan_are_the_separate_kernels():
         )
         for a, b in zip(got, (P, R, J, twist, accel, *plan), strict=True):
             np.testing.assert_array_equal(a, b)
+
+
+def test_the_fused_ft_reading_and_filter_input_are_the_separate_kernels():
+    robot = robot_from_config(ScenarioConfig().robot)
+    model = PlateBallModel(0.12, rolling_factor(True), rolling_friction=0.002)
+    rng = np.random.default_rng(14)
+    for _ in range(50):
+        R, (gravity, force, torque, com), accel, twist = (
+            _rotation(rng),
+            rng.normal(size=(4, 3)),
+            rng.normal(size=6),
+            rng.normal(size=6),
+        )
+        inertia = robot.plate_inertia
+        got = plate_kernels.ft_reading(R, gravity, accel, twist, force, torque, 0.8, com,
+                                       inertia, 0.01)  # fmt: skip
+        frame = plate_kernels.plate_frame(R, gravity, accel, twist)
+        np.testing.assert_array_equal(got[0], frame)
+        assert got[1:] == plate_kernels.ft_contact(frame, force, torque, 0.8, com, inertia, 0.01)
+        state = rng.normal(size=(2, 3)) * 0.05
+        params = (model.rolling, model.radius, model.rolling_friction)
+        a_x, a_y = plate_kernels.ball_acceleration(*params, state, frame)
+        std = plate_kernels.ft_std(frame, 0.003, 1e-4)
+        assert plate_kernels.filter_input(params, state, frame, 0.003, 1e-4) == (a_x, a_y, std)

@@ -381,29 +381,33 @@ class PlateBalancer:
         accel, twist = self._accel, self._twist
         return np.array([R_plate.T @ v for v in (self.gravity, accel[:3], accel[3:], twist[3:])])
 
-    def _estimate(self, t: float, sensors: RobotSensors, R_plate: Array) -> float:
-        """Update the ball's estimate from this period's F/T reading; the normal force, N."""
-        frame = self._plate_frame(R_plate)  # gravity, a_plate, alpha, omega (plate frame)
-        if self.wrench_filter is None and self._ft_kernel:
+    def _ft_reading(self, sensors: RobotSensors, R_plate: Array) -> tuple[Array, BallOnPlate]:
+        """The `_plate_frame` rows (4, 3) for the plate's rotation R_plate (3, 3) (encoders)
+        and the ball's contact point and normal force from this period's F/T reading."""
+        if self.wrench_filter is None and self._ft_kernel:  # (the frame and reading compiled)
             robot = self.robot
-            x, y, pressing = plate_kernels.ft_contact(
-                frame, sensors.force, sensors.torque,
+            frame, x, y, pressing = plate_kernels.ft_reading(
+                R_plate, self.gravity, self._accel, self._twist, sensors.force, sensors.torque,
                 robot.plate_mass, robot.plate_com, robot.plate_inertia, self._surface,
             )  # fmt: skip
-            reading = BallOnPlate(np.array([x, y]), pressing)
-        elif self.wrench_filter is None:
-            g_plate, a_plate, alpha, omega = frame
+            return frame, BallOnPlate(np.array([x, y]), pressing)
+        frame = self._plate_frame(R_plate)  # gravity, a_plate, alpha, omega (plate frame)
+        g_plate, a_plate, alpha, omega = frame
+        if self.wrench_filter is None:
             reading = ball_on_plate(
                 self.robot, sensors.force, sensors.torque, g_plate, a_plate, omega, alpha
             )
-        else:  # a compliant mount: the contact point from the filtered wrench
-            g_plate, a_plate, alpha, omega = frame
-            F_b, M_b = ball_wrench(
-                self.robot, sensors.force, sensors.torque, g_plate, a_plate, omega, alpha
-            )
-            reading = contact_point(
-                *self.wrench_filter.update(self.dt, F_b, M_b), float(self.robot.plate_surface[2])
-            )
+            return frame, reading
+        # a compliant mount: the contact point from the filtered wrench
+        F_b, M_b = ball_wrench(
+            self.robot, sensors.force, sensors.torque, g_plate, a_plate, omega, alpha
+        )
+        wrench = self.wrench_filter.update(self.dt, F_b, M_b)
+        return frame, contact_point(*wrench, float(self.robot.plate_surface[2]))
+
+    def _estimate(self, t: float, sensors: RobotSensors, R_plate: Array) -> float:
+        """Update the ball's estimate from this period's F/T reading; the normal force, N."""
+        frame, reading = self._ft_reading(sensors, R_plate)
         c = self.cfg.catching
         pressing = reading.normal_force >= c.contact_force
         landed = self._track_contact(t, pressing)
@@ -416,12 +420,11 @@ class PlateBalancer:
         else:
             if self._ft_kernel:
                 model = self.model
-                accel = np.array(
-                    plate_kernels.ball_acceleration(
-                        model.rolling, model.radius, model.rolling_friction, self.filter.x, frame
-                    )
-                )
-                std = plate_kernels.ft_std(frame, c.ft_position_std, c.ft_alpha_std)
+                a_x, a_y, std = plate_kernels.filter_input(
+                    (model.rolling, model.radius, model.rolling_friction), self.filter.x, frame,
+                    c.ft_position_std, c.ft_alpha_std,
+                )  # fmt: skip
+                accel = np.array([a_x, a_y])
             else:
                 g_plate, a_plate, alpha, omega = frame
                 accel = self.model.acceleration(

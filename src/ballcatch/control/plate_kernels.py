@@ -573,6 +573,40 @@ def ft_std(frame: np.ndarray, position_std: float, alpha_std: float) -> float:
 
 
 @numba.njit(cache=True)
+def ft_reading(
+    R: np.ndarray,
+    gravity: np.ndarray,
+    accel: np.ndarray,
+    twist: np.ndarray,
+    force: np.ndarray,
+    torque: np.ndarray,
+    mass: float,
+    com: np.ndarray,
+    inertia: np.ndarray,
+    h: float,
+) -> tuple[np.ndarray, float, float, float]:
+    """`plate_frame` and `ft_contact` in one call (their arguments): the frame's rows (4, 3)
+    and the contact point (x, y) m with the pressing force (N)."""
+    frame = plate_frame(R, gravity, accel, twist)
+    x, y, pressing = ft_contact(frame, force, torque, mass, com, inertia, h)
+    return frame, x, y, pressing
+
+
+@numba.njit(cache=True)
+def filter_input(
+    model: tuple[float, float, float],
+    state: np.ndarray,
+    frame: np.ndarray,
+    position_std: float,
+    alpha_std: float,
+) -> tuple[float, float, float]:
+    """`ball_acceleration` (``model`` = its rolling factor, radius m, rolling friction m) and
+    `ft_std` in one call: the filter's input (a_x, a_y) m/s^2 and the F/T reading's std m."""
+    a_x, a_y = ball_acceleration(model[0], model[1], model[2], state, frame)
+    return a_x, a_y, ft_std(frame, position_std, alpha_std)
+
+
+@numba.njit(cache=True)
 def lqr_state(
     position: np.ndarray,
     velocity: np.ndarray,
@@ -724,6 +758,8 @@ def warm_up() -> None:
         plan_motion(J, R, R, six, six[:3], six, six[:3], 0.001)
         ball_acceleration(0.6, 0.1, 0.0, x, frame)
         ft_std(frame, 0.003, 1e-4)
+        ft_reading(R, six[:3], six, six, six[:3], six[:3], 1.0, six[:3], R, 0.01)
+        filter_input((0.6, 0.1, 0.0), x, frame, 0.003, 1e-4)
         K = np.ones((2, 6))
         lqr_command(K, K, K, (0.08, 0.12), 1.0, 1.0)
         pair = (two, two)

@@ -299,3 +299,31 @@ def test_the_fused_ft_reading_and_filter_input_are_the_separate_kernels():
         a_x, a_y = plate_kernels.ball_acceleration(*params, state, frame)
         std = plate_kernels.ft_std(frame, 0.003, 1e-4)
         assert plate_kernels.filter_input(params, state, frame, 0.003, 1e-4) == (a_x, a_y, std)
+
+
+def test_the_fused_balancing_step_is_the_separate_kernels():
+    robot = robot_from_config(ScenarioConfig().robot)
+    g, limits = robot.kinematics.geometry.vector, robot.joint_limits
+    lwork, liwork, _ = lapack.dgelsd_lwork(5, 6, 1, 1e-9)
+    rng = np.random.default_rng(15)
+    brake, speed_bound = np.full(6, 40.0), 0.5 * robot.velocity_limits
+    for k in range(100):
+        q_d = rng.uniform(limits[:, 0], limits[:, 1])
+        if k % 4 == 0:  # a joint at its range's end: held
+            q_d[4] = limits[4, 1] - 0.001
+        qd_d, dq_prev = rng.normal(0.0, 0.5, 6), rng.normal(0.0, 1e-3, 6)
+        _, R, J = plate_kernels.poses_and_jacobians(g, q_d, q_d)
+        tilt, shift = rng.normal(0.0, 0.02, 2), rng.normal(0.0, 0.005, 2)
+        got = plate_kernels.balancing_step(
+            J[0], R[0], tilt, shift, 0.05, q_d, qd_d, limits, 0.01, int(lwork), int(liwork),
+            dq_prev, 0.001, brake, speed_bound,
+        )  # fmt: skip
+        low, high = plate_kernels.range_bounds(limits, 0.01, q_d)
+        twist, dq, done = plate_kernels.joint_offsets(
+            J[0], R[0], (tilt, shift, 0.05), q_d, low, high, int(lwork), int(liwork)
+        )
+        beyond = done and plate_kernels.beyond_limits(
+            dq, dq_prev, 0.001, q_d, qd_d, low, high, brake, speed_bound
+        )
+        for a, b in zip(got, (twist, dq, done, low, high, beyond), strict=True):
+            np.testing.assert_array_equal(a, b)

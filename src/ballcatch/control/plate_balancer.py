@@ -584,6 +584,27 @@ class PlateBalancer:
         )
         return dq if done else balancing_joints(self.robot, q_d, R_ref, twist, hold, J_ref)
 
+    def _joint_offsets_compiled(
+        self, q_d: Array, qd_d: Array, R_ref: Array, J_ref: Array
+    ) -> tuple[Array, tuple[Array, Array], bool]:
+        """`_joint_offsets` within `range_bounds` of q_d, its first pass compiled with the
+        bounds and the speed test of `_within_limits` (`plate_kernels.balancing_step`): the
+        offsets (n_joints,), the bounds, and whether the test passed them (False: not known,
+        `_within_limits` tests)."""
+        lwork, liwork = _dgelsd_workspace(5, len(q_d), 1e-9)
+        twist, dq, done, low, high, beyond = plate_kernels.balancing_step(
+            J_ref, R_ref, self.tilt.y, self.shift.y, self.pivot_height, q_d, qd_d,
+            self.robot.joint_limits, RANGE_MARGIN, lwork, liwork,
+            self._dq_prev, self.dt, self._brake, self._speed_bound,
+        )  # fmt: skip
+        if not done:
+            return (
+                balancing_joints(self.robot, q_d, R_ref, twist, (low, high), J_ref),
+                (low, high),
+                False,
+            )
+        return dq, (low, high), not beyond
+
     # ---- the loop ------------------------------------------------------------------------------
     def _encoders(self, t: float, sensors: RobotSensors, q_d: Array) -> tuple[Array, ...]:
         """The plate's pose at the encoders' q and at the plan's q_d, with the encoders'
@@ -650,9 +671,12 @@ class PlateBalancer:
         before = (self.tilt.y, self.shift.y)
         estimate = (self.position, self.velocity)  # (the law leaves the estimate as it is)
         self._law(f_ref, measured, estimate)
-        hold = range_bounds(self.robot, q_d)  # the same for the hold and the braking bound
-        dq = self._joint_offsets(q_d, R_ref, J_ref, hold)
-        if self.limits:
+        if plate_kernels.HAVE_BLAS:  # (bounds, offsets and the speed test in one call)
+            dq, hold, within = self._joint_offsets_compiled(q_d, qd_d, R_ref, J_ref)
+        else:
+            hold = range_bounds(self.robot, q_d)  # the same for the hold and the braking bound
+            dq, within = self._joint_offsets(q_d, R_ref, J_ref, hold), False
+        if self.limits and not within:
             dq = self._within_limits(q_d, qd_d, R_ref, dq, before, hold, J_ref)
         phi, s = self.tilt.y, self.shift.y
         q_out = q_d + dq

@@ -381,6 +381,40 @@ def joint_offsets(
 
 
 @numba.njit(cache=True)
+def balancing_step(
+    J: np.ndarray,
+    R: np.ndarray,
+    tilt: np.ndarray,
+    shift: np.ndarray,
+    h: float,
+    q_d: np.ndarray,
+    qd_d: np.ndarray,
+    limits: np.ndarray,
+    margin: float,
+    lwork: int,
+    liwork: int,
+    dq_prev: np.ndarray,
+    dt: float,
+    brake: np.ndarray,
+    speed_bound: np.ndarray,
+) -> tuple:
+    """The joint offsets' period in one call: the bounds (`range_bounds` of the plan's q_d
+    (n,) for the joint ``limits`` (n, 2) rad less ``margin``), `joint_offsets` within them
+    (J, R, tilt, shift, h as there; the dgelsd workspace sizes lwork, liwork) and, where
+    those stand, the speed test `beyond_limits` (the plan's speeds qd_d (n,), the last
+    offsets dq_prev (n,), dt s, the braking decelerations and speed bounds (n,)): (twist
+    (6,), dq (n,), whether dq stands, low, high (n,), whether a joint would be too fast
+    (False where dq does not stand: not tested)). Arguments flat: a tuple costs numba's
+    dispatch more than its arrays."""
+    low, high = range_bounds(limits, margin, q_d)
+    twist, dq, done = joint_offsets(J, R, (tilt, shift, h), q_d, low, high, lwork, liwork)
+    beyond = False
+    if done:
+        beyond = beyond_limits(dq, dq_prev, dt, q_d, qd_d, low, high, brake, speed_bound)
+    return twist, dq, done, low, high, beyond
+
+
+@numba.njit(cache=True)
 def _cross(a: tuple, b: tuple) -> tuple:
     """a x b of float triples (`plate_ball.cross_floats`'s arithmetic)."""
     return (a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0])
@@ -750,6 +784,8 @@ def warm_up() -> None:
         work, iwork, _ = lapack.dgelsd_lwork(5, 6, 1, 1e-9)
         R, J = np.eye(3), np.eye(6)
         joint_offsets(J, R, (two, two, 0.1), six, six, six, int(work), int(iwork))
+        balancing_step(J, R, two, two, 0.1, six, six, np.ones((6, 2)), 0.01, int(work),
+                       int(iwork), six, 0.001, six, six)  # fmt: skip
         frame = plate_frame(R, six[:3], six, six)
         ft_contact(frame, six[:3], six[:3], 1.0, six[:3], R, 0.01)
         encoder_twist(J, six, six, True, 0.001)

@@ -210,3 +210,120 @@ def test_the_balancer_is_the_same_without_the_blas_kernels(monkeypatch):
     monkeypatch.setattr(plate_kernels, "HAVE_BLAS", False)
     for got, want in zip(_drive(robot, 300), compiled, strict=True):
         np.testing.assert_array_equal(got, want)
+
+
+def test_the_fused_poses_and_jacobians_are_robot_fk_and_jacobian():
+    robot = robot_from_config(ScenarioConfig().robot)
+    kin = robot.kinematics
+    rng = np.random.default_rng(11)
+    for _ in range(50):
+        q, q_d = rng.uniform(-2.0, 2.0, 6), rng.uniform(-2.0, 2.0, 6)
+        P, R, J = plate_kernels.poses_and_jacobians(kin.geometry.vector, q, q_d)
+        both = np.array([q, q_d])
+        P_want, R_want = robot.fk(both)
+        np.testing.assert_array_equal(P, P_want)
+        np.testing.assert_array_equal(R, R_want)
+        np.testing.assert_array_equal(J, robot.jacobian(both))
+        kin.remember_pose(q, P[0], R[0])  # the memo's answer is fk's, a copy
+        p_memo, R_memo = robot.fk(q)
+        np.testing.assert_array_equal(p_memo, P[0])
+        np.testing.assert_array_equal(R_memo, R[0])
+        assert p_memo is not P[0] and not np.shares_memory(p_memo, P)
+
+
+@pytest.mark.parametrize("brake", [np.inf, 40.0])
+def test_the_fused_lqr_law_is_its_steps(brake):
+    from ballcatch.control.lqr_balancing import LQRBalancer
+    from ballcatch.control.plate_balancer import _SecondOrder
+
+    lqr = LQRBalancer(PlateBallModel(0.12, rolling_factor(True)), 9.81, 60.0, 3.0)
+    gains = (lqr.K_centre, lqr.K_rim, lqr.rim_from, lqr.rim_full, 60.0, 3.0)
+    rng = np.random.default_rng(12)
+    for _ in range(300):
+        estimate = tuple(rng.normal(0.0, 0.05, (2, 2)) * rng.choice([0.2, 1.0, 3.0]))
+        measured = tuple(rng.normal(0.0, 0.02, (2, 2)))
+        f_ref = np.array([*rng.normal(0.0, 0.5, 2), -9.81 + rng.normal(0.0, 1.0)])
+        tilt, shift = _SecondOrder(2.0), _SecondOrder(1.0)
+        tilt.y, tilt.rate = rng.normal(0.0, 0.05, 2), rng.normal(0.0, 1.0, 2)
+        shift.y, shift.rate = rng.normal(0.0, 0.01, 2), rng.normal(0.0, 0.1, 2)
+        law = plate_kernels.lqr_law(
+            estimate, measured, f_ref, (tilt.y, tilt.rate), (shift.y, shift.rate), gains,
+            0.001, (0.06, brake, 0.02, brake),
+        )  # fmt: skip
+        state = plate_kernels.lqr_state(*estimate, *measured, shift.y, shift.rate, f_ref)
+        tilt_accel, shift_accel = lqr.command(state)
+        tilt.accelerate(tilt_accel, 0.001, 0.06, brake)
+        shift.accelerate(shift_accel, 0.001, 0.02, brake)
+        for got, want in zip(law, (tilt.y, tilt.rate, shift.y, shift.rate), strict=True):
+            np.testing.assert_array_equal(got, want)
+
+
+def test_the_fused_encoders_and_plan_are_the_separate_kernels():
+    robot = robot_from_config(ScenarioConfig().robot)
+    g, gravity = robot.kinematics.geometry.vector, np.array([0.0, 0.0, -9.81])
+    rng = np.random.default_rng(13)
+    for k in range(50):
+        q, qd, q_d, qd_d, previous = rng.uniform(-2.0, 2.0, (5, 6))
+        plan_velocity, valid = rng.normal(size=3), bool(k % 2)
+        got = plate_kernels.encoders_and_plan(
+            g, q, qd, q_d, qd_d, previous, valid, plan_velocity, gravity, 0.001
+        )
+        P, R, J = plate_kernels.poses_and_jacobians(g, q, q_d)
+        twist, accel = plate_kernels.encoder_twist(J[0], qd, previous, valid, 0.001)
+        plan = plate_kernels.plan_motion(
+            J[1], R[1], R[0], qd_d, plan_velocity, twist, gravity, 0.001
+        )
+        for a, b in zip(got, (P, R, J, twist, accel, *plan), strict=True):
+            np.testing.assert_array_equal(a, b)
+
+
+def test_the_fused_ft_reading_and_filter_input_are_the_separate_kernels():
+    robot = robot_from_config(ScenarioConfig().robot)
+    model = PlateBallModel(0.12, rolling_factor(True), rolling_friction=0.002)
+    rng = np.random.default_rng(14)
+    for _ in range(50):
+        R, (gravity, force, torque, com), accel, twist = (
+            _rotation(rng),
+            rng.normal(size=(4, 3)),
+            rng.normal(size=6),
+            rng.normal(size=6),
+        )
+        inertia = robot.plate_inertia
+        got = plate_kernels.ft_reading(R, gravity, accel, twist, force, torque, 0.8, com,
+                                       inertia, 0.01)  # fmt: skip
+        frame = plate_kernels.plate_frame(R, gravity, accel, twist)
+        np.testing.assert_array_equal(got[0], frame)
+        assert got[1:] == plate_kernels.ft_contact(frame, force, torque, 0.8, com, inertia, 0.01)
+        state = rng.normal(size=(2, 3)) * 0.05
+        params = (model.rolling, model.radius, model.rolling_friction)
+        a_x, a_y = plate_kernels.ball_acceleration(*params, state, frame)
+        std = plate_kernels.ft_std(frame, 0.003, 1e-4)
+        assert plate_kernels.filter_input(params, state, frame, 0.003, 1e-4) == (a_x, a_y, std)
+
+
+def test_the_fused_balancing_step_is_the_separate_kernels():
+    robot = robot_from_config(ScenarioConfig().robot)
+    g, limits = robot.kinematics.geometry.vector, robot.joint_limits
+    lwork, liwork, _ = lapack.dgelsd_lwork(5, 6, 1, 1e-9)
+    rng = np.random.default_rng(15)
+    brake, speed_bound = np.full(6, 40.0), 0.5 * robot.velocity_limits
+    for k in range(100):
+        q_d = rng.uniform(limits[:, 0], limits[:, 1])
+        if k % 4 == 0:  # a joint at its range's end: held
+            q_d[4] = limits[4, 1] - 0.001
+        qd_d, dq_prev = rng.normal(0.0, 0.5, 6), rng.normal(0.0, 1e-3, 6)
+        _, R, J = plate_kernels.poses_and_jacobians(g, q_d, q_d)
+        tilt, shift = rng.normal(0.0, 0.02, 2), rng.normal(0.0, 0.005, 2)
+        got = plate_kernels.balancing_step(
+            J[0], R[0], tilt, shift, 0.05, q_d, qd_d, limits, 0.01, int(lwork), int(liwork),
+            dq_prev, 0.001, brake, speed_bound,
+        )  # fmt: skip
+        low, high = plate_kernels.range_bounds(limits, 0.01, q_d)
+        twist, dq, done = plate_kernels.joint_offsets(
+            J[0], R[0], (tilt, shift, 0.05), q_d, low, high, int(lwork), int(liwork)
+        )
+        beyond = done and plate_kernels.beyond_limits(
+            dq, dq_prev, 0.001, q_d, qd_d, low, high, brake, speed_bound
+        )
+        for a, b in zip(got, (twist, dq, done, low, high, beyond), strict=True):
+            np.testing.assert_array_equal(a, b)

@@ -40,6 +40,7 @@ from ballcatch.perception.measurement import BallMeasurement
 from ballcatch.robot import Robot
 from ballcatch.robot.kinematics import Array
 from ballcatch.robot.mount import MountParameters
+from ballcatch.robot.solver import AnalyticKinematics
 from ballcatch.sensors import RobotSensors
 
 
@@ -326,6 +327,10 @@ class PlateBalancer:
             plate_kernels.HAVE_BLAS and inertia.dtype == np.float64 and inertia.flags.c_contiguous
         )
         self._surface = float(robot.plate_surface[2])
+        # the closed-form arm's geometry for the compiled poses and Jacobians (else robot.fk)
+        self._geometry = None
+        if plate_kernels.HAVE_BLAS and isinstance(robot.kinematics, AnalyticKinematics):
+            self._geometry = robot.kinematics.geometry.vector
         if cfg.robot.end_effector == "compliant":
             self.mount = MountObserver(MountParameters.from_config(cfg.robot), cfg.world.gravity)
             self.wrench_filter = WrenchFilter(c.mount_wrench_filter_hz)
@@ -376,29 +381,33 @@ class PlateBalancer:
         accel, twist = self._accel, self._twist
         return np.array([R_plate.T @ v for v in (self.gravity, accel[:3], accel[3:], twist[3:])])
 
-    def _estimate(self, t: float, sensors: RobotSensors, R_plate: Array) -> float:
-        """Update the ball's estimate from this period's F/T reading; the normal force, N."""
-        frame = self._plate_frame(R_plate)  # gravity, a_plate, alpha, omega (plate frame)
-        if self.wrench_filter is None and self._ft_kernel:
+    def _ft_reading(self, sensors: RobotSensors, R_plate: Array) -> tuple[Array, BallOnPlate]:
+        """The `_plate_frame` rows (4, 3) for the plate's rotation R_plate (3, 3) (encoders)
+        and the ball's contact point and normal force from this period's F/T reading."""
+        if self.wrench_filter is None and self._ft_kernel:  # (the frame and reading compiled)
             robot = self.robot
-            x, y, pressing = plate_kernels.ft_contact(
-                frame, sensors.force, sensors.torque,
+            frame, x, y, pressing = plate_kernels.ft_reading(
+                R_plate, self.gravity, self._accel, self._twist, sensors.force, sensors.torque,
                 robot.plate_mass, robot.plate_com, robot.plate_inertia, self._surface,
             )  # fmt: skip
-            reading = BallOnPlate(np.array([x, y]), pressing)
-        elif self.wrench_filter is None:
-            g_plate, a_plate, alpha, omega = frame
+            return frame, BallOnPlate(np.array([x, y]), pressing)
+        frame = self._plate_frame(R_plate)  # gravity, a_plate, alpha, omega (plate frame)
+        g_plate, a_plate, alpha, omega = frame
+        if self.wrench_filter is None:
             reading = ball_on_plate(
                 self.robot, sensors.force, sensors.torque, g_plate, a_plate, omega, alpha
             )
-        else:  # a compliant mount: the contact point from the filtered wrench
-            g_plate, a_plate, alpha, omega = frame
-            F_b, M_b = ball_wrench(
-                self.robot, sensors.force, sensors.torque, g_plate, a_plate, omega, alpha
-            )
-            reading = contact_point(
-                *self.wrench_filter.update(self.dt, F_b, M_b), float(self.robot.plate_surface[2])
-            )
+            return frame, reading
+        # a compliant mount: the contact point from the filtered wrench
+        F_b, M_b = ball_wrench(
+            self.robot, sensors.force, sensors.torque, g_plate, a_plate, omega, alpha
+        )
+        wrench = self.wrench_filter.update(self.dt, F_b, M_b)
+        return frame, contact_point(*wrench, float(self.robot.plate_surface[2]))
+
+    def _estimate(self, t: float, sensors: RobotSensors, R_plate: Array) -> float:
+        """Update the ball's estimate from this period's F/T reading; the normal force, N."""
+        frame, reading = self._ft_reading(sensors, R_plate)
         c = self.cfg.catching
         pressing = reading.normal_force >= c.contact_force
         landed = self._track_contact(t, pressing)
@@ -411,12 +420,11 @@ class PlateBalancer:
         else:
             if self._ft_kernel:
                 model = self.model
-                accel = np.array(
-                    plate_kernels.ball_acceleration(
-                        model.rolling, model.radius, model.rolling_friction, self.filter.x, frame
-                    )
-                )
-                std = plate_kernels.ft_std(frame, c.ft_position_std, c.ft_alpha_std)
+                a_x, a_y, std = plate_kernels.filter_input(
+                    (model.rolling, model.radius, model.rolling_friction), self.filter.x, frame,
+                    c.ft_position_std, c.ft_alpha_std,
+                )  # fmt: skip
+                accel = np.array([a_x, a_y])
             else:
                 g_plate, a_plate, alpha, omega = frame
                 accel = self.model.acceleration(
@@ -473,9 +481,21 @@ class PlateBalancer:
         else:
             # per axis (x, v, phi, phi', s, s'), the tilt felt with the plan's included
             shift = (self.shift.y, self.shift.rate)
+            brake = self.limits  # (else: stopped at the bounds at once)
+            if plate_kernels.HAVE_BLAS:  # (state, command and both integrations compiled)
+                lqr = self.lqr
+                gains = (lqr.K_centre, lqr.K_rim, lqr.rim_from, lqr.rim_full,
+                         lqr.max_tilt_accel, lqr.max_shift_accel)  # fmt: skip
+                bounds = (c.max_tilt, c.max_tilt_accel if brake else np.inf,
+                          c.max_shift, c.max_shift_accel if brake else np.inf)  # fmt: skip
+                tilt = (self.tilt.y, self.tilt.rate)
+                law = plate_kernels.lqr_law(
+                    (position, velocity), measured, f_ref, tilt, shift, gains, dt, bounds
+                )
+                self.tilt.y, self.tilt.rate, self.shift.y, self.shift.rate = law
+                return
             state = plate_kernels.lqr_state(position, velocity, *measured, *shift, f_ref)
             tilt_accel, shift_accel = self.lqr.command(state)
-            brake = self.limits  # (else: stopped at the bounds at once)
             self.tilt.accelerate(tilt_accel, dt, c.max_tilt, c.max_tilt_accel if brake else np.inf)
             self.shift.accelerate(
                 shift_accel, dt, c.max_shift, c.max_shift_accel if brake else np.inf
@@ -564,48 +584,99 @@ class PlateBalancer:
         )
         return dq if done else balancing_joints(self.robot, q_d, R_ref, twist, hold, J_ref)
 
+    def _joint_offsets_compiled(
+        self, q_d: Array, qd_d: Array, R_ref: Array, J_ref: Array
+    ) -> tuple[Array, tuple[Array, Array], bool]:
+        """`_joint_offsets` within `range_bounds` of q_d, its first pass compiled with the
+        bounds and the speed test of `_within_limits` (`plate_kernels.balancing_step`): the
+        offsets (n_joints,), the bounds, and whether the test passed them (False: not known,
+        `_within_limits` tests)."""
+        lwork, liwork = _dgelsd_workspace(5, len(q_d), 1e-9)
+        twist, dq, done, low, high, beyond = plate_kernels.balancing_step(
+            J_ref, R_ref, self.tilt.y, self.shift.y, self.pivot_height, q_d, qd_d,
+            self.robot.joint_limits, RANGE_MARGIN, lwork, liwork,
+            self._dq_prev, self.dt, self._brake, self._speed_bound,
+        )  # fmt: skip
+        if not done:
+            return (
+                balancing_joints(self.robot, q_d, R_ref, twist, (low, high), J_ref),
+                (low, high),
+                False,
+            )
+        return dq, (low, high), not beyond
+
     # ---- the loop ------------------------------------------------------------------------------
-    def offsets(
-        self, t: float, sensors: RobotSensors, q_d: Array, qd_d: Array, qdd_d: Array
-    ) -> tuple[Array, Array]:
-        """The balanced reference (q, qd) (n_joints,), (n_joints,) for the planned one at time t
-        (s)."""
-        dt = self.dt
-        # the plate's pose and Jacobian at the encoders' q and at the plan's, in one call each
+    def _encoders(self, t: float, sensors: RobotSensors, q_d: Array) -> tuple[Array, ...]:
+        """The plate's pose at the encoders' q and at the plan's q_d, with the encoders'
+        twist and acceleration (`_plate_moves`): p_meas (3,), R_meas, R_ref (3, 3), J_ref
+        (6, n_joints) (the general path of `offsets`; robot.fk and robot.jacobian)."""
         both = np.array([sensors.q, q_d])
         (p_meas, _), (R_meas, R_ref) = self.robot.fk(both)
         J_meas, J_ref = self.robot.jacobian(both)
         # the plate's twist from the encoders, its acceleration over the last period
         if plate_kernels.HAVE_BLAS:
             twist, self._accel = plate_kernels.encoder_twist(
-                J_meas, sensors.qd, self._twist, self._twist_valid, dt
+                J_meas, sensors.qd, self._twist, self._twist_valid, self.dt
             )
         else:
             twist = J_meas @ sensors.qd
-            self._accel = (twist - self._twist) / dt if self._twist_valid else np.zeros(6)
+            self._accel = (twist - self._twist) / self.dt if self._twist_valid else np.zeros(6)
+        self._plate_moves(t, p_meas, R_meas, twist)
+        return p_meas, R_meas, R_ref, J_ref
+
+    def _plate_moves(self, t: float, p_meas: Array, R_meas: Array, twist: Array) -> None:
+        """Keep the plate's pose (3,), (3, 3) at t (s) (`on_measurement`) and twist (6,) from
+        the encoders, a compliant mount's deflection added (`_accel` has the period's
+        acceleration)."""
         if self.mount is not None:  # the plate moves with the flange plus the deflection
             normal = R_meas[:, 2]
             p_meas = p_meas + self.mount.deflection * normal
             self._accel[:3] += self.mount.acceleration * normal
         self._poses.append((t, p_meas, R_meas))
         self._twist, self._twist_valid = twist, True
-        normal_force = self._estimate(t, sensors, R_meas)
-        # the plan's own specific force (its plate acceleration differenced over the period,
-        # without the balancing motion) in the plan's plate frame, and the balancing tilt the
-        # plate has (encoders) relative to the plan's orientation, with its rate
-        motion = (J_ref, R_ref, R_meas, qd_d, self._plan_velocity, self._twist, self.gravity, dt)
-        if plate_kernels.HAVE_BLAS:
-            self._plan_velocity, f_ref, (tilt, tilt_rate) = plate_kernels.plan_motion(*motion)
+
+    def offsets(
+        self, t: float, sensors: RobotSensors, q_d: Array, qd_d: Array, qdd_d: Array
+    ) -> tuple[Array, Array]:
+        """The balanced reference (q, qd) (n_joints,), (n_joints,) for the planned one at time t
+        (s)."""
+        dt = self.dt
+        if self._geometry is not None:  # (compiled in one call, the memo told of q's pose)
+            encoders, previous = (sensors.q, sensors.qd), (self._twist, self._twist_valid)
+            motion = plate_kernels.encoders_and_plan(
+                self._geometry, *encoders, q_d, qd_d, *previous, self._plan_velocity,
+                self.gravity, dt,
+            )  # fmt: skip
+            P, R, J, twist, self._accel, plan_velocity, f_ref, (tilt, tilt_rate) = motion
+            self.robot.kinematics.remember_pose(sensors.q, P[0], R[0])
+            p_meas, (R_meas, R_ref), J_ref = P[0], R, J[1]
+            self._plate_moves(t, p_meas, R_meas, twist)
+            normal_force = self._estimate(t, sensors, R_meas)
+            self._plan_velocity = plan_velocity
         else:
-            self._plan_velocity, f_ref, (tilt, tilt_rate) = plan_motion_reference(*motion)
+            p_meas, R_meas, R_ref, J_ref = self._encoders(t, sensors, q_d)
+            normal_force = self._estimate(t, sensors, R_meas)
+            # the plan's own specific force (its plate acceleration differenced over the
+            # period, without the balancing motion) in the plan's plate frame, and the
+            # balancing tilt the plate has (encoders) relative to the plan's orientation,
+            # with its rate
+            motion = (J_ref, R_ref, R_meas, qd_d, self._plan_velocity, self._twist, self.gravity)
+            if plate_kernels.HAVE_BLAS:
+                plan = plate_kernels.plan_motion(*motion, dt)
+            else:
+                plan = plan_motion_reference(*motion, dt)
+            self._plan_velocity, f_ref, (tilt, tilt_rate) = plan
         measured = (tilt, tilt_rate)
         # (tilt and shift get new arrays each period, never changed in place: no copies)
         before = (self.tilt.y, self.shift.y)
         estimate = (self.position, self.velocity)  # (the law leaves the estimate as it is)
         self._law(f_ref, measured, estimate)
-        hold = range_bounds(self.robot, q_d)  # the same for the hold and the braking bound
-        dq = self._joint_offsets(q_d, R_ref, J_ref, hold)
-        if self.limits:
+        if plate_kernels.HAVE_BLAS:  # (bounds, offsets and the speed test in one call)
+            dq, hold, within = self._joint_offsets_compiled(q_d, qd_d, R_ref, J_ref)
+        else:
+            hold = range_bounds(self.robot, q_d)  # the same for the hold and the braking bound
+            dq, within = self._joint_offsets(q_d, R_ref, J_ref, hold), False
+        if self.limits and not within:
             dq = self._within_limits(q_d, qd_d, R_ref, dq, before, hold, J_ref)
         phi, s = self.tilt.y, self.shift.y
         q_out = q_d + dq

@@ -31,6 +31,7 @@ from llvmlite import binding
 from numba import types
 from numba.extending import get_cython_function_address
 
+from ballcatch import kernels
 from ballcatch.fused import fma
 
 
@@ -380,6 +381,40 @@ def joint_offsets(
 
 
 @numba.njit(cache=True)
+def balancing_step(
+    J: np.ndarray,
+    R: np.ndarray,
+    tilt: np.ndarray,
+    shift: np.ndarray,
+    h: float,
+    q_d: np.ndarray,
+    qd_d: np.ndarray,
+    limits: np.ndarray,
+    margin: float,
+    lwork: int,
+    liwork: int,
+    dq_prev: np.ndarray,
+    dt: float,
+    brake: np.ndarray,
+    speed_bound: np.ndarray,
+) -> tuple:
+    """The joint offsets' period in one call: the bounds (`range_bounds` of the plan's q_d
+    (n,) for the joint ``limits`` (n, 2) rad less ``margin``), `joint_offsets` within them
+    (J, R, tilt, shift, h as there; the dgelsd workspace sizes lwork, liwork) and, where
+    those stand, the speed test `beyond_limits` (the plan's speeds qd_d (n,), the last
+    offsets dq_prev (n,), dt s, the braking decelerations and speed bounds (n,)): (twist
+    (6,), dq (n,), whether dq stands, low, high (n,), whether a joint would be too fast
+    (False where dq does not stand: not tested)). Arguments flat: a tuple costs numba's
+    dispatch more than its arrays."""
+    low, high = range_bounds(limits, margin, q_d)
+    twist, dq, done = joint_offsets(J, R, (tilt, shift, h), q_d, low, high, lwork, liwork)
+    beyond = False
+    if done:
+        beyond = beyond_limits(dq, dq_prev, dt, q_d, qd_d, low, high, brake, speed_bound)
+    return twist, dq, done, low, high, beyond
+
+
+@numba.njit(cache=True)
 def _cross(a: tuple, b: tuple) -> tuple:
     """a x b of float triples (`plate_ball.cross_floats`'s arithmetic)."""
     return (a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0])
@@ -431,6 +466,22 @@ def ft_contact(
     if pressing <= 1e-9:
         return 0.0, 0.0, pressing
     return (h * F[0] - M[1]) / F[2], (M[0] + h * F[1]) / F[2], pressing
+
+
+@numba.njit(cache=True)
+def poses_and_jacobians(
+    g: np.ndarray, q: np.ndarray, q_d: np.ndarray
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The plate's poses and Jacobians at the encoders' angles q (6,) and the plan's q_d (6,)
+    in one call: positions (2, 3) m, rotations (2, 3, 3), Jacobians (2, 6, 6), row 0 for q,
+    row 1 for q_d; ``g`` is `ArmGeometry.vector`. The compiled `ballcatch.kernels.fk` and
+    `ballcatch.kernels.jacobian` of the batch (q, q_d) themselves, so the bits are those of
+    ``robot.fk`` and ``robot.jacobian``."""
+    Q = np.empty((2, 6))
+    for i in range(6):
+        Q[0, i], Q[1, i] = q[i], q_d[i]
+    P, R = kernels.fk(g, Q)
+    return P, R, kernels.jacobian(g, Q)
 
 
 @numba.njit(cache=True)
@@ -489,6 +540,34 @@ def plan_motion(
 
 
 @numba.njit(cache=True)
+def encoders_and_plan(
+    g: np.ndarray,
+    q: np.ndarray,
+    qd: np.ndarray,
+    q_d: np.ndarray,
+    qd_d: np.ndarray,
+    previous: np.ndarray,
+    valid: bool,
+    plan_velocity: np.ndarray,
+    gravity: np.ndarray,
+    dt: float,
+) -> tuple:
+    """The plate's motion of one balancing period in one call: `poses_and_jacobians` at the
+    encoders' angles q (6,) and the plan's q_d (6,), the encoders' twist and acceleration for
+    their speeds qd (6,) (`encoder_twist`, since the ``previous`` twist (6,) if ``valid``),
+    and `plan_motion` for the plan's speeds qd_d (6,) and its last plate velocity
+    ``plan_velocity`` (3,): (P (2, 3), R (2, 3, 3), J (2, 6, 6), twist (6,), acceleration
+    (6,), the plan's plate velocity (3,), its specific force (3,), the measured tilt and rate
+    rows (2, 2)), the operations of those kernels (arguments flat: a tuple costs numba's
+    dispatch more than its arrays)."""
+    P, R, J = poses_and_jacobians(g, q, q_d)
+    twist, accel = encoder_twist(J[0], qd, previous, valid, dt)
+    plan = plan_motion(J[1], R[1], R[0], qd_d, plan_velocity, twist, gravity, dt)
+    velocity, f_ref, measured = plan
+    return P, R, J, twist, accel, velocity, f_ref, measured
+
+
+@numba.njit(cache=True)
 def ball_acceleration(
     rolling: float, radius: float, rolling_friction: float, state: np.ndarray, frame: np.ndarray
 ) -> tuple[float, float]:
@@ -525,6 +604,40 @@ def ft_std(frame: np.ndarray, position_std: float, alpha_std: float) -> float:
     `plate_balancer.ft_std_reference`'s operations."""
     a_x, a_y, a_z = frame[2, 0], frame[2, 1], frame[2, 2]
     return np.hypot(position_std, alpha_std * np.sqrt(a_x * a_x + a_y * a_y + a_z * a_z))
+
+
+@numba.njit(cache=True)
+def ft_reading(
+    R: np.ndarray,
+    gravity: np.ndarray,
+    accel: np.ndarray,
+    twist: np.ndarray,
+    force: np.ndarray,
+    torque: np.ndarray,
+    mass: float,
+    com: np.ndarray,
+    inertia: np.ndarray,
+    h: float,
+) -> tuple[np.ndarray, float, float, float]:
+    """`plate_frame` and `ft_contact` in one call (their arguments): the frame's rows (4, 3)
+    and the contact point (x, y) m with the pressing force (N)."""
+    frame = plate_frame(R, gravity, accel, twist)
+    x, y, pressing = ft_contact(frame, force, torque, mass, com, inertia, h)
+    return frame, x, y, pressing
+
+
+@numba.njit(cache=True)
+def filter_input(
+    model: tuple[float, float, float],
+    state: np.ndarray,
+    frame: np.ndarray,
+    position_std: float,
+    alpha_std: float,
+) -> tuple[float, float, float]:
+    """`ball_acceleration` (``model`` = its rolling factor, radius m, rolling friction m) and
+    `ft_std` in one call: the filter's input (a_x, a_y) m/s^2 and the F/T reading's std m."""
+    a_x, a_y = ball_acceleration(model[0], model[1], model[2], state, frame)
+    return a_x, a_y, ft_std(frame, position_std, alpha_std)
 
 
 @numba.njit(cache=True)
@@ -618,6 +731,43 @@ def second_order_accelerate(
     return np.array([y0, y1]), np.array([r0, r1])
 
 
+@numba.njit(cache=True)
+def lqr_law(
+    estimate: tuple[np.ndarray, np.ndarray],
+    measured: tuple[np.ndarray, np.ndarray],
+    f_ref: np.ndarray,
+    tilt: tuple[np.ndarray, np.ndarray],
+    shift: tuple[np.ndarray, np.ndarray],
+    gains: tuple[np.ndarray, np.ndarray, float, float, float, float],
+    dt: float,
+    bounds: tuple[float, float, float, float],
+) -> np.ndarray:
+    """One period of the LQR balancing law (`plate_balancer.PlateBalancer._law`'s LQR
+    branch) in one call: the state (`lqr_state`) from the ball's ``estimate`` (position,
+    velocity (2,)), the ``measured`` tilt and rate (2,), the plan's specific force f_ref (3,)
+    and the ``shift`` (y, rate (2,)); the command (`lqr_command`, ``gains`` = (K_centre,
+    K_rim (2, 6), rim_from, rim_full m, max tilt accel, max shift accel)); the ``tilt`` and
+    the shift (y, rate) moved on by dt s (`second_order_accelerate`, ``bounds`` = (max tilt
+    rad, its brake, max shift m, its brake)). Rows (4, 2): the tilt's y and rate, the shift's
+    y and rate (new, each row a fresh period's)."""
+    state = lqr_state(estimate[0], estimate[1], measured[0], measured[1], shift[0], shift[1], f_ref)
+    K_centre, K_rim, rim_from, rim_full, max_tilt_accel, max_shift_accel = gains
+    t_x, t_y, s_x, s_y = lqr_command(
+        state, K_centre, K_rim, (rim_from, rim_full), max_tilt_accel, max_shift_accel
+    )
+    max_tilt, tilt_brake, max_shift, shift_brake = bounds
+    out = np.empty((4, 2))
+    y, rate = second_order_accelerate(
+        tilt[0], tilt[1], np.array([t_x, t_y]), dt, max_tilt, tilt_brake
+    )
+    out[0], out[1] = y, rate
+    y, rate = second_order_accelerate(
+        shift[0], shift[1], np.array([s_x, s_y]), dt, max_shift, shift_brake
+    )
+    out[2], out[3] = y, rate
+    return out
+
+
 def warm_up() -> None:
     """Compile (or load from the disk cache) the kernels now, with the argument types the
     balancer passes, so that the first catch does not pay for it."""
@@ -634,11 +784,20 @@ def warm_up() -> None:
         work, iwork, _ = lapack.dgelsd_lwork(5, 6, 1, 1e-9)
         R, J = np.eye(3), np.eye(6)
         joint_offsets(J, R, (two, two, 0.1), six, six, six, int(work), int(iwork))
+        balancing_step(J, R, two, two, 0.1, six, six, np.ones((6, 2)), 0.01, int(work),
+                       int(iwork), six, 0.001, six, six)  # fmt: skip
         frame = plate_frame(R, six[:3], six, six)
         ft_contact(frame, six[:3], six[:3], 1.0, six[:3], R, 0.01)
         encoder_twist(J, six, six, True, 0.001)
+        poses_and_jacobians(np.ones(6), six, six)
+        encoders_and_plan(np.ones(6), six, six, six, six, six, True, six[:3], six[:3], 0.001)
         plan_motion(J, R, R, six, six[:3], six, six[:3], 0.001)
         ball_acceleration(0.6, 0.1, 0.0, x, frame)
         ft_std(frame, 0.003, 1e-4)
+        ft_reading(R, six[:3], six, six, six[:3], six[:3], 1.0, six[:3], R, 0.01)
+        filter_input((0.6, 0.1, 0.0), x, frame, 0.003, 1e-4)
         K = np.ones((2, 6))
         lqr_command(K, K, K, (0.08, 0.12), 1.0, 1.0)
+        pair = (two, two)
+        lqr_law(pair, pair, six[:3], pair, pair, (K, K, 0.08, 0.12, 1.0, 1.0), 0.001,
+                (0.1, np.inf, 0.02, np.inf))  # fmt: skip

@@ -96,3 +96,4 @@ bench: setup
 
 clean:
 	rm -rf out .pytest_cache build *.egg-info src/*.egg-info .venv-latest
+	find src -name "*.nbi" -delete -o -name "*.nbc" -delete

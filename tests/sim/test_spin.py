@@ -314,6 +314,26 @@ def test_a_distribution_with_spin_draws_the_same_releases_and_backspin_in_its_ra
     np.testing.assert_allclose(spin_axis(np.array([0.0, -3.0, 2.0])), [-1.0, 0.0, 0.0])
 
 
+def test_the_human_distribution_is_a_persons_spinning_toss_and_its_scenario_spins_the_ball():
+    from pathlib import Path
+
+    from ballcatch.config import load_config
+    from ballcatch.sim.distributions import DISTRIBUTIONS, HUMAN
+    from ballcatch.sim.throws import AIM_LOW
+
+    assert DISTRIBUTIONS["human"] is HUMAN
+    throws = HUMAN.sample(200, seed=28)
+    y = np.array([t.position[1] for t in throws])
+    assert np.all(y > AIM_LOW[1]) and 1.0 < np.percentile(y, 5) and np.percentile(y, 95) < 3.3
+    for t in throws:
+        rate = np.linalg.norm(t.angular_velocity) / (2 * math.pi)
+        assert 0.5 <= rate <= 3.0
+        w = t.angular_velocity
+        assert math.degrees(math.asin(abs(w[2]) / np.linalg.norm(w))) <= 25.0 + 1e-9
+    configs = Path(__file__).resolve().parents[2] / "configs"
+    assert load_config(configs / "human.toml").ball.spin
+
+
 def test_an_episode_flies_the_throws_spin_and_reports_it(lut_table):
     """The closed loop with ``[ball] spin`` and a spinning toss: the plant's ball leaves with the
     throw's spin and flies the spin flight until the plate; result.json's throw has it."""

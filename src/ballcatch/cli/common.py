@@ -146,7 +146,7 @@ def seed_flag(what: str = "seed", *, default: int | None = 0) -> Parser:
     return p
 
 
-def distribution_flag(what: str = "paper, close or a JSON file") -> Parser:
+def distribution_flag(what: str = "paper, close, human (spinning tosses) or a JSON file") -> Parser:
     """``--distribution NAME|FILE`` (default: paper)."""
     p = _parent()
     p.add_argument("--distribution", default="paper", help=what)

@@ -28,7 +28,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
 COMMAND = Command(
     "throws",
     Group.TOOLS,
-    "draw throws from a distribution (paper, close or a JSON file) as JSON Lines",
+    "draw throws from a distribution (paper, close, human or a JSON file) as JSON Lines",
     add_arguments,
     parents=(
         common.distribution_flag(),

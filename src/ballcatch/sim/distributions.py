@@ -269,7 +269,24 @@ CLOSE = ThrowDistribution(
     heading_deg=5.0,
 )
 
-DISTRIBUTIONS = {d.name: d for d in (PAPER, CLOSE)}
+#: A person's toss (issue 28): from 1.2-3.1 m in front of the catch region and 0.4-2.1 m high
+#: (5-95 %), arriving at 3.5-6.5 m/s 35-60 deg steep, spinning at 0.5-3 rev/s, mostly backspin
+#: (the axis tilted up to 25 deg, which adds some sidespin). Its scenario, `configs/human.toml`,
+#: turns the plant's Magnus force and spin decay on.
+HUMAN = ThrowDistribution(
+    name="human",
+    kind="arrival",
+    aim_low=tuple(AIM_LOW),
+    aim_high=tuple(AIM_HIGH),
+    flight_time=(0.45, 0.75),
+    speed=(3.5, 6.5),
+    descent_deg=(35.0, 60.0),
+    heading_deg=10.0,
+    spin_rps=(0.5, 3.0),
+    spin_tilt_deg=25.0,
+)
+
+DISTRIBUTIONS = {d.name: d for d in (PAPER, CLOSE, HUMAN)}
 
 
 def write_throws(throws: list[Throw], path: str | Path) -> None:

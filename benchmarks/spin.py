@@ -14,7 +14,10 @@ noise (2 / 6 / 2 mm), ``--runs`` noisy copies each. For ``drag_ekf``, ``drag_ekf
   (all measurements up to t_c - 0.2 s; t_c: the true flight comes down through z = 1.0 m);
 
 and each one's ratio to the spin-free flight's (the median of the 3-D |deviation|), and the mean
-deviation per axis (the bias the spin adds; the noise averages out). Writes
+deviation per axis (the bias the spin adds; the noise averages out). Then the contact: the
+plant's tangential restitution and how far the bounce law (`ballcatch.spin_bounce`, with that
+e_t) is from the plant's bounce (`ballcatch.sim.spin_trial.spin_sweep`: 0-5 rev/s about the
+plate's x and y, 0/20/40 deg, 4 m/s; `ballcatch impact-test --spin` prints every trial). Writes
 ``out/bench/spin.json``. Run: ``PYTHONPATH=src python benchmarks/spin.py``.
 """
 
@@ -94,6 +97,23 @@ def run_case(cfg: ScenarioConfig, omega0: np.ndarray, runs: int, rng) -> dict:
     return result
 
 
+def contact_calibration(cfg: ScenarioConfig) -> dict:
+    """The plant's e_t and the bounce law's largest errors against the plant's bounces."""
+    from ballcatch.sim.spin_trial import spin_sweep
+
+    results, e_t = spin_sweep(cfg, 4.0, [0.0, 1.0, 2.0, 3.0, 5.0], [0.0, 20.0, 40.0])
+    dv = [np.abs(np.subtract(r.velocity_after, r.law_velocity_after)).max() for r in results]
+    dw = [np.abs(np.subtract(r.spin_after, r.law_spin_after))[:2].max() for r in results]
+    slipping = [r.tangential_restitution for r in results if r.slip_before >= 0.1]
+    return {
+        "plant_e_t": round(e_t, 4),
+        "plant_e_t_range": [round(min(slipping), 4), round(max(slipping), 4)],
+        "trials": len(results),
+        "max_velocity_error": round(float(max(dv)), 4),
+        "max_spin_error_horizontal": round(float(max(dw)), 3),
+    }
+
+
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--runs", type=int, default=200)
@@ -152,7 +172,14 @@ def main(argv: list[str] | None = None) -> int:
     for case, row in rows.items():
         drift = row["drift_from_spin_free_mm"]
         print(f"{case:18s} " + "   ".join(f"{k}: {v}" for k, v in drift.items()))
-    write_report({"runs": args.runs, "seed": args.seed, "cases": rows}, args.out)
+    contact = contact_calibration(ScenarioConfig())
+    print(f"\ncontact: the plant's tangential restitution e_t = {contact['plant_e_t']:.3f} "
+          f"over {contact['trials']} trials; the law with it: exit velocity within "
+          f"{contact['max_velocity_error']:.3f} m/s, spin about the plate's axes within "
+          f"{contact['max_spin_error_horizontal']:.2f} rad/s")  # fmt: skip
+    write_report(
+        {"runs": args.runs, "seed": args.seed, "cases": rows, "contact": contact}, args.out
+    )
     return 0
 
 

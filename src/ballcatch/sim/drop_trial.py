@@ -19,9 +19,6 @@ from typing import Literal
 import numpy as np
 
 from ballcatch.config import ScenarioConfig, replace
-from ballcatch.control.joint_controller import JointController
-from ballcatch.control.trajectory import JointTrajectory
-from ballcatch.robot import DynamicsModel
 from ballcatch.sim.tracking import ControlLoop
 from ballcatch.sim.world import World
 
@@ -56,15 +53,11 @@ def measure_restitution(
     cfg = replace(cfg, world=replace(cfg.world, drag=False))
     world = World(cfg, np.random.default_rng(0))
     g, radius = cfg.world.gravity, cfg.ball.radius
-    controller = None
+    loop = None  # the arm holding the plate (none for the floor)
     if surface == "plate":
         p_plate, _ = world.robot.fk(world.robot.home)
         x, y, z_surface = p_plate
-        controller = JointController(
-            world.robot, DynamicsModel.from_config(world.robot, cfg), cfg.controller
-        )
-        controller.set_trajectory(JointTrajectory.hold(world.robot.home))
-        loop = ControlLoop(world, controller)
+        loop = ControlLoop.holding(world, cfg, world.robot.home)
     elif surface == "floor":
         x, y, z_surface = 0.5, 2.0, 0.0
     else:
@@ -74,7 +67,7 @@ def measure_restitution(
         """Gap between ball and surface (m) and their relative normal velocity (m/s)."""
         ball = world.truth_ball()
         contact_point = ball.position - [0.0, 0.0, radius]
-        if controller:
+        if loop:
             surface_velocity = world.truth_plate_point_velocity(contact_point)
             surface_height = world.truth_plate_pose()[0][2]
         else:
@@ -94,7 +87,7 @@ def measure_restitution(
     z_apex = -np.inf
     for _ in range(int(3.0 / world.timestep)):
         state = relative_normal_state()
-        if controller:
+        if loop:
             loop.step()
         else:
             world.step(np.zeros(world.robot.n_joints))

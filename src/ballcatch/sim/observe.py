@@ -14,11 +14,8 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from ballcatch.config import ScenarioConfig
-from ballcatch.control.joint_controller import JointController
-from ballcatch.control.trajectory import JointTrajectory
 from ballcatch.perception.measurement import BallMeasurement
 from ballcatch.perception.stereo import Rejection, StereoFrame, StereoTracker
-from ballcatch.robot import DynamicsModel
 from ballcatch.robot.kinematics import Array
 from ballcatch.sim.imaging import FrameClock, make_source
 from ballcatch.sim.tracking import ControlLoop
@@ -82,10 +79,8 @@ def observe_flight(
     rng = np.random.default_rng(seed)
     world = World(cfg, rng)
     robot = world.robot
-    controller = JointController(robot, DynamicsModel.from_config(robot, cfg), cfg.controller)
     q_hold = robot.home if robot_q is None else np.asarray(robot_q, dtype=float)
-    controller.set_trajectory(JointTrajectory.hold(q_hold))
-    loop = ControlLoop(world, controller)
+    loop = ControlLoop.holding(world, cfg, q_hold)
     world.reset(q=q_hold, ball_position=p0, ball_velocity=v0, ball_angular_velocity=w0)
     camera_source = make_source(source or cfg.perception.source, cfg, world, rng)
     clock = FrameClock.from_config(cfg, rng)

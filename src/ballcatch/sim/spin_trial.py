@@ -13,18 +13,16 @@ Air drag and the Magnus force are off: over the 2 cm of the approach they change
 
 from __future__ import annotations
 
+import dataclasses
 from dataclasses import asdict, dataclass
 
 import numpy as np
 
 from ballcatch.ball import inertia_factor
 from ballcatch.config import ScenarioConfig, replace
-from ballcatch.control.joint_controller import JointController
-from ballcatch.control.trajectory import JointTrajectory
-from ballcatch.robot import DynamicsModel
 from ballcatch.sim.tracking import ControlLoop
 from ballcatch.sim.world import World
-from ballcatch.spin_bounce import slip_velocity, spin_rebound
+from ballcatch.spin_bounce import SpinBounce, slip_velocity, spin_rebound
 
 _GAP = 0.02  # m, the ball's lowest point above the plate at release
 
@@ -70,9 +68,7 @@ def spin_trial(
     cfg = replace(cfg, world=replace(cfg.world, drag=False), ball=replace(cfg.ball, spin=False))
     world = World(cfg, np.random.default_rng(0))
     robot, radius = world.robot, cfg.ball.radius
-    controller = JointController(robot, DynamicsModel.from_config(robot, cfg), cfg.controller)
-    controller.set_trajectory(JointTrajectory.hold(robot.home))
-    loop = ControlLoop(world, controller)
+    loop = ControlLoop.holding(world, cfg, robot.home)
     p_plate, R_plate = robot.fk(robot.home)
     normal = R_plate[:, 2]
     theta = np.radians(incidence_deg)
@@ -98,16 +94,7 @@ def spin_trial(
             break
     if before is None or after is None:
         raise RuntimeError("spin trial: the ball did not bounce off the plate within 1 s")
-    law = spin_rebound(
-        before[0],
-        before[1],
-        normal,
-        radius,
-        cfg.ball.restitution_plate,
-        tangential_restitution,
-        cfg.ball.sliding_friction,
-        inertia_factor(cfg.ball.hollow),
-    )
+    law = _law(cfg, before[0], before[1], normal, tangential_restitution)
     s0 = slip_velocity(before[0], before[1], normal, radius)
     s1 = slip_velocity(after[0], after[1], normal, radius)
     slip = float(s0 @ s0)
@@ -167,20 +154,25 @@ def spin_sweep(
     return [_with_law(cfg, r, e_t) for r in first], e_t
 
 
-def _with_law(cfg: ScenarioConfig, r: SpinTrialResult, e_t: float) -> SpinTrialResult:
-    from dataclasses import replace as replaced
-
-    law = spin_rebound(
-        np.array(r.velocity_before),
-        np.array(r.spin_before),
-        np.array(r.normal),
-        cfg.ball.radius,
-        cfg.ball.restitution_plate,
+def _law(cfg: ScenarioConfig, velocity, spin, normal, e_t: float) -> SpinBounce:
+    """`spin_rebound` of the scenario's ball (radius, restitution on the plate, sliding
+    friction, inertia) with the tangential restitution ``e_t``."""
+    ball = cfg.ball
+    return spin_rebound(
+        np.asarray(velocity, dtype=float),
+        np.asarray(spin, dtype=float),
+        np.asarray(normal, dtype=float),
+        ball.radius,
+        ball.restitution_plate,
         e_t,
-        cfg.ball.sliding_friction,
-        inertia_factor(cfg.ball.hollow),
+        ball.sliding_friction,
+        inertia_factor(ball.hollow),
     )
-    return replaced(
+
+
+def _with_law(cfg: ScenarioConfig, r: SpinTrialResult, e_t: float) -> SpinTrialResult:
+    law = _law(cfg, r.velocity_before, r.spin_before, r.normal, e_t)
+    return dataclasses.replace(
         r,
         law_velocity_after=law.velocity.tolist(),
         law_spin_after=law.angular_velocity.tolist(),

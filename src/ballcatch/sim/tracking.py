@@ -6,8 +6,10 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from ballcatch.config import ScenarioConfig
 from ballcatch.control.joint_controller import JointController
 from ballcatch.control.trajectory import JointTrajectory
+from ballcatch.robot import DynamicsModel
 from ballcatch.robot.kinematics import Array
 from ballcatch.sim.world import World
 
@@ -73,6 +75,15 @@ class ControlLoop:
         self._tau = np.zeros(world.robot.n_joints)
         self._count = 0
         self.last = None  # the last ControlOutput
+
+    @classmethod
+    def holding(cls, world: World, cfg: ScenarioConfig, q: Array) -> ControlLoop:
+        """The loop of a joint controller (the scenario's gains, its nominal dynamics model)
+        holding the arm at ``q`` (n_joints,) rad."""
+        robot = world.robot
+        controller = JointController(robot, DynamicsModel.from_config(robot, cfg), cfg.controller)
+        controller.set_trajectory(JointTrajectory.hold(q))
+        return cls(world, controller)
 
     def step(self) -> None:
         """Advance one plant step."""

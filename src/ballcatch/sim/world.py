@@ -277,7 +277,7 @@ class World:
         actuators = _as_slice(self._actuators)
         # a view of ctrl if the actuators are a run (else None: ctrl indexed each step)
         self._ctrl = data.ctrl[actuators] if isinstance(actuators, slice) else None
-        self._twist = np.empty(6)  # truth_plate_twist_floats' buffer
+        self._twist = np.empty(6)  # the plate twist's buffer (_read_plate_twist)
         compliant = cfg.robot.end_effector == "compliant"
         mount = self.model.joint(MOUNT_JOINT) if compliant else None
         self._mount_qpos = int(mount.qposadr[0]) if mount is not None else None
@@ -440,19 +440,19 @@ class World:
     def truth_plate_twist(self) -> Array:
         """True twist (6,) of the plate at its centre (the tool site), world axes: angular
         velocity rad/s, then the centre's linear velocity m/s."""
-        twist = np.empty(6)
-        mujoco.mj_objectVelocity(
-            self.model, self.data, mujoco.mjtObj.mjOBJ_SITE, self._tool_site, twist, 0
-        )
-        return twist
+        return self._read_plate_twist().copy()
 
     def truth_plate_twist_floats(self) -> list[float]:
-        """`truth_plate_twist` as 6 floats (w rad/s, then v m/s), read through a buffer of the
-        world's (the log reads it every control period)."""
+        """`truth_plate_twist` as 6 floats (w rad/s, then v m/s), without an array made (the
+        log reads it every control period)."""
+        return self._read_plate_twist().tolist()
+
+    def _read_plate_twist(self) -> Array:
+        """The plate's twist read into the world's buffer (overwritten by the next read)."""
         mujoco.mj_objectVelocity(
             self.model, self.data, mujoco.mjtObj.mjOBJ_SITE, self._tool_site, self._twist, 0
         )
-        return self._twist.tolist()
+        return self._twist
 
     def truth_joint_positions(self) -> list[float]:
         """`truth_joints`'s positions alone, as n_joints floats, rad."""

@@ -186,7 +186,7 @@ for i in range(REPEATS + 1):
     job_s.append(time.perf_counter() - t0)
     assert "result" in record, record
 print(json.dumps({"import_s": imported - start, "table_s": loaded - imported,
-                  "first_job_s": job_s[0], "first_loop_s": loop_s[0],
+                  "first_job_s": job_s[0],
                   "job_s": job_s[1:], "loop_s": loop_s[1:]}))
 """
 

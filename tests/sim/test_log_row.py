@@ -1,5 +1,6 @@
 """The plant's per-period reads in plain floats: the log row, the sensor reading and the drag
-force hold the numpy formulas they replaced to the bit."""
+force hold the numpy formulas they replaced to the bit (the row where numpy sums plainly, as
+it does with this lock's OpenBLAS here; to 1e-12 where another BLAS sums otherwise)."""
 
 from __future__ import annotations
 
@@ -63,6 +64,28 @@ def _random_state(world: World, rng: np.random.Generator, on_plate: bool) -> Non
     world.data.time = rng.uniform(0.0, 3.0)
 
 
+def _numpy_sums_plainly() -> bool:
+    """Whether numpy's 3-vector dot, norm and (3, 3) product on this machine give the plain
+    left-to-right sums' bits (the row's floats are written in that order; a BLAS that sums
+    with fused multiply-adds gives other last bits)."""
+    rng = np.random.default_rng(3)
+    for _ in range(200):
+        R, r = rng.normal(size=(3, 3)), rng.normal(size=3)
+        plain = [R[0, j] * r[0] + R[1, j] * r[1] + R[2, j] * r[2] for j in range(3)]
+        if (R.T @ r).tolist() != plain or float(r @ R[:, 2]) != plain[2]:
+            return False
+        if float(np.linalg.norm(r)) != math.sqrt(r[0] * r[0] + r[1] * r[1] + r[2] * r[2]):
+            return False
+    return True
+
+
+def _expect_row(row: np.ndarray, expected: np.ndarray) -> None:
+    if _numpy_sums_plainly():
+        assert row.tobytes() == expected.tobytes()
+    else:  # the same formulas, numpy's sums in another order on this machine
+        np.testing.assert_allclose(row, expected, rtol=1e-12, atol=1e-15)
+
+
 @pytest.mark.parametrize("on_plate", [False, True])
 def test_the_log_row_is_the_numpy_formulas_to_the_bit(cfg, on_plate):
     world = World(cfg, np.random.default_rng(0))
@@ -74,8 +97,7 @@ def test_the_log_row_is_the_numpy_formulas_to_the_bit(cfg, on_plate):
         q_ref, tau = rng.normal(0.0, 1.0, n), rng.normal(0.0, 50.0, n)
         saturated = rng.random(n) < 0.3
         _log_row(row, world, _Reference(q_ref), tau, saturated)
-        expected = np.array(_numpy_row(world, q_ref, tau, saturated))
-        assert row.tobytes() == expected.tobytes()
+        _expect_row(row, np.array(_numpy_row(world, q_ref, tau, saturated)))
     if on_plate:
         assert world.truth_ball_contacts() == {"plate"}
 
